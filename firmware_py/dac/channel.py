@@ -1,0 +1,221 @@
+"""One direct adaptive control channel (thesis eq. 2-13..2-17, 3-11, 3-12, 4-1..4-3), step code.
+
+Per tick k, with the measured output y_k, the reference v_k and the control u_{k-1} applied since
+the last tick:
+
+1. Regressor filters 1/(p* q) (eq. 4-2): states w_y, w_u = [s^(nf-1) (.)_f, ..., (.)_f].
+2. Regressor (eq. 3-12): phi = [s^(N-1) y_f .. y_f, s^(N-1) u_f .. u_f, y], x = q(s) u_f,
+   so that x = theta' phi holds for the plant whatever the control (eq. 2-15 filtered by 1/(p* q)).
+3. Weight filter alpha/(s+alpha) (eq. 3-11): T <- e T - (1-e) phi phi', C <- e C + (1-e) x phi,
+   optionally held for ``tc_hold_ticks`` (the thesis's ZOH of T and C).
+4. Estimator (Hopfield or RLS) updates theta; the g_p bound keeps |g_p| >= beta |g_p_hat| with the sign
+   of g_p_hat (ch. IV.B).
+5. Control-law filters 1/q (eq. 4-3) and u_k = h' xq_y + k' xq_u + g_p p*(0) v_k, saturated.
+6. Reference model y_m = p*(0)/p*(s) v (ZOH in v) for the tracking error y - y_m.
+
+``adapt=False`` keeps theta (filters still run). Non-finite y or v: nothing is updated, the last
+(saturated) output is repeated and ``faults`` gets FAULT_INPUT. A non-finite control (never expected)
+gives FAULT_OUTPUT and the last output. The step allocates no arrays.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..estimators import hopfield, rls
+
+__all__ = ["ChannelState", "init", "reset", "step", "FAULT_INPUT", "FAULT_OUTPUT"]
+
+FAULT_INPUT = 1
+FAULT_OUTPUT = 2
+
+
+class ChannelState:
+    """Preallocated state of one DAC channel for one image, in ``dtype`` arithmetic."""
+
+    def __init__(self, image, dtype=np.float64):
+        self.image = image
+        self.dtype = dtype
+        n, nf, npar = image.n_order, image.n_filter, image.n_params
+        self.n, self.nf, self.npar = n, nf, npar
+        c = lambda a: np.array(a, dtype=dtype)  # noqa: E731 - local constant copier
+        self.f_phi, self.f_gy_prev, self.f_gy_now, self.f_gu = c(image.f_phi), c(image.f_gy_prev), c(image.f_gy_now), c(image.f_gu)
+        self.q_phi, self.q_gy_prev, self.q_gy_now, self.q_gu = c(image.q_phi), c(image.q_gy_prev), c(image.q_gy_now), c(image.q_gu)
+        self.m_phi, self.m_g = c(image.m_phi), c(image.m_g)
+        self.q_coef = c(image.q)
+        self.pstar0 = dtype(image.pstar0)
+        self.tc_decay = dtype(image.tc_decay)
+        self.tc_gain = dtype(image.tc_gain)
+        self.tc_hold = int(image.spec.tc_hold_ticks)
+        self.u_min = float(image.spec.u_min)
+        self.u_max = float(image.spec.u_max)
+        self.gp_bound_on = bool(image.gp_bound_on)
+        self.gp_min_abs = float(image.gp_min_abs)
+        self.gp_sign = float(image.gp_sign)
+        self.sat_freeze = bool(image.spec.sat_freeze)
+        self.est_mod = rls if image.spec.estimator == "rls" else hopfield
+        self.est = self.est_mod.init(image, dtype)
+        self.theta = self.est.theta               # view: the current parameter estimate
+        # signals
+        self.w_y = np.zeros(nf, dtype=dtype)
+        self.w_u = np.zeros(nf, dtype=dtype)
+        self.xq_y = np.zeros(n, dtype=dtype)
+        self.xq_u = np.zeros(n, dtype=dtype)
+        self.m = np.zeros(max(1, n - image.m_zeros), dtype=dtype)
+        self.phi = np.zeros(npar, dtype=dtype)
+        self.t_mat = np.zeros((npar, npar), dtype=dtype)
+        self.c_vec = np.zeros(npar, dtype=dtype)
+        self.t_used = np.zeros((npar, npar), dtype=dtype)
+        self.c_used = np.zeros(npar, dtype=dtype)
+        self.outer = np.zeros((npar, npar), dtype=dtype)
+        self.tmp_f = np.zeros(nf, dtype=dtype)
+        self.tmp_q = np.zeros(n, dtype=dtype)
+        self.tmp_m = np.zeros_like(self.m)
+        self.tmp_p = np.zeros(npar, dtype=dtype)
+        self.theta_prev = np.zeros(npar, dtype=dtype)
+        self.u_est_prev = np.zeros(npar, dtype=dtype)
+        reset(self)
+
+
+def init(image, dtype=np.float64) -> ChannelState:
+    """Allocate every buffer of a channel for ``image`` once (firmware ``init``)."""
+    return ChannelState(image, dtype)
+
+
+def reset(state: ChannelState) -> None:
+    """Zero the filters and T, C; theta back to theta0; counters cleared."""
+    for a in (state.w_y, state.w_u, state.xq_y, state.xq_u, state.m, state.phi, state.t_mat, state.c_vec,
+              state.t_used, state.c_used):
+        a[...] = 0
+    state.est_mod.reset(state.est)
+    state.tick = 0
+    state.first = True
+    state.y_prev = 0.0
+    state.v_prev = 0.0
+    state.u = 0.0 if state.u_min <= 0.0 <= state.u_max else state.u_min
+    state.u_raw = state.u
+    state.x = 0.0
+    state.y_model = 0.0
+    state.track_err = 0.0
+    state.sat = 0                # +1 saturated high, -1 low, 0 not
+    state.faults = 0             # bit set of FAULT_* seen since reset
+    state.input_rejects = 0
+    state.output_rejects = 0
+    state.gp_bound_hits = 0
+    state.sat_freezes = 0
+    state.adapt_ticks = 0
+
+
+def _filter(phi, g_prev, g_now, x, tmp, w_prev, w_now) -> None:
+    # x <- phi x + g_prev w_prev + g_now w_now
+    np.matmul(phi, x, out=tmp)
+    x[...] = tmp
+    if w_prev != 0.0:
+        np.multiply(g_prev, w_prev, out=tmp)
+        x += tmp
+    if w_now != 0.0:
+        np.multiply(g_now, w_now, out=tmp)
+        x += tmp
+
+
+def _control(state: ChannelState, v) -> float:
+    n = state.n
+    th = state.theta
+    return float(th[:n] @ state.xq_y) + float(th[n:2 * n] @ state.xq_u) + float(th[-1]) * float(state.pstar0) * v
+
+
+def step(state: ChannelState, y: float, v: float, adapt: bool = True) -> float:
+    """Run one fixed step of the channel; returns the saturated control u_k.
+
+    Parameters
+    ----------
+    state : ChannelState
+    y : float
+        Measured plant output at tick k.
+    v : float
+        Reference input at tick k.
+    adapt : bool
+        False freezes the estimate (e.g. speed below 1 ft/s on the AUV).
+
+    Returns
+    -------
+    float
+        Control output, within [u_min, u_max]; on bad input the previous output.
+    """
+    if not (math.isfinite(y) and math.isfinite(v)):
+        state.faults |= FAULT_INPUT
+        state.input_rejects += 1
+        return state.u
+    n, nf = state.n, state.nf
+    y_prev = y if state.first else state.y_prev
+    u_prev = state.u
+    # 1. regressor filters 1/(p* q)  (eq. 4-2)
+    _filter(state.f_phi, state.f_gy_prev, state.f_gy_now, state.w_y, state.tmp_f, y_prev, y)
+    _filter(state.f_phi, state.f_gu, state.f_gu, state.w_u, state.tmp_f, u_prev, 0.0)
+    # 2. regressor phi and target x  (eq. 3-12)
+    phi = state.phi
+    phi[:n] = state.w_y[nf - n:]
+    phi[n:2 * n] = state.w_u[nf - n:]
+    phi[2 * n] = y
+    x = float(state.q_coef @ state.w_u[nf - n - 1:])
+    state.x = x
+    # 3. weight filter for T and C  (eq. 3-11)
+    np.outer(phi, phi, out=state.outer)
+    state.outer *= state.tc_gain
+    state.t_mat *= state.tc_decay
+    state.t_mat -= state.outer
+    np.multiply(phi, state.tc_gain * x, out=state.tmp_p)
+    state.c_vec *= state.tc_decay
+    state.c_vec += state.tmp_p
+    if state.tick % state.tc_hold == 0:
+        state.t_used[...] = state.t_mat
+        state.c_used[...] = state.c_vec
+    # 5a. control-law filters 1/q  (eq. 4-3), needed before the estimate for the saturation test
+    _filter(state.q_phi, state.q_gy_prev, state.q_gy_now, state.xq_y, state.tmp_q, y_prev, y)
+    _filter(state.q_phi, state.q_gu, state.q_gu, state.xq_u, state.tmp_q, u_prev, 0.0)
+    # 4. estimator
+    if adapt:
+        sat = state.sat
+        if state.sat_freeze and sat != 0:
+            state.theta_prev[...] = state.theta
+            if state.est_mod is hopfield:
+                state.u_est_prev[...] = state.est.u
+            u_old = _control(state, v)
+        state.est_mod.update(state.est, state.t_used, state.c_used, phi, x)
+        if state.gp_bound_on and state.est_mod.apply_gp_bound(state.est, state.gp_min_abs, state.gp_sign):
+            state.gp_bound_hits += 1
+        if state.sat_freeze and sat != 0:
+            u_new = _control(state, v)
+            if (sat > 0 and u_new > u_old) or (sat < 0 and u_new < u_old):
+                state.theta[...] = state.theta_prev
+                if state.est_mod is hopfield:
+                    state.est.u[...] = state.u_est_prev
+                state.sat_freezes += 1
+            else:
+                state.adapt_ticks += 1
+        else:
+            state.adapt_ticks += 1
+    # 5b. control law (eq. 4-3 with the p*(0) reference scaling) and saturation
+    u_raw = _control(state, v)
+    if not math.isfinite(u_raw):
+        state.faults |= FAULT_OUTPUT
+        state.output_rejects += 1
+        u_raw = u_prev
+    if u_raw > state.u_max:
+        u, state.sat = state.u_max, 1
+    elif u_raw < state.u_min:
+        u, state.sat = state.u_min, -1
+    else:
+        u, state.sat = u_raw, 0
+    # 6. reference model p*(0)/p*(s), ZOH in v
+    _filter(state.m_phi, state.m_g, state.m_g, state.m, state.tmp_m, state.v_prev, 0.0)
+    state.y_model = float(state.pstar0) * float(state.m[-1])
+    state.track_err = y - state.y_model
+    state.u_raw = u_raw
+    state.u = u
+    state.y_prev = y
+    state.v_prev = v
+    state.first = False
+    state.tick += 1
+    return u

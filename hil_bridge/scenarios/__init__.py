@@ -1,0 +1,1 @@
+"""Scenarios: the thesis studies and missions, run in-process or over a link."""
