@@ -38,10 +38,13 @@ from .ops import (Absoluter, Adder, Mac, Multiplier, Negator, Requantizer, Shift
                   shift_right, sub)
 from .qformat import INT64_MAX, INT64_MIN, Overflow, QFormat, Rounding, as_overflow, as_rounding
 from .quantize import Quantizer, to_float
+from .range_analysis import (AnalogScale, SignalRange, analog_scales, analyze_ranges,
+                             propose_format, to_json_dict)
 
 __all__ = [
     "QFormat", "Rounding", "Overflow", "as_rounding", "as_overflow", "INT64_MIN", "INT64_MAX",
     "Quantizer", "Requantizer", "Shifter", "Adder", "Multiplier", "Mac", "Negator", "Absoluter",
     "quantize", "to_float", "requantize", "shift_left", "shift_right", "add", "sub", "mul",
     "mac", "negate", "absolute", "clear_plan_cache", "OverflowCounters", "new_counter",
+    "SignalRange", "AnalogScale", "propose_format", "analyze_ranges", "analog_scales", "to_json_dict",
 ]
