@@ -1,0 +1,11 @@
+"""CAN layer of the HIL bench: DBC, E2E protection, codec, bus factory, hub lifecycle, candump logs.
+
+The DBC ``auv_hil.dbc`` beside this file is the single source of truth for frames (located through
+``__file__``; see :data:`hil_bridge.can.codec.DBC_PATH`).
+"""
+
+from .codec import (  # noqa: F401
+    ACTUATOR_FIELDS, CHANNELS, DBC_PATH, FIRMWARE_RX_GROUPS, GROUP_FIELDS, PLANT_RX_GROUPS, REASONS,
+    SENSOR_FIELDS, STATUS_FIELDS, SYNC_FIELDS, THETA_FIELDS, Mode, Reason, Receiver, Transmitter,
+    firmware_receiver, load_database, monitor_receiver, plant_receiver, quantize)
+from .e2e import crc8_j1850, e2e_crc  # noqa: F401

@@ -1,0 +1,752 @@
+"""Encode bench vectors into E2E-protected CAN frames and verify/decode frames back into arrays.
+
+The frame definitions come from ``auv_hil.dbc`` (found next to this module). At load time every message
+is turned into a :class:`FrameLayout`: start bit, length, signedness, scale, offset and the raw integer
+limits of each signal, all read from the cantools database. Packing then works on one Python integer
+per frame (every signal is Intel/little-endian, so a signal is ``(raw & mask) << start``), which is
+about ten times cheaper than ``cantools.Message.encode``; ``tests/test_can_codec.py`` checks bit for bit
+against cantools on random values.
+
+Vectors (float64, this order)
+-----------------------------
+``sensor`` (plant -> firmware, 8 frames SENS_*, 20 ms)
+    u_fps, v_fps, w_fps, p_rps, q_rps, r_rps, x_ft, y_ft, z_ft (depth, down positive), phi_rad,
+    theta_rad, psi_rad (sent wrapped to +-pi), zdot_fps (depth rate), psidot_rps (course rate).
+``actuator`` (firmware -> plant, 3 frames ACT_*, 20 ms)
+    stern_rudder_rad, bow_rudder_rad, stern_planes_rad, bow_planes_rad (+-0.4 rad), shaft_rpm (0..800 on
+    the wire; the vehicle's limit 110..750 is the firmware's and the plant's business).
+``status`` (firmware -> plant, FW_STATUS + FW_COUNTERS, 100 ms)
+    mode (:class:`Mode`), fault_bits (16 bits), overflow_count, rejected_count (20 bits, saturating),
+    tick (full 32-bit firmware tick; the encoder takes it from its ``tick`` argument).
+``theta`` (firmware -> plant, 3 CAN FD frames THETA_*, 100 ms, float32)
+    course_h1, course_k1, course_gp, course_track_err, depth_h1, ... , surge_track_err.
+``sync`` (plant -> firmware, HIL_SYNC, 20 ms)
+    tick (full 32-bit; taken from the ``tick`` argument when encoding), reset (0/1), run (0/1).
+
+Resolution (half a step is the largest quantisation error): velocities and depth rate 1e-4 ft/s,
+angular and course rates 1e-5 rad/s, angles 1e-5 rad, depth 1e-3 ft, x/y 1e-3 ft, surfaces 1e-6 rad,
+shaft 1e-3 rpm; theta float32 (relative 6e-8). Rounding is Python ``round`` (ties to even), as cantools.
+
+Transmit side: finite values beyond the DBC [min|max] are saturated to it (counted in
+``Transmitter.saturated``); a non-finite value is sent as the reserved invalid raw value (most negative
+for signed, all ones for unsigned, NaN for float32), counted in ``Transmitter.non_finite``, so the
+receiver rejects the frame instead of using a NaN.
+
+Receive side: :class:`Receiver` verifies, in this order, and counts the first failing reason:
+``unknown_id``, ``bad_frame`` (remote/error frame or unreadable data), ``bad_length``, ``bad_crc``,
+``out_of_range`` (raw value outside [min|max], non-finite float, sync tick inconsistent), ``stale_tick``
+(frame tick older than the expected tick or than the last accepted tick of that ID),
+``repeated_counter``, ``skipped_counter``. Only accepted frames touch the output arrays. ``feed`` never
+raises. After ``bad_crc`` or ``stale_tick`` the sequence state is untouched; after ``out_of_range`` or
+``skipped_counter`` (authentic frames) it moves on, so the next in-sequence frame is accepted again.
+A HIL_SYNC frame with ``reset = 1`` and a good CRC is accepted without counter/tick checks and clears
+the sequence state of every frame ID (expected tick := sync tick).
+
+Hot-path cost per frame (this machine): see the report in ``hil_bridge/can/__init__.py``.
+"""
+
+from __future__ import annotations
+
+import enum
+import functools
+import math
+import struct
+from pathlib import Path
+
+import can
+import cantools
+import numpy as np
+
+from .e2e import TICK_BITS, TICK_MOD, e2e_crc, tick_delta
+
+__all__ = [
+    "DBC_PATH",
+    "Mode",
+    "Reason",
+    "REASONS",
+    "SENSOR_FIELDS",
+    "ACTUATOR_FIELDS",
+    "STATUS_FIELDS",
+    "THETA_FIELDS",
+    "SYNC_FIELDS",
+    "CHANNELS",
+    "GROUP_FIELDS",
+    "FIRMWARE_RX_GROUPS",
+    "PLANT_RX_GROUPS",
+    "load_database",
+    "SignalLayout",
+    "FrameLayout",
+    "frame_layouts",
+    "group_layouts",
+    "Transmitter",
+    "Receiver",
+    "firmware_receiver",
+    "plant_receiver",
+    "monitor_receiver",
+    "quantize",
+]
+
+DBC_PATH = Path(__file__).with_name("auv_hil.dbc")
+
+
+class Mode(enum.IntEnum):
+    """Firmware mode carried in FW_STATUS.fw_mode."""
+
+    BOOT = 0
+    STANDBY = 1
+    MISSION = 2
+    FAILSAFE = 3
+
+
+class Reason(enum.IntEnum):
+    """Outcome of :meth:`Receiver.feed`; index into :attr:`Receiver.counts`."""
+
+    ACCEPTED = 0
+    UNKNOWN_ID = 1
+    BAD_FRAME = 2
+    BAD_LENGTH = 3
+    BAD_CRC = 4
+    OUT_OF_RANGE = 5
+    STALE_TICK = 6
+    REPEATED_COUNTER = 7
+    SKIPPED_COUNTER = 8
+
+
+REASONS = tuple(r.name.lower() for r in Reason)
+
+SENSOR_FIELDS = ("u_fps", "v_fps", "w_fps", "p_rps", "q_rps", "r_rps", "x_ft", "y_ft", "z_ft",
+                 "phi_rad", "theta_rad", "psi_rad", "zdot_fps", "psidot_rps")
+ACTUATOR_FIELDS = ("stern_rudder_rad", "bow_rudder_rad", "stern_planes_rad", "bow_planes_rad",
+                   "shaft_rpm")
+STATUS_FIELDS = ("mode", "fault_bits", "overflow_count", "rejected_count", "tick")
+CHANNELS = ("course", "depth", "surge")
+THETA_FIELDS = tuple(f"{c}_{p}" for c in CHANNELS for p in ("h1", "k1", "gp", "track_err"))
+SYNC_FIELDS = ("tick", "reset", "run")
+
+# field -> (message name, signal name); the signal names are the DBC's, the order is the interface's.
+_GROUP_MAP = {
+    "sync": {"tick": ("HIL_SYNC", "sync_tick"), "reset": ("HIL_SYNC", "sync_reset"),
+             "run": ("HIL_SYNC", "sync_run")},
+    "sensor": {f: (m, f) for m, fs in (
+        ("SENS_UV", ("u_fps", "v_fps")), ("SENS_W_ZDOT", ("w_fps", "zdot_fps")),
+        ("SENS_PQ", ("p_rps", "q_rps")), ("SENS_R_PSIDOT", ("r_rps", "psidot_rps")),
+        ("SENS_PHI_THETA", ("phi_rad", "theta_rad")), ("SENS_PSI_Z", ("psi_rad", "z_ft")),
+        ("SENS_X", ("x_ft",)), ("SENS_Y", ("y_ft",))) for f in fs},
+    "actuator": {f: (m, f) for m, fs in (
+        ("ACT_RUDDER", ("stern_rudder_rad", "bow_rudder_rad")),
+        ("ACT_PLANES", ("stern_planes_rad", "bow_planes_rad")),
+        ("ACT_SHAFT", ("shaft_rpm",))) for f in fs},
+    "status": {"mode": ("FW_STATUS", "fw_mode"), "fault_bits": ("FW_STATUS", "fw_fault_bits"),
+               "rejected_count": ("FW_STATUS", "fw_rejected_count"),
+               "overflow_count": ("FW_COUNTERS", "fw_overflow_count"),
+               "tick": ("FW_COUNTERS", "fw_tick_hi")},
+    "theta": {f"{c}_{p}": (f"THETA_{c.upper()}", p)
+              for c in CHANNELS for p in ("h1", "k1", "gp", "track_err")},
+}
+GROUP_FIELDS = {"sync": SYNC_FIELDS, "sensor": SENSOR_FIELDS, "actuator": ACTUATOR_FIELDS,
+                "status": STATUS_FIELDS, "theta": THETA_FIELDS}
+FIRMWARE_RX_GROUPS = ("sync", "sensor")
+PLANT_RX_GROUPS = ("actuator", "status", "theta")
+
+_HEADER = ("crc8", "alive", "tick12")
+_KIND_INT, _KIND_FLOAT, _KIND_TICK_FULL, _KIND_TICK_HI = range(4)
+_SPECIAL_KIND = {"sync_tick": _KIND_TICK_FULL, "fw_tick_hi": _KIND_TICK_HI}
+_F32 = struct.Struct("<f")
+_U32 = struct.Struct("<I")
+_NAN32_BITS = 0x7FC00000
+
+
+@functools.lru_cache(maxsize=4)
+def load_database(path=DBC_PATH):
+    """Load (once) the cantools database of the bench.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path, optional
+        DBC file; default ``auv_hil.dbc`` beside this module.
+
+    Returns
+    -------
+    cantools.database.can.Database
+    """
+    return cantools.database.load_file(str(path), strict=True)
+
+
+def _f32(x):
+    return _F32.unpack(_F32.pack(x))[0]
+
+
+class SignalLayout:
+    """Bit position, scaling and raw limits of one payload signal, read from the DBC.
+
+    Attributes ``raw_min``/``raw_max`` are the integer raw limits that correspond to the DBC
+    ``[min|max]`` (exact integer comparisons avoid cantools' float-at-the-limit trouble);
+    ``invalid_raw`` is the value sent for a non-finite input.
+    """
+
+    __slots__ = ("name", "start", "length", "signed", "is_float", "scale", "offset", "minimum",
+                 "maximum", "raw_min", "raw_max", "invalid_raw", "mask", "kind", "field_index",
+                 "unit")
+
+    def __init__(self, sig):
+        if sig.byte_order != "little_endian":
+            raise ValueError(f"signal {sig.name}: only Intel byte order is supported")
+        self.name = sig.name
+        self.start = sig.start
+        self.length = sig.length
+        self.signed = bool(sig.is_signed)
+        self.is_float = bool(sig.is_float)
+        self.scale = sig.scale
+        self.offset = sig.offset
+        self.minimum = sig.minimum
+        self.maximum = sig.maximum
+        self.unit = sig.unit or ""
+        self.mask = (1 << sig.length) - 1
+        self.kind = _SPECIAL_KIND.get(sig.name, _KIND_FLOAT if self.is_float else _KIND_INT)
+        self.field_index = -1
+        if self.is_float:
+            if sig.length != 32:
+                raise ValueError(f"signal {sig.name}: only float32 is supported")
+            self.minimum = _f32(sig.minimum)
+            self.maximum = _f32(sig.maximum)
+            self.raw_min = self.raw_max = None
+            self.invalid_raw = _NAN32_BITS
+        else:
+            lo = -(1 << (sig.length - 1)) if self.signed else 0
+            hi = (1 << (sig.length - 1)) - 1 if self.signed else self.mask
+            eps = 1e-6
+            rmin = math.ceil((sig.minimum - sig.offset) / sig.scale - eps)
+            rmax = math.floor((sig.maximum - sig.offset) / sig.scale + eps)
+            self.raw_min = max(lo, rmin)
+            self.raw_max = min(hi, rmax)
+            # a reserved raw value outside [min|max] marks "invalid"
+            self.invalid_raw = lo if self.signed else hi
+            if self.raw_min <= self.invalid_raw <= self.raw_max:
+                self.invalid_raw = None  # no spare code: non-finite saturates instead
+
+
+class FrameLayout:
+    """One DBC message: header, payload signals, E2E data ID and cycle time.
+
+    Parameters
+    ----------
+    message : cantools.database.can.Message
+        Message from :func:`load_database`.
+    """
+
+    def __init__(self, message):
+        self.message = message
+        self.name = message.name
+        self.frame_id = message.frame_id
+        self.length = message.length
+        self.is_fd = bool(message.is_fd)
+        self.cycle_time_ms = message.cycle_time
+        self.data_id = int(message.dbc.attributes["E2EDataID"].value)
+        sigs = {s.name: s for s in message.signals}
+        for name, (start, length) in zip(_HEADER, ((0, 8), (8, 4), (TICK_BITS, TICK_BITS))):
+            s = sigs.get(name)
+            if s is None or s.start != start or s.length != length or s.is_signed:
+                raise ValueError(f"{message.name}: E2E header signal {name} missing or misplaced")
+        self.signals = tuple(SignalLayout(s) for s in message.signals if s.name not in _HEADER)
+        self.group = None
+        self.index_in_group = -1
+
+
+@functools.lru_cache(maxsize=4)
+def frame_layouts(path=DBC_PATH):
+    """All frame layouts of the DBC, keyed by frame ID (built once per path).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path, optional
+        DBC file.
+
+    Returns
+    -------
+    dict[int, FrameLayout]
+    """
+    db = load_database(path)
+    return {m.frame_id: FrameLayout(m) for m in db.messages}
+
+
+@functools.lru_cache(maxsize=16)
+def group_layouts(group, path=DBC_PATH):
+    """Frames of one vector group with each signal's index into the group vector.
+
+    Parameters
+    ----------
+    group : str
+        One of ``GROUP_FIELDS``.
+    path : str or pathlib.Path, optional
+        DBC file.
+
+    Returns
+    -------
+    tuple of FrameLayout
+        Fresh layout objects (own ``field_index`` values), in first-field order.
+    """
+    fields = GROUP_FIELDS[group]
+    mapping = _GROUP_MAP[group]
+    db = load_database(path)
+    frames = []
+    by_name = {}
+    covered = set()
+    for fi, field in enumerate(fields):
+        msg_name, sig_name = mapping[field]
+        if msg_name not in by_name:
+            lay = FrameLayout(db.get_message_by_name(msg_name))
+            lay.group = group
+            lay.index_in_group = len(frames)
+            by_name[msg_name] = lay
+            frames.append(lay)
+        lay = by_name[msg_name]
+        for s in lay.signals:
+            if s.name == sig_name:
+                s.field_index = fi
+                covered.add(field)
+    for lay in frames:
+        for s in lay.signals:
+            if s.field_index < 0:
+                raise ValueError(f"{lay.name}.{s.name} is not mapped to a {group} field")
+    if covered != set(fields):
+        raise ValueError(f"group {group}: fields {set(fields) - covered} not in the DBC")
+    return tuple(frames)
+
+
+def _pack_frame(lay, values, tick, alive, tx):
+    """Raw frame bytes of one layout; ``tx`` collects saturation / non-finite counts (or None)."""
+    raw = ((tick & (TICK_MOD - 1)) << 12) | ((alive & 15) << 8)
+    for s in lay.signals:
+        kind = s.kind
+        if kind == _KIND_INT:
+            v = float(values[s.field_index])
+            if v - v != 0.0:  # nan or inf
+                if tx is not None:
+                    tx.non_finite += 1
+                if s.invalid_raw is not None:
+                    r = s.invalid_raw
+                else:
+                    r = s.raw_min if v < 0 else s.raw_max
+            else:
+                r = round((v - s.offset) / s.scale)
+                if r < s.raw_min:
+                    r = s.raw_min
+                    if tx is not None:
+                        tx.saturated += 1
+                elif r > s.raw_max:
+                    r = s.raw_max
+                    if tx is not None:
+                        tx.saturated += 1
+        elif kind == _KIND_FLOAT:
+            v = float(values[s.field_index])
+            if v - v != 0.0:
+                if tx is not None:
+                    tx.non_finite += 1
+                r = _NAN32_BITS
+            else:
+                if v < s.minimum:
+                    v = s.minimum
+                    if tx is not None:
+                        tx.saturated += 1
+                elif v > s.maximum:
+                    v = s.maximum
+                    if tx is not None:
+                        tx.saturated += 1
+                r = _U32.unpack(_F32.pack(v))[0]
+        elif kind == _KIND_TICK_FULL:
+            r = tick & s.mask
+        else:  # _KIND_TICK_HI
+            r = (tick >> TICK_BITS) & s.mask
+        raw |= (r & s.mask) << s.start
+    data = bytearray(raw.to_bytes(lay.length, "little"))
+    data[0] = e2e_crc(lay.data_id, data)
+    return data
+
+
+class Transmitter:
+    """Encode one vector group into its frames, with alive counters per frame ID.
+
+    Parameters
+    ----------
+    group : str
+        ``"sensor"``, ``"actuator"``, ``"status"``, ``"theta"`` or ``"sync"``.
+    dbc_path : str or pathlib.Path, optional
+        DBC file.
+
+    Notes
+    -----
+    :meth:`encode` refills and returns the same preallocated ``can.Message`` objects every call
+    (python-can's interfaces copy or serialise on ``send``); copy them if you keep them.
+    """
+
+    def __init__(self, group, dbc_path=DBC_PATH):
+        self.group = group
+        self.fields = GROUP_FIELDS[group]
+        self.layouts = group_layouts(group, dbc_path)
+        self.alive = [0] * len(self.layouts)
+        self.saturated = 0
+        self.non_finite = 0
+        self.frames_sent = 0
+        self.messages = [
+            can.Message(arbitration_id=lay.frame_id, is_extended_id=False, is_fd=lay.is_fd,
+                        bitrate_switch=False, is_rx=False, dlc=lay.length,
+                        data=bytearray(lay.length), check=False)
+            for lay in self.layouts]
+
+    def __len__(self):
+        return len(self.layouts)
+
+    def encode(self, values, tick):
+        """Fill the group's frames for ``tick``.
+
+        Parameters
+        ----------
+        values : sequence of float
+            Group vector in the order of ``GROUP_FIELDS[group]`` (tick fields are ignored: the
+            ``tick`` argument is used).
+        tick : int
+            Full tick number (>= 0); the frames carry ``tick mod 4096``.
+
+        Returns
+        -------
+        list of can.Message
+            The preallocated messages, one per frame, alive counters advanced.
+        """
+        msgs = self.messages
+        for i, lay in enumerate(self.layouts):
+            msg = msgs[i]
+            msg.data[:] = _pack_frame(lay, values, tick, self.alive[i], self)
+            msg.timestamp = 0.0
+            self.alive[i] = (self.alive[i] + 1) & 15
+        self.frames_sent += len(msgs)
+        return msgs
+
+    def send(self, bus, values, tick, timeout=0.1):
+        """Encode and send all frames of the group on ``bus``.
+
+        Parameters
+        ----------
+        bus : can.BusABC
+            Open bus.
+        values : sequence of float
+            Group vector.
+        tick : int
+            Full tick number.
+        timeout : float, optional
+            Per-frame send timeout in seconds.
+
+        Returns
+        -------
+        list of can.Message
+            The messages sent (preallocated; see class notes).
+        """
+        msgs = self.encode(values, tick)
+        for m in msgs:
+            bus.send(m, timeout=timeout)
+        return msgs
+
+    def reset(self):
+        """Restart alive counters at 0 and clear the counters."""
+        self.alive = [0] * len(self.layouts)
+        self.saturated = self.non_finite = self.frames_sent = 0
+
+
+def quantize(group, values, out=None, dbc_path=DBC_PATH):
+    """Values as a receiver would decode them after one trip over CAN (for in-process links).
+
+    Parameters
+    ----------
+    group : str
+        Vector group.
+    values : sequence of float
+        Group vector (tick fields are copied unchanged).
+    out : numpy.ndarray, optional
+        Destination (float64, group length); allocated if None.
+    dbc_path : str or pathlib.Path, optional
+        DBC file.
+
+    Returns
+    -------
+    numpy.ndarray
+        Saturated and quantised copy; non-finite inputs stay NaN (on CAN that frame would be
+        rejected).
+    """
+    fields = GROUP_FIELDS[group]
+    if out is None:
+        out = np.empty(len(fields))
+    for lay in group_layouts(group, dbc_path):
+        for s in lay.signals:
+            i = s.field_index
+            v = float(values[i])
+            if s.kind in (_KIND_TICK_FULL, _KIND_TICK_HI):
+                out[i] = v
+            elif v - v != 0.0:
+                out[i] = math.nan
+            elif s.kind == _KIND_FLOAT:
+                out[i] = _f32(min(max(v, s.minimum), s.maximum))
+            else:
+                r = min(max(round((v - s.offset) / s.scale), s.raw_min), s.raw_max)
+                out[i] = r * s.scale + s.offset
+    return out
+
+
+class Receiver:
+    """Verify and decode frames of some vector groups into preallocated arrays.
+
+    Parameters
+    ----------
+    groups : sequence of str
+        Groups this receiver accepts (frames of other IDs count as ``unknown_id``).
+    out : dict[str, numpy.ndarray], optional
+        Caller-owned float64 destination arrays per group (allocated, NaN-filled, otherwise).
+    max_counter_step : int, optional
+        Largest accepted alive-counter step (1: every lost frame rejects the next one).
+    dbc_path : str or pathlib.Path, optional
+        DBC file.
+
+    Attributes
+    ----------
+    values : dict[str, numpy.ndarray]
+        Latest accepted values per group (field order of ``GROUP_FIELDS``).
+    frame_ticks : dict[str, numpy.ndarray]
+        int64 full tick of the latest accepted frame of each of the group's frames (-1: none yet).
+    counts : numpy.ndarray
+        int64 counts indexed by :class:`Reason` (``counts[0]`` = accepted).
+    expected_tick : int or None
+        Frames older than this tick are ``stale_tick``; set with :meth:`expect`.
+    resets : int
+        Number of accepted HIL_SYNC reset frames.
+    """
+
+    def __init__(self, groups, out=None, max_counter_step=1, dbc_path=DBC_PATH):
+        self.groups = tuple(groups)
+        self.max_counter_step = int(max_counter_step)
+        self.values = {}
+        self.frame_ticks = {}
+        self._by_id = {}
+        out = out or {}
+        for g in self.groups:
+            n = len(GROUP_FIELDS[g])
+            arr = out.get(g)
+            if arr is None:
+                arr = np.full(n, np.nan)
+            elif arr.shape != (n,) or arr.dtype != np.float64:
+                raise ValueError(f"out[{g!r}] must be float64 of shape ({n},)")
+            self.values[g] = arr
+            lays = group_layouts(g, dbc_path)
+            self.frame_ticks[g] = np.full(len(lays), -1, dtype=np.int64)
+            for lay in lays:
+                # per-ID slot: layout, destination, tick array, scratch, [last alive, last tick]
+                self._by_id[lay.frame_id] = [lay, arr, self.frame_ticks[g],
+                                             [0.0] * len(lay.signals), None, None]
+        self.counts = np.zeros(len(Reason), dtype=np.int64)
+        self.expected_tick = None
+        self.resets = 0
+        self.last_reason = Reason.ACCEPTED
+
+    # -- counters -------------------------------------------------------------------------------
+    @property
+    def accepted(self):
+        """Number of accepted frames."""
+        return int(self.counts[Reason.ACCEPTED])
+
+    @property
+    def rejected(self):
+        """Number of rejected frames (all reasons)."""
+        return int(self.counts[1:].sum())
+
+    def count(self, reason):
+        """Count of one reason given as :class:`Reason` or its lower-case name."""
+        if isinstance(reason, str):
+            reason = REASONS.index(reason)
+        return int(self.counts[reason])
+
+    def counts_dict(self):
+        """All counts as ``{reason name: count}`` (``accepted`` included)."""
+        return {name: int(n) for name, n in zip(REASONS, self.counts)}
+
+    # -- state ----------------------------------------------------------------------------------
+    def expect(self, tick):
+        """Set the oldest acceptable tick (None disables the check)."""
+        self.expected_tick = None if tick is None else int(tick)
+
+    def reset(self, expected_tick=None):
+        """Forget the alive/tick history of every ID (counts are kept)."""
+        for slot in self._by_id.values():
+            slot[4] = slot[5] = None
+        for ft in self.frame_ticks.values():
+            ft[:] = -1
+        self.expected_tick = expected_tick
+
+    def complete(self, group, tick):
+        """True if every frame of ``group`` has been accepted for exactly ``tick``."""
+        ft = self.frame_ticks[group]
+        for i in range(len(ft)):
+            if ft[i] != tick:
+                return False
+        return True
+
+    def group_tick(self, group):
+        """Oldest accepted frame tick of the group (-1 if some frame never arrived)."""
+        return int(self.frame_ticks[group].min())
+
+    # -- receive --------------------------------------------------------------------------------
+    def feed(self, msg):
+        """Verify one python-can message; decode it into :attr:`values` if accepted.
+
+        Parameters
+        ----------
+        msg : can.Message
+            Received frame (anything; never raises).
+
+        Returns
+        -------
+        Reason
+            ``Reason.ACCEPTED`` or the rejection reason (also counted).
+        """
+        try:
+            if msg.is_remote_frame or msg.is_error_frame:
+                return self._reject(Reason.BAD_FRAME)
+            return self.feed_raw(msg.arbitration_id, msg.data, msg.is_extended_id)
+        except Exception:  # never raise on wire data
+            return self._reject(Reason.BAD_FRAME)
+
+    def _reject(self, reason):
+        self.counts[reason] += 1
+        self.last_reason = reason
+        return reason
+
+    def feed_raw(self, arbitration_id, data, is_extended_id=False):
+        """Verify and decode a data frame given as ID and payload bytes.
+
+        Parameters
+        ----------
+        arbitration_id : int
+            CAN ID.
+        data : bytes-like
+            Payload (its length is the frame length).
+        is_extended_id : bool, optional
+            True for a 29-bit ID (never used by the bench: ``unknown_id``).
+
+        Returns
+        -------
+        Reason
+            ``Reason.ACCEPTED`` or the rejection reason (also counted).
+        """
+        try:
+            slot = None if is_extended_id else self._by_id.get(arbitration_id)
+            if slot is None:
+                return self._reject(Reason.UNKNOWN_ID)
+            lay = slot[0]
+            if len(data) != lay.length:
+                return self._reject(Reason.BAD_LENGTH)
+            if data[0] != e2e_crc(lay.data_id, data):
+                return self._reject(Reason.BAD_CRC)
+            raw = int.from_bytes(data, "little")
+            alive = (raw >> 8) & 15
+            tick12 = (raw >> 12) & (TICK_MOD - 1)
+            scratch = slot[3]
+            ok = True
+            full_tick = None
+            reset = False
+            for j, s in enumerate(lay.signals):
+                r = (raw >> s.start) & s.mask
+                kind = s.kind
+                if kind == _KIND_FLOAT:
+                    v = _F32.unpack(_U32.pack(r))[0]
+                    if not (s.minimum <= v <= s.maximum):  # also false for NaN
+                        ok = False
+                    scratch[j] = v
+                    continue
+                if s.signed and r >> (s.length - 1):
+                    r -= 1 << s.length
+                if kind == _KIND_INT:
+                    if r < s.raw_min or r > s.raw_max:
+                        ok = False
+                    scratch[j] = r * s.scale + s.offset
+                    if s.name == "sync_reset" and r == 1:
+                        reset = True
+                elif kind == _KIND_TICK_FULL:
+                    if r & (TICK_MOD - 1) != tick12:
+                        ok = False
+                    full_tick = r
+                    scratch[j] = float(r)
+                else:  # tick hi
+                    scratch[j] = float((r << TICK_BITS) | tick12)
+            last_alive, last_tick = slot[4], slot[5]
+            if full_tick is None:
+                ref = self.expected_tick
+                if ref is None:
+                    ref = last_tick if last_tick is not None else tick12
+                full_tick = ref + tick_delta(tick12, ref)
+            if not ok:
+                # authentic (CRC good) but unusable: keep the sequence moving
+                slot[4], slot[5] = alive, full_tick
+                return self._reject(Reason.OUT_OF_RANGE)
+            if reset:
+                self.reset(expected_tick=full_tick)
+                self.resets += 1
+            else:
+                exp = self.expected_tick
+                if (exp is not None and full_tick < exp) or (
+                        last_tick is not None and full_tick < last_tick):
+                    return self._reject(Reason.STALE_TICK)
+                if last_alive is not None:
+                    step = (alive - last_alive) & 15
+                    if step == 0:
+                        return self._reject(Reason.REPEATED_COUNTER)
+                    if step > self.max_counter_step:
+                        slot[4], slot[5] = alive, full_tick
+                        return self._reject(Reason.SKIPPED_COUNTER)
+            slot[4], slot[5] = alive, full_tick
+            dest = slot[1]
+            for j, s in enumerate(lay.signals):
+                dest[s.field_index] = scratch[j]
+            slot[2][lay.index_in_group] = full_tick
+            self.counts[0] += 1
+            self.last_reason = Reason.ACCEPTED
+            return Reason.ACCEPTED
+        except Exception:  # never raise on wire data
+            return self._reject(Reason.BAD_FRAME)
+
+    def drain(self, bus, timeout=0.0, max_frames=10000):
+        """Feed every frame waiting on ``bus`` (first wait up to ``timeout`` s, then no wait).
+
+        Parameters
+        ----------
+        bus : can.BusABC
+            Open bus.
+        timeout : float, optional
+            Wait for the first frame, seconds.
+        max_frames : int, optional
+            Bound on frames read in one call.
+
+        Returns
+        -------
+        int
+            Frames read.
+        """
+        n = 0
+        msg = bus.recv(timeout)
+        while msg is not None:
+            self.feed(msg)
+            n += 1
+            if n >= max_frames:
+                break
+            msg = bus.recv(0.0)
+        return n
+
+
+def firmware_receiver(out=None, **kwargs):
+    """Receiver for frames plant -> firmware (sync, sensor). See :class:`Receiver`."""
+    return Receiver(FIRMWARE_RX_GROUPS, out=out, **kwargs)
+
+
+def plant_receiver(out=None, **kwargs):
+    """Receiver for frames firmware -> plant (actuator, status, theta). See :class:`Receiver`."""
+    return Receiver(PLANT_RX_GROUPS, out=out, **kwargs)
+
+
+def monitor_receiver(out=None, **kwargs):
+    """Receiver for every bench frame (a bus monitor). See :class:`Receiver`."""
+    return Receiver(tuple(GROUP_FIELDS), out=out, **kwargs)
