@@ -36,6 +36,11 @@ __all__ = ["Requantizer", "Shifter", "Adder", "Multiplier", "Mac", "Negator", "A
            "mac", "negate", "absolute", "clear_plan_cache"]
 
 
+def _signed_bits(lo: int, hi: int) -> int:
+    """Width of the smallest signed integer holding [lo, hi]."""
+    return 1 + max(hi.bit_length() if hi > 0 else 0, (-lo - 1).bit_length() if lo < 0 else 0)
+
+
 def _corner_products(a: QFormat, b: QFormat):
     c = [x * y for x in (a.min_raw, a.max_raw) for y in (b.min_raw, b.max_raw)]
     return min(c), max(c)
@@ -284,8 +289,9 @@ class Mac:
         ``(n,)`` and ``(n,)`` for a dot product, ``(m, n)`` and ``(n,)`` for matrix-vector
         (any shapes ``np.matmul`` accepts).
     guard_bits : int, optional
-        Accumulator guard bits above the exact product width; default
-        ``ceil(log2(n))``, the fewest that make the sum of n products exact.
+        Accumulator guard bits above the exact product width; default: the fewest
+        that hold n worst-case products plus the bias exactly (<= ceil(log2(n)),
+        +1 with a bias).
     rounding : Rounding or str
         Rounding when the accumulator (frac = fa + fx) is narrowed to ``out_fmt``.
     overflow : Overflow or str
@@ -300,9 +306,9 @@ class Mac:
 
     Notes
     -----
-    Accumulator: signed, ``acc_bits = product_bits + guard_bits`` (<= 64), frac = fa + fx,
+    Accumulator: signed, ``acc_bits = product_bits + guard_bits`` (8..64), frac = fa + fx,
     where product_bits is the signed width of the exact product range; e.g. q15 x q15
-    -> s32.30 products, 1000 terms -> 10 guard bits -> s42.30 accumulator. Products and
+    -> s32.30 products, 1000 terms -> 9 guard bits -> s41.30 accumulator. Products and
     sums are exact (no rounding inside); the only rounding and saturation happen once,
     accumulator -> ``out_fmt``. Attribute ``acc_fmt`` holds the accumulator QFormat.
     """
@@ -322,16 +328,8 @@ class Mac:
         self.out_shape = out_shape
         plo, phi = _corner_products(a_fmt, x_fmt)
         check_int64_range(plo, phi, f"product {a_fmt} x {x_fmt}")
-        prod_bits = 1 + max(phi.bit_length(), (-plo - 1).bit_length() if plo < 0 else 0)
-        if guard_bits is None:
-            guard_bits = max(0, math.ceil(math.log2(n))) if n > 1 else 0
-        self.guard_bits = int(guard_bits)
-        acc_bits = prod_bits + self.guard_bits
+        prod_bits = _signed_bits(plo, phi)
         f_acc = a_fmt.frac_bits + x_fmt.frac_bits
-        if not 8 <= acc_bits <= 64:
-            raise ValueError(f"accumulator of {acc_bits} bits (product {prod_bits} + guard "
-                             f"{self.guard_bits}) is outside 8..64")
-        self.acc_fmt = QFormat(True, acc_bits, f_acc)
         lo, hi = n * plo, n * phi
         self.bias_shift = None
         if bias_fmt is not None:
@@ -340,6 +338,14 @@ class Mac:
                 raise ValueError(f"bias frac {bias_fmt.frac_bits} must be <= accumulator frac {f_acc}")
             lo += bias_fmt.min_raw << self.bias_shift
             hi += bias_fmt.max_raw << self.bias_shift
+        if guard_bits is None:
+            guard_bits = max(0, _signed_bits(lo, hi) - prod_bits)
+        self.guard_bits = int(guard_bits)
+        acc_bits = max(8, prod_bits + self.guard_bits)
+        if acc_bits > 64:
+            raise ValueError(f"accumulator of {acc_bits} bits (product {prod_bits} + guard "
+                             f"{self.guard_bits}) exceeds 64 bits; use narrower formats or fewer terms")
+        self.acc_fmt = QFormat(True, acc_bits, f_acc)
         self.acc_wrap = False
         if lo < self.acc_fmt.min_raw or hi > self.acc_fmt.max_raw:
             if not acc_wrap:
@@ -762,7 +768,7 @@ def mac(a, a_fmt: QFormat, x, x_fmt: QFormat, out_fmt: QFormat, guard_bits=None,
     a_fmt, x_fmt, out_fmt : QFormat
         Operand and result formats.
     guard_bits : int, optional
-        Accumulator guard bits (default ceil(log2(n))).
+        Accumulator guard bits (default: fewest for an exact sum, <= ceil(log2(n))).
     rounding : Rounding or str
         Rounding from the accumulator (frac fa + fx) to ``out_fmt``.
     overflow : Overflow or str
