@@ -229,6 +229,19 @@ def test_stale_against_last_tick_and_tick_wrap():
     assert rx.feed(old) == Reason.STALE_TICK
 
 
+def test_expect_per_group():
+    rx = plant_receiver()
+    act, st_ = Transmitter("actuator"), Transmitter("status")
+    rx.expect(10)
+    a10 = act.encode([0] * 5, 10)
+    s10 = st_.encode([1, 0, 0, 0, 0], 10)
+    assert [rx.feed(m) for m in a10] == [Reason.ACCEPTED] * 3
+    rx.expect(11, groups=("actuator",))  # plant moves on; status of tick 10 still draining
+    assert [rx.feed(m) for m in s10] == [Reason.ACCEPTED] * 2
+    assert rx.feed(act.encode([0] * 5, 10)[0]) == Reason.STALE_TICK
+    assert rx.expected == {"actuator": 11, "status": 10, "theta": 10} and rx.expected_tick == 10
+
+
 def test_sync_reset_clears_sequence_state():
     sync = Transmitter("sync")
     sens = Transmitter("sensor")

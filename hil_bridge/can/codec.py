@@ -42,7 +42,8 @@ raises. After ``bad_crc`` or ``stale_tick`` the sequence state is untouched; aft
 A HIL_SYNC frame with ``reset = 1`` and a good CRC is accepted without counter/tick checks and clears
 the sequence state of every frame ID (expected tick := sync tick).
 
-Hot-path cost per frame (this machine): see the report in ``hil_bridge/can/__init__.py``.
+Hot-path cost per frame (``python -m hil_bridge.can.bench``, 2-core machine, under load): encode
+about 3-5 us, verify + decode about 5-7 us; cantools' encode alone about 11 us.
 """
 
 from __future__ import annotations
@@ -512,8 +513,8 @@ class Receiver:
         int64 full tick of the latest accepted frame of each of the group's frames (-1: none yet).
     counts : numpy.ndarray
         int64 counts indexed by :class:`Reason` (``counts[0]`` = accepted).
-    expected_tick : int or None
-        Frames older than this tick are ``stale_tick``; set with :meth:`expect`.
+    expected : dict[str, int or None]
+        Per group, frames older than this tick are ``stale_tick``; set with :meth:`expect`.
     resets : int
         Number of accepted HIL_SYNC reset frames.
     """
@@ -540,7 +541,7 @@ class Receiver:
                 self._by_id[lay.frame_id] = [lay, arr, self.frame_ticks[g],
                                              [0.0] * len(lay.signals), None, None]
         self.counts = np.zeros(len(Reason), dtype=np.int64)
-        self.expected_tick = None
+        self.expected = dict.fromkeys(self.groups)
         self.resets = 0
         self.last_reason = Reason.ACCEPTED
 
@@ -556,7 +557,17 @@ class Receiver:
         return int(self.counts[1:].sum())
 
     def count(self, reason):
-        """Count of one reason given as :class:`Reason` or its lower-case name."""
+        """Count of one reason.
+
+        Parameters
+        ----------
+        reason : Reason or str
+            Reason or its lower-case name (``"bad_crc"``).
+
+        Returns
+        -------
+        int
+        """
         if isinstance(reason, str):
             reason = REASONS.index(reason)
         return int(self.counts[reason])
@@ -566,20 +577,56 @@ class Receiver:
         return {name: int(n) for name, n in zip(REASONS, self.counts)}
 
     # -- state ----------------------------------------------------------------------------------
-    def expect(self, tick):
-        """Set the oldest acceptable tick (None disables the check)."""
-        self.expected_tick = None if tick is None else int(tick)
+    @property
+    def expected_tick(self):
+        """Oldest expected tick over the groups (None if no group has one)."""
+        ticks = [t for t in self.expected.values() if t is not None]
+        return min(ticks) if ticks else None
+
+    def expect(self, tick, groups=None):
+        """Set the oldest acceptable tick.
+
+        Parameters
+        ----------
+        tick : int or None
+            Frames of an older tick are rejected as ``stale_tick``; None disables the check.
+        groups : sequence of str, optional
+            Groups it applies to (default: all of this receiver's). A plant that has the actuator
+            frames of tick k can move the actuator group on to k + 1 while status/theta frames of
+            tick k are still draining.
+        """
+        tick = None if tick is None else int(tick)
+        for g in (self.groups if groups is None else groups):
+            self.expected[g] = tick
 
     def reset(self, expected_tick=None):
-        """Forget the alive/tick history of every ID (counts are kept)."""
+        """Forget the alive/tick history of every ID (counts are kept).
+
+        Parameters
+        ----------
+        expected_tick : int or None, optional
+            New expected tick of every group.
+        """
         for slot in self._by_id.values():
             slot[4] = slot[5] = None
         for ft in self.frame_ticks.values():
             ft[:] = -1
-        self.expected_tick = expected_tick
+        self.expect(expected_tick)
 
     def complete(self, group, tick):
-        """True if every frame of ``group`` has been accepted for exactly ``tick``."""
+        """True if every frame of ``group`` has been accepted for exactly ``tick``.
+
+        Parameters
+        ----------
+        group : str
+            Vector group.
+        tick : int
+            Full tick.
+
+        Returns
+        -------
+        bool
+        """
         ft = self.frame_ticks[group]
         for i in range(len(ft)):
             if ft[i] != tick:
@@ -587,7 +634,17 @@ class Receiver:
         return True
 
     def group_tick(self, group):
-        """Oldest accepted frame tick of the group (-1 if some frame never arrived)."""
+        """Oldest accepted frame tick of the group (-1 if some frame never arrived).
+
+        Parameters
+        ----------
+        group : str
+            Vector group.
+
+        Returns
+        -------
+        int
+        """
         return int(self.frame_ticks[group].min())
 
     # -- receive --------------------------------------------------------------------------------
@@ -674,8 +731,9 @@ class Receiver:
                 else:  # tick hi
                     scratch[j] = float((r << TICK_BITS) | tick12)
             last_alive, last_tick = slot[4], slot[5]
+            exp = self.expected[lay.group]
             if full_tick is None:
-                ref = self.expected_tick
+                ref = exp
                 if ref is None:
                     ref = last_tick if last_tick is not None else tick12
                 full_tick = ref + tick_delta(tick12, ref)
@@ -687,7 +745,6 @@ class Receiver:
                 self.reset(expected_tick=full_tick)
                 self.resets += 1
             else:
-                exp = self.expected_tick
                 if (exp is not None and full_tick < exp) or (
                         last_tick is not None and full_tick < last_tick):
                     return self._reject(Reason.STALE_TICK)
