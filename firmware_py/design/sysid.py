@@ -119,8 +119,13 @@ def simulate_tf(num, den, u, ts: float) -> np.ndarray:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", signal.BadCoefficients)
         z, p, k = signal.ss2zpk(Ad, Bd, Cd, Dd)
-    sos = signal.zpk2sos(z, p, k)
-    return signal.sosfilt(sos, np.asarray(u, dtype=float))
+    sos = signal.zpk2sos(z, p, k)  # pads zeros at z = 0 up to the pole count: undo that advance below
+    y = signal.sosfilt(sos, np.asarray(u, dtype=float))
+    delay = len(p) - len(z)
+    if delay > 0:
+        y[delay:] = y[:-delay].copy()
+        y[:delay] = 0.0
+    return y
 
 
 def _mae(num, den, u, y, ts):
