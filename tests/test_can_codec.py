@@ -171,6 +171,20 @@ def test_transmitter_saturates_and_marks_non_finite():
     assert rx.feed(msgs[1]) == Reason.ACCEPTED
 
 
+def test_angles_are_wrapped_not_saturated():
+    tx = Transmitter("sensor")
+    rx = firmware_receiver()
+    y = np.zeros(14)
+    i_psi, i_phi = codec.SENSOR_FIELDS.index("psi_rad"), codec.SENSOR_FIELDS.index("phi_rad")
+    y[i_psi], y[i_phi] = 7.0, -4.0 * math.pi - 0.25
+    for m in tx.encode(y, 0):
+        assert rx.feed(m) == Reason.ACCEPTED
+    assert tx.saturated == 0
+    assert abs(rx.values["sensor"][i_psi] - (7.0 - 2 * math.pi)) <= 0.5e-5
+    assert abs(rx.values["sensor"][i_phi] + 0.25) <= 0.5e-5
+    np.testing.assert_array_equal(quantize("sensor", y), rx.values["sensor"])
+
+
 def test_every_rejection_reason_counted():
     rx = firmware_receiver()
     tx = Transmitter("sensor")

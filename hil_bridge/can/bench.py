@@ -68,7 +68,19 @@ def serve(config, max_seconds=60.0):
 
 
 def start_echo_process(config, max_seconds=60.0):
-    """Start :func:`serve` in a new Python process (bus from environment); returns the Popen."""
+    """Start :func:`serve` in a new Python process that opens its bus from the environment.
+
+    Parameters
+    ----------
+    config : BusConfig
+        Bus for the echo process (passed through :meth:`BusConfig.env`).
+    max_seconds : float, optional
+        Lifetime bound of the echo process.
+
+    Returns
+    -------
+    subprocess.Popen
+    """
     env = dict(os.environ)
     env.update(config.env())
     return subprocess.Popen([sys.executable, "-m", "hil_bridge.can.bench", "--serve",
@@ -77,7 +89,20 @@ def start_echo_process(config, max_seconds=60.0):
 
 
 def wait_ready(bus, timeout_s=20.0):
-    """Wait (bounded) for the echo process's READY frame; True if it came."""
+    """Wait (bounded) for the echo process's READY frame.
+
+    Parameters
+    ----------
+    bus : can.BusABC
+        Bus shared with the echo process.
+    timeout_s : float, optional
+        Upper bound on the wait.
+
+    Returns
+    -------
+    bool
+        True if READY came.
+    """
     t_end = time.monotonic() + timeout_s
     while time.monotonic() < t_end:
         msg = bus.recv(0.2)
@@ -87,7 +112,20 @@ def wait_ready(bus, timeout_s=20.0):
 
 
 def stop_process(proc, timeout_s=10.0):
-    """Wait for ``proc`` to end, then terminate/kill it by PID; returns its exit code."""
+    """Wait for ``proc`` to end, else terminate and then kill it by PID.
+
+    Parameters
+    ----------
+    proc : subprocess.Popen
+        Process started by this process.
+    timeout_s : float, optional
+        Wait before terminating.
+
+    Returns
+    -------
+    int
+        Exit code.
+    """
     try:
         return proc.wait(timeout_s)
     except subprocess.TimeoutExpired:
@@ -165,7 +203,18 @@ def measure_transport(config, n_rtt=2000, n_burst=20000, timeout_s=1.0):
 
 
 def measure_codec(n=5000):
-    """Per-frame encode/decode time of the sensor group: this codec vs cantools (microseconds)."""
+    """Per-frame encode/decode time of the sensor group: this codec vs cantools.
+
+    Parameters
+    ----------
+    n : int, optional
+        Ticks timed (8 frames each).
+
+    Returns
+    -------
+    dict
+        Microseconds per frame.
+    """
     from .codec import Transmitter, firmware_receiver, load_database
     tx = Transmitter("sensor")
     rx = firmware_receiver()
@@ -202,7 +251,18 @@ def measure_codec(n=5000):
 
 
 def main(argv=None):
-    """Command line: measurements as JSON, or ``--serve`` for the echo process."""
+    """Command line: measurements as JSON, or ``--serve`` for the echo process.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Arguments (default ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        Exit status.
+    """
     p = argparse.ArgumentParser(prog="python -m hil_bridge.can.bench")
     p.add_argument("--serve", action="store_true", help="run the echo process (bus from env)")
     p.add_argument("--max-seconds", type=float, default=60.0)

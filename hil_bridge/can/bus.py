@@ -44,7 +44,17 @@ class BusConfig:
     options: dict = field(default_factory=dict)
 
     def kwargs(self, **overrides):
-        """Keyword arguments for ``can.Bus``."""
+        """Keyword arguments for ``can.Bus``.
+
+        Parameters
+        ----------
+        **overrides
+            Arguments that win over :attr:`options`.
+
+        Returns
+        -------
+        dict
+        """
         kw = dict(self.options)
         kw.update(overrides)
         kw["interface"] = self.interface
@@ -53,7 +63,16 @@ class BusConfig:
         return kw
 
     def open(self, **overrides):
-        """Open a ``can.Bus`` with this configuration (``overrides`` win over ``options``).
+        """Open a ``can.Bus`` with this configuration.
+
+        Parameters
+        ----------
+        **overrides
+            ``can.Bus`` arguments that win over :attr:`options`.
+
+        Returns
+        -------
+        can.BusABC
 
         Raises
         ------
@@ -75,7 +94,17 @@ class BusConfig:
 
     @classmethod
     def from_env(cls, environ=None):
-        """Inverse of :meth:`env` (reads ``CAN_INTERFACE``, ``CAN_CHANNEL``, ``CAN_CONFIG``)."""
+        """Inverse of :meth:`env` (reads ``CAN_INTERFACE``, ``CAN_CHANNEL``, ``CAN_CONFIG``).
+
+        Parameters
+        ----------
+        environ : mapping, optional
+            Environment (default ``os.environ``).
+
+        Returns
+        -------
+        BusConfig
+        """
         environ = os.environ if environ is None else environ
         options = json.loads(environ.get("CAN_CONFIG", "{}") or "{}")
         iface = options.pop("interface", None)

@@ -27,7 +27,7 @@ Resolution (half a step is the largest quantisation error): velocities and depth
 angular and course rates 1e-5 rad/s, angles 1e-5 rad, depth 1e-3 ft, x/y 1e-3 ft, surfaces 1e-6 rad,
 shaft 1e-3 rpm; theta float32 (relative 6e-8). Rounding is Python ``round`` (ties to even), as cantools.
 
-Transmit side: finite values beyond the DBC [min|max] are saturated to it (counted in
+Transmit side: the Euler angles are wrapped to [-pi, pi] (``math.remainder``); finite values beyond the DBC [min|max] are saturated to it (counted in
 ``Transmitter.saturated``); a non-finite value is sent as the reserved invalid raw value (most negative
 for signed, all ones for unsigned, NaN for float32), counted in ``Transmitter.non_finite``, so the
 receiver rejects the frame instead of using a NaN.
@@ -152,6 +152,8 @@ PLANT_RX_GROUPS = ("actuator", "status", "theta")
 _HEADER = ("crc8", "alive", "tick12")
 _KIND_INT, _KIND_FLOAT, _KIND_TICK_FULL, _KIND_TICK_HI = range(4)
 _SPECIAL_KIND = {"sync_tick": _KIND_TICK_FULL, "fw_tick_hi": _KIND_TICK_HI}
+_ANGLES = frozenset(("phi_rad", "theta_rad", "psi_rad"))  # wrapped to [-pi, pi] before encoding
+_TAU = 2.0 * math.pi
 _F32 = struct.Struct("<f")
 _U32 = struct.Struct("<I")
 _NAN32_BITS = 0x7FC00000
@@ -187,7 +189,7 @@ class SignalLayout:
 
     __slots__ = ("name", "start", "length", "signed", "is_float", "scale", "offset", "minimum",
                  "maximum", "raw_min", "raw_max", "invalid_raw", "mask", "kind", "field_index",
-                 "unit")
+                 "unit", "wrap")
 
     def __init__(self, sig):
         if sig.byte_order != "little_endian":
@@ -205,6 +207,7 @@ class SignalLayout:
         self.mask = (1 << sig.length) - 1
         self.kind = _SPECIAL_KIND.get(sig.name, _KIND_FLOAT if self.is_float else _KIND_INT)
         self.field_index = -1
+        self.wrap = sig.name in _ANGLES
         if self.is_float:
             if sig.length != 32:
                 raise ValueError(f"signal {sig.name}: only float32 is supported")
@@ -329,6 +332,8 @@ def _pack_frame(lay, values, tick, alive, tx):
                 else:
                     r = s.raw_min if v < 0 else s.raw_max
             else:
+                if s.wrap:
+                    v = math.remainder(v, _TAU)
                 r = round((v - s.offset) / s.scale)
                 if r < s.raw_min:
                     r = s.raw_min
@@ -486,6 +491,8 @@ def quantize(group, values, out=None, dbc_path=DBC_PATH):
             elif s.kind == _KIND_FLOAT:
                 out[i] = _f32(min(max(v, s.minimum), s.maximum))
             else:
+                if s.wrap:
+                    v = math.remainder(v, _TAU)
                 r = min(max(round((v - s.offset) / s.scale), s.raw_min), s.raw_max)
                 out[i] = r * s.scale + s.offset
     return out

@@ -52,6 +52,17 @@ def port_is_free(port, host="127.0.0.1"):
 
     The bind uses ``SO_REUSEADDR`` (as servers do), so connections of the stopped hub lingering in
     TIME_WAIT do not count as "in use".
+
+    Parameters
+    ----------
+    port : int
+        TCP port.
+    host : str, optional
+        Loopback address.
+
+    Returns
+    -------
+    bool
     """
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.settimeout(0.5)
@@ -142,7 +153,17 @@ class RemoteHub:
         return f"ws://{self.host}:{self.port}/"
 
     def bus_config(self, **options):
-        """:class:`BusConfig` a node uses to open its bus on this hub (options go to ``can.Bus``)."""
+        """:class:`BusConfig` a node uses to open its bus on this hub.
+
+        Parameters
+        ----------
+        **options
+            Further ``can.Bus`` arguments (e.g. ``receive_own_messages``).
+
+        Returns
+        -------
+        BusConfig
+        """
         return BusConfig("remote", self.url, options)
 
     def running(self):
@@ -191,6 +212,11 @@ class RemoteHub:
 
     def stop(self, timeout_s=5.0):
         """Stop the hub by PID (SIGTERM, then SIGKILL after ``timeout_s``).
+
+        Parameters
+        ----------
+        timeout_s : float, optional
+            Wait after each signal.
 
         Returns
         -------
