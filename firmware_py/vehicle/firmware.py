@@ -1,0 +1,594 @@
+"""Vehicle firmware: sensor watchdog, mode manager, path follower and three DAC channels, step code.
+
+One fixed step (:func:`step`), in this order:
+
+1. **Parameters.** If ``params.version`` changed, the scalar parameters (gains, R0, limits, watchdog
+   ticks, thresholds) are copied in; a changed *rebuild* parameter only raises ``rebuild_pending``
+   (telemetry) until the node calls :func:`apply_params` between ticks.
+2. **Sensor check.** A frame is usable when ``fresh`` and all 14 values are finite and within the
+   ``SNS_*`` plausibility limits. A fresh but unusable frame counts in ``input_rejects`` and latches
+   ``Fault.SENSOR_NONFINITE`` or ``Fault.SENSOR_RANGE``; it is never used.
+3. **Watchdog.** ``WD_STALE_TICKS`` (default 3) consecutive ticks without a usable frame (missing,
+   non-finite or out of range) set the active fault ``SENSOR_LOSS`` -> FAILSAFE in that same tick, so a
+   3-tick sensor loss reaches FAILSAFE on its 3rd tick. Before that the last outputs are held (they
+   are finite and within limits). ``WD_RECOV_TICKS`` (default 10) consecutive usable frames clear
+   ``SENSOR_LOSS``.
+4. **Modes.** BOOT -> STANDBY on the first usable frame. STANDBY -> MISSION by command ``mode MISSION``
+   (needs ``arm`` and no active fault). MISSION -> STANDBY by ``mode STANDBY`` or ``disarm``. Any active
+   fault -> FAILSAFE. FAILSAFE -> STANDBY when all active faults are clear; with ``WD_RESUME`` = 1 and the
+   vehicle armed it goes back to MISSION instead when the failsafe interrupted a mission (the mission
+   clock keeps running meanwhile, so the vehicle rejoins the timetable). ``failsafe_test`` sets the
+   active fault ``TEST``; it, and ``CHANNEL`` (a DAC channel produced a non-finite control), are cleared
+   only by ``reset``.
+5. **Outputs.** MISSION: reference point at the mission time (closed form, :mod:`..guidance.reference`),
+   error posture and Kanayama commands (eq. 4-8, 4-9), then the channels: course psi_dot <- rudders,
+   depth z_dot <- planes, surge u <- shaft. The bow surfaces get the negative of the stern's (AUVPATH1.M).
+   Adaptation is suppressed below ``ADP_MIN_SPEED`` (1 ft/s, ch. IV.D.3) and, inside the channels,
+   when an update would push a saturated actuator further (``sat_freeze``).
+   **Safe outputs** in BOOT, STANDBY and FAILSAFE: rudders and planes 0 rad, shaft ``ACT_RPM_MIN``
+   (110 RPM). Meanwhile the channels keep their filters running on the measured outputs with the
+   applied (safe) actuator values and frozen theta, so a later MISSION starts from consistent filter
+   states (bumpless transfer).
+
+Depth rate: ``DEP_ZDOT_MODE`` 0 uses the sensor's z_dot (eq. 4-10); 1 (default, as AUVPATH1.M) the
+difference of the depths of the last two usable frames divided by the time between them (eq. 4-11).
+
+Telemetry: ``state.telemetry`` (float64, :data:`TELEMETRY_FIELDS` order) is written at the end of every
+step. Step is allocation-free (checked with tracemalloc in the tests): preallocated arrays, Python floats.
+"""
+from __future__ import annotations
+
+import enum
+import math
+
+import numpy as np
+
+from .. import dac
+from ..guidance.path_follower import commands as pf_commands
+from ..guidance.path_follower import error_posture, wrap_pi
+from ..guidance.reference import reference_at
+from ..params import PARAMS, ParamTable, param_index
+from .mission import KIND_WAYPOINTS, MAX_ITEMS
+
+__all__ = ["Mode", "Fault", "VehicleState", "init", "reset", "step", "command", "apply_params", "apply_mission",
+           "TELEMETRY_FIELDS", "TELEMETRY_UNITS", "TELEMETRY_INDEX", "SENSOR_FIELDS", "ACTUATOR_FIELDS",
+           "COMMANDS"]
+
+#: sensor vector order (as :data:`sim_plant.sensors.SENSOR_FIELDS`; the firmware does not import sim_plant)
+SENSOR_FIELDS = ("u_fps", "v_fps", "w_fps", "p_rps", "q_rps", "r_rps", "x_ft", "y_ft", "z_ft", "phi_rad",
+                 "theta_rad", "psi_rad", "zdot_fps", "psidot_rps")
+ACTUATOR_FIELDS = ("stern_rudder_rad", "bow_rudder_rad", "stern_planes_rad", "bow_planes_rad", "shaft_rpm")
+COMMANDS = ("arm", "disarm", "mode", "failsafe_test", "reset", "mission_current")
+
+
+class Mode(enum.IntEnum):
+    """Vehicle modes."""
+
+    BOOT = 0
+    STANDBY = 1
+    MISSION = 2
+    FAILSAFE = 3
+
+
+class Fault(enum.IntFlag):
+    """Fault bits (``state.faults_active`` force FAILSAFE; ``state.faults_latched`` keep history)."""
+
+    NONE = 0
+    SENSOR_LOSS = 1        # WD_STALE_TICKS ticks without a usable frame (active)
+    SENSOR_STALE = 2       # a tick without a fresh frame (latched only)
+    SENSOR_NONFINITE = 4   # a frame with NaN/inf (latched only)
+    SENSOR_RANGE = 8       # a frame outside the SNS_* limits (latched only)
+    TEST = 16              # failsafe_test command (active until reset)
+    CHANNEL = 32           # a DAC channel produced a non-finite control (active until reset)
+
+
+_T = []
+
+
+def _tf(name, unit):
+    _T.append((name, unit))
+
+
+for _n, _u in (("tick", "1"), ("t_s", "s"), ("mission_t_s", "s"), ("mode", "enum"), ("armed", "bool"),
+               ("faults_active", "bits"), ("faults_latched", "bits"), ("x_ft", "ft"), ("y_ft", "ft"),
+               ("z_ft", "ft"), ("psi_rad", "rad"), ("u_fps", "ft/s"), ("ref_x_ft", "ft"), ("ref_y_ft", "ft"),
+               ("ref_z_ft", "ft"), ("ref_psi_rad", "rad"), ("ref_u_fps", "ft/s"), ("ref_r_rps", "rad/s"),
+               ("ref_zdot_fps", "ft/s"), ("err_x_ft", "ft"), ("err_y_ft", "ft"), ("err_psi_rad", "rad"),
+               ("err_z_ft", "ft"), ("range_ft", "ft"), ("u_cmd_fps", "ft/s"), ("r_cmd_rps", "rad/s"),
+               ("zdot_cmd_fps", "ft/s")):
+    _tf(_n, _u)
+for _ch, _yu, _uu in (("crs", "rad/s", "rad"), ("dep", "ft/s", "rad"), ("spd", "ft/s", "RPM")):
+    _tf(f"{_ch}_h1", "1"); _tf(f"{_ch}_k1", "1"); _tf(f"{_ch}_gp", "1")
+    _tf(f"{_ch}_y", _yu); _tf(f"{_ch}_y_model", _yu); _tf(f"{_ch}_track_err", _yu)
+    _tf(f"{_ch}_u_raw", _uu); _tf(f"{_ch}_sat", "-1/0/1")
+for _n in ACTUATOR_FIELDS:
+    _tf("act_" + _n, "RPM" if _n == "shaft_rpm" else "rad")
+for _n, _u in (("adapting", "bool"), ("input_rejects", "count"), ("stale_ticks", "count"),
+               ("watchdog_trips", "count"), ("gp_bound_hits", "count"), ("sat_freezes", "count"),
+               ("overflow_count", "count"), ("mission_index", "1"), ("rebuild_pending", "bool"),
+               ("param_version", "1")):
+    _tf(_n, _u)
+
+#: telemetry vector names (units in :data:`TELEMETRY_UNITS`)
+TELEMETRY_FIELDS = tuple(n for n, _ in _T)
+TELEMETRY_UNITS = tuple(u for _, u in _T)
+TELEMETRY_INDEX = {n: i for i, n in enumerate(TELEMETRY_FIELDS)}
+del _T, _n, _u, _ch, _yu, _uu
+
+_TI = TELEMETRY_INDEX
+_P = {p.name: i for i, p in enumerate(PARAMS)}
+_REBUILD = np.array([p.rebuild for p in PARAMS])
+_CH_TELEM = (("crs", "course"), ("dep", "depth"), ("spd", "surge"))
+
+
+class VehicleState:
+    """Preallocated firmware state for one :class:`~firmware_py.design.vehicle_image.VehicleImage`."""
+
+    def __init__(self, image, params: ParamTable | None = None):
+        self.image = image
+        self.dtype = image.dtype
+        dt = self.dtype
+        self.ts = float(image.ts_s)
+        if params is None:
+            params = image.params
+        self.params = params
+        self.models = dict(image.models)
+        self.ch_images = dict(image.channels)
+        self.ch = {name: dac.init(img, dtype=dt) for name, img in self.ch_images.items()}
+        self.crs, self.dep, self.spd = self.ch["course"], self.ch["depth"], self.ch["surge"]
+        self.seg = np.zeros((MAX_ITEMS + 1, 8), dtype=dt)
+        self.n_seg = 0
+        self.mission_kind = 0
+        self._load_segments(image.segments, image.mission_kind)
+        self.sens = np.zeros(len(SENSOR_FIELDS), dtype=dt)     # last usable frame
+        self.ref = np.zeros(7, dtype=dt)                        # x y z psi u r zdot of the reference point
+        self.err = np.zeros(4, dtype=dt)                        # x_e y_e psi_e z_e
+        self.cmd = np.zeros(3, dtype=dt)                        # u r zdot commands
+        self.out = np.zeros(len(ACTUATOR_FIELDS), dtype=dt)     # last actuator outputs
+        self.telemetry = np.zeros(len(TELEMETRY_FIELDS), dtype=np.float64)
+        self._img_vals = np.array(image.param_values, dtype=np.float64)
+        self._pull_params()
+        reset(self)
+
+    def _load_segments(self, segments, kind):
+        n = segments.shape[0]
+        if not 1 <= n <= self.seg.shape[0]:
+            raise ValueError(f"mission has {n} segments; the firmware holds 1..{self.seg.shape[0]}")
+        self.seg[...] = 0
+        self.seg[:n] = segments
+        self.n_seg = n
+        self.mission_kind = int(kind)
+
+    def _pull_params(self):
+        v = self.params.values
+        g = lambda name: float(v[_P[name]])  # noqa: E731
+        self.kx, self.ky, self.kpsi, self.kz = g("PF_KX"), g("PF_KY"), g("PF_KPSI"), g("PF_KZ")
+        self.r0 = g("PF_R0")
+        self.u_cmd_min, self.u_cmd_max = g("PF_U_MIN"), g("PF_U_MAX")
+        self.r_cmd_max, self.zdot_cmd_max = g("PF_R_MAX"), g("PF_ZDOT_MAX")
+        self.zdot_mode = int(g("DEP_ZDOT_MODE"))
+        self.surf_max = g("ACT_SURF_MAX")
+        self.rpm_min, self.rpm_max = g("ACT_RPM_MIN"), g("ACT_RPM_MAX")
+        self.adp_min_speed = g("ADP_MIN_SPEED")
+        self.wd_stale = int(g("WD_STALE_TICKS"))
+        self.wd_recov = int(g("WD_RECOV_TICKS"))
+        self.wd_resume = g("WD_RESUME") >= 0.5
+        self.sns_speed, self.sns_rate, self.sns_pos = g("SNS_SPEED_MAX"), g("SNS_RATE_MAX"), g("SNS_POS_MAX")
+        self.sns_zmin, self.sns_zmax = g("SNS_DEPTH_MIN"), g("SNS_DEPTH_MAX")
+        self.sns_tilt, self.sns_zdot = g("SNS_TILT_MAX"), g("SNS_ZDOT_MAX")
+        self.param_version = self.params.version
+        # rebuild parameters differing from the channel images' snapshot
+        self.rebuild_pending = bool(np.any(_REBUILD & (v != self._img_vals)))
+
+
+def init(image, params: ParamTable | None = None) -> VehicleState:
+    """Allocate the firmware state for ``image`` (firmware ``init``); mode BOOT.
+
+    Parameters
+    ----------
+    image : VehicleImage
+    params : ParamTable, optional
+        The live parameter table to watch; default the table the image was built from.
+    """
+    return VehicleState(image, params)
+
+
+def reset(state: VehicleState) -> None:
+    """Firmware reset: channels to theta0, mode BOOT, disarmed, mission clock 0, faults and counters cleared."""
+    for c in state.ch.values():
+        dac.reset(c)
+    state.mode = Mode.BOOT
+    state.armed = False
+    state.faults_active = 0
+    state.faults_latched = 0
+    state.tick = 0
+    state.mission_t = 0.0
+    state.mission_clock = False
+    state.mission_index = 0
+    state.failsafe_from_mission = False
+    state.bad_ticks = 0
+    state.good_ticks = 0
+    state.input_rejects = 0
+    state.stale_ticks = 0
+    state.watchdog_trips = 0
+    state.overflow_count = 0
+    state.adapting = False
+    state.have_z = False
+    state.z_prev = 0.0
+    state.z_age = 0
+    state.y_crs = state.y_dep = state.y_spd = 0.0
+    state.ref[...] = 0
+    state.err[...] = 0
+    state.cmd[...] = 0
+    _safe_outputs(state)
+    state.telemetry[...] = 0
+    _telemetry(state)
+
+
+def _safe_outputs(st) -> None:
+    o = st.out
+    o[0] = 0.0
+    o[1] = 0.0
+    o[2] = 0.0
+    o[3] = 0.0
+    o[4] = st.rpm_min
+
+
+def _check_sensors(st, s) -> int:
+    """0 if the frame is usable, else the fault bit (non-finite or out of range)."""
+    for i in range(14):
+        if not math.isfinite(float(s[i])):
+            return Fault.SENSOR_NONFINITE
+    sp, ra = st.sns_speed, st.sns_rate
+    for i in (0, 1, 2):
+        if abs(float(s[i])) > sp:
+            return Fault.SENSOR_RANGE
+    for i in (3, 4, 5, 13):
+        if abs(float(s[i])) > ra:
+            return Fault.SENSOR_RANGE
+    if abs(float(s[6])) > st.sns_pos or abs(float(s[7])) > st.sns_pos:
+        return Fault.SENSOR_RANGE
+    z = float(s[8])
+    if z < st.sns_zmin or z > st.sns_zmax:
+        return Fault.SENSOR_RANGE
+    if abs(float(s[9])) > st.sns_tilt or abs(float(s[10])) > st.sns_tilt:
+        return Fault.SENSOR_RANGE
+    if abs(float(s[11])) > 1e4 or abs(float(s[12])) > st.sns_zdot:
+        return Fault.SENSOR_RANGE
+    return 0
+
+
+def _track(c, y, u_applied) -> None:
+    # channel follows the plant with frozen theta while its output is not applied (bumpless transfer)
+    dac.step(c, y, y, adapt=False)
+    c.u = u_applied
+    c.u_raw = u_applied
+    c.sat = 0
+
+
+def step(state: VehicleState, sensors, fresh: bool, actuators_out) -> None:
+    """One fixed firmware step.
+
+    Parameters
+    ----------
+    state : VehicleState
+    sensors : numpy.ndarray
+        (14,) in :data:`SENSOR_FIELDS` order (ignored when ``fresh`` is False).
+    fresh : bool
+        False: no new sensor frame arrived this tick.
+    actuators_out : numpy.ndarray
+        (5,) receives [stern rudder, bow rudder, stern planes, bow planes (rad), shaft (RPM)]; always
+        finite and within the actuator limits.
+    """
+    st = state
+    if st.params.version != st.param_version:
+        st._pull_params()
+    # --- sensor check and watchdog ---
+    usable = False
+    if fresh:
+        bad = _check_sensors(st, sensors)
+        if bad:
+            st.input_rejects += 1
+            st.faults_latched |= bad
+        else:
+            usable = True
+    else:
+        st.stale_ticks += 1
+        st.faults_latched |= Fault.SENSOR_STALE
+    if usable:
+        st.sens[...] = sensors
+        st.bad_ticks = 0
+        st.good_ticks += 1
+    else:
+        st.bad_ticks += 1
+        st.good_ticks = 0
+    if st.mode != Mode.BOOT:
+        if st.bad_ticks >= st.wd_stale and not (st.faults_active & Fault.SENSOR_LOSS):
+            st.faults_active |= Fault.SENSOR_LOSS
+            st.faults_latched |= Fault.SENSOR_LOSS
+            st.watchdog_trips += 1
+        elif (st.faults_active & Fault.SENSOR_LOSS) and st.good_ticks >= st.wd_recov:
+            st.faults_active &= ~Fault.SENSOR_LOSS
+    # depth rate by difference (eq. 4-11) from the last two usable frames
+    zdot_diff = 0.0
+    if usable:
+        z = float(st.sens[8])
+        st.z_age += 1
+        zdot_diff = (z - st.z_prev) / (st.ts * st.z_age) if st.have_z else float(st.sens[12])
+        st.have_z = True
+        st.z_prev = z
+        st.z_age = 0
+    elif st.have_z:
+        st.z_age += 1
+    # --- mode manager ---
+    mode = st.mode
+    if mode == Mode.BOOT:
+        if usable:
+            mode = Mode.STANDBY
+    elif st.faults_active:
+        if mode != Mode.FAILSAFE:
+            st.failsafe_from_mission = mode == Mode.MISSION
+            mode = Mode.FAILSAFE
+    elif mode == Mode.FAILSAFE:
+        if st.wd_resume and st.armed and st.failsafe_from_mission and st.mission_clock:
+            mode = Mode.MISSION
+        else:
+            mode = Mode.STANDBY
+            st.mission_clock = False
+        st.failsafe_from_mission = False
+    st.mode = mode
+    # --- outputs ---
+    s = st.sens
+    y_crs = float(s[13])
+    y_dep = zdot_diff if st.zdot_mode == 1 else float(s[12])
+    y_spd = float(s[0])
+    if st.mission_clock:
+        st.mission_index = reference_at(st.seg, st.n_seg, st.mission_t, st.ref)
+    st.adapting = False
+    if mode == Mode.MISSION:
+        if usable:
+            ref = st.ref
+            error_posture(float(s[6]), float(s[7]), float(s[8]), float(s[11]), float(ref[0]), float(ref[1]),
+                          float(ref[2]), float(ref[3]), st.r0, st.err)
+            pf_commands(st.err, float(ref[4]), float(ref[5]), float(ref[6]), st.kx, st.ky, st.kpsi, st.kz,
+                        st.u_cmd_min, st.u_cmd_max, st.r_cmd_max, st.zdot_cmd_max, st.cmd)
+            adapt = y_spd >= st.adp_min_speed
+            st.adapting = adapt
+            uc = dac.step(st.crs, y_crs, float(st.cmd[1]), adapt)
+            ud = dac.step(st.dep, y_dep, float(st.cmd[2]), adapt)
+            us = dac.step(st.spd, y_spd, float(st.cmd[0]), adapt)
+            if (st.crs.faults | st.dep.faults | st.spd.faults) & dac.FAULT_OUTPUT:
+                st.faults_active |= Fault.CHANNEL
+                st.faults_latched |= Fault.CHANNEL
+            o = st.out
+            o[0] = uc
+            o[1] = -uc
+            o[2] = ud
+            o[3] = -ud
+            o[4] = us
+        # else: hold the last outputs until the watchdog decides
+    else:
+        _safe_outputs(st)
+        if usable:
+            _track(st.crs, y_crs, 0.0)
+            _track(st.dep, y_dep, 0.0)
+            _track(st.spd, y_spd, float(st.out[4]))
+    # final output guard: finite and within limits, whatever happened above
+    o = st.out
+    lim = st.surf_max
+    for i in range(4):
+        v = float(o[i])
+        if not math.isfinite(v):
+            v = 0.0
+        actuators_out[i] = -lim if v < -lim else (lim if v > lim else v)
+    v = float(o[4])
+    if not math.isfinite(v):
+        v = st.rpm_min
+    actuators_out[4] = st.rpm_min if v < st.rpm_min else (st.rpm_max if v > st.rpm_max else v)
+    st.y_crs, st.y_dep, st.y_spd = y_crs, y_dep, y_spd
+    _telemetry(st, actuators_out)
+    if st.mission_clock:
+        st.mission_t += st.ts
+    st.tick += 1
+
+
+def _telemetry(st, act=None) -> None:
+    t = st.telemetry
+    s = st.sens
+    t[0] = st.tick
+    t[1] = st.tick * st.ts
+    t[2] = st.mission_t
+    t[3] = int(st.mode)
+    t[4] = 1.0 if st.armed else 0.0
+    t[5] = int(st.faults_active)
+    t[6] = int(st.faults_latched)
+    t[7] = s[6]
+    t[8] = s[7]
+    t[9] = s[8]
+    t[10] = s[11]
+    t[11] = s[0]
+    r = st.ref
+    t[12] = r[0]
+    t[13] = r[1]
+    t[14] = r[2]
+    t[15] = wrap_pi(float(r[3]))
+    t[16] = r[4]
+    t[17] = r[5]
+    t[18] = r[6]
+    e = st.err
+    t[19] = e[0]
+    t[20] = e[1]
+    t[21] = e[2]
+    t[22] = e[3]
+    t[23] = math.hypot(float(r[0]) - float(s[6]), float(r[1]) - float(s[7]))
+    t[24] = st.cmd[0]
+    t[25] = st.cmd[1]
+    t[26] = st.cmd[2]
+    i = 27
+    for c, y in ((st.crs, st.y_crs), (st.dep, st.y_dep), (st.spd, st.y_spd)):
+        th = c.theta
+        t[i] = th[0]
+        t[i + 1] = th[1]
+        t[i + 2] = th[2]
+        t[i + 3] = y
+        t[i + 4] = c.y_model
+        t[i + 5] = c.track_err
+        t[i + 6] = c.u_raw
+        t[i + 7] = c.sat
+        i += 8
+    if act is None:
+        act = st.out
+    for k in range(5):
+        t[i + k] = act[k]
+    i += 5
+    t[i] = 1.0 if st.adapting else 0.0
+    t[i + 1] = st.input_rejects
+    t[i + 2] = st.stale_ticks
+    t[i + 3] = st.watchdog_trips
+    t[i + 4] = st.crs.gp_bound_hits + st.dep.gp_bound_hits + st.spd.gp_bound_hits
+    t[i + 5] = st.crs.sat_freezes + st.dep.sat_freezes + st.spd.sat_freezes
+    t[i + 6] = st.overflow_count
+    cur = st.mission_index + 1 if st.mission_kind == KIND_WAYPOINTS else st.mission_index
+    t[i + 7] = min(cur, st.n_seg - 1)
+    t[i + 8] = 1.0 if st.rebuild_pending else 0.0
+    t[i + 9] = st.param_version
+
+
+def _parse_mode(value):
+    if isinstance(value, str):
+        try:
+            return Mode[value.strip().upper()]
+        except KeyError:
+            return None
+    try:
+        return Mode(int(value))
+    except (TypeError, ValueError):
+        return None
+
+
+def command(state: VehicleState, name: str, value=None) -> tuple:
+    """Apply an operator command between steps; returns (ok, reason).
+
+    Commands: ``arm`` (STANDBY only), ``disarm`` (any mode; MISSION -> STANDBY), ``mode`` with value
+    STANDBY or MISSION (name or number; MISSION needs armed, STANDBY and no active fault),
+    ``failsafe_test`` (active fault TEST -> FAILSAFE now), ``reset`` (:func:`reset`: BOOT, disarmed, theta0,
+    faults and counters cleared), ``mission_current`` with an item index (the mission clock jumps to that
+    item's time).
+    """
+    st = state
+    if name == "arm":
+        if st.mode != Mode.STANDBY:
+            return False, f"arm refused in {Mode(st.mode).name} (needs STANDBY)"
+        if st.faults_active:
+            return False, f"arm refused: active faults {Fault(st.faults_active)!r}"
+        st.armed = True
+        return True, ""
+    if name == "disarm":
+        st.armed = False
+        if st.mode == Mode.MISSION:
+            st.mode = Mode.STANDBY
+        st.mission_clock = False
+        st.failsafe_from_mission = False
+        return True, ""
+    if name == "mode":
+        m = _parse_mode(value)
+        if m is None or m not in (Mode.STANDBY, Mode.MISSION):
+            return False, f"mode must be STANDBY or MISSION, got {value!r}"
+        if m == Mode.STANDBY:
+            if st.mode == Mode.MISSION:
+                st.mode = Mode.STANDBY
+                st.mission_clock = False
+                return True, ""
+            if st.mode == Mode.STANDBY:
+                return True, ""
+            return False, f"cannot command STANDBY from {Mode(st.mode).name}"
+        if st.mode == Mode.MISSION:
+            return True, ""
+        if st.mode != Mode.STANDBY:
+            return False, f"MISSION refused in {Mode(st.mode).name} (needs STANDBY)"
+        if not st.armed:
+            return False, "MISSION refused: not armed"
+        if st.faults_active:
+            return False, f"MISSION refused: active faults {Fault(st.faults_active)!r}"
+        st.mode = Mode.MISSION
+        st.mission_t = 0.0
+        st.mission_clock = True
+        st.mission_index = 0
+        return True, ""
+    if name == "failsafe_test":
+        st.faults_active |= Fault.TEST
+        st.faults_latched |= Fault.TEST
+        if st.mode != Mode.FAILSAFE:
+            st.failsafe_from_mission = st.mode == Mode.MISSION
+            st.mode = Mode.FAILSAFE
+        _safe_outputs(st)
+        return True, ""
+    if name == "reset":
+        reset(st)
+        return True, ""
+    if name == "mission_current":
+        try:
+            i = int(value)
+        except (TypeError, ValueError):
+            return False, f"mission item index {value!r} is not an integer"
+        n_items = st.n_seg  # schedule rows, or waypoints (n - 1 legs + the last waypoint)
+        if i != value or not 0 <= i < n_items:
+            return False, f"mission item {value!r} outside 0..{n_items - 1}"
+        st.mission_t = float(st.seg[i, 0])
+        return True, ""
+    return False, f"unknown command {name!r} (known: {', '.join(COMMANDS)})"
+
+
+def apply_params(state: VehicleState, params: ParamTable | None = None) -> tuple:
+    """Between ticks: pick up parameter changes; rebuild channel images whose constants changed.
+
+    A rebuilt channel gets a fresh filter state with theta0 of the new image (its initial model is
+    unchanged). Returns (ok, reason); on a design error nothing changes.
+    """
+    from ..design.vehicle_image import CHANNEL_PREFIX, build_channel_image
+
+    st = state
+    if params is not None:
+        st.params = params
+    v = st.params.values
+    changed = [PARAMS[i].name for i in np.flatnonzero(_REBUILD & (v != st._img_vals))]
+    rebuild = set()
+    for name in changed:
+        if name == "ACT_SURF_MAX":
+            rebuild.update(("course", "depth"))
+        elif name in ("ACT_RPM_MIN", "ACT_RPM_MAX"):
+            rebuild.add("surge")
+        elif name == "ADP_SAT_FREEZE":
+            rebuild.update(("course", "depth", "surge"))
+        else:
+            rebuild.update(ch for ch, pre in CHANNEL_PREFIX.items() if name.startswith(pre + "_"))
+    try:
+        new = {ch: build_channel_image(st.params, ch, st.models[ch], st.ts, st.image.target) for ch in rebuild}
+    except ValueError as exc:
+        return False, str(exc)
+    for ch, img in new.items():
+        st.ch_images[ch] = img
+        st.ch[ch] = dac.init(img, dtype=st.dtype)
+    st.crs, st.dep, st.spd = st.ch["course"], st.ch["depth"], st.ch["surge"]
+    st._img_vals[:] = v
+    st._pull_params()
+    return True, ("rebuilt " + ", ".join(sorted(rebuild))) if rebuild else ""
+
+
+def apply_mission(state: VehicleState, mission) -> tuple:
+    """Between ticks: load a validated :class:`~.mission.MissionStore` into the preallocated table.
+
+    Refused (ok False) while in MISSION. Returns (ok, reason).
+    """
+    from ..guidance.reference import build_segments
+
+    if state.mode == Mode.MISSION:
+        return False, "mission upload refused while in MISSION (command STANDBY first)"
+    seg = build_segments(mission.kind, mission.items, mission.start)
+    try:
+        state._load_segments(seg, mission.kind)
+    except ValueError as exc:
+        return False, str(exc)
+    state.mission_t = 0.0
+    state.mission_index = 0
+    return True, ""
