@@ -136,16 +136,19 @@ def _mae(num, den, u, y, ts):
     return v if math.isfinite(v) else math.inf
 
 
-def refine_output_error(u, y, ts: float, num, den, max_nfev: int = 100):
+def refine_output_error(u, y, ts: float, num, den, max_nfev: int = 100, stabilize: bool = False):
     """Output-error refinement: minimise sum (y - simulated)^2 over the coefficients.
 
-    An unstable start has its right-half-plane poles mirrored first. Returns (num, den), stable, or the
-    start unchanged when no stable improvement is found.
+    An unstable start is returned unchanged, unless ``stabilize`` mirrors its right-half-plane poles into
+    the left half plane first (off by default: such starts are far from the data and the fits are poor and
+    slow). Returns (num, den): stable and better in mean absolute error, or the start unchanged.
     """
     num = np.asarray(num, float)
     den = np.asarray(den, float)
     num0, den0 = num.copy(), den.copy()
     if not is_stable(den):
+        if not stabilize:
+            return [float(v) for v in num0], [float(v) for v in den0]
         # start from the fit with its right-half-plane poles mirrored into the left half plane
         r = np.roots(den)
         r = np.where(r.real >= 0.0, -np.abs(r.real) - 1e-3 + 1j * r.imag, r)
@@ -193,7 +196,7 @@ def fit_model(u, y, ts: float, n: int, m: int, lam: float, refine: bool = True) 
     num, den = fit_svf(u, y, ts, n, m, lam)
     ls_mae = _mae(num, den, u, y, ts)
     refined = False
-    if refine:
+    if refine and math.isfinite(ls_mae):  # an unstable least-squares fit stays infinite (thesis tables)
         num2, den2 = refine_output_error(u, y, ts, num, den)
         refined = (num2 != list(num)) or (den2 != list(den))
         num, den = num2, den2
