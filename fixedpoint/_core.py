@@ -42,6 +42,10 @@ def check_int64_range(lo: int, hi: int, what: str) -> None:
                          "use narrower formats")
 
 
+def _i(v: int) -> np.ndarray:
+    return np.array(v, dtype=np.int64)
+
+
 class _Requant:
     """Exact integer in [lo_in, hi_in] at frac f_in -> out_fmt (frac f_out).
 
@@ -95,54 +99,66 @@ class _Requant:
         self.can_hi = t_hi > self.hi
         self.can_lo = t_lo < self.lo
         self.can_overflow = self.can_hi or self.can_lo
+        # 0-d int64 constants: ufuncs then take no per-call scalar-conversion path
+        i = _i
+        self.c_d, self.c_63, self.c_1, self.c_0 = i(d), i(63), i(1), i(0)
+        self.c_mask = i(getattr(self, "mask", 0))
+        self.c_half = i(getattr(self, "half", 0))
+        self.c_half_m1 = i(max(getattr(self, "half", 1) - 1, 0))
+        self.c_k = i(max(-d, 0))
+        self.c_pre_hi = i(getattr(self, "pre_hi", 0))
+        self.c_pre_lo = i(getattr(self, "pre_lo", 0))
+        self.c_hi, self.c_lo = i(self.hi), i(self.lo)
+        self.c_w_off = i(self.w_off if w < 64 else 0)   # unused for s64 (no-op wrap)
+        self.c_w_mask = i(self.w_mask)
 
     # -----------------------------------------------------------------------------------
     def _shift_right(self, x, t):
         """t = round(x / 2**d) per rounding mode (d > 0); t may not alias x."""
-        d, rm = self.d, self.rounding
+        rm = self.rounding
         if rm is Rounding.FLOOR:
-            np.right_shift(x, d, out=t)
+            np.right_shift(x, self.c_d, out=t)
             return
         if rm is Rounding.ZERO:
             # negative x: add 2**d - 1 before the floor shift
-            np.right_shift(x, 63, out=t)
-            np.bitwise_and(t, self.mask, out=t)
+            np.right_shift(x, self.c_63, out=t)
+            np.bitwise_and(t, self.c_mask, out=t)
             np.add(t, x, out=t)
-            np.right_shift(t, d, out=t)
+            np.right_shift(t, self.c_d, out=t)
             return
         if self.fast:
             if rm is Rounding.NEAREST:
-                np.add(x, self.half, out=t)
+                np.add(x, self.c_half, out=t)
             elif rm is Rounding.ROUND:
-                np.right_shift(x, 63, out=t)          # -1 for negatives: ties go down
-                np.add(t, self.half, out=t)
+                np.right_shift(x, self.c_63, out=t)          # -1 for negatives: ties go down
+                np.add(t, self.c_half, out=t)
                 np.add(t, x, out=t)
             else:  # convergent: add half - 1 + (parity of floor)
-                np.right_shift(x, d, out=t)
-                np.bitwise_and(t, 1, out=t)
-                np.add(t, self.half - 1, out=t)
+                np.right_shift(x, self.c_d, out=t)
+                np.bitwise_and(t, self.c_1, out=t)
+                np.add(t, self.c_half_m1, out=t)
                 np.add(t, x, out=t)
-            np.right_shift(t, d, out=t)
+            np.right_shift(t, self.c_d, out=t)
             return
         # near-int64 inputs: floor, then correct by comparing the exact remainder
         r, b0, b1 = self.r, self.b0, self.b1
-        np.bitwise_and(x, self.mask, out=r)
-        np.right_shift(x, d, out=t)
+        np.bitwise_and(x, self.c_mask, out=r)
+        np.right_shift(x, self.c_d, out=t)
         if rm is Rounding.NEAREST:
-            np.greater_equal(r, self.half, out=b0)
+            np.greater_equal(r, self.c_half, out=b0)
             np.add(t, b0, out=t)
         elif rm is Rounding.ROUND:
-            np.equal(r, self.half, out=b0)
-            np.greater_equal(x, 0, out=b1)
+            np.equal(r, self.c_half, out=b0)
+            np.greater_equal(x, self.c_0, out=b1)
             np.logical_and(b0, b1, out=b0)
-            np.greater(r, self.half, out=b1)
+            np.greater(r, self.c_half, out=b1)
             np.logical_or(b0, b1, out=b0)
             np.add(t, b0, out=t)
         else:
-            np.equal(r, self.half, out=b1)
-            np.greater(r, self.half, out=b0)
+            np.equal(r, self.c_half, out=b1)
+            np.greater(r, self.c_half, out=b0)
             np.add(t, b0, out=t)                      # ties untouched, parity intact
-            np.bitwise_and(t, 1, out=r)
+            np.bitwise_and(t, self.c_1, out=r)
             np.multiply(r, b1, out=r)
             np.add(t, r, out=t)
 
@@ -151,38 +167,38 @@ class _Requant:
             if t is not out:
                 np.copyto(out, t)
         elif self.out_fmt.signed:
-            np.add(t, self.w_off, out=out)
-            np.bitwise_and(out, self.w_mask, out=out)
-            np.subtract(out, self.w_off, out=out)
+            np.add(t, self.c_w_off, out=out)
+            np.bitwise_and(out, self.c_w_mask, out=out)
+            np.subtract(out, self.c_w_off, out=out)
         else:
-            np.bitwise_and(t, self.w_mask, out=out)
+            np.bitwise_and(t, self.c_w_mask, out=out)
 
     def run(self, x, out, counter=None):
         """out = requantized x; counter[0] += overflowed elements. No allocation."""
         if self.pre:
-            k = -self.d
             if not self.can_overflow:
-                np.left_shift(x, k, out=out)
+                np.left_shift(x, self.c_k, out=out)
                 return
             b0, b1 = self.b0, self.b1
             if self.can_hi:
-                np.greater(x, self.pre_hi, out=b0)
+                np.greater(x, self.c_pre_hi, out=b0)
             if self.can_lo:
-                np.less(x, self.pre_lo, out=b1)
+                np.less(x, self.c_pre_lo, out=b1)
             if counter is not None:
                 if self.can_hi:
                     counter[0] += np.count_nonzero(b0)
                 if self.can_lo:
                     counter[0] += np.count_nonzero(b1)
             if self.overflow is Overflow.SATURATE:
-                np.clip(x, self.pre_lo, self.pre_hi, out=self.t)
-                np.left_shift(self.t, k, out=out)
+                np.maximum(x, self.c_pre_lo, out=self.t)
+                np.minimum(self.t, self.c_pre_hi, out=self.t)
+                np.left_shift(self.t, self.c_k, out=out)
                 if self.can_hi:
-                    np.copyto(out, self.hi, where=b0)
+                    np.copyto(out, self.c_hi, where=b0)
                 if self.can_lo:
-                    np.copyto(out, self.lo, where=b1)
+                    np.copyto(out, self.c_lo, where=b1)
             else:
-                np.left_shift(x, k, out=self.t)        # modular in int64, then wrap
+                np.left_shift(x, self.c_k, out=self.t)        # modular in int64, then wrap
                 self._wrap(self.t, out)
             return
 
@@ -197,17 +213,18 @@ class _Requant:
             return
         if counter is not None:
             if self.can_hi:
-                np.greater(t, self.hi, out=self.b0)
+                np.greater(t, self.c_hi, out=self.b0)
                 counter[0] += np.count_nonzero(self.b0)
             if self.can_lo:
-                np.less(t, self.lo, out=self.b0)
+                np.less(t, self.c_lo, out=self.b0)
                 counter[0] += np.count_nonzero(self.b0)
         if self.overflow is Overflow.SATURATE:
             if self.can_hi and self.can_lo:
-                np.clip(t, self.lo, self.hi, out=out)
+                np.maximum(t, self.c_lo, out=out)
+                np.minimum(out, self.c_hi, out=out)
             elif self.can_hi:
-                np.minimum(t, self.hi, out=out)
+                np.minimum(t, self.c_hi, out=out)
             else:
-                np.maximum(t, self.lo, out=out)
+                np.maximum(t, self.c_lo, out=out)
         else:
             self._wrap(t, out)

@@ -188,6 +188,7 @@ class Adder:
         self.core = _Requant(lo, hi, f - out_fmt.frac_bits, out_fmt,
                              as_rounding(rounding), as_overflow(overflow), shape)
         self._op = np.subtract if subtract else np.add
+        self.c_sa, self.c_sb = np.array(self.sa, np.int64), np.array(self.sb, np.int64)
 
     def __call__(self, a, b, out, counter=None):
         """Write ``a +/- b`` in ``out_fmt`` into ``out``; return ``out``.
@@ -210,14 +211,14 @@ class Adder:
         if self.sa == 0 and self.sb == 0:
             self._op(a, b, out=s)
         elif self.sb == 0:
-            np.left_shift(a, self.sa, out=s)
+            np.left_shift(a, self.c_sa, out=s)
             self._op(s, b, out=s)
         elif self.sa == 0:
-            np.left_shift(b, self.sb, out=self.s2)
+            np.left_shift(b, self.c_sb, out=self.s2)
             self._op(a, self.s2, out=s)
         else:
-            np.left_shift(a, self.sa, out=s)
-            np.left_shift(b, self.sb, out=self.s2)
+            np.left_shift(a, self.c_sa, out=s)
+            np.left_shift(b, self.c_sb, out=self.s2)
             self._op(s, self.s2, out=s)
         self.core.run(s, out, counter)
         return out
@@ -357,6 +358,9 @@ class Mac:
         self.tmp = np.zeros(out_shape, np.int64)
         w = acc_bits
         self._w_off, self._w_mask = (1 << (w - 1)), ((1 << w) - 1 if w < 64 else -1)
+        self.c_w_off = np.array(self._w_off if w < 64 else 0, np.int64)   # s64 acc: no wrap step
+        self.c_w_mask = np.array(self._w_mask, np.int64)
+        self.c_bias_shift = np.array(self.bias_shift or 0, np.int64)
         self.core = _Requant(lo, hi, f_acc - out_fmt.frac_bits, out_fmt,
                              as_rounding(rounding), as_overflow(overflow), out_shape)
 
@@ -382,12 +386,12 @@ class Mac:
         acc = self.acc
         np.matmul(a, x, out=acc)
         if bias is not None:
-            np.left_shift(bias, self.bias_shift, out=self.tmp)
+            np.left_shift(bias, self.c_bias_shift, out=self.tmp)
             np.add(acc, self.tmp, out=acc)
         if self.acc_wrap and self._w_mask != -1:
-            np.add(acc, self._w_off, out=acc)
-            np.bitwise_and(acc, self._w_mask, out=acc)
-            np.subtract(acc, self._w_off, out=acc)
+            np.add(acc, self.c_w_off, out=acc)
+            np.bitwise_and(acc, self.c_w_mask, out=acc)
+            np.subtract(acc, self.c_w_off, out=acc)
         self.core.run(acc, out, counter)
         return out
 
@@ -414,6 +418,7 @@ class Negator:
         self.fmt = fmt
         self.overflow = as_overflow(overflow)
         self.t = np.zeros(tuple(shape), np.int64)
+        self.c_min, self.c_max = np.array(fmt.min_raw, np.int64), np.array(fmt.max_raw, np.int64)
         self.core = _Requant(-fmt.max_raw, -fmt.min_raw if fmt.word_bits < 64 else INT64_MAX,
                              0, fmt, Rounding.FLOOR, self.overflow, shape)
         self.b = np.zeros(tuple(shape), np.bool_)
@@ -437,12 +442,12 @@ class Negator:
         """
         if self.fmt.signed and self.fmt.word_bits == 64:
             # -(-2**63) is not an int64: handle min_raw explicitly
-            np.equal(x, self.fmt.min_raw, out=self.b)
+            np.equal(x, self.c_min, out=self.b)
             if counter is not None:
                 counter[0] += np.count_nonzero(self.b)
             np.negative(x, out=out)                     # min_raw wraps to itself
             if self.overflow is Overflow.SATURATE:
-                np.copyto(out, self.fmt.max_raw, where=self.b)
+                np.copyto(out, self.c_max, where=self.b)
             return out
         np.negative(x, out=self.t)
         self.core.run(self.t, out, counter)
@@ -471,6 +476,7 @@ class Absoluter:
         self.fmt = fmt
         self.overflow = as_overflow(overflow)
         self.b = np.zeros(tuple(shape), np.bool_)
+        self.c_min, self.c_max = np.array(fmt.min_raw, np.int64), np.array(fmt.max_raw, np.int64)
 
     def __call__(self, x, out, counter=None):
         """Write ``|x|`` into ``out``; return ``out``.
@@ -493,15 +499,15 @@ class Absoluter:
             if out is not x:
                 np.copyto(out, x)
             return out
-        np.equal(x, self.fmt.min_raw, out=self.b)
+        np.equal(x, self.c_min, out=self.b)
         if counter is not None:
             counter[0] += np.count_nonzero(self.b)
         np.absolute(x, out=out)
         # |min_raw| = 2**(w-1) (or wraps to itself for w = 64): saturate or wrap back
         if self.overflow is Overflow.SATURATE:
-            np.copyto(out, self.fmt.max_raw, where=self.b)
+            np.copyto(out, self.c_max, where=self.b)
         else:
-            np.copyto(out, self.fmt.min_raw, where=self.b)
+            np.copyto(out, self.c_min, where=self.b)
         return out
 
 

@@ -67,23 +67,36 @@ class Quantizer:
         w = fmt.word_bits
         self.w_mask = (1 << w) - 1 if w < 64 else -1
         self.w_off = (1 << (w - 1)) if fmt.signed else 0
+        # 0-d constants so per-call ufuncs skip Python-scalar conversion
+        f64, i64 = (lambda v: np.array(v, np.float64)), (lambda v: np.array(v, np.int64))
+        self.c_f = i64(fmt.frac_bits)
+        self.c_xbig, self.c_mxbig = f64(self.x_big), f64(-self.x_big)
+        self.c_big, self.c_mbig = f64(_BIG), f64(-_BIG)
+        self.c_half, self.c_zero = f64(0.5), f64(0.0)
+        self.c_hi_f, self.c_lo_f = f64(self.hi_f), f64(self.lo_f)
+        self.c_hi = i64(self.hi)
+        self.c_two32, self.c_32, self.c_m32 = f64(_TWO32), i64(32), i64(-32)
+        self.c_32i = i64(32)
+        self.c_w_off, self.c_w_mask = i64(self.w_off if w < 64 else 0), i64(self.w_mask)
 
     def _round(self, x, y):
         f, rm = self.fmt.frac_bits, self.rounding
         if rm is Rounding.FLOOR and f < 0:
             np.floor(x, out=y)
-            np.ldexp(y, f, out=y)
+            np.ldexp(y, self.c_f, out=y)
             np.floor(y, out=y)
             return
         if f > 0:
             # bound |x| so ldexp cannot overflow (no warnings); the bound saturates anyway
-            np.clip(x, -self.x_big, self.x_big, out=y)
-            np.ldexp(y, f, out=y)
+            np.maximum(x, self.c_mxbig, out=y)
+            np.minimum(y, self.c_xbig, out=y)
+            np.ldexp(y, self.c_f, out=y)
         else:
-            np.ldexp(x, f, out=y)
+            np.ldexp(x, self.c_f, out=y)
         if rm is Rounding.NEAREST or rm is Rounding.ROUND:
             # keep inf out of y - floor(y); any |y| >= 2**117 is an integer == 0 mod 2**64
-            np.clip(y, -_BIG, _BIG, out=y)
+            np.maximum(y, self.c_mbig, out=y)
+            np.minimum(y, self.c_big, out=y)
         if rm is Rounding.FLOOR:
             np.floor(y, out=y)
         elif rm is Rounding.ZERO:
@@ -94,14 +107,14 @@ class Quantizer:
             fl = self.f1
             np.floor(y, out=fl)
             np.subtract(y, fl, out=y)                 # exact except y in (-0.5, 0), harmless
-            np.greater_equal(y, 0.5, out=self.b0)
+            np.greater_equal(y, self.c_half, out=self.b0)
             np.add(fl, self.b0, out=y)
         else:  # ROUND: work on |y| (remainder exact), restore sign from x
             fl = self.f1
             np.absolute(y, out=y)
             np.floor(y, out=fl)
             np.subtract(y, fl, out=y)
-            np.greater_equal(y, 0.5, out=self.b0)
+            np.greater_equal(y, self.c_half, out=self.b0)
             np.add(fl, self.b0, out=y)
             np.copysign(y, x, out=y)
 
@@ -127,41 +140,42 @@ class Quantizer:
         np.isnan(y, out=b0)
         if counter is not None:
             counter[0] += np.count_nonzero(b0)
-        np.copyto(y, 0.0, where=b0)
-        np.greater(y, self.hi_f, out=b0)
-        np.less(y, self.lo_f, out=b1)
+        np.copyto(y, self.c_zero, where=b0)
+        np.greater(y, self.c_hi_f, out=b0)
+        np.less(y, self.c_lo_f, out=b1)
         if counter is not None:
             counter[0] += np.count_nonzero(b0) + np.count_nonzero(b1)
         if self.overflow is Overflow.SATURATE:
-            np.clip(y, self.lo_f, self.hi_f, out=y)
+            np.maximum(y, self.c_lo_f, out=y)
+            np.minimum(y, self.c_hi_f, out=y)
             np.copyto(out, y, casting="unsafe")
             if not self.hi_exact:
-                np.copyto(out, self.hi, where=b0)
+                np.copyto(out, self.c_hi, where=b0)
             return out
         # wrap: y is an exact integer double; reduce it modulo 2**64 in two 32-bit halves
         np.isinf(y, out=b1)
-        np.copyto(y, 0.0, where=b1)
+        np.copyto(y, self.c_zero, where=b1)
         lo32 = self.f1
-        np.fmod(y, _TWO32, out=lo32)
-        np.less(lo32, 0.0, out=b1)
-        np.add(lo32, _TWO32, out=lo32, where=b1)     # lo32 in [0, 2**32)
+        np.fmod(y, self.c_two32, out=lo32)
+        np.less(lo32, self.c_zero, out=b1)
+        np.add(lo32, self.c_two32, out=lo32, where=b1)     # lo32 in [0, 2**32)
         np.subtract(y, lo32, out=y)                   # exact multiple of 2**32
-        np.ldexp(y, -32, out=y)
-        np.fmod(y, _TWO32, out=y)                     # high half, |.| < 2**32
+        np.ldexp(y, self.c_m32, out=y)
+        np.fmod(y, self.c_two32, out=y)                     # high half, |.| < 2**32
         i0, i1 = self.i0, self.i1
         np.copyto(i0, y, casting="unsafe")
-        np.left_shift(i0, 32, out=i0)
+        np.left_shift(i0, self.c_32i, out=i0)
         np.copyto(i1, lo32, casting="unsafe")
         np.add(i0, i1, out=i0)                        # == value mod 2**64 as int64
         w = self.fmt.word_bits
         if self.fmt.signed and w == 64:
             np.copyto(out, i0)
         elif self.fmt.signed:
-            np.add(i0, self.w_off, out=out)
-            np.bitwise_and(out, self.w_mask, out=out)
-            np.subtract(out, self.w_off, out=out)
+            np.add(i0, self.c_w_off, out=out)
+            np.bitwise_and(out, self.c_w_mask, out=out)
+            np.subtract(out, self.c_w_off, out=out)
         else:
-            np.bitwise_and(i0, self.w_mask, out=out)
+            np.bitwise_and(i0, self.c_w_mask, out=out)
         return out
 
 
