@@ -10,6 +10,10 @@ It is a continuous-time controller (an analog circuit): :func:`derivatives` give
 derivative for a measured y and reference v, :func:`control` its output. :func:`step` advances it one
 sample with RK4 sub-steps and y held, for sampled use. State layout (``STATE_NAMES``):
 [yq, uq, T11, T12, T22, c1, c2, theta1, theta2].
+
+``estimator='rls'`` replaces the network by continuous-time least squares (the baseline):
+dtheta/dt = P phi (x - phi' theta), dP/dt = -P phi phi' P, P(0) = rls_p0 I, with P held in the
+T11, T12, T22 slots (c1, c2 unused).
 """
 from __future__ import annotations
 
@@ -38,8 +42,12 @@ class FirstOrderImage:
     u_max: float = math.inf
     substeps: int = 10
     ts_s: float = 0.01
+    estimator: str = "hopfield"
+    rls_p0: float = 1.0
 
     def __post_init__(self):
+        if self.estimator not in ("hopfield", "rls"):
+            raise ValueError(f"estimator must be 'hopfield' or 'rls', got {self.estimator!r}")
         for name in ("pstar_pole", "q_pole", "alpha_rad_s", "lam", "ts_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
@@ -86,6 +94,8 @@ def reset(state: FirstOrderState) -> None:
     """Filters and T, C to zero; theta to theta0."""
     state.x[...] = 0.0
     state.x[7], state.x[8] = state.image.theta0
+    if state.image.estimator == "rls":
+        state.x[2] = state.x[4] = state.image.rls_p0
     state.u = 0.0
 
 
@@ -104,6 +114,18 @@ def derivatives(image: FirstOrderImage, xc, y: float, v: float, out) -> float:
     phi2 = yq                   # y / q
     out[0] = -q0 * yq + y
     out[1] = -q0 * uq + u
+    if image.estimator == "rls":
+        p11, p12, p22 = t11, t12, t22
+        e = uq - (phi1 * th1 + phi2 * th2)
+        g1 = p11 * phi1 + p12 * phi2          # P phi
+        g2 = p12 * phi1 + p22 * phi2
+        out[2] = -g1 * g1                     # dP/dt = -P phi phi' P
+        out[3] = -g1 * g2
+        out[4] = -g2 * g2
+        out[5] = out[6] = 0.0
+        out[7] = g1 * e
+        out[8] = g2 * e
+        return u
     out[2] = al * (-phi1 * phi1 - t11)     # eq. 3-11 through alpha/(s+alpha)
     out[3] = al * (-phi1 * phi2 - t12)
     out[4] = al * (-phi2 * phi2 - t22)

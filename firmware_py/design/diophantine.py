@@ -119,8 +119,13 @@ def find_hk(p, r, pstar, q, *, allow_nonminimum_phase: bool = False) -> Diophant
             "plant numerator r(s) has zeros in the closed right half-plane (non-minimum phase): the "
             "controller cancels r(s), so the closed loop would be internally unstable (thesis ch. II.C)")
     s = sylvester_matrix(p, r)
+    if m > 0:
+        rp, rr = np.roots(p), np.roots(r)
+        gap = np.min(np.abs(rp[:, None] - rr[None, :]) / np.maximum(1.0, np.abs(rr[None, :])))
+    else:
+        gap = np.inf
     cond = np.linalg.cond(s)
-    if not np.isfinite(cond) or cond > 1e12:
+    if gap < 1e-7 or not np.isfinite(cond) or cond > 1e15:
         raise DesignError("Sylvester matrix is singular: p(s) and r(s) share a root (not coprime)")
     r1 = r[0]
     rhs = np.polymul(q, np.polysub(p, np.polymul(pstar, r) / r1))

@@ -22,7 +22,7 @@ from .realization import controllable_canonical, discretize
 __all__ = ["ChannelSpec", "ChannelImage", "build_image", "NEURONS", "INTEGRATORS", "ESTIMATORS"]
 
 NEURONS = ("linear", "saturation", "sigmoid", "tanh")
-INTEGRATORS = ("exact", "euler", "rk4", "rkf45")
+INTEGRATORS = ("exact", "euler", "rk4", "rkf45", "implicit")
 ESTIMATORS = ("hopfield", "rls")
 IMAGE_VERSION = 1
 
@@ -48,7 +48,8 @@ class ChannelSpec:
     maxval : float
         Neuron bound for saturation/sigmoid/tanh (inf: unbounded saturation = linear).
     integrator : str
-        'exact' (matrix exponential, linear/saturation only), 'euler', 'rk4' or 'rkf45'.
+        'exact' (matrix exponential, linear/saturation only), 'euler', 'rk4', 'implicit'
+        (backward-Euler sub-steps, A-stable) or 'rkf45'.
     substeps : int
         Fixed sub-steps per sample for 'euler'/'rk4'.
     rkf_tol : float
@@ -240,7 +241,7 @@ def _check_spec(spec: ChannelSpec) -> None:
         raise DesignError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {spec.integrator!r}")
     if spec.estimator not in ESTIMATORS:
         raise DesignError(f"estimator must be one of {', '.join(ESTIMATORS)}, got {spec.estimator!r}")
-    if spec.integrator == "exact" and spec.neuron not in ("linear", "saturation"):
+    if spec.integrator in ("exact", "implicit") and spec.neuron not in ("linear", "saturation"):
         raise DesignError(f"exact integration needs a linear or saturation neuron, not {spec.neuron!r} (use rkf45)")
     if spec.neuron in ("sigmoid", "tanh") and not math.isfinite(spec.maxval):
         raise DesignError(f"a {spec.neuron} neuron needs a finite maxval")

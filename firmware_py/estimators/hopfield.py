@@ -16,6 +16,10 @@ Integrators over one sample Ts:
   needs lam |eig(T)| h below 2 (Euler) or 2.78 (RK4); since -T is positive semi-definite its trace
   bounds |eig(T)|, and ``state.stab_max`` records the largest lam tr(-T) h seen, ``state.stab_violations``
   the ticks where it exceeded the limit.
+- ``implicit``: ``substeps`` backward-Euler sub-steps (I - h lam T) U+ = U + h lam C, then V = g(U):
+  A-stable for any lam |eig(T)| h because -T is positive semi-definite (I - h lam T is symmetric
+  positive definite, solved by an in-place Cholesky factorization once per sample). For the
+  saturation neuron each sub-step clips, the thesis's saturation method at sub-step resolution.
 - ``rkf45``: adaptive Runge-Kutta-Fehlberg 4(5) with relative tolerance ``rkf_tol`` (HOPFIELD.M's
   ODE45 approach), the reference for sigmoid/tanh neurons.
 """
@@ -31,7 +35,7 @@ __all__ = ["HopfieldState", "init", "reset", "update", "apply_gp_bound", "energy
            "INTEGRATOR_CODES"]
 
 NEURON_CODES = {"linear": 0, "saturation": 1, "sigmoid": 2, "tanh": 3}
-INTEGRATOR_CODES = {"exact": 0, "euler": 1, "rk4": 2, "rkf45": 3}
+INTEGRATOR_CODES = {"exact": 0, "euler": 1, "rk4": 2, "rkf45": 3, "implicit": 4}
 _STAB_LIMIT = {1: 2.0, 2: 2.785}
 
 # Fehlberg 4(5) tableau (nodes, stage weights, 4th- and 5th-order weights)
@@ -77,6 +81,7 @@ class HopfieldState:
         self.y4 = np.zeros(n, dtype=dtype)
         self.y5 = np.zeros(n, dtype=dtype)
         self.tmp = np.zeros(n, dtype=dtype)
+        self.chol = np.zeros((n, n), dtype=dtype)
         self.stab_max = 0.0
         self.stab_violations = 0
         self.rkf_steps = 0
@@ -197,8 +202,52 @@ def update(state: HopfieldState, t_mat: np.ndarray, c_vec: np.ndarray, phi=None,
                 u += k[0]
         _g_into(state, u, state.theta)
         return
+    if code == 4:
+        _implicit(state, t_mat, c_vec)
+        return
     _rkf45(state, t_mat, c_vec)
     _g_into(state, state.u, state.theta)
+
+
+def _implicit(state: HopfieldState, t_mat, c_vec) -> None:
+    # backward Euler: (I - h lam T) U+ = U + h lam C; the matrix is SPD for negative semi-definite T
+    n = state.n
+    hl = float(state.h) * float(state.lam)
+    a = state.chol
+    np.multiply(t_mat, -hl, out=a)
+    for i in range(n):
+        a[i, i] += 1.0
+    # in-place Cholesky a = L L' (lower triangle holds L)
+    for j in range(n):
+        d = float(a[j, j])
+        for kk in range(j):
+            d -= float(a[j, kk]) ** 2
+        d = math.sqrt(d) if d > 0.0 else 1e-300
+        a[j, j] = d
+        for i in range(j + 1, n):
+            s = float(a[i, j])
+            for kk in range(j):
+                s -= float(a[i, kk]) * float(a[j, kk])
+            a[i, j] = s / d
+    u = state.u
+    b = state.tmp
+    np.multiply(c_vec, hl, out=state.y_stage)
+    for _ in range(state.substeps):
+        np.add(u, state.y_stage, out=b)
+        for i in range(n):                      # forward: L z = b
+            s = float(b[i])
+            for kk in range(i):
+                s -= float(a[i, kk]) * float(b[kk])
+            b[i] = s / float(a[i, i])
+        for i in range(n - 1, -1, -1):          # backward: L' u = z
+            s = float(b[i])
+            for kk in range(i + 1, n):
+                s -= float(a[kk, i]) * float(b[kk])
+            b[i] = s / float(a[i, i])
+        if state.neuron == 1:
+            np.clip(b, -state.maxval, state.maxval, out=b)
+        u[...] = b
+    _g_into(state, u, state.theta)
 
 
 def _rkf45(state: HopfieldState, t_mat, c_vec) -> None:
@@ -259,3 +308,23 @@ def energy(state: HopfieldState, t_mat: np.ndarray, c_vec: np.ndarray) -> float:
     """Hopfield energy E = -1/2 V'TV - C'V (eq. 3-4) of the current estimate (for monitoring)."""
     v = state.theta
     return float(-0.5 * v @ (t_mat @ v) - c_vec @ v)
+
+
+def standalone(theta0, *, lam: float = 1.0, neuron: str = "linear", maxval: float = math.inf,
+               integrator: str = "exact", substeps: int = 10, rkf_tol: float = 1e-6, ts_s: float = 0.1,
+               dtype=np.float64) -> HopfieldState:
+    """A Hopfield network of len(theta0) neurons outside a DAC channel (the two-neuron study).
+
+    Parameters mirror :class:`~firmware_py.design.ChannelSpec`.
+    """
+    from types import SimpleNamespace
+    if neuron not in NEURON_CODES:
+        raise ValueError(f"neuron must be one of {', '.join(NEURON_CODES)}, got {neuron!r}")
+    if integrator not in INTEGRATOR_CODES:
+        raise ValueError(f"integrator must be one of {', '.join(INTEGRATOR_CODES)}, got {integrator!r}")
+    if integrator in ("exact", "implicit") and neuron not in ("linear", "saturation"):
+        raise ValueError(f"exact integration needs a linear or saturation neuron, not {neuron!r}")
+    spec = SimpleNamespace(neuron=neuron, integrator=integrator, lam=lam, maxval=maxval, ts_s=ts_s,
+                           substeps=substeps, rkf_tol=rkf_tol)
+    image = SimpleNamespace(spec=spec, n_params=len(theta0), theta0=np.asarray(theta0, dtype=np.float64))
+    return HopfieldState(image, dtype)
