@@ -13,7 +13,11 @@ channel, ``ACT_`` actuators, ``ADP_`` adaptation, ``WD_`` watchdog, ``SNS_`` sen
 Defaults reproduce the thesis's improved AUV run (ch. IV.D.4, AUVPATH1.M): Kx = 0.5, Ky = 0.1,
 K_psi = 0.63, Kz = 0.5, reference models Butterworth 0.2 rad/s, observers 0.8 rad/s, weight-filter pole
 alpha = 1 rad/s (AUVPATH1.M ``pole=1``), g_p bound beta = 1/5 (AUVPATH1.M ``gc/5``), surfaces +-0.4 rad,
-shaft 110..750 RPM; the Hopfield gains lambda are this project's choice (see ``firmware_py.vehicle``).
+shaft 110..750 RPM. Hopfield gains lambda: AUVPATH1.M uses 1 for every channel; here course 1,
+depth 100 and surge 1e-3, because the eigenvalues of T scale with the squared regressor (course rate
+~0.1 rad/s, depth rate ~0.5 ft/s, shaft ~400 RPM): lambda = 1 on the surge channel lets its estimate
+jump to the poorly excited least-squares solution (shaft saturated 63 % of the schedule mission against
+38 % with 1e-3), and depth 100 holds the depth error after 60 s below 0.5 ft in steady legs.
 """
 from __future__ import annotations
 
@@ -61,13 +65,13 @@ PARAMS = (
     _p("CRS_REF_BW", "rad/s", 0.01, 5.0, 0.2, "course reference model p*_c Butterworth bandwidth", True),
     _p("CRS_OBS_BW", "rad/s", 0.01, 20.0, 0.8, "course observer q_c Butterworth bandwidth", True),
     _p("CRS_ALPHA", "rad/s", 0.001, 100.0, 1.0, "course weight-filter pole alpha (eq. 3-11)", True),
-    _p("CRS_LAMBDA", "1", 1e-3, 1e12, 1e4, "course Hopfield gain lambda", True),
+    _p("CRS_LAMBDA", "1", 1e-6, 1e12, 1.0, "course Hopfield gain lambda", True),
     _p("CRS_BETA", "1", 0.01, 1.0, 0.2, "course g_p bound: |g_p| >= beta |g_p_hat|", True),
     # depth-rate channel: planes -> z_dot
     _p("DEP_REF_BW", "rad/s", 0.01, 5.0, 0.2, "depth reference model p*_d Butterworth bandwidth", True),
     _p("DEP_OBS_BW", "rad/s", 0.01, 20.0, 0.8, "depth observer q_d Butterworth bandwidth", True),
     _p("DEP_ALPHA", "rad/s", 0.001, 100.0, 1.0, "depth weight-filter pole alpha (eq. 3-11)", True),
-    _p("DEP_LAMBDA", "1", 1e-3, 1e12, 1e2, "depth Hopfield gain lambda", True),
+    _p("DEP_LAMBDA", "1", 1e-6, 1e12, 100.0, "depth Hopfield gain lambda", True),
     _p("DEP_BETA", "1", 0.01, 1.0, 0.2, "depth g_p bound: |g_p| >= beta |g_p_hat|", True),
     _p("DEP_ZDOT_MODE", "enum", 0, 1, 1, "depth rate: 0 sensor z_dot (eq. 4-10), 1 depth difference (eq. 4-11)"),
     # surge channel: shaft RPM -> u

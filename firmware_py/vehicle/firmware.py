@@ -203,6 +203,7 @@ def reset(state: VehicleState) -> None:
     state.faults_latched = 0
     state.tick = 0
     state.mission_t = 0.0
+    state.mission_ticks = 0
     state.mission_clock = False
     state.mission_index = 0
     state.failsafe_from_mission = False
@@ -388,7 +389,8 @@ def step(state: VehicleState, sensors, fresh: bool, actuators_out) -> None:
     st.y_crs, st.y_dep, st.y_spd = y_crs, y_dep, y_spd
     _telemetry(st, actuators_out)
     if st.mission_clock:
-        st.mission_t += st.ts
+        st.mission_ticks += 1
+        st.mission_t = st.mission_ticks * st.ts
     st.tick += 1
 
 
@@ -512,6 +514,7 @@ def command(state: VehicleState, name: str, value=None) -> tuple:
             return False, f"MISSION refused: active faults {Fault(st.faults_active)!r}"
         st.mode = Mode.MISSION
         st.mission_t = 0.0
+        st.mission_ticks = 0
         st.mission_clock = True
         st.mission_index = 0
         return True, ""
@@ -534,7 +537,9 @@ def command(state: VehicleState, name: str, value=None) -> tuple:
         n_items = st.n_seg  # schedule rows, or waypoints (n - 1 legs + the last waypoint)
         if i != value or not 0 <= i < n_items:
             return False, f"mission item {value!r} outside 0..{n_items - 1}"
-        st.mission_t = float(st.seg[i, 0])
+        st.mission_ticks = int(round(float(st.seg[i, 0]) / st.ts))
+        st.mission_t = st.mission_ticks * st.ts
+        st.mission_index = i
         return True, ""
     return False, f"unknown command {name!r} (known: {', '.join(COMMANDS)})"
 
@@ -590,5 +595,6 @@ def apply_mission(state: VehicleState, mission) -> tuple:
     except ValueError as exc:
         return False, str(exc)
     state.mission_t = 0.0
+    state.mission_ticks = 0
     state.mission_index = 0
     return True, ""

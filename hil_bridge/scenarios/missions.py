@@ -1,0 +1,257 @@
+"""The thesis's AUV missions (ch. IV.D.4): Table 4-4 schedule and Table 4-5 waypoints, with metrics.
+
+:func:`run_mission` builds the parameter table (defaults: the improved run, Ky 0.1, K_psi 0.63), the
+mission store, the vehicle image (initial theta from the identified first-order models of
+:func:`hil_bridge.scenarios.sysid_study.initial_channel_models` with bow = -stern, or the thesis's fits),
+the plant (NPS AUV at trim, 2 ft/s, at the origin heading north) and runs the lockstep runner:
+tick 0 boots the firmware (BOOT -> STANDBY), tick 1 arms and starts the MISSION (mission time 0).
+
+Metrics (:func:`mission_metrics`, over the MISSION ticks):
+
+- ``range_ft``: horizontal distance vehicle -> reference point (AUVPATH1.M's R): mean, max, p95, and
+  mean/max after ``resolve_time_s``;
+- ``resolve_time_s``: first mission time at which the range is below 5 ft and then stays below 10 ft
+  for 20 s (None if never);
+- ``depth_err_ft``: |z_ref - z|: mean, max after 60 s, and ``max_after_60s_steady``: the same excluding
+  commanded depth changes (reference depth rate != 0) and the 20 s after each;
+- ``follow_err_ft``: mean |range to the following point|, the point R0 behind the reference point that
+  the vehicle is asked to track (equals the range for R0 = 0);
+- ``cross_track_ft``: mean and max distance to the reference path (the polyline of the reference
+  point's positions);
+- ``saturation_fraction`` per actuator (output at a limit), ``theta_final`` per channel,
+  ``theta_max_abs`` per channel, ``faults`` (latched bits by name, counters).
+"""
+from __future__ import annotations
+
+import math
+import sys
+import time
+
+import numpy as np
+
+from firmware_py import vehicle
+from firmware_py.design.vehicle_image import THESIS_MODELS, build_vehicle_image
+from firmware_py.params import ParamTable
+from hil_bridge.runner import InProcessLink, make_plant, run_lockstep
+
+__all__ = ["MISSIONS", "LINKS", "TARGETS", "mission_params", "build_mission", "run_mission", "mission_metrics",
+           "r0_sweep", "CLI_PARAMS", "resolve_time"]
+
+MISSIONS = ("schedule", "waypoints")
+LINKS = ("inproc",)
+TARGETS = ("f64", "f32")
+#: CLI flag -> parameter name (defaults and ranges come from the parameter table)
+CLI_PARAMS = {"kx": "PF_KX", "ky": "PF_KY", "kpsi": "PF_KPSI", "kz": "PF_KZ", "look_ahead": "PF_R0"}
+
+
+def mission_params(**overrides) -> ParamTable:
+    """Parameter table with overrides {PARAM_NAME: value}; ValueError (the table's reason) if refused."""
+    p = ParamTable()
+    for name, v in overrides.items():
+        if v is None:
+            continue
+        ok, why = p.set(name, v)
+        if not ok:
+            raise ValueError(why)
+    return p
+
+
+def build_mission(kind: str) -> vehicle.MissionStore:
+    """The thesis mission ``schedule`` (Table 4-4, start (20, 20, 20) ft, heading 0) or ``waypoints``."""
+    if kind == "schedule":
+        return vehicle.MissionStore.schedule(vehicle.thesis_schedule())
+    if kind == "waypoints":
+        return vehicle.MissionStore.waypoints(vehicle.thesis_waypoints())
+    raise ValueError(f"mission must be one of {', '.join(MISSIONS)}, not {kind!r}")
+
+
+def _models(which):
+    if which == "thesis":
+        return THESIS_MODELS
+    if which == "identified":
+        from hil_bridge.scenarios.sysid_study import initial_channel_models
+        return initial_channel_models(2.0, bow="opposite")
+    if isinstance(which, dict):
+        return which
+    raise ValueError(f"models must be 'identified', 'thesis' or a dict, not {which!r}")
+
+
+def resolve_time(t, rng, below=5.0, stay=10.0, hold_s=20.0):
+    """First t where rng < below and rng stays < stay for hold_s afterwards (None if never)."""
+    t = np.asarray(t)
+    rng = np.asarray(rng)
+    above = rng >= stay
+    # index of the next sample >= stay after each sample (n if none)
+    n = len(t)
+    nxt = np.full(n + 1, n)
+    for i in range(n - 1, -1, -1):
+        nxt[i] = i if above[i] else nxt[i + 1]
+    for i in np.flatnonzero(rng < below):
+        j = nxt[i]
+        t_end = t[j] if j < n else math.inf
+        if t_end - t[i] >= hold_s and (j < n or t[-1] - t[i] >= hold_s):
+            return float(t[i])
+    return None
+
+
+def _polyline_distance(px, py, path_x, path_y):
+    """Distance of each point (px, py) to the polyline path (vectorised over the path's segments)."""
+    ax, ay = path_x[:-1], path_y[:-1]
+    bx, by = path_x[1:], path_y[1:]
+    dx, dy = bx - ax, by - ay
+    l2 = dx * dx + dy * dy
+    l2[l2 == 0] = 1e-12
+    out = np.empty(len(px))
+    for i in range(len(px)):
+        s = np.clip(((px[i] - ax) * dx + (py[i] - ay) * dy) / l2, 0.0, 1.0)
+        out[i] = np.sqrt(np.min((ax + s * dx - px[i]) ** 2 + (ay + s * dy - py[i]) ** 2))
+    return out
+
+
+def mission_metrics(result, r0_ft: float = 0.0) -> dict:
+    """Metrics of a mission run (see the module docstring)."""
+    tel = result.telem
+    mode = tel("mode")
+    sel = mode == vehicle.Mode.MISSION
+    t = tel("mission_t_s")[sel]
+    rng = tel("range_ft")[sel]
+    x, y, z = tel("x_ft")[sel], tel("y_ft")[sel], tel("z_ft")[sel]
+    rx, ry, rz, rpsi = tel("ref_x_ft")[sel], tel("ref_y_ft")[sel], tel("ref_z_ft")[sel], tel("ref_psi_rad")[sel]
+    rzd = tel("ref_zdot_fps")[sel]
+    tr = resolve_time(t, rng)
+    after = t >= tr if tr is not None else np.zeros(len(t), bool)
+    dz = np.abs(rz - z)
+    late = t >= 60.0
+    changing = np.abs(rzd) > 1e-9
+    quiet = late.copy()
+    for i in np.flatnonzero(changing):
+        quiet &= ~((t >= t[i]) & (t <= t[i] + 20.0))
+    fx, fy = rx - r0_ft * np.cos(rpsi), ry - r0_ft * np.sin(rpsi)
+    follow = np.hypot(fx - x, fy - y)
+    step = max(1, int(round(1.0 / result.ts_s)))     # path sampled at 1 s for the cross-track distance
+    ct = _polyline_distance(x[::step], y[::step], rx, ry)
+    act = result.actuators[sel]
+    lim_lo = np.array([-1, -1, -1, -1, 0.0])
+    p = result.info.get("params", {})
+    surf = p.get("ACT_SURF_MAX", 0.4)
+    rpm_lo, rpm_hi = p.get("ACT_RPM_MIN", 110.0), p.get("ACT_RPM_MAX", 750.0)
+    sat = {
+        "stern_rudder": float(np.mean(np.abs(act[:, 0]) >= surf - 1e-9)),
+        "stern_planes": float(np.mean(np.abs(act[:, 2]) >= surf - 1e-9)),
+        "shaft": float(np.mean((act[:, 4] <= rpm_lo + 1e-9) | (act[:, 4] >= rpm_hi - 1e-9))),
+    }
+    del lim_lo
+    theta_final, theta_max = {}, {}
+    for pre, ch in (("crs", "course"), ("dep", "depth"), ("spd", "surge")):
+        th = np.column_stack([tel(f"{pre}_h1"), tel(f"{pre}_k1"), tel(f"{pre}_gp")])[sel]
+        theta_final[ch] = [float(v) for v in th[-1]]
+        theta_max[ch] = float(np.max(np.abs(th))) if np.all(np.isfinite(th)) else None
+    last = result.telemetry[-1]
+    ti = vehicle.TELEMETRY_INDEX
+    latched = int(last[ti["faults_latched"]])
+    return {
+        "range_ft": {
+            "mean": float(np.mean(rng)), "max": float(np.max(rng)), "p95": float(np.percentile(rng, 95)),
+            "mean_before_resolve": float(np.mean(rng[~after])) if np.any(~after) else None,
+            "max_before_resolve": float(np.max(rng[~after])) if np.any(~after) else None,
+            "mean_after_resolve": float(np.mean(rng[after])) if np.any(after) else None,
+            "max_after_resolve": float(np.max(rng[after])) if np.any(after) else None,
+        },
+        "resolve_time_s": tr,
+        "depth_err_ft": {
+            "mean": float(np.mean(dz)),
+            "max_after_60s": float(np.max(dz[late])) if np.any(late) else None,
+            "max_after_60s_steady": float(np.max(dz[quiet])) if np.any(quiet) else None,
+        },
+        "follow_err_ft": {"mean": float(np.mean(follow)), "max": float(np.max(follow))},
+        "cross_track_ft": {"mean": float(np.mean(ct)), "max": float(np.max(ct))},
+        "saturation_fraction": sat,
+        "theta_final": theta_final,
+        "theta_max_abs": theta_max,
+        "faults": {
+            "latched": [f.name for f in vehicle.Fault if f.value and latched & f.value],
+            "active": int(last[ti["faults_active"]]),
+            "input_rejects": int(last[ti["input_rejects"]]),
+            "watchdog_trips": int(last[ti["watchdog_trips"]]),
+            "gp_bound_hits": int(last[ti["gp_bound_hits"]]),
+            "sat_freezes": int(last[ti["sat_freezes"]]),
+            "overflow_count": int(last[ti["overflow_count"]]),
+        },
+    }
+
+
+def run_mission(kind: str = "schedule", ky=None, kpsi=None, kx=None, kz=None, look_ahead=None,
+                duration: float = 300.0, ts: float = 0.1, target: str = "f64", link: str = "inproc",
+                models="identified", params: ParamTable | None = None, progress: bool = False,
+                link_obj=None, commands=()):
+    """Fly one thesis mission in-process; returns (summary dict, RunResult).
+
+    Parameters
+    ----------
+    kind : {"schedule", "waypoints"}
+    ky, kpsi, kx, kz, look_ahead : float, optional
+        Path-follower overrides (None: the parameter table's defaults).
+    duration, ts : float
+        Mission length and firmware/plant step (s).
+    target : {"f64", "f32"}
+    link : {"inproc"}
+    models : "identified", "thesis" or {channel: (num, den)}
+    params : ParamTable, optional
+        Full table (the overrides are applied on top).
+    link_obj : Link, optional
+        A link object instead of a new in-process link (fault-injection tests).
+    commands : iterable of (tick, name, value)
+        Extra operator commands.
+    """
+    if kind not in MISSIONS:
+        raise ValueError(f"mission must be one of {', '.join(MISSIONS)}, not {kind!r}")
+    if link not in LINKS:
+        raise ValueError(f"link must be one of {', '.join(LINKS)} (others are added with their issues), not {link!r}")
+    if target not in TARGETS:
+        raise ValueError(f"target must be one of {', '.join(TARGETS)}, not {target!r}")
+    for name, v in (("duration", duration), ("ts", ts)):
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ValueError(f"--{name} must be a positive number of seconds, got {v!r}")
+    if ts > 1.0:
+        raise ValueError(f"--ts must be at most 1 s, got {ts}")
+    ticks = int(round(duration / ts)) + 1
+    if ticks > 2_000_000:
+        raise ValueError(f"--duration / --ts gives {ticks} ticks; at most 2000000")
+    p = params.copy() if params is not None else ParamTable()
+    for flag, name in CLI_PARAMS.items():
+        v = {"kx": kx, "ky": ky, "kpsi": kpsi, "kz": kz, "look_ahead": look_ahead}[flag]
+        if v is not None:
+            ok, why = p.set(name, v)
+            if not ok:
+                raise ValueError(why)
+    mission = build_mission(kind)
+    mdl = _models(models)
+    image = build_vehicle_image(p, mission, ts, target=target, models=mdl)
+    fw = vehicle.init(image)
+    plant, sensors = make_plant(2.0)
+    lk = link_obj if link_obj is not None else InProcessLink()
+    cmds = [(1, "arm", None), (1, "mode", "MISSION")] + list(commands)
+    res = run_lockstep(plant, sensors, fw, lk, ticks=ticks, commands=cmds, progress=progress)
+    res.info["params"] = p.to_dict()
+    summary = {
+        "mission": kind, "target": target, "link": lk.name, "ticks": res.ticks, "ts_s": ts,
+        "duration_s": duration,
+    }
+    summary.update(mission_metrics(res, p.get("PF_R0")))
+    summary["gains"] = {"kx": p.get("PF_KX"), "ky": p.get("PF_KY"), "kpsi": p.get("PF_KPSI"), "kz": p.get("PF_KZ"),
+                        "look_ahead_ft": p.get("PF_R0")}
+    summary["models"] = {ch: [list(map(float, n)), list(map(float, d))] for ch, (n, d) in image.models.items()}
+    summary["wall_time_s"] = res.wall_s
+    summary["ticks_per_s"] = res.ticks_per_s
+    return summary, res
+
+
+def r0_sweep(r0_values=(0, 2, 4, 6, 8, 10, 12), kind="waypoints", **kw) -> list:
+    """Mission summaries for each following range R0 (ft)."""
+    rows = []
+    for r0 in r0_values:
+        s, _ = run_mission(kind, look_ahead=float(r0), **kw)
+        rows.append({"r0_ft": float(r0), "range_mean_ft": s["range_ft"]["mean"],
+                     "follow_err_mean_ft": s["follow_err_ft"]["mean"], "cross_track_mean_ft": s["cross_track_ft"]["mean"],
+                     "cross_track_max_ft": s["cross_track_ft"]["max"], "range_max_ft": s["range_ft"]["max"]})
+    return rows
