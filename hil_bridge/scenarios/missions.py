@@ -90,7 +90,7 @@ def resolve_time(t, rng, below=5.0, stay=10.0, hold_s=20.0):
         j = nxt[i]
         t_end = t[j] if j < n else math.inf
         if t_end - t[i] >= hold_s and (j < n or t[-1] - t[i] >= hold_s):
-            return float(t[i])
+            return round(float(t[i]), 6)
     return None
 
 
