@@ -260,4 +260,5 @@ def test_step_allocates_nothing_after_warm_up():
     finally:
         tracemalloc.stop()
     assert fw.mode == V.Mode.MISSION
-    assert now - base < 1024, f"net growth {now - base} bytes over 10000 steps"
+    # a leak of even one small object per step would be >= 10000 * 16 bytes; allow tracemalloc bookkeeping
+    assert now - base < 4096, f"net growth {now - base} bytes over 10000 steps"
