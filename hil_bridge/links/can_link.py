@@ -1,0 +1,472 @@
+"""The CAN link: plant and firmware endpoints and the lockstep/realtime frame protocol over HIL_SYNC.
+
+Frames (all from ``hil_bridge/can/auv_hil.dbc``, E2E-protected, see :mod:`hil_bridge.can.codec`):
+
+========  ===============  =================================================================
+tick k    sender           frames, in this order
+========  ===============  =================================================================
+1         plant            HIL_SYNC (tick k; reset = 1 at the first tick; run = 1), 8 SENS_*
+2         firmware         3 ACT_* (tick k) as soon as its step k is done
+3         firmware         every :func:`status_every` ticks: FW_STATUS, FW_COUNTERS, 3 THETA_* (FD)
+end       plant            HIL_SYNC (tick n, run = 0): the run is over, the firmware exits
+========  ===============  =================================================================
+
+Before tick 0 the firmware announces itself with FW_STATUS + FW_COUNTERS (mode BOOT, tick 0) every
+50 ms; the plant starts tick 0 only after it accepted them (bounded wait), so no frame of tick 0 is lost
+to a node that has not connected yet.
+
+Lockstep: the plant sends tick k and advances only when every ACT_* frame of tick k was accepted
+(:meth:`PlantCanEndpoint.wait_actuators`, bounded). The firmware steps tick k as soon as all 8 sensor
+frames of tick k were accepted (fresh); otherwise at its deadline, not fresh: ``sensor_wait_s`` after the
+HIL_SYNC of tick k, or ``tick_timeout_s`` after its previous step when no HIL_SYNC of tick k came (the
+plant is silent: the firmware's own watchdog clock keeps ticking, so it reaches FAILSAFE after
+``WD_STALE_TICKS`` such ticks). A HIL_SYNC of a later tick ends the wait for tick k at once.
+
+Realtime uses the same frames; the plant sends on its wall-clock timer (period Ts / time scale) and
+applies whatever actuator frames of tick k arrived before the next period starts.
+
+Bus errors (hub gone, socket closed) raise :class:`BusLost` with a one-line reason.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from hil_bridge.can.codec import Transmitter, firmware_receiver, group_layouts, plant_receiver, Reason
+
+__all__ = ["BusLost", "PlantCanEndpoint", "FirmwareCanEndpoint", "CanLink", "frame_bits_worst", "bus_load",
+           "status_every", "CLASSIC_FRAMES_PER_S", "SYNC_ID"]
+
+#: 1 Mbit/s classic CAN, 8-byte standard frames, worst-case bit stuffing (135 bits each)
+CLASSIC_FRAMES_PER_S = 1e6 / 135.0
+SYNC_ID = group_layouts("sync")[0].frame_id
+
+
+class BusLost(Exception):
+    """The bus failed (send or receive raised): the message is the one-line reason."""
+
+
+def status_every(ts_s: float) -> int:
+    """Ticks between status/theta transmissions (the DBC's 100 ms cycle time, at least every tick)."""
+    return max(1, int(round(0.1 / float(ts_s))))
+
+
+def frame_bits_worst(length: int, is_fd: bool = False) -> int:
+    """Bits on the wire of one standard-ID data frame with worst-case stuffing, interframe space included.
+
+    Classic CAN: ``8 n + 44 + floor((34 + 8 n - 1) / 4) + 3`` (135 bits for 8 bytes, so 1 Mbit/s carries
+    7 407 such frames/s). CAN FD without bit-rate switch (the whole frame at the nominal 1 Mbit/s):
+    22 arbitration/control bits (SOF, 11-bit ID, RRS, IDE, FDF, res, BRS, ESI, DLC) and 8 n data bits
+    with dynamic stuffing ``floor((22 + 8 n - 1) / 4)``; stuff count 4 bits; CRC-17 (n <= 16) or CRC-21;
+    fixed stuff bits ``ceil((4 + crc) / 4)``; CRC delimiter, ACK slot and delimiter, 7 EOF, 3 IFS. A
+    20-byte theta frame: 272 bits, 2.0 classic 8-byte frames.
+
+    Parameters
+    ----------
+    length : int
+        Data bytes.
+    is_fd : bool
+        CAN FD frame.
+
+    Returns
+    -------
+    int
+    """
+    n = int(length)
+    if not is_fd:
+        return 8 * n + 44 + (34 + 8 * n - 1) // 4 + 3
+    head = 22 + 8 * n
+    crc = 17 if n <= 16 else 21
+    return head + (head - 1) // 4 + 4 + crc + -(-(4 + crc) // 4) + 13
+
+
+class _Traffic:
+    """Frame and worst-case bit counts of everything an endpoint sent and received."""
+
+    def __init__(self):
+        self.frames = 0
+        self.classic = 0
+        self.fd = 0
+        self.bits = 0
+        self._bits = {}
+
+    def add(self, msg):
+        key = (msg.dlc, msg.is_fd)
+        b = self._bits.get(key)
+        if b is None:
+            b = self._bits[key] = frame_bits_worst(len(msg.data), msg.is_fd)
+        self.frames += 1
+        if msg.is_fd:
+            self.fd += 1
+        else:
+            self.classic += 1
+        self.bits += b
+
+    def to_dict(self):
+        return {"frames": self.frames, "classic_frames": self.classic, "fd_frames": self.fd,
+                "bits_worst": self.bits}
+
+
+def bus_load(traffic: dict, seconds: float) -> dict:
+    """Bus load of ``traffic`` (a ``_Traffic.to_dict()``) over ``seconds`` of bus time at 1 Mbit/s.
+
+    Returns frames/s, worst-case bits/s, the fraction of a 1 Mbit/s bus, and the classic-frame equivalent
+    (bits / 135) to set against :data:`CLASSIC_FRAMES_PER_S` (7 407 frames/s).
+    """
+    s = float(seconds) if seconds > 0 else float("nan")
+    bits_s = traffic["bits_worst"] / s
+    return {"frames_per_s": traffic["frames"] / s, "classic_frames_per_s": traffic["classic_frames"] / s,
+            "fd_frames_per_s": traffic["fd_frames"] / s, "bits_per_s_worst": bits_s,
+            "load_fraction_1mbit": bits_s / 1e6, "classic_equiv_frames_per_s": bits_s / 135.0,
+            "classic_limit_frames_per_s": CLASSIC_FRAMES_PER_S,
+            "fd_counting": "CAN FD frames at the 1 Mbit/s nominal rate without bit-rate switch, worst-case "
+                           "stuffing (20-byte theta frame = 272 bits = 2.0 classic 8-byte frames)"}
+
+
+class _Endpoint:
+    def __init__(self, bus, log=None, clock=time.time):
+        self.bus = bus
+        self.log = log
+        self.clock = clock
+        self.traffic = _Traffic()
+
+    def _send(self, msgs):
+        bus, log, tr = self.bus, self.log, self.traffic
+        try:
+            for m in msgs:
+                bus.send(m, timeout=0.5)
+                tr.add(m)
+                if log is not None:
+                    log.write(m, timestamp=self.clock(), is_rx=False)
+        except Exception as exc:  # hub gone: BrokenPipeError, ConnectionError, WebsocketClosed ...
+            raise BusLost(f"bus send failed: {type(exc).__name__}: {exc}".strip().rstrip(":")) from None
+
+    def _recv(self, timeout):
+        try:
+            msg = self.bus.recv(timeout)
+        except Exception as exc:
+            raise BusLost(f"bus receive failed: {type(exc).__name__}: {exc}".strip().rstrip(":")) from None
+        if msg is not None:
+            self.traffic.add(msg)
+            if self.log is not None:
+                self.log.write(msg, timestamp=self.clock(), is_rx=True)
+        return msg
+
+    def flush_log(self):
+        """Push the candump log to the OS (once per tick)."""
+        if self.log is not None:
+            self.log.flush()
+
+
+class PlantCanEndpoint(_Endpoint):
+    """Plant end: sends HIL_SYNC + sensor frames, receives actuator, status and theta frames.
+
+    Parameters
+    ----------
+    bus : can.BusABC
+        Open bus.
+    log : hil_bridge.can.CandumpLog, optional
+        Every frame sent and received is logged (``T``/``R``).
+
+    Attributes
+    ----------
+    rx : hil_bridge.can.codec.Receiver
+        Plant receiver; ``rx.values["actuator"]`` is the actuator vector to apply (last accepted).
+    t_sensors_sent : float
+        ``perf_counter`` time the last sensor frame was handed to the bus.
+    t_actuators_done : float
+        ``perf_counter`` time the actuator group of the waited tick became complete.
+    """
+
+    def __init__(self, bus, log=None):
+        super().__init__(bus, log)
+        self.tx_sync = Transmitter("sync")
+        self.tx_sensor = Transmitter("sensor")
+        self.rx = plant_receiver()
+        self.actuators = self.rx.values["actuator"]
+        self.status = self.rx.values["status"]
+        self.theta = self.rx.values["theta"]
+        self._sync = np.zeros(3)
+        self.t_sensors_sent = 0.0
+        self.t_actuators_done = 0.0
+
+    def _feed(self, msg):
+        self.rx.feed(msg)
+
+    def wait_firmware(self, timeout_s: float) -> bool:
+        """Wait (bounded) until a firmware status frame was accepted; True when it was."""
+        t_end = time.perf_counter() + timeout_s
+        while self.rx.group_tick("status") < 0:
+            rem = t_end - time.perf_counter()
+            if rem <= 0:
+                return False
+            msg = self._recv(min(rem, 0.1))
+            if msg is not None:
+                self._feed(msg)
+        return True
+
+    def send_tick(self, tick: int, sensors, reset: bool = False, run: bool = True, send_sensors: bool = True,
+                  mutate=None):
+        """HIL_SYNC then the 8 sensor frames of ``tick``.
+
+        Parameters
+        ----------
+        tick : int
+        sensors : array_like (14,)
+        reset, run : bool
+            HIL_SYNC flags.
+        send_sensors : bool
+            False sends HIL_SYNC only (fault injection: sensors stopped).
+        mutate : callable, optional
+            ``f(tick, messages)`` may change the sensor messages before they are sent (corruption, replay).
+        """
+        self._sync[1] = 1.0 if reset else 0.0
+        self._sync[2] = 1.0 if run else 0.0
+        self._send(self.tx_sync.encode(self._sync, tick))
+        if send_sensors:
+            msgs = self.tx_sensor.encode(sensors, tick)
+            if mutate is not None:
+                mutate(tick, msgs)
+            self._send(msgs)
+        self.t_sensors_sent = time.perf_counter()
+
+    def send_stop(self, tick: int):
+        """HIL_SYNC with run = 0: the run ends (the firmware exits)."""
+        self._sync[1] = 0.0
+        self._sync[2] = 0.0
+        self._send(self.tx_sync.encode(self._sync, tick))
+
+    def wait_actuators(self, tick: int, deadline: float) -> bool:
+        """Feed frames until every ACT_* frame of ``tick`` was accepted or ``perf_counter() >= deadline``.
+
+        Returns
+        -------
+        bool
+            True when the actuator group of ``tick`` is complete (``t_actuators_done`` set).
+        """
+        rx = self.rx
+        rx.expect(tick, groups=("actuator",))
+        while not rx.complete("actuator", tick):
+            rem = deadline - time.perf_counter()
+            if rem <= 0:
+                return False
+            msg = self._recv(min(rem, 0.1))
+            if msg is not None:
+                rx.feed(msg)
+        self.t_actuators_done = time.perf_counter()
+        return True
+
+    def drain(self, timeout: float = 0.0, max_frames: int = 100000) -> int:
+        """Feed every frame already waiting (first wait up to ``timeout``)."""
+        n = 0
+        msg = self._recv(timeout)
+        while msg is not None:
+            self.rx.feed(msg)
+            n += 1
+            if n >= max_frames:
+                break
+            msg = self._recv(0.0)
+        return n
+
+
+class FirmwareCanEndpoint(_Endpoint):
+    """Firmware end: receives HIL_SYNC + sensor frames, sends actuator, status and theta frames.
+
+    Parameters
+    ----------
+    bus : can.BusABC
+        Open bus.
+    log : hil_bridge.can.CandumpLog, optional
+        Log of every frame sent and received.
+
+    Attributes
+    ----------
+    rx : hil_bridge.can.codec.Receiver
+        Firmware receiver (its counters are the firmware's rejected-frame counters by reason).
+    sensors : numpy.ndarray
+        (14,) sensor vector of the last accepted frames (decoded values).
+    sync_tick : int
+        Tick of the last accepted HIL_SYNC (-1 before the first).
+    stopped : bool
+        An accepted HIL_SYNC said run = 0.
+    last_wait_silent : bool
+        The last :meth:`wait_sensors` accepted no frame at all (the plant said nothing).
+    """
+
+    def __init__(self, bus, log=None):
+        super().__init__(bus, log)
+        self.tx_act = Transmitter("actuator")
+        self.tx_status = Transmitter("status")
+        self.tx_theta = Transmitter("theta")
+        self.rx = firmware_receiver()
+        self.sensors = self.rx.values["sensor"]
+        self._syncv = self.rx.values["sync"]
+        self._status = np.zeros(5)
+        self.sync_tick = -1
+        self.t_sync = 0.0
+        self.stopped = False
+        self.started = False
+        self.last_wait_silent = False
+        self.t_actuators_sent = 0.0
+
+    def _feed(self, msg):
+        """Feed one frame; track HIL_SYNC (start, stop, tick, arrival time)."""
+        r = self.rx.feed(msg)
+        if r == Reason.ACCEPTED and msg.arbitration_id == SYNC_ID and not msg.is_extended_id:
+            self.sync_tick = int(self._syncv[0])
+            self.t_sync = time.perf_counter()
+            self.started = True
+            if self._syncv[2] < 0.5:
+                self.stopped = True
+        return r
+
+    def send_status(self, tick: int, mode: int, fault_bits: int, overflow: int):
+        """FW_STATUS + FW_COUNTERS of ``tick`` (rejected count from the receiver, saturating on the wire)."""
+        v = self._status
+        v[0] = mode
+        v[1] = int(fault_bits) & 0xFFFF
+        v[2] = overflow
+        v[3] = self.rx.rejected
+        v[4] = tick
+        self._send(self.tx_status.encode(v, tick))
+
+    def send_theta(self, tick: int, theta):
+        """The three THETA_* CAN FD frames of ``tick`` (h1, k1, gp, tracking error per channel)."""
+        self._send(self.tx_theta.encode(theta, tick))
+
+    def send_actuators(self, tick: int, act):
+        """The three ACT_* frames of ``tick``."""
+        self._send(self.tx_act.encode(act, tick))
+        self.t_actuators_sent = time.perf_counter()
+
+    def wait_start(self, timeout_s: float, hello_period_s: float = 0.05) -> bool:
+        """Announce (status frames, mode BOOT) every ``hello_period_s`` until the first HIL_SYNC arrives."""
+        t_end = time.perf_counter() + timeout_s
+        next_hello = 0.0
+        while not self.started:
+            now = time.perf_counter()
+            if now >= t_end:
+                return False
+            if now >= next_hello:
+                self.send_status(0, 0, 0, 0)
+                next_hello = now + hello_period_s
+            msg = self._recv(min(t_end, next_hello) - now)
+            if msg is not None:
+                self._feed(msg)
+        return True
+
+    def wait_sensors(self, tick: int, t_prev_step: float, sensor_wait_s: float, tick_timeout_s: float) -> bool:
+        """Feed frames until the 8 sensor frames of ``tick`` are accepted (True) or the deadline (False).
+
+        Parameters
+        ----------
+        tick : int
+            Firmware tick about to run.
+        t_prev_step : float
+            ``perf_counter`` time of the previous step (start of this wait if none).
+        sensor_wait_s : float
+            Deadline after the HIL_SYNC of ``tick`` arrived.
+        tick_timeout_s : float
+            Deadline after ``t_prev_step`` when no HIL_SYNC of ``tick`` arrived.
+
+        Returns
+        -------
+        bool
+            Fresh: all sensor frames of ``tick`` accepted. Also returns False at once after a stop.
+        """
+        rx = self.rx
+        rx.expect(tick, groups=("sensor",))
+        acc0 = rx.accepted
+        deadline = t_prev_step + tick_timeout_s
+        if self.sync_tick >= tick:
+            deadline = min(deadline, self.t_sync + sensor_wait_s) if self.sync_tick == tick else 0.0
+        fresh = False
+        while True:
+            if rx.complete("sensor", tick):
+                fresh = True
+                break
+            if self.stopped:
+                break
+            rem = deadline - time.perf_counter()
+            if rem <= 0:
+                break
+            msg = self._recv(min(rem, 0.1))
+            if msg is not None and self._feed(msg) == Reason.ACCEPTED and msg.arbitration_id == SYNC_ID:
+                if self.sync_tick == tick:
+                    deadline = min(deadline, self.t_sync + sensor_wait_s)
+                elif self.sync_tick > tick:
+                    deadline = 0.0  # the plant moved on: this tick's sensors will not come
+        self.last_wait_silent = rx.accepted == acc0 and not fresh
+        return fresh
+
+    def drain(self, timeout: float = 0.0, max_frames: int = 1000000) -> int:
+        """Feed every frame already waiting (first wait up to ``timeout``)."""
+        n = 0
+        msg = self._recv(timeout)
+        while msg is not None:
+            self._feed(msg)
+            n += 1
+            if n >= max_frames:
+                break
+            msg = self._recv(0.0)
+        return n
+
+
+class CanLink:
+    """Both ends of the CAN link in one process, behind the runner's :class:`~hil_bridge.runner.Link`.
+
+    ``run_lockstep(plant, sensors, fw, CanLink(bus_a, bus_b))`` runs the lockstep protocol through real
+    python-can buses (two ``virtual`` buses on one channel, or two clients of a hub).
+
+    Parameters
+    ----------
+    plant_bus, firmware_bus : can.BusABC
+        Two buses on one wire (each receives what the other sends).
+    timeout_s : float
+        Bound on every wait (a timeout raises ``TimeoutError``).
+    owns_buses : bool
+        :meth:`close` shuts the buses down.
+    """
+
+    name = "can"
+
+    def __init__(self, plant_bus, firmware_bus, timeout_s: float = 2.0, owns_buses: bool = True):
+        self.plant = PlantCanEndpoint(plant_bus)
+        self.firmware = FirmwareCanEndpoint(firmware_bus)
+        self.timeout_s = float(timeout_s)
+        self.owns = owns_buses
+        self._buses = (plant_bus, firmware_bus)
+
+    @classmethod
+    def virtual(cls, channel=None, **kw):
+        """Two python-can ``virtual`` buses on a fresh channel."""
+        import uuid
+
+        import can
+        ch = channel or f"hil-{uuid.uuid4().hex[:8]}"
+        return cls(can.Bus(interface="virtual", channel=ch), can.Bus(interface="virtual", channel=ch), **kw)
+
+    def send_sensors(self, tick, sensors):
+        self.plant.send_tick(tick, sensors, reset=tick == 0)
+
+    def recv_sensors(self, tick):
+        fresh = self.firmware.wait_sensors(tick, time.perf_counter(), self.timeout_s, self.timeout_s)
+        return fresh, self.firmware.sensors
+
+    def send_actuators(self, tick, act):
+        self.firmware.send_actuators(tick, act)
+
+    def recv_actuators(self, tick):
+        if not self.plant.wait_actuators(tick, time.perf_counter() + self.timeout_s):
+            raise TimeoutError(f"no complete actuator frames for tick {tick} within {self.timeout_s} s")
+        return self.plant.actuators
+
+    def close(self):
+        if self.owns:
+            for b in self._buses:
+                try:
+                    b.shutdown()
+                except Exception:
+                    pass
+            self.owns = False

@@ -1,0 +1,72 @@
+"""In-process link with the CAN wire's quantisation (the bit-exact reference of a lockstep CAN run).
+
+Over CAN every sensor and actuator value is saturated to its DBC range, the Euler angles are wrapped to
+[-pi, pi] and each value is rounded to its signal's resolution; :func:`hil_bridge.can.codec.quantize`
+gives exactly the values a receiver decodes. This link applies it at both directions, so
+``run_lockstep(..., link=QuantizedInprocLink())`` is what a lockstep run over CAN must reproduce.
+
+A non-finite value would make the transmitter send a reserved raw value that every receiver rejects;
+here a sensor vector with a non-finite quantised value is delivered as "not fresh", and an actuator
+vector with one keeps the last good values of that field (the receiver keeps the last accepted frame).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hil_bridge.can.codec import quantize
+
+__all__ = ["QuantizedInprocLink"]
+
+
+class QuantizedInprocLink:
+    """Arrays passed through :func:`~hil_bridge.can.codec.quantize` into preallocated buffers.
+
+    Parameters
+    ----------
+    drop_sensor_ticks : iterable of int, optional
+        Ticks whose sensor frame is lost (fault injection, as :class:`hil_bridge.runner.InProcessLink`).
+    """
+
+    name = "inproc-quantized"
+
+    def __init__(self, drop_sensor_ticks=()):
+        self._s = np.zeros(14)
+        self._sq = np.zeros(14)
+        self._a = np.zeros(5)
+        self._aq = np.zeros(5)
+        self._s_tick = -1
+        self._s_ok = False
+        self.drop = frozenset(int(k) for k in drop_sensor_ticks)
+        self.sensor_frames = 0
+        self.actuator_frames = 0
+
+    def send_sensors(self, tick, sensors):
+        quantize("sensor", sensors, out=self._sq)
+        ok = True
+        for i in range(14):
+            if math.isnan(self._sq[i]):
+                ok = False
+        if ok:
+            self._s[:] = self._sq
+        self._s_ok = ok
+        self._s_tick = tick
+        self.sensor_frames += 1
+
+    def recv_sensors(self, tick):
+        fresh = self._s_ok and self._s_tick == tick and tick not in self.drop
+        return fresh, self._s
+
+    def send_actuators(self, tick, act):
+        quantize("actuator", act, out=self._aq)
+        for i in range(5):
+            if not math.isnan(self._aq[i]):
+                self._a[i] = self._aq[i]
+        self.actuator_frames += 1
+
+    def recv_actuators(self, tick):
+        return self._a
+
+    def close(self):
+        pass
