@@ -1,0 +1,330 @@
+"""Fixed-point channel targets ``fxW`` (``fx32``, ``fx16``, any W in 8..32): the DAC channel in integers.
+
+Same per-tick algorithm as :mod:`firmware_py.dac.channel` (read its docstring), in int64 raw arrays of W-bit
+words, one Q format per signal *element* (fraction lengths from range analysis of a float64 reference run,
+:func:`firmware_py.design.target_image.build_target_image`). Arithmetic: :mod:`._fxkern` (exact products,
+nearest rounding, saturation at every result, never a wrap-around; each saturated element counted in
+``state.overflow`` under its signal's name). Inputs y, v and the applied actuator value are quantized by
+:class:`fixedpoint.Quantizer` plans (nearest, saturate) as an ADC would.
+
+Filters: the filter state and its inputs are one augmented vector, e.g. ``[w_y, y_prev, y]``, so each
+filter update is a single MAC ``[Phi | g_prev | g_now] @ z``. The Hopfield network (linear or saturation
+neuron) integrates ``dtheta/dt = lam (T theta + C)`` over Ts in ``substeps`` fixed Euler or RK4 sub-steps
+(MAC ``[T | C] @ [theta; 1]``; no matrix exponential, no division); the g_p bound and the actuator limits are
+integer comparisons on raw values. ``theta``, ``u_raw``, ``y_model`` and ``track_err`` are float views for
+telemetry. Step allocates nothing.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from fixedpoint import OverflowCounters, QFormat, Quantizer
+
+from ._fxkern import MatVec, Terms
+from .float_channel import SIGNALS
+
+__all__ = ["FixedChannelState", "init", "reset", "step", "FAULT_INPUT", "FAULT_OUTPUT"]
+
+FAULT_INPUT = 1
+FAULT_OUTPUT = 2
+TARGET = "fx"
+
+
+class FixedChannelState:
+    """Preallocated integer state of one channel for one :class:`~firmware_py.design.target_image.TargetImage`."""
+
+    def __init__(self, timg):
+        if getattr(timg, "kind", None) != "fixed":
+            raise TypeError("a fixed-point channel needs a TargetImage built by build_target_image(..., 'fxW', ranges)")
+        self.image = timg
+        self.target = timg.target
+        im = timg.channel
+        spec = im.spec
+        w = timg.word_bits
+        self.w = w
+        n, nf, npar = im.n_order, im.n_filter, im.n_params
+        nm = im.m_phi.shape[0]
+        self.n, self.nf, self.npar, self.nm = n, nf, npar, nm
+        F, C = timg.frac, timg.consts
+        self.overflow = OverflowCounters(SIGNALS)
+        sl = self.overflow.slot
+        self._c = {k: sl(k) for k in SIGNALS}
+        i64 = lambda shape: np.zeros(shape, np.int64)  # noqa: E731 - local allocator (init only)
+        cr = lambda name: np.array(C[name][0], np.int64)  # noqa: E731
+        cf = lambda name: np.array(C[name][1], np.int64)  # noqa: E731
+        fy, fu, fv = F["y"], F["u"], F["v"]
+        # input quantizers (ADC / actuator read-back)
+        self.q_y = Quantizer(QFormat(True, w, int(fy[0])), "nearest", "saturate", (1,))
+        self.q_v = Quantizer(QFormat(True, w, int(fv[0])), "nearest", "saturate", (1,))
+        self.q_u = Quantizer(QFormat(True, w, int(fu[0])), "nearest", "saturate", (1,))
+        self.fin = np.zeros(1)
+        self.yq, self.vq, self.uq = i64(1), i64(1), i64(1)
+        self.y_prev, self.v_prev = i64(1), i64(1)
+        # augmented filter vectors and their MACs
+        self.zy, self.zu = i64(nf + 2), i64(nf + 1)
+        self.zqy, self.zqu = i64(n + 2), i64(n + 1)
+        self.zm = i64(nm + 1)
+        self.Ay, self.Au, self.Aqy, self.Aqu, self.Am = cr("Ay"), cr("Au"), cr("Aqy"), cr("Aqu"), cr("Am")
+        self.mv_y = MatVec(cf("Ay"), np.concatenate([F["w_y"], fy, fy]), F["w_y"], w, w, w)
+        self.mv_u = MatVec(cf("Au"), np.concatenate([F["w_u"], fu]), F["w_u"], w, w, w)
+        self.mv_qy = MatVec(cf("Aqy"), np.concatenate([F["xq_y"], fy, fy]), F["xq_y"], w, w, w)
+        self.mv_qu = MatVec(cf("Aqu"), np.concatenate([F["xq_u"], fu]), F["xq_u"], w, w, w)
+        self.mv_m = MatVec(cf("Am"), np.concatenate([F["m"], fv]), F["m"], w, w, w)
+        self.w_y, self.w_u = self.zy[:nf], self.zu[:nf]
+        self.xq_y, self.xq_u, self.m = self.zqy[:n], self.zqu[:n], self.zm[:nm]
+        # regressor, target, weight filter
+        self.phi = i64(npar)
+        self.f_phi = timg.frac["phi"]
+        self.qc = cr("qc")
+        self.xr = i64(1)
+        self.mv_x = MatVec(cf("qc"), F["w_u"][nf - n - 1:], F["x"], w, w, w)
+        self.wu_tail = self.zu[nf - n - 1:nf]
+        self.decay, self.gain, self.ngain = cr("decay"), cr("gain"), cr("ngain")
+        self.gphi, self.gx = i64(npar), i64(1)
+        self.k_gphi = Terms(F["gphi"], [(cf("ngain"), self.f_phi, w, w)], w, (npar,))
+        self.k_gx = Terms(F["gx"], [(cf("gain"), F["x"], w, w)], w, (1,))
+        self.t_mat, self.c_vec = i64((npar, npar)), i64(npar)
+        self.k_T = Terms(F["T"], [(cf("decay"), F["T"], w, w), (F["gphi"][:, None], self.f_phi[None, :], w, w)], w,
+                         (npar, npar))
+        self.k_C = Terms(F["C"], [(cf("decay"), F["C"], w, w), (F["gx"], self.f_phi, w, w)], w, (npar,))
+        self.gphi_col, self.phi_row = self.gphi[:, None], self.phi[None, :]
+        self.ops_T = (self.decay, self.t_mat, self.gphi_col, self.phi_row)
+        self.ops_C = (self.decay, self.c_vec, self.gx, self.phi)
+        self.ops_gphi = (self.ngain, self.phi)
+        self.ops_gx = (self.gain, self.xr)
+        self.tc_aug = i64((npar, npar + 1))             # [T_used | C_used]
+        self.tc_hold = int(spec.tc_hold_ticks)
+        # Hopfield network
+        fth = F["theta"]
+        self.f_theta = fth
+        self.th_aug = i64(npar + 1)                     # [theta; 1]
+        self.th_aug[npar] = 1
+        self.theta_raw = self.th_aug[:npar]
+        self.st_aug = i64(npar + 1)                     # RK4 stage [y_s; 1]
+        self.st_aug[npar] = 1
+        self.stage = self.st_aug[:npar]
+        f_taug = np.column_stack([F["T"], F["C"]])
+        f_thaug = np.concatenate([fth, [0]])
+        self.mv_dth = MatVec(f_taug, f_thaug, F["dtheta"], w, w, w)
+        self.k = i64((4, npar))
+        self.one = cr("one")
+        self.c1, self.c2, self.c3, self.c6 = cr("c1"), cr("c2"), cr("c3"), cr("c6")
+        fd = F["dtheta"]
+        self.k_euler = Terms(fth, [(fth, 0, w, 2), (cf("c1"), fd, w, w)], w, (npar,))
+        self.k_half = Terms(fth, [(fth, 0, w, 2), (cf("c2"), fd, w, w)], w, (npar,))
+        self.k_full = Terms(fth, [(fth, 0, w, 2), (cf("c1"), fd, w, w)], w, (npar,))
+        self.k_rk4 = Terms(fth, [(fth, 0, w, 2), (cf("c6"), fd, w, w), (cf("c3"), fd, w, w), (cf("c3"), fd, w, w),
+                                 (cf("c6"), fd, w, w)], w, (npar,))
+        k = self.k
+        self.ops_euler = (self.theta_raw, self.one, self.c1, k[0])
+        self.ops_s1 = (self.theta_raw, self.one, self.c2, k[0])
+        self.ops_s2 = (self.theta_raw, self.one, self.c2, k[1])
+        self.ops_s3 = (self.theta_raw, self.one, self.c1, k[2])
+        self.ops_rk4 = (self.theta_raw, self.one, self.c6, k[0], self.c3, k[1], self.c3, k[2], self.c6, k[3])
+        self.rk4 = timg.integrator == "rk4"
+        self.substeps = int(timg.substeps)
+        self.saturating = spec.neuron == "saturation" and math.isfinite(spec.maxval)
+        self.maxval = cr("maxval")
+        self.nmaxval = -self.maxval
+        self.theta0_raw = cr("theta0")
+        self.gp_bound_on = bool(im.gp_bound_on)
+        self.gp_min = int(C["gp_min"][0][0])
+        self.gp_sign = 1 if im.gp_sign > 0 else -1
+        self.sat_freeze = bool(spec.sat_freeze)
+        self.theta_prev = i64(npar)
+        # control law u_raw = theta' [xq_y, xq_u, p*(0) v]
+        self.zc = i64(npar)
+        self.pstar0 = cr("pstar0")
+        self.k_pv = Terms(F["pv"], [(cf("pstar0"), fv, w, w)], w, (1,))
+        self.ops_pv = (self.pstar0, self.vq)
+        self.mv_ctl = MatVec(fth.reshape(1, npar), np.concatenate([F["xq_y"], F["xq_u"], F["pv"]]),
+                             fu, w, w, w)
+        self.theta_row = self.theta_raw.reshape(1, npar)
+        self.ur = i64(1)
+        self.u_lo, self.u_hi = int(C["u_lim"][0][0]), int(C["u_lim"][0][1])
+        self.k_ym = Terms(F["y_model"], [(cf("pstar0"), F["m"][nm - 1:], w, w)], w, (1,))
+        self.m_last = self.zm[nm - 1:nm]
+        self.ops_ym = (self.pstar0, self.m_last)
+        self.ymr = i64(1)
+        # float views for telemetry
+        self.theta = np.zeros(npar)
+        self.theta_scale = np.ldexp(1.0, -fth)
+        self.u_scale = math.ldexp(1.0, -int(fu[0]))
+        self.x_scale = math.ldexp(1.0, -int(F["x"][0]))
+        self.ym_scale = math.ldexp(1.0, -int(F["y_model"][0]))
+        self.u_min, self.u_max = float(spec.u_min), float(spec.u_max)
+        reset(self)
+
+
+def init(timg) -> FixedChannelState:
+    """Allocate every buffer and kernel of a fixed-point channel once (firmware ``init``)."""
+    return FixedChannelState(timg)
+
+
+def reset(state: FixedChannelState) -> None:
+    """Filters, T and C to zero; theta to theta0 (quantized); counters cleared."""
+    for a in (state.zy, state.zu, state.zqy, state.zqu, state.zm, state.phi, state.t_mat, state.c_vec,
+              state.tc_aug, state.xr, state.y_prev, state.v_prev, state.ur, state.ymr):
+        a[...] = 0
+    state.theta_raw[...] = state.theta0_raw
+    np.multiply(state.theta_raw, state.theta_scale, out=state.theta)
+    state.overflow.reset()
+    state.tick = 0
+    state.first = True
+    state.u = 0.0 if state.u_min <= 0.0 <= state.u_max else state.u_min
+    state.u_raw = state.u
+    state.x = 0.0
+    state.y_model = 0.0
+    state.track_err = 0.0
+    state.sat = 0
+    state.faults = 0
+    state.input_rejects = 0
+    state.output_rejects = 0
+    state.gp_bound_hits = 0
+    state.sat_freezes = 0
+    state.adapt_ticks = 0
+
+
+def _quantize(q, value: float, buf, out, counter) -> None:
+    buf[0] = value
+    q(buf, out, counter)
+
+
+def _control(st) -> int:
+    """u_raw = theta' [xq_y, xq_u, p*(0) v]: MAC into the u format (nearest, saturates at the word)."""
+    st.mv_ctl(st.theta_row, st.zc, st.ur, st._c["u_raw"])
+    return int(st.ur[0])
+
+
+def _hopfield(st) -> None:
+    """Network over Ts: ``substeps`` Euler or RK4 sub-steps of lam (T theta + C), theta in its per-element
+    formats (nearest rounding, saturated at the word; saturation neuron: clipped to +-maxval raw)."""
+    c = st._c
+    k = st.k
+    for _ in range(st.substeps):
+        st.mv_dth(st.tc_aug, st.th_aug, k[0], c["dtheta"])
+        if not st.rk4:
+            st.k_euler(st.ops_euler, st.theta_raw, c["theta"])
+        else:
+            st.k_half(st.ops_s1, st.stage, c["theta"])
+            st.mv_dth(st.tc_aug, st.st_aug, k[1], c["dtheta"])
+            st.k_half(st.ops_s2, st.stage, c["theta"])
+            st.mv_dth(st.tc_aug, st.st_aug, k[2], c["dtheta"])
+            st.k_full(st.ops_s3, st.stage, c["theta"])
+            st.mv_dth(st.tc_aug, st.st_aug, k[3], c["dtheta"])
+            st.k_rk4(st.ops_rk4, st.theta_raw, c["theta"])
+        if st.saturating:
+            np.clip(st.theta_raw, st.nmaxval, st.maxval, out=st.theta_raw)
+
+
+def step(state: FixedChannelState, y: float, v: float, adapt: bool = True) -> float:
+    """One fixed step in integer arithmetic; returns the saturated control u_k (float, actuator units).
+
+    Parameters
+    ----------
+    state : FixedChannelState
+    y, v : float
+        Measured output and reference (quantized on entry, saturating; overflows counted as 'y', 'v').
+    adapt : bool
+        False freezes theta.
+
+    Returns
+    -------
+    float
+        u_k within [u_min, u_max]; the previous output on non-finite input.
+    """
+    st = state
+    if not (math.isfinite(y) and math.isfinite(v)):
+        st.faults |= FAULT_INPUT
+        st.input_rejects += 1
+        return st.u
+    c = st._c
+    n, nf, npar = st.n, st.nf, st.npar
+    _quantize(st.q_y, y, st.fin, st.yq, c["y"])
+    _quantize(st.q_v, v, st.fin, st.vq, c["v"])
+    _quantize(st.q_u, st.u, st.fin, st.uq, c["u"])     # the applied actuator value (may be set by the caller)
+    if st.first:
+        st.y_prev[0] = st.yq[0]
+    yr, ypr, upr = st.yq[0], st.y_prev[0], st.uq[0]
+    # 1. regressor filters 1/(p* q), eq. 4-2: w <- [Phi | g_prev | g_now] [w; y_prev; y]
+    st.zy[nf] = ypr
+    st.zy[nf + 1] = yr
+    st.mv_y(st.Ay, st.zy, st.w_y, c["w_y"])
+    st.zu[nf] = upr
+    st.mv_u(st.Au, st.zu, st.w_u, c["w_u"])
+    # 2. regressor and target, eq. 3-12 (raw copies: phi's formats are those of its sources)
+    phi = st.phi
+    phi[:n] = st.w_y[nf - n:]
+    phi[n:2 * n] = st.w_u[nf - n:]
+    phi[2 * n] = yr
+    st.mv_x(st.qc, st.wu_tail, st.xr, c["x"])
+    # 3. weight filter, eq. 3-11: T <- e T + (-(1-e) phi) phi', C <- e C + ((1-e) x) phi
+    st.k_gphi(st.ops_gphi, st.gphi, c["gphi"])
+    st.k_gx(st.ops_gx, st.gx, c["gx"])
+    st.k_T(st.ops_T, st.t_mat, c["T"])
+    st.k_C(st.ops_C, st.c_vec, c["C"])
+    if st.tick % st.tc_hold == 0:
+        st.tc_aug[:, :npar] = st.t_mat
+        st.tc_aug[:, npar] = st.c_vec
+    # 5a. control-law filters 1/q, eq. 4-3
+    st.zqy[n] = ypr
+    st.zqy[n + 1] = yr
+    st.mv_qy(st.Aqy, st.zqy, st.xq_y, c["xq_y"])
+    st.zqu[n] = upr
+    st.mv_qu(st.Aqu, st.zqu, st.xq_u, c["xq_u"])
+    zc = st.zc
+    zc[:n] = st.xq_y
+    zc[n:2 * n] = st.xq_u
+    st.k_pv(st.ops_pv, zc[2 * n:], c["pv"])
+    # 4. estimator
+    if adapt:
+        sat = st.sat
+        frozen = st.sat_freeze and sat != 0
+        if frozen:
+            st.theta_prev[...] = st.theta_raw
+            u_old = _control(st)
+        _hopfield(st)
+        if st.gp_bound_on:
+            g = int(st.theta_raw[npar - 1])
+            if st.gp_sign * g < st.gp_min:
+                st.theta_raw[npar - 1] = st.gp_sign * st.gp_min
+                st.gp_bound_hits += 1
+        if frozen:
+            u_new = _control(st)
+            if (sat > 0 and u_new > u_old) or (sat < 0 and u_new < u_old):
+                st.theta_raw[...] = st.theta_prev
+                st.sat_freezes += 1
+            else:
+                st.adapt_ticks += 1
+        else:
+            st.adapt_ticks += 1
+    # 5b. control law and actuator saturation (integer compare)
+    ur = _control(st)
+    if ur > st.u_hi:
+        u_int, st.sat = st.u_hi, 1
+    elif ur < st.u_lo:
+        u_int, st.sat = st.u_lo, -1
+    else:
+        u_int, st.sat = ur, 0
+    # 6. reference model p*(0)/p*(s), ZOH in v
+    st.zm[st.nm] = st.v_prev[0]
+    st.mv_m(st.Am, st.zm, st.m, c["m"])
+    st.k_ym(st.ops_ym, st.ymr, c["y_model"])
+    st.y_model = float(st.ymr[0]) * st.ym_scale
+    st.track_err = y - st.y_model
+    st.x = float(st.xr[0]) * st.x_scale
+    st.u_raw = ur * st.u_scale
+    u = u_int * st.u_scale
+    if u > st.u_max:
+        u = st.u_max
+    elif u < st.u_min:
+        u = st.u_min
+    st.u = u
+    np.multiply(st.theta_raw, st.theta_scale, out=st.theta)
+    st.y_prev[0] = yr
+    st.v_prev[0] = st.vq[0]
+    st.first = False
+    st.tick += 1
+    return u
