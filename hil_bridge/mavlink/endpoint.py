@@ -1,0 +1,867 @@
+"""The vehicle's MAVLink endpoint: telemetry streams, parameters, missions, commands and signing.
+
+Hosted by the firmware node or the in-process runner, between firmware ticks::
+
+    ep = VehicleEndpoint(url, params, fw_state, mission_store, home=..., signing_key=..., param_file=...)
+    ...each tick:  ep.poll(now_s)            # before firmware step: handle what arrived
+                   vehicle.step(...)
+                   ep.publish(now_s, tick)   # after the step: send what is due from fw_state.telemetry
+    ep.close()
+
+``now_s`` is the host's monotonic wall clock (stream rates and heartbeat are wall-clock rates, what a
+ground station expects); message timestamps (``time_boot_ms``, ``time_usec``) are the firmware's time
+``tick * Ts``, so every field can be matched to the tick it came from. ``url`` ``"none"`` gives an endpoint
+whose poll/publish do nothing.
+
+MAVLink 2 via pymavlink, sysid 1 compid 1, ``udpout:127.0.0.1:14550`` by default: the vehicle sends to the
+ground station's port and answers on the same socket.
+
+**Streams** (default rate; MAV_CMD_SET_MESSAGE_INTERVAL changes it: us, -1 off, 0 default):
+HEARTBEAT 1 Hz, SYS_STATUS 1, ATTITUDE 10, LOCAL_POSITION_NED 4, GLOBAL_POSITION_INT 4, VFR_HUD 4,
+SERVO_OUTPUT_RAW 2, NAV_CONTROLLER_OUTPUT 2, MISSION_CURRENT 1, NAMED_VALUE_FLOAT 1 (the whole table of
+:data:`NAMED_VALUES` each period), HOME_POSITION off (on request). AUTOPILOT_VERSION and HOME_POSITION answer
+MAV_CMD_REQUEST_MESSAGE (and REQUEST_AUTOPILOT_CAPABILITIES / GET_HOME_POSITION); any stream message can be
+requested once the same way. STATUSTEXT: mode changes, newly latched faults, refused commands and parameters.
+
+Field mapping (firmware frame: x north, y east, z down, ft; body u, v, w ft/s; angles rad):
+
+- HEARTBEAT: type MAV_TYPE_SUBMARINE, autopilot MAV_AUTOPILOT_GENERIC, ``custom_mode`` = firmware
+  :class:`~firmware_py.vehicle.Mode` (0 BOOT, 1 STANDBY, 2 MISSION, 3 FAILSAFE), ``base_mode`` =
+  CUSTOM_MODE_ENABLED | SAFETY_ARMED if armed | AUTO_ENABLED + GUIDED_ENABLED in MISSION, ``system_status``
+  BOOT / STANDBY / ACTIVE / CRITICAL.
+- ATTITUDE: roll, pitch, yaw (wrapped to +-pi) and p, q, r of the firmware's last usable sensor frame.
+- LOCAL_POSITION_NED: x, y, z in m; velocity = body (u, v, w) rotated to NED, m/s.
+- GLOBAL_POSITION_INT: lat/lon about the home point (:mod:`.geo`), ``relative_alt`` = -depth (mm), ``alt`` =
+  home alt - depth (mm), NED velocity cm/s, ``hdg`` = psi in cdeg [0, 36000).
+- VFR_HUD: airspeed = u (water speed), groundspeed = horizontal speed (m/s), heading deg, throttle = shaft
+  RPM in % of ACT_RPM_MAX, alt = home alt - depth (m), climb = -z_dot (m/s).
+- SERVO_OUTPUT_RAW (PWM-style, port 0): servo1 stern rudder, servo2 bow rudder, servo3 stern planes,
+  servo4 bow planes = 1500 + round(1000 delta_rad) (1 us per mrad: +-0.4 rad -> 1100..1900); servo5 shaft
+  = 1000 + round(rpm / 1.5) (0..1500 RPM -> 1000..2000); see :func:`surface_pwm`, :func:`shaft_pwm`.
+- NAV_CONTROLLER_OUTPUT: nav_bearing = reference heading (deg), target_bearing = bearing vehicle ->
+  reference point (deg), wp_dist = range to the reference point (m), alt_error = z - z_ref (m),
+  aspd_error = u_ref - u (m/s), xtrack_error = cross-track error y_e (m).
+- MISSION_CURRENT: seq of the uploaded item the firmware flies toward, total, mission_state, mission_mode.
+- SYS_STATUS: sensors present/enabled/health (gyro, mag, pressure (depth), position, AHRS, motor outputs;
+  health bits cleared while SENSOR_LOSS resp. CHANNEL is active); errors_comm = signing rejects + bad
+  packets; errors_count1..4 = input_rejects, stale_ticks, watchdog_trips, gp_bound_hits.
+- NAMED_VALUE_FLOAT: see :data:`NAMED_VALUES`.
+
+**Parameters**: the :class:`~firmware_py.params.ParamTable` in table order as MAV_PARAM_TYPE_REAL32
+(PARAM_REQUEST_LIST, PARAM_REQUEST_READ by name or index, PARAM_SET). A received float32 is read as the
+shortest decimal that rounds to it (so 0.63 sets 0.63, not 0.6299999952), and a value that rounds to the same
+float32 as a range limit is that limit. Refused (unknown, out of range, not whole for ticks/bool/enum):
+value unchanged, PARAM_VALUE with the current value echoed (known name) and STATUSTEXT WARNING with the
+table's reason; unknown name / index past the end on a read: STATUSTEXT only. Accepted sets are applied by
+:func:`firmware_py.vehicle.apply_params` at the end of the same :meth:`VehicleEndpoint.poll`, i.e. before
+the next tick (a channel whose image constants changed is rebuilt; a design error reverts the value).
+MAV_CMD_PREFLIGHT_STORAGE param1 = 1 writes ``param_file`` (JSON, :meth:`ParamTable.save`), 0 reads it,
+2 resets to defaults.
+
+**Missions**: the INT protocol (MISSION_COUNT / MISSION_REQUEST_INT / MISSION_ITEM_INT / MISSION_ACK for
+upload, MISSION_REQUEST_LIST for download, MISSION_CLEAR_ALL, MISSION_SET_CURRENT and
+MAV_CMD_DO_SET_MISSION_CURRENT); the items' meaning and the error results are in :mod:`.items` (NAV_WAYPOINT
+param1 = arrival time). Uploads are refused (MAV_MISSION_DENIED) in MISSION mode. A download echoes the
+uploaded items unchanged (all fields), or the store's items before any upload. After MISSION_CLEAR_ALL the
+vehicle has no mission and refuses MISSION mode. The non-INT MISSION_ITEM / MISSION_REQUEST are answered too.
+
+**Commands** (COMMAND_LONG and COMMAND_INT; every one gets a COMMAND_ACK, unknown ->
+MAV_RESULT_UNSUPPORTED, refused by the firmware -> MAV_RESULT_DENIED with a STATUSTEXT): COMPONENT_ARM_DISARM
+(400; param1 1 arm, 0 disarm), DO_SET_MODE (176; param2 custom mode 1 STANDBY, 2 MISSION, 3 FAILSAFE =
+failsafe test), MISSION_START (300; mode MISSION), DO_FLIGHTTERMINATION (185; param1 1: the **failsafe
+test**, active fault TEST -> FAILSAFE until reset), PREFLIGHT_REBOOT_SHUTDOWN (246; param1 1: firmware reset),
+DO_SET_MISSION_CURRENT (224), SET_MESSAGE_INTERVAL (511), GET_MESSAGE_INTERVAL (510), REQUEST_MESSAGE (512),
+REQUEST_AUTOPILOT_CAPABILITIES (520), GET_HOME_POSITION (410), PREFLIGHT_STORAGE (245).
+
+**Signing** (``signing_key``, 32 bytes): outgoing messages are signed; incoming unsigned or wrong-key
+messages are rejected and counted (``stats()["signing_rejects"]``), except HEARTBEAT and RADIO_STATUS, which
+are accepted unsigned (link liveness and radio statistics from peers that do not sign).
+"""
+from __future__ import annotations
+
+import math
+import os
+
+os.environ.setdefault("MAVLINK20", "1")
+
+import numpy as np  # noqa: E402
+
+from firmware_py import vehicle  # noqa: E402
+from firmware_py.vehicle import TELEMETRY_INDEX as TI  # noqa: E402
+from firmware_py.vehicle.mission import KIND_SCHEDULE, KIND_WAYPOINTS, MAX_ITEMS  # noqa: E402
+
+from . import items as mi  # noqa: E402
+from .geo import DEFAULT_HOME, FT, Home  # noqa: E402
+
+__all__ = ["VehicleEndpoint", "NAMED_VALUES", "STREAMS", "DEFAULT_URL", "surface_pwm", "shaft_pwm",
+           "pwm_to_surface", "pwm_to_shaft", "load_signing_key", "param_from_wire", "ALLOWED_UNSIGNED"]
+
+DEFAULT_URL = "udpout:127.0.0.1:14550"
+
+#: NAMED_VALUE_FLOAT name (<= 10 chars) -> telemetry field; C_ course rate, D_ depth rate, S_ surge channel.
+#: H1, K1, GP are the channel's theta = [h1, k1, g_p]; TRK its tracking error y - y_model.
+NAMED_VALUES = (
+    ("C_H1", "crs_h1"), ("C_K1", "crs_k1"), ("C_GP", "crs_gp"), ("C_TRK", "crs_track_err"),
+    ("D_H1", "dep_h1"), ("D_K1", "dep_k1"), ("D_GP", "dep_gp"), ("D_TRK", "dep_track_err"),
+    ("S_H1", "spd_h1"), ("S_K1", "spd_k1"), ("S_GP", "spd_gp"), ("S_TRK", "spd_track_err"),
+    ("RANGE_FT", "range_ft"), ("MIS_T", "mission_t_s"), ("PARAM_VER", "param_version"),
+    ("RBLD_PEND", "rebuild_pending"), ("ADAPTING", "adapting"),
+)
+
+#: stream name -> (message id, default rate Hz; 0 = only on request)
+STREAMS = {
+    "HEARTBEAT": (0, 1.0), "SYS_STATUS": (1, 1.0), "ATTITUDE": (30, 10.0), "LOCAL_POSITION_NED": (32, 4.0),
+    "GLOBAL_POSITION_INT": (33, 4.0), "VFR_HUD": (74, 4.0), "SERVO_OUTPUT_RAW": (36, 2.0),
+    "NAV_CONTROLLER_OUTPUT": (62, 2.0), "MISSION_CURRENT": (42, 1.0), "NAMED_VALUE_FLOAT": (251, 1.0),
+    "HOME_POSITION": (242, 0.0),
+}
+_ID_TO_STREAM = {mid: name for name, (mid, _) in STREAMS.items()}
+_AUTOPILOT_VERSION = 148
+
+#: message ids accepted unsigned when signing is on: HEARTBEAT, RADIO_STATUS
+ALLOWED_UNSIGNED = frozenset((0, 109))
+
+# MAVLink constants (common.xml), spelled out so this module reads without the dialect
+MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED, MAV_RESULT_FAILED = 0, 2, 3, 4
+SEV_CRITICAL, SEV_ERROR, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 3, 4, 5, 6
+_REAL32 = 9
+_CAPS = 4 | 2 | 8 | 8192        # MISSION_INT, PARAM_FLOAT, COMMAND_INT, MAVLINK2
+_SENSORS = 1 | 4 | 8 | 32 | 32768 | 2097152   # gyro, mag, abs pressure (depth), GPS (position), motors, AHRS
+_SENSOR_HEALTH_LOSS = 1 | 4 | 8 | 32 | 2097152
+_STATUS = {vehicle.Mode.BOOT: 1, vehicle.Mode.STANDBY: 3, vehicle.Mode.MISSION: 4, vehicle.Mode.FAILSAFE: 5}
+
+
+def surface_pwm(delta_rad: float) -> int:
+    """Rudder/plane deflection (rad) -> PWM-style value: 1500 + 1000 delta (1 us per mrad)."""
+    return int(min(65535, max(0, 1500 + round(1000.0 * delta_rad))))
+
+
+def shaft_pwm(rpm: float) -> int:
+    """Shaft speed (RPM) -> PWM-style value: 1000 + rpm / 1.5 (0..1500 RPM -> 1000..2000)."""
+    return int(min(65535, max(0, 1000 + round(rpm / 1.5))))
+
+
+def pwm_to_surface(pwm: int) -> float:
+    """Inverse of :func:`surface_pwm` (rad, to 1 mrad)."""
+    return (pwm - 1500) / 1000.0
+
+
+def pwm_to_shaft(pwm: int) -> float:
+    """Inverse of :func:`shaft_pwm` (RPM, to 1.5 RPM)."""
+    return (pwm - 1000) * 1.5
+
+
+def load_signing_key(path) -> bytes:
+    """A 32-byte signing key from ``path``: 32 raw bytes, or 64 hex digits (whitespace ignored)."""
+    with open(path, "rb") as fh:
+        data = fh.read()
+    if len(data) == 32:
+        return data
+    text = data.decode("ascii", "replace").strip()
+    if len(text) == 64:
+        try:
+            return bytes.fromhex(text)
+        except ValueError:
+            pass
+    raise ValueError(f"signing key {path}: expected 32 bytes (or 64 hex digits), got {len(data)} bytes")
+
+
+def param_from_wire(value: float, pdef) -> float:
+    """A float32 from PARAM_SET as the value to try: shortest decimal of the float32, snapped to a range
+    limit that rounds to the same float32."""
+    v32 = np.float32(value)
+    if not np.isfinite(v32):
+        return float(v32)
+    v = float(str(v32))
+    for lim in (pdef.min, pdef.max):
+        if np.float32(lim) == v32:
+            return float(lim)
+    return v
+
+
+def _wrap_pi(a: float) -> float:
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def _deg360(a_rad: float) -> float:
+    return math.degrees(a_rad) % 360.0
+
+
+def _i16(v) -> int:
+    return int(max(-32768, min(32767, round(v))))
+
+
+def _u16(v) -> int:
+    return int(max(0, min(65535, round(v))))
+
+
+def _name(s) -> str:
+    if isinstance(s, bytes):
+        s = s.decode("ascii", "replace")
+    return str(s).split("\x00", 1)[0]
+
+
+class VehicleEndpoint:
+    """The vehicle side of the ground-station link (see the module docstring).
+
+    Parameters
+    ----------
+    url : str
+        pymavlink connection string (default ``udpout:127.0.0.1:14550``); ``"none"`` disables the endpoint.
+    params : firmware_py.params.ParamTable
+        The live table the firmware watches (``fw_state.params``).
+    fw_state : firmware_py.vehicle.VehicleState
+    mission : firmware_py.vehicle.MissionStore
+        The vehicle's mission store (updated in place by uploads).
+    home : Home, optional
+    signing_key : bytes, optional
+        32 bytes: sign outgoing, reject unsigned/wrong-key incoming (HEARTBEAT, RADIO_STATUS excepted).
+    param_file : str, optional
+        Where MAV_CMD_PREFLIGHT_STORAGE writes/reads the parameter table.
+    rates : dict, optional
+        {stream name: Hz} overriding :data:`STREAMS` defaults (0 off).
+    sysid, compid : int
+    """
+
+    def __init__(self, url, params, fw_state, mission, home: Home = DEFAULT_HOME, signing_key=None,
+                 param_file=None, rates=None, sysid: int = 1, compid: int = 1):
+        self.url = url or DEFAULT_URL
+        self.params = params
+        self.fw = fw_state
+        self.mission = mission
+        self.home = home
+        self.param_file = param_file
+        self.sysid, self.compid = int(sysid), int(compid)
+        self.enabled = str(self.url).lower() != "none"
+        self.default_interval = {}
+        for name, (_, hz) in STREAMS.items():
+            hz = float((rates or {}).get(name, hz))
+            if not (math.isfinite(hz) and hz >= 0):
+                raise ValueError(f"stream rate for {name} must be >= 0 Hz, got {hz}")
+            self.default_interval[name] = 1.0 / hz if hz > 0 else -1.0
+        unknown = set(rates or {}) - set(STREAMS)
+        if unknown:
+            raise ValueError(f"unknown stream(s) {sorted(unknown)}; known: {', '.join(STREAMS)}")
+        self.interval = dict(self.default_interval)
+        self._next = {name: None for name in STREAMS}
+        self.items = mi.store_to_items(mission, home)
+        self.wp_seqs = tuple(range(len(self.items)))
+        self.has_mission = True
+        self._up = None
+        self._last_mode = None
+        self._last_latched = 0
+        self._last_armed = None
+        self._st_id = 0
+        self.counts = {"rx": 0, "tx": 0, "bad_packets": 0, "param_sets": 0, "param_refused": 0, "commands": 0,
+                       "commands_unsupported": 0, "commands_denied": 0, "missions_uploaded": 0,
+                       "mission_errors": 0, "gcs_heartbeats": 0}
+        self.last_gcs_heartbeat_s = None
+        self.conn = None
+        if not self.enabled:
+            return
+        from pymavlink import mavutil
+        self._mavutil = mavutil
+        self.conn = mavutil.mavlink_connection(self.url, source_system=self.sysid, source_component=self.compid,
+                                               dialect="common", autoreconnect=True)
+        self.mav = self.conn.mav
+        if signing_key is not None:
+            key = bytes(signing_key)
+            if len(key) != 32:
+                raise ValueError(f"signing key must be 32 bytes, got {len(key)}")
+            self.conn.setup_signing(key, sign_outgoing=True,
+                                    allow_unsigned_callback=lambda mav, msg_id: msg_id in ALLOWED_UNSIGNED)
+        self.signing = signing_key is not None
+
+    # ------------------------------------------------------------------ host API
+    def poll(self, now_s: float, max_msgs: int = 500) -> int:
+        """Drain and handle incoming messages (non-blocking); returns how many were handled.
+
+        Parameter sets are applied to the firmware (``apply_params``) before returning.
+        """
+        if not self.enabled:
+            return 0
+        self._param_changed = False
+        n = 0
+        for _ in range(max_msgs):
+            try:
+                m = self.conn.recv_msg()
+            except (OSError, ConnectionError):
+                break
+            if m is None:
+                break
+            n += 1
+            self._handle(m, now_s)
+        if self._up is not None:
+            self._upload_timeout(now_s)
+        if self._param_changed:
+            self._apply_params()
+        return n
+
+    def publish(self, now_s: float, tick: int | None = None) -> int:
+        """Send the streams that are due at ``now_s`` and status texts for mode/fault changes."""
+        if not self.enabled:
+            return 0
+        sent = self._status_changes()
+        for name in STREAMS:
+            iv = self.interval[name]
+            if iv <= 0:
+                continue
+            due = self._next[name]
+            if due is None or now_s >= due:
+                sent += self._send_stream(name)
+                nxt = (now_s if due is None else due) + iv
+                self._next[name] = nxt if nxt > now_s else now_s + iv
+        return sent
+
+    def stats(self) -> dict:
+        """Counters: rx, tx, bad_packets, signing_rejects, param_sets, param_refused, commands, ..."""
+        d = dict(self.counts)
+        d["signing_rejects"] = int(self.mav.signing.reject_count) if self.enabled else 0
+        return d
+
+    def close(self) -> None:
+        if self.conn is not None:
+            try:
+                self.conn.close()
+            except OSError:
+                pass
+            self.conn = None
+            self.enabled = False
+
+    # ------------------------------------------------------------------ helpers
+    def _t_ms(self) -> int:
+        return int(round(float(self.fw.telemetry[TI["t_s"]]) * 1000.0)) & 0xFFFFFFFF
+
+    def _t_us(self) -> int:
+        return int(round(float(self.fw.telemetry[TI["t_s"]]) * 1e6))
+
+    def statustext(self, severity: int, text: str) -> int:
+        """Send a STATUSTEXT (chunked by 50 characters with a common id when longer)."""
+        if not self.enabled:
+            return 0
+        data = text.encode("ascii", "replace")
+        if len(data) <= 50:
+            self.mav.statustext_send(severity, data)
+            self.counts["tx"] += 1
+            return 1
+        self._st_id = (self._st_id % 65535) + 1
+        chunks = [data[i:i + 50] for i in range(0, len(data), 50)]
+        for k, c in enumerate(chunks):
+            self.mav.statustext_send(severity, c, id=self._st_id, chunk_seq=k)
+        self.counts["tx"] += len(chunks)
+        return len(chunks)
+
+    def _status_changes(self) -> int:
+        t = self.fw.telemetry
+        mode = vehicle.Mode(int(t[TI["mode"]]))
+        latched = int(t[TI["faults_latched"]])
+        armed = bool(t[TI["armed"]])
+        sent = 0
+        if mode != self._last_mode:
+            fa = int(t[TI["faults_active"]])
+            extra = f" (faults {vehicle.Fault(fa).name or fa})" if fa else ""
+            sent += self.statustext(SEV_CRITICAL if mode == vehicle.Mode.FAILSAFE else SEV_NOTICE,
+                                    f"mode {mode.name}{extra}")
+            self._last_mode = mode
+        if armed != self._last_armed and self._last_armed is not None:
+            sent += self.statustext(SEV_NOTICE, "armed" if armed else "disarmed")
+        self._last_armed = armed
+        new = latched & ~self._last_latched
+        if new:
+            names = [f.name for f in vehicle.Fault if f.value and new & f.value]
+            sev = SEV_INFO if new == vehicle.Fault.SENSOR_STALE else SEV_WARNING
+            sent += self.statustext(sev, "fault " + " ".join(names))
+        self._last_latched = latched
+        return sent
+
+    def _ned_velocity(self):
+        s = self.fw.sens
+        u, v, w = float(s[0]), float(s[1]), float(s[2])
+        ph, th, ps = float(s[9]), float(s[10]), float(s[11])
+        cph, sph, cth, sth, cps, sps = math.cos(ph), math.sin(ph), math.cos(th), math.sin(th), math.cos(ps), math.sin(ps)
+        vn = cps * cth * u + (cps * sth * sph - sps * cph) * v + (cps * sth * cph + sps * sph) * w
+        ve = sps * cth * u + (sps * sth * sph + cps * cph) * v + (sps * sth * cph - cps * sph) * w
+        vd = -sth * u + cth * sph * v + cth * cph * w
+        return vn, ve, vd
+
+    def _send_stream(self, name: str) -> int:
+        t = self.fw.telemetry
+        s = self.fw.sens
+        mav = self.mav
+        ms = self._t_ms()
+        if name == "HEARTBEAT":
+            mode = vehicle.Mode(int(t[TI["mode"]]))
+            base = 1                                   # CUSTOM_MODE_ENABLED
+            if t[TI["armed"]] > 0.5:
+                base |= 128                            # SAFETY_ARMED
+            if mode == vehicle.Mode.MISSION:
+                base |= 4 | 8                          # AUTO_ENABLED | GUIDED_ENABLED
+            mav.heartbeat_send(12, 0, base, int(mode), _STATUS[mode])
+        elif name == "SYS_STATUS":
+            fa = int(t[TI["faults_active"]])
+            health = _SENSORS
+            if fa & vehicle.Fault.SENSOR_LOSS:
+                health &= ~_SENSOR_HEALTH_LOSS
+            if fa & vehicle.Fault.CHANNEL:
+                health &= ~32768
+            errs = self.stats()["signing_rejects"] + self.counts["bad_packets"]
+            mav.sys_status_send(_SENSORS, _SENSORS, health, 0, 65535, -1, -1, 0, _u16(errs),
+                                _u16(t[TI["input_rejects"]]), _u16(t[TI["stale_ticks"]]),
+                                _u16(t[TI["watchdog_trips"]]), _u16(t[TI["gp_bound_hits"]]))
+        elif name == "ATTITUDE":
+            mav.attitude_send(ms, float(s[9]), float(s[10]), _wrap_pi(float(s[11])), float(s[3]), float(s[4]),
+                              float(s[5]))
+        elif name == "LOCAL_POSITION_NED":
+            vn, ve, vd = self._ned_velocity()
+            mav.local_position_ned_send(ms, float(s[6]) * FT, float(s[7]) * FT, float(s[8]) * FT, vn * FT, ve * FT,
+                                        vd * FT)
+        elif name == "GLOBAL_POSITION_INT":
+            vn, ve, vd = self._ned_velocity()
+            lat, lon = self.home.ft_to_int(float(s[6]), float(s[7]))
+            z = float(s[8])
+            hdg = int(round(_deg360(float(s[11])) * 100.0)) % 36000
+            mav.global_position_int_send(ms, lat, lon, int(round(self.home.depth_to_alt_m(z) * 1000.0)),
+                                         int(round(-z * FT * 1000.0)), _i16(vn * FT * 100), _i16(ve * FT * 100),
+                                         _i16(vd * FT * 100), hdg)
+        elif name == "VFR_HUD":
+            vn, ve, vd = self._ned_velocity()
+            rpm = float(t[TI["act_shaft_rpm"]])
+            rpm_max = self.params.get("ACT_RPM_MAX")
+            mav.vfr_hud_send(float(s[0]) * FT, math.hypot(vn, ve) * FT, int(round(_deg360(float(s[11])))) % 360,
+                             _u16(100.0 * rpm / rpm_max), self.home.depth_to_alt_m(float(s[8])), -float(s[12]) * FT)
+        elif name == "SERVO_OUTPUT_RAW":
+            a = [float(t[TI["act_" + f]]) for f in vehicle.ACTUATOR_FIELDS]
+            mav.servo_output_raw_send(self._t_us() & 0xFFFFFFFF, 0, surface_pwm(a[0]), surface_pwm(a[1]),
+                                      surface_pwm(a[2]), surface_pwm(a[3]), shaft_pwm(a[4]), 0, 0, 0)
+        elif name == "NAV_CONTROLLER_OUTPUT":
+            x, y, z = float(s[6]), float(s[7]), float(s[8])
+            rx, ry, rz = float(t[TI["ref_x_ft"]]), float(t[TI["ref_y_ft"]]), float(t[TI["ref_z_ft"]])
+            bearing = _deg360(math.atan2(ry - y, rx - x))
+            mav.nav_controller_output_send(0.0, 0.0, _i16(_deg360(float(t[TI["ref_psi_rad"]]))),
+                                           _i16(bearing), _u16(float(t[TI["range_ft"]]) * FT), (z - rz) * FT,
+                                           (float(t[TI["ref_u_fps"]]) - float(s[0])) * FT,
+                                           float(t[TI["err_y_ft"]]) * FT)
+        elif name == "MISSION_CURRENT":
+            seq, total, state, mmode = self._mission_current()
+            mav.mission_current_send(seq, total, state, mmode)
+        elif name == "NAMED_VALUE_FLOAT":
+            for label, field in NAMED_VALUES:
+                mav.named_value_float_send(ms, label.encode(), float(t[TI[field]]))
+            self.counts["tx"] += len(NAMED_VALUES)
+            return len(NAMED_VALUES)
+        elif name == "HOME_POSITION":
+            self._send_home()
+        else:  # pragma: no cover - STREAMS and this switch list the same names
+            return 0
+        self.counts["tx"] += 1
+        return 1
+
+    def _mission_current(self):
+        t = self.fw.telemetry
+        mode = int(t[TI["mode"]])
+        if not self.has_mission or not self.items:
+            return 0, 0, 1, 0
+        idx = int(t[TI["mission_index"]])
+        idx = min(max(idx, 0), len(self.wp_seqs) - 1)
+        seq = self.wp_seqs[idx]
+        if mode == vehicle.Mode.MISSION:
+            last_t = float(self.mission.end_time_s())
+            done = self.mission.kind == KIND_WAYPOINTS and float(t[TI["mission_t_s"]]) >= last_t
+            return seq, len(self.items), 5 if done else 3, 1
+        return seq, len(self.items), 2, 0
+
+    def _send_home(self):
+        lat, lon = self.home.ft_to_int(0.0, 0.0)
+        self.mav.home_position_send(lat, lon, int(round(self.home.alt_m * 1000)), 0.0, 0.0, 0.0, [1.0, 0.0, 0.0, 0.0],
+                                    0.0, 0.0, 0.0, self._t_us())
+
+    def _send_version(self):
+        self.mav.autopilot_version_send(_CAPS, 0x00010000, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 1)
+
+    # ------------------------------------------------------------------ dispatch
+    def _for_me(self, m) -> bool:
+        ts = getattr(m, "target_system", 0)
+        tc = getattr(m, "target_component", 0)
+        return ts in (0, self.sysid) and tc in (0, self.compid)
+
+    def _handle(self, m, now_s):
+        typ = m.get_type()
+        if typ == "BAD_DATA":
+            self.counts["bad_packets"] += 1
+            return
+        if m.get_srcSystem() == self.sysid and m.get_srcComponent() == self.compid:
+            return  # our own echo (should not happen on udpout)
+        self.counts["rx"] += 1
+        h = getattr(self, "_on_" + typ, None)
+        if h is None:
+            return
+        if typ != "HEARTBEAT" and not self._for_me(m):
+            return
+        h(m, now_s)
+
+    def _on_HEARTBEAT(self, m, now_s):
+        self.counts["gcs_heartbeats"] += 1
+        self.last_gcs_heartbeat_s = now_s
+
+    # ---------------------------------------------------------------- parameters
+    def _send_param(self, i: int):
+        p = self.params.defs[i]
+        self.mav.param_value_send(p.name.encode(), float(self.params.values[i]), _REAL32, len(self.params.defs), i)
+        self.counts["tx"] += 1
+
+    def _on_PARAM_REQUEST_LIST(self, m, now_s):
+        for i in range(len(self.params.defs)):
+            self._send_param(i)
+
+    def _on_PARAM_REQUEST_READ(self, m, now_s):
+        idx = int(m.param_index)
+        name = _name(m.param_id)
+        n = len(self.params.defs)
+        if idx >= 0:
+            if idx >= n:
+                self.statustext(SEV_WARNING, f"param index {idx} past the end (0..{n - 1})")
+                return
+            self._send_param(idx)
+            return
+        try:
+            self._send_param(self.params.index(name))
+        except KeyError:
+            self.statustext(SEV_WARNING, f"unknown parameter {name!r}")
+
+    def _on_PARAM_SET(self, m, now_s):
+        name = _name(m.param_id)
+        try:
+            i = self.params.index(name)
+        except KeyError:
+            self.counts["param_refused"] += 1
+            self.statustext(SEV_WARNING, f"unknown parameter {name!r}")
+            return
+        pdef = self.params.defs[i]
+        v = param_from_wire(m.param_value, pdef)
+        old = float(self.params.values[i])
+        ok, why = self.params.set(name, v)
+        if ok:
+            self.counts["param_sets"] += 1
+            if v != old:
+                self._param_changed = True
+                self._pending_old = getattr(self, "_pending_old", {})
+                self._pending_old.setdefault(name, old)
+        else:
+            self.counts["param_refused"] += 1
+            self.statustext(SEV_WARNING, why)
+        self._send_param(i)
+
+    def _apply_params(self):
+        ok, why = vehicle.apply_params(self.fw, self.params)
+        olds = getattr(self, "_pending_old", {})
+        self._pending_old = {}
+        if not ok:
+            for name, old in olds.items():
+                self.params.set(name, old)
+                self._send_param(self.params.index(name))
+            vehicle.apply_params(self.fw, self.params)
+            self.statustext(SEV_ERROR, f"param change reverted: {why}")
+        elif why:
+            self.statustext(SEV_INFO, f"params applied: {why}")
+        else:
+            self.statustext(SEV_INFO, "params applied")
+
+    # ------------------------------------------------------------------ missions
+    def _on_MISSION_REQUEST_LIST(self, m, now_s):
+        mt = int(getattr(m, "mission_type", 0))
+        n = len(self.items) if mt == 0 and self.has_mission else 0
+        self.mav.mission_count_send(m.get_srcSystem(), m.get_srcComponent(), n, mt)
+        self.counts["tx"] += 1
+
+    def _send_item(self, m, seq, as_int=True):
+        mt = int(getattr(m, "mission_type", 0))
+        if mt != 0 or not self.has_mission or not 0 <= seq < len(self.items):
+            self.mav.mission_ack_send(m.get_srcSystem(), m.get_srcComponent(), mi.INVALID_SEQUENCE, mt)
+            self.counts["tx"] += 1
+            return
+        it = self.items[seq]
+        args = (m.get_srcSystem(), m.get_srcComponent(), it.seq, it.frame, it.command, it.current, it.autocontinue,
+                it.param1, it.param2, it.param3, it.param4)
+        if as_int:
+            self.mav.mission_item_int_send(*args, it.x, it.y, it.z, 0)
+        else:
+            self.mav.mission_item_send(*args, it.x * 1e-7, it.y * 1e-7, it.z, 0)
+        self.counts["tx"] += 1
+
+    def _on_MISSION_REQUEST_INT(self, m, now_s):
+        if self._up is None:
+            self._send_item(m, int(m.seq), True)
+
+    def _on_MISSION_REQUEST(self, m, now_s):
+        if self._up is None:
+            self._send_item(m, int(m.seq), False)
+
+    def _ack(self, peer, result, mt=0):
+        self.mav.mission_ack_send(peer[0], peer[1], result, mt)
+        self.counts["tx"] += 1
+
+    def _on_MISSION_COUNT(self, m, now_s):
+        peer = (m.get_srcSystem(), m.get_srcComponent())
+        mt = int(getattr(m, "mission_type", 0))
+        count = int(m.count)
+        self._up = None
+        if mt != 0:
+            self.counts["mission_errors"] += 1
+            return self._ack(peer, mi.UNSUPPORTED, mt)
+        if int(self.fw.telemetry[TI["mode"]]) == vehicle.Mode.MISSION or self.fw.mode == vehicle.Mode.MISSION:
+            self.counts["mission_errors"] += 1
+            self.statustext(SEV_WARNING, "mission upload refused in MISSION (command STANDBY first)")
+            return self._ack(peer, mi.DENIED)
+        if count > 2 * MAX_ITEMS:
+            self.counts["mission_errors"] += 1
+            return self._ack(peer, mi.NO_SPACE)
+        if count == 0:
+            self._clear()
+            return self._ack(peer, mi.ACCEPTED)
+        self._up = {"peer": peer, "count": count, "items": [], "deadline": now_s + 1.0, "retries": 0}
+        self._request_next()
+
+    def _request_next(self):
+        up = self._up
+        self.mav.mission_request_int_send(up["peer"][0], up["peer"][1], len(up["items"]), 0)
+        self.counts["tx"] += 1
+
+    def _upload_timeout(self, now_s):
+        up = self._up
+        if now_s < up["deadline"]:
+            return
+        up["retries"] += 1
+        if up["retries"] > 5:
+            self._up = None
+            self.counts["mission_errors"] += 1
+            self.statustext(SEV_WARNING, "mission upload timed out")
+            return
+        up["deadline"] = now_s + 1.0
+        self._request_next()
+
+    def _on_MISSION_ITEM_INT(self, m, now_s):
+        self._item_in(mi.MissionItem.from_msg(m), now_s)
+
+    def _on_MISSION_ITEM(self, m, now_s):
+        frame = {0: mi.FRAME_GLOBAL_INT, 3: mi.FRAME_GLOBAL_RELATIVE_ALT_INT}.get(int(m.frame), int(m.frame))
+        it = mi.MissionItem(int(m.seq), frame, int(m.command), int(m.current), int(m.autocontinue), float(m.param1),
+                            float(m.param2), float(m.param3), float(m.param4), int(round(m.x * 1e7)),
+                            int(round(m.y * 1e7)), float(m.z), int(getattr(m, "mission_type", 0)))
+        self._item_in(it, now_s)
+
+    def _item_in(self, it, now_s):
+        up = self._up
+        if up is None:
+            return
+        expected = len(up["items"])
+        if it.seq < expected:
+            return self._request_next()                 # duplicate: ask again for the one we need
+        if it.seq != expected:
+            self._up = None
+            self.counts["mission_errors"] += 1
+            return self._ack(up["peer"], mi.INVALID_SEQUENCE)
+        prev = next((p for p in reversed(up["items"]) if p.command != mi.CMD_CHANGE_SPEED), None)
+        kind = None
+        for p in up["items"]:
+            if p.command != mi.CMD_CHANGE_SPEED:
+                kind = KIND_WAYPOINTS if p.command == mi.CMD_WAYPOINT else KIND_SCHEDULE
+                break
+        try:
+            mi.check_item(it, prev, kind)
+        except mi.ItemError as exc:
+            self._up = None
+            self.counts["mission_errors"] += 1
+            self.statustext(SEV_WARNING, str(exc))
+            return self._ack(up["peer"], exc.result)
+        up["items"].append(it)
+        up["deadline"] = now_s + 1.0
+        up["retries"] = 0
+        if len(up["items"]) < up["count"]:
+            return self._request_next()
+        self._up = None
+        try:
+            store, seqs = mi.items_to_store(up["items"], self.home)
+        except mi.ItemError as exc:
+            self.counts["mission_errors"] += 1
+            self.statustext(SEV_WARNING, str(exc))
+            return self._ack(up["peer"], exc.result)
+        ok, why = vehicle.apply_mission(self.fw, store)
+        if not ok:
+            self.counts["mission_errors"] += 1
+            self.statustext(SEV_WARNING, why)
+            return self._ack(up["peer"], mi.DENIED)
+        ms = self.mission
+        ms.kind, ms.items, ms.start, ms.current = store.kind, store.items, store.start, 0
+        self.items = tuple(up["items"])
+        self.wp_seqs = seqs
+        self.has_mission = True
+        self.counts["missions_uploaded"] += 1
+        self._ack(up["peer"], mi.ACCEPTED)
+        self.statustext(SEV_INFO, f"mission accepted: {len(store)} {store.kind_name}")
+
+    def _clear(self):
+        self.items = ()
+        self.wp_seqs = ()
+        self.has_mission = False
+
+    def _on_MISSION_CLEAR_ALL(self, m, now_s):
+        peer = (m.get_srcSystem(), m.get_srcComponent())
+        mt = int(getattr(m, "mission_type", 0))
+        if mt not in (0, 255):
+            return self._ack(peer, mi.ACCEPTED, mt)      # no fence or rally points to clear
+        if self.fw.mode == vehicle.Mode.MISSION:
+            self.statustext(SEV_WARNING, "mission clear refused in MISSION")
+            return self._ack(peer, mi.DENIED, mt)
+        self._clear()
+        self._ack(peer, mi.ACCEPTED, mt)
+
+    def _set_current(self, seq) -> tuple:
+        if not self.has_mission or seq not in self.wp_seqs:
+            return False, f"mission item {seq} is not a waypoint or schedule row"
+        idx = self.wp_seqs.index(seq)
+        ok, why = vehicle.command(self.fw, "mission_current", idx)
+        if ok:
+            self.mission.set_current(idx)
+        return ok, why
+
+    def _on_MISSION_SET_CURRENT(self, m, now_s):
+        ok, why = self._set_current(int(m.seq))
+        if not ok:
+            self.statustext(SEV_WARNING, why)
+        seq, total, state, mmode = self._mission_current()
+        if ok:
+            seq = int(m.seq)
+        self.mav.mission_current_send(seq, total, state, mmode)
+        self.counts["tx"] += 1
+
+    # ------------------------------------------------------------------ commands
+    def _on_COMMAND_LONG(self, m, now_s):
+        p = (m.param1, m.param2, m.param3, m.param4, m.param5, m.param6, m.param7)
+        self._command(m, int(m.command), p)
+
+    def _on_COMMAND_INT(self, m, now_s):
+        p = (m.param1, m.param2, m.param3, m.param4, m.x, m.y, m.z)
+        self._command(m, int(m.command), p)
+
+    def _fw_command(self, name, value=None):
+        ok, why = vehicle.command(self.fw, name, value)
+        if not ok:
+            self.statustext(SEV_WARNING, why)
+        return MAV_RESULT_ACCEPTED if ok else MAV_RESULT_DENIED
+
+    def _mode_mission(self):
+        if not self.has_mission:
+            self.statustext(SEV_WARNING, "MISSION refused: no mission (upload one)")
+            return MAV_RESULT_DENIED
+        return self._fw_command("mode", "MISSION")
+
+    def _command(self, m, cmd, p):
+        self.counts["commands"] += 1
+        result = self._run_command(cmd, p)
+        if result == MAV_RESULT_UNSUPPORTED:
+            self.counts["commands_unsupported"] += 1
+        elif result != MAV_RESULT_ACCEPTED:
+            self.counts["commands_denied"] += 1
+        self.mav.command_ack_send(cmd, result, 0, 0, m.get_srcSystem(), m.get_srcComponent())
+        self.counts["tx"] += 1
+        if result == MAV_RESULT_ACCEPTED and self._after_ack is not None:
+            self._after_ack()
+        self._after_ack = None
+
+    _after_ack = None
+
+    def _run_command(self, cmd, p):
+        if cmd == 400:                                   # COMPONENT_ARM_DISARM
+            return self._fw_command("arm" if p[0] >= 0.5 else "disarm")
+        if cmd == 176:                                   # DO_SET_MODE: param2 custom mode
+            if not (int(p[0]) & 1):
+                self.statustext(SEV_WARNING, "DO_SET_MODE needs base mode CUSTOM_MODE_ENABLED")
+                return MAV_RESULT_DENIED
+            cm = int(p[1])
+            if cm == vehicle.Mode.MISSION:
+                return self._mode_mission()
+            if cm == vehicle.Mode.STANDBY:
+                return self._fw_command("mode", "STANDBY")
+            if cm == vehicle.Mode.FAILSAFE:
+                return self._fw_command("failsafe_test")
+            self.statustext(SEV_WARNING, f"custom mode {cm} not settable (1 STANDBY, 2 MISSION, 3 FAILSAFE)")
+            return MAV_RESULT_DENIED
+        if cmd == 300:                                   # MISSION_START
+            return self._mode_mission()
+        if cmd == 185:                                   # DO_FLIGHTTERMINATION: failsafe test
+            return self._fw_command("failsafe_test") if p[0] >= 0.5 else MAV_RESULT_ACCEPTED
+        if cmd == 246:                                   # PREFLIGHT_REBOOT_SHUTDOWN
+            if int(p[0]) == 1:
+                return self._fw_command("reset")
+            return MAV_RESULT_UNSUPPORTED
+        if cmd == 224:                                   # DO_SET_MISSION_CURRENT
+            ok, why = self._set_current(int(p[0]))
+            if not ok:
+                self.statustext(SEV_WARNING, why)
+            return MAV_RESULT_ACCEPTED if ok else MAV_RESULT_DENIED
+        if cmd == 511:                                   # SET_MESSAGE_INTERVAL
+            return self._set_interval(int(p[0]), float(p[1]))
+        if cmd == 510:                                   # GET_MESSAGE_INTERVAL
+            name = _ID_TO_STREAM.get(int(p[0]))
+            if name is None:
+                return MAV_RESULT_DENIED
+            iv = self.interval[name]
+            self._after_ack = lambda: self.mav.message_interval_send(int(p[0]), int(round(iv * 1e6)) if iv > 0 else -1)
+            return MAV_RESULT_ACCEPTED
+        if cmd == 512:                                   # REQUEST_MESSAGE
+            return self._request_message(int(p[0]))
+        if cmd == 520:                                   # REQUEST_AUTOPILOT_CAPABILITIES
+            self._after_ack = self._send_version
+            return MAV_RESULT_ACCEPTED
+        if cmd == 410:                                   # GET_HOME_POSITION
+            self._after_ack = self._send_home
+            return MAV_RESULT_ACCEPTED
+        if cmd == 245:                                   # PREFLIGHT_STORAGE
+            return self._storage(int(p[0]))
+        return MAV_RESULT_UNSUPPORTED
+
+    def _set_interval(self, msg_id, interval_us):
+        name = _ID_TO_STREAM.get(msg_id)
+        if name is None:
+            self.statustext(SEV_WARNING, f"message {msg_id} is not streamed by this vehicle")
+            return MAV_RESULT_DENIED
+        if interval_us == 0:
+            self.interval[name] = self.default_interval[name]
+        elif interval_us < 0:
+            self.interval[name] = -1.0
+        else:
+            self.interval[name] = max(interval_us * 1e-6, 0.001)
+        self._next[name] = None
+        return MAV_RESULT_ACCEPTED
+
+    def _request_message(self, msg_id):
+        if msg_id == _AUTOPILOT_VERSION:
+            self._after_ack = self._send_version
+            return MAV_RESULT_ACCEPTED
+        name = _ID_TO_STREAM.get(msg_id)
+        if name is None:
+            return MAV_RESULT_DENIED
+        self._after_ack = lambda: self._send_stream(name)
+        return MAV_RESULT_ACCEPTED
+
+    def _storage(self, action):
+        if action == 2:
+            self.params.reset_defaults()
+            self._apply_params()
+            return MAV_RESULT_ACCEPTED
+        if action not in (0, 1):
+            return MAV_RESULT_UNSUPPORTED
+        if not self.param_file:
+            self.statustext(SEV_WARNING, "no parameter file configured")
+            return MAV_RESULT_FAILED
+        try:
+            if action == 1:
+                self.params.save(self.param_file)
+                self.statustext(SEV_INFO, f"params saved to {os.path.basename(self.param_file)}")
+            else:
+                self.params.load(self.param_file)
+                self._apply_params()
+        except (OSError, ValueError) as exc:
+            self.statustext(SEV_ERROR, f"param storage: {exc}")
+            return MAV_RESULT_FAILED
+        return MAV_RESULT_ACCEPTED
