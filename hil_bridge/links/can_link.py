@@ -309,10 +309,13 @@ class FirmwareCanEndpoint(_Endpoint):
         self.started = False
         self.last_wait_silent = False
         self.t_actuators_sent = 0.0
+        self.feed_s = 0.0  # time spent verifying/decoding frames since the node last cleared it
 
     def _feed(self, msg):
         """Feed one frame; track HIL_SYNC (start, stop, tick, arrival time)."""
+        t = time.perf_counter()
         r = self.rx.feed(msg)
+        self.feed_s += time.perf_counter() - t
         if r == Reason.ACCEPTED and msg.arbitration_id == SYNC_ID and not msg.is_extended_id:
             self.sync_tick = int(self._syncv[0])
             self.t_sync = time.perf_counter()

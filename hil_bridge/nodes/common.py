@@ -1,0 +1,306 @@
+"""What the plant node, the firmware node and the orchestrator share: configuration, arguments, bus, files.
+
+Run directory (``--out DIR``), one file per writer, every per-tick file flushed at the end of each tick:
+
+=====================  ========  ===============================================================
+file                   writer    content
+=====================  ========  ===============================================================
+``can.log``            plant     candump log of every frame on the bus (sent ``T``, received ``R``)
+``plant_ticks.csv``    plant     tick, plant state, sensors (as measured), applied actuators, latency
+``plant_result.json``  plant     exit reason and status, latency, missed deadlines, counters, traffic
+``firmware_ticks.csv``  firmware  tick, fresh, actuator outputs, telemetry, task times
+``firmware_result.json``  firmware  exit reason and status, rejected frames by reason, task table
+=====================  ========  ===============================================================
+
+Numbers in the CSV files are Python ``repr`` floats (shortest round trip), so they read back bit for bit.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+__all__ = ["NodeConfig", "add_node_arguments", "config_from_args", "open_node_bus", "ticks_for", "SYNC_MODES",
+           "parse_injections", "write_json", "read_csv", "percentiles", "MISSION_COMMANDS", "NODE_TARGETS",
+           "build_firmware", "CsvTicks"]
+
+SYNC_MODES = ("lockstep", "realtime")
+NODE_TARGETS = ("f64", "f32")
+#: operator commands the mission applies (as :func:`hil_bridge.scenarios.missions.run_mission`)
+MISSION_COMMANDS = ((1, "arm", None), (1, "mode", "MISSION"))
+INJECTIONS = ("stop-sensors", "corrupt", "replay", "die")
+
+
+@dataclass
+class NodeConfig:
+    """Configuration of one node run (both nodes of a run get the same one)."""
+
+    mission: str = "waypoints"
+    ts: float = 0.1
+    duration: float = 300.0
+    sync: str = "lockstep"
+    time_scale: float = 1.0
+    out_dir: str = "."
+    can_interface: str | None = None
+    can_channel: str | None = None
+    target: str = "f64"
+    models: str = "identified"
+    params: dict = field(default_factory=dict)
+    inject: list = field(default_factory=list)
+    start_timeout_s: float = 30.0
+    tick_timeout_s: float | None = None
+    sensor_wait_s: float | None = None
+    actuator_timeout_s: float | None = None
+    lost_ticks: int = 4
+    progress: bool = False
+
+    @property
+    def ticks(self) -> int:
+        return ticks_for(self.duration, self.ts)
+
+    @property
+    def period_s(self) -> float:
+        """Wall-clock tick period in realtime (Ts / time scale)."""
+        return self.ts / self.time_scale
+
+    def timeouts(self) -> tuple:
+        """(sensor_wait_s, tick_timeout_s, actuator_timeout_s) with the defaults of the sync mode.
+
+        Lockstep: 0.25 s after the tick's HIL_SYNC, 0.5 s without one, 2 s for the actuator frames.
+        Realtime: half a period after HIL_SYNC, 1.5 periods without one; the plant waits for the
+        actuators until the end of the period (its deadline).
+        """
+        if self.sync == "lockstep":
+            d = (0.25, 0.5, 2.0)
+        else:
+            p = self.period_s
+            d = (0.5 * p, 1.5 * p, p)
+        return (d[0] if self.sensor_wait_s is None else self.sensor_wait_s,
+                d[1] if self.tick_timeout_s is None else self.tick_timeout_s,
+                d[2] if self.actuator_timeout_s is None else self.actuator_timeout_s)
+
+    def validate(self):
+        """Raise ValueError (one line) for bad values."""
+        if self.mission not in ("schedule", "waypoints"):
+            raise ValueError(f"mission must be schedule or waypoints, not {self.mission!r}")
+        for name in ("ts", "duration", "time_scale", "start_timeout_s"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"--{name.replace('_s', '').replace('_', '-')} must be a positive number, got {v!r}")
+        if self.ts > 1.0:
+            raise ValueError(f"--ts must be at most 1 s, got {self.ts}")
+        if self.ticks > 2_000_000:
+            raise ValueError(f"--duration / --ts gives {self.ticks} ticks; at most 2000000")
+        if self.sync not in SYNC_MODES:
+            raise ValueError(f"--sync must be one of {', '.join(SYNC_MODES)}, not {self.sync!r}")
+        if self.target not in NODE_TARGETS:
+            raise ValueError(f"--target must be one of {', '.join(NODE_TARGETS)} for the CAN firmware node, "
+                             f"not {self.target!r}")
+        for v in (self.tick_timeout_s, self.sensor_wait_s, self.actuator_timeout_s):
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ValueError(f"timeouts must be positive seconds, got {v!r}")
+        if self.lost_ticks < 3:
+            raise ValueError("--lost-ticks must be at least 3 (the watchdog needs 3 ticks)")
+        parse_injections(self.inject)
+        return self
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self))
+
+
+def ticks_for(duration: float, ts: float) -> int:
+    """Number of ticks of a run (as the in-process mission: ``round(duration / ts) + 1``)."""
+    return int(round(duration / ts)) + 1
+
+
+def parse_injections(specs) -> dict:
+    """``["stop-sensors:20", "corrupt:10:3", ...]`` -> ``{kind: (start_tick, count or None)}``.
+
+    ``stop-sensors:N`` sends HIL_SYNC but no sensor frames from tick N on; ``corrupt:N[:C]`` flips one
+    payload bit of every sensor frame (CRC left as it was) from tick N, for C ticks (default: to the end);
+    ``replay:N[:C]`` re-sends the previous tick's sensor frames byte for byte instead of new ones;
+    ``die:N`` kills the plant process (SIGKILL, no clean-up) at the start of tick N.
+    """
+    out = {}
+    for spec in specs or ():
+        parts = str(spec).split(":")
+        kind = parts[0]
+        if kind not in INJECTIONS or not 2 <= len(parts) <= 3 or (kind in ("stop-sensors", "die") and len(parts) != 2):
+            raise ValueError(f"--inject {spec!r}: expected stop-sensors:N, corrupt:N[:COUNT], replay:N[:COUNT] or die:N")
+        try:
+            nums = [int(x) for x in parts[1:]]
+        except ValueError:
+            raise ValueError(f"--inject {spec!r}: tick and count must be integers") from None
+        if nums[0] < 0 or (len(nums) > 1 and nums[1] < 1):
+            raise ValueError(f"--inject {spec!r}: tick must be >= 0 and count >= 1")
+        if kind in out:
+            raise ValueError(f"--inject {kind} given twice")
+        out[kind] = (nums[0], nums[1] if len(nums) > 1 else None)
+    return out
+
+
+def add_node_arguments(p, node: str) -> None:
+    """Arguments shared by ``hopfield-auv plant`` and ``hopfield-auv firmware``."""
+    p.add_argument("mission", nargs="?", default="waypoints", choices=("schedule", "waypoints"),
+                   help="thesis mission (Table 4-4 schedule or Table 4-5 waypoints; default waypoints)")
+    p.add_argument("--can-interface", metavar="NAME", default=None,
+                   help="python-can interface (default: CAN_INTERFACE / python-can config, else socketcan vcan0)")
+    p.add_argument("--can-channel", metavar="CH", default=None, help="python-can channel (e.g. ws://127.0.0.1:PORT/)")
+    p.add_argument("--sync", choices=SYNC_MODES, default="lockstep", help="lockstep (default) or realtime")
+    p.add_argument("--time-scale", type=float, default=1.0, metavar="K",
+                   help="realtime K times faster than the wall clock (default 1)")
+    p.add_argument("--ts", type=float, default=0.1, metavar="S", help="tick (s, default 0.1)")
+    p.add_argument("--duration", type=float, default=300.0, metavar="S", help="mission length (s, default 300)")
+    p.add_argument("--out", metavar="DIR", default=".", help="run directory for the node's files (default .)")
+    p.add_argument("--start-timeout", type=float, default=30.0, metavar="S",
+                   help="bound on the wait for the other node (s, default 30)")
+    p.add_argument("--json", action="store_true", help="print the node's result JSON as the last line")
+    if node == "plant":
+        p.add_argument("--inject", action="append", default=[], metavar="SPEC",
+                       help="fault on purpose: stop-sensors:N, corrupt:N[:COUNT], replay:N[:COUNT], die:N "
+                            "(tick N; repeatable)")
+        p.add_argument("--actuator-timeout", type=float, default=None, metavar="S",
+                       help="lockstep bound on the wait for the actuator frames of a tick (s, default 2)")
+        p.add_argument("--progress", action="store_true", help="progress on stderr")
+    else:
+        p.add_argument("--target", choices=NODE_TARGETS, default="f64", help="firmware arithmetic target")
+        p.add_argument("--models", default="identified", metavar="identified|thesis|FILE.json",
+                       help="initial channel models (identified on the plant, the thesis's fits, or a JSON file "
+                            "{channel: [num, den]})")
+        p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
+                       help="parameter table override (repeatable)")
+        p.add_argument("--tick-timeout", type=float, default=None, metavar="S",
+                       help="step without sensors after this long without HIL_SYNC (lockstep default 0.5 s)")
+        p.add_argument("--sensor-wait", type=float, default=None, metavar="S",
+                       help="step without sensors this long after HIL_SYNC (lockstep default 0.25 s)")
+        p.add_argument("--lost-ticks", type=int, default=4, metavar="N",
+                       help="exit after N consecutive ticks without any frame from the plant (default 4)")
+
+
+def config_from_args(args, node: str) -> NodeConfig:
+    """A validated :class:`NodeConfig` from parsed arguments (ValueError on bad input)."""
+    params = {}
+    for item in getattr(args, "param", []) or []:
+        name, sep, val = item.partition("=")
+        if not sep:
+            raise ValueError(f"--param {item!r}: expected NAME=VALUE")
+        try:
+            params[name.strip()] = float(val)
+        except ValueError:
+            raise ValueError(f"--param {item!r}: value is not a number") from None
+    cfg = NodeConfig(mission=args.mission, ts=args.ts, duration=args.duration, sync=args.sync,
+                     time_scale=args.time_scale, out_dir=args.out, can_interface=args.can_interface,
+                     can_channel=args.can_channel, target=getattr(args, "target", "f64"),
+                     models=getattr(args, "models", "identified"), params=params,
+                     inject=list(getattr(args, "inject", []) or []), start_timeout_s=args.start_timeout,
+                     tick_timeout_s=getattr(args, "tick_timeout", None),
+                     sensor_wait_s=getattr(args, "sensor_wait", None),
+                     actuator_timeout_s=getattr(args, "actuator_timeout", None),
+                     lost_ticks=getattr(args, "lost_ticks", 4), progress=getattr(args, "progress", False))
+    if os.path.exists(cfg.out_dir) and not os.path.isdir(cfg.out_dir):
+        raise ValueError(f"--out {cfg.out_dir} exists and is not a directory")
+    return cfg.validate()
+
+
+def open_node_bus(interface=None, channel=None):
+    """Open the node's bus: explicit arguments, else python-can configuration / environment.
+
+    ``auto`` (nothing configured) means ``socketcan``/``vcan0`` when the kernel has it; a node never starts
+    a hub itself (the other node could not find it): the orchestrator does, and passes the bus on.
+    """
+    from hil_bridge.can.bus import BusConfig, resolve_config, socketcan_available
+
+    cfg = resolve_config(interface, channel)
+    if cfg.interface == "auto":
+        if not socketcan_available("vcan0"):
+            raise ValueError("no CAN bus configured and no vcan0 here: give --can-interface remote --can-channel "
+                             "ws://127.0.0.1:PORT/ (a hub), or run the mission with --link can")
+        cfg = BusConfig("socketcan", "vcan0", {"fd": True})
+    try:
+        return cfg.open()
+    except Exception as exc:
+        raise ValueError(f"cannot open CAN bus {cfg.interface} {cfg.channel}: {type(exc).__name__}: {exc}") from None
+
+
+def _models_arg(models):
+    if models in ("identified", "thesis"):
+        return models
+    with open(models, encoding="utf-8") as fh:
+        raw = json.load(fh)
+    return {ch: (tuple(float(v) for v in nd[0]), tuple(float(v) for v in nd[1])) for ch, nd in raw.items()}
+
+
+def build_firmware(cfg: NodeConfig):
+    """Parameter table, vehicle image and firmware state for the run, as the in-process mission builds them.
+
+    Mirrors :func:`hil_bridge.scenarios.missions.run_mission` (the exactness test compares the two).
+    """
+    from firmware_py import vehicle
+    from firmware_py.design.vehicle_image import build_vehicle_image
+    from hil_bridge.scenarios.missions import _models, build_mission, mission_params
+
+    p = mission_params(**cfg.params)
+    mission = build_mission(cfg.mission)
+    try:
+        mdl = _models(_models_arg(cfg.models))
+    except OSError as exc:
+        raise ValueError(f"--models {cfg.models}: {exc.strerror}") from None
+    image = build_vehicle_image(p, mission, cfg.ts, target=cfg.target, models=mdl)
+    return p, image, vehicle.init(image)
+
+
+def write_json(path, obj) -> str:
+    """Write ``obj`` as JSON (atomically: temp file then rename)."""
+    tmp = f"{path}.tmp"
+    with open(tmp, "w", encoding="utf-8") as fh:
+        json.dump(obj, fh, indent=1, default=float)
+    os.replace(tmp, path)
+    return path
+
+
+class CsvTicks:
+    """Per-tick CSV writer: header once, one row per tick of ``repr`` floats, flushed per row."""
+
+    def __init__(self, path, columns):
+        self.path = path
+        self.fh = open(path, "w", encoding="utf-8", buffering=1 << 16)
+        self.fh.write(",".join(columns) + "\n")
+        self.fh.flush()
+        self.rows = 0
+
+    def write(self, values):
+        self.fh.write(",".join(map(repr, values)) + "\n")
+        self.fh.flush()
+        self.rows += 1
+
+    def close(self):
+        if self.fh is not None:
+            self.fh.close()
+            self.fh = None
+
+
+def read_csv(path):
+    """(columns, float64 array (rows, columns)) of a per-tick CSV (empty array if no rows)."""
+    with open(path, encoding="utf-8") as fh:
+        cols = fh.readline().strip().split(",")
+        rows = []
+        for line in fh:
+            if not line.endswith("\n"):
+                break  # a row cut by a crash
+            parts = line.rstrip("\n").split(",")
+            if len(parts) == len(cols):
+                rows.append([float(x) for x in parts])
+    return cols, np.array(rows, dtype=np.float64).reshape(-1, len(cols))
+
+
+def percentiles(values_s) -> dict:
+    """p50 / p99 / max / mean of a list of seconds, in milliseconds (None when empty)."""
+    v = np.asarray([x for x in values_s if x == x], dtype=float)
+    if v.size == 0:
+        return {"n": 0, "p50_ms": None, "p99_ms": None, "max_ms": None, "mean_ms": None}
+    return {"n": int(v.size), "p50_ms": 1e3 * float(np.percentile(v, 50)),
+            "p99_ms": 1e3 * float(np.percentile(v, 99)), "max_ms": 1e3 * float(v.max()),
+            "mean_ms": 1e3 * float(v.mean())}

@@ -1,0 +1,168 @@
+"""Firmware node: the vehicle firmware on the CAN bus (one process).
+
+Per tick k: wait for the 8 sensor frames of tick k (fresh) or the deadline (not fresh; see
+:mod:`hil_bridge.links.can_link`), apply the mission's operator commands of tick k (arm and MISSION at
+tick 1, as the in-process mission), run :func:`firmware_py.vehicle.step`, send the actuator frames, and
+every 100 ms the status, counters and theta frames; write the tick's CSV row and flush it. The node
+measures the wall time of each task of :mod:`firmware_py.vehicle.tasks` around the work (the step code
+never reads a clock) and counts overruns.
+
+The firmware's own clock keeps ticking when the plant falls silent (plant killed, hub killed): each
+such tick is a step without sensors, so the watchdog takes the vehicle to FAILSAFE after
+``WD_STALE_TICKS`` (3) ticks, and the node exits after ``lost_ticks`` silent ticks with a one-line
+reason and status 1. A HIL_SYNC with run = 0 ends the run (status 0 if every planned tick ran).
+Every frame it rejected is counted by reason in ``firmware_result.json``.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+import numpy as np
+
+from hil_bridge.nodes.common import (MISSION_COMMANDS, CsvTicks, NodeConfig, build_firmware, open_node_bus,
+                                     write_json)
+
+__all__ = ["run_firmware_node", "firmware_columns"]
+
+
+def firmware_columns():
+    from firmware_py.vehicle import ACTUATOR_FIELDS, TELEMETRY_FIELDS
+    return (["tick", "fresh"] + [f"out_{n}" for n in ACTUATOR_FIELDS] + [f"fw_{n}" for n in TELEMETRY_FIELDS]
+            + ["rx_s", "control_s", "tx_s"])
+
+
+def run_firmware_node(cfg: NodeConfig) -> tuple:
+    """Run the firmware node; returns (exit status, result dict). Writes its files into ``cfg.out_dir``."""
+    from firmware_py import vehicle
+    from firmware_py.vehicle import tasks
+    from hil_bridge.links.can_link import BusLost, FirmwareCanEndpoint, status_every
+
+    cfg.validate()
+    os.makedirs(cfg.out_dir, exist_ok=True)
+    params, image, fw = build_firmware(cfg)
+    n = cfg.ticks
+    sensor_wait, tick_timeout, _ = cfg.timeouts()
+    table = tasks.init(cfg.ts)
+    T_RX, T_CTL, T_TX, T_TEL = (table.index[x] for x in ("rx", "control", "tx", "telemetry"))
+    tel_every = status_every(cfg.ts)
+    ti = vehicle.TELEMETRY_INDEX
+    th_idx = [ti[f"{c}_{p}"] for c in ("crs", "dep", "spd") for p in ("h1", "k1", "gp", "track_err")]
+    theta = np.zeros(12)
+    act = np.zeros(5)
+    cols = firmware_columns()
+    row = np.zeros(len(cols))
+    nt = len(vehicle.TELEMETRY_FIELDS)
+    by_tick = {}
+    for k, name, value in MISSION_COMMANDS:
+        by_tick.setdefault(k, []).append((name, value))
+    result = {"node": "firmware", "sync": cfg.sync, "target": cfg.target, "ts_s": cfg.ts, "ticks_planned": n,
+              "pid": os.getpid()}
+    status, reason = 1, ""
+    bus = open_node_bus(cfg.can_interface, cfg.can_channel)
+    ep = FirmwareCanEndpoint(bus)
+    csv = CsvTicks(os.path.join(cfg.out_dir, "firmware_ticks.csv"), cols)
+    bus_lost = None
+    silent = 0
+    k = 0
+    failsafe_tick = None
+    first_fault_tick = None
+    cmd_log = []
+    wall0 = time.perf_counter()
+    try:
+        try:
+            if not ep.wait_start(cfg.start_timeout_s):
+                raise RuntimeError(f"no HIL_SYNC from the plant within {cfg.start_timeout_s:g} s (plant not running?)")
+        except BusLost as exc:
+            raise RuntimeError(str(exc)) from None
+        k = max(0, ep.sync_tick)
+        t_prev = time.perf_counter()
+        while True:
+            ta = time.perf_counter()
+            fresh = False
+            if bus_lost is None:
+                try:
+                    fresh = ep.wait_sensors(k, t_prev, sensor_wait, tick_timeout)
+                except BusLost as exc:
+                    bus_lost = str(exc)
+            if ep.stopped and not fresh:
+                if k >= n:
+                    status, reason = 0, f"run complete: plant stopped the run at tick {ep.sync_tick}"
+                else:
+                    reason = f"plant stopped the run early at tick {ep.sync_tick} ({n} planned)"
+                break
+            if k >= n + cfg.lost_ticks:
+                reason = f"no stop from the plant {cfg.lost_ticks} ticks after the last planned tick {n - 1}"
+                break
+            tb = time.perf_counter()
+            for name, value in by_tick.get(k, ()):
+                ok, why = vehicle.command(fw, name, value)
+                cmd_log.append([k, name, value, ok, why])
+            vehicle.step(fw, ep.sensors, fresh, act)
+            tc = time.perf_counter()
+            if bus_lost is None:
+                try:
+                    ep.send_actuators(k, act)
+                    td = time.perf_counter()
+                    if k % tel_every == 0:
+                        tel = fw.telemetry
+                        for i, j in enumerate(th_idx):
+                            theta[i] = tel[j]
+                        ep.send_status(k, int(tel[ti["mode"]]), int(tel[ti["faults_active"]]),
+                                       int(tel[ti["overflow_count"]]))
+                        ep.send_theta(k, theta)
+                        tasks.record(table, T_TEL, time.perf_counter() - td)
+                except BusLost as exc:
+                    bus_lost = str(exc)
+                    td = time.perf_counter()
+            else:
+                td = tc
+            # rx: verification/decoding work of this tick (the wait itself is not work)
+            tasks.record(table, T_RX, ep.feed_s)
+            ep.feed_s = 0.0
+            tasks.record(table, T_CTL, tc - tb)
+            tasks.record(table, T_TX, td - tc)
+            mode = int(fw.telemetry[ti["mode"]])
+            if failsafe_tick is None and mode == vehicle.Mode.FAILSAFE:
+                failsafe_tick = k
+            if first_fault_tick is None and not fresh and k > 0:
+                first_fault_tick = k
+            row[0] = k
+            row[1] = 1.0 if fresh else 0.0
+            row[2:7] = act
+            row[7:7 + nt] = fw.telemetry
+            row[7 + nt] = table.last_s[T_RX]
+            row[8 + nt] = tc - tb
+            row[9 + nt] = td - tc
+            csv.write(row.tolist())
+            silent = silent + 1 if (bus_lost is not None or ep.last_wait_silent) else 0
+            t_prev = tc
+            k += 1
+            if silent >= cfg.lost_ticks:
+                why = bus_lost or f"no frame from the plant for {silent} ticks"
+                reason = f"plant lost: {why}; stopped after tick {k - 1} in {vehicle.Mode(mode).name}"
+                break
+            if cfg.progress and k % max(1, n // 20) == 0:
+                sys.stderr.write(f"\r  firmware tick {k}/{n}")
+    except RuntimeError as exc:
+        reason = str(exc)
+    finally:
+        csv.close()
+        try:
+            bus.shutdown()
+        except Exception:
+            pass
+    tel = fw.telemetry
+    result.update({
+        "exit_status": status, "reason": reason, "ticks_done": csv.rows, "wall_s": time.perf_counter() - wall0,
+        "final_mode": vehicle.Mode(int(tel[ti["mode"]])).name, "failsafe_tick": failsafe_tick,
+        "first_unfresh_tick": first_fault_tick,
+        "faults_latched": [f.name for f in vehicle.Fault if f.value and int(tel[ti["faults_latched"]]) & f.value],
+        "rx_counts": ep.rx.counts_dict(), "rx_rejected": ep.rx.rejected, "rx_accepted": ep.rx.accepted,
+        "input_rejects": int(tel[ti["input_rejects"]]), "stale_ticks": int(tel[ti["stale_ticks"]]),
+        "tasks": tasks.summary(table), "traffic": ep.traffic.to_dict(), "commands": cmd_log,
+        "params": params.to_dict(), "bus_lost": bus_lost,
+    })
+    write_json(os.path.join(cfg.out_dir, "firmware_result.json"), result)
+    return status, result

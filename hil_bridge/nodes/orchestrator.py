@@ -1,0 +1,288 @@
+"""Main job of the HIL bench: hub (if needed), plant process, firmware process, run directory.
+
+:func:`run_mission_can` resolves the bus (``auto``: SocketCAN ``vcan0`` where the kernel has it, else a
+python-can-remote hub on 127.0.0.1 and a free port, stopped by PID at the end), starts
+``hopfield-auv firmware`` then ``hopfield-auv plant`` as child processes with the bus in their
+environment (``CAN_INTERFACE``/``CAN_CHANNEL``/``CAN_CONFIG``), shows progress from the plant's per-tick
+CSV, bounds every wait, stops what it started by PID, and then writes the run directory:
+
+- ``can.log``: candump log of all bus traffic (written by the plant, flushed per tick);
+- ``ticks.csv``: the per-tick CSV of the in-process mission (:func:`hil_bridge.plots.mission_plots.write_csv`),
+  rows = the ticks both nodes completed;
+- the mission figures (:func:`hil_bridge.plots.mission_plots.plot_mission`);
+- ``summary.json``: the mission JSON of the in-process run, computed by the same
+  :func:`hil_bridge.scenarios.missions.mission_metrics`, plus a ``link`` object (frames per second, bus load
+  against 1 Mbit/s classic CAN, rejected frames by reason, latency p50/p99, missed deadlines, lockstep
+  ticks/s, the firmware task table, each node's exit status and one-line reason).
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from hil_bridge.nodes.common import NodeConfig, read_csv, write_json
+
+__all__ = ["run_mission_can", "load_run", "node_command"]
+
+
+def node_command(node: str, cfg: NodeConfig, models_path=None, extra=()) -> list:
+    """Command line of one node process for ``cfg`` (bus from the environment)."""
+    cmd = [sys.executable, "-m", "hil_bridge.cli", node, cfg.mission, "--sync", cfg.sync,
+           "--time-scale", repr(cfg.time_scale), "--ts", repr(cfg.ts), "--duration", repr(cfg.duration),
+           "--out", cfg.out_dir, "--start-timeout", repr(cfg.start_timeout_s)]
+    if node == "plant":
+        for spec in cfg.inject:
+            cmd += ["--inject", spec]
+        if cfg.actuator_timeout_s is not None:
+            cmd += ["--actuator-timeout", repr(cfg.actuator_timeout_s)]
+    else:
+        cmd += ["--target", cfg.target, "--models", models_path or cfg.models, "--lost-ticks", str(cfg.lost_ticks)]
+        for name, v in cfg.params.items():
+            cmd += ["--param", f"{name}={v!r}"]
+        if cfg.tick_timeout_s is not None:
+            cmd += ["--tick-timeout", repr(cfg.tick_timeout_s)]
+        if cfg.sensor_wait_s is not None:
+            cmd += ["--sensor-wait", repr(cfg.sensor_wait_s)]
+    return cmd + list(extra)
+
+
+def _stop(proc, timeout_s=3.0):
+    """Stop a child by PID: SIGTERM, then SIGKILL; returns its exit status."""
+    if proc is None:
+        return None
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout_s)
+    return proc.returncode
+
+
+def _count_lines(path, state):
+    """Lines added to ``path`` since the last call (state: [offset, lines])."""
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(state[0])
+            chunk = fh.read()
+    except OSError:
+        return state[1]
+    state[0] += len(chunk)
+    state[1] += chunk.count(b"\n")
+    return state[1]
+
+
+def _last_line(path):
+    try:
+        with open(path, encoding="utf-8", errors="replace") as fh:
+            lines = [ln.strip() for ln in fh if ln.strip()]
+        return lines[-1] if lines else ""
+    except OSError:
+        return ""
+
+
+def load_run(out_dir):
+    """Per-tick records of a CAN run directory as a :class:`hil_bridge.runner.RunResult`.
+
+    Rows are the ticks both nodes completed (plant tick k row and firmware tick k row).
+
+    Returns
+    -------
+    (RunResult, dict, dict)
+        The result and the two nodes' result JSON (empty dicts when missing).
+    """
+    from firmware_py import vehicle
+    from hil_bridge.runner import RunResult
+
+    def _json(name):
+        try:
+            with open(os.path.join(out_dir, name), encoding="utf-8") as fh:
+                return json.load(fh)
+        except (OSError, ValueError):
+            return {}
+    pres, fres = _json("plant_result.json"), _json("firmware_result.json")
+    _, P = read_csv(os.path.join(out_dir, "plant_ticks.csv"))
+    _, F = read_csv(os.path.join(out_dir, "firmware_ticks.csv"))
+    m = min(len(P), len(F))
+    P, F = P[:m], F[:m]
+    if m and not (np.array_equal(P[:, 0], np.arange(m)) and np.array_equal(F[:, 0], np.arange(m))):
+        raise ValueError(f"{out_dir}: tick columns of the node CSV files are not 0..{m - 1}")
+    nt = len(vehicle.TELEMETRY_FIELDS)
+    ts = float(pres.get("ts_s") or fres.get("ts_s") or 0.1)
+    res = RunResult(t_s=P[:, 1].copy(), state=P[:, 2:14].copy(), sensors=P[:, 14:28].copy(),
+                    fresh=F[:, 1] > 0.5, actuators=F[:, 2:7].copy(), applied=P[:, 28:33].copy(),
+                    telemetry=F[:, 7:7 + nt].copy(), ticks=m, ts_s=ts,
+                    wall_s=float(pres.get("wall_s") or 0.0), link="can",
+                    info={"params": fres.get("params", {}), "commands": fres.get("commands", []),
+                          "latency_s": P[:, 34].copy(), "act_ok": P[:, 33] > 0.5})
+    return res, pres, fres
+
+
+def run_mission_can(mission: str = "waypoints", *, duration: float = 300.0, ts: float = 0.1, out_dir: str,
+                    sync: str = "lockstep", time_scale: float = 1.0, target: str = "f64",
+                    can_interface: str | None = None, can_channel: str | None = None,
+                    models="identified", params: dict | None = None, inject=(), progress: bool = True,
+                    plots: bool = True, timeout_s: float | None = None, node_options: dict | None = None) -> dict:
+    """Fly a thesis mission with the plant and the firmware as two processes on a CAN bus.
+
+    Parameters
+    ----------
+    mission : {"schedule", "waypoints"}
+    duration, ts : float
+        Mission length and tick (s); ``round(duration / ts) + 1`` ticks, as in-process.
+    out_dir : str
+        Run directory (created).
+    sync : {"lockstep", "realtime"}
+    time_scale : float
+        Realtime K times faster than the wall clock.
+    target : {"f64", "f32"}
+    can_interface, can_channel : str, optional
+        python-can bus; None: python-can configuration, else ``auto`` (vcan0 or a hub started here).
+    models : "identified", "thesis" or {channel: (num, den)}
+        Initial channel models (resolved here once, handed to the firmware as ``models.json``).
+    params : dict, optional
+        Parameter-table overrides {NAME: value} (e.g. ``{"PF_KY": 0.1}``).
+    inject : sequence of str
+        Plant fault injections (``stop-sensors:N``, ``corrupt:N[:C]``, ``replay:N[:C]``, ``die:N``).
+    progress : bool
+        Progress on stderr.
+    plots : bool
+        Write the mission figures.
+    timeout_s : float, optional
+        Bound on the whole run (default from the tick count and the sync mode).
+    node_options : dict, optional
+        Further :class:`NodeConfig` fields (``tick_timeout_s``, ``sensor_wait_s``, ``actuator_timeout_s``,
+        ``lost_ticks``, ``start_timeout_s``).
+
+    Returns
+    -------
+    dict
+        The summary written to ``summary.json`` (mission JSON + ``link``), with ``exit_status`` (0 when both
+        nodes finished the run) and ``files``.
+    """
+    from hil_bridge.can.bus import bus_session
+    from hil_bridge.links.can_link import bus_load
+    from hil_bridge.scenarios.missions import _models, mission_metrics
+
+    opts = dict(node_options or {})
+    cfg = NodeConfig(mission=mission, ts=ts, duration=duration, sync=sync, time_scale=time_scale,
+                     out_dir=os.path.abspath(out_dir), target=target, models="identified",
+                     params=dict(params or {}), inject=list(inject), **opts).validate()
+    os.makedirs(cfg.out_dir, exist_ok=True)
+    for stale in ("plant_ticks.csv", "firmware_ticks.csv", "plant_result.json", "firmware_result.json", "can.log"):
+        try:
+            os.remove(os.path.join(cfg.out_dir, stale))
+        except FileNotFoundError:
+            pass
+    mdl = _models(models)
+    models_path = os.path.join(cfg.out_dir, "models.json")
+    write_json(models_path, {ch: [list(map(float, nd[0])), list(map(float, nd[1]))] for ch, nd in mdl.items()})
+    n = cfg.ticks
+    if timeout_s is None:
+        per_tick = 0.02 if sync == "lockstep" else cfg.period_s
+        timeout_s = 60.0 + 1.5 * n * per_tick
+    t_start = time.perf_counter()
+    procs = {}
+    exit_codes = {}
+    timed_out = False
+    bus_desc = {}
+    with bus_session(can_interface, can_channel, hub_max_lifetime_s=timeout_s + 30.0,
+                     hub_log_path=os.path.join(cfg.out_dir, "hub.txt")) as bcfg:
+        bus_desc = {"interface": bcfg.interface, "channel": None if bcfg.channel is None else str(bcfg.channel)}
+        env = dict(os.environ)
+        for key in ("CAN_INTERFACE", "CAN_CHANNEL", "CAN_CONFIG"):
+            env.pop(key, None)
+        env.update(bcfg.env())
+        env.setdefault("MPLBACKEND", "Agg")
+        files = {}
+        try:
+            for node in ("firmware", "plant"):
+                fh = open(os.path.join(cfg.out_dir, f"{node}.err"), "wb")
+                files[node] = fh
+                procs[node] = subprocess.Popen(node_command(node, cfg, models_path), env=env,
+                                               stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=fh,
+                                               close_fds=True)
+            state = [0, 0]
+            deadline = t_start + timeout_s
+            plant_done_at = None
+            while True:
+                done = {k: p.poll() for k, p in procs.items()}
+                if all(v is not None for v in done.values()):
+                    break
+                now = time.perf_counter()
+                if done["plant"] is not None and plant_done_at is None:
+                    plant_done_at = now
+                if plant_done_at is not None and now - plant_done_at > 15.0:
+                    break  # the firmware should have seen the stop or the silence by now
+                if now > deadline:
+                    timed_out = True
+                    break
+                if progress:
+                    k = max(0, _count_lines(os.path.join(cfg.out_dir, "plant_ticks.csv"), state) - 1)
+                    sys.stderr.write(f"\r  CAN {sync}: tick {k}/{n} ({100 * k // max(1, n)} %)")
+                    sys.stderr.flush()
+                time.sleep(0.1)
+        finally:
+            for node in ("plant", "firmware"):
+                exit_codes[node] = _stop(procs.get(node))
+            for fh in files.values():
+                fh.close()
+            if progress:
+                sys.stderr.write("\n")
+    wall = time.perf_counter() - t_start
+    res, pres, fres = load_run(cfg.out_dir)
+    p = fres.get("params", {})
+    summary = {"mission": mission, "target": target, "link": "can", "ticks": res.ticks, "ts_s": ts,
+               "duration_s": duration}
+    try:
+        summary.update(mission_metrics(res, p.get("PF_R0", 0.0)))
+    except (ValueError, IndexError) as exc:  # no MISSION tick (a run that failed early)
+        summary["metrics_error"] = f"{type(exc).__name__}: {exc}"
+    summary["gains"] = {"kx": p.get("PF_KX"), "ky": p.get("PF_KY"), "kpsi": p.get("PF_KPSI"), "kz": p.get("PF_KZ"),
+                        "look_ahead_ft": p.get("PF_R0")}
+    summary["models"] = {ch: [list(map(float, nd[0])), list(map(float, nd[1]))] for ch, nd in mdl.items()}
+    summary["wall_time_s"] = wall
+    summary["ticks_per_s"] = pres.get("ticks_per_s")
+    traffic = pres.get("traffic", {"frames": 0, "classic_frames": 0, "fd_frames": 0, "bits_worst": 0})
+    bus_s = max(res.ticks, 1) * ts
+    rej = lambda c: {k: v for k, v in (c or {}).items() if k != "accepted" and v}  # noqa: E731
+    reasons = {k: (pres if k == "plant" else fres).get("reason") or _last_line(
+        os.path.join(cfg.out_dir, f"{k}.err")) for k in ("plant", "firmware")}
+    statuses = {k: exit_codes.get(k) for k in ("plant", "firmware")}
+    summary["link"] = {
+        "sync": sync, "time_scale": time_scale, "bus": bus_desc,
+        "frames": traffic, "bus_time_s": bus_s,
+        "bus_load": bus_load(traffic, bus_s),
+        "frames_per_s_wall": traffic["frames"] / pres["wall_s"] if pres.get("wall_s") else None,
+        "rejected": {"firmware": rej(fres.get("rx_counts")), "plant": rej(pres.get("rx_counts"))},
+        "rx_counts": {"firmware": fres.get("rx_counts"), "plant": pres.get("rx_counts")},
+        "latency_ms": pres.get("latency"),
+        "missed_deadlines": pres.get("missed_deadlines"),
+        "jitter": pres.get("jitter"),
+        "ticks_per_s": pres.get("ticks_per_s") if sync == "lockstep" else None,
+        "tasks": fres.get("tasks"),
+        "firmware_unfresh_ticks": int(np.sum(~res.fresh)) if res.ticks else 0,
+        "failsafe_tick": fres.get("failsafe_tick"),
+        "final_mode": fres.get("final_mode"),
+        "inject": list(inject),
+        "nodes": {k: {"exit_status": statuses[k], "reason": reasons[k],
+                      "ticks_done": (pres if k == "plant" else fres).get("ticks_done")} for k in statuses},
+        "timed_out": timed_out,
+    }
+    summary["exit_status"] = 0 if all(v == 0 for v in statuses.values()) and not timed_out else 1
+    out_files = [os.path.join(cfg.out_dir, "can.log")]
+    if res.ticks:
+        from hil_bridge.plots.mission_plots import plot_mission, write_csv
+        out_files.append(write_csv(res, os.path.join(cfg.out_dir, "ticks.csv")))
+        if plots and "metrics_error" not in summary:
+            out_files += plot_mission(res, summary, cfg.out_dir)
+    out_files.append(os.path.join(cfg.out_dir, "summary.json"))
+    summary["files"] = out_files
+    write_json(os.path.join(cfg.out_dir, "summary.json"), summary)
+    return summary

@@ -1,0 +1,200 @@
+"""Plant node: the NPS AUV with its actuator and sensor models on the CAN bus (one process).
+
+Per tick k (see :mod:`hil_bridge.links.can_link` for the frame protocol): measure the sensors of the
+state x_k, send HIL_SYNC + sensor frames, wait for the actuator frames of tick k (lockstep: bounded
+wait; realtime: until the end of the period, Ts / time scale, on the wall clock), hand the actuators to
+the actuator model, integrate over [t_k, t_k+1], write the tick's CSV row and flush the CSV and the
+candump log. The plant logs every frame on the bus, so ``can.log`` is the whole bus traffic.
+
+Exit status: 0 when the last tick ran and the stop was sent; 1 when the run could not finish (firmware
+silent in lockstep, bus lost, firmware never appeared); the one-line reason is printed on stderr and
+stored in ``plant_result.json``.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import time
+
+import numpy as np
+
+from hil_bridge.nodes.common import CsvTicks, NodeConfig, open_node_bus, parse_injections, percentiles, write_json
+
+__all__ = ["run_plant_node", "PLANT_COLUMNS"]
+
+
+def _columns():
+    from sim_plant.auv import INPUT_NAMES, STATE_NAMES
+    from sim_plant.sensors import SENSOR_FIELDS
+    return (["tick", "t_s"] + [f"plant_{n}" for n in STATE_NAMES] + [f"sens_{n}" for n in SENSOR_FIELDS]
+            + [f"applied_{n}" for n in INPUT_NAMES] + ["act_ok", "latency_s", "start_lag_s"])
+
+
+PLANT_COLUMNS = None  # filled lazily (sim_plant import)
+
+
+class _Injector:
+    """Sensor-frame faults on purpose (see :func:`hil_bridge.nodes.common.parse_injections`)."""
+
+    def __init__(self, specs):
+        self.spec = parse_injections(specs)
+        self.prev = None   # bytes of the previous tick's sensor frames (for replay)
+        self.done = {k: 0 for k in self.spec}
+
+    def _active(self, kind, tick):
+        s = self.spec.get(kind)
+        return s is not None and tick >= s[0] and (s[1] is None or tick < s[0] + s[1])
+
+    def die_now(self, tick):
+        s = self.spec.get("die")
+        return s is not None and tick == s[0]
+
+    def sensors_on(self, tick):
+        return not self._active("stop-sensors", tick)
+
+    def mutate(self, tick, msgs):
+        replay = self._active("replay", tick) and self.prev is not None
+        if replay:
+            for m, data in zip(msgs, self.prev):
+                m.data[:] = data
+            self.done["replay"] += 1
+        else:
+            self.prev = [bytes(m.data) for m in msgs]
+        if self._active("corrupt", tick):
+            for i, m in enumerate(msgs):
+                bit = 24 + (7 * tick + 5 * i) % (8 * len(m.data) - 24)  # a payload bit; CRC byte untouched
+                m.data[bit // 8] ^= 1 << (bit % 8)
+            self.done["corrupt"] += 1
+
+
+def run_plant_node(cfg: NodeConfig) -> tuple:
+    """Run the plant node; returns (exit status, result dict). Writes its files into ``cfg.out_dir``.
+
+    Parameters
+    ----------
+    cfg : NodeConfig
+    """
+    from hil_bridge.can.log import CandumpLog
+    from hil_bridge.links.can_link import BusLost, PlantCanEndpoint
+    from hil_bridge.runner import make_plant
+
+    cfg.validate()
+    os.makedirs(cfg.out_dir, exist_ok=True)
+    inj = _Injector(cfg.inject)
+    n = cfg.ticks
+    ts = cfg.ts
+    lockstep = cfg.sync == "lockstep"
+    _, _, act_timeout = cfg.timeouts()
+    period = cfg.period_s
+    result = {"node": "plant", "sync": cfg.sync, "ts_s": ts, "time_scale": cfg.time_scale, "ticks_planned": n,
+              "inject": cfg.inject, "pid": os.getpid()}
+    status, reason = 1, ""
+    plant, sensor_model = make_plant(2.0)
+    sens = np.zeros(14)
+    row = np.zeros(len(_columns()))
+    latencies, lags, missed = [], [], 0
+    k_done = 0
+    wall0 = time.perf_counter()
+    t_first = t_last = None
+    bus = open_node_bus(cfg.can_interface, cfg.can_channel)
+    log = CandumpLog(os.path.join(cfg.out_dir, "can.log"))
+    csv = CsvTicks(os.path.join(cfg.out_dir, "plant_ticks.csv"), _columns())
+    ep = PlantCanEndpoint(bus, log)
+    every = max(1, n // 20)
+    try:
+        if not ep.wait_firmware(cfg.start_timeout_s):
+            raise BusLost(f"no firmware status frame within {cfg.start_timeout_s:g} s (firmware not running?)")
+        ep.flush_log()
+        t0 = time.perf_counter() + (0.0 if lockstep else 2 * period)
+        for k in range(n):
+            if inj.die_now(k):
+                log.flush()
+                csv.fh.flush()
+                os.kill(os.getpid(), signal.SIGKILL)
+            if not lockstep:
+                t_start = t0 + k * period
+                wait = t_start - time.perf_counter()
+                if wait > 0:
+                    time.sleep(wait)
+                lags.append(time.perf_counter() - t_start)
+            x = plant.x
+            sensor_model.measure(x, ts_s=ts, out=sens)
+            row[0] = k
+            row[1] = k * ts
+            row[2:14] = x
+            row[14:28] = sens
+            sensors_on = inj.sensors_on(k)
+            if not sensors_on:
+                inj.done["stop-sensors"] += 1
+            ep.send_tick(k, sens, reset=k == 0, send_sensors=sensors_on, mutate=inj.mutate)
+            if k == 0:
+                t_first = ep.t_sensors_sent
+            if lockstep:
+                ok = ep.wait_actuators(k, time.perf_counter() + act_timeout)
+                if not ok:
+                    reason = (f"no complete actuator frames for tick {k} within {act_timeout:g} s "
+                              f"(firmware lost?)")
+                    break
+            else:
+                ok = ep.wait_actuators(k, t0 + (k + 1) * period)
+                if not ok:
+                    missed += 1
+            lat = ep.t_actuators_done - ep.t_sensors_sent if ok else float("nan")
+            if ok:
+                latencies.append(lat)
+            row[28:33] = plant.command(ep.actuators)
+            plant.step(ts)
+            row[33] = 1.0 if ok else 0.0
+            row[34] = lat
+            row[35] = lags[-1] if lags else 0.0
+            csv.write(row.tolist())
+            ep.flush_log()
+            k_done = k + 1
+            t_last = time.perf_counter()
+            if cfg.progress and (k + 1) % every == 0:
+                sys.stderr.write(f"\r  plant tick {k + 1}/{n}")
+                sys.stderr.flush()
+        else:
+            ep.send_stop(n)
+            status, reason = 0, f"run complete: {n} ticks"
+        # collect the last status/theta frames still on their way
+        ep.drain(timeout=0.05 if status == 0 else 0.0)
+        ep.flush_log()
+    except BusLost as exc:
+        reason = f"{exc} (after tick {k_done - 1})" if k_done else str(exc)
+        status = 1
+    finally:
+        if cfg.progress:
+            sys.stderr.write("\n")
+        csv.close()
+        log.close()
+        try:
+            bus.shutdown()
+        except Exception:
+            pass
+    wall = time.perf_counter() - wall0
+    run_s = (t_last - t_first) if (t_first is not None and t_last is not None and k_done > 1) else float("nan")
+    lag_arr = np.asarray(lags)
+    result.update({
+        "exit_status": status, "reason": reason, "ticks_done": k_done, "wall_s": wall,
+        "ticks_per_s": (k_done - 1) / run_s if run_s == run_s and run_s > 0 else None,
+        "latency": percentiles(latencies), "missed_deadlines": missed,
+        "jitter": ({"start_lag": percentiles(lags), "period_std_ms": 1e3 * float(np.std(np.diff(lag_arr)))
+                    if lag_arr.size > 2 else None} if lags else None),
+        "rx_counts": ep.rx.counts_dict(), "traffic": ep.traffic.to_dict(),
+        "sent": {"sync": ep.tx_sync.frames_sent, "sensor": ep.tx_sensor.frames_sent,
+                 "saturated": ep.tx_sensor.saturated, "non_finite": ep.tx_sensor.non_finite},
+        "last_status": {"mode": _num(ep.status[0]), "fault_bits": _num(ep.status[1]),
+                        "rejected_count": _num(ep.status[3]), "tick": _num(ep.status[4])},
+        "injected": inj.done,
+        "actuator_model": {"nonfinite_count": int(plant.actuators.nonfinite_count),
+                           "saturated_count": int(plant.actuators.saturated_count)},
+    })
+    write_json(os.path.join(cfg.out_dir, "plant_result.json"), result)
+    return status, result
+
+
+def _num(v):
+    v = float(v)
+    return None if v != v else v
