@@ -44,6 +44,7 @@ import math
 import numpy as np
 
 from .. import dac
+from ..targets import channel_module
 from ..guidance.path_follower import commands as pf_commands
 from ..guidance.path_follower import error_posture, wrap_pi
 from ..guidance.reference import reference_at
@@ -134,7 +135,8 @@ class VehicleState:
         self.params = params
         self.models = dict(image.models)
         self.ch_images = dict(image.channels)
-        self.ch = {name: dac.init(img, dtype=dt) for name, img in self.ch_images.items()}
+        self.chm = channel_module(image.target)    # channel step code of the image's arithmetic target
+        self.ch = {name: self.chm.init(img) for name, img in self.ch_images.items()}
         self.crs, self.dep, self.spd = self.ch["course"], self.ch["depth"], self.ch["surge"]
         self.seg = np.zeros((MAX_ITEMS + 1, 8), dtype=dt)
         self.n_seg = 0
@@ -196,7 +198,7 @@ def init(image, params: ParamTable | None = None) -> VehicleState:
 def reset(state: VehicleState) -> None:
     """Firmware reset: channels to theta0, mode BOOT, disarmed, mission clock 0, faults and counters cleared."""
     for c in state.ch.values():
-        dac.reset(c)
+        state.chm.reset(c)
     state.mode = Mode.BOOT
     state.armed = False
     state.faults_active = 0
@@ -259,9 +261,9 @@ def _check_sensors(st, s) -> int:
     return 0
 
 
-def _track(c, y, u_applied) -> None:
+def _track(c, y, u_applied, chm=dac) -> None:
     # channel follows the plant with frozen theta while its output is not applied (bumpless transfer)
-    dac.step(c, y, y, adapt=False)
+    chm.step(c, y, y, adapt=False)
     c.u = u_applied
     c.u_raw = u_applied
     c.sat = 0
@@ -355,9 +357,9 @@ def step(state: VehicleState, sensors, fresh: bool, actuators_out) -> None:
                         st.u_cmd_min, st.u_cmd_max, st.r_cmd_max, st.zdot_cmd_max, st.cmd)
             adapt = y_spd >= st.adp_min_speed
             st.adapting = adapt
-            uc = dac.step(st.crs, y_crs, float(st.cmd[1]), adapt)
-            ud = dac.step(st.dep, y_dep, float(st.cmd[2]), adapt)
-            us = dac.step(st.spd, y_spd, float(st.cmd[0]), adapt)
+            uc = st.chm.step(st.crs, y_crs, float(st.cmd[1]), adapt)
+            ud = st.chm.step(st.dep, y_dep, float(st.cmd[2]), adapt)
+            us = st.chm.step(st.spd, y_spd, float(st.cmd[0]), adapt)
             if (st.crs.faults | st.dep.faults | st.spd.faults) & dac.FAULT_OUTPUT:
                 st.faults_active |= Fault.CHANNEL
                 st.faults_latched |= Fault.CHANNEL
@@ -371,9 +373,9 @@ def step(state: VehicleState, sensors, fresh: bool, actuators_out) -> None:
     else:
         _safe_outputs(st)
         if usable:
-            _track(st.crs, y_crs, 0.0)
-            _track(st.dep, y_dep, 0.0)
-            _track(st.spd, y_spd, float(st.out[4]))
+            _track(st.crs, y_crs, 0.0, st.chm)
+            _track(st.dep, y_dep, 0.0, st.chm)
+            _track(st.spd, y_spd, float(st.out[4]), st.chm)
     # final output guard: finite and within limits, whatever happened above
     o = st.out
     lim = st.surf_max
@@ -573,7 +575,7 @@ def apply_params(state: VehicleState, params: ParamTable | None = None) -> tuple
         return False, str(exc)
     for ch, img in new.items():
         st.ch_images[ch] = img
-        st.ch[ch] = dac.init(img, dtype=st.dtype)
+        st.ch[ch] = st.chm.init(img)
     st.crs, st.dep, st.spd = st.ch["course"], st.ch["depth"], st.ch["surge"]
     st._img_vals[:] = v
     st._pull_params()
