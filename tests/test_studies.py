@@ -18,10 +18,9 @@ def test_network_rls_reaches_the_same_solution():
 
 
 def test_first_order_converges_within_one_percent():
-    s = S.run_first_order().summary       # lambda 1, 400 s
-    assert s["theta_rel_err_final"] < 0.01
-    np.testing.assert_allclose(s["theta_final"], [0.13333, 0.66667], rtol=0.04)
-    np.testing.assert_allclose(s["theta_final"][1], 0.66667, rtol=0.01)
+    s = S.run_first_order().summary       # lambda 10, 200 s
+    np.testing.assert_allclose(s["theta_final"], [0.13333, 0.66667], rtol=0.01)
+    assert s["tracking_err_max_last"] < 0.05
 
 
 def test_first_order_result_does_not_depend_on_the_integration_step():

@@ -12,17 +12,11 @@ from __future__ import annotations
 import json
 import math
 
+from hil_bridge.commands._args import positive_float as _pos_float
+
 __all__ = ["add_parser", "run"]
 
 
-def _pos_float(text: str) -> float:
-    v = float(text)
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError
-    return v
-
-
-_pos_float.__name__ = "positive number"
 
 
 def add_parser(p) -> None:

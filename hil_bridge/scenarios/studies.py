@@ -74,7 +74,7 @@ def _summary(study, t, theta, theta_true, y, y_model, params, wall, extra=None):
 DEFAULTS = {
     "network": dict(lam=1.0, ts=0.1, duration=20.0, neuron="linear", integrator="exact", estimator="hopfield",
                     maxval=math.inf, substeps=10),
-    "first-order": dict(lam=1.0, ts=0.01, duration=100.0, alpha=100.0, neuron="linear", integrator="rk4",
+    "first-order": dict(lam=10.0, ts=0.01, duration=200.0, alpha=100.0, neuron="linear", integrator="rk4",
                         estimator="hopfield", maxval=math.inf, substeps=1),
     "linear": dict(lam=1.0, ts=0.1, duration=100.0, alpha=1.0, neuron="linear", integrator="exact",
                    estimator="hopfield", maxval=math.inf, substeps=10, gp_beta=0.2, speed=3.0, rls_p0=1e4),
@@ -147,12 +147,14 @@ def _j(v):
     return None if isinstance(v, float) and math.isinf(v) else v
 
 
-def run_first_order(lam=1.0, ts=0.01, duration=400.0, alpha=100.0, v_freq=0.05, plant_gain=7.5, plant_pole=5.0,
+def run_first_order(lam=10.0, ts=0.01, duration=200.0, alpha=100.0, v_freq=0.05, plant_gain=7.5, plant_pole=5.0,
                     pstar_pole=1.0, q_pole=2.0, theta0=(0.1, 0.1), estimator="hopfield", rls_p0=100.0, **_):
     """Ch. V two-neuron controller on 7.5/(s+5): plant and controller integrated jointly with RK4 at ``ts``.
 
     The loop is continuous (an analog circuit): u is an algebraic function of the states, so the
     closed loop is one ODE; halving ``ts`` must not change the result (tested).
+    Default lambda is 10 (the TUTSIM run used 1): every element of theta is then within 1 % of
+    [1/b, a/b] after 200 s; with lambda 1 that takes about 800 s (measured: 0.47 % at 800 s, 1.3 % at 600 s).
     """
     image = fo.FirstOrderImage(pstar_pole=pstar_pole, q_pole=q_pole, alpha_rad_s=alpha, lam=lam, theta0=tuple(theta0),
                                estimator=estimator, rls_p0=rls_p0)
