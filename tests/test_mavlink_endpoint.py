@@ -397,7 +397,7 @@ def test_geo_and_wpl_roundtrip(tmp_path):
     with pytest.raises(ValueError):
         parse_home("95,0")
     items = list(mi.store_to_items(vehicle.MissionStore.waypoints(vehicle.thesis_waypoints()), h))
-    items[2] = items[2]._replace(param2=0.1, z=-7.62)
+    items[2] = items[2]._replace(param2=mi.f32(0.1), z=mi.f32(-7.62))
     p = tmp_path / "m.waypoints"
     write_wpl(p, items)
     assert p.read_text().splitlines()[0] == "QGC WPL 110"
