@@ -18,6 +18,8 @@ import sys
 import threading
 import time
 
+import numpy as np
+
 from firmware_py import vehicle
 from firmware_py.design.vehicle_image import build_vehicle_image
 from firmware_py.params import ParamTable
@@ -72,9 +74,19 @@ class SimVehicle:
         self.result = None
         self.tick = 0
         self.overruns = 0
+        #: tick -> plant state (12,) at the start of that tick (what the sensors of that tick measured)
+        self.state_by_tick = {}
+        self._tel_rows = []
+
+    def telemetry_rows(self):
+        """Firmware telemetry of every finished tick so far, (n, len(TELEMETRY_FIELDS))."""
+        return np.array(self._tel_rows) if self._tel_rows else np.zeros((0, len(vehicle.TELEMETRY_FIELDS)))
 
     def _between(self, k, fw):
         ep = self.endpoint
+        self.state_by_tick[k] = self.plant.x.copy()
+        if k > 0:
+            self._tel_rows.append(fw.telemetry.copy())
         now = time.monotonic()
         ep.publish(now, k - 1)
         if math.isfinite(self.time_scale):
