@@ -126,10 +126,15 @@ def bus_load(traffic: dict, seconds: float) -> dict:
 
 class _Endpoint:
     def __init__(self, bus, log=None, clock=time.time):
+        import can
+
         self.bus = bus
         self.log = log
         self.clock = clock
         self.traffic = _Traffic()
+        # frames are logged at flush_log (end of tick), outside the latency path
+        self._pending = []
+        self._scratch = can.Message(is_extended_id=False, check=False)
 
     def _send(self, msgs):
         bus, log, tr = self.bus, self.log, self.traffic
@@ -138,7 +143,7 @@ class _Endpoint:
                 bus.send(m, timeout=0.5)
                 tr.add(m)
                 if log is not None:
-                    log.write(m, timestamp=self.clock(), is_rx=False)
+                    self._pending.append((self.clock(), False, m.arbitration_id, bytes(m.data), m.is_fd))
         except Exception as exc:  # hub gone: BrokenPipeError, ConnectionError, WebsocketClosed ...
             raise BusLost(f"bus send failed: {type(exc).__name__}: {exc}".strip().rstrip(":")) from None
 
@@ -150,13 +155,24 @@ class _Endpoint:
         if msg is not None:
             self.traffic.add(msg)
             if self.log is not None:
-                self.log.write(msg, timestamp=self.clock(), is_rx=True)
+                self._pending.append((self.clock(), True, msg))
         return msg
 
     def flush_log(self):
-        """Push the candump log to the OS (once per tick)."""
-        if self.log is not None:
-            self.log.flush()
+        """Write the frames of this tick to the candump log and push it to the OS (once per tick)."""
+        log = self.log
+        if log is None:
+            return
+        sc = self._scratch
+        for entry in self._pending:
+            if entry[1]:
+                log.write(entry[2], timestamp=entry[0], is_rx=True)
+            else:
+                sc.arbitration_id, sc.data, sc.is_fd = entry[2], entry[3], entry[4]
+                sc.dlc = len(entry[3])
+                log.write(sc, timestamp=entry[0], is_rx=False)
+        self._pending.clear()
+        log.flush()
 
 
 class PlantCanEndpoint(_Endpoint):

@@ -87,7 +87,9 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
                 except BusLost as exc:
                     bus_lost = str(exc)
             if ep.stopped and not fresh:
-                if k >= n:
+                if k >= n and int(fw.telemetry[ti["mode"]]) == vehicle.Mode.FAILSAFE:
+                    reason = f"run ended in FAILSAFE (since tick {failsafe_tick}): the mission could not finish"
+                elif k >= n:
                     status, reason = 0, f"run complete: plant stopped the run at tick {ep.sync_tick}"
                 else:
                     reason = f"plant stopped the run early at tick {ep.sync_tick} ({n} planned)"

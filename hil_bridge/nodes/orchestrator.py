@@ -211,6 +211,7 @@ def run_mission_can(mission: str = "waypoints", *, duration: float = 300.0, ts: 
             state = [0, 0]
             deadline = t_start + timeout_s
             plant_done_at = None
+            shown, t_shown = -1, 0.0
             while True:
                 done = {k: p.poll() for k, p in procs.items()}
                 if all(v is not None for v in done.values()):
@@ -223,10 +224,12 @@ def run_mission_can(mission: str = "waypoints", *, duration: float = 300.0, ts: 
                 if now > deadline:
                     timed_out = True
                     break
-                if progress:
+                if progress and now - t_shown >= 0.5:
                     k = max(0, _count_lines(os.path.join(cfg.out_dir, "plant_ticks.csv"), state) - 1)
-                    sys.stderr.write(f"\r  CAN {sync}: tick {k}/{n} ({100 * k // max(1, n)} %)")
-                    sys.stderr.flush()
+                    if k != shown:
+                        sys.stderr.write(f"\r  CAN {sync}: tick {k}/{n} ({100 * k // max(1, n)} %)")
+                        sys.stderr.flush()
+                        shown, t_shown = k, now
                 time.sleep(0.1)
         finally:
             for node in ("plant", "firmware"):
@@ -255,6 +258,9 @@ def run_mission_can(mission: str = "waypoints", *, duration: float = 300.0, ts: 
     reasons = {k: (pres if k == "plant" else fres).get("reason") or _last_line(
         os.path.join(cfg.out_dir, f"{k}.err")) for k in ("plant", "firmware")}
     statuses = {k: exit_codes.get(k) for k in ("plant", "firmware")}
+    for k, code in statuses.items():
+        if code is not None and code < 0 and not reasons[k]:
+            reasons[k] = f"killed by signal {-code}"
     summary["link"] = {
         "sync": sync, "time_scale": time_scale, "bus": bus_desc,
         "frames": traffic, "bus_time_s": bus_s,

@@ -1,10 +1,11 @@
 """Plant node: the NPS AUV with its actuator and sensor models on the CAN bus (one process).
 
 Per tick k (see :mod:`hil_bridge.links.can_link` for the frame protocol): measure the sensors of the
-state x_k, send HIL_SYNC + sensor frames, wait for the actuator frames of tick k (lockstep: bounded
-wait; realtime: until the end of the period, Ts / time scale, on the wall clock), hand the actuators to
-the actuator model, integrate over [t_k, t_k+1], write the tick's CSV row and flush the CSV and the
-candump log. The plant logs every frame on the bus, so ``can.log`` is the whole bus traffic.
+state x_k, send HIL_SYNC + sensor frames, write and flush the CSV row of tick k-1 and the candump log of
+every frame so far (while the firmware computes tick k), wait for the actuator frames of tick k
+(lockstep: bounded wait; realtime: until the end of the period, Ts / time scale, on the wall clock),
+hand the actuators to the actuator model and integrate over [t_k, t_k+1]. So after a crash in tick k the
+files are complete up to tick k-1 (every exit path, ``die:N`` included, also writes tick k-1's row). The plant logs every frame on the bus, so ``can.log`` is the whole bus traffic.
 
 Exit status: 0 when the last tick ran and the stop was sent; 1 when the run could not finish (firmware
 silent in lockstep, bus lost, firmware never appeared); the one-line reason is printed on stderr and
@@ -102,6 +103,13 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
     csv = CsvTicks(os.path.join(cfg.out_dir, "plant_ticks.csv"), _columns())
     ep = PlantCanEndpoint(bus, log)
     every = max(1, n // 20)
+    pending = []  # the previous tick's CSV row, written while the firmware computes the next tick
+
+    def flush_prev():
+        if pending:
+            csv.write(pending.pop())
+        ep.flush_log()
+
     try:
         if not ep.wait_firmware(cfg.start_timeout_s):
             raise BusLost(f"no firmware status frame within {cfg.start_timeout_s:g} s (firmware not running?)")
@@ -109,8 +117,7 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
         t0 = time.perf_counter() + (0.0 if lockstep else 2 * period)
         for k in range(n):
             if inj.die_now(k):
-                log.flush()
-                csv.fh.flush()
+                flush_prev()
                 os.kill(os.getpid(), signal.SIGKILL)
             if not lockstep:
                 t_start = t0 + k * period
@@ -130,6 +137,7 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
             ep.send_tick(k, sens, reset=k == 0, send_sensors=sensors_on, mutate=inj.mutate)
             if k == 0:
                 t_first = ep.t_sensors_sent
+            flush_prev()
             if lockstep:
                 ok = ep.wait_actuators(k, time.perf_counter() + act_timeout)
                 if not ok:
@@ -148,14 +156,14 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
             row[33] = 1.0 if ok else 0.0
             row[34] = lat
             row[35] = lags[-1] if lags else 0.0
-            csv.write(row.tolist())
-            ep.flush_log()
+            pending.append(row.tolist())
             k_done = k + 1
             t_last = time.perf_counter()
             if cfg.progress and (k + 1) % every == 0:
                 sys.stderr.write(f"\r  plant tick {k + 1}/{n}")
                 sys.stderr.flush()
         else:
+            flush_prev()
             ep.send_stop(n)
             status, reason = 0, f"run complete: {n} ticks"
         # collect the last status/theta frames still on their way
@@ -167,6 +175,10 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
     finally:
         if cfg.progress:
             sys.stderr.write("\n")
+        try:
+            flush_prev()
+        except Exception:
+            pass
         csv.close()
         log.close()
         try:
