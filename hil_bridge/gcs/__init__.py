@@ -1,0 +1,1 @@
+"""Ground-station side: :class:`~.monitor.GroundStation` (pymavlink client) and the live terminal/plot monitor."""
