@@ -1,0 +1,60 @@
+"""MAVProxy compatibility (skipped when MAVProxy is not installed; it is large and kept out of CI).
+
+MAVProxy as the ground station: with ``set param_ftp 0`` it reads the parameters over the classic
+protocol, and ``wp load`` uploads a QGC WPL 110 file written by :mod:`hil_bridge.mavlink.wpl`.
+"""
+import os
+import shutil
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+MAVPROXY = shutil.which("mavproxy.py")
+pytestmark = pytest.mark.skipif(MAVPROXY is None, reason="MAVProxy not installed (kept out of CI)")
+
+
+def test_mavproxy_params_and_mission(tmp_path):
+    from firmware_py import vehicle
+    from hil_bridge.mavlink.geo import DEFAULT_HOME
+    from hil_bridge.mavlink.items import store_to_items
+    from hil_bridge.mavlink.sim_vehicle import SimVehicle
+    from hil_bridge.mavlink.wpl import write_wpl
+
+    from test_mavlink_helpers import free_udp_port
+
+    port = free_udp_port()
+    sim = SimVehicle(f"udpout:127.0.0.1:{port}", duration=600.0, time_scale=5.0)
+    th = threading.Thread(target=sim.run, daemon=True)
+    th.start()
+    wp = tmp_path / "t45.waypoints"
+    wps = list(vehicle.thesis_waypoints())
+    wps[1] = vehicle.Waypoint(80.0, *wps[1][1:])
+    write_wpl(wp, store_to_items(vehicle.MissionStore.waypoints(wps), DEFAULT_HOME))
+    script = "\n".join(["set param_ftp 0", "param fetch", "wp load " + str(wp), "param show PF_KPSI"]) + "\n"
+    p = subprocess.Popen([MAVPROXY, f"--master=udpin:127.0.0.1:{port}", "--non-interactive", "--nowait"],
+                         stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                         cwd=tmp_path, env=dict(os.environ, MAVLINK20="1"))
+    try:
+        time.sleep(3.0)
+        p.stdin.write(script)
+        p.stdin.flush()
+        t_end = time.monotonic() + 40
+        while time.monotonic() < t_end and sim.endpoint.counts["missions_uploaded"] == 0:
+            time.sleep(0.2)
+        time.sleep(1.0)
+    finally:
+        p.terminate()
+        try:
+            out = p.communicate(timeout=10)[0]
+        except subprocess.TimeoutExpired:
+            p.kill()
+            out = p.communicate(timeout=5)[0]
+        sim.stop.set()
+        th.join(10)
+        sim.close()
+    assert sim.endpoint.counts["missions_uploaded"] == 1, out[-3000:]
+    assert [w.t_s for w in sim.mission.items] == [0, 80, 105, 200, 250]
+    assert "PF_KPSI" in out, out[-3000:]
