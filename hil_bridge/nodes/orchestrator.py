@@ -208,6 +208,7 @@ def run_mission_can(mission: str = "waypoints", *, duration: float = 300.0, ts: 
                 procs[node] = subprocess.Popen(node_command(node, cfg, models_path), env=env,
                                                stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=fh,
                                                close_fds=True)
+            write_json(os.path.join(cfg.out_dir, "pids.json"), {k: p.pid for k, p in procs.items()})
             state = [0, 0]
             deadline = t_start + timeout_s
             plant_done_at = None

@@ -1,0 +1,325 @@
+"""HIL over CAN between processes: exactness vs in-process, faults on purpose, fuzz into a running node.
+
+Every test starts its own hub (127.0.0.1, free port) or lets the orchestrator start one; every child is
+stopped by PID with a bounded lifetime (the orchestrator bounds every wait and kills in ``finally``).
+"""
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import can
+import numpy as np
+import pytest
+
+from hil_bridge.can.codec import GROUP_FIELDS, Transmitter, group_layouts
+from hil_bridge.can.e2e import e2e_crc
+from hil_bridge.can.hub import RemoteHub
+from hil_bridge.links import QuantizedInprocLink
+from hil_bridge.nodes.common import read_csv
+from hil_bridge.nodes.orchestrator import load_run, node_command, run_mission_can
+from hil_bridge.nodes.common import NodeConfig
+from hil_bridge.scenarios.missions import run_mission
+
+FAILSAFE = 3
+
+
+@pytest.fixture(autouse=True)
+def _clean_can_env(monkeypatch):
+    for key in ("CAN_INTERFACE", "CAN_CHANNEL", "CAN_CONFIG"):
+        monkeypatch.delenv(key, raising=False)
+
+
+def _log_ticks(path):
+    """{frame id: [tick12 of each logged frame]} from a candump log (parsed by python-can)."""
+    out = {}
+    with can.LogReader(path) as reader:
+        for m in reader:
+            out.setdefault(m.arbitration_id, []).append((m.data[1] >> 4) | (m.data[2] << 4))
+    return out
+
+
+def _fw_csv(out):
+    cols, F = read_csv(os.path.join(out, "firmware_ticks.csv"))
+    return {c: F[:, i] for i, c in enumerate(cols)}
+
+
+def _assert_failsafe_within_3(out, first_bad_tick):
+    fw = _fw_csv(out)
+    ticks, mode, fresh = fw["tick"], fw["fw_mode"], fw["fresh"]
+    assert np.all(fresh[ticks < first_bad_tick] == 1)
+    assert fresh[ticks == first_bad_tick][0] == 0
+    fs = ticks[mode == FAILSAFE]
+    assert len(fs) and fs[0] - first_bad_tick <= 2  # 3rd tick without sensors (tick N, N+1, N+2)
+    assert np.all(mode[ticks > fs[0]] == FAILSAFE)
+    return int(fs[0] - first_bad_tick) + 1
+
+
+# ---------------------------------------------------------------------------------------------------
+@pytest.mark.slow
+def test_lockstep_over_hub_reproduces_inprocess_waypoint_mission_bit_for_bit(tmp_path):
+    out = str(tmp_path / "run")
+    s = run_mission_can("waypoints", duration=300.0, ts=0.1, out_dir=out, progress=False)
+    ref_summary, ref = run_mission("waypoints", duration=300.0, ts=0.1, link_obj=QuantizedInprocLink())
+    res, pres, fres = load_run(out)
+    assert s["exit_status"] == 0, s["link"]["nodes"]
+    assert res.ticks == ref.ticks == 3001
+    assert np.array_equal(res.actuators, ref.actuators)
+    assert np.array_equal(res.state, ref.state)          # positions and the whole plant state
+    assert np.array_equal(res.applied, ref.applied)
+    assert np.array_equal(res.telemetry, ref.telemetry)
+    assert res.fresh.all()
+    # the same metric code gives the same mission JSON
+    for key in ("range_ft", "resolve_time_s", "depth_err_ft", "cross_track_ft", "theta_final", "faults"):
+        assert s[key] == ref_summary[key], key
+    link = s["link"]
+    assert link["rejected"] == {"firmware": {}, "plant": {}}
+    assert link["frames"]["fd_frames"] == 3 * 3001
+    assert 0 < link["bus_load"]["classic_equiv_frames_per_s"] < link["bus_load"]["classic_limit_frames_per_s"]
+    assert link["ticks_per_s"] > 50
+    for f in ("can.log", "ticks.csv", "summary.json", "mission.png"):
+        assert os.path.exists(os.path.join(out, f)), f
+    # python -m cantools decode reads every frame of the log
+    n_lines = sum(1 for _ in open(os.path.join(out, "can.log")))
+    dec = subprocess.run([sys.executable, "-m", "cantools", "decode", "hil_bridge/can/auv_hil.dbc"],
+                         stdin=open(os.path.join(out, "can.log")), capture_output=True, text=True, timeout=120,
+                         cwd=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    assert dec.returncode == 0
+    assert dec.stdout.count(" ::\n") == n_lines == link["frames"]["frames"]
+    assert "Unknown" not in dec.stdout
+
+
+@pytest.mark.parametrize("inject,reason", [("stop-sensors:15", None), ("corrupt:15", "bad_crc"),
+                                           ("replay:15", "stale_tick")])
+def test_sensor_faults_failsafe_within_3_ticks(tmp_path, inject, reason):
+    out = str(tmp_path / "run")
+    s = run_mission_can("waypoints", duration=2.5, out_dir=out, inject=[inject], progress=False, plots=False,
+                        node_options={"sensor_wait_s": 0.1})
+    link = s["link"]
+    # the plant finished its ticks; the firmware ends in FAILSAFE: mission not finished, status 1
+    assert link["nodes"]["plant"]["exit_status"] == 0
+    assert link["nodes"]["firmware"]["exit_status"] == 1
+    assert "FAILSAFE" in link["nodes"]["firmware"]["reason"]
+    assert s["exit_status"] == 1 and link["final_mode"] == "FAILSAFE"
+    assert _assert_failsafe_within_3(out, 15) == 3
+    pres = json.load(open(os.path.join(out, "plant_result.json")))
+    fres = json.load(open(os.path.join(out, "firmware_result.json")))
+    kind = inject.split(":")[0]
+    assert pres["injected"][kind] == 26 - 15
+    if reason:
+        assert fres["rx_counts"][reason] == 8 * (26 - 15)
+        assert link["rejected"]["firmware"] == {reason: 8 * (26 - 15)}
+    else:
+        assert link["rejected"]["firmware"] == {}
+    assert fres["input_rejects"] == 0  # nothing bad reached the step
+    ticks = _log_ticks(os.path.join(out, "can.log"))
+    assert max(ticks[512]) == 25 and max(ticks[128]) == 26  # actuators to the last tick, then the stop
+
+
+def test_plant_dies_at_tick_n(tmp_path):
+    out = str(tmp_path / "run")
+    s = run_mission_can("waypoints", duration=10.0, out_dir=out, inject=["die:20"], progress=False, plots=False)
+    link = s["link"]
+    assert link["nodes"]["plant"]["exit_status"] == -signal.SIGKILL
+    assert link["nodes"]["firmware"]["exit_status"] == 1
+    assert link["nodes"]["firmware"]["reason"].startswith("plant lost: no frame from the plant for 4 ticks")
+    assert _assert_failsafe_within_3(out, 20) == 3
+    _, P = read_csv(os.path.join(out, "plant_ticks.csv"))
+    assert P[-1, 0] == 19                      # plant CSV complete up to the tick before it died
+    ticks = _log_ticks(os.path.join(out, "can.log"))
+    assert max(ticks[512]) == 19 and max(ticks[256]) == 19
+    assert s["ticks"] == 20 and s["exit_status"] == 1
+
+
+def _run_in_thread(kw):
+    box = {}
+
+    def target():
+        try:
+            box["summary"] = run_mission_can(**kw)
+        except Exception as exc:  # pragma: no cover - surfaced by the assertion below
+            box["error"] = exc
+    th = threading.Thread(target=target, daemon=True)
+    th.start()
+    return th, box
+
+
+def _wait_rows(path, rows, timeout_s=60.0):
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        try:
+            with open(path, "rb") as fh:
+                if fh.read().count(b"\n") > rows:
+                    return True
+        except OSError:
+            pass
+        time.sleep(0.02)
+    return False
+
+
+def test_kill_plant_by_pid(tmp_path):
+    out = str(tmp_path / "run")
+    th, box = _run_in_thread(dict(mission="waypoints", duration=600.0, out_dir=out, progress=False, plots=False,
+                                  timeout_s=90.0))
+    assert _wait_rows(os.path.join(out, "plant_ticks.csv"), 40)
+    pid = json.load(open(os.path.join(out, "pids.json")))["plant"]
+    os.kill(pid, signal.SIGKILL)
+    th.join(60)
+    assert not th.is_alive() and "summary" in box, box.get("error")
+    link = box["summary"]["link"]
+    assert link["nodes"]["plant"]["exit_status"] == -signal.SIGKILL
+    assert link["nodes"]["firmware"]["exit_status"] == 1 and "plant lost" in link["nodes"]["firmware"]["reason"]
+    fw = _fw_csv(out)
+    first_bad = int(fw["tick"][fw["fresh"] == 0][0])
+    assert _assert_failsafe_within_3(out, first_bad) == 3
+    _, P = read_csv(os.path.join(out, "plant_ticks.csv"))
+    # the plant CSV holds every tick the firmware answered with fresh sensors, at most one behind
+    assert first_bad - 2 <= P[-1, 0] <= first_bad - 1
+    ticks = _log_ticks(os.path.join(out, "can.log"))
+    assert max(ticks[512]) >= P[-1, 0]
+
+
+def test_kill_hub_by_pid(tmp_path):
+    out = str(tmp_path / "run")
+    with RemoteHub(max_lifetime_s=120.0) as hub:
+        th, box = _run_in_thread(dict(mission="waypoints", duration=600.0, out_dir=out, progress=False,
+                                      plots=False, can_interface="remote", can_channel=hub.url, timeout_s=90.0))
+        assert _wait_rows(os.path.join(out, "plant_ticks.csv"), 40)
+        hub.process.kill()  # SIGKILL by PID
+        hub.process.wait(10)
+        th.join(60)
+    assert not th.is_alive() and "summary" in box, box.get("error")
+    link = box["summary"]["link"]
+    for node in ("plant", "firmware"):
+        assert link["nodes"][node]["exit_status"] == 1, link["nodes"]
+        reason = link["nodes"][node]["reason"]
+        assert "bus" in reason and "\n" not in reason
+    fw = _fw_csv(out)
+    first_bad = int(fw["tick"][fw["fresh"] == 0][0])
+    assert _assert_failsafe_within_3(out, first_bad) == 3
+    _, P = read_csv(os.path.join(out, "plant_ticks.csv"))
+    assert first_bad - 2 <= P[-1, 0] <= first_bad
+    ticks = _log_ticks(os.path.join(out, "can.log"))
+    # log complete up to the fault: every frame up to the last finished tick, at most the tick in progress
+    last = int(P[-1, 0])
+    assert max(ticks[512]) in (last, last + 1) and max(ticks[128]) in (last, last + 1)
+    assert sorted(set(ticks[512])) == list(range(max(ticks[512]) + 1))
+
+
+def test_realtime_short_run_reports_latency_jitter_and_deadlines(tmp_path):
+    out = str(tmp_path / "run")
+    s = run_mission_can("waypoints", duration=4.0, ts=0.02, sync="realtime", out_dir=out, progress=False,
+                        plots=False)
+    link = s["link"]
+    assert s["exit_status"] == 0, link["nodes"]
+    assert link["latency_ms"]["n"] + link["missed_deadlines"] == 201
+    assert 0 < link["latency_ms"]["p50_ms"] <= link["latency_ms"]["p99_ms"] < 20.0  # one period
+    assert link["jitter"]["start_lag"]["n"] == 201
+    assert link["ticks_per_s"] is None
+    assert 600 <= link["bus_load"]["frames_per_s"] <= 700  # 12 per tick at 50 Hz + status/theta
+    assert link["tasks"]["control"]["rate_hz"] == 50.0 and link["tasks"]["telemetry"]["rate_hz"] == 10.0
+    res, _, _ = load_run(out)
+    assert res.ticks == 201 and np.all(np.isfinite(res.actuators))
+
+
+def _fuzz_frames(seed=2024):
+    """100 000 frames that the firmware node must reject, with the reason each one must get."""
+    rng = np.random.default_rng(seed)
+    fw_ids = [lay.frame_id for g in ("sync", "sensor") for lay in group_layouts(g)]
+    data_id = {lay.frame_id: lay.data_id for g in ("sync", "sensor") for lay in group_layouts(g)}
+    other = np.setdiff1d(np.arange(0x800), fw_ids)  # includes the actuator/status/theta IDs
+    frames, expect = [], {"unknown_id": 0, "bad_length": 0, "bad_crc": 0, "bad_frame": 0}
+    fd_len = [12, 16, 20, 24, 32, 48, 64]
+    for i in range(30_000):  # unknown IDs: standard and extended, any length
+        ext = i % 4 == 0
+        fd = i % 3 == 0
+        ln = int(rng.choice(fd_len)) if fd else int(rng.integers(0, 9))
+        aid = int(rng.integers(0, 1 << 29)) if ext else int(rng.choice(other))
+        frames.append(can.Message(arbitration_id=aid, is_extended_id=ext, is_fd=fd, data=rng.bytes(ln),
+                                  check=False))
+    expect["unknown_id"] += 30_000
+    for i in range(20_000):  # firmware IDs, wrong length
+        fd = i % 2 == 0
+        ln = int(rng.choice(fd_len)) if fd else int(rng.integers(0, 8))
+        frames.append(can.Message(arbitration_id=int(rng.choice(fw_ids)), is_extended_id=False, is_fd=fd,
+                                  data=rng.bytes(ln), check=False))
+    expect["bad_length"] += 20_000
+    txs = [Transmitter("sync"), Transmitter("sensor")]
+    for i in range(30_000):  # genuine frames with 1-bit, 2-bit or one-byte errors: CRC-8 detects all
+        tx = txs[i % 2]
+        vec = rng.uniform(-1, 1, len(GROUP_FIELDS[tx.group]))
+        msgs = tx.encode(vec, int(rng.integers(0, 1 << 20)))
+        m = msgs[int(rng.integers(0, len(msgs)))]
+        d = bytearray(m.data)
+        kind = i % 3
+        if kind == 0:
+            b = int(rng.integers(0, 64))
+            d[b // 8] ^= 1 << (b % 8)
+        elif kind == 1:
+            b1, b2 = rng.choice(64, 2, replace=False)
+            d[b1 // 8] ^= 1 << (b1 % 8)
+            d[b2 // 8] ^= 1 << (b2 % 8)
+        else:
+            d[int(rng.integers(0, 8))] ^= int(rng.integers(1, 256))
+        frames.append(can.Message(arbitration_id=m.arbitration_id, is_extended_id=False, data=d, check=False))
+    for i in range(19_000):  # random payloads on firmware IDs with a wrong CRC byte
+        aid = int(rng.choice(fw_ids))
+        d = bytearray(rng.bytes(8))
+        good = e2e_crc(data_id[aid], d)
+        d[0] = (good + 1 + int(rng.integers(0, 255))) & 0xFF
+        frames.append(can.Message(arbitration_id=aid, is_extended_id=False, data=d, check=False))
+    expect["bad_crc"] += 49_000
+    for i in range(1_000):  # remote frames on firmware IDs
+        frames.append(can.Message(arbitration_id=int(rng.choice(fw_ids)), is_extended_id=False,
+                                  is_remote_frame=True, dlc=8, check=False))
+    expect["bad_frame"] += 1_000
+    order = rng.permutation(len(frames))
+    return [frames[i] for i in order], expect
+
+
+@pytest.mark.slow
+def test_fuzz_100k_frames_into_running_firmware_node(tmp_path):
+    frames, expect = _fuzz_frames()
+    assert len(frames) == 100_000 and sum(expect.values()) == 100_000
+    out = str(tmp_path / "run")
+    os.makedirs(out)
+    cfg = NodeConfig(mission="waypoints", ts=0.1, duration=20.0, sync="realtime", out_dir=out, models="thesis")
+    procs = []
+    with RemoteHub(max_lifetime_s=120.0) as hub:
+        env = dict(os.environ, **hub.bus_config().env())
+        fuzz_bus = None
+        try:
+            for node in ("firmware", "plant"):
+                procs.append(subprocess.Popen(node_command(node, cfg), env=env, stdin=subprocess.DEVNULL,
+                                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
+            assert _wait_rows(os.path.join(out, "firmware_ticks.csv"), 5)
+            fuzz_bus = hub.bus_config().open()
+            t0 = time.monotonic()
+            for i in range(0, len(frames), 250):   # about 10 k frames/s: the hub keeps up
+                for m in frames[i:i + 250]:
+                    fuzz_bus.send(m)
+                time.sleep(max(0.0, t0 + (i + 250) / 10_000 - time.monotonic()))
+            fuzz_done = time.monotonic() - t0
+            codes = [p.wait(60) for p in procs]
+        finally:
+            if fuzz_bus is not None:
+                fuzz_bus.shutdown()
+            for p in procs:
+                if p.poll() is None:
+                    p.kill()
+                    p.wait(10)
+    fres = json.load(open(os.path.join(out, "firmware_result.json")))
+    pres = json.load(open(os.path.join(out, "plant_result.json")))
+    assert codes == [0, 0], (fres["reason"], pres["reason"])
+    assert fuzz_done < 15.0  # all fuzz frames went out while the firmware was running
+    counts = fres["rx_counts"]
+    # every fuzz frame counted under its reason; nothing else rejected
+    assert {k: v for k, v in counts.items() if k != "accepted"} == dict(
+        expect, out_of_range=0, stale_tick=0, repeated_counter=0, skipped_counter=0)
+    # none used: the firmware accepted exactly the plant's frames, all its ticks were fresh
+    assert counts["accepted"] == pres["sent"]["sync"] + pres["sent"]["sensor"]
+    assert fres["input_rejects"] == 0 and fres["final_mode"] == "MISSION"
+    assert np.all(_fw_csv(out)["fresh"] == 1)
