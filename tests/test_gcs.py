@@ -35,8 +35,10 @@ def sim():
 
 def test_monitor_on_pty_shows_live_values(sim, tmp_path):
     png, tlog = tmp_path / "live.png", tmp_path / "run.tlog"
-    vehicle_cmds = threading.Timer(1.0, lambda: (__import__("firmware_py.vehicle", fromlist=["command"]).command(sim.fw, "arm"),
-                                                 __import__("firmware_py.vehicle", fromlist=["command"]).command(sim.fw, "mode", "MISSION")))
+    from firmware_py import vehicle
+    # the test arms and starts the vehicle itself after 1 s (between two of its ticks is not guaranteed here,
+    # but command() only flips mode flags that the next step reads)
+    vehicle_cmds = threading.Timer(1.0, lambda: (vehicle.command(sim.fw, "arm"), vehicle.command(sim.fw, "mode", "MISSION")))
     vehicle_cmds.start()
     master, slave = pty.openpty()
     env = dict(os.environ, MAVLINK20="1", MPLBACKEND="Agg")

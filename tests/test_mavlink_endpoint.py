@@ -5,6 +5,7 @@ between ticks, so every field can be checked against the firmware state it came 
 """
 import math
 import os
+import time
 
 import numpy as np
 import pytest
@@ -192,9 +193,8 @@ def _upload(b, items, count=None, timeout=2.0):
     """Run the upload protocol; returns the MISSION_ACK type (or None)."""
     items = list(items)
     b.gcs.mav.mission_count_send(1, 1, len(items) if count is None else count, 0)
-    t_end = __import__("time").monotonic() + timeout
-    import time as _t
-    while _t.monotonic() < t_end:
+    t_end = time.monotonic() + timeout
+    while time.monotonic() < t_end:
         b.ep.poll(b.now)
         m = b.gcs.recv_match(type=["MISSION_REQUEST_INT", "MISSION_ACK"], blocking=True, timeout=0.05)
         if m is None:

@@ -6,7 +6,6 @@ protocol, and ``wp load`` uploads a QGC WPL 110 file written by :mod:`hil_bridge
 import os
 import shutil
 import subprocess
-import sys
 import threading
 import time
 
