@@ -20,9 +20,11 @@ from test_mavlink_helpers import free_udp_port
 
 
 @pytest.fixture
-def sim():
+def sim(request):
     port = free_udp_port()
-    s = SimVehicle(f"udpout:127.0.0.1:{port}", mission="waypoints", duration=600.0, time_scale=10.0)
+    auto = getattr(request, "param", False)
+    s = SimVehicle(f"udpout:127.0.0.1:{port}", mission="waypoints", duration=600.0, time_scale=10.0,
+                   auto_start=auto)
     s.port = port
     th = threading.Thread(target=s.run, daemon=True)
     th.start()
@@ -33,13 +35,9 @@ def sim():
     assert not th.is_alive()
 
 
+@pytest.mark.parametrize("sim", [True], indirect=True)     # armed and in MISSION from tick 1
 def test_monitor_on_pty_shows_live_values(sim, tmp_path):
     png, tlog = tmp_path / "live.png", tmp_path / "run.tlog"
-    from firmware_py import vehicle
-    # the test arms and starts the vehicle itself after 1 s (between two of its ticks is not guaranteed here,
-    # but command() only flips mode flags that the next step reads)
-    vehicle_cmds = threading.Timer(1.0, lambda: (vehicle.command(sim.fw, "arm"), vehicle.command(sim.fw, "mode", "MISSION")))
-    vehicle_cmds.start()
     master, slave = pty.openpty()
     env = dict(os.environ, MAVLINK20="1", MPLBACKEND="Agg")
     env.pop("DISPLAY", None)
@@ -68,7 +66,6 @@ def test_monitor_on_pty_shows_live_values(sim, tmp_path):
             p.kill()
             p.wait(5)
         os.close(master)
-        vehicle_cmds.cancel()
     text = buf.decode("utf-8", "replace")
     assert rc == 0, text[-2000:]
     frames = text.split("\x1b[H\x1b[2J")
