@@ -1,0 +1,87 @@
+"""Benchmark: HIL over CAN, plant and firmware as two processes on the python-can-remote hub.
+
+Measured in one run (each part a real :func:`hil_bridge.nodes.orchestrator.run_mission_can` run of the
+waypoint mission, its own hub on 127.0.0.1 and a free port):
+
+* ``lockstep``: ticks per second over the hub (plant wall clock, first to last tick; process start-up
+  excluded) beside the in-process runner on the same mission, same machine, with the quantised link;
+  goal >= 1 000 ticks/s. Also checks that both runs are bit-identical.
+* ``realtime_50hz`` and ``realtime_400hz``: ``--sync realtime`` at Ts 0.02 s and 0.0025 s for
+  ``--seconds`` (default 60) of wall time: missed deadlines (actuator frames of tick k not back before
+  the plant's next period), latency sensor frame sent -> actuator frames received (p50/p99), start jitter
+  of the plant's timer, frames/s and the bus load against a 1 Mbit/s classic bus (7 407 8-byte frames/s
+  worst-case stuffing; the CAN FD theta frames counted with their own worst-case bit count), and the
+  firmware task table (overruns).
+
+Prints one JSON object. Run: ``python benchmarks/bench_hil_can.py [--seconds 60] [--lockstep-duration 300]``
+"""
+import argparse
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+
+def _rt(summary):
+    link = summary["link"]
+    return {"exit_status": summary["exit_status"], "ticks": summary["ticks"],
+            "missed_deadlines": link["missed_deadlines"],
+            "missed_fraction": link["missed_deadlines"] / max(1, summary["ticks"]),
+            "firmware_unfresh_ticks": link["firmware_unfresh_ticks"],
+            "latency_ms": link["latency_ms"], "jitter": link["jitter"],
+            "frames_per_s": link["bus_load"]["frames_per_s"],
+            "classic_equiv_frames_per_s": link["bus_load"]["classic_equiv_frames_per_s"],
+            "classic_limit_frames_per_s": link["bus_load"]["classic_limit_frames_per_s"],
+            "load_fraction_1mbit": link["bus_load"]["load_fraction_1mbit"],
+            "rejected": link["rejected"], "tasks": link["tasks"]}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=60.0, help="realtime wall seconds per rate (default 60)")
+    ap.add_argument("--lockstep-duration", type=float, default=300.0, help="lockstep mission seconds (default 300)")
+    args = ap.parse_args(argv)
+
+    from hil_bridge.links import QuantizedInprocLink
+    from hil_bridge.nodes.orchestrator import load_run, run_mission_can
+    from hil_bridge.scenarios.missions import run_mission
+
+    out = {"python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count(),
+           "loadavg_start": os.getloadavg()}
+    with tempfile.TemporaryDirectory() as tmp:
+        d = args.lockstep_duration
+        _, ref = run_mission("waypoints", duration=d, link_obj=QuantizedInprocLink())
+        _, plain = run_mission("waypoints", duration=d)
+        t0 = time.perf_counter()
+        s = run_mission_can("waypoints", duration=d, out_dir=os.path.join(tmp, "lockstep"), progress=False,
+                            plots=False)
+        total = time.perf_counter() - t0
+        res, _, _ = load_run(os.path.join(tmp, "lockstep"))
+        out["lockstep"] = {
+            "ticks": s["ticks"], "exit_status": s["exit_status"],
+            "can_ticks_per_s": s["link"]["ticks_per_s"],
+            "inproc_ticks_per_s": plain.ticks_per_s, "inproc_quantized_ticks_per_s": ref.ticks_per_s,
+            "goal_ticks_per_s": 1000.0,
+            "can_wall_s_with_startup": total,
+            "latency_ms": s["link"]["latency_ms"],
+            "bit_identical_to_inproc_quantized": bool(
+                res.ticks == ref.ticks and np.array_equal(res.actuators, ref.actuators)
+                and np.array_equal(res.state, ref.state)),
+            "frames_per_s_wall": s["link"]["frames_per_s_wall"],
+        }
+        for name, ts in (("realtime_50hz", 0.02), ("realtime_400hz", 0.0025)):
+            dur = args.seconds
+            s = run_mission_can("waypoints", duration=dur, ts=ts, sync="realtime", out_dir=os.path.join(tmp, name),
+                                progress=False, plots=False)
+            out[name] = dict(_rt(s), ts_s=ts, wall_seconds=dur)
+    out["loadavg_end"] = os.getloadavg()
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
