@@ -109,7 +109,8 @@ def derivatives(image: FirstOrderImage, xc, y: float, v: float, out) -> float:
     """Write d(state)/dt into ``out``; returns the control u used."""
     u = control(image, xc, y, v)
     q0, al, lam = image.q_pole, image.alpha_rad_s, image.lam
-    yq, uq, t11, t12, t22, c1, c2, th1, th2 = (float(a) for a in xc)
+    yq, uq, t11, t12, t22 = float(xc[0]), float(xc[1]), float(xc[2]), float(xc[3]), float(xc[4])
+    c1, c2, th1, th2 = float(xc[5]), float(xc[6]), float(xc[7]), float(xc[8])
     phi1 = y - q0 * yq          # s y / q
     phi2 = yq                   # y / q
     out[0] = -q0 * yq + y
