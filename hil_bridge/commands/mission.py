@@ -49,12 +49,55 @@ def add_parser(p) -> None:
     p.add_argument("--duration", type=float, default=300.0, metavar="S", help="mission length (s, default 300)")
     p.add_argument("--ts", type=float, default=0.1, metavar="S", help="firmware and plant step (s, default 0.1)")
     p.add_argument("--target", choices=("f64", "f32"), default="f64", help="firmware arithmetic target")
-    p.add_argument("--link", choices=("inproc",), default="inproc", help="plant <-> firmware link")
+    p.add_argument("--link", choices=("inproc", "can"), default="inproc",
+                   help="plant <-> firmware link: in one process, or two processes on a CAN bus")
+    p.add_argument("--sync", choices=("lockstep", "realtime"), default="lockstep",
+                   help="lockstep (deterministic) or realtime (wall-clock timers at Ts); --link can")
+    p.add_argument("--time-scale", type=float, default=1.0, metavar="K",
+                   help="realtime K times faster than the wall clock (default 1)")
+    p.add_argument("--can-interface", metavar="NAME", help="python-can interface (default: python-can config, else auto)")
+    p.add_argument("--can-channel", metavar="CH", help="python-can channel")
     p.add_argument("--models", choices=("identified", "thesis"), default="identified",
                    help="initial channel models: identified on the plant (bow = -stern) or the thesis's fits")
     p.add_argument("--json", action="store_true", help="print one JSON summary as the last line")
     p.add_argument("--plot", metavar="FILE.png", help="write the mission figure (Figures 4-12..4-16)")
     p.add_argument("--out", metavar="DIR", help="write ticks.csv, summary.json and the figures into DIR")
+
+
+def _run_can(args) -> int:
+    """Plant and firmware as two processes on a CAN bus (the HIL main job)."""
+    import tempfile
+
+    from hil_bridge.nodes.orchestrator import run_mission_can
+
+    overrides = {FLAG_PARAMS[f][0]: getattr(args, f.lstrip("-").replace("-", "_")) for f in FLAG_PARAMS}
+    out_dir = args.out or tempfile.mkdtemp(prefix=f"hopfield-auv-{args.name}-")
+    summary = run_mission_can(args.name, duration=args.duration, ts=args.ts, out_dir=out_dir, sync=args.sync,
+                              time_scale=args.time_scale, target=args.target, can_interface=args.can_interface,
+                              can_channel=args.can_channel, models=args.models,
+                              params={k: v for k, v in overrides.items() if v is not None}, progress=not args.json)
+    if args.plot:
+        import shutil
+        src = os.path.join(out_dir, "mission.png")
+        if os.path.exists(src):
+            shutil.copyfile(src, args.plot)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        _print_summary(summary, summary.get("files", []))
+        lk = summary.get("link", {})
+        load = lk.get("bus_load") or {}
+        lat = lk.get("latency_ms") or {}
+        rejected = sum(sum(v.values()) for v in (lk.get("rejected") or {}).values())
+        print(f"  link         {lk.get('sync')} over {lk.get('bus')}: {load.get('frames_per_s', float('nan')):.0f} "
+              f"frames/s of bus time, {100 * load.get('load_fraction_1mbit', float('nan')):.1f} % of 1 Mbit/s; "
+              f"latency p50/p99 {lat.get('p50_ms', float('nan')):.2f}/{lat.get('p99_ms', float('nan')):.2f} ms; "
+              f"rejected frames {rejected}")
+        print(f"  run dir      {out_dir}")
+    status = summary.get("exit_status", 0)
+    if status:
+        sys.stderr.write(f"hopfield-auv: mission over CAN did not finish: {summary.get('reason', 'see the run directory')}\n")
+    return 1 if status else 0
 
 
 def run(args) -> int:
@@ -68,7 +111,13 @@ def run(args) -> int:
     if args.out:
         if os.path.exists(args.out) and not os.path.isdir(args.out):
             raise ValueError(f"--out {args.out} exists and is not a directory")
+    if not (math.isfinite(args.time_scale) and args.time_scale > 0):
+        raise ValueError(f"--time-scale must be a positive number, got {args.time_scale}")
+    if args.link != "can" and (args.sync != "lockstep" or args.can_interface or args.can_channel):
+        raise ValueError("--sync, --can-interface and --can-channel need --link can")
     n_ticks = int(round(args.duration / args.ts)) + 1
+    if args.link == "can":
+        return _run_can(args)
     summary, res = run_mission(args.name, ky=args.ky, kpsi=args.kpsi, kx=args.kx, kz=args.kz,
                                look_ahead=args.look_ahead, duration=args.duration, ts=args.ts, target=args.target,
                                link=args.link, models=args.models, progress=n_ticks > 20000 or not args.json)
@@ -89,8 +138,14 @@ def run(args) -> int:
     if args.json:
         print(json.dumps(summary))
         return 0
+    _print_summary(summary, files)
+    return 0
+
+
+def _print_summary(summary, files) -> None:
     r = summary["range_ft"]
-    print(f"mission {summary['mission']} ({summary['target']}, link {summary['link']}, {summary['ticks']} ticks, "
+    link = "can" if isinstance(summary["link"], dict) else summary["link"]
+    print(f"mission {summary['mission']} ({summary['target']}, link {link}, {summary['ticks']} ticks, "
           f"{summary['ticks_per_s']:.0f} ticks/s)")
     g = summary["gains"]
     print(f"  gains        Kx {g['kx']:g}  Ky {g['ky']:g}  K_psi {g['kpsi']:g}  Kz {g['kz']:g}  R0 {g['look_ahead_ft']:g} ft")
@@ -109,4 +164,3 @@ def run(args) -> int:
     print(f"  faults       {f['latched'] or 'none'}; gp bound hits {f['gp_bound_hits']}, sat freezes {f['sat_freezes']}")
     for fn in files:
         print(f"  wrote        {fn}")
-    return 0

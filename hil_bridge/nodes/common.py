@@ -30,7 +30,7 @@ __all__ = ["NodeConfig", "add_node_arguments", "config_from_args", "open_node_bu
 SYNC_MODES = ("lockstep", "realtime")
 NODE_TARGETS = ("f64", "f32")
 #: operator commands the mission applies (as :func:`hil_bridge.scenarios.missions.run_mission`)
-MISSION_COMMANDS = ((1, "arm", None), (1, "mode", "MISSION"))
+from hil_bridge.scenarios.missions import MISSION_COMMANDS  # noqa: E402  (one definition, shared with run_mission)
 INJECTIONS = ("stop-sensors", "corrupt", "replay", "die")
 
 
@@ -238,18 +238,12 @@ def build_firmware(cfg: NodeConfig):
 
     Mirrors :func:`hil_bridge.scenarios.missions.run_mission` (the exactness test compares the two).
     """
-    from firmware_py import vehicle
-    from firmware_py.design.vehicle_image import build_vehicle_image
-    from hil_bridge.scenarios.missions import _models, build_mission, mission_params
+    from hil_bridge.scenarios.missions import mission_params, mission_setup
 
-    p = mission_params(**cfg.params)
-    mission = build_mission(cfg.mission)
     try:
-        mdl = _models(_models_arg(cfg.models))
+        return mission_setup(cfg.mission, cfg.ts, cfg.target, _models_arg(cfg.models), mission_params(**cfg.params))
     except OSError as exc:
         raise ValueError(f"--models {cfg.models}: {exc.strerror}") from None
-    image = build_vehicle_image(p, mission, cfg.ts, target=cfg.target, models=mdl)
-    return p, image, vehicle.init(image)
 
 
 def write_json(path, obj) -> str:

@@ -65,6 +65,26 @@ def build_mission(kind: str) -> vehicle.MissionStore:
     raise ValueError(f"mission must be one of {', '.join(MISSIONS)}, not {kind!r}")
 
 
+#: operator commands every thesis mission starts with (tick 0 is the boot)
+MISSION_COMMANDS = ((1, "arm", None), (1, "mode", "MISSION"))
+
+
+def mission_setup(kind: str, ts: float, target: str = "f64", models="identified", params: ParamTable | None = None):
+    """Vehicle image and firmware state of a thesis mission, as every link builds them.
+
+    One construction for the in-process run, the CAN and MAVLink firmware nodes, so a lockstep run over
+    any link starts from the identical firmware.
+
+    Returns
+    -------
+    (ParamTable, VehicleImage, VehicleState)
+    """
+    p = params if params is not None else ParamTable()
+    mission = build_mission(kind)
+    image = build_vehicle_image(p, mission, ts, target=target, models=_models(models))
+    return p, image, vehicle.init(image)
+
+
 def _models(which):
     if which == "thesis":
         return THESIS_MODELS
@@ -224,13 +244,10 @@ def run_mission(kind: str = "schedule", ky=None, kpsi=None, kx=None, kz=None, lo
             ok, why = p.set(name, v)
             if not ok:
                 raise ValueError(why)
-    mission = build_mission(kind)
-    mdl = _models(models)
-    image = build_vehicle_image(p, mission, ts, target=target, models=mdl)
-    fw = vehicle.init(image)
+    p, image, fw = mission_setup(kind, ts, target, models, p)
     plant, sensors = make_plant(2.0)
     lk = link_obj if link_obj is not None else InProcessLink()
-    cmds = [(1, "arm", None), (1, "mode", "MISSION")] + list(commands)
+    cmds = list(MISSION_COMMANDS) + list(commands)
     res = run_lockstep(plant, sensors, fw, lk, ticks=ticks, commands=cmds, progress=progress)
     res.info["params"] = p.to_dict()
     summary = {
