@@ -25,6 +25,7 @@ COMMANDS = {
     "plant": ("hil_bridge.commands.plant", "run the AUV plant node (HIL)"),
     "firmware": ("hil_bridge.commands.firmware", "run the vehicle firmware node (HIL)"),
     "gcs": ("hil_bridge.commands.gcs", "MAVLink ground-station monitor and command"),
+    "image": ("hil_bridge.commands.image", "build a firmware image; write it as JSON or a C header"),
 }
 
 

@@ -1,0 +1,64 @@
+"""``hopfield-auv image``: build a firmware image and write it as JSON and/or a C header."""
+from __future__ import annotations
+
+import json
+import sys
+
+__all__ = ["add_parser", "run"]
+
+_KINDS = ("waypoints", "schedule", "linear", "pendulum")
+
+
+def add_parser(p) -> None:
+    """Arguments of ``image``."""
+    p.add_argument("name", choices=_KINDS,
+                   help="vehicle firmware for a thesis mission, or the channel of a study (linear, pendulum)")
+    p.add_argument("--ts", type=float, default=None, help="sample time (s); default the mission's / study's")
+    p.add_argument("--models", choices=("identified", "thesis"), default="identified",
+                   help="initial AUV channel models (missions)")
+    p.add_argument("--json", metavar="FILE", help="write the image as JSON (channel images round-trip exactly)")
+    p.add_argument("--header", metavar="FILE.h", help="write a C99 header (exact hex-float constants)")
+
+
+def _study_image(name, ts):
+    from firmware_py.design import ChannelSpec, build_image
+    from sim_plant.linear_plants import InvertedPendulum, depth_model_tf
+    if name == "linear":
+        num, den = depth_model_tf(3.0)
+        spec = ChannelSpec(n_order=3, ref_bw_rad_s=1.0, obs_bw_rad_s=2.0, theta0=(0.1,) * 7, model_num=tuple(num),
+                           model_den=tuple(den), gp_beta=0.2, ts_s=ts or 0.1)
+    else:
+        num, den = InvertedPendulum().linearization()
+        spec = ChannelSpec(n_order=2, ref_bw_rad_s=1.0, obs_bw_rad_s=4.0, theta0=(0.1,) * 5, model_num=tuple(num),
+                           model_den=tuple(den), gp_beta=0.5, lam=16e10, ts_s=ts or 0.02, u_min=-30.0, u_max=30.0)
+    return build_image(spec)
+
+
+def run(args) -> int:
+    """Build the image; write the requested files."""
+    from firmware_py.design.export_c import channel_header, vehicle_header
+    if args.ts is not None and not (0 < args.ts <= 1.0):
+        raise ValueError(f"--ts must be in (0, 1] s, got {args.ts}")
+    if not (args.json or args.header):
+        raise ValueError("give --json FILE and/or --header FILE.h")
+    if args.name in ("linear", "pendulum"):
+        image = _study_image(args.name, args.ts)
+        text_json = image.to_json()
+        text_h = channel_header(image, args.name)
+    else:
+        from hil_bridge.scenarios.missions import mission_setup
+        _, image, _ = mission_setup(args.name, args.ts or 0.1, "f64", args.models)
+        text_json = json.dumps({"ts_s": image.ts_s, "target": image.target, "mission_kind": image.mission_kind,
+                                "segments": image.segments.tolist(), "params": image.params.to_dict(),
+                                "channels": {ch: json.loads(ci.to_json()) for ch, ci in image.channels.items()}},
+                               sort_keys=True)
+        text_h = vehicle_header(image, "auv")
+    for path, text in ((args.json, text_json), (args.header, text_h)):
+        if path:
+            try:
+                with open(path, "w", encoding="utf-8") as fh:
+                    fh.write(text)
+            except OSError as exc:
+                raise ValueError(f"cannot write {path}: {exc.strerror}") from None
+            sys.stdout.write(f"wrote {path}\n")
+    return 0
