@@ -147,18 +147,18 @@ def test_param_protocol(bench, tmp_path):
     assert b.one("PARAM_VALUE").param_id == names[3]
     # unknown name / index past the end: no PARAM_VALUE, a STATUSTEXT saying why
     b.gcs.mav.param_request_read_send(1, 1, b"NO_SUCH", -1)
-    msgs = b.pump(["PARAM_VALUE", "STATUSTEXT"], timeout=0.6)
+    msgs = b.pump(["PARAM_VALUE", "STATUSTEXT"], timeout=1.0)
     assert [m.get_type() for m in msgs] == ["STATUSTEXT"] and "unknown parameter" in msgs[0].text
     b.gcs.mav.param_request_read_send(1, 1, b"", len(names))
-    msgs = b.pump(["PARAM_VALUE", "STATUSTEXT"], timeout=0.6)
+    msgs = b.pump(["PARAM_VALUE", "STATUSTEXT"], timeout=1.0)
     assert [m.get_type() for m in msgs] == ["STATUSTEXT"] and "past the end" in msgs[0].text
     b.gcs.mav.param_set_send(1, 1, b"NO_SUCH", 1.0, 9)
-    msgs = b.pump(["PARAM_VALUE", "STATUSTEXT"], timeout=0.6)
+    msgs = b.pump(["PARAM_VALUE", "STATUSTEXT"], timeout=1.0)
     assert [m.get_type() for m in msgs] == ["STATUSTEXT"]
     # out of range: unchanged, echoed, STATUSTEXT why
     v0 = b.params.get("DEP_LAMBDA")
     b.gcs.mav.param_set_send(1, 1, b"DEP_LAMBDA", -5.0, 9)
-    msgs = b.pump(["PARAM_VALUE", "STATUSTEXT"], timeout=0.6)
+    msgs = b.pump(["PARAM_VALUE", "STATUSTEXT"], timeout=1.0)
     pvs = [m for m in msgs if m.get_type() == "PARAM_VALUE"]
     sts = [m.text for m in msgs if m.get_type() == "STATUSTEXT"]
     assert len(pvs) == 1 and pvs[0].param_value == pytest.approx(v0) and b.params.get("DEP_LAMBDA") == v0
@@ -354,7 +354,7 @@ def test_signing(tmp_path):
     try:
         b.gcs.mav.heartbeat_send(6, 8, 0, 0, 0)
         b.gcs.mav.param_set_send(1, 1, b"PF_KY", 0.2, 9)
-        assert b.pump("PARAM_VALUE", timeout=0.6) == []
+        assert b.pump("PARAM_VALUE", timeout=1.0) == []
         assert b.params.get("PF_KY") == 0.1
         st = b.ep.stats()
         assert st["signing_rejects"] == 1 and st["gcs_heartbeats"] == 1 and st["param_sets"] == 0

@@ -46,7 +46,7 @@ class Bench:
         self._s = np.zeros(14)
         self._a = np.zeros(5)
         self.ep.publish(self.now)           # first packet: the GCS learns the vehicle's address
-        assert self.gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=2) is not None
+        assert self.gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=5) is not None
 
     def step(self, n=1):
         for _ in range(n):

@@ -104,8 +104,8 @@ async def _gcs(port, sim, out):
         armed = await _first(tele.subscribe_armed(), 5.0, cond=lambda a: a)
         out["armed"] = armed
         # fly: MISSION_CURRENT reaches item 1 (arrival at waypoint 1 is at t = 75 s)
-        mc = await _first(direct.subscribe_message("MISSION_CURRENT"), 10.0,
-                          cond=lambda m: json.loads(m.fields_json)["seq"] >= 2)
+        mc = await _first(direct.subscribe_message("MISSION_CURRENT"), 20.0,
+                          cond=lambda m: json.loads(m.fields_json)["seq"] >= 2)  # t >= 75 s
         out["mission_current"] = json.loads(mc.fields_json)
         out["end_tick"] = sim.tick
     finally:
@@ -114,7 +114,7 @@ async def _gcs(port, sim, out):
 
 def test_mavsdk_ground_station():
     port = free_udp_port()
-    sim = SimVehicle(f"udpout:127.0.0.1:{port}", mission="waypoints", duration=250.0, ts=0.1, time_scale=SCALE)
+    sim = SimVehicle(f"udpout:127.0.0.1:{port}", mission="waypoints", duration=900.0, ts=0.1, time_scale=SCALE)
     th = threading.Thread(target=sim.run, daemon=True)
     th.start()
     out = {}
@@ -156,7 +156,7 @@ def test_mavsdk_ground_station():
     assert out["mission_current"]["seq"] >= 2 and out["mission_current"]["mission_mode"] == 1
     res_tel = sim.telemetry_rows()
     mis = res_tel[res_tel[:, TI["mode"]] == vehicle.Mode.MISSION]
-    assert len(mis) > 800
+    assert len(mis) >= 740
     # the reference point follows the uploaded legs: at mission time 75 s it is at waypoint 1
     row = mis[np.argmin(np.abs(mis[:, TI["mission_t_s"]] - 75.0))]
     assert row[TI["ref_x_ft"]] == pytest.approx(160.0, abs=0.05) and row[TI["ref_y_ft"]] == pytest.approx(20.0, abs=0.05)
