@@ -5,7 +5,8 @@ Run directory (``--out DIR``), one file per writer, every per-tick file flushed 
 =====================  ========  ===============================================================
 file                   writer    content
 =====================  ========  ===============================================================
-``can.log``            plant     candump log of every frame on the bus (sent ``T``, received ``R``)
+``can.log``            plant     candump log of every frame on the bus (sent ``T``, received ``R``); ``--link can``
+``hil.tlog``           plant     every HIL message sent and received (MAVLink telemetry log); ``--link mavlink``
 ``plant_ticks.csv``    plant     tick, plant state, sensors (as measured), applied actuators, latency
 ``plant_result.json``  plant     exit reason and status, latency, missed deadlines, counters, traffic
 ``firmware_ticks.csv``  firmware  tick, fresh, actuator outputs, telemetry, task times
@@ -19,15 +20,23 @@ from __future__ import annotations
 import json
 import math
 import os
+import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
 __all__ = ["NodeConfig", "add_node_arguments", "config_from_args", "open_node_bus", "ticks_for", "SYNC_MODES",
            "parse_injections", "write_json", "read_csv", "percentiles", "MISSION_COMMANDS", "NODE_TARGETS",
-           "build_firmware", "CsvTicks"]
+           "build_firmware", "CsvTicks", "NODE_LINKS", "DEFAULT_GCS_URL", "DEFAULT_HIL_PORT", "add_gcs_arguments",
+           "gcs_options", "GcsHost"]
 
 SYNC_MODES = ("lockstep", "realtime")
+#: plant <-> firmware links of the two-process bench
+NODE_LINKS = ("can", "mavlink")
+#: the ground-station endpoint's default (the vehicle sends to the port ground stations listen on)
+DEFAULT_GCS_URL = "udpout:127.0.0.1:14550"
+#: default HIL port of ``--link mavlink`` (PX4's simulator port); the orchestrator picks a free one
+DEFAULT_HIL_PORT = 4560
 NODE_TARGETS = ("f64", "f32")
 #: operator commands the mission applies (as :func:`hil_bridge.scenarios.missions.run_mission`)
 from hil_bridge.scenarios.missions import MISSION_COMMANDS  # noqa: E402  (one definition, shared with run_mission)
@@ -56,6 +65,12 @@ class NodeConfig:
     actuator_timeout_s: float | None = None
     lost_ticks: int = 4
     progress: bool = False
+    link: str = "can"
+    hil_port: int = DEFAULT_HIL_PORT
+    mavlink: str = DEFAULT_GCS_URL
+    signing_key: str | None = None
+    home: str | None = None
+    param_file: str | None = None
 
     @property
     def ticks(self) -> int:
@@ -105,6 +120,11 @@ class NodeConfig:
         if self.lost_ticks < 3:
             raise ValueError("--lost-ticks must be at least 3 (the watchdog needs 3 ticks)")
         parse_injections(self.inject)
+        if self.link not in NODE_LINKS:
+            raise ValueError(f"--link must be one of {', '.join(NODE_LINKS)}, not {self.link!r}")
+        if not (isinstance(self.hil_port, int) and 1 <= self.hil_port <= 65535):
+            raise ValueError(f"--hil-port must be a UDP port 1..65535, got {self.hil_port!r}")
+        gcs_options(self.mavlink, self.signing_key, self.home, self.param_file)
         return self
 
     def to_json(self) -> str:
@@ -142,10 +162,92 @@ def parse_injections(specs) -> dict:
     return out
 
 
+def add_gcs_arguments(p) -> None:
+    """``--mavlink``, ``--signing-key``, ``--home``, ``--param-file``: the vehicle's ground-station endpoint."""
+    p.add_argument("--mavlink", metavar="URL", default=DEFAULT_GCS_URL,
+                   help=f"ground-station endpoint (pymavlink URL, default {DEFAULT_GCS_URL}; none: off)")
+    p.add_argument("--signing-key", metavar="FILE", default=None,
+                   help="MAVLink 2 signing key (32 bytes or 64 hex digits): sign, reject unsigned")
+    p.add_argument("--home", metavar="LAT,LON[,ALT]", default=None,
+                   help="home point of the local frame (deg, deg, m; default 36.6,-121.9,0 Monterey Bay)")
+    p.add_argument("--param-file", metavar="FILE", default=None,
+                   help="parameter file: loaded at boot when it exists; MAV_CMD_PREFLIGHT_STORAGE saves to it")
+
+
+def gcs_options(url, signing_key=None, home=None, param_file=None) -> dict | None:
+    """Checked :class:`~hil_bridge.mavlink.endpoint.VehicleEndpoint` options, None when ``url`` is ``none``.
+
+    Raises ValueError (one line) for a bad URL, key file or home point.
+    """
+    from hil_bridge.mavlink.endpoint import load_signing_key
+    from hil_bridge.mavlink.geo import DEFAULT_HOME, parse_home
+
+    home_pt = parse_home(home) if home else DEFAULT_HOME
+    key = None
+    if signing_key:
+        try:
+            key = load_signing_key(signing_key)
+        except OSError as exc:
+            raise ValueError(f"--signing-key {signing_key}: {exc.strerror or exc}") from None
+    if param_file and os.path.isdir(param_file):
+        raise ValueError(f"--param-file {param_file} is a directory")
+    url = str(url or DEFAULT_GCS_URL).strip()
+    if url.lower() == "none":
+        return None
+    kind, sep, rest = url.partition(":")
+    host, sep2, port = rest.rpartition(":")
+    if not (sep and sep2 and kind in ("udpout", "udpin", "udp", "tcp", "tcpin") and port.isdigit()
+            and 1 <= int(port) <= 65535 and host):
+        raise ValueError(f"--mavlink must be none or like udpout:127.0.0.1:14550, got {url!r}")
+    return {"url": url, "home": home_pt, "signing_key": key, "param_file": param_file}
+
+
+class GcsHost:
+    """The ground-station endpoint hosted between firmware ticks (firmware node, in-process mission).
+
+    ``before(k)`` polls (commands, parameter sets applied before step k), ``after(k)`` publishes what is
+    due after step k, ``close()`` at the end. A poll costs a ``recvfrom`` system call, so in a fast
+    lockstep run it is made at most every ``min_poll_s`` of wall time (default 2 ms: a ground station's
+    command still takes effect within a few ms; in realtime at 10 Hz every tick polls).
+    """
+
+    def __init__(self, opts: dict, params, fw_state, mission, min_poll_s: float = 0.002):
+        from hil_bridge.mavlink.endpoint import VehicleEndpoint
+
+        kw = dict(opts)
+        url = kw.pop("url")
+        try:
+            self.ep = VehicleEndpoint(url, params, fw_state, mission, **kw)
+        except OSError as exc:
+            raise ValueError(f"--mavlink {url}: {exc.strerror or exc}") from None
+        self.min_poll_s = float(min_poll_s)
+        self._next_poll = 0.0
+        self._clock = time.monotonic
+
+    def before(self, tick: int) -> None:
+        now = self._clock()
+        if now >= self._next_poll:
+            self.ep.poll(now)
+            self._next_poll = now + self.min_poll_s
+
+    def after(self, tick: int) -> None:
+        self.ep.publish(self._clock(), tick)
+
+    def stats(self) -> dict:
+        return self.ep.stats()
+
+    def close(self) -> None:
+        self.ep.close()
+
+
 def add_node_arguments(p, node: str) -> None:
     """Arguments shared by ``hopfield-auv plant`` and ``hopfield-auv firmware``."""
     p.add_argument("mission", nargs="?", default="waypoints", choices=("schedule", "waypoints"),
                    help="thesis mission (Table 4-4 schedule or Table 4-5 waypoints; default waypoints)")
+    p.add_argument("--link", choices=NODE_LINKS, default="can",
+                   help="plant <-> firmware link: CAN bus (default) or MAVLink HIL messages on UDP 127.0.0.1")
+    p.add_argument("--hil-port", type=int, default=DEFAULT_HIL_PORT, metavar="PORT",
+                   help=f"UDP port of --link mavlink on 127.0.0.1 (default {DEFAULT_HIL_PORT})")
     p.add_argument("--can-interface", metavar="NAME", default=None,
                    help="python-can interface (default: CAN_INTERFACE / python-can config, else socketcan vcan0)")
     p.add_argument("--can-channel", metavar="CH", default=None, help="python-can channel (e.g. ws://127.0.0.1:PORT/)")
@@ -178,6 +280,7 @@ def add_node_arguments(p, node: str) -> None:
                        help="step without sensors this long after HIL_SYNC (lockstep default 0.25 s)")
         p.add_argument("--lost-ticks", type=int, default=4, metavar="N",
                        help="exit after N consecutive ticks without any frame from the plant (default 4)")
+        add_gcs_arguments(p)
 
 
 def config_from_args(args, node: str) -> NodeConfig:
@@ -199,7 +302,10 @@ def config_from_args(args, node: str) -> NodeConfig:
                      tick_timeout_s=getattr(args, "tick_timeout", None),
                      sensor_wait_s=getattr(args, "sensor_wait", None),
                      actuator_timeout_s=getattr(args, "actuator_timeout", None),
-                     lost_ticks=getattr(args, "lost_ticks", 4), progress=getattr(args, "progress", False))
+                     lost_ticks=getattr(args, "lost_ticks", 4), progress=getattr(args, "progress", False),
+                     link=args.link, hil_port=args.hil_port, mavlink=getattr(args, "mavlink", "none"),
+                     signing_key=getattr(args, "signing_key", None), home=getattr(args, "home", None),
+                     param_file=getattr(args, "param_file", None))
     if os.path.exists(cfg.out_dir) and not os.path.isdir(cfg.out_dir):
         raise ValueError(f"--out {cfg.out_dir} exists and is not a directory")
     return cfg.validate()
@@ -240,8 +346,18 @@ def build_firmware(cfg: NodeConfig):
     """
     from hil_bridge.scenarios.missions import mission_params, mission_setup
 
+    table = mission_params()
+    if cfg.param_file and os.path.exists(cfg.param_file):
+        try:
+            table.load(cfg.param_file)          # persisted values first, --param overrides on top
+        except OSError as exc:
+            raise ValueError(f"--param-file {cfg.param_file}: {exc.strerror}") from None
+    for name, v in cfg.params.items():
+        ok, why = table.set(name, v)
+        if not ok:
+            raise ValueError(why)
     try:
-        return mission_setup(cfg.mission, cfg.ts, cfg.target, _models_arg(cfg.models), mission_params(**cfg.params))
+        return mission_setup(cfg.mission, cfg.ts, cfg.target, _models_arg(cfg.models), table)
     except OSError as exc:
         raise ValueError(f"--models {cfg.models}: {exc.strerror}") from None
 

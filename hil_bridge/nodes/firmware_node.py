@@ -1,4 +1,4 @@
-"""Firmware node: the vehicle firmware on the CAN bus (one process).
+"""Firmware node: the vehicle firmware on the CAN bus or the MAVLink HIL link (one process).
 
 Per tick k: wait for the 8 sensor frames of tick k (fresh) or the deadline (not fresh; see
 :mod:`hil_bridge.links.can_link`), apply the mission's operator commands of tick k (arm and MISSION at
@@ -12,6 +12,15 @@ such tick is a step without sensors, so the watchdog takes the vehicle to FAILSA
 ``WD_STALE_TICKS`` (3) ticks, and the node exits after ``lost_ticks`` silent ticks with a one-line
 reason and status 1. A HIL_SYNC with run = 0 ends the run (status 0 if every planned tick ran).
 Every frame it rejected is counted by reason in ``firmware_result.json``.
+
+``--link mavlink``: the same loop over :class:`hil_bridge.nodes.mavlink_hil.FirmwareMavlinkNode`
+(HIL_STATE_QUATERNION in, HIL_ACTUATOR_CONTROLS out, UDP 127.0.0.1 ``--hil-port``).
+
+Ground station (``--mavlink URL``, default ``udpout:127.0.0.1:14550``, ``none`` off): the node hosts a
+:class:`hil_bridge.mavlink.endpoint.VehicleEndpoint` on the live parameter table, firmware state and mission
+store: ``poll`` after the sensors of tick k arrived and before its commands and step (parameter sets,
+mission uploads and commands take effect at step k), ``publish`` after step k (streams at their wall-clock
+rates, stamped with the firmware time), ``close`` at the end. Its counters are ``gcs`` in the result JSON.
 """
 from __future__ import annotations
 
@@ -38,10 +47,13 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
     from firmware_py import vehicle
     from firmware_py.vehicle import tasks
     from hil_bridge.links.can_link import BusLost, FirmwareCanEndpoint, status_every
+    from hil_bridge.nodes.common import GcsHost, gcs_options
+    from hil_bridge.scenarios.missions import build_mission
 
     cfg.validate()
     os.makedirs(cfg.out_dir, exist_ok=True)
     params, image, fw = build_firmware(cfg)
+    gcs_opts = gcs_options(cfg.mavlink, cfg.signing_key, cfg.home, cfg.param_file)
     n = cfg.ticks
     sensor_wait, tick_timeout, _ = cfg.timeouts()
     table = tasks.init(cfg.ts)
@@ -57,11 +69,26 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
     by_tick = {}
     for k, name, value in MISSION_COMMANDS:
         by_tick.setdefault(k, []).append((name, value))
-    result = {"node": "firmware", "sync": cfg.sync, "target": cfg.target, "ts_s": cfg.ts, "ticks_planned": n,
-              "pid": os.getpid()}
+    result = {"node": "firmware", "link": cfg.link, "sync": cfg.sync, "target": cfg.target, "ts_s": cfg.ts,
+              "ticks_planned": n, "pid": os.getpid()}
     status, reason = 1, ""
-    bus = open_node_bus(cfg.can_interface, cfg.can_channel)
-    ep = FirmwareCanEndpoint(bus)
+    if cfg.link == "can":
+        bus = open_node_bus(cfg.can_interface, cfg.can_channel)
+        ep = FirmwareCanEndpoint(bus)
+
+        def close_link():
+            bus.shutdown()
+    else:
+        from hil_bridge.nodes.mavlink_hil import FirmwareMavlinkNode
+        ep = FirmwareMavlinkNode(cfg.hil_port, cfg.ts)
+        close_link = ep.close
+    gcs = None
+    try:
+        if gcs_opts is not None:
+            gcs = GcsHost(gcs_opts, fw.params, fw, build_mission(cfg.mission))
+    except Exception:
+        close_link()
+        raise
     csv = CsvTicks(os.path.join(cfg.out_dir, "firmware_ticks.csv"), cols)
     bus_lost = None
     silent = 0
@@ -97,6 +124,8 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
             if k >= n + cfg.lost_ticks:
                 reason = f"no stop from the plant {cfg.lost_ticks} ticks after the last planned tick {n - 1}"
                 break
+            if gcs is not None:
+                gcs.before(k)  # outside the control task's time
             tb = time.perf_counter()
             for name, value in by_tick.get(k, ()):
                 ok, why = vehicle.command(fw, name, value)
@@ -120,6 +149,8 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
                     td = time.perf_counter()
             else:
                 td = tc
+            if gcs is not None:
+                gcs.after(k)   # after the actuators went out: not in the plant's latency
             # rx: verification/decoding work of this tick (the wait itself is not work)
             tasks.record(table, T_RX, ep.feed_s)
             ep.feed_s = 0.0
@@ -151,8 +182,12 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
         reason = str(exc)
     finally:
         csv.close()
+        gcs_stats = None
+        if gcs is not None:
+            gcs_stats = gcs.stats()
+            gcs.close()
         try:
-            bus.shutdown()
+            close_link()
         except Exception:
             pass
     tel = fw.telemetry
@@ -164,7 +199,8 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
         "rx_counts": ep.rx.counts_dict(), "rx_rejected": ep.rx.rejected, "rx_accepted": ep.rx.accepted,
         "input_rejects": int(tel[ti["input_rejects"]]), "stale_ticks": int(tel[ti["stale_ticks"]]),
         "tasks": tasks.summary(table), "traffic": ep.traffic.to_dict(), "commands": cmd_log,
-        "params": params.to_dict(), "bus_lost": bus_lost,
+        "params": params.to_dict(), "bus_lost": bus_lost, "gcs": gcs_stats,
+        "gcs_url": gcs_opts["url"] if gcs_opts else None,
     })
     write_json(os.path.join(cfg.out_dir, "firmware_result.json"), result)
     return status, result

@@ -1,6 +1,6 @@
 """Main job of the HIL bench: hub (if needed), plant process, firmware process, run directory.
 
-:func:`run_mission_can` resolves the bus (``auto``: SocketCAN ``vcan0`` where the kernel has it, else a
+:func:`run_mission_nodes` with ``link="can"`` (:func:`run_mission_can`) resolves the bus (``auto``: SocketCAN ``vcan0`` where the kernel has it, else a
 python-can-remote hub on 127.0.0.1 and a free port, stopped by PID at the end), starts
 ``hopfield-auv firmware`` then ``hopfield-auv plant`` as child processes with the bus in their
 environment (``CAN_INTERFACE``/``CAN_CHANNEL``/``CAN_CONFIG``), shows progress from the plant's per-tick
@@ -14,6 +14,15 @@ CSV, bounds every wait, stops what it started by PID, and then writes the run di
   :func:`hil_bridge.scenarios.missions.mission_metrics`, plus a ``link`` object (frames per second, bus load
   against 1 Mbit/s classic CAN, rejected frames by reason, latency p50/p99, missed deadlines, lockstep
   ticks/s, the firmware task table, each node's exit status and one-line reason).
+
+With ``link="mavlink"`` there is no bus: the orchestrator picks a free UDP port on 127.0.0.1 for the HIL
+messages (:mod:`hil_bridge.nodes.mavlink_hil`), the plant writes ``hil.tlog`` (every HIL message) instead of
+``can.log``, and the ``link`` object counts MAVLink messages (per second of mission time and of wall time,
+by type, rejected by reason) with the same latency, deadline, ticks/s and task entries.
+
+Either way the firmware process hosts the ground-station endpoint given by ``mavlink`` (URL; ``"none"``,
+the default of this function, turns it off; the ``mission`` command's default is ``udpout:127.0.0.1:14550``),
+with ``signing_key`` (file), ``home`` ("LAT,LON[,ALT]") and ``param_file``; its counters are ``link.gcs``.
 """
 from __future__ import annotations
 
@@ -27,14 +36,15 @@ import numpy as np
 
 from hil_bridge.nodes.common import NodeConfig, read_csv, write_json
 
-__all__ = ["run_mission_can", "load_run", "node_command"]
+__all__ = ["run_mission_nodes", "run_mission_can", "load_run", "node_command"]
 
 
 def node_command(node: str, cfg: NodeConfig, models_path=None, extra=()) -> list:
     """Command line of one node process for ``cfg`` (bus from the environment)."""
     cmd = [sys.executable, "-m", "hil_bridge.cli", node, cfg.mission, "--sync", cfg.sync,
            "--time-scale", repr(cfg.time_scale), "--ts", repr(cfg.ts), "--duration", repr(cfg.duration),
-           "--out", cfg.out_dir, "--start-timeout", repr(cfg.start_timeout_s)]
+           "--out", cfg.out_dir, "--start-timeout", repr(cfg.start_timeout_s), "--link", cfg.link,
+           "--hil-port", str(cfg.hil_port)]
     if node == "plant":
         for spec in cfg.inject:
             cmd += ["--inject", spec]
@@ -48,6 +58,10 @@ def node_command(node: str, cfg: NodeConfig, models_path=None, extra=()) -> list
             cmd += ["--tick-timeout", repr(cfg.tick_timeout_s)]
         if cfg.sensor_wait_s is not None:
             cmd += ["--sensor-wait", repr(cfg.sensor_wait_s)]
+        cmd += ["--mavlink", cfg.mavlink]
+        for flag, v in (("--signing-key", cfg.signing_key), ("--home", cfg.home), ("--param-file", cfg.param_file)):
+            if v:
+                cmd += [flag, v]
     return cmd + list(extra)
 
 
@@ -118,22 +132,32 @@ def load_run(out_dir):
     res = RunResult(t_s=P[:, 1].copy(), state=P[:, 2:14].copy(), sensors=P[:, 14:28].copy(),
                     fresh=F[:, 1] > 0.5, actuators=F[:, 2:7].copy(), applied=P[:, 28:33].copy(),
                     telemetry=F[:, 7:7 + nt].copy(), ticks=m, ts_s=ts,
-                    wall_s=float(pres.get("wall_s") or 0.0), link="can",
+                    wall_s=float(pres.get("wall_s") or 0.0), link=pres.get("link") or fres.get("link") or "can",
                     info={"params": fres.get("params", {}), "commands": fres.get("commands", []),
                           "latency_s": P[:, 34].copy(), "act_ok": P[:, 33] > 0.5})
     return res, pres, fres
 
 
-def run_mission_can(mission: str = "waypoints", *, duration: float = 300.0, ts: float = 0.1, out_dir: str,
-                    sync: str = "lockstep", time_scale: float = 1.0, target: str = "f64",
-                    can_interface: str | None = None, can_channel: str | None = None,
-                    models="identified", params: dict | None = None, inject=(), progress: bool = True,
-                    plots: bool = True, timeout_s: float | None = None, node_options: dict | None = None) -> dict:
-    """Fly a thesis mission with the plant and the firmware as two processes on a CAN bus.
+def run_mission_can(mission: str = "waypoints", **kw) -> dict:
+    """:func:`run_mission_nodes` with ``link="can"`` (the plant and the firmware on a CAN bus)."""
+    return run_mission_nodes(mission, link="can", **kw)
+
+
+def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration: float = 300.0, ts: float = 0.1,
+                      out_dir: str, sync: str = "lockstep", time_scale: float = 1.0, target: str = "f64",
+                      can_interface: str | None = None, can_channel: str | None = None,
+                      models="identified", params: dict | None = None, inject=(), progress: bool = True,
+                      plots: bool = True, timeout_s: float | None = None, node_options: dict | None = None,
+                      mavlink: str = "none", signing_key: str | None = None, home: str | None = None,
+                      param_file: str | None = None, hil_port: int | None = None) -> dict:
+    """Fly a thesis mission with the plant and the firmware as two processes on a CAN bus or MAVLink HIL.
 
     Parameters
     ----------
     mission : {"schedule", "waypoints"}
+    link : {"can", "mavlink"}
+        Plant <-> firmware link: CAN frames (bus below) or HIL_STATE_QUATERNION / HIL_ACTUATOR_CONTROLS on
+        UDP 127.0.0.1 (``hil_port``, default a free port).
     duration, ts : float
         Mission length and tick (s); ``round(duration / ts) + 1`` ticks, as in-process.
     out_dir : str
@@ -159,6 +183,12 @@ def run_mission_can(mission: str = "waypoints", *, duration: float = 300.0, ts: 
     node_options : dict, optional
         Further :class:`NodeConfig` fields (``tick_timeout_s``, ``sensor_wait_s``, ``actuator_timeout_s``,
         ``lost_ticks``, ``start_timeout_s``).
+    mavlink : str
+        Ground-station endpoint of the firmware process (pymavlink URL; default ``"none"``: off).
+    signing_key, home, param_file : str, optional
+        The endpoint's signing key file, home point ``"LAT,LON[,ALT]"`` and parameter file.
+    hil_port : int, optional
+        UDP port of ``link="mavlink"`` (default: a free one).
 
     Returns
     -------
@@ -166,16 +196,25 @@ def run_mission_can(mission: str = "waypoints", *, duration: float = 300.0, ts: 
         The summary written to ``summary.json`` (mission JSON + ``link``), with ``exit_status`` (0 when both
         nodes finished the run) and ``files``.
     """
-    from hil_bridge.can.bus import bus_session
+    import contextlib
+
     from hil_bridge.links.can_link import bus_load
+    from hil_bridge.nodes.mavlink_hil import free_udp_port
     from hil_bridge.scenarios.missions import _models, mission_metrics
 
     opts = dict(node_options or {})
+    if link == "mavlink" and (can_interface or can_channel):
+        raise ValueError("--can-interface and --can-channel need --link can")
+    if link == "mavlink":
+        opts["hil_port"] = int(hil_port) if hil_port is not None else free_udp_port()
     cfg = NodeConfig(mission=mission, ts=ts, duration=duration, sync=sync, time_scale=time_scale,
                      out_dir=os.path.abspath(out_dir), target=target, models="identified",
-                     params=dict(params or {}), inject=list(inject), **opts).validate()
+                     params=dict(params or {}), inject=list(inject), link=link, mavlink=mavlink or "none",
+                     signing_key=None if not signing_key else os.path.abspath(signing_key), home=home,
+                     param_file=None if not param_file else os.path.abspath(param_file), **opts).validate()
     os.makedirs(cfg.out_dir, exist_ok=True)
-    for stale in ("plant_ticks.csv", "firmware_ticks.csv", "plant_result.json", "firmware_result.json", "can.log"):
+    for stale in ("plant_ticks.csv", "firmware_ticks.csv", "plant_result.json", "firmware_result.json", "can.log",
+                  "hil.tlog"):
         try:
             os.remove(os.path.join(cfg.out_dir, stale))
         except FileNotFoundError:
@@ -192,14 +231,23 @@ def run_mission_can(mission: str = "waypoints", *, duration: float = 300.0, ts: 
     exit_codes = {}
     timed_out = False
     bus_desc = {}
-    with bus_session(can_interface, can_channel, hub_max_lifetime_s=timeout_s + 30.0,
-                     hub_log_path=os.path.join(cfg.out_dir, "hub.txt")) as bcfg:
-        bus_desc = {"interface": bcfg.interface, "channel": None if bcfg.channel is None else str(bcfg.channel)}
+    if link == "can":
+        from hil_bridge.can.bus import bus_session
+        session = bus_session(can_interface, can_channel, hub_max_lifetime_s=timeout_s + 30.0,
+                              hub_log_path=os.path.join(cfg.out_dir, "hub.txt"))
+    else:
+        session = contextlib.nullcontext(None)
+    with session as bcfg:
         env = dict(os.environ)
         for key in ("CAN_INTERFACE", "CAN_CHANNEL", "CAN_CONFIG"):
             env.pop(key, None)
-        env.update(bcfg.env())
+        if bcfg is not None:
+            bus_desc = {"interface": bcfg.interface, "channel": None if bcfg.channel is None else str(bcfg.channel)}
+            env.update(bcfg.env())
+        else:
+            bus_desc = {"interface": "mavlink-udp", "channel": f"127.0.0.1:{cfg.hil_port}"}
         env.setdefault("MPLBACKEND", "Agg")
+        env.setdefault("MAVLINK20", "1")
         files = {}
         try:
             for node in ("firmware", "plant"):
@@ -228,7 +276,7 @@ def run_mission_can(mission: str = "waypoints", *, duration: float = 300.0, ts: 
                 if progress and now - t_shown >= 0.5:
                     k = max(0, _count_lines(os.path.join(cfg.out_dir, "plant_ticks.csv"), state) - 1)
                     if k != shown:
-                        sys.stderr.write(f"\r  CAN {sync}: tick {k}/{n} ({100 * k // max(1, n)} %)")
+                        sys.stderr.write(f"\r  {link.upper()} {sync}: tick {k}/{n} ({100 * k // max(1, n)} %)")
                         sys.stderr.flush()
                         shown, t_shown = k, now
                 time.sleep(0.1)
@@ -242,7 +290,7 @@ def run_mission_can(mission: str = "waypoints", *, duration: float = 300.0, ts: 
     wall = time.perf_counter() - t_start
     res, pres, fres = load_run(cfg.out_dir)
     p = fres.get("params", {})
-    summary = {"mission": mission, "target": target, "link": "can", "ticks": res.ticks, "ts_s": ts,
+    summary = {"mission": mission, "target": target, "link": link, "ticks": res.ticks, "ts_s": ts,
                "duration_s": duration}
     try:
         summary.update(mission_metrics(res, p.get("PF_R0", 0.0)))
@@ -253,20 +301,27 @@ def run_mission_can(mission: str = "waypoints", *, duration: float = 300.0, ts: 
     summary["models"] = {ch: [list(map(float, nd[0])), list(map(float, nd[1]))] for ch, nd in mdl.items()}
     summary["wall_time_s"] = wall
     summary["ticks_per_s"] = pres.get("ticks_per_s")
-    traffic = pres.get("traffic", {"frames": 0, "classic_frames": 0, "fd_frames": 0, "bits_worst": 0})
     bus_s = max(res.ticks, 1) * ts
-    rej = lambda c: {k: v for k, v in (c or {}).items() if k != "accepted" and v}  # noqa: E731
+    rej = lambda c: {k: v for k, v in (c or {}).items() if k not in ("accepted", "other", "future_tick") and v}  # noqa: E731
     reasons = {k: (pres if k == "plant" else fres).get("reason") or _last_line(
         os.path.join(cfg.out_dir, f"{k}.err")) for k in ("plant", "firmware")}
     statuses = {k: exit_codes.get(k) for k in ("plant", "firmware")}
     for k, code in statuses.items():
         if code is not None and code < 0 and not reasons[k]:
             reasons[k] = f"killed by signal {-code}"
-    summary["link"] = {
-        "sync": sync, "time_scale": time_scale, "bus": bus_desc,
-        "frames": traffic, "bus_time_s": bus_s,
-        "bus_load": bus_load(traffic, bus_s),
-        "frames_per_s_wall": traffic["frames"] / pres["wall_s"] if pres.get("wall_s") else None,
+    lk = {"sync": sync, "time_scale": time_scale, "bus": bus_desc}
+    if link == "can":
+        traffic = pres.get("traffic", {"frames": 0, "classic_frames": 0, "fd_frames": 0, "bits_worst": 0})
+        lk.update({"frames": traffic, "bus_time_s": bus_s, "bus_load": bus_load(traffic, bus_s),
+                   "frames_per_s_wall": traffic["frames"] / pres["wall_s"] if pres.get("wall_s") else None})
+    else:
+        # the plant sees every message of the HIL port (it sends the sensors, receives everything else)
+        traffic = pres.get("traffic", {"messages": 0, "bytes": 0, "by_type": {}})
+        lk.update({"messages": traffic, "bus_time_s": bus_s,
+                   "messages_per_s": traffic.get("messages", 0) / bus_s,
+                   "messages_per_s_wall": traffic.get("messages", 0) / pres["wall_s"] if pres.get("wall_s") else None,
+                   "bytes_per_s": traffic.get("bytes", 0) / bus_s})
+    lk.update({
         "rejected": {"firmware": rej(fres.get("rx_counts")), "plant": rej(pres.get("rx_counts"))},
         "rx_counts": {"firmware": fres.get("rx_counts"), "plant": pres.get("rx_counts")},
         "latency_ms": pres.get("latency"),
@@ -281,9 +336,11 @@ def run_mission_can(mission: str = "waypoints", *, duration: float = 300.0, ts: 
         "nodes": {k: {"exit_status": statuses[k], "reason": reasons[k],
                       "ticks_done": (pres if k == "plant" else fres).get("ticks_done")} for k in statuses},
         "timed_out": timed_out,
-    }
+        "gcs": {"url": fres.get("gcs_url"), "stats": fres.get("gcs")},
+    })
+    summary["link"] = lk
     summary["exit_status"] = 0 if all(v == 0 for v in statuses.values()) and not timed_out else 1
-    out_files = [os.path.join(cfg.out_dir, "can.log")]
+    out_files = [os.path.join(cfg.out_dir, "can.log" if link == "can" else "hil.tlog")]
     if res.ticks:
         from hil_bridge.plots.mission_plots import plot_mission, write_csv
         out_files.append(write_csv(res, os.path.join(cfg.out_dir, "ticks.csv")))

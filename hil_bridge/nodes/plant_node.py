@@ -1,4 +1,4 @@
-"""Plant node: the NPS AUV with its actuator and sensor models on the CAN bus (one process).
+"""Plant node: the NPS AUV with its actuator and sensor models on the CAN bus or MAVLink HIL (one process).
 
 Per tick k (see :mod:`hil_bridge.links.can_link` for the frame protocol): measure the sensors of the
 state x_k, send HIL_SYNC + sensor frames, write and flush the CSV row of tick k-1 and the candump log of
@@ -6,6 +6,9 @@ every frame so far (while the firmware computes tick k), wait for the actuator f
 (lockstep: bounded wait; realtime: until the end of the period, Ts / time scale, on the wall clock),
 hand the actuators to the actuator model and integrate over [t_k, t_k+1]. So after a crash in tick k the
 files are complete up to tick k-1 (every exit path, ``die:N`` included, also writes tick k-1's row). The plant logs every frame on the bus, so ``can.log`` is the whole bus traffic.
+
+``--link mavlink``: the same loop over :class:`hil_bridge.nodes.mavlink_hil.PlantMavlinkNode` (listens on
+UDP 127.0.0.1 ``--hil-port``); ``hil.tlog`` instead of ``can.log``.
 
 Exit status: 0 when the last tick ran and the stop was sent; 1 when the run could not finish (firmware
 silent in lockstep, bus lost, firmware never appeared); the one-line reason is printed on stderr and
@@ -88,7 +91,7 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
     lockstep = cfg.sync == "lockstep"
     _, _, act_timeout = cfg.timeouts()
     period = cfg.period_s
-    result = {"node": "plant", "sync": cfg.sync, "ts_s": ts, "time_scale": cfg.time_scale, "ticks_planned": n,
+    result = {"node": "plant", "link": cfg.link, "sync": cfg.sync, "ts_s": ts, "time_scale": cfg.time_scale, "ticks_planned": n,
               "inject": cfg.inject, "pid": os.getpid()}
     status, reason = 1, ""
     plant, sensor_model = make_plant(2.0)
@@ -98,10 +101,26 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
     k_done = 0
     wall0 = time.perf_counter()
     t_first = t_last = None
-    bus = open_node_bus(cfg.can_interface, cfg.can_channel)
-    log = CandumpLog(os.path.join(cfg.out_dir, "can.log"))
+    if cfg.link == "can":
+        bus = open_node_bus(cfg.can_interface, cfg.can_channel)
+        log = CandumpLog(os.path.join(cfg.out_dir, "can.log"))
+        ep = PlantCanEndpoint(bus, log)
+
+        def close_link():
+            log.close()
+            bus.shutdown()
+
+        def link_result():
+            return {"sent": {"sync": ep.tx_sync.frames_sent, "sensor": ep.tx_sensor.frames_sent,
+                             "saturated": ep.tx_sensor.saturated, "non_finite": ep.tx_sensor.non_finite},
+                    "last_status": {"mode": _num(ep.status[0]), "fault_bits": _num(ep.status[1]),
+                                    "rejected_count": _num(ep.status[3]), "tick": _num(ep.status[4])}}
+    else:
+        from hil_bridge.nodes.mavlink_hil import PlantMavlinkNode
+        ep = PlantMavlinkNode(cfg.hil_port, ts, tlog_path=os.path.join(cfg.out_dir, "hil.tlog"))
+        close_link = ep.close
+        link_result = ep.result_extra
     csv = CsvTicks(os.path.join(cfg.out_dir, "plant_ticks.csv"), _columns())
-    ep = PlantCanEndpoint(bus, log)
     every = max(1, n // 20)
     pending = []  # the previous tick's CSV row, written while the firmware computes the next tick
 
@@ -180,9 +199,8 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
         except Exception:
             pass
         csv.close()
-        log.close()
         try:
-            bus.shutdown()
+            close_link()
         except Exception:
             pass
     wall = time.perf_counter() - wall0
@@ -195,10 +213,7 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
         "jitter": ({"start_lag": percentiles(lags), "period_std_ms": 1e3 * float(np.std(np.diff(lag_arr)))
                     if lag_arr.size > 2 else None} if lags else None),
         "rx_counts": ep.rx.counts_dict(), "traffic": ep.traffic.to_dict(),
-        "sent": {"sync": ep.tx_sync.frames_sent, "sensor": ep.tx_sensor.frames_sent,
-                 "saturated": ep.tx_sensor.saturated, "non_finite": ep.tx_sensor.non_finite},
-        "last_status": {"mode": _num(ep.status[0]), "fault_bits": _num(ep.status[1]),
-                        "rejected_count": _num(ep.status[3]), "tick": _num(ep.status[4])},
+        **link_result(),
         "injected": inj.done,
         "actuator_model": {"nonfinite_count": int(plant.actuators.nonfinite_count),
                            "saturated_count": int(plant.actuators.saturated_count)},
