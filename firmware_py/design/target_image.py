@@ -13,7 +13,7 @@ with the most fraction bits that holds them exactly in range (margin 1).
 
 The fixed-point Hopfield step integrates in ``substeps`` fixed sub-steps (``euler`` or ``rk4``; no matrix
 exponential, no division): the count is the smallest keeping lam * h * margin * max trace(-T) below
-``stab_target`` (0.5 Euler, 1.0 RK4; both stability limits are about 2 and 2.8).
+``stab_target`` (0.1 Euler, 1.0 RK4; both stability limits are about 2 and 2.8).
 """
 from __future__ import annotations
 
@@ -221,11 +221,15 @@ def build_target_image(channel_image, target: str, ranges: dict | None = None, w
     ts = float(spec.ts_s)
     trmax = float(np.max(np.einsum("kii->k", -np.asarray(sig["T"])), initial=0.0)) if len(sig["T"]) else 0.0
     if stab_target is None:
-        stab_target = 0.5 if integrator == "euler" else 1.0
+        stab_target = 0.1 if integrator == "euler" else 1.0
     if substeps is None:
         substeps = max(1, int(math.ceil(lam * ts * margin * trmax / stab_target)))
     substeps = int(substeps)
-    if not 1 <= substeps <= 100_000:
+    if integrator == "euler" and substeps > 16:
+        # many Euler sub-steps: 2**k of them as k squarings of the one-sub-step affine map
+        integrator = "euler-sq"
+        substeps = 1 << int(math.ceil(math.log2(substeps)))
+    if not 1 <= substeps <= (1 << 40):
         raise ValueError(f"sub-steps must be 1..100000, got {substeps} (lower lambda or raise stab_target)")
     h = ts / substeps
     c = {}

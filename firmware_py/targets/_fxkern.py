@@ -179,3 +179,44 @@ class MatVec:
         np.sum(p, axis=1, out=self.acc)
         self.fin.run(self.acc, out, counter)
         return out
+
+
+class MatMat:
+    """out = sat_w(round(A @ B)) for (m, n) @ (n, p), per-element fraction lengths (matrix squaring).
+
+    Notes
+    -----
+    Formats: products A_ij B_jk exact (frac f_a_ij + f_b_jk), shifted right with nearest rounding to the
+    element's accumulator fraction (min of f_out + GUARD_FRAC and the smallest product fraction, lowered until
+    n worst-case products sum below 2**62). Rounding: nearest; saturation once at the output word.
+    ``out`` must not alias ``A`` or ``B`` (the product buffer is complete before ``out`` is written, so it may).
+    """
+
+    def __init__(self, f_a, f_b, f_out, w_a, w_b, w, max_a=None, max_b=None):
+        f_a, f_b, f_out = (np.asarray(v, np.int64) for v in (f_a, f_b, f_out))
+        m, n = f_a.shape
+        p = f_b.shape[1]
+        # worst-case raw magnitudes (default: the full words; constant rows/columns may pass tighter ones)
+        ma = np.full((m, n), 1 << (w_a - 1), dtype=object) if max_a is None else np.asarray(max_a, dtype=object)
+        mb = np.full((n, p), 1 << (w_b - 1), dtype=object) if max_b is None else np.asarray(max_b, dtype=object)
+        fp = f_a[:, :, None] + f_b[None, :, :]                  # (m, n, p)
+        f_acc = np.minimum(f_out + GUARD_FRAC, fp.min(axis=1))
+        for i in range(m):
+            for k in range(p):
+                while sum((int(ma[i, j]) * int(mb[j, k]) >> int(fp[i, j, k] - f_acc[i, k])) + 1 for j in range(n)) >= _ACC_LIMIT:
+                    f_acc[i, k] -= 1
+        self.sh = _i(fp - f_acc[:, None, :])
+        self.half = _i(np.where(self.sh > 0, np.left_shift(1, np.maximum(self.sh - 1, 0)), 0))
+        self.p = np.zeros((m, n, p), np.int64)
+        self.acc = np.zeros((m, p), np.int64)
+        self.fin = _Final(f_acc, f_out, w, (m, p))
+
+    def __call__(self, a3, b3, out, counter):
+        """``a3`` = A[:, :, None] and ``b3`` = B[None, :, :] (views made once); result (m, p) into ``out``."""
+        p = self.p
+        np.multiply(a3, b3, out=p)
+        np.add(p, self.half, out=p)
+        np.right_shift(p, self.sh, out=p)
+        np.sum(p, axis=1, out=self.acc)
+        self.fin.run(self.acc, out, counter)
+        return out

@@ -1,0 +1,75 @@
+"""Step time per target: one DAC channel (course) and the whole vehicle (3 channels + path follower), against
+the f64 target with exact integration, measured in the same run. Prints one JSON object.
+
+Ranges for the fixed-point targets come from a 300-tick f64 reference flight of the waypoint mission.
+"""
+import dataclasses
+import json
+import time
+
+import numpy as np
+
+from firmware_py import vehicle
+from firmware_py.design.target_image import build_target_image
+from firmware_py.design.vehicle_image import build_vehicle_image
+from firmware_py.targets import channel_module, record
+from hil_bridge.scenarios import accuracy
+from hil_bridge.scenarios.missions import build_mission, mission_params
+
+TARGETS = ("f64", "f32", "fx32", "fx16")
+
+
+def _time(fn, n):
+    t0 = time.perf_counter()
+    for _ in range(n):
+        fn()
+    return (time.perf_counter() - t0) / n * 1e6
+
+
+def main():
+    p = mission_params()
+    ticks = 301
+    ref = build_vehicle_image(p, build_mission("waypoints"), 0.1, target="f64", models=accuracy._models("thesis"))
+    rec = dataclasses.replace(ref, target="record", channels={
+        c: build_target_image(i, "record", capacity=ticks + 10) for c, i in ref.channels.items()})
+    fw0, res = accuracy.fly(rec, ticks)
+    logs = {c: record.signals(fw0.ch[c]) for c in fw0.ch}
+    sens = res.sensors
+    out = {"channel_us": {}, "vehicle_us": {}, "substeps": {}}
+    for tg in TARGETS:
+        img = accuracy._target_vehicle_image(ref, tg, logs) if tg != "f64" else ref
+        out["substeps"][tg] = {c: ([i.integrator, i.substeps] if hasattr(i, "kind") else [i.spec.integrator, i.spec.substeps])
+                               for c, i in img.channels.items()}
+        mod = channel_module(tg)
+        for ch in ("course", "depth", "surge"):
+            st = mod.init(img.channels[ch])
+            lg = logs[ch]
+            ys, vs = [float(v) for v in lg["y"][:200]], [float(v) for v in lg["v"][:200]]
+            k = [0]
+
+            def one():
+                i = k[0] % 200
+                mod.step(st, ys[i], vs[i])
+                k[0] += 1
+            n = 2000 if tg in ("f64", "f32") else (300 if ch == "course" else 30)
+            out["channel_us"].setdefault(tg, {})[ch] = _time(one, n)
+        fw = vehicle.init(img)
+        act = np.zeros(5)
+        vehicle.command(fw, "arm")
+        vehicle.step(fw, sens[0], True, act)
+        vehicle.command(fw, "arm")
+        vehicle.command(fw, "mode", "MISSION")
+        j = [1]
+
+        def vstep():
+            vehicle.step(fw, sens[1 + j[0] % 299], True, act)
+            j[0] += 1
+        out["vehicle_us"][tg] = _time(vstep, 1000 if tg in ("f64", "f32") else 20)
+    base = out["vehicle_us"]["f64"]
+    out["vehicle_speedup_vs_f64_exact"] = {t: base / v for t, v in out["vehicle_us"].items()}
+    out["goal"] = "vehicle step f32/fx32 >= 20x faster than f64-exact and f32 < 30 us"
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
