@@ -49,33 +49,38 @@ def add_parser(p) -> None:
     p.add_argument("--duration", type=float, default=300.0, metavar="S", help="mission length (s, default 300)")
     p.add_argument("--ts", type=float, default=0.1, metavar="S", help="firmware and plant step (s, default 0.1)")
     p.add_argument("--target", choices=("f64", "f32"), default="f64", help="firmware arithmetic target")
-    p.add_argument("--link", choices=("inproc", "can"), default="inproc",
-                   help="plant <-> firmware link: in one process, or two processes on a CAN bus")
+    p.add_argument("--link", choices=("inproc", "can", "mavlink"), default="inproc",
+                   help="plant <-> firmware link: in one process, or two processes on a CAN bus or over MAVLink "
+                        "HIL messages (UDP 127.0.0.1, a free port)")
     p.add_argument("--sync", choices=("lockstep", "realtime"), default="lockstep",
-                   help="lockstep (deterministic) or realtime (wall-clock timers at Ts); --link can")
+                   help="lockstep (deterministic) or realtime (wall-clock timers at Ts); --link can or mavlink")
     p.add_argument("--time-scale", type=float, default=1.0, metavar="K",
                    help="realtime K times faster than the wall clock (default 1)")
     p.add_argument("--can-interface", metavar="NAME", help="python-can interface (default: python-can config, else auto)")
     p.add_argument("--can-channel", metavar="CH", help="python-can channel")
     p.add_argument("--models", choices=("identified", "thesis"), default="identified",
                    help="initial channel models: identified on the plant (bow = -stern) or the thesis's fits")
+    from hil_bridge.nodes.common import add_gcs_arguments
+    add_gcs_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON summary as the last line")
     p.add_argument("--plot", metavar="FILE.png", help="write the mission figure (Figures 4-12..4-16)")
     p.add_argument("--out", metavar="DIR", help="write ticks.csv, summary.json and the figures into DIR")
 
 
-def _run_can(args) -> int:
-    """Plant and firmware as two processes on a CAN bus (the HIL main job)."""
+def _run_nodes(args) -> int:
+    """Plant and firmware as two processes on a CAN bus or MAVLink HIL (the HIL main job)."""
     import tempfile
 
-    from hil_bridge.nodes.orchestrator import run_mission_can
+    from hil_bridge.nodes.orchestrator import run_mission_nodes
 
     overrides = {FLAG_PARAMS[f][0]: getattr(args, f.lstrip("-").replace("-", "_")) for f in FLAG_PARAMS}
     out_dir = args.out or tempfile.mkdtemp(prefix=f"hopfield-auv-{args.name}-")
-    summary = run_mission_can(args.name, duration=args.duration, ts=args.ts, out_dir=out_dir, sync=args.sync,
-                              time_scale=args.time_scale, target=args.target, can_interface=args.can_interface,
-                              can_channel=args.can_channel, models=args.models,
-                              params={k: v for k, v in overrides.items() if v is not None}, progress=not args.json)
+    summary = run_mission_nodes(args.name, link=args.link, duration=args.duration, ts=args.ts, out_dir=out_dir,
+                                sync=args.sync, time_scale=args.time_scale, target=args.target,
+                                can_interface=args.can_interface, can_channel=args.can_channel, models=args.models,
+                                params={k: v for k, v in overrides.items() if v is not None}, progress=not args.json,
+                                mavlink=args.mavlink, signing_key=args.signing_key, home=args.home,
+                                param_file=args.param_file)
     if args.plot:
         import shutil
         src = os.path.join(out_dir, "mission.png")
@@ -88,15 +93,23 @@ def _run_can(args) -> int:
         lk = summary.get("link", {})
         load = lk.get("bus_load") or {}
         lat = lk.get("latency_ms") or {}
+        nan = float("nan")
         rejected = sum(sum(v.values()) for v in (lk.get("rejected") or {}).values())
-        print(f"  link         {lk.get('sync')} over {lk.get('bus')}: {load.get('frames_per_s', float('nan')):.0f} "
-              f"frames/s of bus time, {100 * load.get('load_fraction_1mbit', float('nan')):.1f} % of 1 Mbit/s; "
-              f"latency p50/p99 {lat.get('p50_ms', float('nan')):.2f}/{lat.get('p99_ms', float('nan')):.2f} ms; "
-              f"rejected frames {rejected}")
+        if args.link == "can":
+            traffic = (f"{load.get('frames_per_s', nan):.0f} frames/s of bus time, "
+                       f"{100 * load.get('load_fraction_1mbit', nan):.1f} % of 1 Mbit/s")
+        else:
+            traffic = f"{lk.get('messages_per_s', nan):.0f} messages/s of mission time"
+        print(f"  link         {lk.get('sync')} over {lk.get('bus')}: {traffic}; latency p50/p99 "
+              f"{(lat.get('p50_ms') or nan):.2f}/{(lat.get('p99_ms') or nan):.2f} ms; rejected {rejected}; "
+              f"missed deadlines {lk.get('missed_deadlines')}")
+        g = lk.get("gcs") or {}
+        if g.get("url"):
+            print(f"  ground st.   {g['url']}: {(g.get('stats') or {}).get('tx', 0)} messages sent")
         print(f"  run dir      {out_dir}")
     status = summary.get("exit_status", 0)
     if status:
-        sys.stderr.write(f"hopfield-auv: mission over CAN did not finish: {summary.get('reason', 'see the run directory')}\n")
+        sys.stderr.write(f"hopfield-auv: mission over {args.link.upper()} did not finish: {summary.get('reason', 'see the run directory')}\n")
     return 1 if status else 0
 
 
@@ -113,14 +126,23 @@ def run(args) -> int:
             raise ValueError(f"--out {args.out} exists and is not a directory")
     if not (math.isfinite(args.time_scale) and args.time_scale > 0):
         raise ValueError(f"--time-scale must be a positive number, got {args.time_scale}")
-    if args.link != "can" and (args.sync != "lockstep" or args.can_interface or args.can_channel):
-        raise ValueError("--sync, --can-interface and --can-channel need --link can")
+    if args.link == "inproc" and args.sync != "lockstep":
+        raise ValueError("--sync realtime needs --link can or --link mavlink")
+    if args.link != "can" and (args.can_interface or args.can_channel):
+        raise ValueError("--can-interface and --can-channel need --link can")
+    from hil_bridge.nodes.common import gcs_options
+    gcs = gcs_options(args.mavlink, args.signing_key, args.home, args.param_file)   # checks the flags
     n_ticks = int(round(args.duration / args.ts)) + 1
-    if args.link == "can":
-        return _run_can(args)
+    if args.link in ("can", "mavlink"):
+        return _run_nodes(args)
+    params = None
+    if args.param_file and os.path.exists(args.param_file):
+        params = ParamTable()
+        params.load(args.param_file)
     summary, res = run_mission(args.name, ky=args.ky, kpsi=args.kpsi, kx=args.kx, kz=args.kz,
                                look_ahead=args.look_ahead, duration=args.duration, ts=args.ts, target=args.target,
-                               link=args.link, models=args.models, progress=n_ticks > 20000 or not args.json)
+                               link=args.link, models=args.models, progress=n_ticks > 20000 or not args.json,
+                               params=params, gcs=gcs)
     files = []
     if args.out:
         from hil_bridge.plots.mission_plots import plot_mission, write_csv
@@ -139,12 +161,14 @@ def run(args) -> int:
         print(json.dumps(summary))
         return 0
     _print_summary(summary, files)
+    if summary.get("gcs"):
+        print(f"  ground st.   {summary['gcs']['url']}: {summary['gcs']['stats'].get('tx', 0)} messages sent")
     return 0
 
 
 def _print_summary(summary, files) -> None:
     r = summary["range_ft"]
-    link = "can" if isinstance(summary["link"], dict) else summary["link"]
+    link = summary["link"] if isinstance(summary["link"], str) else summary["link"].get("name", "can")
     print(f"mission {summary['mission']} ({summary['target']}, link {link}, {summary['ticks']} ticks, "
           f"{summary['ticks_per_s']:.0f} ticks/s)")
     g = summary["gains"]

@@ -206,12 +206,13 @@ class GcsHost:
     """The ground-station endpoint hosted between firmware ticks (firmware node, in-process mission).
 
     ``before(k)`` polls (commands, parameter sets applied before step k), ``after(k)`` publishes what is
-    due after step k, ``close()`` at the end. A poll costs a ``recvfrom`` system call, so in a fast
-    lockstep run it is made at most every ``min_poll_s`` of wall time (default 2 ms: a ground station's
-    command still takes effect within a few ms; in realtime at 10 Hz every tick polls).
+    due after step k, ``close()`` at the end. Measured cost: a poll with nothing waiting 2.7 us, a publish
+    2.1 us (stream rates are wall-clock rates, so a fast lockstep run sends few messages): about 1 % of a
+    2 500 ticks/s in-process run, within its run-to-run noise. ``min_poll_s`` > 0 polls at most that often
+    (wall time) instead of every tick.
     """
 
-    def __init__(self, opts: dict, params, fw_state, mission, min_poll_s: float = 0.002):
+    def __init__(self, opts: dict, params, fw_state, mission, min_poll_s: float = 0.0):
         from hil_bridge.mavlink.endpoint import VehicleEndpoint
 
         kw = dict(opts)

@@ -309,7 +309,7 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
     for k, code in statuses.items():
         if code is not None and code < 0 and not reasons[k]:
             reasons[k] = f"killed by signal {-code}"
-    lk = {"sync": sync, "time_scale": time_scale, "bus": bus_desc}
+    lk = {"name": link, "sync": sync, "time_scale": time_scale, "bus": bus_desc}
     if link == "can":
         traffic = pres.get("traffic", {"frames": 0, "classic_frames": 0, "fd_frames": 0, "bits_worst": 0})
         lk.update({"frames": traffic, "bus_time_s": bus_s, "bus_load": bus_load(traffic, bus_s),

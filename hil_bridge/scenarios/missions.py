@@ -203,7 +203,7 @@ def mission_metrics(result, r0_ft: float = 0.0) -> dict:
 def run_mission(kind: str = "schedule", ky=None, kpsi=None, kx=None, kz=None, look_ahead=None,
                 duration: float = 300.0, ts: float = 0.1, target: str = "f64", link: str = "inproc",
                 models="identified", params: ParamTable | None = None, progress: bool = False,
-                link_obj=None, commands=()):
+                link_obj=None, commands=(), gcs: dict | None = None):
     """Fly one thesis mission in-process; returns (summary dict, RunResult).
 
     Parameters
@@ -222,6 +222,11 @@ def run_mission(kind: str = "schedule", ky=None, kpsi=None, kx=None, kz=None, lo
         A link object instead of a new in-process link (fault-injection tests).
     commands : iterable of (tick, name, value)
         Extra operator commands.
+    gcs : dict, optional
+        Host a ground-station endpoint between the ticks: the checked options of
+        :func:`hil_bridge.nodes.common.gcs_options` (``url``, ``home``, ``signing_key``, ``param_file``).
+        It polls before tick k's commands and step and publishes after step k; its counters are ``gcs``
+        in the summary. None (default): no endpoint.
     """
     if kind not in MISSIONS:
         raise ValueError(f"mission must be one of {', '.join(MISSIONS)}, not {kind!r}")
@@ -248,7 +253,24 @@ def run_mission(kind: str = "schedule", ky=None, kpsi=None, kx=None, kz=None, lo
     plant, sensors = make_plant(2.0)
     lk = link_obj if link_obj is not None else InProcessLink()
     cmds = list(MISSION_COMMANDS) + list(commands)
-    res = run_lockstep(plant, sensors, fw, lk, ticks=ticks, commands=cmds, progress=progress)
+    host = between = None
+    if gcs is not None:
+        from hil_bridge.nodes.common import GcsHost
+        host = GcsHost(gcs, fw.params, fw, build_mission(kind))
+
+        def between(k, _fw):
+            if k > 0:
+                host.after(k - 1)          # publish after step k-1, before the poll of tick k
+            host.before(k)
+    try:
+        res = run_lockstep(plant, sensors, fw, lk, ticks=ticks, commands=cmds, progress=progress,
+                           between_ticks=between)
+        if host is not None:
+            host.after(ticks - 1)
+    finally:
+        if host is not None:
+            gcs_stats = host.stats()
+            host.close()
     res.info["params"] = p.to_dict()
     summary = {
         "mission": kind, "target": target, "link": lk.name, "ticks": res.ticks, "ts_s": ts,
@@ -260,6 +282,8 @@ def run_mission(kind: str = "schedule", ky=None, kpsi=None, kx=None, kz=None, lo
     summary["models"] = {ch: [list(map(float, n)), list(map(float, d))] for ch, (n, d) in image.models.items()}
     summary["wall_time_s"] = res.wall_s
     summary["ticks_per_s"] = res.ticks_per_s
+    if host is not None:
+        summary["gcs"] = {"url": gcs["url"], "stats": gcs_stats}
     return summary, res
 
 
