@@ -23,7 +23,7 @@ Lockstep and realtime as on CAN (:mod:`hil_bridge.links.can_link`): the firmware
 sensors of tick k arrived (fresh), else at its deadline (``tick_timeout_s`` after its previous step, or
 ``sensor_wait_s`` after the plant's marker of tick k); a message of a later tick ends the wait at once.
 Messages of an older tick are discarded and counted (``stale_tick``), MAVLink CRC failures are counted as
-``bad_data``. The plant writes every message it sent and received to a ``.tlog`` (8-byte big-endian
+``bad_data``; either starts the ``sensor_wait_s`` deadline of the tick as the marker does. The plant writes every message it sent and received to a ``.tlog`` (8-byte big-endian
 microseconds + the MAVLink packet, the format ``mavlogdump.py`` and MAVExplorer read), deferred to the end
 of the tick like the candump log.
 """
@@ -356,10 +356,15 @@ class FirmwareMavlinkNode(_Node):
         return True
 
     def wait_sensors(self, tick: int, t_prev_step: float, sensor_wait_s: float, tick_timeout_s: float) -> bool:
-        """Receive until the sensors of ``tick`` were decoded (True) or the deadline (False); see the module."""
-        acc0 = self.rx.accepted
+        """Receive until the sensors of ``tick`` were decoded (True) or the deadline (False); see the module.
+
+        A message of this tick that is no use (CRC failure, an older tick's replay) or the plant's marker
+        of this tick starts the ``sensor_wait_s`` deadline, as HIL_SYNC does on CAN; ``last_wait_silent``
+        is True only when nothing at all came from the plant.
+        """
         deadline = t_prev_step + tick_timeout_s
         fresh = False
+        heard = False
         while True:
             held, self._held = self._held, None
             if held is None:
@@ -368,16 +373,22 @@ class FirmwareMavlinkNode(_Node):
                 rem = deadline - time.perf_counter()
                 if rem <= 0:
                     break
+                n0 = self.traffic.received
                 m = self._recv(min(rem, 0.1))
                 if m is None:
+                    if self.traffic.received != n0:          # BAD_DATA: the plant sent something unusable
+                        heard = True
+                        deadline = min(deadline, time.perf_counter() + sensor_wait_s)
                     continue
                 kind, k = self._classify(m)
             else:
                 m, kind, k = held
+            heard = True
             if kind is None or kind == "stop":
                 continue
             if k < tick:
                 self.rx.c["stale_tick"] += 1
+                deadline = min(deadline, time.perf_counter() + sensor_wait_s)
                 continue
             if k > tick:
                 self._held = (m, kind, k)                    # the plant moved on: this tick's sensors will not come
@@ -393,7 +404,7 @@ class FirmwareMavlinkNode(_Node):
             self.rx.c["accepted"] += 1
             fresh = True
             break
-        self.last_wait_silent = self.rx.accepted == acc0 and not fresh and self._held is None
+        self.last_wait_silent = not heard
         return fresh
 
     def drain(self, timeout: float = 0.0, max_frames: int = 1000000) -> int:
