@@ -78,8 +78,10 @@ PARAMS = (
     _p("SPD_REF_BW", "rad/s", 0.01, 5.0, 0.2, "surge reference model p*_s Butterworth bandwidth", True),
     _p("SPD_OBS_BW", "rad/s", 0.01, 20.0, 0.8, "surge observer q_s Butterworth bandwidth", True),
     _p("SPD_ALPHA", "rad/s", 0.001, 100.0, 1.0, "surge weight-filter pole alpha (eq. 3-11)", True),
-    _p("SPD_LAMBDA", "1", 1e-12, 1e12, 1e-3, "surge Hopfield gain lambda", True),
+    _p("SPD_LAMBDA", "1", 1e-12, 1e12, 100.0, "surge Hopfield gain lambda (in SPD_U_UNIT channel units)", True),
     _p("SPD_BETA", "1", 0.01, 1.0, 0.2, "surge g_p bound: |g_p| >= beta |g_p_hat|", True),
+    _p("SPD_U_UNIT", "RPM", 1.0, 1000.0, 100.0, "surge channel signal scaling: shaft RPM per channel unit, so "
+       "the regressor is O(1) (conditioning for f32/fixed point)", True),
     # actuators
     _p("ACT_SURF_MAX", "rad", 0.05, 0.6, 0.4, "rudder and plane deflection limit (+-)", True),
     _p("ACT_RPM_MIN", "RPM", 0.0, 500.0, 110.0, "shaft speed minimum (also the failsafe shaft speed)", True),
@@ -87,6 +89,9 @@ PARAMS = (
     # adaptation
     _p("ADP_MIN_SPEED", "ft/s", 0.0, 5.0, 1.0, "no adaptation below this surge speed (ch. IV.D.3)"),
     _p("ADP_SAT_FREEZE", "bool", 0, 1, 1, "suppress updates that push a saturated actuator further", True),
+    _p("ADP_INTEGRATOR", "enum", 0, 1, 1, "Hopfield integration over Ts: 0 exact (matrix exponential), "
+       "1 implicit (backward-Euler sub-steps; every target)", True),
+    _p("ADP_SUBSTEPS", "1", 1, 64, 1, "Hopfield sub-steps per tick for the implicit integrator", True),
     # watchdog
     _p("WD_STALE_TICKS", "ticks", 1, 100, 3, "consecutive ticks without a usable sensor frame -> FAILSAFE"),
     _p("WD_RECOV_TICKS", "ticks", 1, 1000, 10, "consecutive good frames that clear a sensor fault"),

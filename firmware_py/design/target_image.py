@@ -11,9 +11,12 @@ p*(0) v and the network derivative dtheta = T theta + C). Each *element* gets
 :func:`fixedpoint.propose_format` (``margin`` headroom) at the target word length; constants get the format
 with the most fraction bits that holds them exactly in range (margin 1).
 
-The fixed-point Hopfield step integrates in ``substeps`` fixed sub-steps (``euler`` or ``rk4``; no matrix
-exponential, no division): the count is the smallest keeping lam * h * margin * max trace(-T) below
-``stab_target`` (0.1 Euler, 1.0 RK4; both stability limits are about 2 and 2.8).
+The fixed-point Hopfield step integrates in ``substeps`` fixed sub-steps, no matrix exponential:
+``implicit`` (the vehicle default: backward Euler, (I - lam h T) theta+ = theta + lam h C solved by an
+integer LDL' factorization once per tick; A-stable, so the sub-step count is the channel's, and it needs a
+division per pivot, which every MCU has), or the explicit ``euler``/``rk4`` (no division; the count is the
+smallest keeping lam * h * margin * max trace(-T) below ``stab_target``, 0.1 Euler, 1.0 RK4, of stability
+limits about 2 and 2.8, which stiff channels turn into thousands of sub-steps).
 """
 from __future__ import annotations
 
@@ -25,7 +28,8 @@ import numpy as np
 
 from fixedpoint import QFormat, analyze_ranges, propose_format
 
-__all__ = ["TargetImage", "build_target_image", "derived_signals", "parse_target", "MAX_WORD", "MIN_WORD"]
+__all__ = ["TargetImage", "build_target_image", "derived_signals", "implicit_signals", "parse_target", "MAX_WORD",
+           "MIN_WORD"]
 
 MIN_WORD, MAX_WORD = 8, 32
 _FLOAT = {"f64": np.float64, "f32": np.float32}
@@ -111,6 +115,30 @@ def derived_signals(image, sig: dict) -> dict:
     return out
 
 
+def implicit_signals(sig: dict, hl: float) -> dict:
+    """Intermediates of the fixed-point implicit step for every logged tick (float64, for range analysis).
+
+    M = I - hl T (symmetric, M >= I), its LDL' factors (L unit lower, E = L D below the diagonal, D > 0),
+    then for one sub-step b = theta + hl C, forward z (L z = b), scaled yd = z / D (backward gives theta).
+    """
+    t = np.asarray(sig["T"], np.float64)
+    k, n, _ = t.shape if t.ndim == 3 else (0, 0, 0)
+    m = np.eye(n)[None, :, :] - hl * t
+    lo = np.zeros_like(m)
+    e = np.zeros_like(m)
+    d = np.zeros((k, n))
+    for j in range(n):
+        d[:, j] = m[:, j, j] - np.einsum("ki,ki->k", lo[:, j, :j], e[:, j, :j])
+        for i in range(j + 1, n):
+            e[:, i, j] = m[:, i, j] - np.einsum("ki,ki->k", lo[:, i, :j], e[:, j, :j])
+            lo[:, i, j] = e[:, i, j] / d[:, j]
+    b = np.asarray(sig["theta_prev"], np.float64) + hl * np.asarray(sig["C"], np.float64)
+    z = np.zeros_like(b)
+    for i in range(n):
+        z[:, i] = b[:, i] - np.einsum("ki,ki->k", lo[:, i, :i], z[:, :i])
+    return {"M": m, "E": e, "L": lo, "D": d, "b": b, "z": z, "yd": z / np.where(d > 0, d, 1.0)}
+
+
 def _absmax(a, shape):
     a = np.asarray(a, np.float64)
     if a.size == 0:
@@ -135,7 +163,7 @@ def _const(values, w):
 
 
 def build_target_image(channel_image, target: str, ranges: dict | None = None, word_bits: int | None = None,
-                       margin: float = 2.0, integrator: str = "euler", substeps: int | None = None,
+                       margin: float = 2.0, integrator: str | None = None, substeps: int | None = None,
                        stab_target: float | None = None, analog_options: dict | None = None,
                        capacity: int = 200_000) -> TargetImage:
     """Turn a channel image (+ a reference run's signals) into one target's image.
@@ -152,8 +180,9 @@ def build_target_image(channel_image, target: str, ranges: dict | None = None, w
         Overrides the word length of a 'fx' target.
     margin : float
         Range headroom factor.
-    integrator : {'euler', 'rk4'}
-        Fixed-point Hopfield sub-step method.
+    integrator : {'euler', 'rk4', 'implicit'} or None
+        Fixed-point Hopfield sub-step method; None: 'implicit' when the channel image integrates implicitly
+        (the vehicle default), else 'euler'.
     substeps : int, optional
         Fixed number of sub-steps (default: from the T range and ``stab_target``).
     stab_target : float, optional
@@ -186,8 +215,10 @@ def build_target_image(channel_image, target: str, ranges: dict | None = None, w
         raise ValueError(f"the fixed-point targets run the Hopfield estimator only (RLS needs a division), not {spec.estimator!r}")
     if spec.neuron not in ("linear", "saturation"):
         raise ValueError(f"the fixed-point targets need a linear or saturation neuron (no exp/tanh), not {spec.neuron!r}")
-    if integrator not in ("euler", "rk4"):
-        raise ValueError(f"fixed-point integrator must be 'euler' or 'rk4', not {integrator!r}")
+    if integrator is None:
+        integrator = "implicit" if spec.integrator == "implicit" else "euler"
+    if integrator not in ("euler", "rk4", "implicit"):
+        raise ValueError(f"fixed-point integrator must be 'euler', 'rk4' or 'implicit', not {integrator!r}")
     if ranges is None:
         raise ValueError(f"target {target} needs ranges from a float64 reference run (record target)")
     im = channel_image
@@ -220,6 +251,9 @@ def build_target_image(channel_image, target: str, ranges: dict | None = None, w
     lam = float(spec.lam)
     ts = float(spec.ts_s)
     trmax = float(np.max(np.einsum("kii->k", -np.asarray(sig["T"])), initial=0.0)) if len(sig["T"]) else 0.0
+    if integrator == "implicit":
+        # A-stable for any lam |T| h: the sub-step count is the channel's (accuracy, not stability)
+        substeps = int(substeps) if substeps is not None else int(spec.substeps if spec.integrator == "implicit" else 1)
     if stab_target is None:
         stab_target = 0.1 if integrator == "euler" else 1.0
     if substeps is None:
@@ -232,6 +266,13 @@ def build_target_image(channel_image, target: str, ranges: dict | None = None, w
     if not 1 <= substeps <= (1 << 40):
         raise ValueError(f"sub-steps must be 1..100000, got {substeps} (lower lambda or raise stab_target)")
     h = ts / substeps
+    if integrator == "implicit":
+        imp = implicit_signals(sig, lam * h)
+        for name, shp in (("M", (npar, npar)), ("E", (npar, npar)), ("L", (npar, npar)), ("D", (npar,)),
+                          ("b", (npar,)), ("z", (npar,)), ("yd", (npar,))):
+            amax[name] = _absmax(imp[name], shp)
+            frac[name] = _frac_of(amax[name], w, margin)
+        # M's diagonal is >= 1 and D >= 1 only in exact arithmetic: keep one integer bit of headroom anyway
     c = {}
     c["Ay"] = _const(np.column_stack([im.f_phi, im.f_gy_prev, im.f_gy_now]), w)
     c["Au"] = _const(np.column_stack([im.f_phi, im.f_gu]), w)
@@ -239,6 +280,7 @@ def build_target_image(channel_image, target: str, ranges: dict | None = None, w
     c["Aqu"] = _const(np.column_stack([im.q_phi, im.q_gu]), w)
     c["Am"] = _const(np.column_stack([im.m_phi, im.m_g]), w)
     c["qc"] = _const(np.asarray(im.q).reshape(1, n + 1), w)
+    c["hl"] = _const([lam * h], w)
     for name, val in (("decay", im.tc_decay), ("gain", im.tc_gain), ("ngain", -im.tc_gain), ("pstar0", im.pstar0),
                       ("c1", lam * h), ("c2", lam * h / 2), ("c3", lam * h / 3), ("c6", lam * h / 6)):
         c[name] = _const([val], w)

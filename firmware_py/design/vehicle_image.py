@@ -83,14 +83,20 @@ def channel_spec(params: ParamTable, channel: str, model, ts_s: float, target: s
         raise ValueError(f"target must be one of {', '.join(TARGETS)}, not {target!r}")
     pre = CHANNEL_PREFIX[channel]
     g = params.get
+    num, den = model
     if channel == "surge":
         u_min, u_max = g("ACT_RPM_MIN"), g("ACT_RPM_MAX")
         if not u_min < u_max:
             raise ValueError(f"ACT_RPM_MIN {u_min:g} must be below ACT_RPM_MAX {u_max:g}")
+        # the channel works in units of SPD_U_UNIT RPM: u_ch = rpm / unit, so the plant gain is b * unit
+        unit = g("SPD_U_UNIT")
+        u_min, u_max = u_min / unit, u_max / unit
+        num = tuple(float(v) * unit for v in np.atleast_1d(num))
     else:
         u_min, u_max = -g("ACT_SURF_MAX"), g("ACT_SURF_MAX")
-    num, den = model
-    integ = {"f64": ("exact", 1), "f32": ("implicit", 2)}[target]
+    # one algorithm on every target: the implicit (backward-Euler) network by default, A-stable for any
+    # lambda |T| Ts and division-only (fixed-point friendly); exact (expm) as the float64 option
+    integ = ("exact", 1) if int(g("ADP_INTEGRATOR")) == 0 else ("implicit", int(g("ADP_SUBSTEPS")))
     return ChannelSpec(
         n_order=1, m_zeros=0, ref_bw_rad_s=g(pre + "_REF_BW"), obs_bw_rad_s=g(pre + "_OBS_BW"),
         alpha_rad_s=g(pre + "_ALPHA"), lam=g(pre + "_LAMBDA"), neuron="linear", integrator=integ[0],

@@ -51,6 +51,7 @@ class FixedChannelState:
         self.overflow = OverflowCounters(SIGNALS)
         sl = self.overflow.slot
         self._c = {k: sl(k) for k in SIGNALS}
+        self._ci = {k: i for i, k in enumerate(SIGNALS)}
         i64 = lambda shape: np.zeros(shape, np.int64)  # noqa: E731 - local allocator (init only)
         cr = lambda name: np.array(C[name][0], np.int64)  # noqa: E731
         cf = lambda name: np.array(C[name][1], np.int64)  # noqa: E731
@@ -124,6 +125,27 @@ class FixedChannelState:
         self.ops_s3 = (self.theta_raw, self.one, self.c1, k[2])
         self.ops_rk4 = (self.theta_raw, self.one, self.c6, k[0], self.c3, k[1], self.c3, k[2], self.c6, k[3])
         self.rk4 = timg.integrator == "rk4"
+        # 'implicit': backward Euler with an integer LDL' solve (Python ints: exact products, see _implicit)
+        self.implicit = timg.integrator == "implicit"
+        if self.implicit:
+            self.fM = [[int(v) for v in row] for row in F["M"]]
+            self.fE = [[int(v) for v in row] for row in F["E"]]
+            self.fL = [[int(v) for v in row] for row in F["L"]]
+            self.fD = [int(v) for v in F["D"]]
+            self.fb = [int(v) for v in F["b"]]
+            self.fz = [int(v) for v in F["z"]]
+            self.fyd = [int(v) for v in F["yd"]]
+            self.fth = [int(v) for v in fth]
+            self.fT = [[int(v) for v in row] for row in F["T"]]
+            self.fC = [int(v) for v in F["C"]]
+            hl_raw, hl_frac = C["hl"]
+            self.hl_raw, self.hl_frac = int(hl_raw[0]), int(hl_frac[0])
+            self.lo_w, self.hi_w = -(1 << (w - 1)), (1 << (w - 1)) - 1
+            self.Mi = [[0] * npar for _ in range(npar)]
+            self.Ei = [[0] * npar for _ in range(npar)]
+            self.Li = [[0] * npar for _ in range(npar)]
+            self.Di = [0] * npar
+            self.xi = [0] * npar
         # 'euler-sq': 2**k Euler sub-steps as k squarings of G = [[I + lam h T, lam h C], [0, 1]]
         self.squaring = timg.integrator == "euler-sq"
         na = npar + 1
@@ -225,11 +247,112 @@ def _control(st) -> int:
     return int(st.ur[0])
 
 
+_GUARD = 16   # accumulator fraction bits below the output LSB (implicit solve)
+
+
+def _rnd(a: int, s: int) -> int:
+    """a * 2**-s with nearest rounding (ties toward +inf) for s > 0; exact left shift for s <= 0."""
+    return (a + (1 << (s - 1))) >> s if s > 0 else a << -s
+
+
+def _sat(st, v: int, name: str) -> int:
+    if v > st.hi_w:
+        st.overflow.counts[st._ci[name]] += 1
+        return st.hi_w
+    if v < st.lo_w:
+        st.overflow.counts[st._ci[name]] += 1
+        return st.lo_w
+    return v
+
+
+def _implicit(st) -> None:
+    """Backward-Euler sub-steps (I - hl T) theta+ = theta + hl C, hl = lam h, by an integer LDL' solve.
+
+    Formats: every quantity has its per-element fraction from range analysis (M = I - hl T, E = L D below
+    the diagonal, unit-lower L, pivots D, right side b, forward result z, scaled yd = z / D, theta); words
+    of W bits. Each sum is formed in an accumulator with ``_GUARD`` fraction bits below the output LSB
+    (products rounded to it, nearest ties-up), then rounded once (nearest, ties toward +inf) and saturated
+    at the word, every saturation counted under the quantity's name. Divisions (one per pivot for L, one per
+    element for yd) round to nearest: floor((2 a 2^s + d) / (2 d)), d > 0. A pivot that quantizes to <= 0
+    (impossible in exact arithmetic, where D >= 1) is replaced by 1 LSB and counted under 'D'.
+    On a 32-bit MCU the products fit 64 bits; the guarded accumulators need 64 bits for W + 16 + log2(n) <= 63.
+    """
+    n = st.npar
+    ta = st.tc_aug
+    fM, fE, fL, fD, fT, fC = st.fM, st.fE, st.fL, st.fD, st.fT, st.fC
+    hl, fhl = st.hl_raw, st.hl_frac
+    M, E, L, D = st.Mi, st.Ei, st.Li, st.Di
+    # M = I - hl T (per element; exact product hl * T at frac fhl + fT)
+    for i in range(n):
+        for j in range(i + 1):
+            fo = fM[i][j]
+            prod = -hl * int(ta[i, j])
+            acc = _rnd(prod, fhl + fT[i][j] - fo - _GUARD)
+            if i == j:
+                acc += 1 << (fo + _GUARD)
+            M[i][j] = _sat(st, _rnd(acc, _GUARD), "M")
+    # LDL': D_j = M_jj - sum_k L_jk E_jk ; E_ij = M_ij - sum_k L_ik E_jk ; L_ij = E_ij / D_j
+    for j in range(n):
+        fo = fD[j]
+        acc = _rnd(M[j][j], fM[j][j] - fo - _GUARD)
+        for k in range(j):
+            acc -= _rnd(L[j][k] * E[j][k], fL[j][k] + fE[j][k] - fo - _GUARD)
+        dj = _sat(st, _rnd(acc, _GUARD), "D")
+        if dj <= 0:
+            st.overflow.counts[st._ci["D"]] += 1
+            dj = 1
+        D[j] = dj
+        for i in range(j + 1, n):
+            fo = fE[i][j]
+            acc = _rnd(M[i][j], fM[i][j] - fo - _GUARD)
+            for k in range(j):
+                acc -= _rnd(L[i][k] * E[j][k], fL[i][k] + fE[j][k] - fo - _GUARD)
+            eij = _sat(st, _rnd(acc, _GUARD), "E")
+            E[i][j] = eij
+            # L_ij = E_ij / D_j: value frac fE - fD, wanted fL -> numerator shifted by s = fL - fE + fD
+            s = fL[i][j] - fE[i][j] + fD[j]
+            num = eij << s if s >= 0 else _rnd(eij, -s)
+            L[i][j] = _sat(st, (2 * num + dj) // (2 * dj), "L")
+    th = st.theta_raw
+    fth, fb, fz, fyd = st.fth, st.fb, st.fz, st.fyd
+    x = st.xi
+    for _ in range(st.substeps):
+        # b = theta + hl C ; forward L z = b (z stored in x)
+        for i in range(n):
+            fo = fz[i]
+            bi = _rnd(int(th[i]), fth[i] - fb[i] - _GUARD) + _rnd(hl * int(ta[i, n]), fhl + fC[i] - fb[i] - _GUARD)
+            bi = _sat(st, _rnd(bi, _GUARD), "b")
+            acc = _rnd(bi, fb[i] - fo - _GUARD)
+            for k in range(i):
+                acc -= _rnd(L[i][k] * x[k], fL[i][k] + fz[k] - fo - _GUARD)
+            x[i] = _sat(st, _rnd(acc, _GUARD), "z")
+        # yd = z / D
+        for i in range(n):
+            s = fyd[i] - fz[i] + fD[i]
+            num = x[i] << s if s >= 0 else _rnd(x[i], -s)
+            x[i] = _sat(st, (2 * num + D[i]) // (2 * D[i]), "yd")
+        # backward L' theta = yd
+        for i in range(n - 1, -1, -1):
+            fo = fth[i]
+            acc = _rnd(x[i], fyd[i] - fo - _GUARD)
+            for k in range(i + 1, n):
+                acc -= _rnd(L[k][i] * x[k], fL[k][i] + fth[k] - fo - _GUARD)
+            x[i] = _sat(st, _rnd(acc, _GUARD), "theta")
+        for i in range(n):
+            th[i] = x[i]
+        if st.saturating:
+            np.clip(th, st.nmaxval, st.maxval, out=th)
+
+
 def _hopfield(st) -> None:
     """Network over Ts: ``substeps`` Euler or RK4 sub-steps of lam (T theta + C), theta in its per-element
-    formats (nearest rounding, saturated at the word; saturation neuron: clipped to +-maxval raw)."""
+    formats (nearest rounding, saturated at the word; saturation neuron: clipped to +-maxval raw), or the
+    implicit LDL' sub-steps of :func:`_implicit`."""
     c = st._c
     k = st.k
+    if st.implicit:
+        _implicit(st)
+        return
     if st.squaring:
         st.k_gtl(st.ops_gtl, st.g_tl, c["dtheta"])
         st.k_gcol(st.ops_gcol, st.g_col, c["dtheta"])

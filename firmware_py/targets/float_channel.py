@@ -19,7 +19,7 @@ FAULT_INPUT = _ch.FAULT_INPUT
 FAULT_OUTPUT = _ch.FAULT_OUTPUT
 #: signal names every target reports overflow counts for
 SIGNALS = ("y", "v", "u", "w_y", "w_u", "xq_y", "xq_u", "m", "x", "T", "C", "gphi", "gx", "dtheta", "theta",
-           "u_raw", "pv", "y_model")
+           "u_raw", "pv", "y_model", "M", "E", "L", "D", "b", "z", "yd")
 
 
 def _channel_image(image):

@@ -171,6 +171,7 @@ class VehicleState:
         self.zdot_mode = int(g("DEP_ZDOT_MODE"))
         self.surf_max = g("ACT_SURF_MAX")
         self.rpm_min, self.rpm_max = g("ACT_RPM_MIN"), g("ACT_RPM_MAX")
+        self.spd_unit = float(self._img_vals[_P["SPD_U_UNIT"]])    # the surge image's scaling (set at build)
         self.adp_min_speed = g("ADP_MIN_SPEED")
         self.wd_stale = int(g("WD_STALE_TICKS"))
         self.wd_recov = int(g("WD_RECOV_TICKS"))
@@ -359,7 +360,7 @@ def step(state: VehicleState, sensors, fresh: bool, actuators_out) -> None:
             st.adapting = adapt
             uc = st.chm.step(st.crs, y_crs, float(st.cmd[1]), adapt)
             ud = st.chm.step(st.dep, y_dep, float(st.cmd[2]), adapt)
-            us = st.chm.step(st.spd, y_spd, float(st.cmd[0]), adapt)
+            us = st.chm.step(st.spd, y_spd, float(st.cmd[0]), adapt) * st.spd_unit   # channel units -> RPM
             if (st.crs.faults | st.dep.faults | st.spd.faults) & dac.FAULT_OUTPUT:
                 st.faults_active |= Fault.CHANNEL
                 st.faults_latched |= Fault.CHANNEL
@@ -375,7 +376,7 @@ def step(state: VehicleState, sensors, fresh: bool, actuators_out) -> None:
         if usable:
             _track(st.crs, y_crs, 0.0, st.chm)
             _track(st.dep, y_dep, 0.0, st.chm)
-            _track(st.spd, y_spd, float(st.out[4]), st.chm)
+            _track(st.spd, y_spd, float(st.out[4]) / st.spd_unit, st.chm)
     # final output guard: finite and within limits, whatever happened above
     o = st.out
     lim = st.surf_max
@@ -437,7 +438,7 @@ def _telemetry(st, act=None) -> None:
         t[i + 3] = y
         t[i + 4] = c.y_model
         t[i + 5] = c.track_err
-        t[i + 6] = c.u_raw
+        t[i + 6] = c.u_raw * (st.spd_unit if c is st.spd else 1.0)
         t[i + 7] = c.sat
         i += 8
     if act is None:
@@ -451,7 +452,13 @@ def _telemetry(st, act=None) -> None:
     t[i + 3] = st.watchdog_trips
     t[i + 4] = st.crs.gp_bound_hits + st.dep.gp_bound_hits + st.spd.gp_bound_hits
     t[i + 5] = st.crs.sat_freezes + st.dep.sat_freezes + st.spd.sat_freezes
-    t[i + 6] = st.overflow_count
+    ovf = 0
+    for c in (st.crs, st.dep, st.spd):
+        o = getattr(c, "overflow", None)
+        if o is not None:
+            ovf += int(o.counts.sum())
+    st.overflow_count = ovf
+    t[i + 6] = ovf
     cur = st.mission_index + 1 if st.mission_kind == KIND_WAYPOINTS else st.mission_index
     t[i + 7] = min(cur, st.n_seg - 1)
     t[i + 8] = 1.0 if st.rebuild_pending else 0.0
@@ -565,7 +572,7 @@ def apply_params(state: VehicleState, params: ParamTable | None = None) -> tuple
             rebuild.update(("course", "depth"))
         elif name in ("ACT_RPM_MIN", "ACT_RPM_MAX"):
             rebuild.add("surge")
-        elif name == "ADP_SAT_FREEZE":
+        elif name in ("ADP_SAT_FREEZE", "ADP_INTEGRATOR", "ADP_SUBSTEPS"):
             rebuild.update(("course", "depth", "surge"))
         else:
             rebuild.update(ch for ch, pre in CHANNEL_PREFIX.items() if name.startswith(pre + "_"))

@@ -31,7 +31,8 @@ def add_parser(p) -> None:
     p.add_argument("--word-lengths", help="sweep fixed-point word lengths, e.g. 12:32")
     p.add_argument("--duration", type=float, help="run length (s)")
     p.add_argument("--margin", type=float, default=2.0, help="range-analysis headroom factor")
-    p.add_argument("--integrator", choices=("euler", "rk4"), default="euler", help="fixed-point Hopfield sub-steps")
+    p.add_argument("--integrator", choices=("implicit", "euler", "rk4"), default=None,
+                   help="fixed-point Hopfield sub-steps (default: implicit for missions, the study's integrator else euler)")
     p.add_argument("--json", action="store_true", help="print one JSON object (keyed by target) as the last line")
 
 

@@ -102,7 +102,7 @@ def _compare(ref_res, ref_fw, res, fw, params, r0):
 
 
 def mission_accuracy(kind="waypoints", targets=("f32", "fx32", "fx16"), word_lengths=None, duration=300.0,
-                     ts=0.1, models="identified", margin=2.0, integrator="euler", tol_ft=TOL_FT, progress=None):
+                     ts=0.1, models="identified", margin=2.0, integrator=None, tol_ft=TOL_FT, progress=None):
     """Fly the reference and every target on one mission; returns {target: report, 'f64': reference metrics}."""
     p = mission_params()
     ticks = int(round(duration / ts)) + 1
