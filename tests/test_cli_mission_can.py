@@ -11,7 +11,7 @@ pytestmark = pytest.mark.process
 
 def test_mission_over_can_writes_the_run_directory(tmp_path):
     out = tmp_path / "run"
-    r = subprocess.run([sys.executable, "-m", "hil_bridge.cli", "mission", "waypoints", "--link", "can",
+    r = subprocess.run([sys.executable, "-m", "hil_bridge.cli", "mission", "waypoints", "--link", "can", "--mavlink", "none",
                         "--duration", "20", "--out", str(out), "--json"],
                        capture_output=True, text=True, timeout=240)
     assert r.returncode == 0, r.stderr[-2000:]

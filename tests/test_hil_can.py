@@ -32,8 +32,10 @@ def test_can_link_over_virtual_bus_equals_quantized_inproc_bit_for_bit():
 def test_quantization_changes_the_run_so_the_reference_needs_it():
     _, plain = run_mission("waypoints", duration=20.0)
     _, quant = run_mission("waypoints", duration=20.0, link_obj=QuantizedInprocLink())
-    d = np.max(np.abs(plain.actuators - quant.actuators))
-    assert 0 < d < 0.05  # small (resolution far below noise) but not bit-exact
+    d = np.abs(plain.actuators - quant.actuators)
+    surf, shaft = float(d[:, :4].max()), float(d[:, 4].max())
+    # small (resolution far below noise) but not bit-exact: surfaces in rad, shaft in RPM
+    assert 0 < max(surf, shaft) and surf < 0.05 and shaft < 5.0
 
 
 def test_quantized_link_matches_codec_and_marks_nonfinite_not_fresh():
