@@ -37,7 +37,7 @@ NODE_LINKS = ("can", "mavlink")
 DEFAULT_GCS_URL = "udpout:127.0.0.1:14550"
 #: default HIL port of ``--link mavlink`` (PX4's simulator port); the orchestrator picks a free one
 DEFAULT_HIL_PORT = 4560
-NODE_TARGETS = ("f64", "f32")
+NODE_TARGETS = ("f64", "f32", "fx32", "fx16", "analog")
 #: operator commands the mission applies (as :func:`hil_bridge.scenarios.missions.run_mission`)
 from hil_bridge.scenarios.missions import MISSION_COMMANDS  # noqa: E402  (one definition, shared with run_mission)
 INJECTIONS = ("stop-sensors", "corrupt", "replay", "die")
@@ -111,9 +111,8 @@ class NodeConfig:
             raise ValueError(f"--duration / --ts gives {self.ticks} ticks; at most 2000000")
         if self.sync not in SYNC_MODES:
             raise ValueError(f"--sync must be one of {', '.join(SYNC_MODES)}, not {self.sync!r}")
-        if self.target not in NODE_TARGETS:
-            raise ValueError(f"--target must be one of {', '.join(NODE_TARGETS)} for the CAN firmware node, "
-                             f"not {self.target!r}")
+        from firmware_py.design.target_image import parse_target
+        parse_target(self.target)       # f64, f32, fxW (W = 8..32), analog
         for v in (self.tick_timeout_s, self.sensor_wait_s, self.actuator_timeout_s):
             if v is not None and not (math.isfinite(v) and v > 0):
                 raise ValueError(f"timeouts must be positive seconds, got {v!r}")
@@ -269,7 +268,8 @@ def add_node_arguments(p, node: str) -> None:
                        help="lockstep bound on the wait for the actuator frames of a tick (s, default 2)")
         p.add_argument("--progress", action="store_true", help="progress on stderr")
     else:
-        p.add_argument("--target", choices=NODE_TARGETS, default="f64", help="firmware arithmetic target")
+        p.add_argument("--target", default="f64", metavar="TARGET",
+                       help="firmware arithmetic target: f64, f32, fx32, fx16 (any fxW, W 8..32) or analog")
         p.add_argument("--models", default="identified", metavar="identified|thesis|FILE.json",
                        help="initial channel models (identified on the plant, the thesis's fits, or a JSON file "
                             "{channel: [num, den]})")
@@ -358,7 +358,7 @@ def build_firmware(cfg: NodeConfig):
         if not ok:
             raise ValueError(why)
     try:
-        return mission_setup(cfg.mission, cfg.ts, cfg.target, _models_arg(cfg.models), table)
+        return mission_setup(cfg.mission, cfg.ts, cfg.target, _models_arg(cfg.models), table, cfg.ticks)
     except OSError as exc:
         raise ValueError(f"--models {cfg.models}: {exc.strerror}") from None
 

@@ -39,7 +39,7 @@ __all__ = ["MISSIONS", "LINKS", "TARGETS", "mission_params", "build_mission", "r
 
 MISSIONS = ("schedule", "waypoints")
 LINKS = ("inproc",)
-TARGETS = ("f64", "f32")
+TARGETS = ("f64", "f32", "fx32", "fx16", "analog")
 #: CLI flag -> parameter name (defaults and ranges come from the parameter table)
 CLI_PARAMS = {"kx": "PF_KX", "ky": "PF_KY", "kpsi": "PF_KPSI", "kz": "PF_KZ", "look_ahead": "PF_R0"}
 
@@ -69,19 +69,49 @@ def build_mission(kind: str) -> vehicle.MissionStore:
 MISSION_COMMANDS = ((1, "arm", None), (1, "mode", "MISSION"))
 
 
-def mission_setup(kind: str, ts: float, target: str = "f64", models="identified", params: ParamTable | None = None):
+def target_vehicle_image(params: ParamTable, kind: str, ts: float, target: str, models, ticks: int):
+    """Design time: the vehicle image of a fixed-point or analog target for one mission.
+
+    The Q formats (fixed point) and volt scales (analog) come from range analysis of a float64 reference
+    run of the same mission, in-process, with every channel signal logged (the ``record`` target), as an
+    engineer would do before flashing: the image, not the firmware, carries the result.
+    """
+    import dataclasses
+
+    from firmware_py.design.target_image import build_target_image
+    from firmware_py.targets import record
+
+    mission = build_mission(kind)
+    ref = build_vehicle_image(params, mission, ts, target="f64", models=_models(models))
+    rec = dataclasses.replace(ref, target="record", channels={
+        ch: build_target_image(img, "record", capacity=ticks + 10) for ch, img in ref.channels.items()})
+    fw = vehicle.init(rec)
+    plant, sensors = make_plant(2.0)
+    run_lockstep(plant, sensors, fw, ticks=ticks, commands=list(MISSION_COMMANDS))
+    chans = {ch: build_target_image(img, target, ranges=record.signals(fw.ch[ch])) for ch, img in ref.channels.items()}
+    name = next(iter(chans.values())).target
+    return dataclasses.replace(ref, target=name, channels=chans, dtype=np.float64)
+
+
+def mission_setup(kind: str, ts: float, target: str = "f64", models="identified", params: ParamTable | None = None,
+                  ticks: int = 3001):
     """Vehicle image and firmware state of a thesis mission, as every link builds them.
 
     One construction for the in-process run, the CAN and MAVLink firmware nodes, so a lockstep run over
-    any link starts from the identical firmware.
+    any link starts from the identical firmware. Fixed-point and analog targets get their image from a
+    float64 reference run of ``ticks`` ticks (:func:`target_vehicle_image`).
 
     Returns
     -------
     (ParamTable, VehicleImage, VehicleState)
     """
+    from firmware_py.design.target_image import parse_target
+
     p = params if params is not None else ParamTable()
-    mission = build_mission(kind)
-    image = build_vehicle_image(p, mission, ts, target=target, models=_models(models))
+    if parse_target(target)[0] == "float":
+        image = build_vehicle_image(p, build_mission(kind), ts, target=target, models=_models(models))
+    else:
+        image = target_vehicle_image(p, kind, ts, target, models, ticks)
     return p, image, vehicle.init(image)
 
 
@@ -232,8 +262,8 @@ def run_mission(kind: str = "schedule", ky=None, kpsi=None, kx=None, kz=None, lo
         raise ValueError(f"mission must be one of {', '.join(MISSIONS)}, not {kind!r}")
     if link not in LINKS:
         raise ValueError(f"link must be one of {', '.join(LINKS)} (others are added with their issues), not {link!r}")
-    if target not in TARGETS:
-        raise ValueError(f"target must be one of {', '.join(TARGETS)}, not {target!r}")
+    from firmware_py.design.target_image import parse_target
+    parse_target(target)               # f64, f32, fxW (W = 8..32), analog; ValueError names them
     for name, v in (("duration", duration), ("ts", ts)):
         if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
             raise ValueError(f"--{name} must be a positive number of seconds, got {v!r}")
@@ -249,7 +279,7 @@ def run_mission(kind: str = "schedule", ky=None, kpsi=None, kx=None, kz=None, lo
             ok, why = p.set(name, v)
             if not ok:
                 raise ValueError(why)
-    p, image, fw = mission_setup(kind, ts, target, models, p)
+    p, image, fw = mission_setup(kind, ts, target, models, p, ticks)
     plant, sensors = make_plant(2.0)
     lk = link_obj if link_obj is not None else InProcessLink()
     cmds = list(MISSION_COMMANDS) + list(commands)
