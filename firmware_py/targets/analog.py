@@ -16,8 +16,27 @@ given margin (the thesis's remedy: scale the signals down). Since T and C carry 
 eigenvalues, hence its convergence rate, drop by ``k**2`` (the thesis's cost of scaling).
 
 The circuit is continuous: :func:`first_order_derivatives` / :func:`network_derivatives` give the state
-derivative in volts; the studies integrate circuit and plant together (RK4 at ``h`` <= 1 ms).
-The N-th order DAC channel circuit (the AUV channels) is not built: :func:`init` raises ``ValueError``.
+derivative in volts; the studies integrate circuit and plant together (RK4 at ``h`` <= 5 ms).
+
+**N-th order DAC channel** (the AUV channels; :func:`design_channel`, :func:`init`, :func:`reset`, :func:`step`
+with the interface of every target): the channel of :mod:`firmware_py.dac.channel` as a continuous circuit.
+State-variable filters 1/(p* q) and 1/q and the reference model are op-amp integrator chains (advanced
+exactly over each sub-step, leakage folded into their matrices), the weight filters alpha/(s+alpha) are
+summers into integrators of gain alpha fed by AD534 products phi_i phi_j and x phi_i, the network is
+integrators of gain lambda fed by summers of the products T_ij theta_j and C_i, and the control law is a
+summer of the products theta_i z_i. The circuit runs between samples in ``substeps`` sub-steps of the
+sample time (default 10 ms): y enters linear between samples (the image's ``y_hold='foh'``; 'zoh': held),
+the applied actuator value (``state.u``, which the caller may overwrite) is held (ZOH), the reference
+model sees v held, and the control is sampled at the tick and held by a ZOH to the actuator. The network
+sub-step is piecewise-linear backward Euler (multipliers inside their rails linear, railed ones constant;
+a railed summer limits the slew), so the stiff network of a large lambda |T| is integrated stably; the
+circuit's realizable lambda is bounded by the op-amp bandwidth: ``lam * max tr(-T)`` well under the
+1 MHz gain-bandwidth (``network_bw_rad_s``, ``lam_max_realizable`` in the image). Each node n has its own
+scale (V per unit) from range analysis with the circuit gains re-derived, so ideal scaled parts compute the
+f64 equations; rails (``v_rail`` / scale, in units) and multiplier offsets (``10 offset / (s_a s_b)`` units)
+are where scaling shows. Every railed element is counted in ``overflow`` (names of
+:data:`firmware_py.targets.float_channel.SIGNALS`: ``gphi`` the phi phi' multipliers, ``gx`` x phi,
+``dtheta`` the network multipliers and summers, ``u_raw`` the control multipliers and summer).
 """
 from __future__ import annotations
 
@@ -26,7 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fixedpoint import analog_scales
+from fixedpoint import OverflowCounters, analog_scales
 
 __all__ = ["AnalogOptions", "rail", "multiply", "network_derivatives", "first_order_derivatives",
            "loop_scale", "FO_NODES", "first_order_nodes", "init", "design_channel"]
@@ -81,18 +100,25 @@ def network_derivatives(vth, t_v, c_v, lam: float, o: AnalogOptions, out) -> Non
         s = float(c_v[i])
         for j in range(n):
             s += multiply(float(t_v[i, j]), float(vth[j]), o)
-        out[i] = rail(lam * rail(s, r), r) - o.leak_per_s * float(vth[i])
+        out[i] = lam * rail(s, r) - o.leak_per_s * float(vth[i])      # gain lam = 1/(R C) of the integrator
 
 
-#: circuit nodes of Figure 5-1 and the power of the loop scale k each carries
-FO_NODES = {"y": 1, "v": 1, "yq": 1, "uq": 1, "phi1": 1, "phi2": 1, "T11": 2, "T12": 2, "T22": 2, "c1": 2,
-            "c2": 2, "nT11": 2, "nT12": 2, "nT22": 2, "nc1": 2, "nc2": 2, "h1": 2, "h2": 2, "u": 1}
+#: circuit nodes of Figure 5-1 and the power of the loop scale k each carries: loop signals (k), the T and C
+#: multipliers, filters and their input summers (k**2), the network multipliers T_ij theta_j and summers (k**2),
+#: theta (k**0: 1 V per unit whatever the scale)
+FO_NODES = {"y": 1, "v": 1, "e": 1, "u": 1, "yq": 1, "uq": 1, "phi1": 1, "phi2": 1,
+            "mT11": 2, "mT12": 2, "mT22": 2, "mC1": 2, "mC2": 2, "T11": 2, "T12": 2, "T22": 2, "c1": 2, "c2": 2,
+            "sT11": 2, "sT12": 2, "sT22": 2, "sC1": 2, "sC2": 2, "p11": 2, "p12": 2, "p21": 2, "p22": 2,
+            "s1": 2, "s2": 2, "theta1": 0, "theta2": 0}
 
 
-def first_order_nodes(image, xv, y_v: float, v_v: float, k: float, o: AnalogOptions, nodes) -> float:
-    """Evaluate every node voltage of Figure 5-1 into ``nodes`` (dict or None); returns the control voltage.
+def first_order_nodes(image, xv, y_v: float, v_v: float, k: float, o: AnalogOptions, nodes):
+    """Node voltages of Figure 5-1 (into ``nodes``, a dict, or None) and the integrator inputs.
 
     ``xv``: integrator voltages [yq, uq, T11, T12, T22, c1, c2, theta1, theta2]; y_v, v_v: input voltages.
+    Each integrator is a summer (railed output) into an integrator whose gain 1/(R C) is q0, alpha or lambda
+    (as the SPICE INTEG, TFILTER and UFILTER subcircuits of Appendix C): the gain is not a separate railed node.
+    Returns (u_v, (9 derivatives in V/s)).
     """
     r = o.v_rail
     q0, al, lam, ps = image.q_pole, image.alpha_rad_s, image.lam, image.pstar_pole
@@ -101,35 +127,35 @@ def first_order_nodes(image, xv, y_v: float, v_v: float, k: float, o: AnalogOpti
     # control u = theta1 (v - p* y) + theta2 y (eq. 5-4); theta at 1 V/unit, the products at the loop scale
     e_v = rail(v_v - ps * y_v, r)
     u_v = rail(multiply(th1, e_v, o) + multiply(th2, y_v, o), r)
-    lo, hi = image.u_min * k, image.u_max * k
-    u_v = min(max(u_v, lo), hi)
-    phi1 = rail(y_v - q0 * yq, r)
-    phi2 = yq
-    # weight filters alpha/(s+alpha) (eq. 3-11): gain block alpha on (-phi phi' - T), railed; k**2 scale
+    u_v = min(max(u_v, image.u_min * k), image.u_max * k)
+    phi1 = rail(y_v - q0 * yq, r)             # s y / q
+    phi2 = yq                                 # y / q
+    # weight filters alpha/(s+alpha) (eq. 3-11): multipliers, summer (railed), integrator of gain alpha
     m11 = multiply(phi1, phi1, o)
     m12 = multiply(phi1, phi2, o)
     m22 = multiply(phi2, phi2, o)
     mc1 = multiply(uq, phi1, o)
     mc2 = multiply(uq, phi2, o)
-    nt11 = rail(al * rail(-m11 - t11, r), r)
-    nt12 = rail(al * rail(-m12 - t12, r), r)
-    nt22 = rail(al * rail(-m22 - t22, r), r)
-    nc1 = rail(al * rail(mc1 - c1, r), r)
-    nc2 = rail(al * rail(mc2 - c2, r), r)
-    # Hopfield network (eq. 3-2): T, C at k**2 volts per unit, theta at 1 V per unit
-    h1 = rail(lam * rail(multiply(t11, th1, o) + multiply(t12, th2, o) + c1, r), r)
-    h2 = rail(lam * rail(multiply(t12, th1, o) + multiply(t22, th2, o) + c2, r), r)
+    s11, s12, s22 = rail(-m11 - t11, r), rail(-m12 - t12, r), rail(-m22 - t22, r)
+    sc1, sc2 = rail(mc1 - c1, r), rail(mc2 - c2, r)
+    # Hopfield network (eq. 3-2): T, C at k**2 volts per unit, theta at 1 V per unit; integrator gain lambda
+    p11, p12 = multiply(t11, th1, o), multiply(t12, th2, o)
+    p21, p22 = multiply(t12, th1, o), multiply(t22, th2, o)
+    h1 = rail(p11 + p12 + c1, r)
+    h2 = rail(p21 + p22 + c2, r)
     if nodes is not None:
-        for name, val in (("y", y_v), ("v", v_v), ("yq", yq), ("uq", uq), ("phi1", phi1), ("phi2", phi2),
-                          ("T11", t11), ("T12", t12), ("T22", t22), ("c1", c1), ("c2", c2), ("nT11", nt11),
-                          ("nT12", nt12), ("nT22", nt22), ("nc1", nc1), ("nc2", nc2), ("h1", h1), ("h2", h2),
-                          ("u", u_v)):
+        for name, val in (("y", y_v), ("v", v_v), ("e", e_v), ("u", u_v), ("yq", yq), ("uq", uq), ("phi1", phi1),
+                          ("phi2", phi2), ("mT11", m11), ("mT12", m12), ("mT22", m22), ("mC1", mc1), ("mC2", mc2),
+                          ("T11", t11), ("T12", t12), ("T22", t22), ("c1", c1), ("c2", c2), ("sT11", s11),
+                          ("sT12", s12), ("sT22", s22), ("sC1", sc1), ("sC2", sc2), ("p11", p11), ("p12", p12),
+                          ("p21", p21), ("p22", p22), ("s1", h1), ("s2", h2), ("theta1", th1), ("theta2", th2)):
             nodes[name] = val
-    return u_v, (rail(-q0 * yq + y_v, r), rail(-q0 * uq + u_v, r), nt11, nt12, nt22, nc1, nc2, h1, h2)
+    return u_v, (rail(-q0 * yq + y_v, r), rail(-q0 * uq + u_v, r), al * s11, al * s12, al * s22, al * sc1,
+                 al * sc2, lam * h1, lam * h2)
 
 
 def first_order_derivatives(image, xv, y_v: float, v_v: float, k: float, o: AnalogOptions, out) -> float:
-    """d(integrator voltages)/dt of Figure 5-1 into ``out``; returns the control voltage u_v."""
+    """d(integrator voltages)/dt of Figure 5-1 into ``out`` (leakage included); returns the control voltage u_v."""
     u_v, d = first_order_nodes(image, xv, y_v, v_v, k, o, None)
     leak = o.leak_per_s
     for i in range(9):
@@ -149,22 +175,465 @@ def loop_scale(node_series: dict, v_rail: float = 10.0, margin: float = 2.0) -> 
     return k
 
 
+# ------------------------------------------------------------------------------------ N-th order DAC channel
+#: op-amp gain-bandwidth product assumed for the realizability figure of the network (1 MHz)
+GBW_RAD_S = 2.0 * math.pi * 1e6
+
+
+def _absmax(a, shape):
+    a = np.asarray(a, np.float64)
+    if a.size == 0:
+        return np.zeros(shape)
+    a = np.where(np.isfinite(a), np.abs(a), 0.0)
+    return a.reshape((-1,) + shape).max(axis=0) if a.ndim > len(shape) else a.reshape(shape)
+
+
+def channel_node_ranges(channel_image, sig: dict) -> dict:
+    """Abs-max (in units) of every node of the channel circuit from a ``record`` log (design time).
+
+    Besides the logged signals: the multiplier outputs phi_i phi_j (``P``), x phi_i (``Px``), T_ij theta_j
+    (``PT``), theta_i z_i of the control law (``Pu``, z = [xq_y, xq_u, p*(0) v]), the network summers
+    T theta + C (``dtheta``) and p*(0) v (``pv``).
+    """
+    im = channel_image
+    n, nf, npar = im.n_order, im.n_filter, im.n_params
+    nm = im.m_phi.shape[0]
+    phi = np.asarray(sig["phi"], float).reshape(-1, npar)
+    th = np.asarray(sig["theta_prev"], float).reshape(-1, npar)
+    t = np.asarray(sig["T"], float).reshape(-1, npar, npar)
+    c = np.asarray(sig["C"], float).reshape(-1, npar)
+    x = np.asarray(sig["x"], float).reshape(-1)
+    v = np.asarray(sig["v"], float).reshape(-1)
+    pv = float(im.pstar0) * v
+    z = np.column_stack([np.asarray(sig["xq_y"], float).reshape(-1, n), np.asarray(sig["xq_u"], float).reshape(-1, n), pv])
+    th_all = np.vstack([th, np.asarray(sig["theta"], float).reshape(-1, npar), np.asarray(im.theta0)[None, :]])
+    th_max = np.max(np.abs(th_all), axis=0)
+    th_max[-1] = max(th_max[-1], abs(im.gp_min_abs))
+    u_all = np.concatenate([np.ravel(sig["u_raw"]), np.ravel(sig["u_prev"])])
+    lims = [abs(float(q)) for q in (im.spec.u_min, im.spec.u_max) if math.isfinite(q)]
+    return {
+        "y": _absmax(sig["y"], ()), "v": _absmax(sig["v"], ()), "u": max([float(_absmax(u_all, ()))] + lims),
+        "w_y": _absmax(sig["w_y"], (nf,)), "w_u": _absmax(sig["w_u"], (nf,)), "xq_y": _absmax(sig["xq_y"], (n,)),
+        "xq_u": _absmax(sig["xq_u"], (n,)), "m": _absmax(sig["m"], (nm,)), "x": _absmax(x, ()),
+        "T": _absmax(t, (npar, npar)), "C": _absmax(c, (npar,)), "theta": th_max,
+        "P": _absmax(phi[:, :, None] * phi[:, None, :], (npar, npar)), "Px": _absmax(x[:, None] * phi, (npar,)),
+        "PT": _absmax(t * th[:, None, :], (npar, npar)), "dtheta": _absmax(np.einsum("kij,kj->ki", t, th) + c, (npar,)),
+        "pv": _absmax(pv, ()), "Pu": _absmax(th * z, (npar,)), "u_raw": _absmax(sig["u_raw"], ()),
+        "y_model": _absmax(sig["y_model"], ()),
+    }
+
+
 def design_channel(channel_image, ranges, margin=2.0, options=None):
-    """Analog DAC-channel images (N-th order channel circuits) are not built yet."""
-    raise ValueError("the analog target is built for the ch. V first-order controller and the Hopfield network "
-                     "studies; the N-th order DAC channel circuit (AUV channels) is not implemented")
+    """Analog image of an N-th order DAC channel: sub-step filter matrices, node scales and rail limits.
+
+    Parameters
+    ----------
+    channel_image : ChannelImage
+    ranges : dict or None
+        ``record`` log of a float64 reference run; None: unscaled (1 V per unit at every node).
+    margin : float
+        Range headroom: a node of abs-max r is scaled to ``v_rail / (margin r)`` V per unit.
+    options : dict, optional
+        ``v_rail``, ``mult_gain_err``, ``mult_offset_v``, ``leak_per_s`` (see :class:`AnalogOptions`),
+        ``substeps`` (per sample; default Ts / 10 ms), ``scaled`` (default: ranges given).
+
+    Notes
+    -----
+    Every node n has a scale s_n (V per unit) and the circuit's gains (resistor ratios) are set so that the
+    node equations are those of the f64 channel in units, whatever the scales; the scales therefore change
+    only where the rails (``v_rail / s_n`` units) and the multiplier offsets (``10 offset / (s_a s_b)`` units
+    at a product of nodes a and b) bite. The network integrators have gain lambda = 1/(R C).
+    """
+    from firmware_py.design.realization import controllable_canonical, discretize
+    from firmware_py.design.target_image import TargetImage
+
+    opts = dict(options or {})
+    o = AnalogOptions(**{k: float(opts.pop(k)) for k in ("v_rail", "mult_gain_err", "mult_offset_v", "leak_per_s")
+                         if k in opts})
+    im = channel_image
+    spec = im.spec
+    ts = float(spec.ts_s)
+    substeps = int(opts.pop("substeps", 0) or max(1, int(math.ceil(ts / 0.01 - 1e-9))))
+    scaled = bool(opts.pop("scaled", ranges is not None))
+    if opts:
+        raise ValueError(f"unknown analog options: {', '.join(sorted(opts))}")
+    if spec.estimator != "hopfield":
+        raise ValueError(f"the analog target is the Hopfield network circuit, not {spec.estimator!r}")
+    if spec.neuron not in ("linear", "saturation"):
+        raise ValueError(f"the analog channel circuit has linear or clamped (saturation) neurons, not {spec.neuron!r}")
+    if not 1 <= substeps <= 100_000:
+        raise ValueError(f"analog sub-steps must be 1..100000, got {substeps}")
+    if scaled and ranges is None:
+        raise ValueError("a scaled analog channel needs ranges from a float64 reference run (record target)")
+    n, nf, npar = im.n_order, im.n_filter, im.n_params
+    nm = im.m_phi.shape[0]
+    h = ts / substeps
+    leak = o.leak_per_s
+
+    def disc(den, hold):
+        a_m, b_v = controllable_canonical(den)
+        return discretize(a_m - leak * np.eye(a_m.shape[0]), b_v, h, hold)
+    fy, fu = disc(np.polymul(im.pstar, im.q), spec.y_hold), disc(np.polymul(im.pstar, im.q), "zoh")
+    qy, qu = disc(im.q, spec.y_hold), disc(im.q, "zoh")
+    mz = disc(im.pstar, "zoh")
+    amax = channel_node_ranges(im, ranges) if ranges is not None else None
+    shapes = {"y": (), "v": (), "u": (), "w_y": (nf,), "w_u": (nf,), "xq_y": (n,), "xq_u": (n,), "m": (nm,), "x": (),
+              "T": (npar, npar), "C": (npar,), "theta": (npar,), "P": (npar, npar), "Px": (npar,), "PT": (npar, npar),
+              "dtheta": (npar,), "pv": (), "Pu": (npar,), "u_raw": (), "y_model": ()}
+    vpu = {}
+    for name, shp in shapes.items():
+        if scaled:
+            r = np.asarray(amax[name], float).reshape(shp) * float(margin)
+            vpu[name] = np.where(r > 0, o.v_rail / np.where(r > 0, r, 1.0), 1.0)
+        else:
+            vpu[name] = np.ones(shp)
+    s_phi = np.concatenate([vpu["w_y"][nf - n:], vpu["w_u"][nf - n:], [float(vpu["y"])]])
+    s_z = np.concatenate([vpu["xq_y"], vpu["xq_u"], [float(vpu["pv"])]])
+    off = 10.0 * o.mult_offset_v
+    trmax = 0.0
+    if ranges is not None and len(np.asarray(ranges["T"])):
+        trmax = float(np.max(np.einsum("kii->k", -np.asarray(ranges["T"], float)), initial=0.0))
+    net_bw = float(spec.lam) * trmax
+    a = {
+        "v_rail": o.v_rail, "mult_gain_err": o.mult_gain_err, "mult_offset_v": o.mult_offset_v, "leak_per_s": leak,
+        "scaled": scaled, "h_s": h,
+        "volts_per_unit": {k: np.asarray(v, float) for k, v in vpu.items()},
+        "limit": {k: o.v_rail / np.asarray(v, float) for k, v in vpu.items()},
+        "off_P": off / (s_phi[:, None] * s_phi[None, :]), "off_Px": off / (float(vpu["x"]) * s_phi),
+        "off_PT": off / (vpu["T"] * vpu["theta"][None, :]), "off_Pu": off / (vpu["theta"] * s_z),
+        "Fy": np.column_stack([fy.phi, fy.g_prev, fy.g_now]), "Fu": np.column_stack([fu.phi, fu.g_prev]),
+        "Qy": np.column_stack([qy.phi, qy.g_prev, qy.g_now]), "Qu": np.column_stack([qu.phi, qu.g_prev]),
+        "Mz": np.column_stack([mz.phi, mz.g_prev]), "wf_gain": 1.0 - math.exp(-float(spec.alpha_rad_s) * h),
+        "leak_decay": math.exp(-leak * h),
+        "network_bw_rad_s": net_bw, "gbw_rad_s": GBW_RAD_S, "lam_realizable": bool(net_bw < 0.1 * GBW_RAD_S),
+        "lam_max_realizable": (0.1 * GBW_RAD_S / trmax) if trmax > 0 else math.inf,
+    }
+    return TargetImage(target="analog", kind="analog", channel=im, integrator="analog-implicit", substeps=substeps,
+                       margin=float(margin), ranges={k: np.asarray(v, float).tolist() for k, v in (amax or {}).items()},
+                       analog=a)
+
+
+class AnalogChannelState:
+    """Preallocated state of the channel circuit (values in units; rails as per-node limits in units)."""
+
+    def __init__(self, timg):
+        if getattr(timg, "kind", None) != "analog":
+            raise TypeError("an analog channel needs a TargetImage built by build_target_image(..., 'analog', ranges)")
+        from .float_channel import SIGNALS
+        self.image = timg
+        self.target = "analog"
+        im = timg.channel
+        spec = im.spec
+        a = timg.analog
+        n, nf, npar = im.n_order, im.n_filter, im.n_params
+        nm = im.m_phi.shape[0]
+        self.n, self.nf, self.npar, self.nm = n, nf, npar, nm
+        self.overflow = OverflowCounters(SIGNALS)
+        self._ci = {k: i for i, k in enumerate(SIGNALS)}
+        self.cnt = self.overflow.counts
+        lim = a["limit"]
+        self.lim = {k: np.array(v, float) for k, v in lim.items()}
+        self.lim_y, self.lim_v, self.lim_u = float(lim["y"]), float(lim["v"]), float(lim["u"])
+        self.lim_x, self.lim_pv, self.lim_ur = float(lim["x"]), float(lim["pv"]), float(lim["u_raw"])
+        self.lim_ym = float(lim["y_model"])
+        self.l_wy, self.l_wu, self.l_qy, self.l_qu, self.l_m = (self.lim[k] for k in ("w_y", "w_u", "xq_y", "xq_u", "m"))
+        self.l_T, self.l_C, self.l_th, self.l_P, self.l_Px = (self.lim[k] for k in ("T", "C", "theta", "P", "Px"))
+        self.l_PT, self.l_dth, self.l_Pu = self.lim["PT"], self.lim["dtheta"], self.lim["Pu"]
+        self.off_P, self.off_Px = np.array(a["off_P"], float), np.array(a["off_Px"], float)
+        self.off_PT, self.off_Pu = np.array(a["off_PT"], float), np.array(a["off_Pu"], float)
+        self.g1 = 1.0 + float(a["mult_gain_err"])
+        self.Fy, self.Fu, self.Qy, self.Qu, self.Mz = (np.array(a[k], float) for k in ("Fy", "Fu", "Qy", "Qu", "Mz"))
+        self.zy, self.zu = np.zeros(nf + 2), np.zeros(nf + 1)     # [w_y, y_a, y_b], [w_u, u]
+        self.zqy, self.zqu = np.zeros(n + 2), np.zeros(n + 1)
+        self.zm = np.zeros(nm + 1)
+        self.w_y, self.w_u = self.zy[:nf], self.zu[:nf]
+        self.xq_y, self.xq_u, self.m = self.zqy[:n], self.zqu[:n], self.zm[:nm]
+        self.tf, self.tq, self.tm = np.zeros(nf), np.zeros(n), np.zeros(nm)
+        self.q_coef = np.array(im.q, float)
+        self.wu_tail = self.zu[nf - n - 1:nf]
+        self.phi = np.zeros(npar)
+        self.t_mat = np.zeros((npar, npar))
+        self.c_vec = np.zeros(npar)
+        self.theta = np.zeros(npar)
+        self.theta_prev = np.zeros(npar)
+        self.z = np.zeros(npar)
+        self.mat = np.zeros((npar, npar + 1))                   # [M | rhs] of the implicit network sub-step
+        self.lin = np.zeros((npar, npar))
+        self.wf_gain = float(a["wf_gain"])
+        self.decay = float(a["leak_decay"])
+        self.leaky = float(a["leak_per_s"]) > 0.0
+        self.lamh = float(spec.lam) * float(a["h_s"])
+        self.substeps = int(timg.substeps)
+        self.pstar0 = float(im.pstar0)
+        self.foh = spec.y_hold == "foh"
+        self.theta0 = np.array(im.theta0, float)
+        self.saturating = spec.neuron == "saturation" and math.isfinite(spec.maxval)
+        self.maxval = float(spec.maxval)
+        self.gp_bound_on = bool(im.gp_bound_on)
+        self.gp_min = float(im.gp_min_abs)
+        self.gp_sign = 1.0 if im.gp_sign > 0 else -1.0
+        self.sat_freeze = bool(spec.sat_freeze)
+        self.u_min, self.u_max = float(spec.u_min), float(spec.u_max)
+        self.i_T, self.i_C, self.i_th = self._ci["T"], self._ci["C"], self._ci["theta"]
+        self.i_P, self.i_Px, self.i_dth = self._ci["gphi"], self._ci["gx"], self._ci["dtheta"]
+        reset(self)
 
 
 def init(image):
-    """See :func:`design_channel`: not available for DAC channel images."""
-    design_channel(image, None)
+    """Allocate the channel circuit of an analog TargetImage (``build_target_image(img, 'analog', ranges)``)."""
+    return AnalogChannelState(image)
 
 
 def reset(state) -> None:
-    """Not available (see :func:`init`)."""
-    raise ValueError("analog DAC channel not implemented")
+    """Integrators to zero (theta to theta0); counters cleared."""
+    st = state
+    for arr in (st.zy, st.zu, st.zqy, st.zqu, st.zm, st.phi, st.t_mat, st.c_vec):
+        arr[...] = 0.0
+    st.theta[...] = st.theta0
+    st.overflow.reset()
+    st.tick = 0
+    st.first = True
+    st.y_prev = 0.0
+    st.v_prev = 0.0
+    st.u = 0.0 if st.u_min <= 0.0 <= st.u_max else st.u_min
+    st.u_raw = st.u
+    st.x = 0.0
+    st.y_model = 0.0
+    st.track_err = 0.0
+    st.sat = 0
+    st.faults = 0
+    st.input_rejects = 0
+    st.output_rejects = 0
+    st.gp_bound_hits = 0
+    st.sat_freezes = 0
+    st.adapt_ticks = 0
+
+
+def _clamp(st, arr, lim, idx) -> None:
+    """Rail every element of ``arr`` at +-lim (units), counting each railed element under counter ``idx``."""
+    for i in range(arr.shape[0]):
+        v, l_i = float(arr[i]), float(lim[i])
+        if v > l_i:
+            arr[i] = l_i
+            st.cnt[idx] += 1
+        elif v < -l_i:
+            arr[i] = -l_i
+            st.cnt[idx] += 1
+
+
+def _r(st, v: float, lim: float, idx: int) -> float:
+    if v > lim:
+        st.cnt[idx] += 1
+        return lim
+    if v < -lim:
+        st.cnt[idx] += 1
+        return -lim
+    return v
+
+
+def _filters(st, y_a: float, y_b: float, u: float, v: float) -> None:
+    """One sub-step of the state-variable filters (exact for y linear over it, u and v held), railed."""
+    ci = st._ci
+    st.zy[st.nf] = y_a
+    st.zy[st.nf + 1] = y_b
+    np.matmul(st.Fy, st.zy, out=st.tf)
+    st.w_y[...] = st.tf
+    _clamp(st, st.w_y, st.l_wy, ci["w_y"])
+    st.zu[st.nf] = u
+    np.matmul(st.Fu, st.zu, out=st.tf)
+    st.w_u[...] = st.tf
+    _clamp(st, st.w_u, st.l_wu, ci["w_u"])
+    st.zqy[st.n] = y_a
+    st.zqy[st.n + 1] = y_b
+    np.matmul(st.Qy, st.zqy, out=st.tq)
+    st.xq_y[...] = st.tq
+    _clamp(st, st.xq_y, st.l_qy, ci["xq_y"])
+    st.zqu[st.n] = u
+    np.matmul(st.Qu, st.zqu, out=st.tq)
+    st.xq_u[...] = st.tq
+    _clamp(st, st.xq_u, st.l_qu, ci["xq_u"])
+    st.zm[st.nm] = v
+    np.matmul(st.Mz, st.zm, out=st.tm)
+    st.m[...] = st.tm
+    _clamp(st, st.m, st.l_m, ci["m"])
+
+
+def _weight_filter(st, y_b: float) -> None:
+    """phi, x and one sub-step of T, C through alpha/(s+alpha) (eq. 3-11): multipliers, railed summers."""
+    n, nf, npar = st.n, st.nf, st.npar
+    phi = st.phi
+    phi[:n] = st.w_y[nf - n:]
+    phi[n:2 * n] = st.w_u[nf - n:]
+    phi[2 * n] = y_b
+    x = _r(st, float(np.dot(st.q_coef, st.wu_tail)), st.lim_x, st._ci["x"])
+    st.x = x
+    g1, wg = st.g1, st.wf_gain
+    for i in range(npar):
+        pi = float(phi[i])
+        for j in range(npar):
+            p = _r(st, g1 * pi * float(phi[j]) + float(st.off_P[i, j]), float(st.l_P[i, j]), st.i_P)
+            lt = float(st.l_T[i, j])
+            t = float(st.t_mat[i, j])
+            t += wg * _r(st, -p - t, lt, st.i_T)
+            st.t_mat[i, j] = _r(st, t * st.decay, lt, st.i_T)
+        pc = _r(st, g1 * x * pi + float(st.off_Px[i]), float(st.l_Px[i]), st.i_Px)
+        lc = float(st.l_C[i])
+        c = float(st.c_vec[i])
+        c += wg * _r(st, pc - c, lc, st.i_C)
+        st.c_vec[i] = _r(st, c * st.decay, lc, st.i_C)
+
+
+def _network(st) -> None:
+    """One sub-step of the network integrators dtheta/dt = lam rail(sum_j rail(T_ij theta_j) + C_i) (eq. 3-2).
+
+    Piecewise-linear backward Euler: multipliers inside their rails at the start of the sub-step are linear
+    terms of (I - lam h T) theta+ = theta + lam h (C + railed terms), solved by Gaussian elimination with
+    partial pivoting (A-stable at any lam h |T|); a railed summer limits the slew to lam h (its rail).
+    Then the clamps: neuron bound (saturation neuron), the integrator rails, the g_p bound.
+    """
+    npar, g1, lh = st.npar, st.g1, st.lamh
+    mt, th = st.mat, st.theta
+    for i in range(npar):
+        ssum = float(st.c_vec[i])
+        rhs = float(st.c_vec[i])
+        for j in range(npar):
+            tij = g1 * float(st.t_mat[i, j])
+            p = tij * float(th[j]) + float(st.off_PT[i, j])
+            lp = float(st.l_PT[i, j])
+            if -lp < p < lp:
+                mt[i, j] = -lh * tij
+                rhs += float(st.off_PT[i, j])
+                ssum += p
+            else:
+                st.cnt[st.i_dth] += 1
+                mt[i, j] = 0.0
+                pr = lp if p > 0 else -lp
+                rhs += pr
+                ssum += pr
+        mt[i, i] += 1.0
+        mt[i, npar] = float(th[i]) + lh * rhs
+        if not (-float(st.l_dth[i]) < ssum < float(st.l_dth[i])):
+            st.cnt[st.i_dth] += 1
+    # Gaussian elimination with partial pivoting on [M | rhs]
+    for k in range(npar):
+        piv, best = k, abs(float(mt[k, k]))
+        for i in range(k + 1, npar):
+            a = abs(float(mt[i, k]))
+            if a > best:
+                piv, best = i, a
+        if piv != k:
+            for j in range(k, npar + 1):
+                tmp = float(mt[k, j])
+                mt[k, j] = mt[piv, j]
+                mt[piv, j] = tmp
+        d = float(mt[k, k])
+        if d == 0.0:
+            d = 1e-300
+        for i in range(k + 1, npar):
+            f = float(mt[i, k]) / d
+            if f != 0.0:
+                for j in range(k, npar + 1):
+                    mt[i, j] -= f * float(mt[k, j])
+    for i in range(npar - 1, -1, -1):
+        acc = float(mt[i, npar])
+        for j in range(i + 1, npar):
+            acc -= float(mt[i, j]) * float(mt[j, npar])
+        mt[i, npar] = acc / float(mt[i, i]) if mt[i, i] != 0.0 else float(th[i])
+    for i in range(npar):
+        new = float(mt[i, npar])
+        dmax = lh * float(st.l_dth[i])
+        old = float(th[i])
+        if new - old > dmax:
+            new = old + dmax
+        elif new - old < -dmax:
+            new = old - dmax
+        if st.saturating:
+            new = min(max(new, -st.maxval), st.maxval)
+        th[i] = _r(st, new * st.decay, float(st.l_th[i]), st.i_th)
+
+
+def _control(st, v: float, th) -> float:
+    """u_raw = sum_i rail(th_i z_i), z = [xq_y, xq_u, p*(0) v]: multipliers into a railed summer."""
+    n, npar, g1 = st.n, st.npar, st.g1
+    z = st.z
+    z[:n] = st.xq_y
+    z[n:2 * n] = st.xq_u
+    z[2 * n] = _r(st, st.pstar0 * v, st.lim_pv, st._ci["pv"])
+    acc = 0.0
+    iu = st._ci["u_raw"]
+    for i in range(npar):
+        acc += _r(st, g1 * float(th[i]) * float(z[i]) + float(st.off_Pu[i]), float(st.l_Pu[i]), iu)
+    return _r(st, acc, st.lim_ur, iu)
 
 
 def step(state, y, v, adapt=True):
-    """Not available (see :func:`init`)."""
-    raise ValueError("analog DAC channel not implemented")
+    """Run the circuit from the last sample to this one; returns the control sampled here (ZOH to the actuator).
+
+    Between samples the circuit sees y linear from y_{k-1} to y_k (``y_hold='foh'``, else held at y_{k-1}),
+    the applied actuator value ``state.u`` held (ZOH) and the reference v_{k-1} held in the reference model;
+    at the sample the control law takes v_k. ``adapt=False`` holds the network integrators.
+    """
+    st = state
+    if not (math.isfinite(y) and math.isfinite(v)):
+        st.faults |= FAULT_INPUT
+        st.input_rejects += 1
+        return st.u
+    ci = st._ci
+    y = _r(st, y, st.lim_y, ci["y"])
+    v = _r(st, v, st.lim_v, ci["v"])
+    u_prev = _r(st, st.u, st.lim_u, ci["u"])
+    y0 = y if st.first else st.y_prev
+    v0 = v if st.first else st.v_prev
+    ns = st.substeps
+    frozen = adapt and st.sat_freeze and st.sat != 0
+    if frozen:
+        st.theta_prev[...] = st.theta
+    gp_hit = False
+    for s in range(ns):
+        if st.foh:
+            y_a = y0 + (y - y0) * s / ns
+            y_b = y0 + (y - y0) * (s + 1) / ns
+        else:
+            y_a = y_b = y0
+        _filters(st, y_a, y_b, u_prev, v0)
+        _weight_filter(st, y_b)
+        if adapt:
+            _network(st)
+            if st.gp_bound_on:
+                g = float(st.theta[st.npar - 1])
+                if st.gp_sign * g < st.gp_min:
+                    st.theta[st.npar - 1] = st.gp_sign * st.gp_min
+                    gp_hit = True
+    if gp_hit:
+        st.gp_bound_hits += 1
+    if adapt:
+        if frozen:
+            u_new = _control(st, v, st.theta)
+            u_old = _control(st, v, st.theta_prev)
+            if (st.sat > 0 and u_new > u_old) or (st.sat < 0 and u_new < u_old):
+                st.theta[...] = st.theta_prev
+                st.sat_freezes += 1
+            else:
+                st.adapt_ticks += 1
+        else:
+            st.adapt_ticks += 1
+    u_raw = _control(st, v, st.theta)
+    if not math.isfinite(u_raw):
+        st.faults |= FAULT_OUTPUT
+        st.output_rejects += 1
+        u_raw = u_prev
+    if u_raw > st.u_max:
+        u, st.sat = st.u_max, 1
+    elif u_raw < st.u_min:
+        u, st.sat = st.u_min, -1
+    else:
+        u, st.sat = u_raw, 0
+    st.y_model = _r(st, st.pstar0 * float(st.m[st.nm - 1]), st.lim_ym, ci["y_model"])
+    st.track_err = y - st.y_model
+    st.u_raw = u_raw
+    st.u = u
+    st.y_prev = y
+    st.v_prev = v
+    st.first = False
+    st.tick += 1
+    return u

@@ -60,6 +60,8 @@ def fly(image, ticks: int, progress: bool = False):
 
 
 def _target_vehicle_image(ref_image, target, logs, **kw):
+    if parse_target(target)[0] == "analog":
+        kw.pop("integrator", None)
     chans = {ch: build_target_image(img, target, ranges=logs.get(ch), **kw) for ch, img in ref_image.channels.items()}
     name = next(iter(chans.values())).target
     return dataclasses.replace(ref_image, target=name, channels=chans, dtype=np.float64)
@@ -101,9 +103,49 @@ def _compare(ref_res, ref_fw, res, fw, params, r0):
     }
 
 
+def _track_series(res):
+    """t, x, y, z (ft) of a run, for the plots."""
+    return {"t": np.asarray(res.t_s, float), "x": np.asarray(res.telem("x_ft"), float), "y": np.asarray(res.telem("y_ft"), float),
+            "z": np.asarray(res.telem("z_ft"), float)}
+
+
+def _analog_mission(ref_img, logs, ticks, ref_res, ref_fw, p, r0, margin, analog_options, series, progress):
+    """The vehicle with every channel on the analog circuit: scaled by range analysis (the report) and, beside
+    it, unscaled (1 V per unit) with the same parts."""
+    opts = dict(analog_options or {})
+    img = _target_vehicle_image(ref_img, "analog", logs, margin=margin, analog_options=opts)
+    fw, res = fly(img, ticks)
+    rep = _compare(ref_res, ref_fw, res, fw, p, r0)
+    rep["rail_hits"] = rep["overflow_total"]
+    a = {ch: fw.ch[ch].image.analog for ch in fw.ch}
+    rep["circuit"] = {"substeps": {ch: int(fw.ch[ch].image.substeps) for ch in fw.ch},
+                      "network_bw_rad_s": {ch: a[ch]["network_bw_rad_s"] for ch in a},
+                      "lam": {ch: float(fw.ch[ch].image.channel.spec.lam) for ch in fw.ch},
+                      "lam_max_realizable": {ch: a[ch]["lam_max_realizable"] for ch in a},
+                      "lam_realizable": {ch: a[ch]["lam_realizable"] for ch in a},
+                      "options": {k: a["course"][k] for k in ("v_rail", "mult_gain_err", "mult_offset_v", "leak_per_s")}}
+    if series is not None:
+        series["analog"] = _track_series(res)
+    if progress:
+        progress("analog (unscaled)")
+    img_u = _target_vehicle_image(ref_img, "analog", {ch: None for ch in logs}, margin=margin,
+                                  analog_options=dict(opts, scaled=False))
+    fw_u, res_u = fly(img_u, ticks)
+    ru = _compare(ref_res, ref_fw, res_u, fw_u, p, r0)
+    rep["unscaled"] = {k: ru[k] for k in ("position_div_ft", "theta_rel_err_final", "theta_rel_err_max", "overflow",
+                                           "overflow_total", "actuator_err", "metrics")}
+    rep["unscaled"]["rail_hits"] = ru["overflow_total"]
+    return rep
+
+
 def mission_accuracy(kind="waypoints", targets=("f32", "fx32", "fx16"), word_lengths=None, duration=300.0,
-                     ts=0.1, models="identified", margin=2.0, integrator=None, tol_ft=TOL_FT, progress=None):
-    """Fly the reference and every target on one mission; returns {target: report, 'f64': reference metrics}."""
+                     ts=0.1, models="identified", margin=2.0, integrator=None, tol_ft=TOL_FT, progress=None,
+                     analog_options=None, series=None):
+    """Fly the reference and every target on one mission; returns {target: report, 'f64': reference metrics}.
+
+    ``analog_options``: circuit settings of the analog target (:func:`firmware_py.targets.analog.design_channel`);
+    ``series``: a dict filled with {target: {'x', 'y', 'z'} ft arrays} (f64 included) for the plots.
+    """
     p = mission_params()
     ticks = int(round(duration / ts)) + 1
     ref_img = build_vehicle_image(p, build_mission(kind), ts, target="f64", models=_models(models))
@@ -111,6 +153,8 @@ def mission_accuracy(kind="waypoints", targets=("f32", "fx32", "fx16"), word_len
         ch: build_target_image(img, "record", capacity=ticks + 10) for ch, img in ref_img.channels.items()})
     ref_fw, ref_res = fly(rec_img, ticks)
     logs = {ch: record.signals(ref_fw.ch[ch]) for ch in ref_fw.ch}
+    if series is not None:
+        series["f64"] = _track_series(ref_res)
     r0 = p.get("PF_R0")
     m = mission_metrics(ref_res, r0)
     out = {"f64": {"metrics": {"range_mean_ft": m["range_ft"]["mean"], "range_max_ft": m["range_ft"]["max"],
@@ -120,14 +164,16 @@ def mission_accuracy(kind="waypoints", targets=("f32", "fx32", "fx16"), word_len
                    "wall_time_s": ref_res.wall_s}}
     for tg in targets:
         kind_t, _ = parse_target(tg)
-        if kind_t == "analog":
-            out[tg] = {"available": False, "reason": "the analog circuit of the N-th order DAC channel is not built"}
-            continue
         if progress:
             progress(tg)
+        if kind_t == "analog":
+            out[tg] = _analog_mission(ref_img, logs, ticks, ref_res, ref_fw, p, r0, margin, analog_options, series, progress)
+            continue
         img = _target_vehicle_image(ref_img, tg, logs, margin=margin, integrator=integrator)
         fw, res = fly(img, ticks)
         out[tg] = _compare(ref_res, ref_fw, res, fw, p, r0)
+        if series is not None:
+            series[tg] = _track_series(res)
     if word_lengths:
         sweep = []
         best = None
@@ -256,13 +302,16 @@ def analog_network(options=None, scale=1.0, duration=20.0, h=1e-3, t_mat=((-1.0,
 
 
 def analog_first_order(scale=1.0, options=None, duration=400.0, h=2e-3, v_freq=0.05, v_amp=1.0, plant_gain=7.5,
-                       plant_pole=5.0, record_every=50, log_nodes=False):
-    """Figure 5-1 circuit on 7.5/(s+5), joint RK4 at ``h``; loop signals at ``scale`` V per unit.
+                       plant_pole=5.0, record_every=50, log_nodes=False, image=None):
+    """Figure 5-1 circuit on b/(s+a), circuit and plant integrated jointly by RK4 at ``h``.
 
-    Returns (t, theta (n, 2), y (physical units), nodes or None, rail_hits per node).
+    Loop signals at ``scale`` V per unit (theta at 1 V per unit); the reference is a square wave of
+    ``v_amp`` units at ``v_freq`` rad/s; ``image``: a :class:`~firmware_py.dac.first_order.FirstOrderImage`
+    (default: the TUTSIM constants, lambda 1, alpha 100). Returns (t, theta (m, 2), y (plant units),
+    nodes {name: values in units} or None, rail_hits {node: recorded samples at a rail}).
     """
     o = options or analog.AnalogOptions()
-    im = fo.FirstOrderImage()
+    im = image or fo.FirstOrderImage()
     a, b = plant_pole, plant_gain
     z = np.zeros(10)          # [y (plant units), 9 integrator voltages]
     z[8] = im.theta0[0]
