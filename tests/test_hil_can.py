@@ -33,9 +33,11 @@ def test_quantization_changes_the_run_so_the_reference_needs_it():
     _, plain = run_mission("waypoints", duration=20.0)
     _, quant = run_mission("waypoints", duration=20.0, link_obj=QuantizedInprocLink())
     d = np.abs(plain.actuators - quant.actuators)
-    surf, shaft = float(d[:, :4].max()), float(d[:, 4].max())
-    # small (resolution far below noise) but not bit-exact: surfaces in rad, shaft in RPM
-    assert 0 < max(surf, shaft) and surf < 0.05 and shaft < 5.0
+    assert d.max() > 0                       # not bit-exact: the in-process reference must quantize too
+    # but small: the wire's resolution moves the vehicle by far less than its sensor noise would
+    # (the commands themselves can differ by more where a saturated rudder switches a tick earlier)
+    pos = np.hypot(plain.state[:, 6] - quant.state[:, 6], plain.state[:, 7] - quant.state[:, 7])
+    assert pos.max() < 0.05, pos.max()
 
 
 def test_quantized_link_matches_codec_and_marks_nonfinite_not_fresh():
