@@ -64,6 +64,9 @@ def add_parser(p) -> None:
                    help="initial channel models: identified on the plant (bow = -stern) or the thesis's fits")
     from hil_bridge.nodes.common import add_gcs_arguments
     add_gcs_arguments(p)
+    p.add_argument("--sweep-look-ahead", metavar="A:B:STEP", default=None,
+                   help="fly the mission once per following range R0 from A to B ft (ch. IV.D.4 sweep) and print the "
+                        "table of mean range, follow and cross-track errors (in-process)")
     p.add_argument("--json", action="store_true", help="print one JSON summary as the last line")
     p.add_argument("--plot", metavar="FILE.png", help="write the mission figure (Figures 4-12..4-16)")
     p.add_argument("--out", metavar="DIR", help="write ticks.csv, summary.json and the figures into DIR")
@@ -115,6 +118,49 @@ def _run_nodes(args) -> int:
     return 1 if status else 0
 
 
+def _sweep_values(text):
+    try:
+        a, b, step = (float(v) for v in text.split(":"))
+    except ValueError:
+        raise ValueError(f"--sweep-look-ahead takes A:B:STEP in ft, got {text!r}") from None
+    if not (0 <= a <= b and step > 0 and all(math.isfinite(v) for v in (a, b, step))):
+        raise ValueError(f"--sweep-look-ahead needs 0 <= A <= B and STEP > 0, got {text!r}")
+    n = int(math.floor((b - a) / step + 1e-9)) + 1
+    if n > 50:
+        raise ValueError(f"--sweep-look-ahead {text} gives {n} runs; at most 50")
+    return [a + i * step for i in range(n)]
+
+
+def _run_sweep(args) -> int:
+    """One in-process run per following range R0; the table the thesis reports in ch. IV.D.4."""
+    from hil_bridge.scenarios.missions import r0_sweep
+
+    if args.link != "inproc" or args.look_ahead is not None:
+        raise ValueError("--sweep-look-ahead runs in-process and sets --look-ahead itself")
+    values = _sweep_values(args.sweep_look_ahead)
+    rows = r0_sweep(values, kind=args.name, ky=args.ky, kpsi=args.kpsi, kx=args.kx, kz=args.kz,
+                    duration=args.duration, ts=args.ts, target=args.target, models=args.models)
+    best = min(rows, key=lambda r: r["range_mean_ft"])
+    best_f = min(rows, key=lambda r: r["follow_err_mean_ft"])
+    out = {"mission": args.name, "sweep": "look_ahead_ft", "rows": rows, "best_range_mean_r0_ft": best["r0_ft"],
+           "best_follow_err_mean_r0_ft": best_f["r0_ft"]}
+    if args.plot:
+        from hil_bridge.plots.mission_plots import plot_r0_sweep
+        plot_r0_sweep(rows, args.plot)
+        out["files"] = [args.plot]
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    print(f"{args.name}: following-range sweep ({len(rows)} runs of {args.duration:g} s)")
+    print("   R0 ft   range mean   range max   follow err mean   cross-track mean")
+    for r in rows:
+        print(f"  {r['r0_ft']:6.1f}   {r['range_mean_ft']:10.2f}   {r['range_max_ft']:9.2f}   "
+              f"{r['follow_err_mean_ft']:15.2f}   {r['cross_track_mean_ft']:16.2f}")
+    print(f"  smallest mean range at R0 = {best['r0_ft']:g} ft; smallest mean error to the following point at "
+          f"R0 = {best_f['r0_ft']:g} ft (thesis: 6 ft)")
+    return 0
+
+
 def run(args) -> int:
     """Fly the mission; print a short report or JSON."""
     from hil_bridge.scenarios.missions import run_mission
@@ -135,6 +181,8 @@ def run(args) -> int:
     from hil_bridge.nodes.common import gcs_options
     gcs = gcs_options(args.mavlink, args.signing_key, args.home, args.param_file)   # checks the flags
     n_ticks = int(round(args.duration / args.ts)) + 1
+    if args.sweep_look_ahead is not None:
+        return _run_sweep(args)
     if args.link in ("can", "mavlink"):
         return _run_nodes(args)
     params = None

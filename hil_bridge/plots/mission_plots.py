@@ -111,3 +111,24 @@ def plot_mission(res, summary, out_dir) -> list:
     save(fig, "theta.png")
     paths.append(plot_mission_figure(res, summary, os.path.join(out_dir, "mission.png")))
     return paths
+
+
+def plot_r0_sweep(rows, path: str) -> str:
+    """Mean range, mean error to the following point and mean cross-track error against R0 (ch. IV.D.4)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    r0 = [r["r0_ft"] for r in rows]
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    ax.plot(r0, [r["range_mean_ft"] for r in rows], "o-", label="mean range to the reference point")
+    ax.plot(r0, [r["follow_err_mean_ft"] for r in rows], "s-", label="mean error to the following point")
+    ax.plot(r0, [r["cross_track_mean_ft"] for r in rows], "^-", label="mean cross-track error")
+    ax.set_xlabel("following range R0 (ft)")
+    ax.set_ylabel("ft")
+    ax.set_title("Waypoint mission: following-range sweep (thesis: best at 6 ft)")
+    ax.grid(alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
