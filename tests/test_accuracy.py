@@ -40,3 +40,38 @@ def test_cli_rejects_unknown_target(capsys):
     from hil_bridge.cli import main
     assert main(["accuracy", "--study", "network", "--targets", "fx99"]) == 2
     assert "error" in capsys.readouterr().err
+
+
+def test_cli_mission_json_and_plot(capsys, tmp_path):
+    """The --mission path end to end (short run): every target and the word-length sweep in the last JSON line."""
+    from hil_bridge.cli import main
+    png = tmp_path / "acc.png"
+    assert main(["accuracy", "--mission", "waypoints", "--targets", "f32,fx16,analog", "--word-lengths", "14:15",
+                 "--duration", "60", "--json", "--plot", str(png)]) == 0
+    rep = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert set(rep) == {"f64", "f32", "fx16", "analog", "word_length_sweep"}
+    for tg in ("f32", "fx16", "analog"):
+        assert np.isfinite(rep[tg]["position_div_ft"]) and "overflow" in rep[tg] and "theta_rel_err_final" in rep[tg]
+    a = rep["analog"]
+    assert a["rail_hits"] == a["overflow_total"] and "unscaled" in a and "circuit" in a
+    assert a["unscaled"]["rail_hits"] > a["rail_hits"]          # 1 V per unit rails far more than the scaled circuit
+    assert [r["word_bits"] for r in rep["word_length_sweep"]["rows"]] == [14, 15]
+    assert png.stat().st_size > 20_000
+
+
+def test_cli_first_order_study_analog_json(capsys, tmp_path):
+    from hil_bridge.cli import main
+    png = tmp_path / "fo.png"
+    assert main(["accuracy", "--study", "first-order", "--targets", "analog", "--duration", "40", "--json",
+                 "--plot", str(png)]) == 0
+    rep = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    a = rep["analog"]
+    assert a["unscaled"]["theta_saturated"] and not a["scaled"]["theta_saturated"]
+    assert a["scaling_cost_s"] is not None and a["scaling_cost_s"] > 0
+    assert png.stat().st_size > 20_000
+
+
+def test_cli_rejects_bad_plot_name(capsys):
+    from hil_bridge.cli import main
+    assert main(["accuracy", "--study", "network", "--targets", "analog", "--plot", "x.pdf"]) == 2
+    assert "png" in capsys.readouterr().err

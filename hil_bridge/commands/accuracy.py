@@ -34,6 +34,8 @@ def add_parser(p) -> None:
     p.add_argument("--integrator", choices=("implicit", "euler", "rk4"), default=None,
                    help="fixed-point Hopfield sub-steps (default: implicit for missions, the study's integrator else euler)")
     p.add_argument("--json", action="store_true", help="print one JSON object (keyed by target) as the last line")
+    p.add_argument("--plot", metavar="FILE.png", help="write the figure: mission: XY tracks, position divergence, "
+                   "word-length sweep; study: theta vs time per target")
 
 
 def run(args) -> int:
@@ -49,19 +51,32 @@ def run(args) -> int:
     ws = parse_word_lengths(args.word_lengths) if args.word_lengths else None
     if not (args.margin >= 1.0):
         raise ValueError(f"--margin must be >= 1, got {args.margin}")
+    if args.duration is not None and not (args.duration > 0):
+        raise ValueError(f"--duration must be positive, got {args.duration}")
+    if args.plot and not args.plot.lower().endswith(".png"):
+        raise ValueError(f"--plot needs a .png file name, got {args.plot!r}")
+    series = {} if args.plot else None
 
     def progress(name):
         if not args.json:
             sys.stderr.write(f"  running {name}\n")
     if args.study:
         kw = {"duration": args.duration} if args.duration else {}
-        rep = accuracy.study_accuracy(args.study, targets, ws, margin=args.margin, integrator=args.integrator, **kw)
+        rep = accuracy.study_accuracy(args.study, targets, ws, margin=args.margin, integrator=args.integrator,
+                                      series=series, **kw)
         head = f"study {args.study}"
+        if args.plot:
+            from hil_bridge.plots.accuracy_plots import plot_study_accuracy
+            plot_study_accuracy(series, args.plot, title=f"accuracy: study {args.study}, theta per target",
+                                theta_true=rep.get("f64", {}).get("theta_true"))
     else:
         kind = args.mission or "waypoints"
         rep = accuracy.mission_accuracy(kind, targets, ws, duration=args.duration or 300.0, margin=args.margin,
-                                        integrator=args.integrator, progress=progress)
+                                        integrator=args.integrator, progress=progress, series=series)
         head = f"mission {kind}"
+        if args.plot:
+            from hil_bridge.plots.accuracy_plots import plot_mission_accuracy
+            plot_mission_accuracy(rep, series, args.plot)
     if args.json:
         print(json.dumps(rep))
         return 0
@@ -75,7 +90,14 @@ def run(args) -> int:
         if r.get("available") is False:
             print(f"  {tg:7s} n/a: {r['reason']}")
             continue
-        keys = ("position_div_ft", "theta_rel_err_max", "u_err_max", "u_err_max_lsb12", "theta_rel_err_final",
+        if "rails_free" in r:           # first-order study on the analog circuit
+            for lab in ("rails_free", "unscaled", "scaled", "spice_source_5v_unscaled"):
+                x = r[lab]
+                print(f"  analog {lab:25s} k={x['volts_per_unit']:.4g} V/unit theta={[round(v, 5) for v in x['theta_final']]} "
+                      f"converge={x['converge_time_s']} s rail_hits={x['rail_hits_total']} theta_saturated={x['theta_saturated']}")
+            print(f"  analog scaling cost: {r['scaling_cost_s']} s (scaled vs rails-free)")
+            continue
+        keys = ("position_div_ft", "theta_rel_err_max", "rail_hits", "u_err_max", "u_err_max_lsb12", "theta_rel_err_final",
                 "overflow_total", "metrics", "theta_final")
         parts = [f"{k}={r[k]}" for k in keys if k in r and not isinstance(r[k], dict)]
         if "actuator_err" in r:

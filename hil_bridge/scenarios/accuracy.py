@@ -243,11 +243,14 @@ def _run_channel(mod, timg, mk, vf, n, ts):
     return st, u_s, y_s, ym, th
 
 
-def _channel_study(name, targets, kw, word_lengths, margin, integrator):
+def _channel_study(name, targets, kw, word_lengths, margin, integrator, series=None):
     image, mk, vf, n, theta_true, ts = _study_setup(name, kw)
     rst, u0, y0, ym0, th0 = _run_channel(record, build_target_image(image, "record", capacity=n + 10), mk, vf, n, ts)
     logs = record.signals(rst)
     tail = slice(int(0.8 * (n + 1)), None)
+    t_ax = np.arange(n + 1) * ts
+    if series is not None:
+        series["f64"] = (t_ax, th0)
     out = {"f64": {"theta_final": th0[-1].tolist(), "theta_rel_err_true": float(np.linalg.norm(th0[-1] - theta_true) / np.linalg.norm(theta_true)),
                    "tracking_err_max_last": float(np.max(np.abs(y0[tail] - ym0[tail]))), "max_abs_output": float(np.nanmax(np.abs(y0)))}}
     u_span = 60.0 if name == "pendulum" else float(np.nanmax(np.abs(u0))) * 2 or 1.0
@@ -258,6 +261,8 @@ def _channel_study(name, targets, kw, word_lengths, margin, integrator):
             st, u, y, ym, th = _run_channel(channel_module(tg), timg, mk, vf, n, ts)
         except ValueError as exc:
             return {"available": False, "reason": str(exc)}
+        if series is not None and tg in targets:
+            series[tg] = (t_ax, th)
         d = np.abs(u - u0)
         return {"u_err_max": float(np.nanmax(d)), "u_err_rms": float(np.sqrt(np.nanmean(d ** 2))),
                 "u_err_max_lsb12": float(np.nanmax(d)) / (u_span / 4096),
@@ -353,18 +358,75 @@ def analog_first_order(scale=1.0, options=None, duration=400.0, h=2e-3, v_freq=0
     return t[:j], th[:j], y[:j], nodes, hits
 
 
+#: the Appendix C (SPICE) circuit of Figure 5-1: INTEG 1 MOhm / 1 uF (lambda 1), TFILTER/CFILTER 100 kOhm / 1 uF
+#: (alpha 10), UFILTER 500 kOhm / 1 uF (q0 2), SYSTEM 1.5/(0.2 s + 1) = 7.5/(s + 5), reference PULSE period 8 s
+FO_CIRCUIT = fo.FirstOrderImage(pstar_pole=1.0, q_pole=2.0, alpha_rad_s=10.0, lam=1.0, theta0=(0.1, 0.1))
+FO_PERIOD_S = 8.0
+#: reference amplitude (V at 1 V per unit): the thesis's unit square wave on the AD534's 10 V full scale
+FO_AMP_V = 10.0
+#: amplitude of the SPICE source VV (PULSE -5 V .. 5 V), reported beside
+FO_SPICE_AMP_V = 5.0
+
+
+def first_order_study(options=None, margin=2.0, duration=100.0, h=5e-3, amp_v=FO_AMP_V, series=None):
+    """Ch. V.B-D on the analog circuit: rails-free ideal, unscaled (1 V per unit, rails) and scaled runs.
+
+    The circuit is :data:`FO_CIRCUIT` (Appendix C constants) with a square-wave reference of ``amp_v`` V at
+    1 V per unit and period :data:`FO_PERIOD_S`. The rails-free run (``v_rail`` 1e9, ideal parts) is the
+    f64 reference of the continuous equations and gives the node ranges; :func:`analog.loop_scale` turns them
+    into the loop scale k (volts per unit; T, C carry k**2). Reports the convergence time (relative theta
+    error below 1 % for good) of each and ``scaling_cost_s`` = scaled - rails-free.
+    """
+    o = options or analog.AnalogOptions()
+    w = 2 * math.pi / FO_PERIOD_S
+    th_true = np.array(FO_CIRCUIT.theta_true(7.5, 5.0))
+
+    def run(scale, opts, amp, log=False):
+        t, th, y, nodes, hits = analog_first_order(scale, opts, duration=duration, h=h, v_freq=w, v_amp=amp,
+                                                   record_every=10, log_nodes=log, image=FO_CIRCUIT)
+        e = np.linalg.norm(th - th_true, axis=1) / np.linalg.norm(th_true)
+        rep = {"volts_per_unit": scale, "theta_final": th[-1].tolist(), "theta_rel_err_true": float(e[-1]),
+               "converge_time_s": studies.convergence_time(t, th, th_true),
+               "theta_saturated": bool(np.any(np.abs(th) >= o.v_rail * (1 - 1e-9))),
+               "y_max": float(np.max(np.abs(y))),
+               "rail_hits": {k2: v2 for k2, v2 in hits.items() if v2}, "rail_hits_total": int(sum(hits.values()))}
+        rep["failed"] = rep["converge_time_s"] is None
+        return rep, t, th, nodes
+    free, t0, th0, nodes = run(1.0, dataclasses.replace(o, v_rail=1e9), amp_v, True)
+    k = analog.loop_scale(nodes, v_rail=o.v_rail, margin=margin)
+    free["node_max_v"] = {n2: float(np.max(np.abs(v2))) for n2, v2 in nodes.items()}
+    unscaled, t1, th1, _ = run(1.0, o, amp_v)
+    scaled, t2, th2, _ = run(k, o, amp_v)
+    spice, _, _, _ = run(1.0, o, FO_SPICE_AMP_V)
+    if series is not None:
+        series.update({"f64 (rails-free circuit)": (t0, th0), "analog unscaled": (t1, th1),
+                       f"analog scaled k={k:.3g} V/unit": (t2, th2)})
+    ct0, cts = free["converge_time_s"], scaled["converge_time_s"]
+    return {"f64": {"theta_final": free["theta_final"], "converge_time_s": ct0, "theta_true": th_true.tolist(),
+                    "note": "the circuit equations with ideal parts and no rails"},
+            "analog": {"circuit": {"lam": FO_CIRCUIT.lam, "alpha_rad_s": FO_CIRCUIT.alpha_rad_s, "q_pole": FO_CIRCUIT.q_pole,
+                                   "period_s": FO_PERIOD_S, "amp_v": amp_v, "h_s": h, "duration_s": duration,
+                                   "options": dataclasses.asdict(o)},
+                       "rails_free": free, "unscaled": unscaled, "scaled": scaled, "loop_scale_v_per_unit": k,
+                       "scaling_cost_s": (cts - ct0) if (ct0 is not None and cts is not None) else None,
+                       "spice_source_5v_unscaled": spice}}
+
+
 def study_accuracy(name, targets=("f32", "fx32", "fx16", "analog"), word_lengths=None, margin=2.0, integrator="euler",
-                   options=None, **kw):
-    """Per-target report of one study against its f64 reference (see the module docstring)."""
+                   options=None, series=None, **kw):
+    """Per-target report of one study against its f64 reference (see the module docstring).
+
+    ``series``: a dict filled with {label: (t, theta)} for the plots.
+    """
     if name in ("linear", "pendulum"):
-        return _channel_study(name, [t for t in targets if t != "analog"], kw, word_lengths, margin, integrator) | (
-            {"analog": {"available": False, "reason": "the analog circuit of the N-th order DAC channel is not built"}}
-            if "analog" in targets else {})
+        return _channel_study(name, list(targets), kw, word_lengths, margin, integrator, series)
     if name == "network":
         ref = studies.run_network(**{k: v for k, v in kw.items() if v is not None})
         th_true = np.array(ref.summary["theta_true"])
         out = {"f64": {"theta_final": ref.summary["theta_final"], "theta_true": th_true.tolist(),
                        "settle_time_s": ref.summary["converge_time_s"]}}
+        if series is not None:
+            series["f64"] = (ref.series["t"], ref.series["theta"])
         for tg in targets:
             if tg == "f32":
                 net = hopfield.standalone((0.1, 0.1), dtype=np.float32)
@@ -376,6 +438,8 @@ def study_accuracy(name, targets=("f32", "fx32", "fx16", "analog"), word_lengths
                 out[tg] = {"theta_final": th.tolist(), "theta_rel_err_final": float(np.linalg.norm(th - ref.series["theta"][-1]) / np.linalg.norm(th_true))}
             elif tg == "analog":
                 t, th = analog_network(options)
+                if series is not None:
+                    series[tg] = (t, th)
                 e = np.linalg.norm(th - th_true, axis=1) / np.linalg.norm(th_true)
                 out[tg] = {"theta_final": th[-1].tolist(), "theta_rel_err_true": float(e[-1]),
                            "within_5pct": bool(np.all(np.abs(th[-1] - th_true) <= 0.05 * np.abs(th_true))),
@@ -385,27 +449,7 @@ def study_accuracy(name, targets=("f32", "fx32", "fx16", "analog"), word_lengths
                 out[tg] = {"available": False, "reason": "the network study has no fixed-point variant (fixed T, C)"}
         return out
     if name == "first-order":
-        dur = kw.get("duration") or 400.0
-        ref = studies.run_first_order(duration=dur)
-        th_true = np.array(ref.summary["theta_true"])
-        out = {"f64": {"theta_final": ref.summary["theta_final"], "converge_time_s": ref.summary["converge_time_s"]}}
-        if "analog" in targets:
-            res = {}
-            # range analysis from the unscaled ideal-rails-free reference: node values in units
-            t0, th0, y0, nodes, _ = analog_first_order(1.0, analog.AnalogOptions(v_rail=1e9), duration=dur, log_nodes=True)
-            k = analog.loop_scale(nodes, v_rail=(options or analog.AnalogOptions()).v_rail, margin=margin)
-            for label, scale in (("unscaled", 1.0), ("scaled", k)):
-                t, th, y, _, hits = analog_first_order(scale, options, duration=dur)
-                e = np.linalg.norm(th[-1] - th_true) / np.linalg.norm(th_true)
-                res[label] = {"volts_per_unit": scale, "theta_final": th[-1].tolist(), "theta_rel_err_true": float(e),
-                              "converge_time_s": studies.convergence_time(t, th, th_true),
-                              "theta_saturated": bool(np.any(np.abs(th) >= (options or analog.AnalogOptions()).v_rail - 1e-9)),
-                              "rail_hits": {k2: v2 for k2, v2 in hits.items() if v2}}
-            ct_u, ct_s = res["unscaled"]["converge_time_s"], res["scaled"]["converge_time_s"]
-            res["scaling_cost_s"] = (ct_s - ct_u) if (ct_u is not None and ct_s is not None) else None
-            out["analog"] = res
-        for tg in targets:
-            if tg != "analog":
-                out[tg] = {"available": False, "reason": "the first-order study is the ch. V analog design (continuous time)"}
-        return out
+        return first_order_study(options=options, margin=margin, duration=kw.get("duration") or 100.0,
+                                 series=series) | {tg: {"available": False, "reason": "the first-order study is the ch. V "
+                                                        "analog design (continuous time)"} for tg in targets if tg != "analog"}
     raise ValueError(f"study must be network, first-order, linear or pendulum, not {name!r}")
