@@ -1,5 +1,6 @@
 """Step time per target: one DAC channel (course) and the whole vehicle (3 channels + path follower), against
-the f64 target with exact integration, measured in the same run. Prints one JSON object.
+the f64 target with exact integration (``f64-exact``, ADP_INTEGRATOR = 0), measured in the same run; ``f64`` is
+the default implicit network every other target shares. Prints one JSON object.
 
 Ranges for the fixed-point targets come from a 300-tick f64 reference flight of the waypoint mission.
 """
@@ -16,7 +17,7 @@ from firmware_py.targets import channel_module, record
 from hil_bridge.scenarios import accuracy
 from hil_bridge.scenarios.missions import build_mission, mission_params
 
-TARGETS = ("f64", "f32", "fx32", "fx16")
+TARGETS = ("f64-exact", "f64", "f32", "fx32", "fx16")
 
 
 def _time(fn, n):
@@ -36,11 +37,17 @@ def main():
     logs = {c: record.signals(fw0.ch[c]) for c in fw0.ch}
     sens = res.sensors
     out = {"channel_us": {}, "vehicle_us": {}, "substeps": {}}
+    # the float64 reference with the matrix-exponential network (ADP_INTEGRATOR = 0), the issue's baseline
+    exact = build_vehicle_image(mission_params(ADP_INTEGRATOR=0), build_mission("waypoints"), 0.1, target="f64",
+                                models=accuracy._models("thesis"))
     for tg in TARGETS:
-        img = accuracy._target_vehicle_image(ref, tg, logs) if tg != "f64" else ref
+        if tg == "f64-exact":
+            img = exact
+        else:
+            img = accuracy._target_vehicle_image(ref, tg, logs) if tg != "f64" else ref
         out["substeps"][tg] = {c: ([i.integrator, i.substeps] if hasattr(i, "kind") else [i.spec.integrator, i.spec.substeps])
                                for c, i in img.channels.items()}
-        mod = channel_module(tg)
+        mod = channel_module("f64" if tg == "f64-exact" else tg)
         for ch in ("course", "depth", "surge"):
             st = mod.init(img.channels[ch])
             lg = logs[ch]
@@ -51,7 +58,7 @@ def main():
                 i = k[0] % 200
                 mod.step(st, ys[i], vs[i])
                 k[0] += 1
-            n = 2000 if tg in ("f64", "f32") else (300 if ch == "course" else 30)
+            n = 2000 if tg in ("f64", "f32", "f64-exact") else (300 if ch == "course" else 30)
             out["channel_us"].setdefault(tg, {})[ch] = _time(one, n)
         fw = vehicle.init(img)
         act = np.zeros(5)
@@ -64,8 +71,8 @@ def main():
         def vstep():
             vehicle.step(fw, sens[1 + j[0] % 299], True, act)
             j[0] += 1
-        out["vehicle_us"][tg] = _time(vstep, 1000 if tg in ("f64", "f32") else 20)
-    base = out["vehicle_us"]["f64"]
+        out["vehicle_us"][tg] = _time(vstep, 1000 if tg in ("f64", "f32", "f64-exact") else 20)
+    base = out["vehicle_us"]["f64-exact"]
     out["vehicle_speedup_vs_f64_exact"] = {t: base / v for t, v in out["vehicle_us"].items()}
     out["goal"] = "vehicle step f32/fx32 >= 20x faster than f64-exact and f32 < 30 us"
     print(json.dumps(out, indent=1))
