@@ -88,7 +88,7 @@ def plot_mission_accuracy(report: dict, series: dict, path: str, tol_ft: float =
                               label=f"{name}: {r['position_div_ft']:.3g} ft")
         ax[2].set_xlabel("fixed-point word length (bits)")
         ax[2].set_xticks(w if len(w) <= 12 else w[::2])
-        ax[2].legend(loc="upper right", fontsize=8)
+        ax[2].legend(loc="lower left", fontsize=8)
     else:
         ax[2].text(0.5, 0.5, "no word-length sweep\n(--word-lengths A:B)", ha="center", va="center",
                    transform=ax[2].transAxes)

@@ -14,9 +14,16 @@ each target flies the same mission (same plant, same commands, same initial mode
   fixed-point operation saturates); ``gp_bound_hits``, ``sat_freezes``;
 - with ``word_lengths``: the sweep and ``min_word_bits_within_tol`` (position within ``tol_ft``).
 
-Studies (:func:`study_accuracy`): ``linear``/``pendulum`` channel studies on f32/fxW (same plant, same
-reference); ``network`` (two neurons, fixed T and C) on f32 and the analog circuit; ``first-order`` on the
-analog circuit unscaled (1 V per unit) and scaled by range analysis.
+The analog target (every channel on the circuit of :mod:`firmware_py.targets.analog`) is flown scaled by
+range analysis of the same reference (the report) and, under ``unscaled``, at 1 V per unit; ``rail_hits``
+counts railed node evaluations (sub-steps x elements), ``circuit`` gives the sub-steps, the network bandwidth
+lambda max tr(-T) and the largest lambda a 1 MHz op-amp realizes.
+
+Studies (:func:`study_accuracy`): ``linear``/``pendulum`` channel studies on f32/fxW/analog (same plant, same
+reference); ``network`` (two neurons, fixed T and C) on f32 and the analog circuit; ``first-order``
+(:func:`first_order_study`): the Appendix C circuit of Figure 5-1 (lambda 1, alpha 10, q0 2, period 8 s)
+with a 10 V square-wave reference, rails-free (the f64 reference of the continuous equations), unscaled
+(1 V per unit, +-10 V rails) and scaled by the loop scale from the rails-free run's node ranges.
 """
 from __future__ import annotations
 
