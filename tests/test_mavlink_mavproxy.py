@@ -32,18 +32,26 @@ def test_mavproxy_params_and_mission(tmp_path):
     wps = list(vehicle.thesis_waypoints())
     wps[1] = vehicle.Waypoint(80.0, *wps[1][1:])
     write_wpl(wp, store_to_items(vehicle.MissionStore.waypoints(wps), DEFAULT_HOME))
-    script = "\n".join(["set param_ftp 0", "param fetch", "wp load " + str(wp), "param show PF_KPSI"]) + "\n"
-    p = subprocess.Popen([MAVPROXY, f"--master=udpin:127.0.0.1:{port}", "--non-interactive", "--nowait"],
+    # --non-interactive stops MAVProxy reading stdin: keep the console, and turn MAVLink FTP off at start
+    # (--cmd) so the parameters come over the classic protocol at once
+    p = subprocess.Popen([MAVPROXY, f"--master=udpin:127.0.0.1:{port}", "--nowait", "--cmd", "set param_ftp 0"],
                          stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                          cwd=tmp_path, env=dict(os.environ, MAVLINK20="1"))
-    try:
-        time.sleep(3.0)
-        p.stdin.write(script)
+
+    def say(line):
+        p.stdin.write(line + "\n")
         p.stdin.flush()
+    try:
+        time.sleep(4.0)
+        say("wp load " + str(wp))            # one command at a time: a download during an upload aborts it
         t_end = time.monotonic() + 40
         while time.monotonic() < t_end and sim.endpoint.counts["missions_uploaded"] == 0:
             time.sleep(0.2)
         time.sleep(1.0)
+        say("wp list")
+        time.sleep(3.0)
+        say("param show PF_KPSI")
+        time.sleep(2.0)
     finally:
         p.terminate()
         try:
@@ -57,3 +65,6 @@ def test_mavproxy_params_and_mission(tmp_path):
     assert sim.endpoint.counts["missions_uploaded"] == 1, out[-3000:]
     assert [w.t_s for w in sim.mission.items] == [0, 80, 105, 200, 250]
     assert "PF_KPSI" in out, out[-3000:]
+    from firmware_py.params import PARAMS
+    assert f"Received {len(PARAMS)} parameters" in out, out[-3000:]
+    assert "Got MISSION_ACK: TYPE_MISSION: ACCEPTED" in out
