@@ -89,23 +89,38 @@ def test_fixed_saturates_never_wraps():
     assert mod.step(st, math.nan, 0.0) == st.u and st.input_rejects == 1
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("target, n", [("f64", 100_000), ("f32", 100_000), ("fx32", 5_000), ("fx16", 5_000)])
-def test_no_net_allocation(target, n):
-    img = _course_image()
+def _depth_target(target):
+    img = build_channel_image(ParamTable(), "depth", THESIS_MODELS["depth"], 0.1)
     ys, vs = _inputs(400)
     rst = record.init(build_target_image(img, "record", capacity=500))
     _drive(record, rst, ys, vs)
-    timg = build_target_image(img, target, ranges=record.signals(rst))
     mod = channel_module(target)
-    st = mod.init(timg)
+    st = mod.init(build_target_image(img, target, ranges=record.signals(rst)))
     yl, vl = [float(v) for v in ys], [float(v) for v in vs]
     for k in range(400):
         mod.step(st, yl[k], vl[k])
+    return mod, st, yl, vl
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("target", ["f64", "f32", "fx32", "fx16", "analog"])
+def test_no_net_allocation(target):
+    """Every target (the vehicle's depth channel, implicit network): 10 000 steps under tracemalloc show no
+    net growth in bytes, and 100 000 steps leave the count of live Python memory blocks unchanged (measured
+    without tracing, which would make the 100 000 fixed-point and analog steps take many minutes)."""
+    import gc
+    import sys
+    mod, st, yl, vl = _depth_target(target)
     tracemalloc.start()
     before = tracemalloc.get_traced_memory()[0]
-    for k in range(n):
+    for k in range(10_000):
         mod.step(st, yl[k % 400], vl[k % 400])
     after = tracemalloc.get_traced_memory()[0]
     tracemalloc.stop()
     assert after - before < 4096, (target, after - before)
+    gc.collect()
+    blocks0 = sys.getallocatedblocks()
+    for k in range(100_000):
+        mod.step(st, yl[k % 400], vl[k % 400])
+    gc.collect()
+    assert sys.getallocatedblocks() - blocks0 < 64, (target, sys.getallocatedblocks() - blocks0)
