@@ -111,7 +111,10 @@ def test_injection_specs_and_config_validation():
     with pytest.raises(ValueError, match="sync"):
         NodeConfig(sync="free").validate()
     with pytest.raises(ValueError, match="target"):
-        NodeConfig(target="fx8").validate()
+        NodeConfig(target="f16").validate()
+    with pytest.raises(ValueError, match="word length"):
+        NodeConfig(target="fx7").validate()
+    NodeConfig(target="fx8").validate()           # any fixed-point word of 8..32 bits
     c = NodeConfig(sync="realtime", ts=0.02, time_scale=2.0).validate()
     assert c.timeouts() == (0.005, 0.015, 0.01)
 
