@@ -105,7 +105,10 @@ def _run_nodes(args) -> int:
                        f"{100 * load.get('load_fraction_1mbit', nan):.1f} % of 1 Mbit/s")
         else:
             traffic = f"{lk.get('messages_per_s', nan):.0f} messages/s of mission time"
-        print(f"  link         {lk.get('sync')} over {lk.get('bus')}: {traffic}; latency p50/p99 "
+        bus = lk.get("bus")
+        if isinstance(bus, dict):
+            bus = " ".join(str(v) for v in (bus.get("interface"), bus.get("channel")) if v)
+        print(f"  link         {lk.get('sync')} over {bus}: {traffic}; latency p50/p99 "
               f"{(lat.get('p50_ms') or nan):.2f}/{(lat.get('p99_ms') or nan):.2f} ms; rejected {rejected}; "
               f"missed deadlines {lk.get('missed_deadlines')}")
         g = lk.get("gcs") or {}
