@@ -38,15 +38,20 @@ class Link(Protocol):
 
     name: str
 
-    def send_sensors(self, tick: int, sensors: np.ndarray) -> None: ...
+    def send_sensors(self, tick: int, sensors: np.ndarray) -> None:
+        """Plant side: publish the 14 measured values of ``tick`` (SENSOR_FIELDS order)."""
 
-    def recv_sensors(self, tick: int) -> tuple: ...
+    def recv_sensors(self, tick: int) -> tuple:
+        """Firmware side: (fresh, sensors) for ``tick``."""
 
-    def send_actuators(self, tick: int, act: np.ndarray) -> None: ...
+    def send_actuators(self, tick: int, act: np.ndarray) -> None:
+        """Firmware side: publish the 5 actuator commands of ``tick``."""
 
-    def recv_actuators(self, tick: int) -> np.ndarray: ...
+    def recv_actuators(self, tick: int) -> np.ndarray:
+        """Plant side: the actuator vector to apply from ``tick`` to ``tick + 1``."""
 
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """Release sockets, buses and files."""
 
 
 class InProcessLink:
@@ -73,6 +78,7 @@ class InProcessLink:
         self.actuator_frames = 0
 
     def send_sensors(self, tick, sensors):
+        """Copy the frame into the link buffer (then apply the optional corruption filter)."""
         self._s[:] = sensors
         self._s_tick = tick
         self.sensor_frames += 1
@@ -80,19 +86,22 @@ class InProcessLink:
             self.sensor_filter(tick, self._s)
 
     def recv_sensors(self, tick):
+        """(fresh, buffer): fresh when the frame of ``tick`` was sent and not dropped on purpose."""
         fresh = self._s_tick == tick and tick not in self.drop
         return fresh, self._s
 
     def send_actuators(self, tick, act):
+        """Copy the commands into the link buffer."""
         self._a[:] = act
         self._a_tick = tick
         self.actuator_frames += 1
 
     def recv_actuators(self, tick):
+        """The last commands sent (lockstep: those of ``tick``)."""
         return self._a
 
     def close(self):
-        pass
+        """Nothing to release in one process."""
 
 
 @dataclass
