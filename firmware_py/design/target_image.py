@@ -32,6 +32,8 @@ __all__ = ["TargetImage", "build_target_image", "derived_signals", "implicit_sig
            "MIN_WORD"]
 
 MIN_WORD, MAX_WORD = 8, 32
+#: explicit Euler/RK4 sub-steps per tick a fixed-point image may ask for (more: the channel is stiff)
+MAX_EXPLICIT_SUBSTEPS = 256
 _FLOAT = {"f64": np.float64, "f32": np.float32}
 
 
@@ -259,12 +261,9 @@ def build_target_image(channel_image, target: str, ranges: dict | None = None, w
     if substeps is None:
         substeps = max(1, int(math.ceil(lam * ts * margin * trmax / stab_target)))
     substeps = int(substeps)
-    if integrator == "euler" and substeps > 16:
-        # many Euler sub-steps: 2**k of them as k squarings of the one-sub-step affine map
-        integrator = "euler-sq"
-        substeps = 1 << int(math.ceil(math.log2(substeps)))
-    if not 1 <= substeps <= (1 << 40):
-        raise ValueError(f"sub-steps must be 1..100000, got {substeps} (lower lambda or raise stab_target)")
+    if not 1 <= substeps <= MAX_EXPLICIT_SUBSTEPS or (integrator == "implicit" and substeps > 64):
+        raise ValueError(f"{integrator} integration needs {substeps} sub-steps per tick on this channel (lambda |T| Ts "
+                         f"is large: a stiff channel); use the implicit integrator, which is stable with one")
     h = ts / substeps
     if integrator == "implicit":
         imp = implicit_signals(sig, lam * h)

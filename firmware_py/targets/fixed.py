@@ -22,13 +22,13 @@ import numpy as np
 
 from fixedpoint import OverflowCounters, QFormat, Quantizer
 
-from ._fxkern import MatMat, MatVec, Terms
+from ..dac.channel import FAULT_INPUT, FAULT_OUTPUT, reset_outputs
+
+from ._fxkern import MatVec, Terms
 from .float_channel import SIGNALS
 
 __all__ = ["FixedChannelState", "init", "reset", "step", "FAULT_INPUT", "FAULT_OUTPUT"]
 
-FAULT_INPUT = 1
-FAULT_OUTPUT = 2
 TARGET = "fx"
 
 
@@ -146,33 +146,6 @@ class FixedChannelState:
             self.Li = [[0] * npar for _ in range(npar)]
             self.Di = [0] * npar
             self.xi = [0] * npar
-        # 'euler-sq': 2**k Euler sub-steps as k squarings of G = [[I + lam h T, lam h C], [0, 1]]
-        self.squaring = timg.integrator == "euler-sq"
-        na = npar + 1
-        f_g = np.zeros((na, na), np.int64)
-        # I + lam h T is symmetric with eigenvalues in (0, 1] (stable sub-step), so every power has |entries| <= 1
-        f_g[:npar, :npar] = w - 2
-        # affine column theta_new - G^N theta: bounded by twice the largest theta range, any component
-        f_g[:npar, npar] = int(fth.min()) - 1
-        f_g[npar, :] = 0
-        self.g = i64((na, na))
-        self.g[npar, npar] = 1
-        self.g_tl, self.g_col = self.g[:npar, :npar], self.g[:npar, npar]
-        self.eye = np.eye(npar, dtype=np.int64)
-        self.k_gtl = Terms(f_g[:npar, :npar], [(F["T"], cf("c1"), w, w), (0, 0, 2, 2)], w, (npar, npar))
-        self.k_gcol = Terms(f_g[:npar, npar], [(F["C"], cf("c1"), w, w)], w, (npar,))
-        self.tu_view, self.cu_view = self.tc_aug[:, :npar], self.tc_aug[:, npar]
-        self.ops_gtl = (self.tu_view, self.c1, self.eye, self.one)
-        self.ops_gcol = (self.cu_view, self.c1)
-        self.g2 = i64((na, na))
-        g_max = np.full((na, na), 1 << (w - 1), dtype=object)
-        g_max[npar, :] = 0
-        g_max[npar, npar] = 1                            # the constant last row [0 ... 0 1]
-        self.mm = MatMat(f_g, f_g, f_g, w, w, w, g_max, g_max)
-        self.g3a, self.g3b = self.g[:, :, None], self.g[None, :, :]
-        self.n_square = int(round(math.log2(max(1, int(timg.substeps))))) if self.squaring else 0
-        self.g_rows = self.g[:npar, :]
-        self.mv_apply = MatVec(f_g[:npar, :], np.concatenate([fth, [0]]), fth, w, w, w)
         self.substeps = int(timg.substeps)
         self.saturating = spec.neuron == "saturation" and math.isfinite(spec.maxval)
         self.maxval = cr("maxval")
@@ -220,20 +193,7 @@ def reset(state: FixedChannelState) -> None:
     state.theta_raw[...] = state.theta0_raw
     np.multiply(state.theta_raw, state.theta_scale, out=state.theta)
     state.overflow.reset()
-    state.tick = 0
-    state.first = True
-    state.u = 0.0 if state.u_min <= 0.0 <= state.u_max else state.u_min
-    state.u_raw = state.u
-    state.x = 0.0
-    state.y_model = 0.0
-    state.track_err = 0.0
-    state.sat = 0
-    state.faults = 0
-    state.input_rejects = 0
-    state.output_rejects = 0
-    state.gp_bound_hits = 0
-    state.sat_freezes = 0
-    state.adapt_ticks = 0
+    reset_outputs(state)
 
 
 def _quantize(q, value: float, buf, out, counter) -> None:
@@ -352,17 +312,6 @@ def _hopfield(st) -> None:
     k = st.k
     if st.implicit:
         _implicit(st)
-        return
-    if st.squaring:
-        st.k_gtl(st.ops_gtl, st.g_tl, c["dtheta"])
-        st.k_gcol(st.ops_gcol, st.g_col, c["dtheta"])
-        for _ in range(st.n_square):
-            st.mm(st.g3a, st.g3b, st.g2, c["dtheta"])
-            st.g[...] = st.g2
-        st.mv_apply(st.g_rows, st.th_aug, st.k[0], c["theta"])
-        st.theta_raw[...] = st.k[0]
-        if st.saturating:
-            np.clip(st.theta_raw, st.nmaxval, st.maxval, out=st.theta_raw)
         return
     for _ in range(st.substeps):
         st.mv_dth(st.tc_aug, st.th_aug, k[0], c["dtheta"])
