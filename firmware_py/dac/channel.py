@@ -89,22 +89,48 @@ def reset(state: ChannelState) -> None:
               state.t_used, state.c_used):
         a[...] = 0
     state.est_mod.reset(state.est)
-    state.tick = 0
-    state.first = True
     state.y_prev = 0.0
     state.v_prev = 0.0
+    reset_outputs(state)
+
+
+def reset_outputs(state) -> None:
+    """The scalar outputs and counters every channel target shares, back to their reset values.
+
+    u starts at 0 when the actuator range holds it (else at u_min); ``sat`` is +1 saturated high, -1 low,
+    0 not; ``faults`` the bit set of FAULT_* seen since reset.
+    """
+    state.tick = 0
+    state.first = True
     state.u = 0.0 if state.u_min <= 0.0 <= state.u_max else state.u_min
     state.u_raw = state.u
     state.x = 0.0
     state.y_model = 0.0
     state.track_err = 0.0
-    state.sat = 0                # +1 saturated high, -1 low, 0 not
-    state.faults = 0             # bit set of FAULT_* seen since reset
+    state.sat = 0
+    state.faults = 0
     state.input_rejects = 0
     state.output_rejects = 0
     state.gp_bound_hits = 0
     state.sat_freezes = 0
     state.adapt_ticks = 0
+
+
+def saturate_output(state, u_raw: float, u_prev: float) -> float:
+    """Actuator limits on a float control: a non-finite u_raw repeats u_prev (FAULT_OUTPUT, counted); sets
+    ``state.sat`` and returns u within [u_min, u_max]. Shared by the float and analog targets."""
+    if not math.isfinite(u_raw):
+        state.faults |= FAULT_OUTPUT
+        state.output_rejects += 1
+        u_raw = u_prev
+    if u_raw > state.u_max:
+        state.sat = 1
+        return state.u_max
+    if u_raw < state.u_min:
+        state.sat = -1
+        return state.u_min
+    state.sat = 0
+    return u_raw
 
 
 def _filter(phi, g_prev, g_now, x, tmp, w_prev, w_now) -> None:
@@ -198,16 +224,9 @@ def step(state: ChannelState, y: float, v: float, adapt: bool = True) -> float:
             state.adapt_ticks += 1
     # 5b. control law (eq. 4-3 with the p*(0) reference scaling) and saturation
     u_raw = _control(state, v)
+    u = saturate_output(state, u_raw, u_prev)
     if not math.isfinite(u_raw):
-        state.faults |= FAULT_OUTPUT
-        state.output_rejects += 1
-        u_raw = u_prev
-    if u_raw > state.u_max:
-        u, state.sat = state.u_max, 1
-    elif u_raw < state.u_min:
-        u, state.sat = state.u_min, -1
-    else:
-        u, state.sat = u_raw, 0
+        u_raw = u_prev          # counted by saturate_output; telemetry keeps the value actually used
     # 6. reference model p*(0)/p*(s), ZOH in v
     _filter(state.m_phi, state.m_g, state.m_g, state.m, state.tmp_m, state.v_prev, 0.0)
     state.y_model = float(state.pstar0) * float(state.m[-1])

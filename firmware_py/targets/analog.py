@@ -47,11 +47,11 @@ import numpy as np
 
 from fixedpoint import OverflowCounters, analog_scales
 
+from ..dac.channel import FAULT_INPUT, FAULT_OUTPUT, reset_outputs, saturate_output
+
 __all__ = ["AnalogOptions", "rail", "multiply", "network_derivatives", "first_order_derivatives",
            "loop_scale", "FO_NODES", "first_order_nodes", "init", "design_channel"]
 
-FAULT_INPUT = 1
-FAULT_OUTPUT = 2
 TARGET = "analog"
 
 
@@ -391,22 +391,9 @@ def reset(state) -> None:
         arr[...] = 0.0
     st.theta[...] = st.theta0
     st.overflow.reset()
-    st.tick = 0
-    st.first = True
     st.y_prev = 0.0
     st.v_prev = 0.0
-    st.u = 0.0 if st.u_min <= 0.0 <= st.u_max else st.u_min
-    st.u_raw = st.u
-    st.x = 0.0
-    st.y_model = 0.0
-    st.track_err = 0.0
-    st.sat = 0
-    st.faults = 0
-    st.input_rejects = 0
-    st.output_rejects = 0
-    st.gp_bound_hits = 0
-    st.sat_freezes = 0
-    st.adapt_ticks = 0
+    reset_outputs(st)
 
 
 def _clamp(st, arr, lim, idx) -> None:
@@ -618,16 +605,9 @@ def step(state, y, v, adapt=True):
         else:
             st.adapt_ticks += 1
     u_raw = _control(st, v, st.theta)
+    u = saturate_output(st, u_raw, u_prev)
     if not math.isfinite(u_raw):
-        st.faults |= FAULT_OUTPUT
-        st.output_rejects += 1
         u_raw = u_prev
-    if u_raw > st.u_max:
-        u, st.sat = st.u_max, 1
-    elif u_raw < st.u_min:
-        u, st.sat = st.u_min, -1
-    else:
-        u, st.sat = u_raw, 0
     st.y_model = _r(st, st.pstar0 * float(st.m[st.nm - 1]), st.lim_ym, ci["y_model"])
     st.track_err = y - st.y_model
     st.u_raw = u_raw
