@@ -273,16 +273,19 @@ class PlantCanEndpoint(_Endpoint):
         self.t_actuators_done = time.perf_counter()
         return True
 
-    def drain(self, timeout: float = 0.0, max_frames: int = 100000) -> int:
-        """Feed every frame already waiting (first wait up to ``timeout``)."""
+    def drain(self, timeout: float = 0.0, max_frames: int = 100000, quiet_s: float = 0.0,
+              max_s: float = 1.0) -> int:
+        """Feed every frame waiting: the first wait up to ``timeout``, then until the bus has been quiet for
+        ``quiet_s`` (0: only what is already there), at most ``max_s`` in all."""
         n = 0
+        t_end = time.perf_counter() + max_s
         msg = self._recv(timeout)
         while msg is not None:
             self.rx.feed(msg)
             n += 1
-            if n >= max_frames:
+            if n >= max_frames or time.perf_counter() >= t_end:
                 break
-            msg = self._recv(0.0)
+            msg = self._recv(quiet_s)
         return n
 
 

@@ -265,13 +265,15 @@ class PlantMavlinkNode(_Node):
             if rem <= 0:
                 return False
 
-    def drain(self, timeout: float = 0.0, max_frames: int = 100000) -> int:
+    def drain(self, timeout: float = 0.0, max_frames: int = 100000, quiet_s: float = 0.0, max_s: float = 1.0) -> int:
+        """Feed what is waiting: first wait ``timeout``, then until quiet for ``quiet_s``, at most ``max_s``."""
         n = 0
+        t_end = time.perf_counter() + max_s
         m = self._recv(timeout)
-        while m is not None and n < max_frames:
+        while m is not None and n < max_frames and time.perf_counter() < t_end:
             self._feed(m)
             n += 1
-            m = self._recv(0.0)
+            m = self._recv(quiet_s)
         return n
 
     def result_extra(self) -> dict:

@@ -185,8 +185,9 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
             flush_prev()
             ep.send_stop(n)
             status, reason = 0, f"run complete: {n} ticks"
-        # collect the last status/theta frames still on their way
-        ep.drain(timeout=0.05 if status == 0 else 0.0)
+        # collect the last status/theta frames still on their way: until the bus is quiet for 50 ms (under
+        # load the firmware's last frames can trail its actuators by more than one short wait)
+        ep.drain(timeout=0.05 if status == 0 else 0.0, quiet_s=0.05 if status == 0 else 0.0)
         ep.flush_log()
     except BusLost as exc:
         reason = f"{exc} (after tick {k_done - 1})" if k_done else str(exc)
