@@ -46,9 +46,10 @@ def test_f32_target_is_the_reference_code_in_float32():
     ys, vs = _inputs(300)
     mod = channel_module("f32")
     u1, th1 = _drive(mod, mod.init(build_target_image(img, "f32")), ys, vs)
-    st = dac.init(img, dtype=np.float32)
+    st = dac.init(img, dtype=np.float32, compensated_tc=True)
     u2 = np.array([dac.step(st, float(y), float(v)) for y, v in zip(ys, vs)])
     assert np.array_equal(u1, u2)
+    assert st.tc_hi.dtype == np.float32 and st.tc_lo.dtype == np.float32 and np.any(st.tc_lo != 0)
     u64, _ = _drive(channel_module("f64"), channel_module("f64").init(img), ys, vs)
     assert np.max(np.abs(u1 - u64)) < 1e-4 * max(1.0, np.max(np.abs(u64)))
 

@@ -7,7 +7,9 @@ the last tick:
 2. Regressor (eq. 3-12): phi = [s^(N-1) y_f .. y_f, s^(N-1) u_f .. u_f, y], x = q(s) u_f,
    so that x = theta' phi holds for the plant whatever the control (eq. 2-15 filtered by 1/(p* q)).
 3. Weight filter alpha/(s+alpha) (eq. 3-11): T <- e T - (1-e) phi phi', C <- e C + (1-e) x phi,
-   optionally held for ``tc_hold_ticks`` (the thesis's ZOH of T and C).
+   optionally held for ``tc_hold_ticks`` (the thesis's ZOH of T and C). With ``compensated_tc`` (the
+   ``f32`` target) T and C are kept as unevaluated sums hi + lo of two words of the dtype (double-word
+   arithmetic, error-free transforms): the estimator uses hi, the accumulation keeps ~2x the mantissa.
 4. Estimator (Hopfield or RLS) updates theta; the g_p bound keeps |g_p| >= beta |g_p_hat| with the sign
    of g_p_hat (ch. IV.B).
 5. Control-law filters 1/q (eq. 4-3) and u_k = h' xq_y + k' xq_u + g_p p*(0) v_k, saturated.
@@ -34,7 +36,7 @@ FAULT_OUTPUT = 2
 class ChannelState:
     """Preallocated state of one DAC channel for one image, in ``dtype`` arithmetic."""
 
-    def __init__(self, image, dtype=np.float64):
+    def __init__(self, image, dtype=np.float64, compensated_tc=False):
         self.image = image
         self.dtype = dtype
         n, nf, npar = image.n_order, image.n_filter, image.n_params
@@ -64,8 +66,18 @@ class ChannelState:
         self.xq_u = np.zeros(n, dtype=dtype)
         self.m = np.zeros(max(1, n - image.m_zeros), dtype=dtype)
         self.phi = np.zeros(npar, dtype=dtype)
-        self.t_mat = np.zeros((npar, npar), dtype=dtype)
-        self.c_vec = np.zeros(npar, dtype=dtype)
+        # T and C packed in one buffer [T row-major, C] so the double-word update runs once over both
+        npk = npar * npar + npar
+        self.tc_hi = np.zeros(npk, dtype=dtype)
+        self.t_mat = self.tc_hi[:npar * npar].reshape(npar, npar)     # views into tc_hi
+        self.c_vec = self.tc_hi[npar * npar:]
+        self.compensated_tc = bool(compensated_tc)
+        self.tc_lo = np.zeros(npk, dtype=dtype)       # low words (stay zero unless compensated)
+        self.tc_inc = np.zeros(npk, dtype=dtype)      # this tick's increment [-g phi phi', g x phi]
+        self.inc_t = self.tc_inc[:npar * npar].reshape(npar, npar)
+        self.inc_c = self.tc_inc[npar * npar:]
+        self.ds_tmp = np.zeros((4, npk), dtype=dtype)
+        self.decay_hi, self.decay_lo = _split(self.tc_decay)
         self.t_used = np.zeros((npar, npar), dtype=dtype)
         self.c_used = np.zeros(npar, dtype=dtype)
         self.outer = np.zeros((npar, npar), dtype=dtype)
@@ -78,14 +90,17 @@ class ChannelState:
         reset(self)
 
 
-def init(image, dtype=np.float64) -> ChannelState:
-    """Allocate every buffer of a channel for ``image`` once (firmware ``init``)."""
-    return ChannelState(image, dtype)
+def init(image, dtype=np.float64, compensated_tc: bool = False) -> ChannelState:
+    """Allocate every buffer of a channel for ``image`` once (firmware ``init``).
+
+    ``compensated_tc``: accumulate T and C in double-word arithmetic of ``dtype`` (see :func:`_weight_filter_dw`).
+    """
+    return ChannelState(image, dtype, compensated_tc)
 
 
 def reset(state: ChannelState) -> None:
     """Zero the filters and T, C; theta back to theta0; counters cleared."""
-    for a in (state.w_y, state.w_u, state.xq_y, state.xq_u, state.m, state.phi, state.t_mat, state.c_vec,
+    for a in (state.w_y, state.w_u, state.xq_y, state.xq_u, state.m, state.phi, state.tc_hi, state.tc_lo,
               state.t_used, state.c_used):
         a[...] = 0
     state.est_mod.reset(state.est)
@@ -145,6 +160,64 @@ def _filter(phi, g_prev, g_now, x, tmp, w_prev, w_now) -> None:
         x += tmp
 
 
+def _split(value):
+    """Dekker's split of a scalar of a float dtype into hi + lo, each with half the mantissa (exact)."""
+    dt = type(value)
+    factor = dt(2.0 ** ((np.finfo(dt).nmant + 2) // 2) + 1.0)     # 4097 for float32, 2^27 + 1 for float64
+    c = factor * value
+    hi = c - (c - value)
+    return dt(hi), dt(value - hi)
+
+
+def _weight_filter_dw(state: ChannelState, phi, x) -> None:
+    """Eq. 3-11 on double-word T and C: (hi, lo) <- decay (hi + lo) + increment, in the state's dtype only.
+
+    The increment [-g phi phi', g x phi] is rounded once per element (relative error <= 2 eps, about
+    g = 1 - decay of the storage's rounding, which this removes). decay * hi is formed exactly by Dekker's
+    two-product (decay pre-split; hi split with the 2^ceil(p/2) + 1 factor), the sum by Knuth's two-sum,
+    then hi, lo are renormalized (fast two-sum). Needs round-to-nearest IEEE arithmetic and no overflow
+    (|T| far below the dtype's max / 4097); nothing saturates. 27 array operations, no allocation.
+    """
+    np.outer(phi, phi, out=state.inc_t)
+    state.inc_t *= -state.tc_gain
+    np.multiply(phi, state.tc_gain * x, out=state.inc_c)
+    hi, lo, inc = state.tc_hi, state.tc_lo, state.tc_inc
+    a, b, p, err = state.ds_tmp
+    dh, dl, decay = state.decay_hi, state.decay_lo, state.tc_decay
+    # split hi -> a + b
+    np.multiply(hi, _SPLIT[state.dtype], out=a)
+    np.subtract(a, hi, out=b)
+    np.subtract(a, b, out=a)
+    np.subtract(hi, a, out=b)
+    # p + err = decay * hi exactly
+    np.multiply(hi, decay, out=p)
+    np.multiply(a, dh, out=err)
+    err -= p
+    np.multiply(a, dl, out=a)
+    err += a
+    np.multiply(b, dh, out=a)
+    err += a
+    np.multiply(b, dl, out=a)
+    err += a
+    np.multiply(lo, decay, out=a)       # the low word's share, rounded (second-order)
+    err += a
+    # s + e2 = p + inc exactly; s -> a
+    np.add(p, inc, out=a)
+    np.subtract(a, p, out=b)            # b = s - p
+    np.subtract(a, b, out=lo)           # lo used as scratch: s - b
+    np.subtract(p, lo, out=p)           # p - (s - b)
+    np.subtract(inc, b, out=b)          # inc - b
+    p += b
+    err += p
+    # renormalize: hi + lo = s + err, |lo| <= ulp(hi)/2
+    np.add(a, err, out=hi)
+    np.subtract(hi, a, out=b)
+    np.subtract(err, b, out=lo)
+
+
+_SPLIT = {np.float32: np.float32(4097.0), np.float64: np.float64(134217729.0)}
+
+
 def _control(state: ChannelState, v) -> float:
     n = state.n
     th = state.theta
@@ -187,13 +260,16 @@ def step(state: ChannelState, y: float, v: float, adapt: bool = True) -> float:
     x = float(state.q_coef @ state.w_u[nf - n - 1:])
     state.x = x
     # 3. weight filter for T and C  (eq. 3-11)
-    np.outer(phi, phi, out=state.outer)
-    state.outer *= state.tc_gain
-    state.t_mat *= state.tc_decay
-    state.t_mat -= state.outer
-    np.multiply(phi, state.tc_gain * x, out=state.tmp_p)
-    state.c_vec *= state.tc_decay
-    state.c_vec += state.tmp_p
+    if state.compensated_tc:
+        _weight_filter_dw(state, phi, x)
+    else:
+        np.outer(phi, phi, out=state.outer)
+        state.outer *= state.tc_gain
+        state.t_mat *= state.tc_decay
+        state.t_mat -= state.outer
+        np.multiply(phi, state.tc_gain * x, out=state.tmp_p)
+        state.c_vec *= state.tc_decay
+        state.c_vec += state.tmp_p
     if state.tick % state.tc_hold == 0:
         state.t_used[...] = state.t_mat
         state.c_used[...] = state.c_vec

@@ -26,9 +26,10 @@ def _channel_image(image):
     return getattr(image, "channel", image)
 
 
-def init_dtype(image, dtype):
-    """Allocate a float channel for a TargetImage (or a plain ChannelImage) in ``dtype``."""
-    st = _ch.init(_channel_image(image), dtype=dtype)
+def init_dtype(image, dtype, compensated_tc: bool = False):
+    """Allocate a float channel for a TargetImage (or a plain ChannelImage) in ``dtype``; ``compensated_tc``
+    keeps T and C in double-word arithmetic (see :func:`firmware_py.dac.channel.init`)."""
+    st = _ch.init(_channel_image(image), dtype=dtype, compensated_tc=compensated_tc)
     st.overflow = OverflowCounters(SIGNALS)
     st.target = "f64" if dtype == np.float64 else "f32"
     return st
