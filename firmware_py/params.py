@@ -88,7 +88,8 @@ PARAMS = (
     _p("ACT_RPM_MAX", "RPM", 200.0, 1500.0, 750.0, "shaft speed maximum", True),
     # adaptation
     _p("ADP_MIN_SPEED", "ft/s", 0.0, 5.0, 1.0, "no adaptation below this surge speed (ch. IV.D.3)"),
-    _p("ADP_SAT_FREEZE", "bool", 0, 1, 1, "suppress updates that push a saturated actuator further", True),
+    _p("ADP_SAT_FREEZE", "bool", 0, 1, 0, "suppress updates that push a saturated actuator further "
+       "(not in the thesis; a discontinuous adaptation law)", True),
     _p("ADP_INTEGRATOR", "enum", 0, 1, 1, "Hopfield integration over Ts: 0 exact (matrix exponential), "
        "1 implicit (backward-Euler sub-steps; every target)", True),
     _p("ADP_SUBSTEPS", "1", 1, 64, 1, "Hopfield sub-steps per tick for the implicit integrator", True),
