@@ -35,12 +35,16 @@ MIN_WORD, MAX_WORD = 8, 32
 #: explicit Euler/RK4 sub-steps per tick a fixed-point image may ask for (more: the channel is stiff)
 MAX_EXPLICIT_SUBSTEPS = 256
 _FLOAT = {"f64": np.float64, "f32": np.float32}
+#: native (C) float targets: float images like their Python counterpart (firmware_py.targets.native)
+_NATIVE_FLOAT = {"c-f32": np.float32}
 
 
 def parse_target(target: str):
     """('float', dtype) | ('fixed', word_bits) | ('analog', None) | ('record', None); ValueError if unknown."""
     if target in _FLOAT:
         return "float", _FLOAT[target]
+    if target in _NATIVE_FLOAT:
+        return "float", _NATIVE_FLOAT[target]
     if target in ("analog", "record"):
         return target, None
     m = re.fullmatch(r"fx(\d+)", str(target))
@@ -49,7 +53,7 @@ def parse_target(target: str):
         if not MIN_WORD <= w <= MAX_WORD:
             raise ValueError(f"fixed-point word length must be {MIN_WORD}..{MAX_WORD} bits, got {w} ({target!r})")
         return "fixed", w
-    raise ValueError(f"target must be f64, f32, fx<8..32> (fx32, fx16) or analog, not {target!r}")
+    raise ValueError(f"target must be f64, f32, fx<8..32> (fx32, fx16), analog or c-f32, not {target!r}")
 
 
 @dataclass(frozen=True, eq=False)

@@ -12,6 +12,7 @@ Images come from :func:`firmware_py.design.target_image.build_target_image`.
 ``fxW``       integer state, W-bit words (8..32), per-element Q formats from range analysis (:mod:`.fixed`)
 ``analog``    continuous circuit: integrators, filters, AD534 multipliers, +-10 V rails (:mod:`.analog`)
 ``record``    f64 reference that logs every signal for range analysis (:mod:`.record`)
+``c-f32``     the ``f32`` step code compiled from C (``firmware_py/c/``, gcc; :mod:`.native`)
 ============  ===========================================================================================
 """
 from __future__ import annotations
@@ -23,6 +24,8 @@ __all__ = ["TARGETS", "channel_module", "register_channel_module", "parse_target
 #: the named targets (``fxW`` accepts any W in 8..32)
 TARGETS = ("f64", "f32", "fx32", "fx16", "analog")
 _EXTRA = {}
+#: targets whose step code is C (compiled on first use, :mod:`.native`); not in TARGETS (they need gcc)
+_NATIVE = ("c-f32",)
 
 
 def parse_target(target: str):
@@ -37,9 +40,12 @@ def register_channel_module(name: str, module) -> None:
 
 
 def channel_module(target: str):
-    """The channel step module of ``target`` ('f64', 'f32', 'fx32', 'fx16', 'fxW', 'analog', 'record')."""
+    """The channel step module of ``target`` ('f64', 'f32', 'fx32', 'fx16', 'fxW', 'analog', 'record', 'c-f32')."""
     if target in _EXTRA:
         return _EXTRA[target]
+    if target in _NATIVE:
+        from .native import channel_module as _native_module
+        return _native_module(target)
     kind, _ = parse_target(target)
     name = {"float": target, "fixed": "fixed", "analog": "analog", "record": "record"}[kind]
     return importlib.import_module(f"{__name__}.{name}")
