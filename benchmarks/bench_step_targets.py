@@ -1,6 +1,7 @@
 """Step time per target: one DAC channel (course) and the whole vehicle (3 channels + path follower), against
 the f64 target with exact integration (``f64-exact``, ADP_INTEGRATOR = 0), measured in the same run; ``f64`` is
-the default implicit network every other target shares. Prints one JSON object.
+the default implicit network every other target shares; ``c-f32`` is the f32 step code compiled from C
+(:mod:`firmware_py.targets.native`, ctypes call included). Prints one JSON object.
 
 Ranges for the fixed-point targets come from a 300-tick f64 reference flight of the waypoint mission.
 """
@@ -17,7 +18,10 @@ from firmware_py.targets import channel_module, record
 from hil_bridge.scenarios import accuracy
 from hil_bridge.scenarios.missions import build_mission, mission_params
 
-TARGETS = ("f64-exact", "f64", "f32", "fx32", "fx16")
+TARGETS = ("f64-exact", "f64", "f32", "fx32", "fx16", "c-f32")
+#: the fast targets: more repetitions
+_FAST = ("f64", "f32", "f64-exact")
+_NATIVE = ("c-f32",)
 
 
 def _time(fn, n):
@@ -58,7 +62,7 @@ def main():
                 i = k[0] % 200
                 mod.step(st, ys[i], vs[i])
                 k[0] += 1
-            n = 2000 if tg in ("f64", "f32", "f64-exact") else (300 if ch == "course" else 30)
+            n = 50_000 if tg in _NATIVE else 2000 if tg in _FAST else (300 if ch == "course" else 30)
             out["channel_us"].setdefault(tg, {})[ch] = _time(one, n)
         fw = vehicle.init(img)
         act = np.zeros(5)
@@ -71,10 +75,13 @@ def main():
         def vstep():
             vehicle.step(fw, sens[1 + j[0] % 299], True, act)
             j[0] += 1
-        out["vehicle_us"][tg] = _time(vstep, 1000 if tg in ("f64", "f32", "f64-exact") else 20)
+        out["vehicle_us"][tg] = _time(vstep, 20_000 if tg in _NATIVE else 1000 if tg in _FAST else 20)
     base = out["vehicle_us"]["f64-exact"]
     out["vehicle_speedup_vs_f64_exact"] = {t: base / v for t, v in out["vehicle_us"].items()}
     out["goal"] = "vehicle step f32/fx32 >= 20x faster than f64-exact and f32 < 30 us"
+    # the vehicle step without the three channel steps (path follower, checks, telemetry): the Python floor
+    for tg in _NATIVE:
+        out.setdefault("vehicle_minus_channels_us", {})[tg] = out["vehicle_us"][tg] - sum(out["channel_us"][tg].values())
     print(json.dumps(out, indent=1))
 
 

@@ -252,7 +252,7 @@ _STEP_F32 = None
 
 def step_f32(state: F32ChannelState, y: float, v: float, adapt: bool = True) -> float:
     """One channel step in C (see :func:`firmware_py.dac.channel.step`); returns the saturated control."""
-    return _STEP_F32(state._ptr, y, v, adapt)
+    return _STEP_F32(state, y, v, adapt)      # a Structure for a POINTER argtype: passed by reference, fastest
 
 
 class _ChannelModule:
