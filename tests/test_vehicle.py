@@ -262,3 +262,45 @@ def test_step_allocates_nothing_after_warm_up():
     assert fw.mode == V.Mode.MISSION
     # a leak of even one small object per step would be >= 10000 * 16 bytes; allow tracemalloc bookkeeping
     assert now - base < 4096, f"net growth {now - base} bytes over 10000 steps"
+
+
+def _sensor_fault_oracle(p, s):
+    """The SNS_* rules written out from the parameter table (independent of the firmware's fast path)."""
+    g = p.get
+    if not all(math.isfinite(float(x)) for x in s):
+        return int(V.Fault.SENSOR_NONFINITE)
+    bad = (any(abs(s[i]) > g("SNS_SPEED_MAX") for i in (0, 1, 2))
+           or any(abs(s[i]) > g("SNS_RATE_MAX") for i in (3, 4, 5, 13))
+           or abs(s[6]) > g("SNS_POS_MAX") or abs(s[7]) > g("SNS_POS_MAX")
+           or not g("SNS_DEPTH_MIN") <= s[8] <= g("SNS_DEPTH_MAX")
+           or abs(s[9]) > g("SNS_TILT_MAX") or abs(s[10]) > g("SNS_TILT_MAX")
+           or abs(s[11]) > 1e4 or abs(s[12]) > g("SNS_ZDOT_MAX"))
+    return int(V.Fault.SENSOR_RANGE) if bad else 0
+
+
+def _limit_of(p, i):
+    g = p.get
+    return {0: g("SNS_SPEED_MAX"), 1: g("SNS_SPEED_MAX"), 2: g("SNS_SPEED_MAX"), 3: g("SNS_RATE_MAX"),
+            4: g("SNS_RATE_MAX"), 5: g("SNS_RATE_MAX"), 6: g("SNS_POS_MAX"), 7: g("SNS_POS_MAX"),
+            8: g("SNS_DEPTH_MAX"), 9: g("SNS_TILT_MAX"), 10: g("SNS_TILT_MAX"), 11: 1e4, 12: g("SNS_ZDOT_MAX"),
+            13: g("SNS_RATE_MAX")}[i]
+
+
+# a usable frame with a few elements moved onto, just inside or just outside their limit (or non-finite)
+_EDITS = st.lists(st.tuples(st.integers(0, 13), st.sampled_from([0.5, 1.0 - 1e-12, 1.0, 1.0 + 1e-12, 2.0, -1.0,
+                                                               -(1.0 + 1e-12), math.inf, -math.inf, math.nan])),
+                  min_size=0, max_size=3)
+
+
+@settings(max_examples=400, deadline=None)
+@given(_EDITS)
+def test_property_sensor_check_matches_the_written_rules(edits):
+    fw, p = _fw()
+    vals = [1.0, 0.1, 0.1, 0.01, 0.01, 0.01, 10.0, -10.0, 5.0, 0.05, -0.05, 1.0, 0.2, 0.01]
+    for i, k in edits:
+        lim = _limit_of(p, i)
+        vals[i] = k * lim if math.isfinite(k) else k
+        if i == 8 and k == -1.0:
+            vals[i] = p.get("SNS_DEPTH_MIN") - 1e-9
+    s = np.array(vals, dtype=float)
+    assert V.firmware._check_sensors(fw, s) == _sensor_fault_oracle(p, vals)

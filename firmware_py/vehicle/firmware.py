@@ -83,6 +83,13 @@ class Fault(enum.IntFlag):
     CHANNEL = 32           # a DAC channel produced a non-finite control (active until reset)
 
 
+# plain ints for the step's hot path (IntFlag operators run Python code; the state keeps plain int bit sets)
+_F_LOSS, _F_STALE, _F_NONFINITE, _F_RANGE, _F_CHANNEL = (int(Fault.SENSOR_LOSS), int(Fault.SENSOR_STALE),
+                                                         int(Fault.SENSOR_NONFINITE), int(Fault.SENSOR_RANGE),
+                                                         int(Fault.CHANNEL))
+_NOT_LOSS = ~_F_LOSS
+
+
 _T = []
 
 
@@ -122,6 +129,14 @@ _REBUILD = np.array([p.rebuild for p in PARAMS])
 _CH_TELEM = (("crs", "course"), ("dep", "depth"), ("spd", "surge"))
 
 
+def _float_target(target: str) -> bool:
+    from ..design.target_image import parse_target
+    try:
+        return parse_target(target)[0] == "float"
+    except ValueError:
+        return False
+
+
 class VehicleState:
     """Preallocated firmware state for one :class:`~firmware_py.design.vehicle_image.VehicleImage`."""
 
@@ -149,6 +164,13 @@ class VehicleState:
         self.out = np.zeros(len(ACTUATOR_FIELDS), dtype=dt)     # last actuator outputs
         self.telemetry = np.zeros(len(TELEMETRY_FIELDS), dtype=np.float64)
         self._img_vals = np.array(image.param_values, dtype=np.float64)
+        self.sns_lim = np.zeros(len(SENSOR_FIELDS))
+        self.sns_abs = np.zeros(len(SENSOR_FIELDS))
+        self.sns_ok = np.zeros(len(SENSOR_FIELDS), dtype=bool)
+        # overflow counters that can count: the float targets' are structurally zero (IEEE floats do not
+        # saturate), so the telemetry sums only the fixed-point and analog ones
+        self._ovf_counts = tuple(c.overflow.counts for c in self.ch.values()
+                                 if getattr(c, "overflow", None) is not None and not _float_target(image.target))
         self._pull_params()
         reset(self)
 
@@ -179,6 +201,12 @@ class VehicleState:
         self.sns_speed, self.sns_rate, self.sns_pos = g("SNS_SPEED_MAX"), g("SNS_RATE_MAX"), g("SNS_POS_MAX")
         self.sns_zmin, self.sns_zmax = g("SNS_DEPTH_MIN"), g("SNS_DEPTH_MAX")
         self.sns_tilt, self.sns_zdot = g("SNS_TILT_MAX"), g("SNS_ZDOT_MAX")
+        # |sensor| limits in SENSOR_FIELDS order for the sensor check's fast path (depth: its own window;
+        # psi: 1e4 rad, a wrapped-angle sanity bound); clipped to the largest double so inf never passes
+        big = float(np.finfo(np.float64).max)
+        lims = (self.sns_speed,) * 3 + (self.sns_rate,) * 3 + (self.sns_pos,) * 2 + (big,) + \
+               (self.sns_tilt,) * 2 + (1e4, self.sns_zdot, self.sns_rate)
+        self.sns_lim[...] = [min(float(x), big) for x in lims]
         self.param_version = self.params.version
         # rebuild parameters differing from the channel images' snapshot
         self.rebuild_pending = bool(np.any(_REBUILD & (v != self._img_vals)))
@@ -240,25 +268,32 @@ def _safe_outputs(st) -> None:
 
 def _check_sensors(st, s) -> int:
     """0 if the frame is usable, else the fault bit (non-finite or out of range)."""
+    # fast path: |s| <= limit element-wise (NaN and inf fail: the limits are finite) and the depth window
+    np.abs(s, out=st.sns_abs)
+    np.less_equal(st.sns_abs, st.sns_lim, out=st.sns_ok)
+    z = float(s[8])
+    if st.sns_ok.all() and st.sns_zmin <= z <= st.sns_zmax:
+        return 0
+    # slow path: which fault (the first failing check, in this order)
     for i in range(14):
         if not math.isfinite(float(s[i])):
-            return Fault.SENSOR_NONFINITE
+            return _F_NONFINITE
     sp, ra = st.sns_speed, st.sns_rate
     for i in (0, 1, 2):
         if abs(float(s[i])) > sp:
-            return Fault.SENSOR_RANGE
+            return _F_RANGE
     for i in (3, 4, 5, 13):
         if abs(float(s[i])) > ra:
-            return Fault.SENSOR_RANGE
+            return _F_RANGE
     if abs(float(s[6])) > st.sns_pos or abs(float(s[7])) > st.sns_pos:
-        return Fault.SENSOR_RANGE
+        return _F_RANGE
     z = float(s[8])
     if z < st.sns_zmin or z > st.sns_zmax:
-        return Fault.SENSOR_RANGE
+        return _F_RANGE
     if abs(float(s[9])) > st.sns_tilt or abs(float(s[10])) > st.sns_tilt:
-        return Fault.SENSOR_RANGE
+        return _F_RANGE
     if abs(float(s[11])) > 1e4 or abs(float(s[12])) > st.sns_zdot:
-        return Fault.SENSOR_RANGE
+        return _F_RANGE
     return 0
 
 
@@ -298,7 +333,7 @@ def step(state: VehicleState, sensors, fresh: bool, actuators_out) -> None:
             usable = True
     else:
         st.stale_ticks += 1
-        st.faults_latched |= Fault.SENSOR_STALE
+        st.faults_latched |= _F_STALE
     if usable:
         st.sens[...] = sensors
         st.bad_ticks = 0
@@ -307,12 +342,12 @@ def step(state: VehicleState, sensors, fresh: bool, actuators_out) -> None:
         st.bad_ticks += 1
         st.good_ticks = 0
     if st.mode != Mode.BOOT:
-        if st.bad_ticks >= st.wd_stale and not (st.faults_active & Fault.SENSOR_LOSS):
-            st.faults_active |= Fault.SENSOR_LOSS
-            st.faults_latched |= Fault.SENSOR_LOSS
+        if st.bad_ticks >= st.wd_stale and not (st.faults_active & _F_LOSS):
+            st.faults_active |= _F_LOSS
+            st.faults_latched |= _F_LOSS
             st.watchdog_trips += 1
-        elif (st.faults_active & Fault.SENSOR_LOSS) and st.good_ticks >= st.wd_recov:
-            st.faults_active &= ~Fault.SENSOR_LOSS
+        elif (st.faults_active & _F_LOSS) and st.good_ticks >= st.wd_recov:
+            st.faults_active &= _NOT_LOSS
     # depth rate by difference (eq. 4-11) from the last two usable frames
     zdot_diff = 0.0
     if usable:
@@ -362,8 +397,8 @@ def step(state: VehicleState, sensors, fresh: bool, actuators_out) -> None:
             ud = st.chm.step(st.dep, y_dep, float(st.cmd[2]), adapt)
             us = st.chm.step(st.spd, y_spd, float(st.cmd[0]), adapt) * st.spd_unit   # channel units -> RPM
             if (st.crs.faults | st.dep.faults | st.spd.faults) & dac.FAULT_OUTPUT:
-                st.faults_active |= Fault.CHANNEL
-                st.faults_latched |= Fault.CHANNEL
+                st.faults_active |= _F_CHANNEL
+                st.faults_latched |= _F_CHANNEL
             o = st.out
             o[0] = uc
             o[1] = -uc
@@ -453,10 +488,8 @@ def _telemetry(st, act=None) -> None:
     t[i + 4] = st.crs.gp_bound_hits + st.dep.gp_bound_hits + st.spd.gp_bound_hits
     t[i + 5] = st.crs.sat_freezes + st.dep.sat_freezes + st.spd.sat_freezes
     ovf = 0
-    for c in (st.crs, st.dep, st.spd):
-        o = getattr(c, "overflow", None)
-        if o is not None:
-            ovf += int(o.counts.sum())
+    for counts in st._ovf_counts:
+        ovf += int(counts.sum())
     st.overflow_count = ovf
     t[i + 6] = ovf
     cur = st.mission_index + 1 if st.mission_kind == KIND_WAYPOINTS else st.mission_index
