@@ -37,6 +37,8 @@ MAX_EXPLICIT_SUBSTEPS = 256
 _FLOAT = {"f64": np.float64, "f32": np.float32}
 #: native (C) float targets: float images like their Python counterpart (firmware_py.targets.native)
 _NATIVE_FLOAT = {"c-f32": np.float32}
+#: native (C) fixed-point targets: fixed images like fxW, keeping the target name
+_NATIVE_FIXED = {"c-fx32": 32}
 
 
 def parse_target(target: str):
@@ -45,6 +47,8 @@ def parse_target(target: str):
         return "float", _FLOAT[target]
     if target in _NATIVE_FLOAT:
         return "float", _NATIVE_FLOAT[target]
+    if target in _NATIVE_FIXED:
+        return "fixed", _NATIVE_FIXED[target]
     if target in ("analog", "record"):
         return target, None
     m = re.fullmatch(r"fx(\d+)", str(target))
@@ -53,7 +57,7 @@ def parse_target(target: str):
         if not MIN_WORD <= w <= MAX_WORD:
             raise ValueError(f"fixed-point word length must be {MIN_WORD}..{MAX_WORD} bits, got {w} ({target!r})")
         return "fixed", w
-    raise ValueError(f"target must be f64, f32, fx<8..32> (fx32, fx16), analog or c-f32, not {target!r}")
+    raise ValueError(f"target must be f64, f32, fx<8..32> (fx32, fx16), analog, c-f32 or c-fx32, not {target!r}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -215,7 +219,7 @@ def build_target_image(channel_image, target: str, ranges: dict | None = None, w
     w = int(word_bits) if word_bits is not None else int(arg)
     if not MIN_WORD <= w <= MAX_WORD:
         raise ValueError(f"word length must be {MIN_WORD}..{MAX_WORD} bits, got {w}")
-    target = f"fx{w}"
+    target = target if target in _NATIVE_FIXED and w == _NATIVE_FIXED[target] else f"fx{w}"
     spec = channel_image.spec
     if spec.estimator != "hopfield":
         raise ValueError(f"the fixed-point targets run the Hopfield estimator only (RLS needs a division), not {spec.estimator!r}")

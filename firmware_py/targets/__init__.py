@@ -13,6 +13,7 @@ Images come from :func:`firmware_py.design.target_image.build_target_image`.
 ``analog``    continuous circuit: integrators, filters, AD534 multipliers, +-10 V rails (:mod:`.analog`)
 ``record``    f64 reference that logs every signal for range analysis (:mod:`.record`)
 ``c-f32``     the ``f32`` step code compiled from C (``firmware_py/c/``, gcc; :mod:`.native`)
+``c-fx32``    the ``fx32`` step code compiled from C, bit-exact integers (:mod:`.native`)
 ============  ===========================================================================================
 """
 from __future__ import annotations
@@ -25,7 +26,7 @@ __all__ = ["TARGETS", "channel_module", "register_channel_module", "parse_target
 TARGETS = ("f64", "f32", "fx32", "fx16", "analog")
 _EXTRA = {}
 #: targets whose step code is C (compiled on first use, :mod:`.native`); not in TARGETS (they need gcc)
-_NATIVE = ("c-f32",)
+_NATIVE = ("c-f32", "c-fx32")
 
 
 def parse_target(target: str):
@@ -40,7 +41,7 @@ def register_channel_module(name: str, module) -> None:
 
 
 def channel_module(target: str):
-    """The channel step module of ``target`` ('f64', 'f32', 'fx32', 'fx16', 'fxW', 'analog', 'record', 'c-f32')."""
+    """The channel step module of ``target`` ('f64', 'f32', 'fx32', 'fx16', 'fxW', 'analog', 'record', 'c-f32', 'c-fx32')."""
     if target in _EXTRA:
         return _EXTRA[target]
     if target in _NATIVE:

@@ -37,15 +37,16 @@ from ..dac.channel import FAULT_INPUT, FAULT_OUTPUT
 from .float_channel import SIGNALS
 
 __all__ = ["NATIVE_TARGETS", "NativeBuildError", "channel_module", "library_path", "CFLAGS",
-           "F32ChannelState", "init_f32", "reset_f32", "step_f32", "FAULT_INPUT", "FAULT_OUTPUT"]
+           "F32ChannelState", "init_f32", "reset_f32", "step_f32", "FxChannelState", "init_fx32", "reset_fx32",
+           "step_fx32", "FAULT_INPUT", "FAULT_OUTPUT"]
 
 #: targets this module provides
-NATIVE_TARGETS = ("c-f32",)
+NATIVE_TARGETS = ("c-f32", "c-fx32")
 #: compiler flags (part of the cache key)
 CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared")
 _SRC_DIR = pathlib.Path(__file__).resolve().parents[1] / "c"
-_SOURCES = ("channel_f32.c",)
-_HEADERS = ("channel_f32.h",)
+_SOURCES = ("channel_f32.c", "channel_fx32.c")
+_HEADERS = ("channel_f32.h", "channel_fx.h")
 _ABI_VERSION = 1
 
 
@@ -110,7 +111,7 @@ _LIB = None
 
 
 def _lib():
-    global _LIB, _STEP_F32
+    global _LIB, _STEP_F32, _STEP_FX
     if _LIB is None:
         lib = ctypes.CDLL(str(library_path()))
         lib.cf32_sizeof.argtypes = []
@@ -124,7 +125,17 @@ def _lib():
         if lib.cf32_sizeof() != ctypes.sizeof(F32ChannelState):
             raise NativeBuildError(f"cf32_state is {lib.cf32_sizeof()} bytes in C, {ctypes.sizeof(F32ChannelState)} "
                                    "in the ctypes mirror: channel_f32.h and native.py disagree")
+        lib.cfx_sizeof.argtypes = []
+        lib.cfx_sizeof.restype = ctypes.c_int64
+        lib.cfx_reset.argtypes = [ctypes.POINTER(FxChannelState)]
+        lib.cfx_reset.restype = None
+        lib.cfx_step.argtypes = [ctypes.POINTER(FxChannelState), ctypes.c_double, ctypes.c_double, ctypes.c_int]
+        lib.cfx_step.restype = ctypes.c_double
+        if lib.cfx_sizeof() != ctypes.sizeof(FxChannelState):
+            raise NativeBuildError(f"cfx_state is {lib.cfx_sizeof()} bytes in C, {ctypes.sizeof(FxChannelState)} "
+                                   "in the ctypes mirror: channel_fx.h and native.py disagree")
         _STEP_F32 = lib.cf32_step
+        _STEP_FX = lib.cfx_step
         _LIB = lib
     return _LIB
 
@@ -255,6 +266,157 @@ def step_f32(state: F32ChannelState, y: float, v: float, adapt: bool = True) -> 
     return _STEP_F32(state, y, v, adapt)      # a Structure for a POINTER argtype: passed by reference, fastest
 
 
+# ------------------------------------------------------------------------------------------------- c-fx32
+#: offsets (channel_fx.h enum order); constants, then the state region [STATE0, STATE1) reset zeroes
+_FX_OFF = ("AY", "AU", "AQY", "AQU", "AM", "QC", "CONSTS", "THETA0", "FM", "FE", "FL", "FD", "FT", "FC", "FTH", "FB",
+           "FZ", "FYD", "STATE0", "ZY", "ZU", "ZQY", "ZQU", "ZM", "PHI", "XR", "GPHI", "GX", "TMAT", "CVEC", "TC_AUG",
+           "ZC", "THETA", "THETA_PREV", "UR", "YMR", "YPREV", "VPREV", "MI", "EI", "LI", "DI", "XI", "ACC", "STATE1")
+_FX_K = ("Y", "U", "QY", "QU", "M", "X", "CTL", "GPHI", "GX", "T", "C", "PV", "YM")
+#: channel_fx.h's counter order
+_FX_SIGNALS = ("y", "v", "u", "w_y", "w_u", "xq_y", "xq_u", "m", "x", "T", "C", "gphi", "gx", "dtheta", "theta",
+               "u_raw", "pv", "y_model", "M", "E", "L", "D", "b", "z", "yd")
+
+
+class FxChannelState(ctypes.Structure):
+    """``cfx_state`` of :file:`channel_fx.h` (same field order).
+
+    Python attributes set by :func:`init_fx32`: ``theta`` (float64 view), ``overflow`` (counts written by C),
+    ``image``, ``target``, ``buf`` (the int64 buffer), ``raw`` ({name: int64 view}: 'zy', 'zu', 'zqy', 'zqu',
+    'zm', 'phi', 't_mat', 'c_vec', 'tc_aug', 'theta_raw', ...).
+    """
+
+    _fields_ = ([(k, _D) for k in ("u", "u_raw", "x", "y_model", "track_err", "u_min", "u_max", "u_scale",
+                                   "x_scale", "ym_scale", "q_big")]
+                + [(k, _D * 3) for k in ("q_xbig", "q_hi_f", "q_lo_f")]
+                + [(k, _I64) for k in ("tick", "input_rejects", "output_rejects", "gp_bound_hits", "sat_freezes",
+                                       "adapt_ticks", "hi_w", "lo_w", "u_lo", "u_hi", "gp_min", "gp_sign", "hl_raw",
+                                       "hl_frac")]
+                + [(k, _I64 * 3) for k in ("q_hi", "q_frac", "q_hi_exact")]
+                + [(k, _I32) for k in ("sat", "faults", "first", "abi", "n", "nf", "npar", "nm", "tc_hold",
+                                       "sat_freeze", "gp_bound_on", "substeps")]
+                + [("off", _I64 * len(_FX_OFF)), ("koff", _I64 * len(_FX_K)), ("kanyl", _I64 * len(_FX_K))]
+                + [(k, _P) for k in ("p_B", "p_ovf", "p_theta", "p_theta_scale")])
+
+
+def _fin_data(fin):
+    return [fin.r, fin.l, fin.half, np.broadcast_to(fin.pre_lo, fin.r.shape), np.broadcast_to(fin.pre_hi, fin.r.shape)]
+
+
+def _kernel_data(k):
+    """int64 parameter block of a MatVec or Terms kernel (the layout channel_fx32.c reads)."""
+    if hasattr(k, "acc") and isinstance(k.sh, np.ndarray):          # MatVec
+        parts = [k.sh, k.half] + _fin_data(k.fin)
+    else:                                                           # Terms
+        parts = []
+        for sh, half in zip(k.sh, k.half):
+            parts += [sh, half]
+        parts += _fin_data(k.fin)
+    return np.concatenate([np.ravel(np.asarray(a, np.int64)) for a in parts]), bool(k.fin.any_l)
+
+
+def init_fx32(image) -> FxChannelState:
+    """Allocate a c-fx32 channel for a TargetImage built by ``build_target_image(ch, 'c-fx32', ranges)``.
+
+    The integer kernels' shifts and bounds are taken from the Python fixed-point channel built for the same
+    image (:func:`firmware_py.targets.fixed.init`), so both run the same plan.
+
+    Raises
+    ------
+    ValueError
+        Not a fixed-point image, a word other than 32 bits, an integrator other than implicit, a
+        saturation neuron.
+    """
+    from . import fixed
+    if getattr(image, "kind", None) != "fixed":
+        raise ValueError("c-fx32 needs a TargetImage built by build_target_image(..., 'c-fx32', ranges)")
+    if image.word_bits != 32:
+        raise ValueError(f"c-fx32 runs 32-bit words, not {image.word_bits}")
+    if image.integrator != "implicit":
+        raise ValueError(f"c-fx32 implements the implicit Hopfield integrator only, not {image.integrator!r}")
+    if tuple(SIGNALS) != _FX_SIGNALS:
+        raise ValueError("the overflow signal list changed: update channel_fx.h")
+    ref = fixed.init(image)
+    if ref.saturating:
+        raise ValueError("c-fx32 implements the linear neuron only (no saturation neuron)")
+    lib = _lib()
+    st = FxChannelState()
+    st.abi = _ABI_VERSION
+    n, nf, npar, nm = ref.n, ref.nf, ref.npar, ref.nm
+    st.n, st.nf, st.npar, st.nm = n, nf, npar, nm
+    st.tc_hold, st.substeps = ref.tc_hold, ref.substeps
+    st.sat_freeze, st.gp_bound_on = int(ref.sat_freeze), int(ref.gp_bound_on)
+    st.u_min, st.u_max = ref.u_min, ref.u_max
+    st.u_scale, st.x_scale, st.ym_scale = ref.u_scale, ref.x_scale, ref.ym_scale
+    st.hi_w, st.lo_w = ref.hi_w, ref.lo_w
+    st.u_lo, st.u_hi, st.gp_min, st.gp_sign = ref.u_lo, ref.u_hi, ref.gp_min, ref.gp_sign
+    st.hl_raw, st.hl_frac = ref.hl_raw, ref.hl_frac
+    qs = (ref.q_y, ref.q_v, ref.q_u)
+    st.q_big = float(qs[0].c_big)
+    for i, q in enumerate(qs):
+        if q.rounding.name != "NEAREST" or q.overflow.name != "SATURATE" or float(q.c_big) != st.q_big:
+            raise ValueError("c-fx32 quantizes inputs with nearest rounding and saturation only")
+        st.q_xbig[i], st.q_hi_f[i], st.q_lo_f[i] = q.x_big, q.hi_f, q.lo_f
+        st.q_hi[i], st.q_frac[i], st.q_hi_exact[i] = q.hi, q.fmt.frac_bits, int(q.hi_exact)
+    blocks = {
+        "AY": ref.Ay, "AU": ref.Au, "AQY": ref.Aqy, "AQU": ref.Aqu, "AM": ref.Am, "QC": ref.qc,
+        "CONSTS": np.concatenate([ref.decay, ref.gain, ref.ngain, ref.pstar0]), "THETA0": ref.theta0_raw,
+        "FM": ref.fM, "FE": ref.fE, "FL": ref.fL, "FD": ref.fD, "FT": ref.fT, "FC": ref.fC, "FTH": ref.fth,
+        "FB": ref.fb, "FZ": ref.fz, "FYD": ref.fyd}
+    sizes = {"STATE0": 0, "ZY": nf + 2, "ZU": nf + 1, "ZQY": n + 2, "ZQU": n + 1, "ZM": nm + 1, "PHI": npar, "XR": 1,
+             "GPHI": npar, "GX": 1, "TMAT": npar * npar, "CVEC": npar, "TC_AUG": npar * (npar + 1), "ZC": npar,
+             "THETA": npar, "THETA_PREV": npar, "UR": 1, "YMR": 1, "YPREV": 1, "VPREV": 1, "MI": npar * npar,
+             "EI": npar * npar, "LI": npar * npar, "DI": npar, "XI": npar, "ACC": max(nf, npar * npar, nm, n, 1),
+             "STATE1": 0}
+    kdata = [_kernel_data(k) for k in (ref.mv_y, ref.mv_u, ref.mv_qy, ref.mv_qu, ref.mv_m, ref.mv_x, ref.mv_ctl,
+                                       ref.k_gphi, ref.k_gx, ref.k_T, ref.k_C, ref.k_pv, ref.k_ym)]
+    flat = {k: np.ravel(np.asarray(v, np.int64)) for k, v in blocks.items()}
+    total = sum(a.size for a in flat.values()) + sum(sizes.values()) + sum(d.size for d, _ in kdata)
+    buf = np.zeros(total, np.int64)
+    off = 0
+    views = {}
+    for i, name in enumerate(_FX_OFF):
+        cnt = flat[name].size if name in flat else sizes[name]
+        st.off[i] = off
+        views[name] = buf[off:off + cnt]
+        if name in flat:
+            views[name][...] = flat[name]
+        off += cnt
+    for i, (d, any_l) in enumerate(kdata):
+        st.koff[i] = off
+        st.kanyl[i] = int(any_l)
+        buf[off:off + d.size] = d
+        off += d.size
+    assert off == total
+    theta = np.zeros(npar)
+    theta_scale = np.array(ref.theta_scale, np.float64)
+    overflow = OverflowCounters(SIGNALS)
+    st.p_B, st.p_ovf = buf.ctypes.data, overflow.counts.ctypes.data
+    st.p_theta, st.p_theta_scale = theta.ctypes.data, theta_scale.ctypes.data
+    st.buf, st.theta, st.theta_scale, st.overflow = buf, theta, theta_scale, overflow
+    st.raw = {"zy": views["ZY"], "zu": views["ZU"], "zqy": views["ZQY"], "zqu": views["ZQU"], "zm": views["ZM"],
+              "phi": views["PHI"], "t_mat": views["TMAT"].reshape(npar, npar), "c_vec": views["CVEC"],
+              "tc_aug": views["TC_AUG"].reshape(npar, npar + 1), "theta_raw": views["THETA"], "xr": views["XR"],
+              "y_prev": views["YPREV"], "v_prev": views["VPREV"], "ur": views["UR"], "ymr": views["YMR"]}
+    st.image = image
+    st.target = "c-fx32"
+    reset_fx32(st)
+    return st
+
+
+def reset_fx32(state: FxChannelState) -> None:
+    """Filters, T and C to zero; theta to theta0 (raw); outputs and overflow counters cleared."""
+    _LIB.cfx_reset(state)
+    state.overflow.reset()
+
+
+_STEP_FX = None
+
+
+def step_fx32(state: FxChannelState, y: float, v: float, adapt: bool = True) -> float:
+    """One fixed-point channel step in C (see :func:`firmware_py.targets.fixed.step`); returns u (float)."""
+    return _STEP_FX(state, y, v, adapt)
+
+
 class _ChannelModule:
     """A target's channel module: ``init``, ``reset``, ``step``, ``FAULT_INPUT``, ``FAULT_OUTPUT``, ``TARGET``."""
 
@@ -271,11 +433,12 @@ class _ChannelModule:
         return f"<native channel module {self.TARGET!r}>"
 
 
-_MODULES = {"c-f32": _ChannelModule("c-f32", init_f32, reset_f32, step_f32)}
+_MODULES = {"c-f32": _ChannelModule("c-f32", init_f32, reset_f32, step_f32),
+            "c-fx32": _ChannelModule("c-fx32", init_fx32, reset_fx32, step_fx32)}
 
 
 def channel_module(target: str):
-    """The channel module of a native target ('c-f32')."""
+    """The channel module of a native target ('c-f32', 'c-fx32')."""
     try:
         return _MODULES[target]
     except KeyError:
