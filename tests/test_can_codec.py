@@ -48,10 +48,12 @@ def test_dbc_contract():
     db = load_database()
     ids = {m.name: m for m in db.messages}
     for name, m in ids.items():
-        assert m.cycle_time in (20, 100), name
+        assert m.cycle_time in (20, 100, 1000), name
         assert not m.is_extended_frame
         assert [s.name for s in m.signals[:3]] == ["crc8", "alive", "tick12"]
-    assert ids["THETA_DEPTH"].cycle_time == 100 and ids["FW_STATUS"].cycle_time == 100
+    # theta at a lower rate than the status (the firmware's per-tick values are in its CSV)
+    assert all(ids[f"THETA_{c}"].cycle_time == 1000 for c in ("COURSE", "DEPTH", "SURGE"))
+    assert ids["FW_STATUS"].cycle_time == ids["FW_COUNTERS"].cycle_time == 100
     assert ids["SENS_UV"].cycle_time == 20 and ids["HIL_SYNC"].cycle_time == 20
     data_ids = [int(m.dbc.attributes["E2EDataID"].value) for m in db.messages]
     assert len(set(data_ids)) == len(data_ids)

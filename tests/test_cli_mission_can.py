@@ -28,7 +28,8 @@ def test_mission_over_can_writes_the_run_directory(tmp_path):
         dec = subprocess.run([sys.executable, "-m", "cantools", "decode", dbc], stdin=fh, capture_output=True,
                              text=True, timeout=120)
     lines = [ln for ln in dec.stdout.splitlines() if ln.strip().startswith("(")]
-    assert dec.returncode == 0 and len(lines) > 3000
+    # every frame the plant saw: per tick sync + 8 sensors + 3 actuators + 2 status, theta (3) every 10th tick
+    assert dec.returncode == 0 and len(lines) == d["link"]["frames"]["frames"] >= 201 * 14 + 21 * 3
     assert "Unknown frame id" not in dec.stdout
 
 

@@ -77,7 +77,8 @@ def test_lockstep_over_hub_reproduces_inprocess_waypoint_mission_bit_for_bit(tmp
         assert s[key] == ref_summary[key], key
     link = s["link"]
     assert link["rejected"] == {"firmware": {}, "plant": {}}
-    assert link["frames"]["fd_frames"] == 3 * 3001
+    # theta every 1000 ms of mission time (10 ticks), status every 100 ms (every tick)
+    assert link["frames"]["fd_frames"] == 3 * len(range(0, 3001, 10))
     assert 0 < link["bus_load"]["classic_equiv_frames_per_s"] < link["bus_load"]["classic_limit_frames_per_s"]
     assert link["ticks_per_s"] > 50
     for f in ("can.log", "ticks.csv", "summary.json", "mission.png"):

@@ -63,7 +63,7 @@ class BusConfig:
         return kw
 
     def open(self, **overrides):
-        """Open a ``can.Bus`` with this configuration.
+        """Open a ``can.Bus`` with this configuration (``remote``: :class:`hil_bridge.can.remote.FastRemoteBus`).
 
         Parameters
         ----------
@@ -81,6 +81,12 @@ class BusConfig:
         """
         if self.interface == "auto":
             raise ValueError("interface 'auto' is resolved by bus_session(), not opened directly")
+        if self.interface == "remote" and self.channel is not None:
+            # the hub's own protocol, with a batched send and a buffered receive (hil_bridge.can.remote)
+            from .remote import FastRemoteBus
+            kw = self.kwargs(**overrides)
+            kw.pop("interface")
+            return FastRemoteBus(str(kw.pop("channel")), **kw)
         return can.Bus(**self.kwargs(**overrides))
 
     def env(self):

@@ -46,7 +46,8 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
     """Run the firmware node; returns (exit status, result dict). Writes its files into ``cfg.out_dir``."""
     from firmware_py import vehicle
     from firmware_py.vehicle import tasks
-    from hil_bridge.links.can_link import BusLost, FirmwareCanEndpoint, status_every
+    from hil_bridge.links.can_link import BusLost
+    from hil_bridge.nodes.can_endpoints import FirmwareEndpoint, cycle_ticks
     from hil_bridge.nodes.common import GcsHost, gcs_options
     from hil_bridge.scenarios.missions import build_mission
 
@@ -58,7 +59,8 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
     sensor_wait, tick_timeout, _ = cfg.timeouts()
     table = tasks.init(cfg.ts)
     T_RX, T_CTL, T_TX, T_TEL = (table.index[x] for x in ("rx", "control", "tx", "telemetry"))
-    tel_every = status_every(cfg.ts)
+    status_every = cycle_ticks("status", cfg.ts)   # the DBC's GenMsgCycleTime in ticks (at least 1)
+    theta_every = cycle_ticks("theta", cfg.ts)
     ti = vehicle.TELEMETRY_INDEX
     th_idx = [ti[f"{c}_{p}"] for c in ("crs", "dep", "spd") for p in ("h1", "k1", "gp", "track_err")]
     theta = np.zeros(12)
@@ -74,7 +76,7 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
     status, reason = 1, ""
     if cfg.link == "can":
         bus = open_node_bus(cfg.can_interface, cfg.can_channel)
-        ep = FirmwareCanEndpoint(bus)
+        ep = FirmwareEndpoint(bus)
 
         def close_link():
             bus.shutdown()
@@ -136,13 +138,21 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
                 try:
                     ep.send_actuators(k, act)
                     td = time.perf_counter()
-                    if k % tel_every == 0:
+                    if k % status_every == 0 or k % theta_every == 0:
                         tel = fw.telemetry
-                        for i, j in enumerate(th_idx):
-                            theta[i] = tel[j]
-                        ep.send_status(k, int(tel[ti["mode"]]), int(tel[ti["faults_active"]]),
-                                       int(tel[ti["overflow_count"]]))
-                        ep.send_theta(k, theta)
+                        th = None
+                        if k % theta_every == 0:
+                            for i, j in enumerate(th_idx):
+                                theta[i] = tel[j]
+                            th = theta
+                        mode_k, faults_k, ovf_k = (int(tel[ti["mode"]]), int(tel[ti["faults_active"]]),
+                                                   int(tel[ti["overflow_count"]]))
+                        if cfg.link == "can":
+                            ep.send_telemetry(k, mode_k, faults_k, ovf_k, th)   # one write for the group
+                        else:
+                            ep.send_status(k, mode_k, faults_k, ovf_k)
+                            if th is not None:
+                                ep.send_theta(k, th)
                         tasks.record(table, T_TEL, time.perf_counter() - td)
                 except BusLost as exc:
                     bus_lost = str(exc)

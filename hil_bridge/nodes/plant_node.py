@@ -80,7 +80,8 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
     cfg : NodeConfig
     """
     from hil_bridge.can.log import CandumpLog
-    from hil_bridge.links.can_link import BusLost, PlantCanEndpoint
+    from hil_bridge.links.can_link import BusLost
+    from hil_bridge.nodes.can_endpoints import PlantEndpoint
     from hil_bridge.runner import make_plant
 
     cfg.validate()
@@ -104,7 +105,7 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
     if cfg.link == "can":
         bus = open_node_bus(cfg.can_interface, cfg.can_channel)
         log = CandumpLog(os.path.join(cfg.out_dir, "can.log"))
-        ep = PlantCanEndpoint(bus, log)
+        ep = PlantEndpoint(bus, log)
 
         def close_link():
             log.close()
