@@ -1,7 +1,7 @@
 """Step time per target: one DAC channel (course) and the whole vehicle (3 channels + path follower), against
 the f64 target with exact integration (``f64-exact``, ADP_INTEGRATOR = 0), measured in the same run; ``f64`` is
-the default implicit network every other target shares; ``c-f32`` is the f32 step code compiled from C
-(:mod:`firmware_py.targets.native`, ctypes call included). Prints one JSON object.
+the default implicit network every other target shares; ``c-f32``/``c-fx32`` are the f32/fx32 step code
+compiled from C (:mod:`firmware_py.targets.native`, ctypes call included). Prints one JSON object.
 
 Ranges for the fixed-point targets come from a 300-tick f64 reference flight of the waypoint mission.
 """
@@ -18,10 +18,10 @@ from firmware_py.targets import channel_module, record
 from hil_bridge.scenarios import accuracy
 from hil_bridge.scenarios.missions import build_mission, mission_params
 
-TARGETS = ("f64-exact", "f64", "f32", "fx32", "fx16", "c-f32")
+TARGETS = ("f64-exact", "f64", "f32", "fx32", "fx16", "c-f32", "c-fx32")
 #: the fast targets: more repetitions
 _FAST = ("f64", "f32", "f64-exact")
-_NATIVE = ("c-f32",)
+_NATIVE = ("c-f32", "c-fx32")
 
 
 def _time(fn, n):

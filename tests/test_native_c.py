@@ -229,3 +229,103 @@ def test_no_net_allocation(vehicle_image):
     assert after - before < 4096, after - before
     assert sys.getallocatedblocks() - blocks0 < 64
     assert st.tick == 100_400 and np.all(np.isfinite(st.theta))
+
+
+# ------------------------------------------------------------------------------------------------- c-fx32
+def _fx_images(ci, ch):
+    from firmware_py.targets import record
+    ys, vs = _closed_loop_inputs(ci, ch)
+    rst = record.init(build_target_image(ci, "record", capacity=TICKS + 10))
+    for k in range(TICKS):
+        record.step(rst, float(ys[k]), float(vs[k]), True)
+    logs = record.signals(rst)
+    return build_target_image(ci, "fx32", ranges=logs), build_target_image(ci, "c-fx32", ranges=logs), ys, vs
+
+
+_RAW = (("zy", "zy"), ("zu", "zu"), ("zqy", "zqy"), ("zqu", "zqu"), ("zm", "zm"), ("phi", "phi"), ("t_mat", "t_mat"),
+        ("c_vec", "c_vec"), ("tc_aug", "tc_aug"), ("theta_raw", "theta_raw"), ("xr", "xr"), ("ur", "ur"), ("ymr", "ymr"))
+
+
+@pytest.mark.parametrize("ch, scale", [("course", 1.0), ("depth", 1.0), ("surge", 1.0), ("depth", 50.0)])
+def test_c_fx32_bit_exact_vs_python_fx32(vehicle_image, ch, scale):
+    """Integers are deterministic: every raw state array, output and overflow counter equal, every tick
+    (scale 50: inputs 50x the design range, thousands of saturations in most signals)."""
+    tp, tc, ys, vs = _fx_images(vehicle_image.channels[ch], ch)
+    assert tc.target == "c-fx32" and tc.kind == "fixed"
+    py, cm = channel_module("fx32"), channel_module("c-fx32")
+    sp, sc = py.init(tp), cm.init(tc)
+    ys, vs = ys * scale, vs * scale
+    nsat = 0
+    for k in range(TICKS):
+        a = py.step(sp, float(ys[k]), float(vs[k]), True)
+        b = cm.step(sc, float(ys[k]), float(vs[k]), True)
+        assert a == b, (k, a, b)
+        for pn, cn in _RAW:
+            assert np.array_equal(getattr(sp, pn), sc.raw[cn]), (k, pn)
+        assert np.array_equal(sp.overflow.counts, sc.overflow.counts), k
+        assert np.array_equal(sp.theta, sc.theta) and sp.u_raw == sc.u_raw and sp.y_model == sc.y_model
+        assert sp.sat == sc.sat and sp.track_err == sc.track_err and sp.x == sc.x
+        nsat += sp.sat != 0
+    for name in ("gp_bound_hits", "sat_freezes", "adapt_ticks", "tick", "faults", "input_rejects"):
+        assert getattr(sc, name) == getattr(sp, name), name
+    assert nsat > 20
+    if scale > 1.0:
+        assert sc.overflow.total() > 1000
+    else:
+        assert sc.overflow.total() == 0
+    if ch == "surge":
+        assert sc.gp_bound_hits > 0
+    cm.reset(sc)
+    py.reset(sp)
+    assert sc.overflow.total() == 0 and np.array_equal(sc.raw["theta_raw"], sp.theta_raw) and sc.tick == 0
+    for k in range(50):
+        assert cm.step(sc, float(ys[k]), float(vs[k])) == py.step(sp, float(ys[k]), float(vs[k]))
+
+
+def test_c_fx32_bad_input_and_configuration(vehicle_image):
+    ci = vehicle_image.channels["depth"]
+    tp, tc, ys, vs = _fx_images(ci, "depth")
+    cm = channel_module("c-fx32")
+    sc = cm.init(tc)
+    cm.step(sc, float(ys[0]), float(vs[0]))
+    u = sc.u
+    assert cm.step(sc, math.nan, 0.1) == u and cm.step(sc, 0.1, -math.inf) == u
+    assert sc.input_rejects == 2 and sc.faults == cm.FAULT_INPUT and sc.tick == 1
+    with pytest.raises(ValueError, match="c-fx32"):
+        cm.init(build_target_image(ci, "c-f32"))
+    with pytest.raises(ValueError, match="32"):
+        cm.init(dataclasses.replace(tc, word_bits=16))
+    assert parse_target("c-fx32") == ("fixed", 32)
+
+
+def test_c_fx32_no_net_allocation(vehicle_image):
+    import gc
+    _, tc, ys, vs = _fx_images(vehicle_image.channels["course"], "course")
+    yl, vl = [float(v) for v in ys], [float(v) for v in vs]
+    cm = channel_module("c-fx32")
+    st = cm.init(tc)
+    step = cm.step
+    for k in range(400):
+        step(st, yl[k], vl[k])
+    gc.collect()
+    blocks0 = sys.getallocatedblocks()
+    tracemalloc.start()
+    before = tracemalloc.get_traced_memory()[0]
+    for k in range(100_000):
+        step(st, yl[k % TICKS], vl[k % TICKS], True)
+    after = tracemalloc.get_traced_memory()[0]
+    tracemalloc.stop()
+    gc.collect()
+    assert after - before < 4096, after - before
+    assert sys.getallocatedblocks() - blocks0 < 64
+    assert st.tick == 100_400 and np.all(np.isfinite(st.theta))
+
+
+def test_waypoint_mission_c_fx32_equals_python_fx32():
+    """The vehicle on c-fx32 flies the waypoint mission exactly as on fx32 (measured: 0.00114 ft from f64 both)."""
+    from hil_bridge.scenarios.accuracy import mission_accuracy
+    r = mission_accuracy("waypoints", targets=("c-fx32", "fx32"))
+    c, p = r["c-fx32"], r["fx32"]
+    assert c["position_div_ft"] == p["position_div_ft"] and c["position_div_ft"] < 0.5
+    assert c["theta_final"] == p["theta_final"] and c["overflow"] == p["overflow"]
+    assert c["theta_rel_err_max"] < 0.01
