@@ -2,8 +2,10 @@
 
 Per tick k: wait for the 8 sensor frames of tick k (fresh) or the deadline (not fresh; see
 :mod:`hil_bridge.links.can_link`), apply the mission's operator commands of tick k (arm and MISSION at
-tick 1, as the in-process mission), run :func:`firmware_py.vehicle.step`, send the actuator frames, and
-every 100 ms the status, counters and theta frames; write the tick's CSV row and flush it. The node
+tick 1, as the in-process mission), run :func:`firmware_py.vehicle.step`, send the actuator frames (one
+write), write the tick's CSV row and flush it, then, at their DBC cycle times (status and counters 100 ms,
+theta 1000 ms, in ticks of Ts: :func:`hil_bridge.nodes.can_endpoints.cycle_ticks`), the status, counters
+and theta frames (one write; after the row, so the hub relays the actuators first). The node
 measures the wall time of each task of :mod:`firmware_py.vehicle.tasks` around the work (the step code
 never reads a clock) and counts overruns.
 
@@ -138,22 +140,6 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
                 try:
                     ep.send_actuators(k, act)
                     td = time.perf_counter()
-                    if k % status_every == 0 or k % theta_every == 0:
-                        tel = fw.telemetry
-                        th = None
-                        if k % theta_every == 0:
-                            for i, j in enumerate(th_idx):
-                                theta[i] = tel[j]
-                            th = theta
-                        mode_k, faults_k, ovf_k = (int(tel[ti["mode"]]), int(tel[ti["faults_active"]]),
-                                                   int(tel[ti["overflow_count"]]))
-                        if cfg.link == "can":
-                            ep.send_telemetry(k, mode_k, faults_k, ovf_k, th)   # one write for the group
-                        else:
-                            ep.send_status(k, mode_k, faults_k, ovf_k)
-                            if th is not None:
-                                ep.send_theta(k, th)
-                        tasks.record(table, T_TEL, time.perf_counter() - td)
                 except BusLost as exc:
                     bus_lost = str(exc)
                     td = time.perf_counter()
@@ -179,6 +165,28 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
             row[8 + nt] = tc - tb
             row[9 + nt] = td - tc
             csv.write(row.tolist())
+            if bus_lost is None and (k % status_every == 0 or k % theta_every == 0):
+                # status (100 ms) and theta (1000 ms) after the tick's row: the hub relays them after the
+                # actuators, not in the plant's latency path
+                te = time.perf_counter()
+                tel = fw.telemetry
+                th = None
+                if k % theta_every == 0:
+                    for i, j in enumerate(th_idx):
+                        theta[i] = tel[j]
+                    th = theta
+                mode_k, faults_k, ovf_k = (int(tel[ti["mode"]]), int(tel[ti["faults_active"]]),
+                                           int(tel[ti["overflow_count"]]))
+                try:
+                    if cfg.link == "can":
+                        ep.send_telemetry(k, mode_k, faults_k, ovf_k, th)   # one write for the group
+                    else:
+                        ep.send_status(k, mode_k, faults_k, ovf_k)
+                        if th is not None:
+                            ep.send_theta(k, th)
+                except BusLost as exc:
+                    bus_lost = str(exc)
+                tasks.record(table, T_TEL, time.perf_counter() - te)
             silent = silent + 1 if (bus_lost is not None or ep.last_wait_silent) else 0
             t_prev = tc
             k += 1
