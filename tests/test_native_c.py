@@ -329,3 +329,18 @@ def test_waypoint_mission_c_fx32_equals_python_fx32():
     assert c["position_div_ft"] == p["position_div_ft"] and c["position_div_ft"] < 0.5
     assert c["theta_final"] == p["theta_final"] and c["overflow"] == p["overflow"]
     assert c["theta_rel_err_max"] < 0.01
+
+
+def test_mission_command_flies_c_f32_exactly_as_f32(capsys):
+    """`hopfield-auv mission --target c-f32` builds the f32 vehicle image and runs its channels in C: the same
+    per-tick actuators and telemetry as the Python f32 firmware."""
+    import json
+
+    from hil_bridge.cli import main
+    from hil_bridge.scenarios.missions import run_mission
+    _, a = run_mission("waypoints", duration=40.0, target="f32")
+    _, b = run_mission("waypoints", duration=40.0, target="c-f32")
+    assert np.array_equal(a.actuators, b.actuators) and np.array_equal(a.telemetry, b.telemetry)
+    assert main(["mission", "waypoints", "--target", "c-f32", "--mavlink", "none", "--duration", "10", "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert rep["target"] == "c-f32" and rep["ticks"] == 101

@@ -27,7 +27,7 @@ def add_parser(p) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--mission", choices=("waypoints", "schedule"), help="thesis AUV mission (default waypoints)")
     g.add_argument("--study", choices=("network", "first-order", "linear", "pendulum"), help="single-channel study")
-    p.add_argument("--targets", default="f32,fx32,fx16,analog", help="comma list of f32, fxW (W 8..32), analog")
+    p.add_argument("--targets", default="f32,fx32,fx16,analog", help="comma list of f32, fxW (W 8..32), analog, c-f32, c-fx32 (the C builds)")
     p.add_argument("--word-lengths", help="sweep fixed-point word lengths, e.g. 12:32")
     p.add_argument("--duration", type=float, help="run length (s)")
     p.add_argument("--margin", type=float, default=2.0, help="range-analysis headroom factor")

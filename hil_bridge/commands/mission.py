@@ -49,8 +49,9 @@ def add_parser(p) -> None:
     p.add_argument("--duration", type=float, default=300.0, metavar="S", help="mission length (s, default 300)")
     p.add_argument("--ts", type=float, default=0.1, metavar="S", help="firmware and plant step (s, default 0.1)")
     p.add_argument("--target", default="f64", metavar="TARGET",
-                   help="firmware arithmetic target: f64, f32, fx32, fx16 (any fxW, W 8..32) or analog; fixed point "
-                        "and analog get their formats/scales from a float64 reference run of the same mission")
+                   help="firmware arithmetic target: f64, f32, fx32, fx16 (any fxW, W 8..32), analog, or the C builds "
+                        "of the channel step c-f32, c-fx32 (gcc); fixed point and analog get their formats/scales from "
+                        "a float64 reference run of the same mission")
     p.add_argument("--link", choices=("inproc", "can", "mavlink"), default="inproc",
                    help="plant <-> firmware link: in one process, or two processes on a CAN bus or over MAVLink "
                         "HIL messages (UDP 127.0.0.1, a free port)")
