@@ -245,30 +245,6 @@ def test_stale_against_last_tick_and_tick_wrap():
     assert rx.feed(old) == Reason.STALE_TICK
 
 
-def test_late_frame_is_stale_but_the_next_tick_is_accepted_and_a_replay_does_not_move_the_sequence():
-    tx = Transmitter("sensor")
-    rx = firmware_receiver()
-    y = np.zeros(14)
-    rx.expect(10)
-    assert rx.feed(tx.encode(y, 10)[0]) == Reason.ACCEPTED
-    replay = _msg(arbitration_id=0x100, data=bytes(tx.messages[0].data))
-    rx.expect(12)                       # the firmware stepped tick 11 without it: tick 11 comes late
-    late = tx.encode(y, 11)[0]
-    assert rx.feed(late) == Reason.STALE_TICK
-    assert rx.feed(tx.encode(y, 12)[0]) == Reason.ACCEPTED       # not skipped_counter
-    assert rx.frame_ticks["sensor"][0] == 12
-    # a replay of an older frame (tick 10, older than the last accepted 12) changes nothing
-    assert rx.feed(replay) == Reason.STALE_TICK
-    rx.expect(13)
-    assert rx.feed(tx.encode(y, 13)[0]) == Reason.ACCEPTED
-    # a late frame out of sequence (one lost before it) does not move the sequence either
-    rx.expect(16)
-    tx.encode(y, 14)
-    assert rx.feed(tx.encode(y, 15)[0]) == Reason.STALE_TICK
-    assert rx.feed(tx.encode(y, 16)[0]) == Reason.SKIPPED_COUNTER
-    assert rx.count("stale_tick") == 3 and rx.count("skipped_counter") == 1
-
-
 def test_expect_per_group():
     rx = plant_receiver()
     act, st_ = Transmitter("actuator"), Transmitter("status")

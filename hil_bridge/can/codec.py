@@ -37,12 +37,8 @@ Receive side: :class:`Receiver` verifies, in this order, and counts the first fa
 ``out_of_range`` (raw value outside [min|max], non-finite float, sync tick inconsistent), ``stale_tick``
 (frame tick older than the expected tick or than the last accepted tick of that ID),
 ``repeated_counter``, ``skipped_counter``. Only accepted frames touch the output arrays. ``feed`` never
-raises. After ``bad_crc`` the sequence state is untouched; after ``out_of_range`` or ``skipped_counter``
-(authentic frames) it moves on, so the next in-sequence frame is accepted again. A ``stale_tick`` frame
-moves it on only when it is a late frame (older than the expected tick, newer than the last accepted
-one of its ID) with the next alive counter: a tick that came too late in realtime does not also cost the
-next tick's frame; an old frame replayed (older than the last accepted tick, or out of sequence) leaves
-it untouched.
+raises. After ``bad_crc`` or ``stale_tick`` the sequence state is untouched; after ``out_of_range`` or
+``skipped_counter`` (authentic frames) it moves on, so the next in-sequence frame is accepted again.
 A HIL_SYNC frame with ``reset = 1`` and a good CRC is accepted without counter/tick checks and clears
 the sequence state of every frame ID (expected tick := sync tick).
 
@@ -756,13 +752,8 @@ class Receiver:
                 self.reset(expected_tick=full_tick)
                 self.resets += 1
             else:
-                if last_tick is not None and full_tick < last_tick:
-                    return self._reject(Reason.STALE_TICK)
-                if exp is not None and full_tick < exp:
-                    # late but authentic and next in its alive sequence (not a replay): the sequence moves
-                    # on, so one late tick does not also cost the next tick's frame a skipped_counter
-                    if last_alive is None or (alive - last_alive) & 15 == 1:
-                        slot[4], slot[5] = alive, full_tick
+                if (exp is not None and full_tick < exp) or (
+                        last_tick is not None and full_tick < last_tick):
                     return self._reject(Reason.STALE_TICK)
                 if last_alive is not None:
                     step = (alive - last_alive) & 15
