@@ -263,6 +263,7 @@ def test_c_fx32_bit_exact_vs_python_fx32(vehicle_image, ch, scale):
         for pn, cn in _RAW:
             assert np.array_equal(getattr(sp, pn), sc.raw[cn]), (k, pn)
         assert np.array_equal(sp.overflow.counts, sc.overflow.counts), k
+        assert sc.ovf_total == int(sp.overflow.counts.sum()), k      # the C step's running total
         assert np.array_equal(sp.theta, sc.theta) and sp.u_raw == sc.u_raw and sp.y_model == sc.y_model
         assert sp.sat == sc.sat and sp.track_err == sc.track_err and sp.x == sc.x
         nsat += sp.sat != 0

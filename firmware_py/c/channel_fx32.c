@@ -228,6 +228,7 @@ void cfx_reset(cfx_state *st)
     st->sat = 0;
     st->faults = 0;
     st->input_rejects = st->output_rejects = st->gp_bound_hits = st->sat_freezes = st->adapt_ticks = 0;
+    st->ovf_total = 0;
 }
 
 double cfx_step(cfx_state *st, double y, double v, int adapt)
@@ -351,5 +352,9 @@ double cfx_step(cfx_state *st, double y, double v, int adapt)
     vprev[0] = vr;
     st->first = 0;
     st->tick += 1;
+    int64_t tot = 0;
+    for (int i = 0; i < CFX_NSIG; i++)
+        tot += st->ovf[i];
+    st->ovf_total = tot;
     return u;
 }

@@ -289,8 +289,8 @@ class FxChannelState(ctypes.Structure):
                                    "x_scale", "ym_scale", "q_big")]
                 + [(k, _D * 3) for k in ("q_xbig", "q_hi_f", "q_lo_f")]
                 + [(k, _I64) for k in ("tick", "input_rejects", "output_rejects", "gp_bound_hits", "sat_freezes",
-                                       "adapt_ticks", "hi_w", "lo_w", "u_lo", "u_hi", "gp_min", "gp_sign", "hl_raw",
-                                       "hl_frac")]
+                                       "adapt_ticks", "ovf_total", "hi_w", "lo_w", "u_lo", "u_hi", "gp_min",
+                                       "gp_sign", "hl_raw", "hl_frac")]
                 + [(k, _I64 * 3) for k in ("q_hi", "q_frac", "q_hi_exact")]
                 + [(k, _I32) for k in ("sat", "faults", "first", "abi", "n", "nf", "npar", "nm", "tc_hold",
                                        "sat_freeze", "gp_bound_on", "substeps")]
@@ -407,6 +407,7 @@ def reset_fx32(state: FxChannelState) -> None:
     """Filters, T and C to zero; theta to theta0 (raw); outputs and overflow counters cleared."""
     _LIB.cfx_reset(state)
     state.overflow.reset()
+    state.ovf_total = 0
 
 
 _STEP_FX = None

@@ -168,9 +168,12 @@ class VehicleState:
         self.sns_abs = np.zeros(len(SENSOR_FIELDS))
         self.sns_ok = np.zeros(len(SENSOR_FIELDS), dtype=bool)
         # overflow counters that can count: the float targets' are structurally zero (IEEE floats do not
-        # saturate), so the telemetry sums only the fixed-point and analog ones
-        self._ovf_counts = tuple(c.overflow.counts for c in self.ch.values()
-                                 if getattr(c, "overflow", None) is not None and not _float_target(image.target))
+        # saturate), so the telemetry sums only the fixed-point and analog ones; a channel state that keeps
+        # its own total (``ovf_total``, the C fixed-point build) is read instead of summed
+        counting = [c for c in self.ch.values()
+                    if getattr(c, "overflow", None) is not None and not _float_target(image.target)]
+        self._ovf_totals = tuple(c for c in counting if hasattr(c, "ovf_total"))
+        self._ovf_counts = tuple(c.overflow.counts for c in counting if not hasattr(c, "ovf_total"))
         self._pull_params()
         reset(self)
 
@@ -473,6 +476,8 @@ def _telemetry(st, act=None) -> None:
     ovf = 0
     for counts in st._ovf_counts:
         ovf += int(counts.sum())
+    for c in st._ovf_totals:
+        ovf += c.ovf_total
     st.overflow_count = ovf
     t[i + 6] = ovf
     cur = st.mission_index + 1 if st.mission_kind == KIND_WAYPOINTS else st.mission_index
