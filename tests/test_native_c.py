@@ -206,28 +206,33 @@ def test_build_into_a_fresh_cache(tmp_path, monkeypatch):
     assert native.library_path() == lib and lib.stat().st_mtime_ns == mtime     # cached: not rebuilt
 
 
-def test_no_net_allocation(vehicle_image):
-    """100 000 c-f32 steps under tracemalloc: no net growth in bytes, nor in live Python memory blocks."""
+def _assert_no_net_allocation(step, st, yl, vl, n=100_000):
+    """``n`` steps under tracemalloc (after 400 warm-up steps): no net growth in bytes nor in live blocks."""
     import gc
-    ci = vehicle_image.channels["depth"]
-    ys, vs = _closed_loop_inputs(ci, "depth", 400)
-    yl, vl = [float(v) for v in ys], [float(v) for v in vs]
-    cm = channel_module("c-f32")
-    st = cm.init(ci)
-    step = cm.step
+    m = min(len(yl), 400)
     for k in range(400):
-        step(st, yl[k], vl[k])
+        step(st, yl[k % m], vl[k % m])
     gc.collect()
     blocks0 = sys.getallocatedblocks()
     tracemalloc.start()
     before = tracemalloc.get_traced_memory()[0]
-    for k in range(100_000):
-        step(st, yl[k % 400], vl[k % 400], True)
+    for k in range(n):
+        step(st, yl[k % m], vl[k % m], True)
     after = tracemalloc.get_traced_memory()[0]
     tracemalloc.stop()
     gc.collect()
     assert after - before < 4096, after - before
     assert sys.getallocatedblocks() - blocks0 < 64
+
+
+def test_no_net_allocation(vehicle_image):
+    """100 000 c-f32 steps under tracemalloc: no net growth in bytes, nor in live Python memory blocks."""
+    ci = vehicle_image.channels["depth"]
+    ys, vs = _closed_loop_inputs(ci, "depth", 400)
+    yl, vl = [float(v) for v in ys], [float(v) for v in vs]
+    cm = channel_module("c-f32")
+    st = cm.init(ci)
+    _assert_no_net_allocation(cm.step, st, yl, vl)
     assert st.tick == 100_400 and np.all(np.isfinite(st.theta))
 
 
@@ -300,25 +305,11 @@ def test_c_fx32_bad_input_and_configuration(vehicle_image):
 
 
 def test_c_fx32_no_net_allocation(vehicle_image):
-    import gc
     _, tc, ys, vs = _fx_images(vehicle_image.channels["course"], "course")
     yl, vl = [float(v) for v in ys], [float(v) for v in vs]
     cm = channel_module("c-fx32")
     st = cm.init(tc)
-    step = cm.step
-    for k in range(400):
-        step(st, yl[k], vl[k])
-    gc.collect()
-    blocks0 = sys.getallocatedblocks()
-    tracemalloc.start()
-    before = tracemalloc.get_traced_memory()[0]
-    for k in range(100_000):
-        step(st, yl[k % TICKS], vl[k % TICKS], True)
-    after = tracemalloc.get_traced_memory()[0]
-    tracemalloc.stop()
-    gc.collect()
-    assert after - before < 4096, after - before
-    assert sys.getallocatedblocks() - blocks0 < 64
+    _assert_no_net_allocation(cm.step, st, yl, vl)
     assert st.tick == 100_400 and np.all(np.isfinite(st.theta))
 
 

@@ -343,15 +343,19 @@ class FirmwareCanEndpoint(_Endpoint):
                 self.stopped = True
         return r
 
-    def send_status(self, tick: int, mode: int, fault_bits: int, overflow: int):
-        """FW_STATUS + FW_COUNTERS of ``tick`` (rejected count from the receiver, saturating on the wire)."""
+    def _status_frames(self, tick: int, mode: int, fault_bits: int, overflow: int):
+        """The encoded FW_STATUS + FW_COUNTERS frames of ``tick`` (rejected count from the receiver)."""
         v = self._status
         v[0] = mode
         v[1] = int(fault_bits) & 0xFFFF
         v[2] = overflow
         v[3] = self.rx.rejected
         v[4] = tick
-        self._send(self.tx_status.encode(v, tick))
+        return self.tx_status.encode(v, tick)
+
+    def send_status(self, tick: int, mode: int, fault_bits: int, overflow: int):
+        """FW_STATUS + FW_COUNTERS of ``tick`` (rejected count from the receiver, saturating on the wire)."""
+        self._send(self._status_frames(tick, mode, fault_bits, overflow))
 
     def send_theta(self, tick: int, theta):
         """The three THETA_* CAN FD frames of ``tick`` (h1, k1, gp, tracking error per channel)."""

@@ -75,13 +75,7 @@ class FirmwareEndpoint(_GroupSend, FirmwareCanEndpoint):
 
     def send_telemetry(self, tick: int, mode: int, fault_bits: int, overflow: int, theta=None):
         """FW_STATUS + FW_COUNTERS and (``theta`` given) the three THETA_* frames of ``tick``, one write."""
-        v = self._status
-        v[0] = mode
-        v[1] = int(fault_bits) & 0xFFFF
-        v[2] = overflow
-        v[3] = self.rx.rejected
-        v[4] = tick
-        msgs = list(self.tx_status.encode(v, tick))
+        msgs = list(self._status_frames(tick, mode, fault_bits, overflow))
         if theta is not None:
             msgs += self.tx_theta.encode(theta, tick)
         self._send(msgs)
