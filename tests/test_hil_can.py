@@ -1,5 +1,6 @@
 """HIL over CAN, in one process: quantised link vs CAN link, bus-load bit counts, task table, node config."""
 import math
+import time
 
 import numpy as np
 import pytest
@@ -139,3 +140,29 @@ def test_node_cli_bad_input_is_one_line_exit_2(node, capsys, monkeypatch, tmp_pa
     if node == "plant":
         assert cli.main([node, "--inject", "boom:1", "--out", str(tmp_path)]) == 2
         assert "inject" in capsys.readouterr().err
+
+
+def test_late_firmware_skipping_ticks_is_not_a_silent_plant():
+    """A firmware that fell behind (the plant already sent later ticks) skips the old ticks with zero-length waits:
+    not fresh, but not 'silent' either, so the node does not end the run as 'plant lost'. A plant that sends
+    nothing is silent."""
+    lk = CanLink.virtual()
+    try:
+        sens = np.zeros(14)
+        sens[0] = 2.0
+        for k in range(6):                      # the plant runs ahead: ticks 0..5 on the bus
+            lk.plant.send_tick(k, sens, reset=k == 0)
+        fw = lk.firmware
+        assert fw.wait_sensors(0, time.perf_counter(), 0.2, 0.2) and not fw.last_wait_silent
+        fw.drain(0.05)                          # every frame of ticks 1..5 read: the plant is at tick 5
+        assert fw.sync_tick == 5
+        for k in (1, 2, 3, 4):                  # catching up: old ticks, nothing new accepted
+            t0 = time.perf_counter()
+            fresh = fw.wait_sensors(k, t0, 0.2, 0.2)
+            assert time.perf_counter() - t0 < 0.05          # no waiting for a tick the plant left
+            assert not fw.last_wait_silent, k
+            assert fresh == fw.rx.complete("sensor", k)
+        assert not fw.wait_sensors(6, time.perf_counter(), 0.05, 0.05)   # nothing sent for tick 6
+        assert fw.last_wait_silent
+    finally:
+        lk.close()

@@ -310,7 +310,8 @@ class FirmwareCanEndpoint(_Endpoint):
     stopped : bool
         An accepted HIL_SYNC said run = 0.
     last_wait_silent : bool
-        The last :meth:`wait_sensors` accepted no frame at all (the plant said nothing).
+        The last :meth:`wait_sensors` accepted no frame and the plant was not ahead of the firmware (the plant
+        said nothing; a late firmware skipping ticks the plant already left is not silence).
     """
 
     def __init__(self, bus, log=None):
@@ -423,7 +424,9 @@ class FirmwareCanEndpoint(_Endpoint):
                     deadline = min(deadline, self.t_sync + sensor_wait_s)
                 elif self.sync_tick > tick:
                     deadline = 0.0  # the plant moved on: this tick's sensors will not come
-        self.last_wait_silent = rx.accepted == acc0 and not fresh
+        # silent: nothing accepted and the plant is not ahead (a firmware running late skips ticks the plant
+        # already left with a zero-length wait: that is lateness, counted as not fresh, not a lost plant)
+        self.last_wait_silent = rx.accepted == acc0 and not fresh and self.sync_tick < tick
         return fresh
 
     def drain(self, timeout: float = 0.0, max_frames: int = 1000000) -> int:
