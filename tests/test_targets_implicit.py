@@ -75,12 +75,16 @@ def test_fx_implicit_step_has_no_net_allocation():
     st = mod.init(build_target_image(img, "fx32", ranges=record.signals(rst)))
     for k in range(200):
         mod.step(st, float(ys[k % 400]), float(vs[k % 400]))
-    tracemalloc.start()
+    tracemalloc.start(4)    # 4 frames: an allocation in numpy is attributed to the step code that called it
     s0 = tracemalloc.take_snapshot()
     for k in range(5000):
         mod.step(st, float(ys[k % 400]), float(vs[k % 400]))
     s1 = tracemalloc.take_snapshot()
     tracemalloc.stop()
+    # only what the step code allocated (a frame of firmware_py/ or fixedpoint/ in the traceback): other
+    # threads left by earlier tests (hub clients, endpoints) and tracemalloc itself are not the step's
+    mine = (tracemalloc.Filter(True, "*/firmware_py/*", all_frames=True),)
+    s0, s1 = s0.filter_traces(mine), s1.filter_traces(mine)
     growth = sum(s.size_diff for s in s1.compare_to(s0, "filename") if s.size_diff > 0)
     assert growth < 4096, growth
 
