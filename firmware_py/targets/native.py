@@ -114,26 +114,18 @@ def _lib():
     global _LIB, _STEP_F32, _STEP_FX
     if _LIB is None:
         lib = ctypes.CDLL(str(library_path()))
-        lib.cf32_sizeof.argtypes = []
-        lib.cf32_sizeof.restype = ctypes.c_int64
+        for prefix, struct, header in (("cf32", F32ChannelState, "channel_f32.h"), ("cfx", FxChannelState, "channel_fx.h")):
+            ptr = ctypes.POINTER(struct)
+            fn = lambda name: getattr(lib, f"{prefix}_{name}")  # noqa: E731 - init only
+            fn("sizeof").argtypes, fn("sizeof").restype = [], ctypes.c_int64
+            fn("reset").argtypes, fn("reset").restype = [ptr], None
+            fn("step").argtypes = [ptr, ctypes.c_double, ctypes.c_double, ctypes.c_int]
+            fn("step").restype = ctypes.c_double
+            if fn("sizeof")() != ctypes.sizeof(struct):
+                raise NativeBuildError(f"{prefix}_state is {fn('sizeof')()} bytes in C, {ctypes.sizeof(struct)} "
+                                       f"in the ctypes mirror: {header} and native.py disagree")
         lib.cf32_layout.argtypes = [ctypes.POINTER(F32ChannelState), ctypes.c_void_p]
         lib.cf32_layout.restype = ctypes.c_int64
-        lib.cf32_reset.argtypes = [ctypes.POINTER(F32ChannelState)]
-        lib.cf32_reset.restype = None
-        lib.cf32_step.argtypes = [ctypes.POINTER(F32ChannelState), ctypes.c_double, ctypes.c_double, ctypes.c_int]
-        lib.cf32_step.restype = ctypes.c_double
-        if lib.cf32_sizeof() != ctypes.sizeof(F32ChannelState):
-            raise NativeBuildError(f"cf32_state is {lib.cf32_sizeof()} bytes in C, {ctypes.sizeof(F32ChannelState)} "
-                                   "in the ctypes mirror: channel_f32.h and native.py disagree")
-        lib.cfx_sizeof.argtypes = []
-        lib.cfx_sizeof.restype = ctypes.c_int64
-        lib.cfx_reset.argtypes = [ctypes.POINTER(FxChannelState)]
-        lib.cfx_reset.restype = None
-        lib.cfx_step.argtypes = [ctypes.POINTER(FxChannelState), ctypes.c_double, ctypes.c_double, ctypes.c_int]
-        lib.cfx_step.restype = ctypes.c_double
-        if lib.cfx_sizeof() != ctypes.sizeof(FxChannelState):
-            raise NativeBuildError(f"cfx_state is {lib.cfx_sizeof()} bytes in C, {ctypes.sizeof(FxChannelState)} "
-                                   "in the ctypes mirror: channel_fx.h and native.py disagree")
         _STEP_F32 = lib.cf32_step
         _STEP_FX = lib.cfx_step
         _LIB = lib
