@@ -38,15 +38,16 @@ from .float_channel import SIGNALS
 
 __all__ = ["NATIVE_TARGETS", "NativeBuildError", "channel_module", "library_path", "CFLAGS",
            "F32ChannelState", "init_f32", "reset_f32", "step_f32", "FxChannelState", "init_fx32", "reset_fx32",
-           "step_fx32", "FAULT_INPUT", "FAULT_OUTPUT"]
+           "step_fx32", "FAULT_INPUT", "FAULT_OUTPUT", "VehicleCState", "NativeVehicleState", "step_vehicle",
+           "vehicle_helpers"]
 
 #: targets this module provides
 NATIVE_TARGETS = ("c-f32", "c-fx32")
 #: compiler flags (part of the cache key)
 CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared")
 _SRC_DIR = pathlib.Path(__file__).resolve().parents[1] / "c"
-_SOURCES = ("channel_f32.c", "channel_fx32.c")
-_HEADERS = ("channel_f32.h", "channel_fx.h")
+_SOURCES = ("channel_f32.c", "channel_fx32.c", "vehicle.c")
+_HEADERS = ("channel_f32.h", "channel_fx.h", "vehicle.h")
 _ABI_VERSION = 1
 
 
@@ -126,6 +127,16 @@ def _lib():
                                        f"in the ctypes mirror: {header} and native.py disagree")
         lib.cf32_layout.argtypes = [ctypes.POINTER(F32ChannelState), ctypes.c_void_p]
         lib.cf32_layout.restype = ctypes.c_int64
+        lib.veh_sizeof.argtypes, lib.veh_sizeof.restype = [], ctypes.c_int64
+        if lib.veh_sizeof() != ctypes.sizeof(VehicleCState):
+            raise NativeBuildError(f"veh_state is {lib.veh_sizeof()} bytes in C, {ctypes.sizeof(VehicleCState)} "
+                                   "in the ctypes mirror: vehicle.h and native.py disagree")
+        for name in _VEH_STEPS.values():
+            getattr(lib, name).argtypes = [ctypes.POINTER(VehicleCState), ctypes.c_int]
+            getattr(lib, name).restype = None
+        for name, nargs in (("veh_wrap_pi", 1), ("veh_py_hypot", 2)):
+            getattr(lib, name).argtypes = [ctypes.c_double] * nargs
+            getattr(lib, name).restype = ctypes.c_double
         _STEP_F32 = lib.cf32_step
         _STEP_FX = lib.cfx_step
         _LIB = lib
@@ -436,3 +447,170 @@ def channel_module(target: str):
         return _MODULES[target]
     except KeyError:
         raise ValueError(f"native targets are {', '.join(NATIVE_TARGETS)}, not {target!r}") from None
+
+
+# ------------------------------------------------------------------------------------------ vehicle shell
+#: veh_state fields of vehicle.h, in order: doubles, then int64 (booleans 0/1), then the array pointers
+_VEH_D = ("ts", "kx", "ky", "kpsi", "kz", "r0", "u_cmd_min", "u_cmd_max", "r_cmd_max", "zdot_cmd_max",
+          "surf_max", "rpm_min", "rpm_max", "spd_unit", "adp_min_speed",
+          "sns_speed", "sns_rate", "sns_pos", "sns_zmin", "sns_zmax", "sns_tilt", "sns_zdot",
+          "mission_t", "z_prev", "y_crs", "y_dep", "y_spd")
+_VEH_I = ("zdot_mode", "wd_stale", "wd_recov", "wd_resume", "param_version", "rebuild_pending",
+          "mode", "armed", "faults_active", "faults_latched", "tick", "mission_ticks", "mission_clock",
+          "mission_index", "failsafe_from_mission", "bad_ticks", "good_ticks", "input_rejects", "stale_ticks",
+          "watchdog_trips", "overflow_count", "adapting", "have_z", "z_age", "n_seg", "mission_kind", "abi")
+#: the VehicleState attributes that are booleans in the Python shell
+_VEH_BOOL = ("wd_resume", "rebuild_pending", "armed", "mission_clock", "failsafe_from_mission", "adapting", "have_z")
+#: arrays the C step reads or writes: attribute -> (pointer field, dtype: None = the image's)
+_VEH_ARRAYS = {"seg": ("p_seg", None), "sens": ("p_sens", None), "ref": ("p_ref", None), "err": ("p_err", None),
+               "cmd": ("p_cmd", None), "out": ("p_out", None), "telemetry": ("p_telemetry", np.float64),
+               "sns_lim": ("p_sns_lim", np.float64), "_sin": ("p_sens_in", np.float64),
+               "_act": ("p_act", np.float64)}
+_VEH_CHANNELS = {"crs": "p_crs", "dep": "p_dep", "spd": "p_spd"}
+#: C entry point per (channel build, array dtype)
+_VEH_STEPS = {("c-f32", np.float32): "vf32f_step", ("c-f32", np.float64): "vf32d_step",
+              ("c-fx32", np.float64): "vfxd_step", ("c-fx32", np.float32): "vfxf_step"}
+
+
+class VehicleCState(ctypes.Structure):
+    """``veh_state`` of :file:`vehicle.h` (same field order)."""
+
+    _fields_ = ([(k, _D) for k in _VEH_D] + [(k, _I64) for k in _VEH_I]
+                + [(f, _P) for f, _ in _VEH_ARRAYS.values()] + [(f, _P) for f in _VEH_CHANNELS.values()])
+
+
+def _veh_fields():
+    order = ("p_seg", "p_sens", "p_ref", "p_err", "p_cmd", "p_out", "p_telemetry", "p_sns_lim", "p_sens_in", "p_act")
+    assert tuple(f for f, _ in _VEH_ARRAYS.values()) == order     # vehicle.h's pointer order
+
+
+_veh_fields()
+
+
+def _scalar_property(name, conv):
+    if conv is None:
+        def fget(self):
+            return getattr(self._c, name)
+    else:
+        def fget(self):
+            return conv(getattr(self._c, name))
+
+    def fset(self, value):
+        setattr(self._c, name, value)
+    return property(fget, fset, doc=f"``{name}`` (in the C state)")
+
+
+def _array_property(name, field, dtype):
+    key = "_arr_" + name
+
+    def fget(self):
+        return self.__dict__[key]
+
+    def fset(self, a):
+        want = self.dtype if dtype is None else dtype
+        if not isinstance(a, np.ndarray) or a.dtype != want or not a.flags.c_contiguous or not a.flags.writeable:
+            raise TypeError(f"{name}: the C shell needs a writeable C-contiguous {np.dtype(want)} array")
+        self.__dict__[key] = a            # keeps the buffer alive while C points into it
+        setattr(self._c, field, a.ctypes.data)
+    return property(fget, fset, doc=f"``{name}`` array (the C state points into it)")
+
+
+def _channel_property(name, field):
+    key = "_chan_" + name
+
+    def fget(self):
+        return self.__dict__[key]
+
+    def fset(self, c):
+        if not isinstance(c, self._chan_type):
+            raise TypeError(f"{name}: a {self._chan_type.__name__} channel state is needed, got {type(c).__name__}")
+        self.__dict__[key] = c
+        setattr(self._c, field, ctypes.addressof(c))
+    return property(fget, fset, doc=f"``{name}`` channel state (the C state points to it)")
+
+
+def _vehicle_base():
+    from ..vehicle.firmware import VehicleState
+    return VehicleState
+
+
+class NativeVehicleState(_vehicle_base()):
+    """The vehicle firmware state whose step runs in C (:file:`vehicle.c`) in one ctypes call.
+
+    A :class:`~firmware_py.vehicle.firmware.VehicleState` whose scalar attributes (mode, armed, faults,
+    counters, watchdog counts, mission clock, depth-rate memory, pulled parameters) are properties on the
+    :class:`VehicleCState` struct (same Python types as the Python shell: ``mode`` a ``Mode``, booleans
+    ``bool``), whose arrays (``seg``, ``sens``, ``ref``, ``err``, ``cmd``, ``out``, ``telemetry``,
+    ``sns_lim``) and channel states (``crs``, ``dep``, ``spd``) the struct points to (assigning one rebinds
+    the pointer: :func:`~firmware_py.vehicle.firmware.apply_params` rebuilding channels keeps working).
+    Everything else (commands, reset, parameter pull, mission upload) is the Python code, unchanged.
+    """
+
+    def __init__(self, image, params=None):
+        target = image.target
+        dt = np.dtype(image.dtype).type
+        if (target, dt) not in _VEH_STEPS:
+            raise ValueError(f"the C vehicle shell runs c-f32 and c-fx32 images with float32 or float64 arrays, "
+                             f"not {target!r} with {np.dtype(image.dtype)}")
+        from ..vehicle.firmware import TELEMETRY_FIELDS, SENSOR_FIELDS, ACTUATOR_FIELDS
+        if (len(TELEMETRY_FIELDS), len(SENSOR_FIELDS), len(ACTUATOR_FIELDS)) != (66, 14, 5):
+            raise ValueError("the telemetry/sensor/actuator layout changed: update vehicle.c")
+        lib = _lib()
+        self.__dict__["_c"] = VehicleCState()
+        self._c.abi = 1
+        self.__dict__["_chan_type"] = F32ChannelState if target == "c-f32" else FxChannelState
+        self._sin = np.zeros(14)
+        self._act = np.zeros(5)
+        self._cstep = getattr(lib, _VEH_STEPS[(target, dt)])
+        super().__init__(image, params)
+        for c in self.ch.values():
+            if len(c.theta) != 3:
+                raise ValueError(f"the C vehicle shell's telemetry holds 3 parameters per channel, not {len(c.theta)}")
+        self.native_step = step_vehicle
+
+
+for _n in _VEH_D + _VEH_I:
+    if _n == "abi":
+        continue
+    setattr(NativeVehicleState, _n, _scalar_property(_n, bool if _n in _VEH_BOOL else None))
+
+
+def _mode_property():
+    from ..vehicle.firmware import Mode
+    modes = tuple(Mode)
+
+    def fget(self):
+        return modes[self._c.mode]
+
+    def fset(self, value):
+        self._c.mode = int(value)
+    return property(fget, fset, doc="``mode`` (a Mode; in the C state)")
+
+
+NativeVehicleState.mode = _mode_property()
+for _n, (_f, _dt) in _VEH_ARRAYS.items():
+    setattr(NativeVehicleState, _n, _array_property(_n, _f, _dt))
+for _n, _f in _VEH_CHANNELS.items():
+    setattr(NativeVehicleState, _n, _channel_property(_n, _f))
+del _n, _f, _dt
+
+
+def step_vehicle(state: NativeVehicleState, sensors, fresh: bool, actuators_out) -> None:
+    """:func:`firmware_py.vehicle.firmware.step` of a :class:`NativeVehicleState`: the parameter-version check
+    here, then the whole step in C (``sensors`` copied into the state's input buffer when ``fresh``, the
+    guarded actuator outputs copied into ``actuators_out``)."""
+    c = state._c
+    if state.params.version != c.param_version:
+        state._pull_params()
+    if fresh:
+        state._sin[...] = sensors
+        state._cstep(c, 1)
+    else:
+        state._cstep(c, 0)
+    actuators_out[...] = state._act
+
+
+def vehicle_helpers():
+    """(wrap_pi, hypot) of :file:`vehicle.c` as Python callables (for the tests)."""
+    lib = _lib()
+    return lib.veh_wrap_pi, lib.veh_py_hypot

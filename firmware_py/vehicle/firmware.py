@@ -140,6 +140,9 @@ def _float_target(target: str) -> bool:
 class VehicleState:
     """Preallocated firmware state for one :class:`~firmware_py.design.vehicle_image.VehicleImage`."""
 
+    #: a step function replacing :func:`step`'s Python body (the C shell of the native targets), else None
+    native_step = None
+
     def __init__(self, image, params: ParamTable | None = None):
         self.image = image
         self.dtype = image.dtype
@@ -215,7 +218,11 @@ class VehicleState:
         self.rebuild_pending = bool(np.any(_REBUILD & (v != self._img_vals)))
 
 
-def init(image, params: ParamTable | None = None) -> VehicleState:
+#: targets whose whole vehicle step can run in C (firmware_py/c/vehicle.c)
+_C_SHELL_TARGETS = ("c-f32", "c-fx32")
+
+
+def init(image, params: ParamTable | None = None, shell: str = "auto") -> VehicleState:
     """Allocate the firmware state for ``image`` (firmware ``init``); mode BOOT.
 
     Parameters
@@ -223,7 +230,19 @@ def init(image, params: ParamTable | None = None) -> VehicleState:
     image : VehicleImage
     params : ParamTable, optional
         The live parameter table to watch; default the table the image was built from.
+    shell : {"auto", "c", "python"}
+        Who runs the vehicle step around the channels: "auto" is C for the native targets (c-f32, c-fx32:
+        :class:`firmware_py.targets.native.NativeVehicleState`, one ctypes call per step) and Python
+        otherwise; "python" forces this module's step (the reference the C shell is tested against);
+        "c" requires the C shell.
     """
+    if shell not in ("auto", "c", "python"):
+        raise ValueError(f"shell must be 'auto', 'c' or 'python', not {shell!r}")
+    if shell != "python" and image.target in _C_SHELL_TARGETS:
+        from ..targets.native import NativeVehicleState
+        return NativeVehicleState(image, params)
+    if shell == "c":
+        raise ValueError(f"the C vehicle shell runs {' and '.join(_C_SHELL_TARGETS)} images, not {image.target!r}")
     return VehicleState(image, params)
 
 
@@ -323,6 +342,9 @@ def step(state: VehicleState, sensors, fresh: bool, actuators_out) -> None:
         finite and within the actuator limits.
     """
     st = state
+    if st.native_step is not None:       # the C shell (native targets): the whole step in one call
+        st.native_step(st, sensors, fresh, actuators_out)
+        return
     if st.params.version != st.param_version:
         st._pull_params()
     # --- sensor check and watchdog ---
