@@ -13,7 +13,12 @@ waypoint mission, its own hub on 127.0.0.1 and a free port):
   worst-case stuffing; the CAN FD theta frames counted with their own worst-case bit count), and the
   firmware task table (overruns).
 
-Prints one JSON object. Run: ``python benchmarks/bench_hil_can.py [--seconds 60] [--lockstep-duration 300]``
+Each part runs once per CAN frame set (``--frames``, default both): ``classic`` (8-byte frames: 14.3 frames per
+tick at Ts 0.1) and ``fd`` (the same signals in one CAN FD frame per group: 4.3 frames per tick); the fd
+results are under the same keys with the suffix ``_fd``. ``--target`` picks the firmware target (default f64).
+
+Prints one JSON object. Run: ``python benchmarks/bench_hil_can.py [--seconds 60] [--lockstep-duration 300]
+[--frames classic,fd] [--target f64]``
 """
 import argparse
 import json
@@ -44,43 +49,56 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="realtime wall seconds per rate (default 60)")
     ap.add_argument("--lockstep-duration", type=float, default=300.0, help="lockstep mission seconds (default 300)")
+    ap.add_argument("--frames", default="classic,fd", help="frame sets, comma-separated (default classic,fd)")
+    ap.add_argument("--target", default="f64", help="firmware target (default f64)")
     args = ap.parse_args(argv)
+    frame_sets = [f.strip() for f in args.frames.split(",") if f.strip()]
 
     from hil_bridge.links import QuantizedInprocLink
-    from hil_bridge.nodes.orchestrator import load_run, run_mission_can
+    from hil_bridge.nodes.orchestrator import run_mission_can
     from hil_bridge.scenarios.missions import run_mission
 
     out = {"python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count(),
-           "loadavg_start": os.getloadavg()}
+           "loadavg_start": os.getloadavg(), "target": args.target, "frame_sets": frame_sets}
     with tempfile.TemporaryDirectory() as tmp:
         d = args.lockstep_duration
-        _, ref = run_mission("waypoints", duration=d, link_obj=QuantizedInprocLink())
-        _, plain = run_mission("waypoints", duration=d)
-        t0 = time.perf_counter()
-        s = run_mission_can("waypoints", duration=d, out_dir=os.path.join(tmp, "lockstep"), progress=False,
-                            plots=False)
-        total = time.perf_counter() - t0
-        res, _, _ = load_run(os.path.join(tmp, "lockstep"))
-        out["lockstep"] = {
-            "ticks": s["ticks"], "exit_status": s["exit_status"],
-            "can_ticks_per_s": s["link"]["ticks_per_s"],
-            "inproc_ticks_per_s": plain.ticks_per_s, "inproc_quantized_ticks_per_s": ref.ticks_per_s,
-            "goal_ticks_per_s": 1000.0,
-            "can_wall_s_with_startup": total,
-            "latency_ms": s["link"]["latency_ms"],
-            "bit_identical_to_inproc_quantized": bool(
-                res.ticks == ref.ticks and np.array_equal(res.actuators, ref.actuators)
-                and np.array_equal(res.state, ref.state)),
-            "frames_per_s_wall": s["link"]["frames_per_s_wall"],
-        }
-        for name, ts in (("realtime_50hz", 0.02), ("realtime_400hz", 0.0025)):
-            dur = args.seconds
-            s = run_mission_can("waypoints", duration=dur, ts=ts, sync="realtime", out_dir=os.path.join(tmp, name),
-                                progress=False, plots=False)
-            out[name] = dict(_rt(s), ts_s=ts, wall_seconds=dur)
+        _, ref = run_mission("waypoints", duration=d, link_obj=QuantizedInprocLink(), target=args.target)
+        _, plain = run_mission("waypoints", duration=d, target=args.target)
+        for frames in frame_sets:
+            sfx = "" if frames == "classic" else "_" + frames
+            _lockstep(out, sfx, frames, d, tmp, ref, plain, args.target)
+            for name, ts in (("realtime_50hz", 0.02), ("realtime_400hz", 0.0025)):
+                dur = args.seconds
+                s = run_mission_can("waypoints", duration=dur, ts=ts, sync="realtime", target=args.target,
+                                    out_dir=os.path.join(tmp, name + sfx), progress=False, plots=False,
+                                    can_frames=frames)
+                out[name + sfx] = dict(_rt(s), ts_s=ts, wall_seconds=dur, frame_set=frames)
     out["loadavg_end"] = os.getloadavg()
     print(json.dumps(out))
     return 0
+
+
+def _lockstep(out, sfx, frames, d, tmp, ref, plain, target):
+    from hil_bridge.nodes.orchestrator import load_run, run_mission_can
+
+    t0 = time.perf_counter()
+    s = run_mission_can("waypoints", duration=d, out_dir=os.path.join(tmp, "lockstep" + sfx), progress=False,
+                        plots=False, can_frames=frames, target=target)
+    total = time.perf_counter() - t0
+    res, _, _ = load_run(os.path.join(tmp, "lockstep" + sfx))
+    out["lockstep" + sfx] = {
+        "frame_set": frames, "frames_per_tick": s["link"]["frames"]["frames"] / max(1, s["ticks"]),
+        "ticks": s["ticks"], "exit_status": s["exit_status"],
+        "can_ticks_per_s": s["link"]["ticks_per_s"],
+        "inproc_ticks_per_s": plain.ticks_per_s, "inproc_quantized_ticks_per_s": ref.ticks_per_s,
+        "goal_ticks_per_s": 1000.0,
+        "can_wall_s_with_startup": total,
+        "latency_ms": s["link"]["latency_ms"],
+        "bit_identical_to_inproc_quantized": bool(
+            res.ticks == ref.ticks and np.array_equal(res.actuators, ref.actuators)
+            and np.array_equal(res.state, ref.state)),
+        "frames_per_s_wall": s["link"]["frames_per_s_wall"],
+    }
 
 
 if __name__ == "__main__":

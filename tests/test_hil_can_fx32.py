@@ -9,9 +9,11 @@ from hil_bridge.scenarios.missions import run_mission
 pytestmark = pytest.mark.process
 
 
-def test_fx32_lockstep_over_hub_matches_inprocess_bit_for_bit(tmp_path):
+@pytest.mark.parametrize("frames", ["classic", "fd"])
+def test_fx32_lockstep_over_hub_matches_inprocess_bit_for_bit(tmp_path, frames):
     out = str(tmp_path / "run")
-    s = run_mission_can("waypoints", duration=60.0, ts=0.1, out_dir=out, target="fx32", progress=False, plots=False)
+    s = run_mission_can("waypoints", duration=60.0, ts=0.1, out_dir=out, target="fx32", progress=False, plots=False,
+                        can_frames=frames)
     ref_summary, ref = run_mission("waypoints", duration=60.0, ts=0.1, target="fx32", link_obj=QuantizedInprocLink())
     res, _, _ = load_run(out)
     assert s["exit_status"] == 0, s["link"]["nodes"]

@@ -60,9 +60,10 @@ def _assert_failsafe_within_3(out, first_bad_tick):
 
 # ---------------------------------------------------------------------------------------------------
 @pytest.mark.slow
-def test_lockstep_over_hub_reproduces_inprocess_waypoint_mission_bit_for_bit(tmp_path):
+@pytest.mark.parametrize("frames", ["classic", "fd"])
+def test_lockstep_over_hub_reproduces_inprocess_waypoint_mission_bit_for_bit(tmp_path, frames):
     out = str(tmp_path / "run")
-    s = run_mission_can("waypoints", duration=300.0, ts=0.1, out_dir=out, progress=False)
+    s = run_mission_can("waypoints", duration=300.0, ts=0.1, out_dir=out, progress=False, can_frames=frames)
     ref_summary, ref = run_mission("waypoints", duration=300.0, ts=0.1, link_obj=QuantizedInprocLink())
     res, pres, fres = load_run(out)
     assert s["exit_status"] == 0, s["link"]["nodes"]
@@ -78,7 +79,13 @@ def test_lockstep_over_hub_reproduces_inprocess_waypoint_mission_bit_for_bit(tmp
     link = s["link"]
     assert link["rejected"] == {"firmware": {}, "plant": {}}
     # theta every 1000 ms of mission time (10 ticks), status every 100 ms (every tick)
-    assert link["frames"]["fd_frames"] == 3 * len(range(0, 3001, 10))
+    n_theta = 3 * len(range(0, 3001, 10))
+    assert link["frame_set"] == frames
+    if frames == "classic":
+        assert link["frames"]["fd_frames"] == n_theta
+    else:   # + SENS_ALL and ACT_ALL every tick, FW_STATE every tick and the firmware's hello frames before tick 0
+        assert link["frames"]["fd_frames"] >= n_theta + 3 * 3001
+        assert link["frames"]["classic_frames"] == 3001 + 1       # HIL_SYNC per tick + the stop
     assert 0 < link["bus_load"]["classic_equiv_frames_per_s"] < link["bus_load"]["classic_limit_frames_per_s"]
     assert link["ticks_per_s"] > 50
     for f in ("can.log", "ticks.csv", "summary.json", "mission.png"):

@@ -23,6 +23,11 @@ Vectors (float64, this order)
 ``sync`` (plant -> firmware, HIL_SYNC, 20 ms)
     tick (full 32-bit; taken from the ``tick`` argument when encoding), reset (0/1), run (0/1).
 
+Frame sets (``frames=``, :data:`FRAME_SETS`): ``classic`` is the list above (8-byte frames, THETA_* excepted);
+``fd`` carries the same signals with the same scaling in one CAN FD frame per group (SENS_ALL 48 bytes, ACT_ALL
+16 bytes, FW_STATE 16 bytes; HIL_SYNC and THETA_* as in classic): a value decodes identically in both, 4 frames
+per tick instead of 14 at Ts 0.1. Transmitter and receiver of a run use the same set.
+
 Resolution (half a step is the largest quantisation error): velocities and depth rate 1e-4 ft/s,
 angular and course rates 1e-5 rad/s, angles 1e-5 rad, depth 1e-3 ft, x/y 1e-3 ft, surfaces 1e-6 rad,
 shaft 1e-3 rpm; theta float32 (relative 6e-8). Rounding is Python ``round`` (ties to even), as cantools.
@@ -62,6 +67,8 @@ from .e2e import TICK_BITS, TICK_MOD, e2e_crc, tick_delta
 
 __all__ = [
     "DBC_PATH",
+    "FRAME_SETS",
+    "check_frames",
     "Mode",
     "Reason",
     "REASONS",
@@ -144,6 +151,14 @@ _GROUP_MAP = {
     "theta": {f"{c}_{p}": (f"THETA_{c.upper()}", p)
               for c in CHANNELS for p in ("h1", "k1", "gp", "track_err")},
 }
+# the fd frame set: the same signals (names, scaling) packed into one CAN FD frame per group
+_GROUP_MAP_FD = dict(_GROUP_MAP,
+                     sensor={f: ("SENS_ALL", f) for f in SENSOR_FIELDS},
+                     actuator={f: ("ACT_ALL", f) for f in ACTUATOR_FIELDS},
+                     status={f: ("FW_STATE", sig) for f, (_, sig) in _GROUP_MAP["status"].items()})
+#: frame sets: ``classic`` (8-byte frames; THETA_* excepted) and ``fd`` (one CAN FD frame per group)
+FRAME_SETS = ("classic", "fd")
+_GROUP_MAPS = {"classic": _GROUP_MAP, "fd": _GROUP_MAP_FD}
 GROUP_FIELDS = {"sync": SYNC_FIELDS, "sensor": SENSOR_FIELDS, "actuator": ACTUATOR_FIELDS,
                 "status": STATUS_FIELDS, "theta": THETA_FIELDS}
 FIRMWARE_RX_GROUPS = ("sync", "sensor")
@@ -273,8 +288,15 @@ def frame_layouts(path=DBC_PATH):
     return {m.frame_id: FrameLayout(m) for m in db.messages}
 
 
-@functools.lru_cache(maxsize=16)
-def group_layouts(group, path=DBC_PATH):
+def check_frames(frames: str) -> str:
+    """``frames`` if it names a frame set (:data:`FRAME_SETS`), else ValueError."""
+    if frames not in _GROUP_MAPS:
+        raise ValueError(f"CAN frame set {frames!r}: expected one of {', '.join(FRAME_SETS)}")
+    return frames
+
+
+@functools.lru_cache(maxsize=32)
+def group_layouts(group, path=DBC_PATH, frames="classic"):
     """Frames of one vector group with each signal's index into the group vector.
 
     Parameters
@@ -283,6 +305,8 @@ def group_layouts(group, path=DBC_PATH):
         One of ``GROUP_FIELDS``.
     path : str or pathlib.Path, optional
         DBC file.
+    frames : {"classic", "fd"}, optional
+        Frame set (:data:`FRAME_SETS`): the same signals in 8-byte frames or in one CAN FD frame.
 
     Returns
     -------
@@ -290,7 +314,7 @@ def group_layouts(group, path=DBC_PATH):
         Fresh layout objects (own ``field_index`` values), in first-field order.
     """
     fields = GROUP_FIELDS[group]
-    mapping = _GROUP_MAP[group]
+    mapping = _GROUP_MAPS[check_frames(frames)][group]
     db = load_database(path)
     frames = []
     by_name = {}
@@ -378,6 +402,8 @@ class Transmitter:
         ``"sensor"``, ``"actuator"``, ``"status"``, ``"theta"`` or ``"sync"``.
     dbc_path : str or pathlib.Path, optional
         DBC file.
+    frames : {"classic", "fd"}, optional
+        Frame set.
 
     Notes
     -----
@@ -385,10 +411,11 @@ class Transmitter:
     (python-can's interfaces copy or serialise on ``send``); copy them if you keep them.
     """
 
-    def __init__(self, group, dbc_path=DBC_PATH):
+    def __init__(self, group, dbc_path=DBC_PATH, frames="classic"):
         self.group = group
+        self.frames = check_frames(frames)
         self.fields = GROUP_FIELDS[group]
-        self.layouts = group_layouts(group, dbc_path)
+        self.layouts = group_layouts(group, dbc_path, frames)
         self.alive = [0] * len(self.layouts)
         self.saturated = 0
         self.non_finite = 0
@@ -457,7 +484,7 @@ class Transmitter:
         self.saturated = self.non_finite = self.frames_sent = 0
 
 
-def quantize(group, values, out=None, dbc_path=DBC_PATH):
+def quantize(group, values, out=None, dbc_path=DBC_PATH, frames="classic"):
     """Values as a receiver would decode them after one trip over CAN (for in-process links).
 
     Parameters
@@ -470,6 +497,8 @@ def quantize(group, values, out=None, dbc_path=DBC_PATH):
         Destination (float64, group length); allocated if None.
     dbc_path : str or pathlib.Path, optional
         DBC file.
+    frames : {"classic", "fd"}, optional
+        Frame set (both scale every signal alike, so the result is the same).
 
     Returns
     -------
@@ -480,7 +509,7 @@ def quantize(group, values, out=None, dbc_path=DBC_PATH):
     fields = GROUP_FIELDS[group]
     if out is None:
         out = np.empty(len(fields))
-    for lay in group_layouts(group, dbc_path):
+    for lay in group_layouts(group, dbc_path, frames):
         for s in lay.signals:
             i = s.field_index
             v = float(values[i])
@@ -511,6 +540,8 @@ class Receiver:
         Largest accepted alive-counter step (1: every lost frame rejects the next one).
     dbc_path : str or pathlib.Path, optional
         DBC file.
+    frames : {"classic", "fd"}, optional
+        Frame set; frames of the other set are ``unknown_id``.
 
     Attributes
     ----------
@@ -526,8 +557,9 @@ class Receiver:
         Number of accepted HIL_SYNC reset frames.
     """
 
-    def __init__(self, groups, out=None, max_counter_step=1, dbc_path=DBC_PATH):
+    def __init__(self, groups, out=None, max_counter_step=1, dbc_path=DBC_PATH, frames="classic"):
         self.groups = tuple(groups)
+        self.frames = check_frames(frames)
         self.max_counter_step = int(max_counter_step)
         self.values = {}
         self.frame_ticks = {}
@@ -541,7 +573,7 @@ class Receiver:
             elif arr.shape != (n,) or arr.dtype != np.float64:
                 raise ValueError(f"out[{g!r}] must be float64 of shape ({n},)")
             self.values[g] = arr
-            lays = group_layouts(g, dbc_path)
+            lays = group_layouts(g, dbc_path, frames)
             self.frame_ticks[g] = np.full(len(lays), -1, dtype=np.int64)
             for lay in lays:
                 # per-ID slot: layout, destination, tick array, scratch, [last alive, last tick]

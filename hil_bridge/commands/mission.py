@@ -61,6 +61,8 @@ def add_parser(p) -> None:
                    help="realtime K times faster than the wall clock (default 1)")
     p.add_argument("--can-interface", metavar="NAME", help="python-can interface (default: python-can config, else auto)")
     p.add_argument("--can-channel", metavar="CH", help="python-can channel")
+    from hil_bridge.nodes.common import add_can_frames_argument
+    add_can_frames_argument(p)
     p.add_argument("--models", choices=("identified", "thesis"), default="identified",
                    help="initial channel models: identified on the plant (bow = -stern) or the thesis's fits")
     from hil_bridge.nodes.common import add_gcs_arguments
@@ -83,7 +85,8 @@ def _run_nodes(args) -> int:
     out_dir = args.out or tempfile.mkdtemp(prefix=f"hopfield-auv-{args.name}-")
     summary = run_mission_nodes(args.name, link=args.link, duration=args.duration, ts=args.ts, out_dir=out_dir,
                                 sync=args.sync, time_scale=args.time_scale, target=args.target,
-                                can_interface=args.can_interface, can_channel=args.can_channel, models=args.models,
+                                can_interface=args.can_interface, can_channel=args.can_channel,
+                                can_frames=args.can_frames, models=args.models,
                                 params={k: v for k, v in overrides.items() if v is not None}, progress=not args.json,
                                 mavlink=args.mavlink, signing_key=args.signing_key, home=args.home,
                                 param_file=args.param_file)
@@ -180,8 +183,8 @@ def run(args) -> int:
         raise ValueError(f"--time-scale must be a positive number, got {args.time_scale}")
     if args.link == "inproc" and args.sync != "lockstep":
         raise ValueError("--sync realtime needs --link can or --link mavlink")
-    if args.link != "can" and (args.can_interface or args.can_channel):
-        raise ValueError("--can-interface and --can-channel need --link can")
+    if args.link != "can" and (args.can_interface or args.can_channel or args.can_frames != "classic"):
+        raise ValueError("--can-interface, --can-channel and --can-frames need --link can")
     from hil_bridge.nodes.common import gcs_options
     gcs = gcs_options(args.mavlink, args.signing_key, args.home, args.param_file)   # checks the flags
     n_ticks = int(round(args.duration / args.ts)) + 1

@@ -11,6 +11,9 @@ tick k    sender           frames, in this order
 end       plant            HIL_SYNC (tick n, run = 0): the run is over, the firmware exits
 ========  ===============  =================================================================
 
+That is the ``classic`` frame set; with ``frames="fd"`` (both ends) SENS_ALL, ACT_ALL and FW_STATE (CAN FD,
+the same signals and scaling) replace the 8 SENS_*, the 3 ACT_* and FW_STATUS + FW_COUNTERS.
+
 Before tick 0 the firmware announces itself with FW_STATUS + FW_COUNTERS (mode BOOT, tick 0) every
 50 ms; the plant starts tick 0 only after it accepted them (bounded wait), so no frame of tick 0 is lost
 to a node that has not connected yet.
@@ -184,6 +187,8 @@ class PlantCanEndpoint(_Endpoint):
         Open bus.
     log : hil_bridge.can.CandumpLog, optional
         Every frame sent and received is logged (``T``/``R``).
+    frames : {"classic", "fd"}, optional
+        Frame set (:data:`hil_bridge.can.codec.FRAME_SETS`), the same on both ends.
 
     Attributes
     ----------
@@ -195,11 +200,12 @@ class PlantCanEndpoint(_Endpoint):
         ``perf_counter`` time the actuator group of the waited tick became complete.
     """
 
-    def __init__(self, bus, log=None):
+    def __init__(self, bus, log=None, frames: str = "classic"):
         super().__init__(bus, log)
-        self.tx_sync = Transmitter("sync")
-        self.tx_sensor = Transmitter("sensor")
-        self.rx = plant_receiver()
+        self.frames = frames
+        self.tx_sync = Transmitter("sync", frames=frames)
+        self.tx_sensor = Transmitter("sensor", frames=frames)
+        self.rx = plant_receiver(frames=frames)
         self.actuators = self.rx.values["actuator"]
         self.status = self.rx.values["status"]
         self.theta = self.rx.values["theta"]
@@ -224,7 +230,7 @@ class PlantCanEndpoint(_Endpoint):
 
     def send_tick(self, tick: int, sensors, reset: bool = False, run: bool = True, send_sensors: bool = True,
                   mutate=None):
-        """HIL_SYNC then the 8 sensor frames of ``tick``.
+        """HIL_SYNC then the sensor frames of ``tick`` (8 classic or one SENS_ALL).
 
         Parameters
         ----------
@@ -298,6 +304,8 @@ class FirmwareCanEndpoint(_Endpoint):
         Open bus.
     log : hil_bridge.can.CandumpLog, optional
         Log of every frame sent and received.
+    frames : {"classic", "fd"}, optional
+        Frame set, the same on both ends.
 
     Attributes
     ----------
@@ -314,12 +322,13 @@ class FirmwareCanEndpoint(_Endpoint):
         said nothing; a late firmware skipping ticks the plant already left is not silence).
     """
 
-    def __init__(self, bus, log=None):
+    def __init__(self, bus, log=None, frames: str = "classic"):
         super().__init__(bus, log)
-        self.tx_act = Transmitter("actuator")
-        self.tx_status = Transmitter("status")
-        self.tx_theta = Transmitter("theta")
-        self.rx = firmware_receiver()
+        self.frames = frames
+        self.tx_act = Transmitter("actuator", frames=frames)
+        self.tx_status = Transmitter("status", frames=frames)
+        self.tx_theta = Transmitter("theta", frames=frames)
+        self.rx = firmware_receiver(frames=frames)
         self.sensors = self.rx.values["sensor"]
         self._syncv = self.rx.values["sync"]
         self._status = np.zeros(5)
@@ -345,7 +354,7 @@ class FirmwareCanEndpoint(_Endpoint):
         return r
 
     def _status_frames(self, tick: int, mode: int, fault_bits: int, overflow: int):
-        """The encoded FW_STATUS + FW_COUNTERS frames of ``tick`` (rejected count from the receiver)."""
+        """The encoded status frames of ``tick`` (FW_STATUS + FW_COUNTERS, or FW_STATE) (rejected count from the receiver)."""
         v = self._status
         v[0] = mode
         v[1] = int(fault_bits) & 0xFFFF
@@ -355,7 +364,7 @@ class FirmwareCanEndpoint(_Endpoint):
         return self.tx_status.encode(v, tick)
 
     def send_status(self, tick: int, mode: int, fault_bits: int, overflow: int):
-        """FW_STATUS + FW_COUNTERS of ``tick`` (rejected count from the receiver, saturating on the wire)."""
+        """The status frames of ``tick`` (rejected count from the receiver, saturating on the wire)."""
         self._send(self._status_frames(tick, mode, fault_bits, overflow))
 
     def send_theta(self, tick: int, theta):
@@ -363,7 +372,7 @@ class FirmwareCanEndpoint(_Endpoint):
         self._send(self.tx_theta.encode(theta, tick))
 
     def send_actuators(self, tick: int, act):
-        """The three ACT_* frames of ``tick``."""
+        """The actuator frames of ``tick`` (3 ACT_* or one ACT_ALL)."""
         self._send(self.tx_act.encode(act, tick))
         self.t_actuators_sent = time.perf_counter()
 
@@ -384,7 +393,7 @@ class FirmwareCanEndpoint(_Endpoint):
         return True
 
     def wait_sensors(self, tick: int, t_prev_step: float, sensor_wait_s: float, tick_timeout_s: float) -> bool:
-        """Feed frames until the 8 sensor frames of ``tick`` are accepted (True) or the deadline (False).
+        """Feed frames until the sensor frames of ``tick`` are accepted (True) or the deadline (False).
 
         Parameters
         ----------
@@ -456,13 +465,16 @@ class CanLink:
         Bound on every wait (a timeout raises ``TimeoutError``).
     owns_buses : bool
         :meth:`close` shuts the buses down.
+    frames : {"classic", "fd"}, optional
+        Frame set of both ends.
     """
 
     name = "can"
 
-    def __init__(self, plant_bus, firmware_bus, timeout_s: float = 2.0, owns_buses: bool = True):
-        self.plant = PlantCanEndpoint(plant_bus)
-        self.firmware = FirmwareCanEndpoint(firmware_bus)
+    def __init__(self, plant_bus, firmware_bus, timeout_s: float = 2.0, owns_buses: bool = True,
+                 frames: str = "classic"):
+        self.plant = PlantCanEndpoint(plant_bus, frames=frames)
+        self.firmware = FirmwareCanEndpoint(firmware_bus, frames=frames)
         self.timeout_s = float(timeout_s)
         self.owns = owns_buses
         self._buses = (plant_bus, firmware_bus)

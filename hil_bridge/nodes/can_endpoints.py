@@ -1,6 +1,6 @@
 """The nodes' CAN endpoints: :mod:`hil_bridge.links.can_link`'s, sending each tick's frame group in one write.
 
-A group (HIL_SYNC + 8 sensor frames; 3 actuator frames; status + theta frames) goes to the bus with one
+A group (HIL_SYNC + the sensor frames; the actuator frames; status + theta frames) goes to the bus with one
 ``send_many`` call when the bus has one (:class:`hil_bridge.can.remote.FastRemoteBus`: one ``sendall``
 for the group), frame by frame otherwise (socketcan, virtual). Frames, order, counting and logging are
 those of the base endpoints.
@@ -14,7 +14,7 @@ from hil_bridge.links.can_link import BusLost, FirmwareCanEndpoint, PlantCanEndp
 __all__ = ["PlantEndpoint", "FirmwareEndpoint", "cycle_ticks"]
 
 
-def cycle_ticks(group: str, ts_s: float) -> int:
+def cycle_ticks(group: str, ts_s: float, frames: str = "classic") -> int:
     """Ticks between two transmissions of a frame group: its DBC ``GenMsgCycleTime`` / Ts, at least 1.
 
     Parameters
@@ -23,6 +23,8 @@ def cycle_ticks(group: str, ts_s: float) -> int:
         Vector group (``"status"``, ``"theta"``, ...); the longest cycle time of its frames counts.
     ts_s : float
         Tick (s).
+    frames : {"classic", "fd"}, optional
+        Frame set.
 
     Returns
     -------
@@ -30,7 +32,7 @@ def cycle_ticks(group: str, ts_s: float) -> int:
     """
     from hil_bridge.can.codec import group_layouts
 
-    cycle_ms = max(lay.cycle_time_ms or 0 for lay in group_layouts(group))
+    cycle_ms = max(lay.cycle_time_ms or 0 for lay in group_layouts(group, frames=frames))
     return max(1, int(round(cycle_ms / (1000.0 * float(ts_s)))))
 
 
@@ -57,7 +59,7 @@ class PlantEndpoint(_GroupSend, PlantCanEndpoint):
 
     def send_tick(self, tick: int, sensors, reset: bool = False, run: bool = True, send_sensors: bool = True,
                   mutate=None):
-        """HIL_SYNC then the 8 sensor frames of ``tick`` (one group; see the base class)."""
+        """HIL_SYNC then the sensor frames of ``tick`` (one group; see the base class)."""
         self._sync[1] = 1.0 if reset else 0.0
         self._sync[2] = 1.0 if run else 0.0
         msgs = list(self.tx_sync.encode(self._sync, tick))
@@ -74,7 +76,7 @@ class FirmwareEndpoint(_GroupSend, FirmwareCanEndpoint):
     """:class:`~hil_bridge.links.can_link.FirmwareCanEndpoint` with :meth:`send_telemetry` (one group)."""
 
     def send_telemetry(self, tick: int, mode: int, fault_bits: int, overflow: int, theta=None):
-        """FW_STATUS + FW_COUNTERS and (``theta`` given) the three THETA_* frames of ``tick``, one write."""
+        """The status frames and (``theta`` given) the three THETA_* frames of ``tick``, one write."""
         msgs = list(self._status_frames(tick, mode, fault_bits, overflow))
         if theta is not None:
             msgs += self.tx_theta.encode(theta, tick)

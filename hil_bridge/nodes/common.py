@@ -41,6 +41,8 @@ NODE_TARGETS = ("f64", "f32", "fx32", "fx16", "analog")
 #: operator commands the mission applies (as :func:`hil_bridge.scenarios.missions.run_mission`)
 from hil_bridge.scenarios.missions import MISSION_COMMANDS  # noqa: E402  (one definition, shared with run_mission)
 INJECTIONS = ("stop-sensors", "corrupt", "replay", "die")
+#: CAN frame sets (:data:`hil_bridge.can.codec.FRAME_SETS`): 8-byte classic frames or one CAN FD frame per group
+CAN_FRAME_SETS = ("classic", "fd")
 
 
 @dataclass
@@ -55,6 +57,7 @@ class NodeConfig:
     out_dir: str = "."
     can_interface: str | None = None
     can_channel: str | None = None
+    can_frames: str = "classic"
     target: str = "f64"
     models: str = "identified"
     params: dict = field(default_factory=dict)
@@ -119,6 +122,8 @@ class NodeConfig:
         if self.lost_ticks < 3:
             raise ValueError("--lost-ticks must be at least 3 (the watchdog needs 3 ticks)")
         parse_injections(self.inject)
+        if self.can_frames not in CAN_FRAME_SETS:
+            raise ValueError(f"--can-frames must be one of {', '.join(CAN_FRAME_SETS)}, not {self.can_frames!r}")
         if self.link not in NODE_LINKS:
             raise ValueError(f"--link must be one of {', '.join(NODE_LINKS)}, not {self.link!r}")
         if not (isinstance(self.hil_port, int) and 1 <= self.hil_port <= 65535):
@@ -240,6 +245,13 @@ class GcsHost:
         self.ep.close()
 
 
+def add_can_frames_argument(p) -> None:
+    """``--can-frames classic|fd`` (the mission command and both nodes; both nodes must use the same)."""
+    p.add_argument("--can-frames", choices=CAN_FRAME_SETS, default="classic",
+                   help="CAN frame set: classic (8 sensor, 3 actuator, 2 status 8-byte frames; default) or fd (one "
+                        "CAN FD frame each, the same signals and scaling: 4 instead of 14 frames per tick)")
+
+
 def add_node_arguments(p, node: str) -> None:
     """Arguments shared by ``hopfield-auv plant`` and ``hopfield-auv firmware``."""
     p.add_argument("mission", nargs="?", default="waypoints", choices=("schedule", "waypoints"),
@@ -251,6 +263,7 @@ def add_node_arguments(p, node: str) -> None:
     p.add_argument("--can-interface", metavar="NAME", default=None,
                    help="python-can interface (default: CAN_INTERFACE / python-can config, else socketcan vcan0)")
     p.add_argument("--can-channel", metavar="CH", default=None, help="python-can channel (e.g. ws://127.0.0.1:PORT/)")
+    add_can_frames_argument(p)
     p.add_argument("--sync", choices=SYNC_MODES, default="lockstep", help="lockstep (default) or realtime")
     p.add_argument("--time-scale", type=float, default=1.0, metavar="K",
                    help="realtime K times faster than the wall clock (default 1)")
@@ -297,7 +310,8 @@ def config_from_args(args, node: str) -> NodeConfig:
             raise ValueError(f"--param {item!r}: value is not a number") from None
     cfg = NodeConfig(mission=args.mission, ts=args.ts, duration=args.duration, sync=args.sync,
                      time_scale=args.time_scale, out_dir=args.out, can_interface=args.can_interface,
-                     can_channel=args.can_channel, target=getattr(args, "target", "f64"),
+                     can_channel=args.can_channel, can_frames=getattr(args, "can_frames", "classic"),
+                     target=getattr(args, "target", "f64"),
                      models=getattr(args, "models", "identified"), params=params,
                      inject=list(getattr(args, "inject", []) or []), start_timeout_s=args.start_timeout,
                      tick_timeout_s=getattr(args, "tick_timeout", None),

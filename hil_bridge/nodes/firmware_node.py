@@ -61,8 +61,8 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
     sensor_wait, tick_timeout, _ = cfg.timeouts()
     table = tasks.init(cfg.ts)
     T_RX, T_CTL, T_TX, T_TEL = (table.index[x] for x in ("rx", "control", "tx", "telemetry"))
-    status_every = cycle_ticks("status", cfg.ts)   # the DBC's GenMsgCycleTime in ticks (at least 1)
-    theta_every = cycle_ticks("theta", cfg.ts)
+    status_every = cycle_ticks("status", cfg.ts, cfg.can_frames)   # the DBC's GenMsgCycleTime in ticks (>= 1)
+    theta_every = cycle_ticks("theta", cfg.ts, cfg.can_frames)
     ti = vehicle.TELEMETRY_INDEX
     th_idx = [ti[f"{c}_{p}"] for c in ("crs", "dep", "spd") for p in ("h1", "k1", "gp", "track_err")]
     theta = np.zeros(12)
@@ -78,7 +78,7 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
     status, reason = 1, ""
     if cfg.link == "can":
         bus = open_node_bus(cfg.can_interface, cfg.can_channel)
-        ep = FirmwareEndpoint(bus)
+        ep = FirmwareEndpoint(bus, frames=cfg.can_frames)
 
         def close_link():
             bus.shutdown()

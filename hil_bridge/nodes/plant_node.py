@@ -105,7 +105,7 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
     if cfg.link == "can":
         bus = open_node_bus(cfg.can_interface, cfg.can_channel)
         log = CandumpLog(os.path.join(cfg.out_dir, "can.log"))
-        ep = PlantEndpoint(bus, log)
+        ep = PlantEndpoint(bus, log, frames=cfg.can_frames)
 
         def close_link():
             log.close()
