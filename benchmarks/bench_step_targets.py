@@ -3,6 +3,10 @@ the f64 target with exact integration (``f64-exact``, ADP_INTEGRATOR = 0), measu
 the default implicit network every other target shares; ``c-f32``/``c-fx32`` are the f32/fx32 step code
 compiled from C (:mod:`firmware_py.targets.native`, ctypes call included). Prints one JSON object.
 
+For the native targets ``vehicle_us`` is the C vehicle shell (:file:`firmware_py/c/vehicle.c`, the whole vehicle
+step in one ctypes call, what ``vehicle.init`` gives for them) and ``vehicle_python_shell_us`` the Python vehicle
+step around the same C channels (``vehicle.init(image, shell="python")``), for comparison.
+
 Ranges for the fixed-point targets come from a 300-tick f64 reference flight of the waypoint mission.
 """
 import dataclasses
@@ -64,24 +68,31 @@ def main():
                 k[0] += 1
             n = 50_000 if tg in _NATIVE else 2000 if tg in _FAST else (300 if ch == "course" else 30)
             out["channel_us"].setdefault(tg, {})[ch] = _time(one, n)
-        fw = vehicle.init(img)
-        act = np.zeros(5)
-        vehicle.command(fw, "arm")
-        vehicle.step(fw, sens[0], True, act)
-        vehicle.command(fw, "arm")
-        vehicle.command(fw, "mode", "MISSION")
-        j = [1]
+        for shell, key in (("auto", "vehicle_us"), ("python", "vehicle_python_shell_us")):
+            if shell == "python" and tg not in _NATIVE:
+                continue
+            fw = vehicle.init(img, shell=shell)
+            act = np.zeros(5)
+            vehicle.command(fw, "arm")
+            vehicle.step(fw, sens[0], True, act)
+            vehicle.command(fw, "arm")
+            vehicle.command(fw, "mode", "MISSION")
+            j = [1]
 
-        def vstep():
-            vehicle.step(fw, sens[1 + j[0] % 299], True, act)
-            j[0] += 1
-        out["vehicle_us"][tg] = _time(vstep, 20_000 if tg in _NATIVE else 1000 if tg in _FAST else 20)
+            def vstep():
+                vehicle.step(fw, sens[1 + j[0] % 299], True, act)
+                j[0] += 1
+            n = (100_000 if shell == "auto" else 20_000) if tg in _NATIVE else 1000 if tg in _FAST else 20
+            out.setdefault(key, {})[tg] = _time(vstep, n)
     base = out["vehicle_us"]["f64-exact"]
     out["vehicle_speedup_vs_f64_exact"] = {t: base / v for t, v in out["vehicle_us"].items()}
     out["goal"] = "vehicle step f32/fx32 >= 20x faster than f64-exact and f32 < 30 us"
-    # the vehicle step without the three channel steps (path follower, checks, telemetry): the Python floor
+    out["vehicle_python_shell_speedup_vs_f64_exact"] = {t: base / v for t, v in out["vehicle_python_shell_us"].items()}
+    # the vehicle step without the three channel steps (path follower, checks, telemetry): the shell's cost
     for tg in _NATIVE:
-        out.setdefault("vehicle_minus_channels_us", {})[tg] = out["vehicle_us"][tg] - sum(out["channel_us"][tg].values())
+        ch = sum(out["channel_us"][tg].values())
+        out.setdefault("vehicle_minus_channels_us", {})[tg] = out["vehicle_us"][tg] - ch
+        out.setdefault("vehicle_python_shell_minus_channels_us", {})[tg] = out["vehicle_python_shell_us"][tg] - ch
     print(json.dumps(out, indent=1))
 
 
