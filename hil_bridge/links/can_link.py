@@ -50,9 +50,14 @@ class BusLost(Exception):
     """The bus failed (send or receive raised): the message is the one-line reason."""
 
 
-def status_every(ts_s: float) -> int:
-    """Ticks between status/theta transmissions (the DBC's 100 ms cycle time, at least every tick)."""
-    return max(1, int(round(0.1 / float(ts_s))))
+def status_every(ts_s: float, frames: str = "classic") -> int:
+    """Ticks between status transmissions: the DBC's GenMsgCycleTime of the status frames / Ts, at least 1.
+
+    The same rule as :func:`hil_bridge.nodes.can_endpoints.cycle_ticks` (the nodes' clock for every group).
+    """
+    from hil_bridge.nodes.can_endpoints import cycle_ticks
+
+    return cycle_ticks("status", ts_s, frames)
 
 
 def frame_bits_worst(length: int, is_fd: bool = False) -> int:
