@@ -6,6 +6,8 @@ compiled from C (:mod:`firmware_py.targets.native`, ctypes call included). Print
 For the native targets ``vehicle_us`` is the C vehicle shell (:file:`firmware_py/c/vehicle.c`, the whole vehicle
 step in one ctypes call, what ``vehicle.init`` gives for them) and ``vehicle_python_shell_us`` the Python vehicle
 step around the same C channels (``vehicle.init(image, shell="python")``), for comparison.
+``vehicle_minus_channels_us`` can be negative for the C shell: ``channel_us`` includes one ctypes call per
+channel step, which the C shell does not pay.
 
 Ranges for the fixed-point targets come from a 300-tick f64 reference flight of the waypoint mission.
 """

@@ -17,6 +17,14 @@ and counters the vehicle reads (``u``, ``u_raw``, ``x``, ``y_model``, ``track_er
 ``input_rejects``, ``output_rejects``, ``gp_bound_hits``, ``sat_freezes``, ``adapt_ticks``, ``tick``) are its
 fields (writing ``state.u`` writes the C state), ``theta`` is a float32 numpy view on the C buffer, and
 ``overflow`` an always-zero :class:`fixedpoint.OverflowCounters` (IEEE floats do not saturate).
+
+Vehicle shell: for a c-f32 / c-fx32 vehicle image ``vehicle.init`` returns a :class:`NativeVehicleState`, whose
+step (:func:`step_vehicle`) is :file:`vehicle.c`, the whole of :func:`firmware_py.vehicle.firmware.step`
+(sensor check, watchdog, depth rate, modes, reference point, path follower, the three C channel steps called
+directly, output guard, telemetry) in one ctypes call: measured 2.3 us (c-f32) and 3.3 us (c-fx32) per vehicle
+step against 20-22 us for the Python shell around the same channels, bit-identical actuators and telemetry
+(tests/test_native_vehicle.py). The parameter-version check stays in Python before the call; commands, reset,
+parameter pull and mission upload are the Python code working on properties of the C struct.
 """
 from __future__ import annotations
 

@@ -35,6 +35,10 @@ difference of the depths of the last two usable frames divided by the time betwe
 
 Telemetry: ``state.telemetry`` (float64, :data:`TELEMETRY_FIELDS` order) is written at the end of every
 step. Step is allocation-free (checked with tracemalloc in the tests): preallocated arrays, Python floats.
+
+On the native targets (c-f32, c-fx32) :func:`init` returns the C shell
+(:class:`firmware_py.targets.native.NativeVehicleState`): this step, operation by operation, in
+``firmware_py/c/vehicle.c``; ``init(image, shell="python")`` keeps this module's step (the reference).
 """
 from __future__ import annotations
 
