@@ -123,7 +123,7 @@ def _rebuild_as_c_f32(params, channel, model, ts, target):
 
 
 @pytest.mark.parametrize("target", TARGETS)
-def test_scripted_modes_and_faults(images, target, monkeypatch):
+def test_scripted_modes_and_faults(images, target):
     """BOOT -> STANDBY -> MISSION, rejected frames (NaN, inf, out of range), sensor loss -> FAILSAFE in 3 ticks,
     recovery, WD_RESUME, mission_current, parameter changes (pull, rebuild), DEP_ZDOT_MODE 0/1, failsafe_test,
     reset, STANDBY/disarm, a mission upload: the C shell equals the Python shell every tick."""
@@ -174,17 +174,14 @@ def test_scripted_modes_and_faults(images, target, monkeypatch):
         elif k == 125:
             ok, why = _both(c, p, vehicle.apply_params)
             if target == "c-f32":
-                # the stock rebuild builds a vehicle-image target (f64/f32) only; a c-f32 rebuild through the
-                # same apply_params: new channel states for course and depth, pointers re-bound
-                assert not ok and "target" in why
-                import firmware_py.design.vehicle_image as vi
-                monkeypatch.setattr(vi, "build_channel_image", _rebuild_as_c_f32)
-                old = c.crs
-                assert _both(c, p, vehicle.apply_params) == (True, "rebuilt course, depth")
-                assert c.crs is not old and c.crs is c.ch["course"] and not c.rebuild_pending
-                monkeypatch.undo()
+                # a c-f32 rebuild (the f32 design, then its c-f32 image): new channel states for course and depth,
+                # pointers re-bound; the same as the independent construction below
+                assert (ok, why) == (True, "rebuilt course, depth")
+                assert not c.rebuild_pending and c.crs is c.ch["course"] and c.ch_images["course"].target == "c-f32"
+                ref = _rebuild_as_c_f32(c.params, "course", c.models["course"], c.ts, "c-f32")
+                np.testing.assert_array_equal(np.asarray(c.crs.theta), np.asarray(ref.channel.theta0, np.float32))
             else:
-                assert not ok
+                assert not ok and "range-analysis" in why    # fixed point: formats need a reference run
         elif k == 140:
             cmd("failsafe_test")
         elif k == 145:
