@@ -25,6 +25,9 @@ def main(argv):
     threading.Thread(target=_watchdog, args=(parent_pid, max_lifetime_s), daemon=True).start()
     sys.argv = ["can_remote"] + rest
     from can_remote.__main__ import main as hub_main
+    import gc
+    gc.collect()
+    gc.freeze()     # the imported modules leave the collector's scans (a full pass costs milliseconds)
     hub_main()
 
 

@@ -245,6 +245,19 @@ class GcsHost:
         self.ep.close()
 
 
+def freeze_startup_heap() -> None:
+    """Move every object built at start-up into the collector's permanent generation (``gc.freeze``).
+
+    A full collection of a node's start-up heap (modules, DBC, images: ~84 000 objects) takes ~40 ms on this
+    machine, two 50 Hz periods; once frozen, the run's collections scan only what the run allocated (measured
+    0.002 ms for the frozen heap). Call it once, before the tick loop.
+    """
+    import gc
+
+    gc.collect()
+    gc.freeze()
+
+
 def add_can_frames_argument(p) -> None:
     """``--can-frames classic|fd`` (the mission command and both nodes; both nodes must use the same)."""
     p.add_argument("--can-frames", choices=CAN_FRAME_SETS, default="classic",

@@ -32,8 +32,8 @@ import time
 
 import numpy as np
 
-from hil_bridge.nodes.common import (MISSION_COMMANDS, CsvTicks, NodeConfig, build_firmware, open_node_bus,
-                                     write_json)
+from hil_bridge.nodes.common import (MISSION_COMMANDS, CsvTicks, NodeConfig, build_firmware, freeze_startup_heap,
+                                     open_node_bus, write_json)
 
 __all__ = ["run_firmware_node", "firmware_columns"]
 
@@ -102,6 +102,7 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
     cmd_log = []
     wall0 = time.perf_counter()
     try:
+        freeze_startup_heap()      # no 40 ms full collection of the start-up heap inside the run
         try:
             if not ep.wait_start(cfg.start_timeout_s):
                 raise RuntimeError(f"no HIL_SYNC from the plant within {cfg.start_timeout_s:g} s (plant not running?)")

@@ -23,7 +23,8 @@ import time
 
 import numpy as np
 
-from hil_bridge.nodes.common import CsvTicks, NodeConfig, open_node_bus, parse_injections, percentiles, write_json
+from hil_bridge.nodes.common import (CsvTicks, NodeConfig, freeze_startup_heap, open_node_bus, parse_injections,
+                                     percentiles, write_json)
 
 __all__ = ["run_plant_node", "PLANT_COLUMNS"]
 
@@ -131,6 +132,7 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
         ep.flush_log()
 
     try:
+        freeze_startup_heap()      # no 40 ms full collection of the start-up heap inside the run
         if not ep.wait_firmware(cfg.start_timeout_s):
             raise BusLost(f"no firmware status frame within {cfg.start_timeout_s:g} s (firmware not running?)")
         ep.flush_log()
