@@ -14,7 +14,7 @@ waypoint mission, its own hub on 127.0.0.1 and a free port):
   firmware task table (overruns).
 
 Each part runs once per CAN frame set (``--frames``, default both): ``classic`` (8-byte frames: 14.3 frames per
-tick at Ts 0.1) and ``fd`` (the same signals in one CAN FD frame per group: 4.3 frames per tick); the fd
+tick at Ts 0.1) and ``fd`` (the same signals in CAN FD frames of at most 24 bytes: 5.3 frames per tick); the fd
 results are under the same keys with the suffix ``_fd``. ``--target`` picks the firmware target (default f64).
 
 Prints one JSON object. Run: ``python benchmarks/bench_hil_can.py [--seconds 60] [--lockstep-duration 300]

@@ -31,13 +31,13 @@ def test_fd_set_carries_the_classic_signals_in_one_fd_frame_per_group():
         # the same signals, scaling, limits, units and vector positions
         assert _signals(group, "fd") == _signals(group, "classic"), group
         if group in ("sensor", "actuator", "status"):
-            assert len(fd) == 1 and fd[0].is_fd, group
+            assert len(fd) == (2 if group == "sensor" else 1) and all(lay.is_fd for lay in fd), group
             assert {lay.frame_id for lay in fd}.isdisjoint({lay.frame_id for lay in classic})
         else:  # HIL_SYNC and THETA_* are common to both sets
             assert [lay.frame_id for lay in fd] == [lay.frame_id for lay in classic]
     names = {m.name: m for m in load_database().messages}
-    assert (names["SENS_ALL"].length, names["ACT_ALL"].length, names["FW_STATE"].length) == (48, 16, 16)
-    assert names["SENS_ALL"].cycle_time == names["ACT_ALL"].cycle_time == 20
+    assert [names[n].length for n in ("SENS_MOTION", "SENS_POSE", "ACT_ALL", "FW_STATE")] == [24, 24, 16, 16]
+    assert names["SENS_MOTION"].cycle_time == names["SENS_POSE"].cycle_time == names["ACT_ALL"].cycle_time == 20
     assert names["FW_STATE"].cycle_time == 100
     assert [cycle_ticks(g, 0.1, "fd") for g in ("sensor", "actuator", "status", "theta")] == [1, 1, 1, 10]
     with pytest.raises(ValueError, match="frame set"):
@@ -60,20 +60,20 @@ def test_fd_packing_bit_exact_with_cantools(group):
                 raw = rng.randint(s.raw_min, s.raw_max)
                 values[s.field_index] = min(max(raw * s.scale + s.offset, s.minimum), s.maximum)
         alive = list(tx.alive)
-        (m,) = tx.encode(values, tick)
-        lay = tx.layouts[0]
-        cm = db.get_message_by_frame_id(lay.frame_id)
-        d = {"crc8": m.data[0], "alive": alive[0], "tick12": tick % 4096}
-        for s in lay.signals:
-            d[s.name] = tick >> 12 if s.name == "fw_tick_hi" else values[s.field_index]
-        assert m.is_fd and len(m.data) == cm.length
-        assert bytes(cm.encode(d, strict=True)) == bytes(m.data)
-        dec = cm.decode(bytes(m.data), decode_choices=False)
+        msgs = tx.encode(values, tick)
         rx.reset()
-        assert rx.feed(m) == Reason.ACCEPTED
-        for s in lay.signals:
-            got = rx.values[group][s.field_index]
-            assert got == (tick if s.name == "fw_tick_hi" else dec[s.name]), s.name
+        for lay, m, a in zip(tx.layouts, msgs, alive):
+            cm = db.get_message_by_frame_id(lay.frame_id)
+            d = {"crc8": m.data[0], "alive": a, "tick12": tick % 4096}
+            for s in lay.signals:
+                d[s.name] = tick >> 12 if s.name == "fw_tick_hi" else values[s.field_index]
+            assert m.is_fd and len(m.data) == cm.length
+            assert bytes(cm.encode(d, strict=True)) == bytes(m.data)
+            dec = cm.decode(bytes(m.data), decode_choices=False)
+            assert rx.feed(m) == Reason.ACCEPTED
+            for s in lay.signals:
+                got = rx.values[group][s.field_index]
+                assert got == (tick if s.name == "fw_tick_hi" else dec[s.name]), s.name
 
 
 _special = st.sampled_from([float("nan"), float("inf"), -float("inf")])
@@ -89,13 +89,13 @@ def test_both_sets_decode_to_the_same_values(y, u, tick):
         np.testing.assert_array_equal(q_fd, q_classic)
         # and what the fd receiver decodes is the quantised value (frames with NaN are rejected)
         rx = Receiver([group], frames="fd")
-        (m,) = Transmitter(group, frames="fd").encode(v, tick)
-        r = rx.feed(m)
-        if np.all(np.isfinite(q_fd)):
-            assert r == Reason.ACCEPTED
-            np.testing.assert_array_equal(rx.values[group], q_fd)
-        else:
-            assert r == Reason.OUT_OF_RANGE
+        tx = Transmitter(group, frames="fd")
+        for lay, m in zip(tx.layouts, tx.encode(v, tick)):
+            finite = all(np.isfinite(q_fd[s.field_index]) for s in lay.signals)
+            assert rx.feed(m) == (Reason.ACCEPTED if finite else Reason.OUT_OF_RANGE)
+            for s in lay.signals:
+                if finite:
+                    assert rx.values[group][s.field_index] == q_fd[s.field_index]
 
 
 def test_each_set_counts_the_other_sets_frames_as_unknown_ids():
@@ -126,6 +126,32 @@ def test_fd_can_link_over_virtual_bus_equals_quantized_inproc_bit_for_bit():
         assert np.array_equal(getattr(fd_run, name), getattr(ref, name)), name
     assert fd_run.fresh.all()
     assert lk.firmware.rx.rejected == 0 and lk.plant.rx.rejected == 0
-    assert lk.firmware.rx.accepted == 201 * 2        # HIL_SYNC + SENS_ALL per tick
+    assert lk.firmware.rx.accepted == 201 * 3        # HIL_SYNC + SENS_MOTION + SENS_POSE per tick
     assert lk.plant.rx.accepted == 201               # ACT_ALL per tick
     assert codec.SENSOR_FIELDS == GROUP_FIELDS["sensor"]
+
+
+def test_crc8_detects_every_2_bit_error_on_every_frame():
+    """CRC-8 J1850 (0x1D, primitive, period 255) detects all 2-bit errors only up to 255 codeword bits: every DBC
+    frame stays within it (16-bit data ID + bytes 1..n-1 + the CRC: n <= 29), and on the longest frames an
+    exhaustive check of every 2-bit error finds none undetected; the same check on a 48-byte frame finds some."""
+    from hil_bridge.can.e2e import e2e_crc
+
+    lengths = {m.name: m.length for m in load_database().messages}
+    assert max(lengths.values()) == 24 and all(16 + 8 * (n - 1) + 8 <= 255 for n in lengths.values())
+    rng = np.random.default_rng(5)
+
+    def undetected(n, data_id=23312):
+        d = bytearray(rng.integers(0, 256, n, dtype=np.uint8).tobytes())
+        good = e2e_crc(data_id, d)
+        miss = 0
+        for b1 in range(8, 8 * n):          # byte 0 is the CRC itself
+            for b2 in range(b1 + 1, 8 * n):
+                e = bytearray(d)
+                e[b1 // 8] ^= 1 << (b1 % 8)
+                e[b2 // 8] ^= 1 << (b2 % 8)
+                miss += e2e_crc(data_id, e) == good
+        return miss
+
+    assert undetected(24) == 0
+    assert undetected(48) > 0       # why no fd frame is longer than 24 bytes

@@ -28,8 +28,10 @@ def test_mission_over_can_writes_the_run_directory(tmp_path):
         dec = subprocess.run([sys.executable, "-m", "cantools", "decode", dbc], stdin=fh, capture_output=True,
                              text=True, timeout=120)
     lines = [ln for ln in dec.stdout.splitlines() if ln.strip().startswith("(")]
-    # every frame the plant saw: per tick sync + 8 sensors + 3 actuators + 2 status, theta (3) every 10th tick
-    assert dec.returncode == 0 and len(lines) == d["link"]["frames"]["frames"] >= 201 * 14 + 21 * 3
+    # every frame the plant saw (default frame set fd): per tick sync + 2 sensor + 1 actuator + 1 status frames,
+    # theta (3) every 10th tick
+    assert d["link"]["frame_set"] == "fd"
+    assert dec.returncode == 0 and len(lines) == d["link"]["frames"]["frames"] >= 201 * 5 + 21 * 3
     assert "Unknown frame id" not in dec.stdout
 
 
@@ -37,3 +39,11 @@ def test_sync_flags_need_the_can_link():
     r = subprocess.run([sys.executable, "-m", "hil_bridge.cli", "mission", "schedule", "--sync", "realtime"],
                        capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and r.stderr.count("\n") == 1
+
+
+@pytest.mark.parametrize("flags", [["--can-frames", "fd"], ["--link", "mavlink", "--can-frames", "classic"],
+                                   ["--link", "can", "--can-frames", "flexray"]])
+def test_can_frames_needs_the_can_link_and_a_known_set(flags):
+    r = subprocess.run([sys.executable, "-m", "hil_bridge.cli", "mission", "waypoints", *flags],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "--can-frames" in r.stderr

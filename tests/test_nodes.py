@@ -25,6 +25,16 @@ from hil_bridge.nodes.common import NodeConfig
 from hil_bridge.scenarios.missions import run_mission
 
 FAILSAFE = 3
+DEFAULT_FRAMES = NodeConfig().can_frames     # the nodes' default frame set (fd)
+
+
+def _first_id(group, frames=DEFAULT_FRAMES):
+    """Frame ID of the group's first frame in a frame set (ACT_RUDDER / ACT_ALL, SENS_UV / SENS_MOTION ...)."""
+    return group_layouts(group, frames=frames)[0].frame_id
+
+
+def _n_frames(group, frames=DEFAULT_FRAMES):
+    return len(group_layouts(group, frames=frames))
 
 
 @pytest.fixture(autouse=True)
@@ -83,8 +93,8 @@ def test_lockstep_over_hub_reproduces_inprocess_waypoint_mission_bit_for_bit(tmp
     assert link["frame_set"] == frames
     if frames == "classic":
         assert link["frames"]["fd_frames"] == n_theta
-    else:   # + SENS_ALL and ACT_ALL every tick, FW_STATE every tick and the firmware's hello frames before tick 0
-        assert link["frames"]["fd_frames"] >= n_theta + 3 * 3001
+    else:   # + SENS_MOTION, SENS_POSE, ACT_ALL and FW_STATE every tick, and the firmware's hello frames before tick 0
+        assert link["frames"]["fd_frames"] >= n_theta + 4 * 3001
         assert link["frames"]["classic_frames"] == 3001 + 1       # HIL_SYNC per tick + the stop
     assert 0 < link["bus_load"]["classic_equiv_frames_per_s"] < link["bus_load"]["classic_limit_frames_per_s"]
     assert link["ticks_per_s"] > 50
@@ -100,12 +110,13 @@ def test_lockstep_over_hub_reproduces_inprocess_waypoint_mission_bit_for_bit(tmp
     assert "Unknown" not in dec.stdout
 
 
+@pytest.mark.parametrize("frames", ["fd", "classic"])
 @pytest.mark.parametrize("inject,reason", [("stop-sensors:15", None), ("corrupt:15", "bad_crc"),
                                            ("replay:15", "stale_tick")])
-def test_sensor_faults_failsafe_within_3_ticks(tmp_path, inject, reason):
+def test_sensor_faults_failsafe_within_3_ticks(tmp_path, inject, reason, frames):
     out = str(tmp_path / "run")
     s = run_mission_can("waypoints", duration=2.5, out_dir=out, inject=[inject], progress=False, plots=False,
-                        node_options={"sensor_wait_s": 0.1})
+                        node_options={"sensor_wait_s": 0.1}, can_frames=frames)
     link = s["link"]
     # the plant finished its ticks; the firmware ends in FAILSAFE: mission not finished, status 1
     assert link["nodes"]["plant"]["exit_status"] == 0
@@ -118,13 +129,15 @@ def test_sensor_faults_failsafe_within_3_ticks(tmp_path, inject, reason):
     kind = inject.split(":")[0]
     assert pres["injected"][kind] == 26 - 15
     if reason:
-        assert fres["rx_counts"][reason] == 8 * (26 - 15)
-        assert link["rejected"]["firmware"] == {reason: 8 * (26 - 15)}
+        n_sens = _n_frames("sensor", frames)     # every sensor frame of the ticks 15..25
+        assert fres["rx_counts"][reason] == n_sens * (26 - 15)
+        assert link["rejected"]["firmware"] == {reason: n_sens * (26 - 15)}
     else:
         assert link["rejected"]["firmware"] == {}
     assert fres["input_rejects"] == 0  # nothing bad reached the step
     ticks = _log_ticks(os.path.join(out, "can.log"))
-    assert max(ticks[512]) == 25 and max(ticks[128]) == 26  # actuators to the last tick, then the stop
+    act_id = _first_id("actuator", frames)
+    assert max(ticks[act_id]) == 25 and max(ticks[128]) == 26  # actuators to the last tick, then the stop
 
 
 def test_plant_dies_at_tick_n(tmp_path):
@@ -138,7 +151,7 @@ def test_plant_dies_at_tick_n(tmp_path):
     _, P = read_csv(os.path.join(out, "plant_ticks.csv"))
     assert P[-1, 0] == 19                      # plant CSV complete up to the tick before it died
     ticks = _log_ticks(os.path.join(out, "can.log"))
-    assert max(ticks[512]) == 19 and max(ticks[256]) == 19
+    assert max(ticks[_first_id("actuator")]) == 19 and max(ticks[_first_id("sensor")]) == 19
     assert s["ticks"] == 20 and s["exit_status"] == 1
 
 
@@ -187,7 +200,7 @@ def test_kill_plant_by_pid(tmp_path):
     # the plant CSV holds every tick the firmware answered with fresh sensors, at most one behind
     assert first_bad - 2 <= P[-1, 0] <= first_bad - 1
     ticks = _log_ticks(os.path.join(out, "can.log"))
-    assert max(ticks[512]) >= P[-1, 0]
+    assert max(ticks[_first_id("actuator")]) >= P[-1, 0]
 
 
 def test_kill_hub_by_pid(tmp_path):
@@ -213,8 +226,9 @@ def test_kill_hub_by_pid(tmp_path):
     ticks = _log_ticks(os.path.join(out, "can.log"))
     # log complete up to the fault: every frame up to the last finished tick, at most the tick in progress
     last = int(P[-1, 0])
-    assert max(ticks[512]) in (last, last + 1) and max(ticks[128]) in (last, last + 1)
-    assert sorted(set(ticks[512])) == list(range(max(ticks[512]) + 1))
+    act = ticks[_first_id("actuator")]
+    assert max(act) in (last, last + 1) and max(ticks[128]) in (last, last + 1)
+    assert sorted(set(act)) == list(range(max(act) + 1))
 
 
 def test_realtime_short_run_reports_latency_jitter_and_deadlines(tmp_path):
@@ -227,18 +241,21 @@ def test_realtime_short_run_reports_latency_jitter_and_deadlines(tmp_path):
     assert 0 < link["latency_ms"]["p50_ms"] <= link["latency_ms"]["p99_ms"] < 20.0  # one period
     assert link["jitter"]["start_lag"]["n"] == 201
     assert link["ticks_per_s"] is None
-    assert 600 <= link["bus_load"]["frames_per_s"] <= 700  # 12 per tick at 50 Hz + status/theta
+    # sync + sensor + actuator frames every tick at 50 Hz, status every 5th tick, theta (3) once a second
+    per_tick = 1 + _n_frames("sensor") + _n_frames("actuator")
+    assert link["frame_set"] == DEFAULT_FRAMES
+    assert 50 * per_tick <= link["bus_load"]["frames_per_s"] <= 50 * per_tick + 10 * _n_frames("status") + 3 + 10
     assert link["tasks"]["control"]["rate_hz"] == 50.0 and link["tasks"]["telemetry"]["rate_hz"] == 10.0
     res, _, _ = load_run(out)
     assert res.ticks == 201 and np.all(np.isfinite(res.actuators))
 
 
-def _fuzz_frames(seed=2024):
-    """100 000 frames that the firmware node must reject, with the reason each one must get."""
+def _fuzz_frames(seed=2024, frame_set="fd"):
+    """100 000 frames that the firmware node (on ``frame_set``) must reject, with the reason each one must get."""
     rng = np.random.default_rng(seed)
-    fw_ids = [lay.frame_id for g in ("sync", "sensor") for lay in group_layouts(g)]
-    data_id = {lay.frame_id: lay.data_id for g in ("sync", "sensor") for lay in group_layouts(g)}
-    other = np.setdiff1d(np.arange(0x800), fw_ids)  # includes the actuator/status/theta IDs
+    lays = {lay.frame_id: lay for g in ("sync", "sensor") for lay in group_layouts(g, frames=frame_set)}
+    fw_ids = list(lays)
+    other = np.setdiff1d(np.arange(0x800), fw_ids)  # includes the actuator/status/theta IDs and the other set's
     frames, expect = [], {"unknown_id": 0, "bad_length": 0, "bad_crc": 0, "bad_frame": 0}
     fd_len = [12, 16, 20, 24, 32, 48, 64]
     for i in range(30_000):  # unknown IDs: standard and extended, any length
@@ -249,36 +266,40 @@ def _fuzz_frames(seed=2024):
         frames.append(can.Message(arbitration_id=aid, is_extended_id=ext, is_fd=fd, data=rng.bytes(ln),
                                   check=False))
     expect["unknown_id"] += 30_000
-    for i in range(20_000):  # firmware IDs, wrong length
-        fd = i % 2 == 0
-        ln = int(rng.choice(fd_len)) if fd else int(rng.integers(0, 8))
-        frames.append(can.Message(arbitration_id=int(rng.choice(fw_ids)), is_extended_id=False, is_fd=fd,
-                                  data=rng.bytes(ln), check=False))
+    for i in range(20_000):  # firmware IDs, wrong length (classic or FD lengths other than the frame's own)
+        aid = int(rng.choice(fw_ids))
+        wrong = [n for n in (list(range(0, 9)) + fd_len) if n != lays[aid].length]
+        ln = int(rng.choice(wrong))
+        frames.append(can.Message(arbitration_id=aid, is_extended_id=False, is_fd=ln > 8, data=rng.bytes(ln),
+                                  check=False))
     expect["bad_length"] += 20_000
-    txs = [Transmitter("sync"), Transmitter("sensor")]
+    txs = [Transmitter("sync", frames=frame_set), Transmitter("sensor", frames=frame_set)]
     for i in range(30_000):  # genuine frames with 1-bit, 2-bit or one-byte errors: CRC-8 detects all
         tx = txs[i % 2]
         vec = rng.uniform(-1, 1, len(GROUP_FIELDS[tx.group]))
         msgs = tx.encode(vec, int(rng.integers(0, 1 << 20)))
         m = msgs[int(rng.integers(0, len(msgs)))]
         d = bytearray(m.data)
+        nbits = 8 * len(d)
         kind = i % 3
         if kind == 0:
-            b = int(rng.integers(0, 64))
+            b = int(rng.integers(0, nbits))
             d[b // 8] ^= 1 << (b % 8)
         elif kind == 1:
-            b1, b2 = rng.choice(64, 2, replace=False)
+            b1, b2 = rng.choice(nbits, 2, replace=False)
             d[b1 // 8] ^= 1 << (b1 % 8)
             d[b2 // 8] ^= 1 << (b2 % 8)
         else:
-            d[int(rng.integers(0, 8))] ^= int(rng.integers(1, 256))
-        frames.append(can.Message(arbitration_id=m.arbitration_id, is_extended_id=False, data=d, check=False))
+            d[int(rng.integers(0, len(d)))] ^= int(rng.integers(1, 256))
+        frames.append(can.Message(arbitration_id=m.arbitration_id, is_extended_id=False, is_fd=m.is_fd, data=d,
+                                  check=False))
     for i in range(19_000):  # random payloads on firmware IDs with a wrong CRC byte
         aid = int(rng.choice(fw_ids))
-        d = bytearray(rng.bytes(8))
-        good = e2e_crc(data_id[aid], d)
+        lay = lays[aid]
+        d = bytearray(rng.bytes(lay.length))
+        good = e2e_crc(lay.data_id, d)
         d[0] = (good + 1 + int(rng.integers(0, 255))) & 0xFF
-        frames.append(can.Message(arbitration_id=aid, is_extended_id=False, data=d, check=False))
+        frames.append(can.Message(arbitration_id=aid, is_extended_id=False, is_fd=lay.is_fd, data=d, check=False))
     expect["bad_crc"] += 49_000
     for i in range(1_000):  # remote frames on firmware IDs
         frames.append(can.Message(arbitration_id=int(rng.choice(fw_ids)), is_extended_id=False,
@@ -290,11 +311,12 @@ def _fuzz_frames(seed=2024):
 
 @pytest.mark.slow
 def test_fuzz_100k_frames_into_running_firmware_node(tmp_path):
-    frames, expect = _fuzz_frames()
+    cfg = NodeConfig(mission="waypoints", ts=0.1, duration=20.0, sync="realtime", out_dir=str(tmp_path / "run"),
+                     models="thesis")
+    frames, expect = _fuzz_frames(frame_set=cfg.can_frames)     # the nodes' default set (fd)
     assert len(frames) == 100_000 and sum(expect.values()) == 100_000
-    out = str(tmp_path / "run")
+    out = cfg.out_dir
     os.makedirs(out)
-    cfg = NodeConfig(mission="waypoints", ts=0.1, duration=20.0, sync="realtime", out_dir=out, models="thesis")
     procs = []
     with RemoteHub(max_lifetime_s=120.0) as hub:
         env = dict(os.environ, **hub.bus_config().env())

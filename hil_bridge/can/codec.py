@@ -24,9 +24,10 @@ Vectors (float64, this order)
     tick (full 32-bit; taken from the ``tick`` argument when encoding), reset (0/1), run (0/1).
 
 Frame sets (``frames=``, :data:`FRAME_SETS`): ``classic`` is the list above (8-byte frames, THETA_* excepted);
-``fd`` carries the same signals with the same scaling in one CAN FD frame per group (SENS_ALL 48 bytes, ACT_ALL
-16 bytes, FW_STATE 16 bytes; HIL_SYNC and THETA_* as in classic): a value decodes identically in both, 4 frames
-per tick instead of 14 at Ts 0.1. Transmitter and receiver of a run use the same set.
+``fd`` carries the same signals with the same scaling in CAN FD frames of at most 24 bytes (SENS_MOTION and
+SENS_POSE 24 bytes, ACT_ALL 16, FW_STATE 16; HIL_SYNC and THETA_* as in classic): a value decodes identically in
+both, 5.3 frames per tick instead of 14.3 at Ts 0.1. 24 bytes is the longest frame whose every 2-bit error the
+CRC-8 still detects (its polynomial has period 255). Transmitter and receiver of a run use the same set.
 
 Resolution (half a step is the largest quantisation error): velocities and depth rate 1e-4 ft/s,
 angular and course rates 1e-5 rad/s, angles 1e-5 rad, depth 1e-3 ft, x/y 1e-3 ft, surfaces 1e-6 rad,
@@ -153,7 +154,8 @@ _GROUP_MAP = {
 }
 # the fd frame set: the same signals (names, scaling) packed into one CAN FD frame per group
 _GROUP_MAP_FD = dict(_GROUP_MAP,
-                     sensor={f: ("SENS_ALL", f) for f in SENSOR_FIELDS},
+                     sensor={f: ("SENS_MOTION" if f.endswith(("_fps", "_rps")) else "SENS_POSE", f)
+                             for f in SENSOR_FIELDS},
                      actuator={f: ("ACT_ALL", f) for f in ACTUATOR_FIELDS},
                      status={f: ("FW_STATE", sig) for f, (_, sig) in _GROUP_MAP["status"].items()})
 #: frame sets: ``classic`` (8-byte frames; THETA_* excepted) and ``fd`` (one CAN FD frame per group)

@@ -183,7 +183,7 @@ def run(args) -> int:
         raise ValueError(f"--time-scale must be a positive number, got {args.time_scale}")
     if args.link == "inproc" and args.sync != "lockstep":
         raise ValueError("--sync realtime needs --link can or --link mavlink")
-    if args.link != "can" and (args.can_interface or args.can_channel or args.can_frames != "classic"):
+    if args.link != "can" and (args.can_interface or args.can_channel or args.can_frames):
         raise ValueError("--can-interface, --can-channel and --can-frames need --link can")
     from hil_bridge.nodes.common import gcs_options
     gcs = gcs_options(args.mavlink, args.signing_key, args.home, args.param_file)   # checks the flags

@@ -11,8 +11,8 @@ tick k    sender           frames, in this order
 end       plant            HIL_SYNC (tick n, run = 0): the run is over, the firmware exits
 ========  ===============  =================================================================
 
-That is the ``classic`` frame set; with ``frames="fd"`` (both ends) SENS_ALL, ACT_ALL and FW_STATE (CAN FD,
-the same signals and scaling) replace the 8 SENS_*, the 3 ACT_* and FW_STATUS + FW_COUNTERS.
+That is the ``classic`` frame set; with ``frames="fd"`` (both ends) SENS_MOTION + SENS_POSE, ACT_ALL and
+FW_STATE (CAN FD, the same signals and scaling) replace the 8 SENS_*, the 3 ACT_* and FW_STATUS + FW_COUNTERS.
 
 Before tick 0 the firmware announces itself with FW_STATUS + FW_COUNTERS (mode BOOT, tick 0) every
 50 ms; the plant starts tick 0 only after it accepted them (bounded wait), so no frame of tick 0 is lost
@@ -235,7 +235,7 @@ class PlantCanEndpoint(_Endpoint):
 
     def send_tick(self, tick: int, sensors, reset: bool = False, run: bool = True, send_sensors: bool = True,
                   mutate=None):
-        """HIL_SYNC then the sensor frames of ``tick`` (8 classic or one SENS_ALL).
+        """HIL_SYNC then the sensor frames of ``tick`` (8 classic, or SENS_MOTION and SENS_POSE).
 
         Parameters
         ----------
@@ -359,7 +359,7 @@ class FirmwareCanEndpoint(_Endpoint):
         return r
 
     def _status_frames(self, tick: int, mode: int, fault_bits: int, overflow: int):
-        """The encoded status frames of ``tick`` (FW_STATUS + FW_COUNTERS, or FW_STATE) (rejected count from the receiver)."""
+        """The encoded status frames of ``tick`` (FW_STATUS + FW_COUNTERS, or FW_STATE); rejected count from the rx."""
         v = self._status
         v[0] = mode
         v[1] = int(fault_bits) & 0xFFFF

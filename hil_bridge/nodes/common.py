@@ -43,6 +43,9 @@ from hil_bridge.scenarios.missions import MISSION_COMMANDS  # noqa: E402  (one d
 INJECTIONS = ("stop-sensors", "corrupt", "replay", "die")
 #: CAN frame sets (:data:`hil_bridge.can.codec.FRAME_SETS`): 8-byte classic frames or one CAN FD frame per group
 CAN_FRAME_SETS = ("classic", "fd")
+#: the nodes' default: fd (5.3 frames per tick instead of 14.3, the same signals and scaling; the bus already
+#: needs CAN FD for THETA_*); classic for 8-byte sensor/actuator/status frames
+DEFAULT_CAN_FRAMES = "fd"
 
 
 @dataclass
@@ -57,7 +60,7 @@ class NodeConfig:
     out_dir: str = "."
     can_interface: str | None = None
     can_channel: str | None = None
-    can_frames: str = "classic"
+    can_frames: str = DEFAULT_CAN_FRAMES
     target: str = "f64"
     models: str = "identified"
     params: dict = field(default_factory=dict)
@@ -260,9 +263,9 @@ def freeze_startup_heap() -> None:
 
 def add_can_frames_argument(p) -> None:
     """``--can-frames classic|fd`` (the mission command and both nodes; both nodes must use the same)."""
-    p.add_argument("--can-frames", choices=CAN_FRAME_SETS, default="classic",
-                   help="CAN frame set: classic (8 sensor, 3 actuator, 2 status 8-byte frames; default) or fd (one "
-                        "CAN FD frame each, the same signals and scaling: 4 instead of 14 frames per tick)")
+    p.add_argument("--can-frames", choices=CAN_FRAME_SETS, default=None,
+                   help="CAN frame set: fd (default: CAN FD frames of up to 24 bytes, 2 sensor, 1 actuator, 1 status) "
+                        "or classic (8 sensor, 3 actuator, 2 status 8-byte frames); the same signals and scaling")
 
 
 def add_node_arguments(p, node: str) -> None:
@@ -323,7 +326,7 @@ def config_from_args(args, node: str) -> NodeConfig:
             raise ValueError(f"--param {item!r}: value is not a number") from None
     cfg = NodeConfig(mission=args.mission, ts=args.ts, duration=args.duration, sync=args.sync,
                      time_scale=args.time_scale, out_dir=args.out, can_interface=args.can_interface,
-                     can_channel=args.can_channel, can_frames=getattr(args, "can_frames", "classic"),
+                     can_channel=args.can_channel, can_frames=getattr(args, "can_frames", None) or DEFAULT_CAN_FRAMES,
                      target=getattr(args, "target", "f64"),
                      models=getattr(args, "models", "identified"), params=params,
                      inject=list(getattr(args, "inject", []) or []), start_timeout_s=args.start_timeout,

@@ -34,7 +34,7 @@ import time
 
 import numpy as np
 
-from hil_bridge.nodes.common import NodeConfig, read_csv, write_json
+from hil_bridge.nodes.common import DEFAULT_CAN_FRAMES, NodeConfig, read_csv, write_json
 
 __all__ = ["run_mission_nodes", "run_mission_can", "load_run", "node_command"]
 
@@ -145,7 +145,7 @@ def run_mission_can(mission: str = "waypoints", **kw) -> dict:
 
 def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration: float = 300.0, ts: float = 0.1,
                       out_dir: str, sync: str = "lockstep", time_scale: float = 1.0, target: str = "f64",
-                      can_interface: str | None = None, can_channel: str | None = None, can_frames: str = "classic",
+                      can_interface: str | None = None, can_channel: str | None = None, can_frames: str | None = None,
                       models="identified", params: dict | None = None, inject=(), progress: bool = True,
                       plots: bool = True, timeout_s: float | None = None, node_options: dict | None = None,
                       mavlink: str = "none", signing_key: str | None = None, home: str | None = None,
@@ -166,8 +166,9 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
     time_scale : float
         Realtime K times faster than the wall clock.
     target : {"f64", "f32"}
-    can_frames : {"classic", "fd"}
-        CAN frame set of both nodes (8-byte frames, or one CAN FD frame per group with the same signals).
+    can_frames : {"fd", "classic"}, optional
+        CAN frame set of both nodes (default fd: one CAN FD frame per group; classic: 8-byte frames; the same
+        signals and scaling).
     can_interface, can_channel : str, optional
         python-can bus; None: python-can configuration, else ``auto`` (vcan0 or a hub started here).
     models : "identified", "thesis" or {channel: (num, den)}
@@ -205,12 +206,13 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
     from hil_bridge.scenarios.missions import _models, mission_metrics
 
     opts = dict(node_options or {})
-    if link == "mavlink" and (can_interface or can_channel or can_frames != "classic"):
+    if link == "mavlink" and (can_interface or can_channel or can_frames):
         raise ValueError("--can-interface, --can-channel and --can-frames need --link can")
     if link == "mavlink":
         opts["hil_port"] = int(hil_port) if hil_port is not None else free_udp_port()
     cfg = NodeConfig(mission=mission, ts=ts, duration=duration, sync=sync, time_scale=time_scale,
-                     out_dir=os.path.abspath(out_dir), target=target, models="identified", can_frames=can_frames,
+                     out_dir=os.path.abspath(out_dir), target=target, models="identified",
+                     can_frames=can_frames or DEFAULT_CAN_FRAMES,
                      params=dict(params or {}), inject=list(inject), link=link, mavlink=mavlink or "none",
                      signing_key=None if not signing_key else os.path.abspath(signing_key), home=home,
                      param_file=None if not param_file else os.path.abspath(param_file), **opts).validate()
@@ -313,7 +315,7 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
             reasons[k] = f"killed by signal {-code}"
     lk = {"name": link, "sync": sync, "time_scale": time_scale, "bus": bus_desc}
     if link == "can":
-        lk["frame_set"] = can_frames
+        lk["frame_set"] = cfg.can_frames
     if link == "can":
         traffic = pres.get("traffic", {"frames": 0, "classic_frames": 0, "fd_frames": 0, "bits_worst": 0})
         lk.update({"frames": traffic, "bus_time_s": bus_s, "bus_load": bus_load(traffic, bus_s),
