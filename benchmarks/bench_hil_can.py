@@ -31,6 +31,16 @@ import time
 import numpy as np
 
 
+def _steal_s():
+    """CPU time the hypervisor gave to other guests so far (``steal`` of /proc/stat, s; None where unknown)."""
+    try:
+        with open("/proc/stat") as fh:
+            fields = fh.readline().split()
+        return int(fields[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
 def _rt(summary):
     link = summary["link"]
     return {"exit_status": summary["exit_status"], "ticks": summary["ticks"],
@@ -69,10 +79,14 @@ def main(argv=None):
             _lockstep(out, sfx, frames, d, tmp, ref, plain, args.target)
             for name, ts in (("realtime_50hz", 0.02), ("realtime_400hz", 0.0025)):
                 dur = args.seconds
+                st0 = _steal_s()
                 s = run_mission_can("waypoints", duration=dur, ts=ts, sync="realtime", target=args.target,
                                     out_dir=os.path.join(tmp, name + sfx), progress=False, plots=False,
                                     can_frames=frames)
-                out[name + sfx] = dict(_rt(s), ts_s=ts, wall_seconds=dur, frame_set=frames)
+                st1 = _steal_s()
+                # steal: the VM was not running for that long during the part (host noise, not the bench's)
+                out[name + sfx] = dict(_rt(s), ts_s=ts, wall_seconds=dur, frame_set=frames,
+                                       vm_steal_s=None if st0 is None else st1 - st0)
     out["loadavg_end"] = os.getloadavg()
     print(json.dumps(out))
     return 0
