@@ -105,9 +105,28 @@ def channel_spec(params: ParamTable, channel: str, model, ts_s: float, target: s
         sat_freeze=bool(g("ADP_SAT_FREEZE") >= 0.5), y_hold="foh")
 
 
-def build_channel_image(params: ParamTable, channel: str, model, ts_s: float, target: str = "f64") -> ChannelImage:
-    """Build one channel's image (used again by ``apply_params`` when a rebuild parameter changed)."""
-    return build_image(channel_spec(params, channel, model, ts_s, target))
+def _float_base(target: str):
+    """(f64 or f32, dtype) of a float target or its C build; ValueError for fixed point and analog."""
+    from .target_image import parse_target
+
+    kind, dtype = parse_target(target)
+    if kind != "float":
+        raise ValueError(f"a {target} channel image is not designed from parameters alone: its formats come from a "
+                         "range-analysis run of the f64 image (build_target_image with ranges)")
+    return ("f32" if dtype == np.float32 else "f64"), dtype
+
+
+def build_channel_image(params: ParamTable, channel: str, model, ts_s: float, target: str = "f64"):
+    """Build one channel's image (used again by ``apply_params`` when a rebuild parameter changed).
+
+    ``target`` is a float target (f64, f32) or its C build (c-f32: the f32 design as a c-f32 target image).
+    """
+    base, _ = _float_base(target)
+    img = build_image(channel_spec(params, channel, model, ts_s, base))
+    if target == base:
+        return img
+    from .target_image import build_target_image
+    return build_target_image(img, target)
 
 
 def _check_models(models) -> dict:
@@ -135,7 +154,7 @@ def build_vehicle_image(params: ParamTable, mission, ts_s: float, target: str = 
         Validated mission.
     ts_s : float
         Firmware step (s).
-    target : {"f64", "f32"}
+    target : {"f64", "f32", "c-f32"}
     models : dict, optional
         {channel: (num, den)} first-order initial models; default :data:`THESIS_MODELS`.
 
@@ -148,14 +167,13 @@ def build_vehicle_image(params: ParamTable, mission, ts_s: float, target: str = 
 
     if not (isinstance(ts_s, (int, float)) and math.isfinite(ts_s) and 0 < ts_s <= 1.0):
         raise ValueError(f"firmware step must be in (0, 1] s, got {ts_s!r}")
-    if target not in TARGETS:
-        raise ValueError(f"target must be one of {', '.join(TARGETS)}, not {target!r}")
+    _, dtype = _float_base(target)
     models = _check_models(THESIS_MODELS if models is None else models)
     chans = {ch: build_channel_image(params, ch, models[ch], ts_s, target) for ch in CHANNELS}
     seg = build_segments(mission.kind, mission.items, mission.start)
     seg.flags.writeable = False
     vals = params.values.copy()
     vals.flags.writeable = False
-    return VehicleImage(ts_s=float(ts_s), target=target, dtype=TARGETS[target], channels=chans, models=models,
+    return VehicleImage(ts_s=float(ts_s), target=target, dtype=dtype, channels=chans, models=models,
                         mission_kind=int(mission.kind), segments=seg, param_values=vals,
                         param_version=int(params.version), params=params)

@@ -606,7 +606,7 @@ def apply_params(state: VehicleState, params: ParamTable | None = None) -> tuple
     A rebuilt channel gets a fresh filter state with theta0 of the new image (its initial model is
     unchanged). Returns (ok, reason); on a design error nothing changes.
     """
-    from ..design.vehicle_image import CHANNEL_PREFIX
+    from ..design.vehicle_image import CHANNEL_PREFIX, build_channel_image
 
     st = state
     if params is not None:
@@ -624,7 +624,7 @@ def apply_params(state: VehicleState, params: ParamTable | None = None) -> tuple
         else:
             rebuild.update(ch for ch, pre in CHANNEL_PREFIX.items() if name.startswith(pre + "_"))
     try:
-        new = {ch: _rebuild_channel(st, ch) for ch in rebuild}
+        new = {ch: build_channel_image(st.params, ch, st.models[ch], st.ts, st.image.target) for ch in rebuild}
     except ValueError as exc:
         return False, str(exc)
     for ch, img in new.items():
@@ -634,26 +634,6 @@ def apply_params(state: VehicleState, params: ParamTable | None = None) -> tuple
     st._img_vals[:] = v
     st._pull_params()
     return True, ("rebuilt " + ", ".join(sorted(rebuild))) if rebuild else ""
-
-
-def _rebuild_channel(st, ch):
-    """A channel image of the state's target from the live parameters (ValueError when it cannot be built here).
-
-    Float targets (f64, f32 and their C builds) are designed again from the parameters; fixed-point and analog
-    images take their formats / voltage scales from a float64 reference run, which a vehicle cannot do between
-    two ticks, so their rebuild is refused with the reason.
-    """
-    from ..design.target_image import build_target_image, parse_target
-    from ..design.vehicle_image import build_channel_image
-
-    target = st.image.target
-    kind, dtype = parse_target(target)
-    if kind != "float":
-        raise ValueError(f"rebuilding the {ch} channel is refused on target {target}: its formats come from a "
-                         "range-analysis run (build a new image off-line)")
-    base = "f32" if dtype == np.float32 else "f64"
-    img = build_channel_image(st.params, ch, st.models[ch], st.ts, base)
-    return img if target == base else build_target_image(img, target)
 
 
 def apply_mission(state: VehicleState, mission) -> tuple:

@@ -108,16 +108,9 @@ def mission_setup(kind: str, ts: float, target: str = "f64", models="identified"
     from firmware_py.design.target_image import parse_target
 
     p = params if params is not None else ParamTable()
-    kind_t, dtype = parse_target(target)
-    if kind_t == "float":
-        base = "f32" if dtype == np.float32 else "f64"      # c-f32: the f32 image, channels run by the C build
-        image = build_vehicle_image(p, build_mission(kind), ts, target=base, models=_models(models))
-        if target != base:
-            import dataclasses
-
-            from firmware_py.design.target_image import build_target_image
-            image = dataclasses.replace(image, target=target, channels={
-                ch: build_target_image(img, target) for ch, img in image.channels.items()})
+    kind_t, _ = parse_target(target)
+    if kind_t == "float":      # f64, f32 and the C build c-f32
+        image = build_vehicle_image(p, build_mission(kind), ts, target=target, models=_models(models))
     else:
         image = target_vehicle_image(p, kind, ts, target, models, ticks)
     return p, image, vehicle.init(image)
