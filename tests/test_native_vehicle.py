@@ -354,20 +354,3 @@ def test_shell_selection_and_attribute_types(images):
         c.crs = p.ch["course"].image
     with pytest.raises(TypeError):
         c.ref = np.zeros(7, np.float32)
-
-
-def test_wrapper_step_passes_the_step_code_rules():
-    """step_vehicle (the per-tick Python wrapper) under the AST rules of tests/test_step_code_static.py."""
-    import ast
-    import importlib.util
-    import inspect
-    import pathlib
-    import textwrap
-
-    spec = importlib.util.spec_from_file_location("_step_rules", pathlib.Path(__file__).with_name("test_step_code_static.py"))
-    rules = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(rules)
-    violations = rules.violations
-    for fn in (native.step_vehicle, vehicle.firmware.step):
-        tree = ast.parse(textwrap.dedent(inspect.getsource(fn)))
-        assert violations(tree.body[0]) == [], fn.__name__

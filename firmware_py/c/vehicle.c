@@ -2,10 +2,10 @@
  * manager, reference point, Kanayama path follower (eq. 4-8, 4-9), three DAC channel steps, output guard
  * and telemetry, operation by operation as firmware_py/vehicle/firmware.py::step.
  *
- * This file is a template instantiated four times (it includes itself with VEH_BODY defined), one per
+ * This file is a template instantiated three times (it includes itself with VEH_BODY defined), one per
  * channel build and array dtype: vf32f_step (cf32 channels, float arrays: the f32 vehicle image of c-f32),
- * vf32d_step (cf32, double), vfxd_step (cfx channels, double: the c-fx32 image; overflow totals counted),
- * vfxf_step (cfx, float).
+ * vf32d_step (cf32, double: a c-f32 image built on float64 arrays, as the accuracy runs do), vfxd_step (cfx
+ * channels, double: the c-fx32 image; overflow totals counted).
  * Build: gcc -O2 -std=c99 -ffp-contract=off (no fused multiply-add, as Python's float arithmetic). */
 #ifndef VEH_BODY
 
@@ -107,7 +107,7 @@ double veh_py_hypot(double x, double y)
 
 static double clampd(double v, double lo, double hi) { return v < lo ? lo : (v > hi ? hi : v); }
 
-/* ---- the four instances: channel build x array dtype ---- */
+/* ---- the three instances: channel build x array dtype ---- */
 #define VEH_BODY 1
 #define VCH cf32_state
 #define VCH_STEP cf32_step
@@ -128,13 +128,8 @@ static double clampd(double v, double lo, double hi) { return v < lo ? lo : (v >
 #define VCH cfx_state
 #define VCH_STEP cfx_step
 #define VCH_OVF(c) ((c)->ovf_total)
-#define VR double                   /* c-fx32 (float64 vehicle image) */
+#define VR double                   /* c-fx32 (float64 vehicle image, as every fixed-point image) */
 #define VNAME(x) vfxd_##x
-#include "vehicle.c"
-#undef VR
-#undef VNAME
-#define VR float                    /* c-fx32 channels on a float32 vehicle image */
-#define VNAME(x) vfxf_##x
 #include "vehicle.c"
 
 #else  /* ------------------------------------------------------------------------- template body */
@@ -360,9 +355,9 @@ void VNAME(step)(veh_state *st, int fresh)
             double u = u_ref * cos(pe) + st->kx * (double)err[0];
             double r = r_ref + u_ref * (st->ky * (double)err[1] + st->kpsi * sin(pe));
             double zd = zd_ref + st->kz * (double)err[3];
-            cmd[0] = (VR)(u < st->u_cmd_min ? st->u_cmd_min : (u > st->u_cmd_max ? st->u_cmd_max : u));
-            cmd[1] = (VR)(r < -st->r_cmd_max ? -st->r_cmd_max : (r > st->r_cmd_max ? st->r_cmd_max : r));
-            cmd[2] = (VR)(zd < -st->zdot_cmd_max ? -st->zdot_cmd_max : (zd > st->zdot_cmd_max ? st->zdot_cmd_max : zd));
+            cmd[0] = (VR)clampd(u, st->u_cmd_min, st->u_cmd_max);
+            cmd[1] = (VR)clampd(r, -st->r_cmd_max, st->r_cmd_max);
+            cmd[2] = (VR)clampd(zd, -st->zdot_cmd_max, st->zdot_cmd_max);
             int adapt = y_spd >= st->adp_min_speed;
             st->adapting = adapt;
             double uc = VCH_STEP(crs, y_crs, (double)cmd[1], adapt);

@@ -6,7 +6,8 @@
  * c-fx32), the float64 telemetry vector, the |sensor| limits, the sensor input and actuator output
  * buffers, and the three channel states (cf32_state or cfx_state).
  *
- * vehicle.c is compiled as four instances (cf32 or cfx channels x float or double arrays).  The step allocates nothing and does no I/O.  Scalar arithmetic is in double
+ * vehicle.c is compiled as three instances (cf32 channels on float or double arrays, cfx channels on double
+ * arrays).  The step allocates nothing and does no I/O.  Scalar arithmetic is in double
  * as the Python code does it on Python floats, operation by operation; sin/cos are glibc's (what
  * Python's math module calls), float % and math.hypot follow CPython's algorithms.
  * The ctypes mirror in firmware_py/targets/native.py (VehicleCState) lists the fields in this order.
@@ -53,7 +54,6 @@ int64_t veh_sizeof(void);
 void vf32f_step(veh_state *st, int fresh);
 void vf32d_step(veh_state *st, int fresh);
 void vfxd_step(veh_state *st, int fresh);
-void vfxf_step(veh_state *st, int fresh);
 /* the scalar helpers, exported for the tests */
 double veh_wrap_pi(double a);
 double veh_py_hypot(double x, double y);

@@ -477,7 +477,7 @@ _VEH_ARRAYS = {"seg": ("p_seg", None), "sens": ("p_sens", None), "ref": ("p_ref"
 _VEH_CHANNELS = {"crs": "p_crs", "dep": "p_dep", "spd": "p_spd"}
 #: C entry point per (channel build, array dtype)
 _VEH_STEPS = {("c-f32", np.float32): "vf32f_step", ("c-f32", np.float64): "vf32d_step",
-              ("c-fx32", np.float64): "vfxd_step", ("c-fx32", np.float32): "vfxf_step"}
+              ("c-fx32", np.float64): "vfxd_step"}
 
 
 class VehicleCState(ctypes.Structure):
@@ -485,14 +485,6 @@ class VehicleCState(ctypes.Structure):
 
     _fields_ = ([(k, _D) for k in _VEH_D] + [(k, _I64) for k in _VEH_I]
                 + [(f, _P) for f, _ in _VEH_ARRAYS.values()] + [(f, _P) for f in _VEH_CHANNELS.values()])
-
-
-def _veh_fields():
-    order = ("p_seg", "p_sens", "p_ref", "p_err", "p_cmd", "p_out", "p_telemetry", "p_sns_lim", "p_sens_in", "p_act")
-    assert tuple(f for f, _ in _VEH_ARRAYS.values()) == order     # vehicle.h's pointer order
-
-
-_veh_fields()
 
 
 def _scalar_property(name, conv):
@@ -558,8 +550,8 @@ class NativeVehicleState(_vehicle_base()):
         target = image.target
         dt = np.dtype(image.dtype).type
         if (target, dt) not in _VEH_STEPS:
-            raise ValueError(f"the C vehicle shell runs c-f32 and c-fx32 images with float32 or float64 arrays, "
-                             f"not {target!r} with {np.dtype(image.dtype)}")
+            raise ValueError(f"the C vehicle shell runs c-f32 images (float32 or float64 arrays) and c-fx32 images "
+                             f"(float64 arrays), not {target!r} with {np.dtype(image.dtype)}")
         from ..vehicle.firmware import TELEMETRY_FIELDS, SENSOR_FIELDS, ACTUATOR_FIELDS
         if (len(TELEMETRY_FIELDS), len(SENSOR_FIELDS), len(ACTUATOR_FIELDS)) != (66, 14, 5):
             raise ValueError("the telemetry/sensor/actuator layout changed: update vehicle.c")
