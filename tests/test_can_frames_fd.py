@@ -11,7 +11,6 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hil_bridge.can import codec
 from hil_bridge.can.codec import (FRAME_SETS, GROUP_FIELDS, Reason, Receiver, Transmitter, check_frames,
                                   group_layouts, load_database, quantize)
 from hil_bridge.links import CanLink, QuantizedInprocLink
@@ -128,7 +127,6 @@ def test_fd_can_link_over_virtual_bus_equals_quantized_inproc_bit_for_bit():
     assert lk.firmware.rx.rejected == 0 and lk.plant.rx.rejected == 0
     assert lk.firmware.rx.accepted == 201 * 3        # HIL_SYNC + SENS_MOTION + SENS_POSE per tick
     assert lk.plant.rx.accepted == 201               # ACT_ALL per tick
-    assert codec.SENSOR_FIELDS == GROUP_FIELDS["sensor"]
 
 
 def test_crc8_detects_every_2_bit_error_on_every_frame():

@@ -39,7 +39,7 @@ import numpy as np
 from hil_bridge.can.codec import Transmitter, firmware_receiver, group_layouts, plant_receiver, Reason
 
 __all__ = ["BusLost", "PlantCanEndpoint", "FirmwareCanEndpoint", "CanLink", "frame_bits_worst", "bus_load",
-           "status_every", "CLASSIC_FRAMES_PER_S", "SYNC_ID"]
+           "status_every", "cycle_ticks", "CLASSIC_FRAMES_PER_S", "SYNC_ID"]
 
 #: 1 Mbit/s classic CAN, 8-byte standard frames, worst-case bit stuffing (135 bits each)
 CLASSIC_FRAMES_PER_S = 1e6 / 135.0
@@ -50,13 +50,28 @@ class BusLost(Exception):
     """The bus failed (send or receive raised): the message is the one-line reason."""
 
 
-def status_every(ts_s: float, frames: str = "classic") -> int:
-    """Ticks between status transmissions: the DBC's GenMsgCycleTime of the status frames / Ts, at least 1.
+def cycle_ticks(group: str, ts_s: float, frames: str = "classic") -> int:
+    """Ticks between two transmissions of a frame group: its DBC ``GenMsgCycleTime`` / Ts, at least 1.
 
-    The same rule as :func:`hil_bridge.nodes.can_endpoints.cycle_ticks` (the nodes' clock for every group).
+    Parameters
+    ----------
+    group : str
+        Vector group (``"status"``, ``"theta"``, ...); the longest cycle time of its frames counts.
+    ts_s : float
+        Tick (s).
+    frames : {"classic", "fd"}, optional
+        Frame set.
+
+    Returns
+    -------
+    int
     """
-    from hil_bridge.nodes.can_endpoints import cycle_ticks
+    cycle_ms = max(lay.cycle_time_ms or 0 for lay in group_layouts(group, frames=frames))
+    return max(1, int(round(cycle_ms / (1000.0 * float(ts_s)))))
 
+
+def status_every(ts_s: float, frames: str = "classic") -> int:
+    """Ticks between status transmissions: :func:`cycle_ticks` of the status frames."""
     return cycle_ticks("status", ts_s, frames)
 
 

@@ -9,31 +9,9 @@ from __future__ import annotations
 
 import time
 
-from hil_bridge.links.can_link import BusLost, FirmwareCanEndpoint, PlantCanEndpoint
+from hil_bridge.links.can_link import BusLost, FirmwareCanEndpoint, PlantCanEndpoint, cycle_ticks  # noqa: F401
 
 __all__ = ["PlantEndpoint", "FirmwareEndpoint", "cycle_ticks"]
-
-
-def cycle_ticks(group: str, ts_s: float, frames: str = "classic") -> int:
-    """Ticks between two transmissions of a frame group: its DBC ``GenMsgCycleTime`` / Ts, at least 1.
-
-    Parameters
-    ----------
-    group : str
-        Vector group (``"status"``, ``"theta"``, ...); the longest cycle time of its frames counts.
-    ts_s : float
-        Tick (s).
-    frames : {"classic", "fd"}, optional
-        Frame set.
-
-    Returns
-    -------
-    int
-    """
-    from hil_bridge.can.codec import group_layouts
-
-    cycle_ms = max(lay.cycle_time_ms or 0 for lay in group_layouts(group, frames=frames))
-    return max(1, int(round(cycle_ms / (1000.0 * float(ts_s)))))
 
 
 class _GroupSend:

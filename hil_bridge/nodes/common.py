@@ -25,6 +25,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from hil_bridge.can.codec import FRAME_SETS
+
 __all__ = ["NodeConfig", "add_node_arguments", "config_from_args", "open_node_bus", "ticks_for", "SYNC_MODES",
            "parse_injections", "write_json", "read_csv", "percentiles", "MISSION_COMMANDS", "NODE_TARGETS",
            "build_firmware", "CsvTicks", "NODE_LINKS", "DEFAULT_GCS_URL", "DEFAULT_HIL_PORT", "add_gcs_arguments",
@@ -41,8 +43,6 @@ NODE_TARGETS = ("f64", "f32", "fx32", "fx16", "analog")
 #: operator commands the mission applies (as :func:`hil_bridge.scenarios.missions.run_mission`)
 from hil_bridge.scenarios.missions import MISSION_COMMANDS  # noqa: E402  (one definition, shared with run_mission)
 INJECTIONS = ("stop-sensors", "corrupt", "replay", "die")
-#: CAN frame sets (:data:`hil_bridge.can.codec.FRAME_SETS`): 8-byte classic frames or one CAN FD frame per group
-CAN_FRAME_SETS = ("classic", "fd")
 #: the nodes' default: fd (5.3 frames per tick instead of 14.3, the same signals and scaling; the bus already
 #: needs CAN FD for THETA_*); classic for 8-byte sensor/actuator/status frames
 DEFAULT_CAN_FRAMES = "fd"
@@ -125,8 +125,8 @@ class NodeConfig:
         if self.lost_ticks < 3:
             raise ValueError("--lost-ticks must be at least 3 (the watchdog needs 3 ticks)")
         parse_injections(self.inject)
-        if self.can_frames not in CAN_FRAME_SETS:
-            raise ValueError(f"--can-frames must be one of {', '.join(CAN_FRAME_SETS)}, not {self.can_frames!r}")
+        if self.can_frames not in FRAME_SETS:
+            raise ValueError(f"--can-frames must be one of {', '.join(FRAME_SETS)}, not {self.can_frames!r}")
         if self.link not in NODE_LINKS:
             raise ValueError(f"--link must be one of {', '.join(NODE_LINKS)}, not {self.link!r}")
         if not (isinstance(self.hil_port, int) and 1 <= self.hil_port <= 65535):
@@ -263,7 +263,7 @@ def freeze_startup_heap() -> None:
 
 def add_can_frames_argument(p) -> None:
     """``--can-frames classic|fd`` (the mission command and both nodes; both nodes must use the same)."""
-    p.add_argument("--can-frames", choices=CAN_FRAME_SETS, default=None,
+    p.add_argument("--can-frames", choices=FRAME_SETS, default=None,
                    help="CAN frame set: fd (default: CAN FD frames of up to 24 bytes, 2 sensor, 1 actuator, 1 status) "
                         "or classic (8 sensor, 3 actuator, 2 status 8-byte frames); the same signals and scaling")
 

@@ -1,6 +1,6 @@
 """Firmware node: the vehicle firmware on the CAN bus or the MAVLink HIL link (one process).
 
-Per tick k: wait for the 8 sensor frames of tick k (fresh) or the deadline (not fresh; see
+Per tick k: wait for the sensor frames of tick k (fresh) or the deadline (not fresh; see
 :mod:`hil_bridge.links.can_link`), apply the mission's operator commands of tick k (arm and MISSION at
 tick 1, as the in-process mission), run :func:`firmware_py.vehicle.step`, send the actuator frames (one
 write), write the tick's CSV row and flush it, then, at their DBC cycle times (status and counters 100 ms,

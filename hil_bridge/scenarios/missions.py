@@ -108,8 +108,7 @@ def mission_setup(kind: str, ts: float, target: str = "f64", models="identified"
     from firmware_py.design.target_image import parse_target
 
     p = params if params is not None else ParamTable()
-    kind_t, _ = parse_target(target)
-    if kind_t == "float":      # f64, f32 and the C build c-f32
+    if parse_target(target)[0] == "float":      # f64, f32 and the C build c-f32
         image = build_vehicle_image(p, build_mission(kind), ts, target=target, models=_models(models))
     else:
         image = target_vehicle_image(p, kind, ts, target, models, ticks)
