@@ -25,7 +25,8 @@
 
 /* modes and fault bits (firmware_py.vehicle.firmware.Mode, Fault) */
 enum { VEH_BOOT = 0, VEH_STANDBY = 1, VEH_MISSION = 2, VEH_FAILSAFE = 3 };
-enum { VEH_F_LOSS = 1, VEH_F_STALE = 2, VEH_F_NONFINITE = 4, VEH_F_RANGE = 8, VEH_F_TEST = 16, VEH_F_CHANNEL = 32 };
+enum { VEH_F_LOSS = 1, VEH_F_STALE = 2, VEH_F_NONFINITE = 4, VEH_F_RANGE = 8, VEH_F_TEST = 16, VEH_F_CHANNEL = 32,
+       VEH_F_JUMP = 64, VEH_F_CONFLICT = 128 };
 #define VEH_KIND_WAYPOINTS 1
 #define VEH_CH_FAULT_OUTPUT 2
 

@@ -63,7 +63,7 @@ __all__ = ["Mode", "Fault", "VehicleState", "init", "reset", "step", "command", 
 SENSOR_FIELDS = ("u_fps", "v_fps", "w_fps", "p_rps", "q_rps", "r_rps", "x_ft", "y_ft", "z_ft", "phi_rad",
                  "theta_rad", "psi_rad", "zdot_fps", "psidot_rps")
 ACTUATOR_FIELDS = ("stern_rudder_rad", "bow_rudder_rad", "stern_planes_rad", "bow_planes_rad", "shaft_rpm")
-COMMANDS = ("arm", "disarm", "mode", "failsafe_test", "reset", "mission_current")
+COMMANDS = ("arm", "disarm", "mode", "failsafe_test", "link_conflict", "reset", "mission_current")
 
 
 class Mode(enum.IntEnum):
@@ -85,6 +85,8 @@ class Fault(enum.IntFlag):
     SENSOR_RANGE = 8       # a frame outside the SNS_* limits (latched only)
     TEST = 16              # failsafe_test command (active until reset)
     CHANNEL = 32           # a DAC channel produced a non-finite control (active until reset)
+    SENSOR_JUMP = 64       # a frame whose change from the last good one breaks the per-tick physics bounds (latched only)
+    LINK_CONFLICT = 128    # the link saw a second sender on one frame ID (active until reset; set by the node)
 
 
 # plain ints for the step's hot path (IntFlag operators run Python code; the state keeps plain int bit sets)
@@ -529,7 +531,8 @@ def command(state: VehicleState, name: str, value=None) -> tuple:
 
     Commands: ``arm`` (STANDBY only), ``disarm`` (any mode; MISSION -> STANDBY), ``mode`` with value
     STANDBY or MISSION (name or number; MISSION needs armed, STANDBY and no active fault),
-    ``failsafe_test`` (active fault TEST -> FAILSAFE now), ``reset`` (:func:`reset`: BOOT, disarmed, theta0,
+    ``failsafe_test`` (active fault TEST -> FAILSAFE now), ``link_conflict`` (the node saw a second sender
+    on one frame ID: active fault LINK_CONFLICT -> FAILSAFE now), ``reset`` (:func:`reset`: BOOT, disarmed, theta0,
     faults and counters cleared), ``mission_current`` with an item index (the mission clock jumps to that
     item's time).
     """
@@ -574,9 +577,10 @@ def command(state: VehicleState, name: str, value=None) -> tuple:
         st.mission_clock = True
         st.mission_index = 0
         return True, ""
-    if name == "failsafe_test":
-        st.faults_active |= Fault.TEST
-        st.faults_latched |= Fault.TEST
+    if name in ("failsafe_test", "link_conflict"):
+        bit = int(Fault.TEST if name == "failsafe_test" else Fault.LINK_CONFLICT)
+        st.faults_active |= bit
+        st.faults_latched |= bit
         if st.mode != Mode.FAILSAFE:
             st.failsafe_from_mission = st.mode == Mode.MISSION
             st.mode = Mode.FAILSAFE
