@@ -13,7 +13,7 @@ import pytest
 from firmware_py import vehicle
 from firmware_py.vehicle import TELEMETRY_INDEX as TI
 from hil_bridge.mavlink import items as mi
-from hil_bridge.mavlink.endpoint import NAMED_VALUES, pwm_to_shaft, pwm_to_surface
+from hil_bridge.mavlink.endpoint import NAMED_VALUES, REBUILD_MIN_INTERVAL_S, pwm_to_shaft, pwm_to_surface
 from hil_bridge.mavlink.geo import DEFAULT_HOME, FT
 
 from test_mavlink_helpers import Bench
@@ -178,13 +178,21 @@ def test_param_protocol(bench, tmp_path):
     b.gcs.mav.param_set_send(1, 1, b"PF_KPSI", 0.7, 9)
     b.one("PARAM_VALUE", cond=lambda m: m.param_id == "PF_KPSI")
     assert b.params.get("PF_KPSI") == 0.7
+    # a second rebuild parameter within REBUILD_MIN_INTERVAL_S of the last rebuild: refused, echoed unchanged
+    b.gcs.mav.param_set_send(1, 1, b"ACT_SURF_MAX", 0.6, 9)
+    assert b.one("PARAM_VALUE", cond=lambda m: m.param_id == "ACT_SURF_MAX").param_value == pytest.approx(0.4)
+    assert b.params.get("ACT_SURF_MAX") == 0.4
+    b.now += REBUILD_MIN_INTERVAL_S
     b.gcs.mav.param_set_send(1, 1, b"ACT_SURF_MAX", 0.6, 9)
     b.one("PARAM_VALUE", cond=lambda m: m.param_id == "ACT_SURF_MAX")
     assert b.params.get("ACT_SURF_MAX") == 0.6
-    # persistence: PREFLIGHT_STORAGE 1 writes the file, 2 resets, 0 reads it back
+    # persistence: PREFLIGHT_STORAGE 1 writes the file, 2 resets, 0 reads it back (each a rebuild: time passes)
     assert b.command(245, 1).result == 0
     assert os.path.exists(b.ep.param_file)
+    assert b.command(245, 2).result == 1                 # TEMPORARILY_REJECTED: rebuilt < 1 s ago
+    b.now += REBUILD_MIN_INTERVAL_S
     assert b.command(245, 2).result == 0 and b.params.get("DEP_LAMBDA") == 100.0
+    b.now += REBUILD_MIN_INTERVAL_S
     assert b.command(245, 0).result == 0 and b.params.get("DEP_LAMBDA") == 250.0
     assert b.fw.ch_images["depth"].spec.lam == 250.0
 

@@ -643,12 +643,17 @@ def apply_params(state: VehicleState, params: ParamTable | None = None) -> tuple
 def apply_mission(state: VehicleState, mission) -> tuple:
     """Between ticks: load a validated :class:`~.mission.MissionStore` into the preallocated table.
 
-    Refused (ok False) while in MISSION. Returns (ok, reason).
+    Refused (ok False) while in MISSION, or when the mission asks more than the vehicle can do with the
+    live parameters and tick (:meth:`~.mission.MissionStore.check`). Returns (ok, reason).
     """
     from ..guidance.reference import build_segments
+    from .mission import MissionLimits
 
     if state.mode == Mode.MISSION:
         return False, "mission upload refused while in MISSION (command STANDBY first)"
+    ok, why = mission.check(MissionLimits.from_params(state.params, state.ts))
+    if not ok:
+        return False, why
     seg = build_segments(mission.kind, mission.items, mission.start)
     try:
         state._load_segments(seg, mission.kind)

@@ -10,7 +10,20 @@ Two kinds of mission (thesis ch. IV.D.4):
   the first time it sits at the first waypoint; after the last it keeps the last leg's velocity
   (AUVPATH1.M also keeps its reference point moving after the last waypoint).
 
-Validation raises :class:`MissionError` (a ``ValueError``) whose message names the bad item.
+Validation raises :class:`MissionError` (a ``ValueError``) whose message names the bad item (and whose
+``index`` / ``field`` say which item and which quantity, so a ground-station link can answer with the
+matching MAVLink result).
+
+**Plausibility** (:class:`MissionLimits`, checked by every constructor and setter here, and again by
+:func:`~firmware_py.vehicle.apply_mission` with the live parameters and tick): a mission asks only what
+the vehicle can do. Times increase by at least ``min_interval_s`` (the tick Ts: the reference point
+cannot resolve a shorter leg); a waypoint leg's speed (3-D distance / time) and a schedule row's speed
+stay within ``speed_max_fps`` (``PF_U_MAX``: the path follower never commands more surge); schedule
+course and depth rates within ``PF_R_MAX`` / ``PF_ZDOT_MAX``; every depth the reference point reaches up
+to the last item's time within [``SNS_DEPTH_MIN``, ``SNS_DEPTH_MAX``] (a deeper reference would be
+flown into sensor readings the firmware rejects as implausible), positions within ``SNS_POS_MAX``.
+Both thesis missions (Tables 4-4, 4-5) pass the default limits with margin (largest leg speed 3 ft/s,
+deepest 25 ft, shortest interval 5 s).
 """
 from __future__ import annotations
 
@@ -20,9 +33,11 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["Waypoint", "ScheduleRow", "MissionError", "MissionStore", "validate_waypoints", "validate_schedule",
-           "thesis_waypoints", "thesis_schedule", "THESIS_SCHEDULE_START", "MAX_ITEMS", "KIND_SCHEDULE",
-           "KIND_WAYPOINTS"]
+from ..params import PARAMS, param_index
+
+__all__ = ["Waypoint", "ScheduleRow", "MissionError", "MissionStore", "MissionLimits", "DEFAULT_LIMITS",
+           "validate_waypoints", "validate_schedule", "thesis_waypoints", "thesis_schedule", "THESIS_SCHEDULE_START",
+           "MAX_ITEMS", "KIND_SCHEDULE", "KIND_WAYPOINTS"]
 
 MAX_ITEMS = 64          # capacity of the firmware's preallocated mission table
 KIND_SCHEDULE = 0
@@ -48,7 +63,47 @@ class ScheduleRow(NamedTuple):
 
 
 class MissionError(ValueError):
-    """A mission that the firmware must not fly; the message names the bad item."""
+    """A mission that the firmware must not fly; the message names the bad item.
+
+    ``index`` is the item (waypoint or row) index, ``field`` the quantity that is wrong (a
+    :class:`Waypoint` / :class:`ScheduleRow` field name, ``"leg_speed"``, ``"depth"``, ``"start"`` or
+    ``"count"`` for more items than the store holds); either is None when it does not apply.
+    """
+
+    def __init__(self, message: str, index: int | None = None, field: str | None = None):
+        super().__init__(message)
+        self.index = index
+        self.field = field
+
+
+class MissionLimits(NamedTuple):
+    """What the vehicle can fly (see the module docstring); build from the live table with :meth:`from_params`."""
+
+    speed_max_fps: float
+    course_rate_max_rps: float
+    depth_rate_max_fps: float
+    depth_min_ft: float
+    depth_max_ft: float
+    pos_max_ft: float
+    min_interval_s: float
+
+    @classmethod
+    def from_params(cls, values, ts_s: float) -> "MissionLimits":
+        """Limits from parameter values (a ``ParamTable``'s ``values`` or ``PARAMS`` order) and the tick Ts."""
+        v = getattr(values, "values", values)
+
+        def g(name):
+            return float(v[param_index(name)])
+        return cls(g("PF_U_MAX"), g("PF_R_MAX"), g("PF_ZDOT_MAX"), g("SNS_DEPTH_MIN"), g("SNS_DEPTH_MAX"),
+                   g("SNS_POS_MAX"), float(ts_s))
+
+
+#: the parameter table's defaults and the nodes' default tick (0.1 s)
+DEFAULT_LIMITS = MissionLimits.from_params([p.default for p in PARAMS], 0.1)
+
+# relative slack on speed limits: a leg computed from float32 (MAVLink) times and positions may exceed an
+# exact limit by rounding alone
+_SPEED_SLACK = 1e-6
 
 
 #: thesis start of the schedule mission's reference point (x, y, z ft; psi rad)
@@ -76,10 +131,23 @@ def _finite(v) -> bool:
         return False
 
 
-def validate_waypoints(waypoints) -> tuple:
+def _check_depth(what, i, z_ft, lim, field="z_ft"):
+    if not lim.depth_min_ft <= z_ft <= lim.depth_max_ft:
+        raise MissionError(f"{what} {i}: depth {z_ft:g} ft outside [{lim.depth_min_ft:g}, {lim.depth_max_ft:g}] ft "
+                           "(SNS_DEPTH_MIN/MAX)", i, field)
+
+
+def _check_interval(what, i, dt_s, lim):
+    if not dt_s >= lim.min_interval_s:
+        raise MissionError(f"{what} {i}: {dt_s:g} s after {what} {i - 1}, less than the minimum interval "
+                           f"{lim.min_interval_s:g} s (the tick)", i, "t_s")
+
+
+def validate_waypoints(waypoints, limits: MissionLimits | None = None) -> tuple:
     """Check a waypoint list; returns it as a tuple of :class:`Waypoint`.
 
-    Rules: 2..MAX_ITEMS waypoints, 4 numbers each, all finite, first time >= 0, times strictly increasing.
+    Rules: 2..MAX_ITEMS waypoints, 4 numbers each, all finite, first time >= 0, times strictly increasing,
+    and the plausibility of :class:`MissionLimits` (``limits``, default :data:`DEFAULT_LIMITS`).
 
     Raises
     ------
@@ -92,32 +160,48 @@ def validate_waypoints(waypoints) -> tuple:
     if len(items) < 2:
         raise MissionError(f"a waypoint mission needs at least 2 waypoints, got {len(items)}")
     if len(items) > MAX_ITEMS:
-        raise MissionError(f"at most {MAX_ITEMS} waypoints fit the mission store, got {len(items)}")
+        raise MissionError(f"at most {MAX_ITEMS} waypoints fit the mission store, got {len(items)}", None, "count")
+    lim = DEFAULT_LIMITS if limits is None else limits
     out = []
     for i, w in enumerate(items):
         try:
             vals = tuple(w)
         except TypeError:
-            raise MissionError(f"waypoint {i}: expected (t_s, x_ft, y_ft, z_ft), got {w!r}") from None
+            raise MissionError(f"waypoint {i}: expected (t_s, x_ft, y_ft, z_ft), got {w!r}", i) from None
         if len(vals) != 4:
-            raise MissionError(f"waypoint {i}: expected 4 values (t_s, x_ft, y_ft, z_ft), got {len(vals)}")
+            raise MissionError(f"waypoint {i}: expected 4 values (t_s, x_ft, y_ft, z_ft), got {len(vals)}", i)
         for name, v in zip(Waypoint._fields, vals):
             if not _finite(v):
-                raise MissionError(f"waypoint {i}: {name} = {v!r} is not a finite number")
+                raise MissionError(f"waypoint {i}: {name} = {v!r} is not a finite number", i, name)
         wp = Waypoint(*(float(v) for v in vals))
         if i == 0 and wp.t_s < 0:
-            raise MissionError(f"waypoint 0: t_s = {wp.t_s:g} s must be >= 0")
+            raise MissionError(f"waypoint 0: t_s = {wp.t_s:g} s must be >= 0", i, "t_s")
         if out and not wp.t_s > out[-1].t_s:
             raise MissionError(f"waypoint {i}: t_s = {wp.t_s:g} s is not after waypoint {i - 1} "
-                               f"(t_s = {out[-1].t_s:g} s); times must increase strictly")
+                               f"(t_s = {out[-1].t_s:g} s); times must increase strictly", i, "t_s")
+        for name, v in (("x_ft", wp.x_ft), ("y_ft", wp.y_ft)):
+            if not abs(v) <= lim.pos_max_ft:
+                raise MissionError(f"waypoint {i}: {name} = {v:g} ft outside +-{lim.pos_max_ft:g} ft (SNS_POS_MAX)",
+                                   i, name)
+        _check_depth("waypoint", i, wp.z_ft, lim)
+        if out:
+            p = out[-1]
+            dt = wp.t_s - p.t_s
+            _check_interval("waypoint", i, dt, lim)
+            speed = math.sqrt((wp.x_ft - p.x_ft) ** 2 + (wp.y_ft - p.y_ft) ** 2 + (wp.z_ft - p.z_ft) ** 2) / dt
+            if not speed <= lim.speed_max_fps * (1.0 + _SPEED_SLACK):
+                raise MissionError(f"waypoint {i}: the leg from waypoint {i - 1} asks {speed:.4g} ft/s, more than "
+                                   f"the vehicle's {lim.speed_max_fps:g} ft/s (PF_U_MAX)", i, "leg_speed")
         out.append(wp)
     return tuple(out)
 
 
-def validate_schedule(rows) -> tuple:
+def validate_schedule(rows, limits: MissionLimits | None = None, start=None) -> tuple:
     """Check a schedule; returns it as a tuple of :class:`ScheduleRow`.
 
-    Rules: 1..MAX_ITEMS rows, first time 0, times strictly increasing, all finite, speed in [0, 10] ft/s.
+    Rules: 1..MAX_ITEMS rows, first time 0, times strictly increasing, all finite, speed in
+    [0, ``speed_max_fps``], |course rate| and |depth rate| within the limits, the minimum interval, and,
+    given ``start`` (x, y, z ft, psi), the reference point's depth within the limits up to the last row's time.
 
     Raises
     ------
@@ -128,27 +212,46 @@ def validate_schedule(rows) -> tuple:
     except TypeError:
         raise MissionError("a schedule must be a sequence of (t_s, course_rate, depth_rate, speed)") from None
     if not 1 <= len(items) <= MAX_ITEMS:
-        raise MissionError(f"a schedule needs 1..{MAX_ITEMS} rows, got {len(items)}")
+        raise MissionError(f"a schedule needs 1..{MAX_ITEMS} rows, got {len(items)}", None,
+                           "count" if items else None)
+    lim = DEFAULT_LIMITS if limits is None else limits
     out = []
     for i, r in enumerate(items):
         try:
             vals = tuple(r)
         except TypeError:
-            raise MissionError(f"schedule row {i}: expected (t_s, course_rate_rps, depth_rate_fps, speed_fps)") from None
+            raise MissionError(f"schedule row {i}: expected (t_s, course_rate_rps, depth_rate_fps, speed_fps)",
+                               i) from None
         if len(vals) != 4:
-            raise MissionError(f"schedule row {i}: expected 4 values, got {len(vals)}")
+            raise MissionError(f"schedule row {i}: expected 4 values, got {len(vals)}", i)
         for name, v in zip(ScheduleRow._fields, vals):
             if not _finite(v):
-                raise MissionError(f"schedule row {i}: {name} = {v!r} is not a finite number")
+                raise MissionError(f"schedule row {i}: {name} = {v!r} is not a finite number", i, name)
         row = ScheduleRow(*(float(v) for v in vals))
         if i == 0 and row.t_s != 0.0:
-            raise MissionError(f"schedule row 0: t_s = {row.t_s:g} s must be 0")
+            raise MissionError(f"schedule row 0: t_s = {row.t_s:g} s must be 0", i, "t_s")
         if out and not row.t_s > out[-1].t_s:
             raise MissionError(f"schedule row {i}: t_s = {row.t_s:g} s is not after row {i - 1} "
-                               f"(t_s = {out[-1].t_s:g} s); times must increase strictly")
-        if not 0.0 <= row.speed_fps <= 10.0:
-            raise MissionError(f"schedule row {i}: speed_fps = {row.speed_fps:g} outside [0, 10] ft/s")
+                               f"(t_s = {out[-1].t_s:g} s); times must increase strictly", i, "t_s")
+        if out:
+            _check_interval("schedule row", i, row.t_s - out[-1].t_s, lim)
+        if not 0.0 <= row.speed_fps <= lim.speed_max_fps * (1.0 + _SPEED_SLACK):
+            raise MissionError(f"schedule row {i}: speed_fps = {row.speed_fps:g} outside [0, {lim.speed_max_fps:g}] "
+                               "ft/s (PF_U_MAX)", i, "speed_fps")
+        if not abs(row.course_rate_rps) <= lim.course_rate_max_rps * (1.0 + _SPEED_SLACK):
+            raise MissionError(f"schedule row {i}: course rate {row.course_rate_rps:g} rad/s outside "
+                               f"+-{lim.course_rate_max_rps:g} (PF_R_MAX)", i, "course_rate_rps")
+        if not abs(row.depth_rate_fps) <= lim.depth_rate_max_fps * (1.0 + _SPEED_SLACK):
+            raise MissionError(f"schedule row {i}: depth rate {row.depth_rate_fps:g} ft/s outside "
+                               f"+-{lim.depth_rate_max_fps:g} (PF_ZDOT_MAX)", i, "depth_rate_fps")
         out.append(row)
+    if start is not None:
+        # the depth is piecewise linear in time, so its extremes up to the last row are at the row times
+        z = float(start[2])
+        _check_depth("schedule row", 0, z, lim, "depth")
+        for i in range(1, len(out)):
+            z += out[i - 1].depth_rate_fps * (out[i].t_s - out[i - 1].t_s)
+            _check_depth("schedule row", i, z, lim, "depth")
     return tuple(out)
 
 
@@ -167,15 +270,24 @@ class MissionStore:
     current: int = 0
 
     @classmethod
-    def waypoints(cls, waypoints) -> "MissionStore":
-        return cls(KIND_WAYPOINTS, validate_waypoints(waypoints))
+    def waypoints(cls, waypoints, limits: MissionLimits | None = None) -> "MissionStore":
+        return cls(KIND_WAYPOINTS, validate_waypoints(waypoints, limits))
 
     @classmethod
-    def schedule(cls, rows, start=THESIS_SCHEDULE_START) -> "MissionStore":
-        st = tuple(float(v) for v in start)
+    def schedule(cls, rows, start=THESIS_SCHEDULE_START, limits: MissionLimits | None = None) -> "MissionStore":
+        try:
+            st = tuple(float(v) for v in start)
+        except (TypeError, ValueError):
+            st = ()
         if len(st) != 4 or not all(math.isfinite(v) for v in st):
-            raise MissionError(f"schedule start must be 4 finite numbers (x_ft, y_ft, z_ft, psi_rad), got {start!r}")
-        return cls(KIND_SCHEDULE, validate_schedule(rows), st)
+            raise MissionError(f"schedule start must be 4 finite numbers (x_ft, y_ft, z_ft, psi_rad), got {start!r}",
+                               0, "start")
+        lim = DEFAULT_LIMITS if limits is None else limits
+        for name, v in (("x_ft", st[0]), ("y_ft", st[1])):
+            if not abs(v) <= lim.pos_max_ft:
+                raise MissionError(f"schedule start: {name} = {v:g} ft outside +-{lim.pos_max_ft:g} ft (SNS_POS_MAX)",
+                                   0, name)
+        return cls(KIND_SCHEDULE, validate_schedule(rows, lim, st), st)
 
     @property
     def kind_name(self) -> str:
@@ -184,17 +296,27 @@ class MissionStore:
     def __len__(self) -> int:
         return len(self.items)
 
-    def set_waypoints(self, waypoints) -> None:
-        self.items = validate_waypoints(waypoints)
+    def set_waypoints(self, waypoints, limits: MissionLimits | None = None) -> None:
+        self.items = validate_waypoints(waypoints, limits)
         self.kind = KIND_WAYPOINTS
         self.current = 0
 
-    def set_schedule(self, rows, start=None) -> None:
-        self.items = validate_schedule(rows)
-        if start is not None:
-            self.start = MissionStore.schedule(self.items, start).start
+    def set_schedule(self, rows, start=None, limits: MissionLimits | None = None) -> None:
+        new = MissionStore.schedule(rows, self.start if start is None else start, limits)
+        self.items, self.start = new.items, new.start
         self.kind = KIND_SCHEDULE
         self.current = 0
+
+    def check(self, limits: MissionLimits) -> tuple:
+        """Plausibility of the stored mission against ``limits`` (e.g. the live parameters); (ok, reason)."""
+        try:
+            if self.kind == KIND_WAYPOINTS:
+                validate_waypoints(self.items, limits)
+            else:
+                MissionStore.schedule(self.items, self.start, limits)
+        except MissionError as exc:
+            return False, str(exc)
+        return True, ""
 
     def set_current(self, index) -> tuple:
         """Select item ``index``; returns (ok, reason)."""

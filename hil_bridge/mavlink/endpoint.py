@@ -73,6 +73,23 @@ test**, active fault TEST -> FAILSAFE until reset), PREFLIGHT_REBOOT_SHUTDOWN (2
 DO_SET_MISSION_CURRENT (224), SET_MESSAGE_INTERVAL (511), GET_MESSAGE_INTERVAL (510), REQUEST_MESSAGE (512),
 REQUEST_AUTOPILOT_CAPABILITIES (520), GET_HOME_POSITION (410), PREFLIGHT_STORAGE (245).
 
+**Robustness** (nothing from the link is trusted): every field the endpoint uses is validated first
+(finite, in range, whole where an integer is meant) and a refusal is answered (COMMAND_ACK with
+MAV_RESULT_DENIED / FAILED / TEMPORARILY_REJECTED, MISSION_ACK with the error, or PARAM_VALUE echoing the
+current value) plus a STATUSTEXT naming the reason. ARM_DISARM param1 must be exactly 0 or 1; while in
+MISSION, disarm needs param2 = 21196 (force), PREFLIGHT_REBOOT_SHUTDOWN needs param6 = 20190226
+(REBOOT_SHUTDOWN_CONDITIONS_FORCE), and PREFLIGHT_STORAGE reset/load is refused (MAVLink defines no force for
+it). PARAM_SET needs param_type REAL32. Message intervals: -1, 0 or whole microseconds in
+[:data:`INTERVAL_MIN_US`, :data:`INTERVAL_MAX_US`]; HEARTBEAT can be neither disabled nor slowed below 1 Hz.
+Each datagram is parsed by its own parser (:meth:`VehicleEndpoint._parse_datagram`), so a truncated or garbage
+datagram cannot swallow the next one. Work per :meth:`~VehicleEndpoint.poll` is bounded: at most
+:data:`POLL_MAX_MSGS` messages, a PARAM_REQUEST_LIST is streamed :data:`PARAM_STREAM_PER_POLL` values per poll
+(requests arriving meanwhile coalesce into at most one more pass, and passes start at most every
+:data:`PARAM_LIST_MIN_INTERVAL_S`), a change that rebuilds a channel image (``rebuild=True`` parameters,
+storage reset/load) is accepted at most once per :data:`REBUILD_MIN_INTERVAL_S`. A last-resort guard in
+``poll`` counts ``internal_errors`` and answers STATUSTEXT (and COMMAND_ACK FAILED for a command) should a
+handler still raise; the validation is meant to make it unreachable.
+
 **Signing** (``signing_key``, 32 bytes): outgoing messages are signed; incoming unsigned or wrong-key
 messages are rejected and counted (``stats()["signing_rejects"]``), except HEARTBEAT and RADIO_STATUS, which
 are accepted unsigned (link liveness and radio statistics from peers that do not sign).
@@ -88,7 +105,7 @@ import numpy as np  # noqa: E402
 
 from firmware_py import vehicle  # noqa: E402
 from firmware_py.vehicle import TELEMETRY_INDEX as TI  # noqa: E402
-from firmware_py.vehicle.mission import KIND_SCHEDULE, KIND_WAYPOINTS, MAX_ITEMS  # noqa: E402
+from firmware_py.vehicle.mission import KIND_SCHEDULE, KIND_WAYPOINTS, MAX_ITEMS, MissionLimits  # noqa: E402
 
 from . import items as mi  # noqa: E402
 from .geo import DEFAULT_HOME, FT, Home  # noqa: E402
@@ -129,6 +146,23 @@ _CAPS = 4 | 2 | 8 | 8192        # MISSION_INT, PARAM_FLOAT, COMMAND_INT, MAVLINK
 _SENSORS = 1 | 4 | 8 | 32 | 32768 | 2097152   # gyro, mag, abs pressure (depth), GPS (position), motors, AHRS
 _SENSOR_HEALTH_LOSS = 1 | 4 | 8 | 32 | 2097152
 _STATUS = {vehicle.Mode.BOOT: 1, vehicle.Mode.STANDBY: 3, vehicle.Mode.MISSION: 4, vehicle.Mode.FAILSAFE: 5}
+MAV_RESULT_TEMPORARILY_REJECTED = 1
+_FORCE_DISARM = 21196           # MAV_CMD_COMPONENT_ARM_DISARM param2: force (e.g. disarm in flight)
+_FORCE_REBOOT = 20190226        # MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN param6: REBOOT_SHUTDOWN_CONDITIONS_FORCE
+
+# Budgets of ground-station work per poll (the poll runs between firmware ticks: a flood must cost bounded
+# time, never an actuator deadline)
+#: MAVLink messages handled per poll; the rest wait in the socket buffer (the kernel drops what overflows)
+POLL_MAX_MSGS = 32
+#: PARAM_VALUE messages of a PARAM_REQUEST_LIST sent per poll (the 45-parameter list takes 3 polls)
+PARAM_STREAM_PER_POLL = 16
+#: a new pass over the parameter list starts at most this often (s); requests meanwhile coalesce into one pass
+PARAM_LIST_MIN_INTERVAL_S = 1.0
+#: at most one channel-image rebuild (a ``rebuild=True`` parameter, storage reset/load) per this time (s)
+REBUILD_MIN_INTERVAL_S = 1.0
+#: accepted SET_MESSAGE_INTERVAL range (us): 1 kHz .. one per minute; HEARTBEAT at most 1 s
+INTERVAL_MIN_US, INTERVAL_MAX_US, HEARTBEAT_INTERVAL_MAX_US = 1_000, 60_000_000, 1_000_000
+_MSG_ID_MAX = 0xFFFFFF          # MAVLink 2 message ids are 24 bits
 
 
 def surface_pwm(delta_rad: float) -> int:
@@ -201,6 +235,29 @@ def _name(s) -> str:
     return str(s).split("\x00", 1)[0]
 
 
+def _whole(v, lo: float, hi: float):
+    """``v`` as an int when it is a finite whole number in [lo, hi], else None (a command param is a float)."""
+    try:
+        f = float(v)
+    except (TypeError, ValueError, OverflowError):
+        return None
+    if not (math.isfinite(f) and f == math.floor(f) and lo <= f <= hi):
+        return None
+    return int(f)
+
+
+def _e7(deg) -> int:
+    """Degrees (float field of MISSION_ITEM) -> degE7; not finite or beyond int32 -> a value outside +-180 deg,
+    so the item check refuses it with the coordinate's own result."""
+    try:
+        f = float(deg) * 1e7
+    except (TypeError, ValueError, OverflowError):
+        return 2 ** 31
+    if not math.isfinite(f) or abs(f) >= 2 ** 31:
+        return 2 ** 31
+    return int(round(f))
+
+
 class VehicleEndpoint:
     """The vehicle side of the ground-station link (see the module docstring).
 
@@ -254,7 +311,16 @@ class VehicleEndpoint:
         self._st_id = 0
         self.counts = {"rx": 0, "tx": 0, "bad_packets": 0, "param_sets": 0, "param_refused": 0, "commands": 0,
                        "commands_unsupported": 0, "commands_denied": 0, "missions_uploaded": 0,
-                       "mission_errors": 0, "gcs_heartbeats": 0}
+                       "mission_errors": 0, "gcs_heartbeats": 0, "internal_errors": 0, "rx_over_budget": 0,
+                       "param_lists": 0, "rebuilds": 0}
+        self._plist_next = None          # next index of the parameter list being streamed (None: idle)
+        self._plist_again = False        # a request arrived while streaming (or too soon): one more pass
+        self._plist_started_s = -math.inf
+        self._rebuild_ok_s = -math.inf   # earliest time of the next channel rebuild
+        self._now_s = 0.0
+        self._pending_old = {}
+        self._param_changed = False
+        self._trial = params.copy()          # scratch table: checks a value by the table's rules, never read
         self.last_gcs_heartbeat_s = None
         self.conn = None
         if not self.enabled:
@@ -273,29 +339,93 @@ class VehicleEndpoint:
         self.signing = signing_key is not None
 
     # ------------------------------------------------------------------ host API
-    def poll(self, now_s: float, max_msgs: int = 500) -> int:
-        """Drain and handle incoming messages (non-blocking); returns how many were handled.
+    def poll(self, now_s: float, max_msgs: int = POLL_MAX_MSGS) -> int:
+        """Handle what arrived (non-blocking, at most ``max_msgs`` messages); returns how many were handled.
 
-        Parameter sets are applied to the firmware (``apply_params``) before returning.
+        Then the per-poll work: upload timeout, the next :data:`PARAM_STREAM_PER_POLL` values of a
+        parameter list, and parameter sets applied to the firmware (``apply_params``). Never raises: a
+        handler that raises is counted in ``internal_errors`` and answered (see :meth:`_internal_error`).
         """
         if not self.enabled:
             return 0
+        self._now_s = float(now_s)
         self._param_changed = False
         n = 0
-        for _ in range(max_msgs):
-            try:
-                m = self.conn.recv_msg()
-            except (OSError, ConnectionError):
-                break
-            if m is None:
-                break
+        for m in self._receive(max_msgs):
             n += 1
-            self._handle(m, now_s)
-        if self._up is not None:
-            self._upload_timeout(now_s)
-        if self._param_changed:
-            self._apply_params()
+            try:
+                self._handle(m, now_s)
+            except Exception as exc:             # last resort: validation should make this unreachable
+                self._internal_error(exc, m)
+        try:
+            if self._up is not None:
+                self._upload_timeout(now_s)
+            self._stream_params(now_s)
+            if self._param_changed:
+                self._apply_params()
+        except Exception as exc:
+            self._internal_error(exc, None)
         return n
+
+    def _receive(self, max_msgs: int):
+        """The messages of the waiting datagrams, at most ``max_msgs`` (a list; never raises)."""
+        out = []
+        udp = isinstance(self.conn, self._mavutil.mavudp)
+        while len(out) < max_msgs:
+            if udp:
+                try:
+                    data = self.conn.recv()      # one datagram; b"" when none waits (mavudp tracks the peer)
+                except OSError:
+                    break
+                if not data:
+                    break
+                msgs = self._parse_datagram(data)
+            else:                                # a stream transport (tcp, serial): one parser, pymavlink's
+                try:
+                    m = self.conn.recv_msg()
+                except Exception:
+                    self.counts["bad_packets"] += 1
+                    break
+                if m is None:
+                    break
+                msgs = [m]
+            room = max_msgs - len(out)
+            if len(msgs) > room:
+                self.counts["rx_over_budget"] += len(msgs) - room
+                msgs = msgs[:room]
+            out.extend(msgs)
+        return out
+
+    def _parse_datagram(self, data: bytes) -> list:
+        """The one place a received datagram becomes messages: a fresh parser per datagram, so a truncated or
+        garbage datagram ends with it (a single stream parser would wait for the rest of a packet that never
+        comes and eat the next datagram). The parser shares the connection's signing state (key, timestamps,
+        reject counter). Never raises: what does not parse is counted in ``bad_packets``."""
+        parser = type(self.mav)(None, self.sysid, self.compid)
+        parser.robust_parsing = True
+        parser.signing = self.mav.signing
+        try:
+            msgs = parser.parse_buffer(bytes(data)) or []
+        except Exception:
+            self.counts["bad_packets"] += 1
+            return []
+        if parser.buf_len() > 0:                 # a packet cut short at the end of the datagram
+            self.counts["bad_packets"] += 1
+        return msgs
+
+    def _internal_error(self, exc, m) -> None:
+        """Count a handler exception and answer it (STATUSTEXT; COMMAND_ACK FAILED for a command)."""
+        self.counts["internal_errors"] += 1
+        try:
+            typ = m.get_type() if m is not None else "poll"
+            self.statustext(SEV_ERROR, f"internal error on {typ}: {type(exc).__name__} (ignored)")
+            if typ in ("COMMAND_LONG", "COMMAND_INT"):
+                self._after_ack = None
+                self.mav.command_ack_send(int(m.command), MAV_RESULT_FAILED, 0, 0, m.get_srcSystem(),
+                                          m.get_srcComponent())
+                self.counts["tx"] += 1
+        except Exception:
+            pass
 
     def publish(self, now_s: float, tick: int | None = None) -> int:
         """Send the streams that are due at ``now_s`` and status texts for mode/fault changes."""
@@ -510,13 +640,32 @@ class VehicleEndpoint:
         self.counts["tx"] += 1
 
     def _on_PARAM_REQUEST_LIST(self, m, now_s):
-        for i in range(len(self.params.defs)):
+        # coalesced: streamed by _stream_params; a request while a pass runs (or too soon after one started)
+        # asks for one more pass, however many arrive
+        self._plist_again = True
+
+    def _stream_params(self, now_s):
+        """Per poll: start a pass over the list when one is asked for and allowed, send the next values."""
+        if self._plist_next is None:
+            if not self._plist_again or now_s < self._plist_started_s + PARAM_LIST_MIN_INTERVAL_S:
+                return
+            self._plist_again = False
+            self._plist_next = 0
+            self._plist_started_s = now_s
+            self.counts["param_lists"] += 1
+        n = len(self.params.defs)
+        end = min(n, self._plist_next + PARAM_STREAM_PER_POLL)
+        for i in range(self._plist_next, end):
             self._send_param(i)
+        self._plist_next = end if end < n else None
 
     def _on_PARAM_REQUEST_READ(self, m, now_s):
-        idx = int(m.param_index)
+        idx = _whole(m.param_index, -32768, 32767)
         name = _name(m.param_id)
         n = len(self.params.defs)
+        if idx is None:
+            self.statustext(SEV_WARNING, "PARAM_REQUEST_READ: param_index is not an int16")
+            return
         if idx >= 0:
             if idx >= n:
                 self.statustext(SEV_WARNING, f"param index {idx} past the end (0..{n - 1})")
@@ -537,14 +686,27 @@ class VehicleEndpoint:
             self.statustext(SEV_WARNING, f"unknown parameter {name!r}")
             return
         pdef = self.params.defs[i]
-        v = param_from_wire(m.param_value, pdef)
+        if getattr(m, "param_type", None) != _REAL32:
+            # the table is REAL32 only: another type's bytes read as a float would be a different value
+            self.counts["param_refused"] += 1
+            self.statustext(SEV_WARNING, f"{name}: param_type {getattr(m, 'param_type', None)} refused "
+                                         "(REAL32 = 9 only)")
+            return self._send_param(i)
+        try:
+            v = param_from_wire(m.param_value, pdef)
+        except (TypeError, ValueError, OverflowError):
+            v = math.nan
         old = float(self.params.values[i])
-        ok, why = self.params.set(name, v)
+        if pdef.rebuild and v != old and name not in self._pending_old and now_s < self._rebuild_ok_s:
+            ok, why = self._trial.set(name, v)     # the table's own rules first: a bad value says why
+            if ok:
+                ok, why = False, f"{name}: rebuild rate limit, retry in {self._rebuild_ok_s - now_s:.1f} s"
+        else:
+            ok, why = self.params.set(name, v)
         if ok:
             self.counts["param_sets"] += 1
             if v != old:
                 self._param_changed = True
-                self._pending_old = getattr(self, "_pending_old", {})
                 self._pending_old.setdefault(name, old)
         else:
             self.counts["param_refused"] += 1
@@ -553,8 +715,11 @@ class VehicleEndpoint:
 
     def _apply_params(self):
         ok, why = vehicle.apply_params(self.fw, self.params)
-        olds = getattr(self, "_pending_old", {})
+        olds = self._pending_old
         self._pending_old = {}
+        if why.startswith("rebuilt") or not ok:
+            self.counts["rebuilds"] += 1
+            self._rebuild_ok_s = self._now_s + REBUILD_MIN_INTERVAL_S
         if not ok:
             for name, old in olds.items():
                 self.params.set(name, old)
@@ -640,19 +805,21 @@ class VehicleEndpoint:
         self._request_next()
 
     def _on_MISSION_ITEM_INT(self, m, now_s):
-        self._item_in(mi.MissionItem.from_msg(m), now_s)
+        self._item_in(m, mi.MissionItem.from_msg(m), now_s)
 
     def _on_MISSION_ITEM(self, m, now_s):
         frame = {0: mi.FRAME_GLOBAL_INT, 3: mi.FRAME_GLOBAL_RELATIVE_ALT_INT}.get(int(m.frame), int(m.frame))
         it = mi.MissionItem(int(m.seq), frame, int(m.command), int(m.current), int(m.autocontinue), float(m.param1),
-                            float(m.param2), float(m.param3), float(m.param4), int(round(m.x * 1e7)),
-                            int(round(m.y * 1e7)), float(m.z), int(getattr(m, "mission_type", 0)))
-        self._item_in(it, now_s)
+                            float(m.param2), float(m.param3), float(m.param4), _e7(m.x), _e7(m.y), float(m.z),
+                            int(getattr(m, "mission_type", 0)))
+        self._item_in(m, it, now_s)
 
-    def _item_in(self, it, now_s):
+    def _item_in(self, m, it, now_s):
         up = self._up
         if up is None:
-            return
+            # no upload in progress: refused and counted (not stored, nothing else changes)
+            self.counts["mission_errors"] += 1
+            return self._ack((m.get_srcSystem(), m.get_srcComponent()), mi.ERROR, it.mission_type & 0xFF)
         expected = len(up["items"])
         if it.seq < expected:
             return self._request_next()                 # duplicate: ask again for the one we need
@@ -680,7 +847,7 @@ class VehicleEndpoint:
             return self._request_next()
         self._up = None
         try:
-            store, seqs = mi.items_to_store(up["items"], self.home)
+            store, seqs = mi.items_to_store(up["items"], self.home, self._mission_limits())
         except mi.ItemError as exc:
             self.counts["mission_errors"] += 1
             self.statustext(SEV_WARNING, str(exc))
@@ -698,6 +865,9 @@ class VehicleEndpoint:
         self.counts["missions_uploaded"] += 1
         self._ack(up["peer"], mi.ACCEPTED)
         self.statustext(SEV_INFO, f"mission accepted: {len(store)} {store.kind_name}")
+
+    def _mission_limits(self):
+        return MissionLimits.from_params(self.params, float(self.fw.ts))
 
     def _clear(self):
         self.items = ()
@@ -755,8 +925,17 @@ class VehicleEndpoint:
             return MAV_RESULT_DENIED
         return self._fw_command("mode", "MISSION")
 
+    def _refuse(self, result: int, why: str) -> int:
+        """A refused command: STATUSTEXT naming the reason; returns the MAV_RESULT for the ACK."""
+        self.statustext(SEV_WARNING, why)
+        return result
+
+    def _in_mission(self) -> bool:
+        return self.fw.mode == vehicle.Mode.MISSION or int(self.fw.telemetry[TI["mode"]]) == vehicle.Mode.MISSION
+
     def _command(self, m, cmd, p):
         self.counts["commands"] += 1
+        self._after_ack = None
         result = self._run_command(cmd, p)
         if result == MAV_RESULT_UNSUPPORTED:
             self.counts["commands_unsupported"] += 1
@@ -772,12 +951,21 @@ class VehicleEndpoint:
 
     def _run_command(self, cmd, p):
         if cmd == 400:                                   # COMPONENT_ARM_DISARM
-            return self._fw_command("arm" if p[0] >= 0.5 else "disarm")
+            arm = _whole(p[0], 0, 1)
+            if arm is None:
+                return self._refuse(MAV_RESULT_DENIED, f"ARM_DISARM param1 must be 0 or 1, got {p[0]!r}")
+            if arm == 0 and self._in_mission() and p[1] != _FORCE_DISARM:
+                return self._refuse(MAV_RESULT_DENIED, "disarm refused in MISSION (STANDBY first, or force: "
+                                                       f"param2 = {_FORCE_DISARM})")
+            return self._fw_command("arm" if arm else "disarm")
         if cmd == 176:                                   # DO_SET_MODE: param2 custom mode
-            if not (int(p[0]) & 1):
+            base, cm = _whole(p[0], 0, 255), _whole(p[1], 0, 0xFFFFFFFF)
+            if base is None or cm is None:
+                return self._refuse(MAV_RESULT_DENIED, f"DO_SET_MODE: base mode {p[0]!r} / custom mode {p[1]!r} "
+                                                       "not whole numbers in range")
+            if not (base & 1):
                 self.statustext(SEV_WARNING, "DO_SET_MODE needs base mode CUSTOM_MODE_ENABLED")
                 return MAV_RESULT_DENIED
-            cm = int(p[1])
             if cm == vehicle.Mode.MISSION:
                 return self._mode_mission()
             if cm == vehicle.Mode.STANDBY:
@@ -789,27 +977,42 @@ class VehicleEndpoint:
         if cmd == 300:                                   # MISSION_START
             return self._mode_mission()
         if cmd == 185:                                   # DO_FLIGHTTERMINATION: failsafe test
+            if not math.isfinite(p[0]):
+                return self._refuse(MAV_RESULT_DENIED, f"DO_FLIGHTTERMINATION param1 {p[0]!r} is not finite")
             return self._fw_command("failsafe_test") if p[0] >= 0.5 else MAV_RESULT_ACCEPTED
         if cmd == 246:                                   # PREFLIGHT_REBOOT_SHUTDOWN
-            if int(p[0]) == 1:
-                return self._fw_command("reset")
-            return MAV_RESULT_UNSUPPORTED
+            action = _whole(p[0], 0, 3)
+            if action is None:
+                return self._refuse(MAV_RESULT_DENIED, f"PREFLIGHT_REBOOT_SHUTDOWN param1 {p[0]!r} is not 0..3")
+            if action != 1:
+                return MAV_RESULT_UNSUPPORTED
+            if self._in_mission() and p[5] != _FORCE_REBOOT:
+                return self._refuse(MAV_RESULT_DENIED, "reboot refused in MISSION (STANDBY first, or force: "
+                                                       f"param6 = {_FORCE_REBOOT})")
+            return self._fw_command("reset")
         if cmd == 224:                                   # DO_SET_MISSION_CURRENT
-            ok, why = self._set_current(int(p[0]))
+            seq = _whole(p[0], 0, 65535)
+            if seq is None:
+                return self._refuse(MAV_RESULT_DENIED, f"DO_SET_MISSION_CURRENT: item {p[0]!r} is not a seq")
+            ok, why = self._set_current(seq)
             if not ok:
                 self.statustext(SEV_WARNING, why)
             return MAV_RESULT_ACCEPTED if ok else MAV_RESULT_DENIED
+        if cmd in (510, 511, 512):                       # GET/SET_MESSAGE_INTERVAL, REQUEST_MESSAGE: param1 id
+            msg_id = _whole(p[0], 0, _MSG_ID_MAX)
+            if msg_id is None:
+                return self._refuse(MAV_RESULT_DENIED, f"command {cmd}: message id {p[0]!r} is not 0..{_MSG_ID_MAX}")
         if cmd == 511:                                   # SET_MESSAGE_INTERVAL
-            return self._set_interval(int(p[0]), float(p[1]))
+            return self._set_interval(msg_id, p[1])
         if cmd == 510:                                   # GET_MESSAGE_INTERVAL
-            name = _ID_TO_STREAM.get(int(p[0]))
+            name = _ID_TO_STREAM.get(msg_id)
             if name is None:
-                return MAV_RESULT_DENIED
+                return self._refuse(MAV_RESULT_DENIED, f"message {msg_id} is not streamed by this vehicle")
             iv = self.interval[name]
-            self._after_ack = lambda: self.mav.message_interval_send(int(p[0]), int(round(iv * 1e6)) if iv > 0 else -1)
+            self._after_ack = lambda: self.mav.message_interval_send(msg_id, int(round(iv * 1e6)) if iv > 0 else -1)
             return MAV_RESULT_ACCEPTED
         if cmd == 512:                                   # REQUEST_MESSAGE
-            return self._request_message(int(p[0]))
+            return self._request_message(msg_id)
         if cmd == 520:                                   # REQUEST_AUTOPILOT_CAPABILITIES
             self._after_ack = self._send_version
             return MAV_RESULT_ACCEPTED
@@ -817,7 +1020,10 @@ class VehicleEndpoint:
             self._after_ack = self._send_home
             return MAV_RESULT_ACCEPTED
         if cmd == 245:                                   # PREFLIGHT_STORAGE
-            return self._storage(int(p[0]))
+            action = _whole(p[0], 0, 255)
+            if action is None:
+                return self._refuse(MAV_RESULT_DENIED, f"PREFLIGHT_STORAGE param1 {p[0]!r} is not a whole number")
+            return self._storage(action)
         return MAV_RESULT_UNSUPPORTED
 
     def _set_interval(self, msg_id, interval_us):
@@ -825,6 +1031,13 @@ class VehicleEndpoint:
         if name is None:
             self.statustext(SEV_WARNING, f"message {msg_id} is not streamed by this vehicle")
             return MAV_RESULT_DENIED
+        us = _whole(interval_us, -1, INTERVAL_MAX_US)
+        if us is None or 0 < us < INTERVAL_MIN_US:
+            return self._refuse(MAV_RESULT_DENIED, f"interval {interval_us!r} us: -1, 0 or a whole "
+                                                   f"{INTERVAL_MIN_US}..{INTERVAL_MAX_US}")
+        if name == "HEARTBEAT" and (us < 0 or us > HEARTBEAT_INTERVAL_MAX_US):
+            return self._refuse(MAV_RESULT_DENIED, "HEARTBEAT cannot be disabled nor slowed below 1 Hz")
+        interval_us = us
         if interval_us == 0:
             self.interval[name] = self.default_interval[name]
         elif interval_us < 0:
@@ -845,12 +1058,22 @@ class VehicleEndpoint:
         return MAV_RESULT_ACCEPTED
 
     def _storage(self, action):
+        if action not in (0, 1, 2):
+            return MAV_RESULT_UNSUPPORTED
+        if action in (0, 2):
+            # reset and load change every parameter (and rebuild the channels): not while flying a mission,
+            # and at most one rebuild per REBUILD_MIN_INTERVAL_S
+            if self._in_mission():
+                return self._refuse(MAV_RESULT_DENIED, "parameter reset/load refused in MISSION (STANDBY first)")
+            if self._now_s < self._rebuild_ok_s:
+                return self._refuse(MAV_RESULT_TEMPORARILY_REJECTED, "parameter reset/load: a channel was rebuilt "
+                                    f"less than {REBUILD_MIN_INTERVAL_S:g} s ago; retry in "
+                                    f"{self._rebuild_ok_s - self._now_s:.1f} s")
         if action == 2:
+            self._pending_old = {}
             self.params.reset_defaults()
             self._apply_params()
             return MAV_RESULT_ACCEPTED
-        if action not in (0, 1):
-            return MAV_RESULT_UNSUPPORTED
         if not self.param_file:
             self.statustext(SEV_WARNING, "no parameter file configured")
             return MAV_RESULT_FAILED
@@ -859,6 +1082,7 @@ class VehicleEndpoint:
                 self.params.save(self.param_file)
                 self.statustext(SEV_INFO, f"params saved to {os.path.basename(self.param_file)}")
             else:
+                self._pending_old = {}
                 self.params.load(self.param_file)
                 self._apply_params()
         except (OSError, ValueError) as exc:

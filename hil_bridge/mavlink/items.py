@@ -27,10 +27,15 @@ A mission is all waypoints (plus speed items) or all schedule rows. Errors and t
 frame not allowed for the command -> ``UNSUPPORTED_FRAME``; unknown command -> ``UNSUPPORTED``; param1 not
 finite, negative, or not after the previous item's time -> ``INVALID_PARAM1``; schedule speed outside
 [0, 10] ft/s -> ``INVALID_PARAM4``; latitude outside +-90 deg -> ``INVALID_PARAM5_X``; longitude outside
-+-180 deg -> ``INVALID_PARAM6_Y``; z not finite or depth outside [-10, 20000] ft -> ``INVALID_PARAM7``;
-mixed kinds, fewer than 2 waypoints or a first schedule row not at t = 0 -> ``INVALID``; more than
-:data:`~firmware_py.vehicle.mission.MAX_ITEMS` waypoints or rows -> ``NO_SPACE``; mission_type fence or
-rally -> ``UNSUPPORTED``.
++-180 deg -> ``INVALID_PARAM6_Y``; z not finite or depth outside [SNS_DEPTH_MIN, SNS_DEPTH_MAX] ft ->
+``INVALID_PARAM7``; mixed kinds, fewer than 2 waypoints or a first schedule row not at t = 0 -> ``INVALID``;
+more than :data:`~firmware_py.vehicle.mission.MAX_ITEMS` waypoints or rows -> ``NO_SPACE``; mission_type
+fence or rally -> ``UNSUPPORTED``; current / autocontinue not 0 or 1 -> ``INVALID``. The mission store's
+plausibility (:class:`~firmware_py.vehicle.mission.MissionLimits`: leg speed, minimum interval, depth,
+rates) applies to the whole upload; its refusals name the item's seq: interval -> ``INVALID_PARAM1``,
+schedule course rate / depth rate / speed -> ``INVALID_PARAM2`` / ``INVALID_PARAM3`` / ``INVALID_PARAM4``,
+depth -> ``INVALID_PARAM7``, position -> ``INVALID_PARAM5_X`` / ``INVALID_PARAM6_Y``, leg speed ->
+``INVALID``.
 """
 from __future__ import annotations
 
@@ -39,8 +44,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from firmware_py.vehicle.mission import (KIND_SCHEDULE, KIND_WAYPOINTS, MAX_ITEMS, MissionError, MissionStore,
-                                         ScheduleRow, Waypoint)
+from firmware_py.vehicle.mission import (DEFAULT_LIMITS, KIND_SCHEDULE, KIND_WAYPOINTS, MAX_ITEMS, MissionError,
+                                         MissionLimits, MissionStore, ScheduleRow, Waypoint)
 
 from .geo import FT, Home
 
@@ -57,10 +62,17 @@ FRAME_GLOBAL_RELATIVE_ALT_INT = 6
 
 # MAV_MISSION_RESULT values (common.xml)
 ACCEPTED, ERROR, UNSUPPORTED_FRAME, UNSUPPORTED, NO_SPACE, INVALID = 0, 1, 2, 3, 4, 5
-INVALID_PARAM1, INVALID_PARAM4, INVALID_PARAM5_X, INVALID_PARAM6_Y, INVALID_PARAM7 = 6, 9, 10, 11, 12
+INVALID_PARAM1, INVALID_PARAM2, INVALID_PARAM3, INVALID_PARAM4 = 6, 7, 8, 9
+INVALID_PARAM5_X, INVALID_PARAM6_Y, INVALID_PARAM7 = 10, 11, 12
 INVALID_SEQUENCE, DENIED = 13, 14
 
-DEPTH_MIN_FT, DEPTH_MAX_FT = -10.0, 20000.0
+#: the depth window of the default limits (SNS_DEPTH_MIN / SNS_DEPTH_MAX defaults); uploads use the live values
+DEPTH_MIN_FT, DEPTH_MAX_FT = DEFAULT_LIMITS.depth_min_ft, DEFAULT_LIMITS.depth_max_ft
+
+# MissionError.field of the mission store -> MAV_MISSION_RESULT
+_FIELD_RESULT = {"t_s": INVALID_PARAM1, "course_rate_rps": INVALID_PARAM2, "depth_rate_fps": INVALID_PARAM3,
+                 "speed_fps": INVALID_PARAM4, "x_ft": INVALID_PARAM5_X, "y_ft": INVALID_PARAM6_Y,
+                 "z_ft": INVALID_PARAM7, "depth": INVALID_PARAM7, "count": NO_SPACE}
 
 
 def f32(v) -> float:
@@ -123,6 +135,8 @@ def check_item(item: MissionItem, prev: MissionItem | None, first_kind: int | No
     s = item.seq
     if item.mission_type != 0:
         raise ItemError(UNSUPPORTED, f"item {s}: only mission_type MISSION is supported")
+    if item.current not in (0, 1) or item.autocontinue not in (0, 1):
+        raise ItemError(INVALID, f"item {s}: current and autocontinue must be 0 or 1")
     if item.command == CMD_CHANGE_SPEED:
         if first_kind == KIND_SCHEDULE:
             raise ItemError(INVALID, f"item {s}: DO_CHANGE_SPEED in a schedule mission")
@@ -165,16 +179,18 @@ def check_item(item: MissionItem, prev: MissionItem | None, first_kind: int | No
     return kind
 
 
-def items_to_store(items, home: Home) -> tuple:
+def items_to_store(items, home: Home, limits: MissionLimits | None = None) -> tuple:
     """Items (uploaded, in seq order) -> (MissionStore, waypoint_seqs).
 
     ``waypoint_seqs[i]`` is the seq of the item that holds waypoint (or schedule row) i, so the firmware's
-    item index maps back to the uploaded numbering for MISSION_CURRENT.
+    item index maps back to the uploaded numbering for MISSION_CURRENT. ``limits``: the plausibility
+    limits (default :data:`~firmware_py.vehicle.mission.DEFAULT_LIMITS`; the vehicle passes its live ones).
 
     Raises
     ------
     ItemError
     """
+    lim = DEFAULT_LIMITS if limits is None else limits
     prev = None
     kind = None
     wps, seqs = [], []
@@ -188,12 +204,12 @@ def items_to_store(items, home: Home) -> tuple:
         seqs.append(it.seq)
         if k == KIND_WAYPOINTS:
             x, y = home.int_to_ft(it.x, it.y)
-            z = _depth(it, home)
+            z = _depth(it, home, lim)
             wps.append(Waypoint(it.param1, x, y, z))
         else:
             if start is None:
                 x, y = home.int_to_ft(it.x, it.y)
-                start = (x, y, _depth(it, home), 0.0)
+                start = (x, y, _depth(it, home, lim), 0.0)
             wps.append(ScheduleRow(it.param1, it.param2, it.param3, it.param4))
     if kind is None:
         raise ItemError(INVALID, "the mission holds no waypoint or schedule row")
@@ -201,18 +217,22 @@ def items_to_store(items, home: Home) -> tuple:
         raise ItemError(NO_SPACE, f"{len(wps)} items; the mission store holds {MAX_ITEMS}")
     try:
         if kind == KIND_WAYPOINTS:
-            store = MissionStore.waypoints(wps)
+            store = MissionStore.waypoints(wps, lim)
         else:
-            store = MissionStore.schedule(wps, start)
+            store = MissionStore.schedule(wps, start, lim)
     except MissionError as exc:
-        raise ItemError(INVALID, str(exc)) from None
+        result = _FIELD_RESULT.get(exc.field, INVALID)
+        if exc.index is not None and 0 <= exc.index < len(seqs):
+            raise ItemError(result, f"item {seqs[exc.index]}: {exc}") from None
+        raise ItemError(result, str(exc)) from None
     return store, tuple(seqs)
 
 
-def _depth(it, home):
+def _depth(it, home, lim=DEFAULT_LIMITS):
     z = item_depth_ft(it, home)
-    if not DEPTH_MIN_FT <= z <= DEPTH_MAX_FT:
-        raise ItemError(INVALID_PARAM7, f"item {it.seq}: depth {z:g} ft outside [{DEPTH_MIN_FT:g}, {DEPTH_MAX_FT:g}]")
+    if not lim.depth_min_ft <= z <= lim.depth_max_ft:
+        raise ItemError(INVALID_PARAM7, f"item {it.seq}: depth {z:g} ft outside [{lim.depth_min_ft:g}, "
+                                        f"{lim.depth_max_ft:g}] ft (SNS_DEPTH_MIN/MAX)")
     return z
 
 
