@@ -20,8 +20,8 @@ from firmware_py import vehicle
 from firmware_py.params import PARAMS, ParamTable
 from firmware_py.vehicle.mission import DEFAULT_LIMITS, MissionError, MissionLimits, MissionStore
 from hil_bridge.mavlink import items as mi
-from hil_bridge.mavlink.endpoint import (HEARTBEAT_INTERVAL_MAX_US, PARAM_LIST_MIN_INTERVAL_S, PARAM_STREAM_PER_POLL,
-                                         POLL_MAX_MSGS)
+from hil_bridge.mavlink.endpoint import (HEARTBEAT_INTERVAL_MAX_US, NAMED_VALUES, PARAM_LIST_MIN_INTERVAL_S,
+                                         PARAM_STREAM_PER_POLL, POLL_MAX_MSGS)
 from hil_bridge.mavlink.geo import DEFAULT_HOME, FT
 
 from test_mavlink_helpers import Bench, free_udp_port
@@ -407,6 +407,21 @@ def test_command_flood_bounded_per_poll(bench):
         assert n <= POLL_MAX_MSGS
         total += n
     assert b.ep.counts["commands_denied"] == total and b.ep.counts["internal_errors"] == 0
+
+
+def test_request_message_flood_coalesced_per_poll(bench):
+    """200 REQUEST_MESSAGE(NAMED_VALUE_FLOAT): every request ACKed, the 17-message table sent once per poll."""
+    b = bench
+    for _ in range(200):
+        b.gcs.mav.command_long_send(1, 1, 512, 0, 251, 0, 0, 0, 0, 0, 0)
+    per_poll_tx, handled = [], 0
+    for _ in range(20):
+        tx0 = b.ep.counts["tx"]
+        handled += b.ep.poll(b.now)
+        per_poll_tx.append(b.ep.counts["tx"] - tx0)
+    assert handled >= POLL_MAX_MSGS and b.ep.counts["commands"] == handled
+    assert max(per_poll_tx) <= POLL_MAX_MSGS + len(NAMED_VALUES)     # main: 18 per request (9 000 for 500)
+    assert b.ep.counts["internal_errors"] == 0
 
 
 def test_rebuild_parameters_rate_limited(bench):
