@@ -317,6 +317,7 @@ class VehicleEndpoint:
         self._plist_again = False        # a request arrived while streaming (or too soon): one more pass
         self._plist_started_s = -math.inf
         self._rebuild_ok_s = -math.inf   # earliest time of the next channel rebuild
+        self._requested = {}             # messages asked for by REQUEST_MESSAGE & co. this poll (ordered set)
         self._now_s = 0.0
         self._pending_old = {}
         self._param_changed = False
@@ -360,6 +361,7 @@ class VehicleEndpoint:
         try:
             if self._up is not None:
                 self._upload_timeout(now_s)
+            self._send_requested()
             self._stream_params(now_s)
             if self._param_changed:
                 self._apply_params()
@@ -1014,10 +1016,10 @@ class VehicleEndpoint:
         if cmd == 512:                                   # REQUEST_MESSAGE
             return self._request_message(msg_id)
         if cmd == 520:                                   # REQUEST_AUTOPILOT_CAPABILITIES
-            self._after_ack = self._send_version
+            self._requested["AUTOPILOT_VERSION"] = True
             return MAV_RESULT_ACCEPTED
         if cmd == 410:                                   # GET_HOME_POSITION
-            self._after_ack = self._send_home
+            self._requested["HOME_POSITION"] = True
             return MAV_RESULT_ACCEPTED
         if cmd == 245:                                   # PREFLIGHT_STORAGE
             action = _whole(p[0], 0, 255)
@@ -1048,14 +1050,21 @@ class VehicleEndpoint:
         return MAV_RESULT_ACCEPTED
 
     def _request_message(self, msg_id):
-        if msg_id == _AUTOPILOT_VERSION:
-            self._after_ack = self._send_version
-            return MAV_RESULT_ACCEPTED
-        name = _ID_TO_STREAM.get(msg_id)
+        name = "AUTOPILOT_VERSION" if msg_id == _AUTOPILOT_VERSION else _ID_TO_STREAM.get(msg_id)
         if name is None:
             return MAV_RESULT_DENIED
-        self._after_ack = lambda: self._send_stream(name)
+        self._requested[name] = True                 # sent once at the end of the poll, however often asked
         return MAV_RESULT_ACCEPTED
+
+    def _send_requested(self) -> None:
+        """Per poll: each requested message once (after its ACKs), so a request flood cannot multiply replies."""
+        for name in self._requested:
+            if name == "AUTOPILOT_VERSION":
+                self._send_version()
+                self.counts["tx"] += 1
+            else:
+                self._send_stream(name)
+        self._requested.clear()
 
     def _storage(self, action):
         if action not in (0, 1, 2):
