@@ -162,6 +162,22 @@ def test_a_killer_packet_does_not_stop_the_hosted_endpoint():
     assert not th.is_alive()
 
 
+def test_last_resort_guard_counts_and_answers(bench, monkeypatch):
+    """Should a handler still raise, poll does not: the error is counted, a STATUSTEXT and (for a command)
+    COMMAND_ACK FAILED answer it, and the next message is handled normally."""
+    b = bench
+
+    def boom(*a):
+        raise ZeroDivisionError("injected")
+
+    monkeypatch.setattr(b.ep, "_run_command", boom)
+    ack, got = command(b, 520)
+    assert ack is not None and ack.result == 4 and any("internal error" in t for t in texts(got))
+    assert b.ep.counts["internal_errors"] == 1
+    monkeypatch.undo()
+    assert command(b, 520)[0].result == ACCEPTED
+
+
 # -------------------------------------------------------------------------------------- one parser per datagram
 def test_a_truncated_datagram_does_not_eat_the_next_ones(bench):
     b = bench

@@ -154,7 +154,7 @@ _FORCE_REBOOT = 20190226        # MAV_CMD_PREFLIGHT_REBOOT_SHUTDOWN param6: REBO
 # time, never an actuator deadline)
 #: MAVLink messages handled per poll; the rest wait in the socket buffer (the kernel drops what overflows)
 POLL_MAX_MSGS = 32
-#: PARAM_VALUE messages of a PARAM_REQUEST_LIST sent per poll (the 45-parameter list takes 3 polls)
+#: PARAM_VALUE messages of a PARAM_REQUEST_LIST sent per poll (the 43-parameter table takes 3 polls)
 PARAM_STREAM_PER_POLL = 16
 #: a new pass over the parameter list starts at most this often (s); requests meanwhile coalesce into one pass
 PARAM_LIST_MIN_INTERVAL_S = 1.0
