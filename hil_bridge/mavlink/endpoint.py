@@ -821,6 +821,7 @@ class VehicleEndpoint:
         if up is None:
             # no upload in progress: refused and counted (not stored, nothing else changes)
             self.counts["mission_errors"] += 1
+            self.statustext(SEV_WARNING, f"mission item {it.seq} refused: no upload in progress")
             return self._ack((m.get_srcSystem(), m.get_srcComponent()), mi.ERROR, it.mission_type & 0xFF)
         expected = len(up["items"])
         if it.seq < expected:
@@ -1052,7 +1053,7 @@ class VehicleEndpoint:
     def _request_message(self, msg_id):
         name = "AUTOPILOT_VERSION" if msg_id == _AUTOPILOT_VERSION else _ID_TO_STREAM.get(msg_id)
         if name is None:
-            return MAV_RESULT_DENIED
+            return self._refuse(MAV_RESULT_DENIED, f"message {msg_id} cannot be requested")
         self._requested[name] = True                 # sent once at the end of the poll, however often asked
         return MAV_RESULT_ACCEPTED
 
