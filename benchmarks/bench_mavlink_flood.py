@@ -5,7 +5,10 @@ endpoint is polled as a firmware node polls it between ticks (clock advanced 0.1
 socket is empty; each poll is timed (``perf_counter``) with the messages it handled and sent. The budgets
 (``POLL_MAX_MSGS`` handled, ``PARAM_STREAM_PER_POLL`` parameter values, requested messages once per poll,
 one rebuild per ``REBUILD_MIN_INTERVAL_S``) bound the work per poll, so the worst poll is compared with the
-tick Ts = 0.1 s (and 0.02 s). Wall-clock figures from a shared 2-core machine: labelled as measured here.
+tick Ts = 0.1 s (and 0.02 s). Then ``realtime``: a 10 Hz realtime vehicle (:class:`SimVehicle`, which polls
+the endpoint while it waits for the next tick) gets 10 000 PARAM_REQUEST_LIST in 1 s; counted: PARAM_VALUE
+received by the client, ticks whose between-ticks work started more than one tick late (missed deadlines)
+and the longest run of them. Wall-clock figures from a shared 2-core machine: labelled as measured here.
 Prints one JSON object.
 
 Run: ``python benchmarks/bench_mavlink_flood.py``
@@ -16,6 +19,7 @@ import platform
 import socket
 import statistics
 import sys
+import threading
 import time
 
 os.environ.setdefault("MAVLINK20", "1")
@@ -49,6 +53,56 @@ def _floods(gcs):
         "PARAM_REQUEST_READ": lambda: mav.param_request_read_send(1, 1, b"PF_KY", -1),
         "GARBAGE_FD_FF": lambda: gcs.write(b"\xfd\xff"),
     }
+
+
+def realtime_flood(n_requests: int = 10_000) -> dict:
+    """A realtime 10 Hz SimVehicle flooded with ``n_requests`` PARAM_REQUEST_LIST in about 1 s."""
+    from hil_bridge.mavlink.sim_vehicle import SimVehicle
+
+    port = _port()
+    sim = SimVehicle(f"udpout:127.0.0.1:{port}", mission="waypoints", duration=60.0, ts=0.1, time_scale=1.0)
+    late_s = []
+    between = sim._between
+
+    def timed(k, fw):
+        if k > 0:
+            late_s.append(time.monotonic() - (sim._t0 + k * sim.ts))
+        return between(k, fw)
+
+    sim._between = timed
+    gcs = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255, source_component=190,
+                                     dialect="common")
+    th = threading.Thread(target=sim.run, daemon=True)
+    th.start()
+    gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=10)
+    time.sleep(1.0)
+    k0, received = len(late_s), 0
+    for _ in range(n_requests // 100):
+        for _ in range(100):
+            gcs.mav.param_request_list_send(1, 1)
+        t_end = time.monotonic() + 0.01
+        while time.monotonic() < t_end:
+            m = gcs.recv_match(blocking=False)
+            if m is None:
+                time.sleep(0.0005)
+            else:
+                received += m.get_type() == "PARAM_VALUE"
+    t_end = time.monotonic() + 6.0
+    while time.monotonic() < t_end:
+        m = gcs.recv_match(blocking=True, timeout=0.1)
+        received += m is not None and m.get_type() == "PARAM_VALUE"
+    alive = th.is_alive()
+    sim.stop.set()
+    th.join(10.0)
+    sim.close()
+    gcs.close()
+    missed = [x > sim.ts for x in late_s[k0:]]
+    run = longest = 0
+    for m in missed:
+        run = run + 1 if m else 0
+        longest = max(longest, run)
+    return {"requests": n_requests, "param_values_received": received, "ticks": len(missed),
+            "missed_deadlines": sum(missed), "longest_missed_run": longest, "vehicle_alive": alive}
 
 
 def main() -> None:
@@ -94,6 +148,7 @@ def main() -> None:
     out["internal_errors"] = ep.counts["internal_errors"]
     ep.close()
     gcs.close()
+    out["realtime"] = realtime_flood()
     print(json.dumps(out))
 
 

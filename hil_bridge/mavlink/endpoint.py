@@ -419,7 +419,7 @@ class VehicleEndpoint:
         """Count a handler exception and answer it (STATUSTEXT; COMMAND_ACK FAILED for a command)."""
         self.counts["internal_errors"] += 1
         try:
-            typ = m.get_type() if m is not None else "poll"
+            typ = m.get_type() if m is not None else "host call"
             self.statustext(SEV_ERROR, f"internal error on {typ}: {type(exc).__name__} (ignored)")
             if typ in ("COMMAND_LONG", "COMMAND_INT"):
                 self._after_ack = None
@@ -430,9 +430,17 @@ class VehicleEndpoint:
             pass
 
     def publish(self, now_s: float, tick: int | None = None) -> int:
-        """Send the streams that are due at ``now_s`` and status texts for mode/fault changes."""
+        """Send the streams that are due at ``now_s`` and status texts for mode/fault changes; never raises
+        (as :meth:`poll`: a failure is counted in ``internal_errors`` and answered with a STATUSTEXT)."""
         if not self.enabled:
             return 0
+        try:
+            return self._publish(now_s)
+        except Exception as exc:                 # last resort, as in poll
+            self._internal_error(exc, None)
+            return 0
+
+    def _publish(self, now_s: float) -> int:
         sent = self._status_changes()
         for name in STREAMS:
             iv = self.interval[name]
