@@ -565,6 +565,7 @@ def test_fuzz_every_message_type(fuzz_bench, start, msgs):
     b.params.reset_defaults()
     vehicle.apply_params(b.fw, b.params)
     b.ep._rebuild_ok_s = -math.inf
+    b.ep._plist_next, b.ep._plist_again, b.ep._plist_started_s = None, False, -math.inf
     b.ep._up = None
     b.ep.interval = dict(b.ep.default_interval)
     b.step(1)
@@ -576,6 +577,7 @@ def test_fuzz_every_message_type(fuzz_bench, start, msgs):
     exchange(b, polls=1)                                       # drain
     for msg in msgs:
         mode, armed, values = b.fw.mode, b.fw.armed, b.params.values.copy()
+        up_before = b.ep._up
         is_cmd = msg[0] in ("COMMAND_LONG", "COMMAND_INT")
         got = exchange(b, lambda: _send(b, msg), want=(lambda ms: acks(ms, msg[1])) if is_cmd else None,
                        polls=4 if is_cmd else 2)
@@ -589,6 +591,14 @@ def test_fuzz_every_message_type(fuzz_bench, start, msgs):
         if msg[0] == "PARAM_SET":
             changed = b.params.values != values
             assert changed.sum() <= 1
+            if isinstance(msg[1], str):            # a known name: answered with its (current) value
+                pv = [m for m in got if m.get_type() == "PARAM_VALUE" and m.param_id == msg[1]]
+                # (a parameter list being streamed may carry the same name too: the last one is the answer)
+                assert pv and pv[-1].param_value == pytest.approx(b.params.get(msg[1]), rel=1e-6), msg
+                assert changed.sum() == 1 or texts(got) or pv[-1].param_value == pytest.approx(
+                    values[b.params.index(msg[1])], rel=1e-6), msg       # unchanged: refused (why) or the same value
+        if msg[0] in ("MISSION_ITEM_INT", "MISSION_ITEM") and up_before is None:
+            assert [m.type for m in got if m.get_type() == "MISSION_ACK"] == [mi.ERROR], msg
         assert all(math.isfinite(v) and p.min <= v <= p.max for p, v in zip(b.params.defs, b.params.values))
         assert 0 < b.ep.interval["HEARTBEAT"] <= 1.0
         assert isinstance(b.fw.mode, vehicle.Mode)
