@@ -178,14 +178,16 @@ def test_param_protocol(bench, tmp_path):
     b.gcs.mav.param_set_send(1, 1, b"PF_KPSI", 0.7, 9)
     b.one("PARAM_VALUE", cond=lambda m: m.param_id == "PF_KPSI")
     assert b.params.get("PF_KPSI") == 0.7
-    # a second rebuild parameter within REBUILD_MIN_INTERVAL_S of the last rebuild: refused, echoed unchanged
-    b.gcs.mav.param_set_send(1, 1, b"ACT_SURF_MAX", 0.6, 9)
-    assert b.one("PARAM_VALUE", cond=lambda m: m.param_id == "ACT_SURF_MAX").param_value == pytest.approx(0.4)
-    assert b.params.get("ACT_SURF_MAX") == 0.4
-    b.now += REBUILD_MIN_INTERVAL_S
+    # a second rebuild parameter within REBUILD_MIN_INTERVAL_S of the last rebuild: accepted, echoed, and its
+    # rebuild waits for the interval (rebuild_pending meanwhile)
     b.gcs.mav.param_set_send(1, 1, b"ACT_SURF_MAX", 0.6, 9)
     b.one("PARAM_VALUE", cond=lambda m: m.param_id == "ACT_SURF_MAX")
-    assert b.params.get("ACT_SURF_MAX") == 0.6
+    assert b.params.get("ACT_SURF_MAX") == 0.6 and b.fw.ch_images["course"].spec.u_max == 0.4
+    b.step(1)
+    assert b.fw.telemetry[TI["rebuild_pending"]] == 1
+    b.now += REBUILD_MIN_INTERVAL_S
+    b.step(1)
+    assert b.fw.ch_images["course"].spec.u_max == 0.6 and b.fw.telemetry[TI["rebuild_pending"]] == 0
     # persistence: PREFLIGHT_STORAGE 1 writes the file, 2 resets, 0 reads it back (each a rebuild: time passes)
     assert b.command(245, 1).result == 0
     assert os.path.exists(b.ep.param_file)

@@ -20,8 +20,9 @@ from firmware_py import vehicle
 from firmware_py.params import PARAMS, ParamTable
 from firmware_py.vehicle.mission import DEFAULT_LIMITS, MissionError, MissionLimits, MissionStore
 from hil_bridge.mavlink import items as mi
+from firmware_py.vehicle import TELEMETRY_INDEX as TI
 from hil_bridge.mavlink.endpoint import (HEARTBEAT_INTERVAL_MAX_US, NAMED_VALUES, PARAM_LIST_MIN_INTERVAL_S,
-                                         PARAM_STREAM_PER_POLL, POLL_MAX_MSGS)
+                                         PARAM_STREAM_PER_POLL, POLL_MAX_MSGS, REBUILD_MIN_INTERVAL_S)
 from hil_bridge.mavlink.geo import DEFAULT_HOME, FT
 
 from test_mavlink_helpers import Bench, free_udp_port
@@ -440,26 +441,36 @@ def test_request_message_flood_coalesced_per_poll(bench):
     assert b.ep.counts["internal_errors"] == 0
 
 
-def test_rebuild_parameters_rate_limited(bench):
+def test_rebuild_parameters_rate_limited(bench, monkeypatch):
+    """A flood of rebuild-parameter sets: every set accepted and echoed, at most one channel rebuild per
+    REBUILD_MIN_INTERVAL_S (main rebuilt on every set: ~20-45 ms each), the last value wins."""
     b = bench
-    for k, lam in enumerate((2.0, 3.0, 4.0)):
+    rebuilds = []
+    apply_params = vehicle.apply_params
+
+    def counted(*a, **kw):                            # counts the rebuilds independently of the endpoint
+        ok, why = apply_params(*a, **kw)
+        rebuilds.append(why.startswith("rebuilt"))
+        return ok, why
+
+    monkeypatch.setattr(vehicle, "apply_params", counted)
+    for k in range(50):
+        lam = 2.0 + k
         got = exchange(b, lambda: b.gcs.mav.param_set_send(1, 1, b"CRS_LAMBDA", lam, 9),
                        want=lambda ms: any(m.get_type() == "PARAM_VALUE" for m in ms))
-        pv = [m.param_value for m in got if m.get_type() == "PARAM_VALUE"]
-        if k == 0:
-            assert pv == [2.0] and b.fw.ch_images["course"].spec.lam == 2.0
-        else:                                      # refused (echo of the current value) until the time passed
-            assert pv == [2.0] and b.params.get("CRS_LAMBDA") == 2.0
-            assert any("rate limit" in t for t in texts(got))
-    # a non-rebuild parameter is not limited; after REBUILD_MIN_INTERVAL_S the rebuild is accepted
-    got = exchange(b, lambda: b.gcs.mav.param_set_send(1, 1, b"PF_KX", 0.7, 9),
+        assert [m.param_value for m in got if m.get_type() == "PARAM_VALUE"] == [lam]
+        b.now += 0.1                                  # one set per 0.1 s tick for 5 s
+        b.step(1)
+    assert b.params.get("CRS_LAMBDA") == 51.0
+    assert 1 <= sum(rebuilds) <= 5 / REBUILD_MIN_INTERVAL_S + 1, sum(rebuilds)     # main: 50
+    b.now += REBUILD_MIN_INTERVAL_S
+    b.step(1)
+    assert b.fw.ch_images["course"].spec.lam == 51.0 and b.fw.telemetry[TI["rebuild_pending"]] == 0
+    # a bad value is still refused for its own reason, and a design failure still reverts
+    got = exchange(b, lambda: b.gcs.mav.param_set_send(1, 1, b"CRS_LAMBDA", -1.0, 9),
                    want=lambda ms: any(m.get_type() == "PARAM_VALUE" for m in ms))
-    assert b.params.get("PF_KX") == 0.7
-    b.now += 1.0
-    exchange(b, lambda: b.gcs.mav.param_set_send(1, 1, b"CRS_LAMBDA", 5.0, 9),
-             want=lambda ms: any(m.get_type() == "PARAM_VALUE" for m in ms))
-    assert b.params.get("CRS_LAMBDA") == 5.0 and b.fw.ch_images["course"].spec.lam == 5.0
-    assert b.ep.counts["rebuilds"] == 2
+    assert b.params.get("CRS_LAMBDA") == 51.0 and any("outside" in t for t in texts(got))
+    assert b.ep.counts["internal_errors"] == 0
 
 
 # ------------------------------------------------------------------------------------------------ hypothesis

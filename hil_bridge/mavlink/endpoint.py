@@ -54,7 +54,8 @@ float32 as a range limit is that limit. Refused (unknown, out of range, not whol
 value unchanged, PARAM_VALUE with the current value echoed (known name) and STATUSTEXT WARNING with the
 table's reason; unknown name / index past the end on a read: STATUSTEXT only. Accepted sets are applied by
 :func:`firmware_py.vehicle.apply_params` at the end of the same :meth:`VehicleEndpoint.poll`, i.e. before
-the next tick (a channel whose image constants changed is rebuilt; a design error reverts the value).
+the next tick (a channel whose image constants changed is rebuilt; a design error reverts the value), except
+that channel rebuilds happen at most once per :data:`REBUILD_MIN_INTERVAL_S` (see Robustness).
 MAV_CMD_PREFLIGHT_STORAGE param1 = 1 writes ``param_file`` (JSON, :meth:`ParamTable.save`), 0 reads it,
 2 resets to defaults.
 
@@ -86,7 +87,9 @@ datagram cannot swallow the next one. Work per :meth:`~VehicleEndpoint.poll` is 
 :data:`POLL_MAX_MSGS` messages, a PARAM_REQUEST_LIST is streamed :data:`PARAM_STREAM_PER_POLL` values per poll
 (requests arriving meanwhile coalesce into at most one more pass, and passes start at most every
 :data:`PARAM_LIST_MIN_INTERVAL_S`), a change that rebuilds a channel image (``rebuild=True`` parameters,
-storage reset/load) is accepted at most once per :data:`REBUILD_MIN_INTERVAL_S`. A last-resort guard in
+storage reset/load) happens at most once per :data:`REBUILD_MIN_INTERVAL_S` (a PARAM_SET meanwhile is accepted
+and echoed, and its rebuild waits for the interval, telemetry ``rebuild_pending`` showing it; a storage reset
+or load meanwhile is answered MAV_RESULT_TEMPORARILY_REJECTED). A last-resort guard in
 ``poll`` counts ``internal_errors`` and answers STATUSTEXT (and COMMAND_ACK FAILED for a command) should a
 handler still raise; the validation is meant to make it unreachable.
 
@@ -319,9 +322,7 @@ class VehicleEndpoint:
         self._rebuild_ok_s = -math.inf   # earliest time of the next channel rebuild
         self._requested = {}             # messages asked for by REQUEST_MESSAGE & co. this poll (ordered set)
         self._now_s = 0.0
-        self._pending_old = {}
-        self._param_changed = False
-        self._trial = params.copy()          # scratch table: checks a value by the table's rules, never read
+        self._pending_old = {}           # {name: value before} of sets not yet applied (revert on a design error)
         self.last_gcs_heartbeat_s = None
         self.conn = None
         if not self.enabled:
@@ -350,7 +351,6 @@ class VehicleEndpoint:
         if not self.enabled:
             return 0
         self._now_s = float(now_s)
-        self._param_changed = False
         n = 0
         for m in self._receive(max_msgs):
             n += 1
@@ -363,8 +363,7 @@ class VehicleEndpoint:
                 self._upload_timeout(now_s)
             self._send_requested()
             self._stream_params(now_s)
-            if self._param_changed:
-                self._apply_params()
+            self._apply_due(now_s)
         except Exception as exc:
             self._internal_error(exc, None)
         return n
@@ -707,21 +706,28 @@ class VehicleEndpoint:
         except (TypeError, ValueError, OverflowError):
             v = math.nan
         old = float(self.params.values[i])
-        if pdef.rebuild and v != old and name not in self._pending_old and now_s < self._rebuild_ok_s:
-            ok, why = self._trial.set(name, v)     # the table's own rules first: a bad value says why
-            if ok:
-                ok, why = False, f"{name}: rebuild rate limit, retry in {self._rebuild_ok_s - now_s:.1f} s"
-        else:
-            ok, why = self.params.set(name, v)
+        ok, why = self.params.set(name, v)
         if ok:
             self.counts["param_sets"] += 1
             if v != old:
-                self._param_changed = True
                 self._pending_old.setdefault(name, old)
+                if pdef.rebuild and now_s < self._rebuild_ok_s:
+                    self.statustext(SEV_INFO, f"{name}: rebuild in {self._rebuild_ok_s - now_s:.1f} s (rate limit)")
         else:
             self.counts["param_refused"] += 1
             self.statustext(SEV_WARNING, why)
         self._send_param(i)
+
+    def _apply_due(self, now_s):
+        """Apply changed parameters, but rebuild channel images at most once per REBUILD_MIN_INTERVAL_S: a
+        changed ``rebuild=True`` parameter waits (telemetry ``rebuild_pending``) and every change made
+        meanwhile goes into that one rebuild. Other parameters reach the step code through the table's version
+        the next tick anyway."""
+        if not self._pending_old:
+            return
+        if now_s < self._rebuild_ok_s and any(self.params.definition(n).rebuild for n in self._pending_old):
+            return
+        self._apply_params()
 
     def _apply_params(self):
         ok, why = vehicle.apply_params(self.fw, self.params)
