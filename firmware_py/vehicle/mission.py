@@ -101,9 +101,9 @@ class MissionLimits(NamedTuple):
 #: the parameter table's defaults and the nodes' default tick (0.1 s)
 DEFAULT_LIMITS = MissionLimits.from_params([p.default for p in PARAMS], 0.1)
 
-# relative slack on speed limits: a leg computed from float32 (MAVLink) times and positions may exceed an
+# relative slack on speed and rate limits: a leg computed from float32 (MAVLink) times and positions may exceed an
 # exact limit by rounding alone
-_SPEED_SLACK = 1e-6
+_LIMIT_SLACK = 1e-6
 
 
 #: thesis start of the schedule mission's reference point (x, y, z ft; psi rad)
@@ -189,7 +189,7 @@ def validate_waypoints(waypoints, limits: MissionLimits | None = None) -> tuple:
             dt = wp.t_s - p.t_s
             _check_interval("waypoint", i, dt, lim)
             speed = math.sqrt((wp.x_ft - p.x_ft) ** 2 + (wp.y_ft - p.y_ft) ** 2 + (wp.z_ft - p.z_ft) ** 2) / dt
-            if not speed <= lim.speed_max_fps * (1.0 + _SPEED_SLACK):
+            if not speed <= lim.speed_max_fps * (1.0 + _LIMIT_SLACK):
                 raise MissionError(f"waypoint {i}: the leg from waypoint {i - 1} asks {speed:.4g} ft/s, more than "
                                    f"the vehicle's {lim.speed_max_fps:g} ft/s (PF_U_MAX)", i, "leg_speed")
         out.append(wp)
@@ -235,13 +235,13 @@ def validate_schedule(rows, limits: MissionLimits | None = None, start=None) -> 
                                f"(t_s = {out[-1].t_s:g} s); times must increase strictly", i, "t_s")
         if out:
             _check_interval("schedule row", i, row.t_s - out[-1].t_s, lim)
-        if not 0.0 <= row.speed_fps <= lim.speed_max_fps * (1.0 + _SPEED_SLACK):
+        if not 0.0 <= row.speed_fps <= lim.speed_max_fps * (1.0 + _LIMIT_SLACK):
             raise MissionError(f"schedule row {i}: speed_fps = {row.speed_fps:g} outside [0, {lim.speed_max_fps:g}] "
                                "ft/s (PF_U_MAX)", i, "speed_fps")
-        if not abs(row.course_rate_rps) <= lim.course_rate_max_rps * (1.0 + _SPEED_SLACK):
+        if not abs(row.course_rate_rps) <= lim.course_rate_max_rps * (1.0 + _LIMIT_SLACK):
             raise MissionError(f"schedule row {i}: course rate {row.course_rate_rps:g} rad/s outside "
                                f"+-{lim.course_rate_max_rps:g} (PF_R_MAX)", i, "course_rate_rps")
-        if not abs(row.depth_rate_fps) <= lim.depth_rate_max_fps * (1.0 + _SPEED_SLACK):
+        if not abs(row.depth_rate_fps) <= lim.depth_rate_max_fps * (1.0 + _LIMIT_SLACK):
             raise MissionError(f"schedule row {i}: depth rate {row.depth_rate_fps:g} ft/s outside "
                                f"+-{lim.depth_rate_max_fps:g} (PF_ZDOT_MAX)", i, "depth_rate_fps")
         out.append(row)
