@@ -13,6 +13,7 @@ import pytest
 from firmware_py import vehicle
 from firmware_py.vehicle import TELEMETRY_INDEX as TI
 from hil_bridge.mavlink import items as mi
+from hil_bridge.mavlink import modes as md
 from hil_bridge.mavlink.endpoint import NAMED_VALUES, pwm_to_shaft, pwm_to_surface
 from hil_bridge.mavlink.geo import DEFAULT_HOME, FT
 
@@ -49,7 +50,7 @@ def test_every_stream_matches_firmware_state(bench):
     s, tel = b.fw.sens, b.fw.telemetry
     t_ms = int(round(tel[TI["t_s"]] * 1000))
     hb = got["HEARTBEAT"][-1]
-    assert (hb.type, hb.autopilot, hb.custom_mode, hb.system_status) == (12, 0, int(vehicle.Mode.MISSION), 4)
+    assert (hb.type, hb.autopilot, hb.custom_mode, hb.system_status) == (12, 12, md.custom_mode(4, 4), 4)
     assert hb.base_mode & 1 and hb.base_mode & 128 and hb.base_mode & 4
     a = got["ATTITUDE"][-1]
     assert a.time_boot_ms == t_ms
@@ -88,7 +89,7 @@ def test_every_stream_matches_firmware_state(bench):
         assert nv[name] == pytest.approx(tel[TI[field]], rel=F32, abs=1e-30), name
     assert nv["C_GP"] != 0.0
     ss = got["SYS_STATUS"][-1]
-    assert ss.onboard_control_sensors_health == ss.onboard_control_sensors_present
+    assert ss.onboard_control_sensors_health & ss.onboard_control_sensors_present == ss.onboard_control_sensors_present
     assert ss.errors_count1 == int(tel[TI["input_rejects"]])
     texts = [m.text for m in got["STATUSTEXT"]]
     assert any(t.startswith("mode MISSION") for t in texts), texts
@@ -242,7 +243,7 @@ def test_mission_upload_download_and_fly(bench):
         assert g.z_ft == pytest.approx(w.z_ft, abs=1e-5)
     # the firmware flies the uploaded mission: the reference point starts at waypoint 0
     assert b.command(400, 1).result == 0
-    assert b.command(176, 1, 2).result == 0
+    assert b.command(176, 1, 4, 4).result == 0         # AUTO/MISSION
     b.step(20)
     assert b.fw.mode == vehicle.Mode.MISSION
     tel = b.fw.telemetry
@@ -259,12 +260,12 @@ def test_mission_upload_download_and_fly(bench):
     assert _upload(b, items) == mi.DENIED
     b.gcs.mav.mission_clear_all_send(1, 1, 0)
     assert b.one("MISSION_ACK").type == mi.DENIED
-    assert b.command(176, 1, 1).result == 0            # STANDBY
+    assert b.command(176, 1, 4, 3).result == 0         # AUTO/LOITER = STANDBY
     b.step(1)
     b.gcs.mav.mission_clear_all_send(1, 1, 0)
     assert b.one("MISSION_ACK").type == 0
     assert _download(b) == []
-    assert b.command(176, 1, 2).result == 2            # no mission -> MISSION refused
+    assert b.command(176, 1, 4, 4).result == 2         # no mission -> MISSION refused
 
 
 @pytest.mark.parametrize("edit, result", [
@@ -326,20 +327,20 @@ def test_commands(bench):
     assert b.command(400, 1).result == 2                   # BOOT: arm refused
     b.step(1)
     assert b.fw.mode == vehicle.Mode.STANDBY
-    assert b.command(176, 1, 2).result == 2                # MISSION needs armed
+    assert b.command(176, 1, 4, 4).result == 2             # MISSION needs armed
     assert b.command(400, 1).result == 0 and b.fw.armed
     assert b.command(300).result == 0 and b.fw.mode == vehicle.Mode.MISSION    # MISSION_START
     b.step(5)
-    assert b.command(176, 1, 1).result == 0 and b.fw.mode == vehicle.Mode.STANDBY
-    assert b.command(176, 0, 2).result == 2                # custom mode flag missing
-    assert b.command(176, 1, 2).result == 0
+    assert b.command(176, 1, 4, 3).result == 0 and b.fw.mode == vehicle.Mode.STANDBY
+    assert b.command(176, 0, 4, 4).result == 2             # custom mode flag missing
+    assert b.command(176, 1, 4, 4).result == 0
     assert b.command(185, 1).result == 0                   # failsafe test
     b.step(2)
     assert b.fw.mode == vehicle.Mode.FAILSAFE and b.fw.faults_active & vehicle.Fault.TEST
     b.ep._next["HEARTBEAT"] = None
     b.ep.publish(b.now)
     msgs = b.pump(["HEARTBEAT", "STATUSTEXT"], timeout=0.8)
-    assert any(m.get_type() == "HEARTBEAT" and m.custom_mode == 3 and m.system_status == 5 for m in msgs)
+    assert any(m.get_type() == "HEARTBEAT" and m.custom_mode == md.custom_mode(4, 6) and m.system_status == 5 for m in msgs)
     assert any(m.get_type() == "STATUSTEXT" and m.text.startswith("mode FAILSAFE") for m in msgs)
     assert b.command(400, 0).result == 0 and not b.fw.armed
     assert b.command(246, 1).result == 0 and b.fw.mode == vehicle.Mode.BOOT    # reset clears TEST

@@ -61,11 +61,11 @@ def test_gcs_against_realtime_two_process_can_run(tmp_path):
     try:
         hb = _wait(gcs, ("HEARTBEAT",), lambda m: m.get_srcSystem() == 1, timeout=30.0, sink=sink)
         assert hb is not None, "no heartbeat from the firmware process"
-        assert hb.type == mavutil.mavlink.MAV_TYPE_SUBMARINE and hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_GENERIC
+        assert hb.type == mavutil.mavlink.MAV_TYPE_SUBMARINE and hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_PX4
         gcs.target_system, gcs.target_component = 1, 1
-        # the mission is flown (arm + MISSION at tick 1): custom_mode 2
-        hb = _wait(gcs, ("HEARTBEAT",), lambda m: m.get_srcSystem() == 1 and m.custom_mode == 2, timeout=10.0,
-                   sink=sink)
+        # the mission is flown (arm + MISSION at tick 1): PX4 AUTO/MISSION, what a stock GCS shows as MISSION
+        hb = _wait(gcs, ("HEARTBEAT",), lambda m: m.get_srcSystem() == 1 and mavutil.mode_string_v10(m) == "MISSION",
+                   timeout=10.0, sink=sink)
         assert hb is not None and hb.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED
         ver0 = _wait(gcs, ("NAMED_VALUE_FLOAT",), lambda m: m.name == "PARAM_VER", timeout=5.0, sink=sink)
         assert ver0 is not None

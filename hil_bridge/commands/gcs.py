@@ -105,7 +105,7 @@ def run(args) -> int:
             write_wpl(args.download, got)
             print(f"downloaded {len(got)} items to {args.download}")
         for flag, cmd, params in ((args.arm, 400, (1,)), (args.disarm, 400, (0,)),
-                                  (args.mode == "STANDBY", 176, (1, 1)), (args.mode == "MISSION", 176, (1, 2)),
+                                  (args.mode == "STANDBY", 176, (1, 4, 3)), (args.mode == "MISSION", 176, (1, 4, 4)),
                                   (args.failsafe_test, 185, (1,)), (args.save_params, 245, (1,))):
             if flag:
                 r = gs.command(cmd, *params)

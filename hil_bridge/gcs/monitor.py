@@ -17,13 +17,16 @@ import time
 
 os.environ.setdefault("MAVLINK20", "1")
 
+from hil_bridge.mavlink import modes as md  # noqa: E402
 from hil_bridge.mavlink.endpoint import ALLOWED_UNSIGNED, pwm_to_shaft, pwm_to_surface  # noqa: E402
 from hil_bridge.mavlink.geo import DEFAULT_HOME, FT, Home  # noqa: E402
 from hil_bridge.mavlink.items import MissionItem  # noqa: E402
+from hil_bridge.mavlink.signing import Signing  # noqa: E402
 
 __all__ = ["GroundStation", "run_monitor", "MODE_NAMES", "MISSION_RESULTS"]
 
-MODE_NAMES = {0: "BOOT", 1: "STANDBY", 2: "MISSION", 3: "FAILSAFE"}
+#: the vehicle's reported ``custom_mode`` (:mod:`hil_bridge.mavlink.modes`) -> firmware mode name
+MODE_NAMES = {md.heartbeat_mode(m, False)[3]: m.name for m in md.vehicle.Mode}
 MISSION_RESULTS = {0: "ACCEPTED", 1: "ERROR", 2: "UNSUPPORTED_FRAME", 3: "UNSUPPORTED", 4: "NO_SPACE", 5: "INVALID",
                    6: "INVALID_PARAM1", 7: "INVALID_PARAM2", 8: "INVALID_PARAM3", 9: "INVALID_PARAM4",
                    10: "INVALID_PARAM5_X", 11: "INVALID_PARAM6_Y", 12: "INVALID_PARAM7", 13: "INVALID_SEQUENCE",
@@ -37,7 +40,10 @@ class GroundStation:
     ----------
     url : str
     signing_key : bytes, optional
-        Sign outgoing; incoming must be signed with it (HEARTBEAT/RADIO_STATUS accepted unsigned).
+        Sign outgoing; incoming must be signed with it (HEARTBEAT/RADIO_STATUS accepted unsigned), checked
+        by :class:`~hil_bridge.mavlink.signing.Signing` (signature before timestamps).
+    signing_state : str, optional
+        Persist the signing timestamps there (see :class:`~hil_bridge.mavlink.signing.Signing`).
     log : str, optional
         Record every received message to this ``.tlog`` (pymavlink's timestamped format).
     home : Home
@@ -45,12 +51,17 @@ class GroundStation:
     """
 
     def __init__(self, url="udpin:127.0.0.1:14550", signing_key=None, log=None, home: Home = DEFAULT_HOME,
-                 target_system=1, target_component=1):
+                 target_system=1, target_component=1, signing_state=None):
         from pymavlink import mavutil
         self.conn = mavutil.mavlink_connection(url, source_system=255, source_component=190, dialect="common")
+        self.signing = None
         if signing_key is not None:
-            self.conn.setup_signing(bytes(signing_key), sign_outgoing=True,
-                                    allow_unsigned_callback=lambda mav, i: i in ALLOWED_UNSIGNED)
+            try:
+                self.signing = Signing(signing_key, signing_state, allow_unsigned=ALLOWED_UNSIGNED)
+            except ValueError:
+                self.conn.close()
+                raise
+            self.signing.install(self.conn.mav)
         # .tlog: 8-byte big-endian microseconds since the epoch, then the raw packet (pymavlink's format;
         # its udp connection does not write the log itself)
         self._log = open(log, "wb") if log else None
@@ -93,6 +104,8 @@ class GroundStation:
     def update(self, timeout=0.0) -> int:
         """Receive what arrived (waiting up to ``timeout`` for the first message); returns the count."""
         n = 0
+        if self.signing is not None:
+            self.signing.service()
         m = self.conn.recv_match(blocking=timeout > 0, timeout=timeout if timeout > 0 else None)
         while m is not None:
             self._take(m)
@@ -108,6 +121,8 @@ class GroundStation:
             left = t_end - time.monotonic()
             if left <= 0:
                 return None
+            if self.signing is not None:
+                self.signing.service()
             m = self.conn.recv_match(blocking=True, timeout=min(left, 0.2))
             if m is None:
                 continue
@@ -200,6 +215,12 @@ class GroundStation:
         return None if m is None else int(m.result)
 
     def close(self):
+        if self.signing is not None:
+            try:
+                self.signing.close()
+            except OSError:
+                pass
+            self.signing = None
         if self._log is not None:
             self._log.close()
             self._log = None
@@ -216,7 +237,7 @@ class GroundStation:
         if hb is None:
             lines.append("waiting for the vehicle's HEARTBEAT ...")
         else:
-            mode = MODE_NAMES.get(hb.custom_mode, str(hb.custom_mode))
+            mode = MODE_NAMES.get(hb.custom_mode, md.mode_name(hb.custom_mode))
             armed = "ARMED" if hb.base_mode & 128 else "disarmed"
             link = "LINK LOST" if age is not None and age > 4.5 else f"heartbeat {age:.1f} s ago"
             lines.append(f"mode {mode:8s} {armed:8s}  status {hb.system_status}  {link}")
@@ -258,7 +279,8 @@ class GroundStation:
         rej = self.conn.mav.signing.reject_count
         lines.append(f"link  {total} msgs ({total / el:.0f}/s)  bad {self.counts['BAD_DATA']}  signing rejects {rej}")
         if ss is not None:
-            healthy = ss.onboard_control_sensors_health == ss.onboard_control_sensors_present
+            present = ss.onboard_control_sensors_present & ~md.PREARM_BIT   # pre-arm is not a sensor
+            healthy = ss.onboard_control_sensors_health & present == present
             lines.append(f"faults  sensors {'ok' if healthy else 'UNHEALTHY'}  input rejects {ss.errors_count1}"
                          f"  stale {ss.errors_count2}  watchdog trips {ss.errors_count3}  vehicle comm errors {ss.errors_comm}")
         for t in list(self.texts)[-4:]:

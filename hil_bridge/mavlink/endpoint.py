@@ -25,10 +25,10 @@ requested once the same way. STATUSTEXT: mode changes, newly latched faults, ref
 
 Field mapping (firmware frame: x north, y east, z down, ft; body u, v, w ft/s; angles rad):
 
-- HEARTBEAT: type MAV_TYPE_SUBMARINE, autopilot MAV_AUTOPILOT_GENERIC, ``custom_mode`` = firmware
-  :class:`~firmware_py.vehicle.Mode` (0 BOOT, 1 STANDBY, 2 MISSION, 3 FAILSAFE), ``base_mode`` =
-  CUSTOM_MODE_ENABLED | SAFETY_ARMED if armed | AUTO_ENABLED + GUIDED_ENABLED in MISSION, ``system_status``
-  BOOT / STANDBY / ACTIVE / CRITICAL.
+- HEARTBEAT: type MAV_TYPE_SUBMARINE, autopilot MAV_AUTOPILOT_PX4, ``custom_mode`` = the firmware
+  :class:`~firmware_py.vehicle.Mode` in PX4's layout (:mod:`.modes`: STANDBY AUTO/LOITER, MISSION
+  AUTO/MISSION, FAILSAFE AUTO/LAND, BOOT 0), ``base_mode`` = CUSTOM_MODE_ENABLED | SAFETY_ARMED if armed |
+  AUTO_ENABLED + GUIDED_ENABLED in MISSION, ``system_status`` BOOT / STANDBY / ACTIVE / CRITICAL.
 - ATTITUDE: roll, pitch, yaw (wrapped to +-pi) and p, q, r of the firmware's last usable sensor frame.
 - LOCAL_POSITION_NED: x, y, z in m; velocity = body (u, v, w) rotated to NED, m/s.
 - GLOBAL_POSITION_INT: lat/lon about the home point (:mod:`.geo`), ``relative_alt`` = -depth (mm), ``alt`` =
@@ -43,7 +43,8 @@ Field mapping (firmware frame: x north, y east, z down, ft; body u, v, w ft/s; a
   aspd_error = u_ref - u (m/s), xtrack_error = cross-track error y_e (m).
 - MISSION_CURRENT: seq of the uploaded item the firmware flies toward, total, mission_state, mission_mode.
 - SYS_STATUS: sensors present/enabled/health (gyro, mag, pressure (depth), position, AHRS, motor outputs;
-  health bits cleared while SENSOR_LOSS resp. CHANNEL is active); errors_comm = signing rejects + bad
+  health bits cleared while SENSOR_LOSS resp. CHANNEL is active; PREARM_CHECK healthy when ``arm`` would be
+  accepted; GEOFENCE healthy, not present: :func:`.modes.sys_status_bits`); errors_comm = signing rejects + bad
   packets; errors_count1..4 = input_rejects, stale_ticks, watchdog_trips, gp_bound_hits.
 - NAMED_VALUE_FLOAT: see :data:`NAMED_VALUES`.
 
@@ -67,15 +68,21 @@ vehicle has no mission and refuses MISSION mode. The non-INT MISSION_ITEM / MISS
 
 **Commands** (COMMAND_LONG and COMMAND_INT; every one gets a COMMAND_ACK, unknown ->
 MAV_RESULT_UNSUPPORTED, refused by the firmware -> MAV_RESULT_DENIED with a STATUSTEXT): COMPONENT_ARM_DISARM
-(400; param1 1 arm, 0 disarm), DO_SET_MODE (176; param2 custom mode 1 STANDBY, 2 MISSION, 3 FAILSAFE =
-failsafe test), MISSION_START (300; mode MISSION), DO_FLIGHTTERMINATION (185; param1 1: the **failsafe
+(400; param1 1 arm, 0 disarm, anything else denied; the force value in param2 forces nothing: the firmware's
+checks hold), DO_SET_MODE (176; param1 base mode with CUSTOM_MODE_ENABLED, param2 PX4 main mode, param3
+sub mode: AUTO/LOITER = STANDBY, AUTO/MISSION = MISSION, AUTO/LAND = failsafe test, see :mod:`.modes`; the
+SET_MODE message with the same ``custom_mode`` does the same and is answered by a COMMAND_ACK for 176),
+MISSION_START (300; mode MISSION), DO_FLIGHTTERMINATION (185; param1 1: the **failsafe
 test**, active fault TEST -> FAILSAFE until reset), PREFLIGHT_REBOOT_SHUTDOWN (246; param1 1: firmware reset),
 DO_SET_MISSION_CURRENT (224), SET_MESSAGE_INTERVAL (511), GET_MESSAGE_INTERVAL (510), REQUEST_MESSAGE (512),
 REQUEST_AUTOPILOT_CAPABILITIES (520), GET_HOME_POSITION (410), PREFLIGHT_STORAGE (245).
 
 **Signing** (``signing_key``, 32 bytes): outgoing messages are signed; incoming unsigned or wrong-key
 messages are rejected and counted (``stats()["signing_rejects"]``), except HEARTBEAT and RADIO_STATUS, which
-are accepted unsigned (link liveness and radio statistics from peers that do not sign).
+are accepted unsigned (link liveness and radio statistics from peers that do not sign). The check is
+:meth:`.signing.Signing.check`: signature first, then the future bound and the per-stream timestamp rule
+(``stats()["signing_bad_signature"]``, ``..._future_timestamp``, ``..._replayed``, ``..._stale_stream``);
+``signing_state`` (the hosts use ``KEYFILE.timestamps``) persists the timestamps across restarts.
 """
 from __future__ import annotations
 
@@ -91,6 +98,8 @@ from firmware_py.vehicle import TELEMETRY_INDEX as TI  # noqa: E402
 from firmware_py.vehicle.mission import KIND_SCHEDULE, KIND_WAYPOINTS, MAX_ITEMS  # noqa: E402
 
 from . import items as mi  # noqa: E402
+from . import modes as md  # noqa: E402
+from .signing import Signing  # noqa: E402
 from .geo import DEFAULT_HOME, FT, Home  # noqa: E402
 
 __all__ = ["VehicleEndpoint", "NAMED_VALUES", "STREAMS", "DEFAULT_URL", "surface_pwm", "shaft_pwm",
@@ -126,9 +135,6 @@ MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED, MAV_RESULT_FAILE
 SEV_CRITICAL, SEV_ERROR, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 3, 4, 5, 6
 _REAL32 = 9
 _CAPS = 4 | 2 | 8 | 8192        # MISSION_INT, PARAM_FLOAT, COMMAND_INT, MAVLINK2
-_SENSORS = 1 | 4 | 8 | 32 | 32768 | 2097152   # gyro, mag, abs pressure (depth), GPS (position), motors, AHRS
-_SENSOR_HEALTH_LOSS = 1 | 4 | 8 | 32 | 2097152
-_STATUS = {vehicle.Mode.BOOT: 1, vehicle.Mode.STANDBY: 3, vehicle.Mode.MISSION: 4, vehicle.Mode.FAILSAFE: 5}
 
 
 def surface_pwm(delta_rad: float) -> int:
@@ -216,6 +222,9 @@ class VehicleEndpoint:
     home : Home, optional
     signing_key : bytes, optional
         32 bytes: sign outgoing, reject unsigned/wrong-key incoming (HEARTBEAT, RADIO_STATUS excepted).
+    signing_state : str, optional
+        The signing timestamps file (:class:`.signing.Signing`), restored here, written while running and at
+        :meth:`close`.
     param_file : str, optional
         Where MAV_CMD_PREFLIGHT_STORAGE writes/reads the parameter table.
     rates : dict, optional
@@ -224,7 +233,7 @@ class VehicleEndpoint:
     """
 
     def __init__(self, url, params, fw_state, mission, home: Home = DEFAULT_HOME, signing_key=None,
-                 param_file=None, rates=None, sysid: int = 1, compid: int = 1):
+                 param_file=None, rates=None, sysid: int = 1, compid: int = 1, signing_state=None):
         self.url = url or DEFAULT_URL
         self.params = params
         self.fw = fw_state
@@ -257,6 +266,7 @@ class VehicleEndpoint:
                        "mission_errors": 0, "gcs_heartbeats": 0}
         self.last_gcs_heartbeat_s = None
         self.conn = None
+        self._signing = None
         if not self.enabled:
             return
         from pymavlink import mavutil
@@ -265,11 +275,12 @@ class VehicleEndpoint:
                                                dialect="common", autoreconnect=True)
         self.mav = self.conn.mav
         if signing_key is not None:
-            key = bytes(signing_key)
-            if len(key) != 32:
-                raise ValueError(f"signing key must be 32 bytes, got {len(key)}")
-            self.conn.setup_signing(key, sign_outgoing=True,
-                                    allow_unsigned_callback=lambda mav, msg_id: msg_id in ALLOWED_UNSIGNED)
+            try:
+                self._signing = Signing(signing_key, signing_state, allow_unsigned=ALLOWED_UNSIGNED)
+            except ValueError:
+                self.conn.close()
+                raise
+            self._signing.install(self.mav)
         self.signing = signing_key is not None
 
     # ------------------------------------------------------------------ host API
@@ -281,6 +292,8 @@ class VehicleEndpoint:
         if not self.enabled:
             return 0
         self._param_changed = False
+        if self._signing is not None:
+            self._signing.service()
         n = 0
         for _ in range(max_msgs):
             try:
@@ -317,9 +330,18 @@ class VehicleEndpoint:
         """Counters: rx, tx, bad_packets, signing_rejects, param_sets, param_refused, commands, ..."""
         d = dict(self.counts)
         d["signing_rejects"] = int(self.mav.signing.reject_count) if self.enabled else 0
+        sg = self._signing.counts if self._signing is not None else {}
+        for reason in ("bad_signature", "future_timestamp", "replayed", "stale_stream"):
+            d["signing_" + reason] = int(sg.get(reason, 0))
         return d
 
     def close(self) -> None:
+        if self._signing is not None:
+            try:
+                self._signing.close()
+            except OSError:
+                pass               # the timestamps file could not be written: the lease on disk still holds
+            self._signing = None
         if self.conn is not None:
             try:
                 self.conn.close()
@@ -390,22 +412,12 @@ class VehicleEndpoint:
         mav = self.mav
         ms = self._t_ms()
         if name == "HEARTBEAT":
-            mode = vehicle.Mode(int(t[TI["mode"]]))
-            base = 1                                   # CUSTOM_MODE_ENABLED
-            if t[TI["armed"]] > 0.5:
-                base |= 128                            # SAFETY_ARMED
-            if mode == vehicle.Mode.MISSION:
-                base |= 4 | 8                          # AUTO_ENABLED | GUIDED_ENABLED
-            mav.heartbeat_send(12, 0, base, int(mode), _STATUS[mode])
+            mav.heartbeat_send(*md.heartbeat_mode(int(t[TI["mode"]]), t[TI["armed"]] > 0.5))
         elif name == "SYS_STATUS":
-            fa = int(t[TI["faults_active"]])
-            health = _SENSORS
-            if fa & vehicle.Fault.SENSOR_LOSS:
-                health &= ~_SENSOR_HEALTH_LOSS
-            if fa & vehicle.Fault.CHANNEL:
-                health &= ~32768
+            present, enabled, health = md.sys_status_bits(int(t[TI["mode"]]), t[TI["armed"]] > 0.5,
+                                                          int(t[TI["faults_active"]]))
             errs = self.stats()["signing_rejects"] + self.counts["bad_packets"]
-            mav.sys_status_send(_SENSORS, _SENSORS, health, 0, 65535, -1, -1, 0, _u16(errs),
+            mav.sys_status_send(present, enabled, health, 0, 65535, -1, -1, 0, _u16(errs),
                                 _u16(t[TI["input_rejects"]]), _u16(t[TI["stale_ticks"]]),
                                 _u16(t[TI["watchdog_trips"]]), _u16(t[TI["gp_bound_hits"]]))
         elif name == "ATTITUDE":
@@ -743,6 +755,11 @@ class VehicleEndpoint:
         p = (m.param1, m.param2, m.param3, m.param4, m.x, m.y, m.z)
         self._command(m, int(m.command), p)
 
+    def _on_SET_MODE(self, m, now_s):
+        # the message form of DO_SET_MODE (full custom_mode); answered like it, as ArduPilot and PX4 do
+        main, sub = md.split_custom_mode(int(m.custom_mode))
+        self._command(m, 176, (float(m.base_mode), float(main), float(sub), 0.0, 0.0, 0.0, 0.0))
+
     def _fw_command(self, name, value=None):
         ok, why = vehicle.command(self.fw, name, value)
         if not ok:
@@ -771,21 +788,19 @@ class VehicleEndpoint:
     _after_ack = None
 
     def _run_command(self, cmd, p):
-        if cmd == 400:                                   # COMPONENT_ARM_DISARM
-            return self._fw_command("arm" if p[0] >= 0.5 else "disarm")
-        if cmd == 176:                                   # DO_SET_MODE: param2 custom mode
-            if not (int(p[0]) & 1):
-                self.statustext(SEV_WARNING, "DO_SET_MODE needs base mode CUSTOM_MODE_ENABLED")
+        if cmd == 400:                                   # COMPONENT_ARM_DISARM: param1 exactly 1 or 0
+            if p[0] not in (0.0, 1.0):
+                self.statustext(SEV_WARNING, f"ARM_DISARM param1 must be 1 (arm) or 0 (disarm), got {p[0]!r}")
                 return MAV_RESULT_DENIED
-            cm = int(p[1])
-            if cm == vehicle.Mode.MISSION:
+            return self._fw_command("arm" if p[0] == 1.0 else "disarm")
+        if cmd == 176:                                   # DO_SET_MODE: base mode, PX4 main, sub mode
+            req, why = md.requested_mode(p[0], p[1], p[2])
+            if req is None:
+                self.statustext(SEV_WARNING, why)
+                return MAV_RESULT_DENIED
+            if req == ("mode", "MISSION"):
                 return self._mode_mission()
-            if cm == vehicle.Mode.STANDBY:
-                return self._fw_command("mode", "STANDBY")
-            if cm == vehicle.Mode.FAILSAFE:
-                return self._fw_command("failsafe_test")
-            self.statustext(SEV_WARNING, f"custom mode {cm} not settable (1 STANDBY, 2 MISSION, 3 FAILSAFE)")
-            return MAV_RESULT_DENIED
+            return self._fw_command(*req)
         if cmd == 300:                                   # MISSION_START
             return self._mode_mission()
         if cmd == 185:                                   # DO_FLIGHTTERMINATION: failsafe test

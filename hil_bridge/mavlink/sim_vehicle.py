@@ -142,6 +142,7 @@ def main(argv=None) -> int:
         kw = {}
         if a.signing_key:
             kw["signing_key"] = load_signing_key(a.signing_key)
+            kw["signing_state"] = a.signing_key + ".timestamps"
         kw["home"] = parse_home(a.home) if a.home else DEFAULT_HOME
         sim = SimVehicle(a.mavlink, a.mission, a.duration, a.ts, a.time_scale, a.auto_start, param_file=a.param_file,
                          **kw)

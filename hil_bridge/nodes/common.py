@@ -206,7 +206,8 @@ def gcs_options(url, signing_key=None, home=None, param_file=None) -> dict | Non
     if not (sep and sep2 and kind in ("udpout", "udpin", "udp", "tcp", "tcpin") and port.isdigit()
             and 1 <= int(port) <= 65535 and host):
         raise ValueError(f"--mavlink must be none or like udpout:127.0.0.1:14550, got {url!r}")
-    return {"url": url, "home": home_pt, "signing_key": key, "param_file": param_file}
+    return {"url": url, "home": home_pt, "signing_key": key, "param_file": param_file,
+            "signing_state": f"{signing_key}.timestamps" if key is not None else None}
 
 
 class GcsHost:
