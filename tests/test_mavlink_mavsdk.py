@@ -4,8 +4,10 @@ The vehicle runs in a thread at 25x realtime. MAVSDK discovers it, reads attitud
 against the plant state of the tick named by the message's time_boot_ms, and by nearest tick for the
 Telemetry plugin), lists every parameter, sets DEP_LAMBDA (the next NAMED_VALUE_FLOAT PARAM_VER shows the
 change applied, and the firmware's depth channel image carries it), uploads the Table 4-5 waypoints
-(MissionRaw, NAV_WAYPOINT with param1 = arrival time), downloads them back unchanged, arms, starts the
-mission and checks that the vehicle flies it (MISSION mode, reference point on the uploaded legs).
+(MissionRaw, NAV_WAYPOINT with param1 = arrival time), downloads them back unchanged, reads the flight
+mode (STANDBY = HOLD) and ``is_armable``, arms with ``action.arm()``, starts the mission with
+``mission_raw.start_mission()`` (flight mode MISSION) and checks that the vehicle flies it (MISSION mode,
+reference point on the uploaded legs).
 """
 import asyncio
 import json
@@ -39,12 +41,13 @@ async def _first(agen, timeout=5.0, cond=None):
 
 async def _gcs(port, sim, out):
     from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+    from mavsdk.asyncio.plugins.action import ActionAsync
     from mavsdk.asyncio.plugins.mavlink_direct import MavlinkDirectAsync
     from mavsdk.asyncio.plugins.mission_raw import MissionRawAsync
     from mavsdk.asyncio.plugins.param import ParamAsync
     from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
-    from mavsdk.plugins.mavlink_direct import MavlinkMessage
     from mavsdk.plugins.mission_raw import MissionItem
+    from mavsdk.plugins.telemetry import FlightMode
 
     sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     try:
@@ -88,19 +91,17 @@ async def _gcs(port, sim, out):
         down = await mission.download_mission()
         out["downloaded"] = [(m.seq, m.frame, m.command, m.current, m.autocontinue, m.param1, m.param2,
                               m.param3, m.param4, m.x, m.y, m.z) for m in down]
-        # arm and start: COMMAND_LONG through MAVSDK (ARM_DISARM, DO_SET_MODE custom mode 2 = MISSION)
-        acks = []
-        for cmd, p1, p2 in ((400, 1, 0), (176, 1, 2)):
-            msg = MavlinkMessage(message_name="COMMAND_LONG", system_id=255, component_id=190,
-                                 target_system_id=1, target_component_id=1,
-                                 fields_json=json.dumps({"target_system": 1, "target_component": 1, "command": cmd,
-                                                         "confirmation": 0, "param1": p1, "param2": p2,
-                                                         "param3": 0, "param4": 0, "param5": 0, "param6": 0,
-                                                         "param7": 0}))
-            ack = await direct.send_command(msg)
-            acks.append(json.loads(ack.fields_json)["result"])
-        out["acks"] = acks
+        # modes and arming as MAVSDK's own plugins see and command them
+        # (the current values: SYS_STATUS and HEARTBEAT came in during the parameter and mission exchanges;
+        # waiting for the next ones would leave the vehicle drifting in STANDBY for 25 s of its time per s)
+        out["mode_standby"] = await tele.flight_mode()
+        out["armable"] = (await tele.health()).is_armable
+        action = ActionAsync(system)
+        await action.arm()
+        await mission.start_mission()
         out["mission_tick"] = sim.tick
+        out["mode_mission"] = await _first(tele.subscribe_flight_mode(), 5.0,
+                                           cond=lambda m: m == FlightMode.MISSION)
         armed = await _first(tele.subscribe_armed(), 5.0, cond=lambda a: a)
         out["armed"] = armed
         # fly: MISSION_CURRENT reaches item 1 (arrival at waypoint 1 is at t = 75 s)
@@ -151,7 +152,8 @@ def test_mavsdk_ground_station():
     assert out["param_ver1"] == out["param_ver0"] + 1 and out["lambda_image"] == 300.0
     # mission round trip unchanged, the vehicle flies it
     assert out["downloaded"] == out["uploaded"]
-    assert out["acks"] == [0, 0]
+    assert out["mode_standby"] == mavsdk.plugins.telemetry.FlightMode.HOLD and out["armable"] is True
+    assert out["mode_mission"] == mavsdk.plugins.telemetry.FlightMode.MISSION
     assert out["armed"] is True
     assert out["mission_current"]["seq"] >= 2 and out["mission_current"]["mission_mode"] == 1
     res_tel = sim.telemetry_rows()
