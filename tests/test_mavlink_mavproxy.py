@@ -1,7 +1,10 @@
 """MAVProxy compatibility (skipped when MAVProxy is not installed; it is large and kept out of CI).
 
 MAVProxy as the ground station: with ``set param_ftp 0`` it reads the parameters over the classic
-protocol, and ``wp load`` uploads a QGC WPL 110 file written by :mod:`hil_bridge.mavlink.wpl`.
+protocol, and ``wp load`` uploads a QGC WPL 110 file written by :mod:`hil_bridge.mavlink.wpl`. It names
+the modes (LOITER = STANDBY, MISSION), says no "fence breach", arms and starts the mission with
+``long DO_SET_MODE 1 4 4`` (its ``mode MISSION`` fails inside pymavlink for PX4 autopilots, see
+:mod:`hil_bridge.mavlink.modes`).
 """
 import os
 import shutil
@@ -52,6 +55,13 @@ def test_mavproxy_params_and_mission(tmp_path):
         time.sleep(3.0)
         say("param show PF_KPSI")
         time.sleep(2.0)
+        say("arm throttle")
+        time.sleep(1.5)
+        say("long DO_SET_MODE 1 4 4")
+        t_end = time.monotonic() + 10
+        while time.monotonic() < t_end and sim.fw.mode != vehicle.Mode.MISSION:
+            time.sleep(0.2)
+        time.sleep(1.5)
     finally:
         p.terminate()
         try:
@@ -68,3 +78,6 @@ def test_mavproxy_params_and_mission(tmp_path):
     from firmware_py.params import PARAMS
     assert f"Received {len(PARAMS)} parameters" in out, out[-3000:]
     assert "Got MISSION_ACK: TYPE_MISSION: ACCEPTED" in out
+    assert "Mode LOITER" in out and "Mode MISSION" in out, out[-3000:]
+    assert "fence breach" not in out
+    assert sim.fw.mode == vehicle.Mode.MISSION
