@@ -174,7 +174,8 @@ def add_gcs_arguments(p) -> None:
     p.add_argument("--mavlink", metavar="URL", default=DEFAULT_GCS_URL,
                    help=f"ground-station endpoint (pymavlink URL, default {DEFAULT_GCS_URL}; none: off)")
     p.add_argument("--signing-key", metavar="FILE", default=None,
-                   help="MAVLink 2 signing key (32 bytes or 64 hex digits): sign, reject unsigned")
+                   help="MAVLink 2 signing key (32 bytes or 64 hex digits): sign, reject unsigned; "
+                        "signing timestamps kept in FILE.timestamps")
     p.add_argument("--home", metavar="LAT,LON[,ALT]", default=None,
                    help="home point of the local frame (deg, deg, m; default 36.6,-121.9,0 Monterey Bay)")
     p.add_argument("--param-file", metavar="FILE", default=None,
