@@ -238,10 +238,10 @@ def test_signature_matches_pymavlink_and_lease_survives_a_crash(tmp_path):
     assert not s.check(f, 255, 190) and s.counts["replayed"] == 1
     sent = [sg.frame_timestamp(mav.heartbeat_encode(12, 12, 0, 0, 0).pack(mav))[1] for _ in range(5)]
     s.service()                                         # writes at most once per save_interval_s ...
-    assert json.loads(path.read_text())["streams"] == []
+    assert s.flush() and json.loads(path.read_text())["streams"] == []
     mono.t += 1.5
-    s.service()                                         # ... and then the changed stream table
-    assert json.loads(path.read_text())["streams"] == [[7, 255, 190, t0 + 10]]
+    s.service()                                         # ... and then the changed stream table (writer thread)
+    assert s.flush() and json.loads(path.read_text())["streams"] == [[7, 255, 190, t0 + 10]]
     # crash: no close. A restart with the clock 1 h back still signs above everything sent and accepted
     wall.t -= 3600.0
     s2 = sg.Signing(KEY, path, wall_clock=wall, monotonic=mono)
@@ -279,3 +279,30 @@ def test_signing_follows_the_timestamp_rules(ops):
             own = max(own, ts)
         assert s.timestamp == own
         assert {k[0]: v for k, v in s.streams.items()} == streams
+
+
+def test_a_failing_disk_holds_the_outgoing_timestamp_below_the_lease_on_disk(tmp_path):
+    wall, mono = _Clock(1.7e9), _Clock(0.0)
+    s = sg.Signing(KEY, tmp_path / "s.timestamps", wall_clock=wall, monotonic=mono)
+    mav = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
+    s.install(mav)                                      # the first lease is written before anything is signed
+    on_disk = json.loads((tmp_path / "s.timestamps").read_text())["timestamp"]
+    good_write = s._write
+
+    def broken(data):
+        raise OSError(28, "No space left on device")
+    s._write = broken
+    for _ in range(6):                                  # 60 s of wall time, renewals failing
+        wall.t += 10.0
+        mono.t += 10.0
+        s.service()
+        assert s.flush()
+        assert s.timestamp <= on_disk - UNITS           # never signs above what a restart starts from
+    assert s.counts["save_errors"] >= 1
+    s._write = good_write
+    mono.t += 10.0
+    s.service()                                         # the renewal goes through ...
+    assert s.flush()
+    s.service()                                         # ... and the timestamp follows the wall clock again
+    assert s.timestamp == sg.wall_timestamp(wall.t)
+    s.close()

@@ -18,9 +18,10 @@ Timestamps are MAVLink's: 10 us units since 2015-01-01 00:00 UTC, 48 bits. Our o
 max(wall clock, what was persisted, the newest timestamp accepted) and grows by one per signed frame; the
 future bound is measured from max(wall clock, our outgoing timestamp).
 
-**Persistence** (``state_path``, e.g. ``KEYFILE.timestamps``, JSON, written atomically via a temporary file
-and ``os.replace``): the stream table, written at most every ``save_interval_s`` while it changes and at
-:meth:`Signing.close`, and a *lease* on our outgoing timestamp: the file holds a value
+**Persistence** (``state_path``, e.g. ``KEYFILE.timestamps``, JSON, written atomically via a temporary file,
+fsync and ``os.replace``, by a writer thread so the tick loop never waits on the disk): the stream table,
+written at most every ``save_interval_s`` while it changes and at :meth:`Signing.close`, and a *lease* on
+our outgoing timestamp: the file holds a value
 :data:`LEASE_S` ahead of what was sent, renewed before the outgoing timestamp reaches it, and a restart
 starts at the lease, so outgoing timestamps grow across restarts even after a crash (a clean close
 writes the exact value, so restarts do not push the vehicle ahead of the wall clock). Incoming frames
@@ -37,6 +38,7 @@ import math
 import os
 import struct
 import tempfile
+import threading
 import time
 
 __all__ = ["Signing", "signature", "wall_timestamp", "frame_timestamp", "TS_UNITS_PER_S", "TS_MAX",
@@ -49,6 +51,7 @@ MAX_FUTURE_SKEW_S = 60.0           # incoming timestamp at most this far ahead o
 NEW_STREAM_MAX_AGE_S = 60.0        # a new stream at most this far behind our own timestamp (MAVLink rule)
 LEASE_S = 20.0                     # persisted outgoing-timestamp lease (well inside a peer's 60 s skew)
 MAX_STREAMS = 256                  # stream table bound (only key holders can add entries)
+_LEASE_UNITS = int(LEASE_S * TS_UNITS_PER_S)
 _SIG_BLOCK = 13                    # link id (1) + timestamp (6) + signature (6)
 _IFLAG_SIGNED = 0x01
 
@@ -124,7 +127,13 @@ class Signing:
         self.counts = {"accepted": 0, "save_errors": 0, **{r: 0 for r in REJECT_REASONS}}
         self.mav = None
         self._own = 0                  # outgoing timestamp before install (then mav.signing.timestamp)
-        self._lease = 0                # persisted "start at least here" value
+        self._lease = 0                # the last "start at least here" value asked to be written
+        self._durable = 0              # ... and the last one known to be on disk
+        self._cv = threading.Condition()
+        self._pending = None
+        self._busy = False
+        self._writer = None
+        self._stop = False
         self._dirty = False
         self._last_save = -math.inf
         if self.state_path is not None:
@@ -177,19 +186,16 @@ class Signing:
         self.streams = streams
         # start at the lease (every frame sent before was below it) and above every timestamp accepted
         self._own = min(TS_MAX, max([own] + [ts + 1 for ts in streams.values()]))
-        self._lease = own
+        self._lease = self._durable = own
 
-    def save(self, lease: bool = True) -> None:
-        """Write the state file now (atomically).
+    def _snapshot(self, lease: bool) -> tuple:
+        # a lease counts from the wall clock too: after a slow or failed write the timestamp catches up at once
+        base = max(self.timestamp, self.clock()) if lease else self.timestamp
+        value = min(TS_MAX, base + (_LEASE_UNITS if lease else 0))
+        return value, {"timestamp": value,
+                       "streams": [[k[0], k[1], k[2], ts] for k, ts in sorted(self.streams.items())]}
 
-        With ``lease`` the file says "start at least :data:`LEASE_S` above our timestamp" (crash-safe while
-        running); without, it holds our exact next timestamp (a clean close: nothing more is sent).
-        """
-        if self.state_path is None:
-            return
-        lease = min(TS_MAX, self.timestamp + (int(LEASE_S * TS_UNITS_PER_S) if lease else 0))
-        data = {"timestamp": lease,
-                "streams": [[k[0], k[1], k[2], ts] for k, ts in sorted(self.streams.items())]}
+    def _write(self, data) -> None:
         d = os.path.dirname(os.path.abspath(self.state_path))
         fd, tmp = tempfile.mkstemp(prefix=".signing-", suffix=".tmp", dir=d)
         try:
@@ -204,31 +210,97 @@ class Signing:
             except OSError:
                 pass
             raise
-        self._lease = lease
+
+    def save(self, lease: bool = True) -> None:
+        """Write the state file now, in this thread (atomically, fsync'd).
+
+        With ``lease`` the file says "start at least :data:`LEASE_S` above our timestamp" (crash-safe while
+        running); without, it holds our exact next timestamp (a clean close: nothing more is sent).
+        """
+        if self.state_path is None:
+            return
+        value, data = self._snapshot(lease)
+        self._write(data)
+        self._lease = self._durable = value
         self._dirty = False
         self._last_save = self._mono()
 
-    def service(self) -> None:
-        """Between polls: outgoing timestamp to the signing clock; write the file when due.
+    def _save_async(self) -> None:
+        # a write with fsync takes ~10 ms on a loaded machine: too long for the tick loop, so a writer
+        # thread does it; the outgoing timestamp is held below the lease that is known to be on disk
+        value, data = self._snapshot(True)
+        self._lease = value
+        self._dirty = False
+        self._last_save = self._mono()
+        with self._cv:
+            self._pending = (value, data)
+            self._cv.notify_all()
+        if self._writer is None:
+            self._writer = threading.Thread(target=self._writer_loop, name="signing-timestamps", daemon=True)
+            self._writer.start()
 
-        Due: the stream table changed and ``save_interval_s`` passed, or the outgoing timestamp is within
-        half a lease of the persisted lease (so no frame is ever sent above what a restart starts from).
+    def _writer_loop(self) -> None:
+        while True:
+            with self._cv:
+                while self._pending is None and not self._stop:
+                    self._cv.wait()
+                if self._pending is None:
+                    return
+                value, data = self._pending
+                self._pending = None
+                self._busy = True
+            try:
+                self._write(data)
+            except OSError:
+                with self._cv:
+                    self.counts["save_errors"] += 1
+                    self._dirty = True          # retried after save_interval_s (service)
+                    self._lease = self._durable
+            else:
+                with self._cv:
+                    self._durable = max(self._durable, value)
+            with self._cv:
+                self._busy = False
+                self._cv.notify_all()
+
+    def flush(self, timeout_s: float = 5.0) -> bool:
+        """Wait until the writer thread has written what was asked; False on timeout."""
+        t_end = time.monotonic() + timeout_s
+        with self._cv:
+            while self._pending is not None or self._busy:
+                left = t_end - time.monotonic()
+                if left <= 0:
+                    return False
+                self._cv.wait(left)
+        return True
+
+    def service(self) -> None:
+        """Between polls: outgoing timestamp up to the wall clock; the file written when due (writer thread).
+
+        Due, at most every ``save_interval_s``: the stream table changed, or the outgoing timestamp is within
+        half a lease of the last lease asked for. With a state file the outgoing timestamp follows the wall
+        clock only up to 1 s below the lease known to be on disk, so no frame is ever signed above what a
+        restart starts from, even when a write is slow or fails.
         """
-        own = max(self.timestamp, self.clock())
-        self._set_own(own)
+        target = self.clock()
+        if self.state_path is not None:
+            target = min(target, self._durable - TS_UNITS_PER_S)
+        if target > self.timestamp:
+            self._set_own(target)
         if self.state_path is None:
             return
-        near_lease = own + int(LEASE_S * TS_UNITS_PER_S / 2) >= self._lease
-        if near_lease or (self._dirty and self._mono() - self._last_save >= self.save_interval_s):
-            try:
-                self.save()
-            except OSError:
-                # counted and retried at the next service; the lease on disk keeps restarts monotonic
-                self.counts["save_errors"] += 1
-                self._last_save = self._mono()
+        due = self._dirty or self.timestamp + _LEASE_UNITS // 2 >= self._lease
+        if due and self._mono() - self._last_save >= self.save_interval_s:
+            self._save_async()
 
     def close(self) -> None:
-        """Persist the exact state (when there is a state file); sign nothing after this."""
+        """Stop the writer and persist the exact state (when there is a state file); sign nothing after."""
+        if self._writer is not None:
+            with self._cv:
+                self._stop = True
+                self._cv.notify_all()
+            self._writer.join(5.0)
+            self._writer = None
         if self.state_path is not None:
             self.save(lease=False)
 
