@@ -78,19 +78,19 @@ def test_ground_station_is_not_locked_out_by_a_forged_vehicle_frame():
 
     port = free_udp_port()
     gs = GroundStation(f"udpin:127.0.0.1:{port}", signing_key=KEY)
-    b = None
+    ep = None
     attacker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:
         params = ParamTable()
         mission = vehicle.MissionStore.waypoints(vehicle.thesis_waypoints())
         fw = vehicle.init(build_vehicle_image(params, mission, 0.1, target="f64", models=THESIS_MODELS), params)
         ep = VehicleEndpoint(f"udpout:127.0.0.1:{port}", params, fw, mission, signing_key=KEY)
-        b = ep
         ep.publish(0.0)
         assert gs.wait_vehicle(5.0)
         # forged SYS_STATUS "from the vehicle" (its link id, sysid 1, compid 1) with timestamp 2**48-1
         mav = mavutil.mavlink.MAVLink(None, srcSystem=1, srcComponent=1)
-        frame = _forged(src=(1, 1), link_id=ep.mav.signing.link_id, msg=mav.sys_status_encode(0, 0, 0, 0, 0, -1, -1, 0, 0, 0, 0, 0, 0))
+        forged = mav.sys_status_encode(0, 0, 0, 0, 0, -1, -1, 0, 0, 0, 0, 0, 0)
+        frame = _forged(src=(1, 1), link_id=ep.mav.signing.link_id, msg=forged)
         attacker.sendto(frame, ("127.0.0.1", port))
         gs.update(0.3)
         # the vehicle's next (signed) SYS_STATUS still arrives
@@ -101,8 +101,8 @@ def test_ground_station_is_not_locked_out_by_a_forged_vehicle_frame():
         assert gs.signing.counts["bad_signature"] == 1
     finally:
         attacker.close()
-        if b is not None:
-            b.close()
+        if ep is not None:
+            ep.close()
         gs.close()
 
 

@@ -72,9 +72,9 @@ MAV_RESULT_UNSUPPORTED, refused by the firmware -> MAV_RESULT_DENIED with a STAT
 checks hold), DO_SET_MODE (176; param1 base mode with CUSTOM_MODE_ENABLED, param2 PX4 main mode, param3
 sub mode: AUTO/LOITER = STANDBY, AUTO/MISSION = MISSION, AUTO/LAND = failsafe test, see :mod:`.modes`; the
 SET_MODE message with the same ``custom_mode`` does the same and is answered by a COMMAND_ACK for 176),
-MISSION_START (300; mode MISSION), DO_FLIGHTTERMINATION (185; param1 1: the **failsafe
-test**, active fault TEST -> FAILSAFE until reset), PREFLIGHT_REBOOT_SHUTDOWN (246; param1 1: firmware reset),
-DO_SET_MISSION_CURRENT (224), SET_MESSAGE_INTERVAL (511), GET_MESSAGE_INTERVAL (510), REQUEST_MESSAGE (512),
+MISSION_START (300; mode MISSION from the mission's start: first/last item params are not used),
+DO_FLIGHTTERMINATION (185; param1 1: the **failsafe test**, active fault TEST -> FAILSAFE until reset),
+PREFLIGHT_REBOOT_SHUTDOWN (246; param1 1: firmware reset), DO_SET_MISSION_CURRENT (224), SET_MESSAGE_INTERVAL (511), GET_MESSAGE_INTERVAL (510), REQUEST_MESSAGE (512),
 REQUEST_AUTOPILOT_CAPABILITIES (520), GET_HOME_POSITION (410), PREFLIGHT_STORAGE (245).
 
 **Signing** (``signing_key``, 32 bytes): outgoing messages are signed; incoming unsigned or wrong-key
