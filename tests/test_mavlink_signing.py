@@ -68,6 +68,10 @@ def test_bad_signature_with_max_timestamp_does_not_lock_out_the_ground_station()
         assert ack is not None and ack.result == 0
         st_ = b.ep.stats()
         assert st_["signing_bad_signature"] == 1 and st_["signing_rejects"] == 1
+        b.pump("SYS_STATUS", timeout=0.2)
+        b.ep._next["SYS_STATUS"] = None
+        b.ep.publish(b.now)
+        assert b.one("SYS_STATUS").errors_comm == 1    # one bad frame, counted once
     finally:
         attacker.close()
         b.close()

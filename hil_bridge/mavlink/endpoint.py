@@ -44,8 +44,8 @@ Field mapping (firmware frame: x north, y east, z down, ft; body u, v, w ft/s; a
 - MISSION_CURRENT: seq of the uploaded item the firmware flies toward, total, mission_state, mission_mode.
 - SYS_STATUS: sensors present/enabled/health (gyro, mag, pressure (depth), position, AHRS, motor outputs;
   health bits cleared while SENSOR_LOSS resp. CHANNEL is active; PREARM_CHECK healthy when ``arm`` would be
-  accepted; GEOFENCE healthy, not present: :func:`.modes.sys_status_bits`); errors_comm = signing rejects + bad
-  packets; errors_count1..4 = input_rejects, stale_ticks, watchdog_trips, gp_bound_hits.
+  accepted; GEOFENCE healthy, not present: :func:`.modes.sys_status_bits`); errors_comm = bad packets
+  (signing rejects included: pymavlink hands them on as BAD_DATA); errors_count1..4 = input_rejects, stale_ticks, watchdog_trips, gp_bound_hits.
 - NAMED_VALUE_FLOAT: see :data:`NAMED_VALUES`.
 
 **Parameters**: the :class:`~firmware_py.params.ParamTable` in table order as MAV_PARAM_TYPE_REAL32
@@ -416,7 +416,7 @@ class VehicleEndpoint:
         elif name == "SYS_STATUS":
             present, enabled, health = md.sys_status_bits(int(t[TI["mode"]]), t[TI["armed"]] > 0.5,
                                                           int(t[TI["faults_active"]]))
-            errs = self.stats()["signing_rejects"] + self.counts["bad_packets"]
+            errs = self.counts["bad_packets"]        # a signing reject arrives as a bad packet: counted once
             mav.sys_status_send(present, enabled, health, 0, 65535, -1, -1, 0, _u16(errs),
                                 _u16(t[TI["input_rejects"]]), _u16(t[TI["stale_ticks"]]),
                                 _u16(t[TI["watchdog_trips"]]), _u16(t[TI["gp_bound_hits"]]))
