@@ -3,28 +3,27 @@
 **Choice.** HEARTBEAT says ``MAV_TYPE_SUBMARINE`` with ``MAV_AUTOPILOT_PX4`` and ``custom_mode`` in PX4's
 layout (main mode in bits 16-23, sub mode in bits 24-31):
 
-=========  ===================  =====================  ===============  =========================
-firmware   PX4 main / sub       pymavlink / MAVProxy   MAVSDK           settable by
-=========  ===================  =====================  ===============  =========================
+=========  ===================  =====================  ===============  ===============================
+firmware   PX4 main / sub       pymavlink / MAVProxy   MAVSDK           set by
+=========  ===================  =====================  ===============  ===============================
 BOOT       0 / 0                UNKNOWN                UNKNOWN          (not settable)
-STANDBY    AUTO / LOITER        LOITER                 HOLD             ``mode LOITER``, Hold
-MISSION    AUTO / MISSION       MISSION                MISSION          ``mode MISSION``, start
-FAILSAFE   AUTO / LAND          LAND                   LAND             ``mode LAND``: failsafe test
-=========  ===================  =====================  ===============  =========================
+STANDBY    AUTO / LOITER        LOITER                 HOLD             ``hold()``, ``pause_mission()``
+MISSION    AUTO / MISSION       MISSION                MISSION          ``start_mission()``
+FAILSAFE   AUTO / LAND          LAND                   LAND             DO_SET_MODE 1 4 6: failsafe test
+=========  ===================  =====================  ===============  ===============================
 
-**Why.** pymavlink's ``mode_string_v10``/``mode_mapping`` (what MAVProxy shows and ``mode NAME`` looks up)
-use PX4's table only when autopilot is PX4, and otherwise a table chosen by vehicle type alone (ArduSub's
-for a submarine: our old 1, 2 showed as ACRO, ALT_HOLD). MAVSDK 4.x decodes ``custom_mode`` with
-ArduPilot's tables when autopilot is ARDUPILOTMEGA and with PX4's layout for anything else, and it sets
-modes (``mission_raw.start_mission()`` = MISSION, ``action.hold()`` and ``pause_mission()`` = HOLD) by
-DO_SET_MODE with param2 = PX4 main mode, param3 = sub mode; for ArduPilot it refuses a submarine
-outright ("Cannot translate flight mode to ArduPilot mode, for MAV_TYPE: 12"). PX4's layout is the one
-both decode, and it is the one set command both send. MAVLink standard modes (AVAILABLE_MODES,
-CURRENT_MODE) are decoded by neither. STANDBY is HOLD because that is what a GCS's Hold / pause button
-asks for (stop the mission, safe outputs); FAILSAFE is LAND, PX4's name for "stop and come down", the
-nearest to what the firmware does (surfaces neutral, shaft at minimum: the vehicle rises).
-Cost: a PX4-aware GCS (QGroundControl) will also look for PX4's own parameters, which this vehicle does
-not have.
+**Why** (measured: pymavlink 2.4.50, MAVProxy 1.8.75, MAVSDK 4.1.0). pymavlink's ``mode_string_v10`` /
+``mode_mapping`` (MAVProxy's names and ``mode NAME``) use PX4's table for a PX4 autopilot, else a table by
+vehicle type alone (ArduSub's: our old 1, 2 showed as ACRO, ALT_HOLD). MAVSDK decodes ArduPilot's copter
+table for ARDUPILOTMEGA and PX4's layout for anything else, and sets modes by DO_SET_MODE param2 = PX4 main,
+param3 = sub mode (``start_mission()`` MISSION, ``hold()``/``pause_mission()`` HOLD); for ArduPilot it has
+no submarine table (``arm()``/``start_mission()`` fail in the client, then abort with std::future_error).
+PX4's layout is the only one both name; standard modes (AVAILABLE_MODES, CURRENT_MODE) neither decodes.
+Known limit: MAVProxy's ``mode MISSION`` fails in the client for any PX4 autopilot (pymavlink's
+``set_mode_px4`` gets ``px4_map``'s tuple: "required argument is not a float"); ``long DO_SET_MODE 1 4 4``
+works. STANDBY is HOLD: what a GCS's Hold / pause asks for. FAILSAFE is LAND, PX4's "stop and come down",
+nearest to what the firmware does (surfaces neutral, shaft at minimum: the vehicle rises). Cost: a
+PX4-aware GCS (QGroundControl) also looks for PX4's own parameters.
 
 Mode commands: DO_SET_MODE (param1 base mode with CUSTOM_MODE_ENABLED, param2 main, param3 sub) and the
 SET_MODE message (full ``custom_mode``) mean the same; both go through :func:`firmware_py.vehicle.command`.
