@@ -174,7 +174,8 @@ def add_gcs_arguments(p) -> None:
     p.add_argument("--mavlink", metavar="URL", default=DEFAULT_GCS_URL,
                    help=f"ground-station endpoint (pymavlink URL, default {DEFAULT_GCS_URL}; none: off)")
     p.add_argument("--signing-key", metavar="FILE", default=None,
-                   help="MAVLink 2 signing key (32 bytes or 64 hex digits): sign, reject unsigned")
+                   help="MAVLink 2 signing key (32 bytes or 64 hex digits): sign, reject unsigned; "
+                        "signing timestamps kept in FILE.timestamps")
     p.add_argument("--home", metavar="LAT,LON[,ALT]", default=None,
                    help="home point of the local frame (deg, deg, m; default 36.6,-121.9,0 Monterey Bay)")
     p.add_argument("--param-file", metavar="FILE", default=None,
@@ -206,7 +207,8 @@ def gcs_options(url, signing_key=None, home=None, param_file=None) -> dict | Non
     if not (sep and sep2 and kind in ("udpout", "udpin", "udp", "tcp", "tcpin") and port.isdigit()
             and 1 <= int(port) <= 65535 and host):
         raise ValueError(f"--mavlink must be none or like udpout:127.0.0.1:14550, got {url!r}")
-    return {"url": url, "home": home_pt, "signing_key": key, "param_file": param_file}
+    return {"url": url, "home": home_pt, "signing_key": key, "param_file": param_file,
+            "signing_state": f"{signing_key}.timestamps" if key is not None else None}
 
 
 class GcsHost:
