@@ -8,7 +8,8 @@ change must rebuild that image between ticks (``firmware_py.vehicle.apply_params
 ``ParamTable.values`` the next tick after the table's ``version`` changed.
 
 Prefixes: ``PF_`` path follower, ``CRS_`` course-rate channel, ``DEP_`` depth-rate channel, ``SPD_`` surge
-channel, ``ACT_`` actuators, ``ADP_`` adaptation, ``WD_`` watchdog, ``SNS_`` sensor plausibility limits.
+channel, ``ACT_`` actuators, ``ADP_`` adaptation, ``WD_`` watchdog, ``SNS_`` sensor plausibility limits
+(static limits, and per-tick rate-of-change bounds).
 
 Defaults reproduce the thesis's improved AUV run (ch. IV.D.4, AUVPATH1.M): Kx = 0.5, Ky = 0.1,
 K_psi = 0.63, Kz = 0.5, reference models Butterworth 0.2 rad/s, observers 0.8 rad/s, weight-filter pole
@@ -105,6 +106,17 @@ PARAMS = (
     _p("SNS_DEPTH_MAX", "ft", 10.0, 20000.0, 1000.0, "largest plausible depth z"),
     _p("SNS_TILT_MAX", "rad", 0.1, 1.55, 1.4, "largest plausible |roll|, |pitch|"),
     _p("SNS_ZDOT_MAX", "ft/s", 0.5, 100.0, 20.0, "largest plausible |z_dot|"),
+    # sensor plausibility per tick (a change from the last accepted frame beyond rate * n Ts + tolerance -> frame
+    # rejected, SENSOR_JUMP); the NPS AUV's envelope under bang-bang surfaces and shaft at Ts = 0.1 s: 0.6 ft/s^2,
+    # 0.45 rad/s^2, 3.4 ft/s, 0.3 rad/s; the tolerances cover sensor noise and quantization per frame
+    _p("SNS_ACC_MAX", "ft/s^2", 0.1, 1000.0, 5.0, "largest plausible change rate of u, v, w and z_dot"),
+    _p("SNS_ANGACC_MAX", "rad/s^2", 0.01, 1000.0, 2.0, "largest plausible change rate of p, q, r and psi_dot"),
+    _p("SNS_VEL_TOL", "ft/s", 0.0, 100.0, 0.5, "per-frame tolerance (noise) on a change of u, v, w, z_dot"),
+    _p("SNS_RATE_TOL", "rad/s", 0.0, 20.0, 0.1, "per-frame tolerance (noise) on a change of p, q, r, psi_dot"),
+    _p("SNS_POS_TOL", "ft", 0.0, 1e5, 5.0, "per-frame tolerance (noise, fix updates) on a change of x, y; "
+       "the rate is SNS_SPEED_MAX (depth: its difference rate within SNS_ZDOT_MAX)"),
+    _p("SNS_ATT_TOL", "rad", 0.0, 6.3, 0.1, "per-frame tolerance (noise) on a change of roll, pitch, heading; "
+       "the rate is SNS_RATE_MAX"),
 )
 
 _INDEX = {p.name: i for i, p in enumerate(PARAMS)}

@@ -204,6 +204,7 @@ def test_property_bad_sensors_never_reach_an_actuator(frames, fresh):
 def test_adaptation_suppressed_below_one_foot_per_second():
     fw, _ = _fw(ADP_SAT_FREEZE=0)     # the 28 ft initial error saturates the actuators; keep sat_freeze out
     out = _mission(fw)
+    V.step(fw, _good(u=1.4), True, out)       # slow down within the per-tick acceleration bound
     th0 = {k: c.theta.copy() for k, c in fw.ch.items()}
     for k in range(100):
         s = _good(u=0.8, z=0.01 * k)
@@ -212,12 +213,15 @@ def test_adaptation_suppressed_below_one_foot_per_second():
         assert fw.telemetry[V.TELEMETRY_INDEX["adapting"]] == 0.0
     for k, c in fw.ch.items():
         assert np.array_equal(c.theta, th0[k]), k
+    for u in (1.1, 1.4, 1.7):                  # speed up within the per-tick acceleration bound
+        V.step(fw, _good(u=u, z=1.0), True, out)
     for k in range(100):
         s = _good(u=2.0, z=1.0 + 0.01 * k)
         s[13] = 0.01 * math.sin(0.3 * k)
         V.step(fw, s, True, out)
         assert fw.telemetry[V.TELEMETRY_INDEX["adapting"]] == 1.0
     assert any(not np.array_equal(c.theta, th0[k]) for k, c in fw.ch.items())
+    assert fw.input_rejects == 0 and fw.mode == V.Mode.MISSION
 
 
 def test_f32_target_keeps_firmware_arrays_in_float32():

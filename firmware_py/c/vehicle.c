@@ -134,33 +134,56 @@ static double clampd(double v, double lo, double hi) { return v < lo ? lo : (v >
 
 #else  /* ------------------------------------------------------------------------- template body */
 
-/* firmware.py::_check_sensors: 0 if usable, else the fault bit (the first failing rule) */
+/* firmware.py::_check_sensors: 0 if usable, else the fault bit (the first failing rule): static limits, then
+ * the per-tick bounds against the last accepted frame (sens, accepted z_age + 1 ticks ago) */
 static int64_t VNAME(check_sensors)(const veh_state *st, const double *s)
 {
     int ok = 1;
     for (int i = 0; i < VEH_N_SENS; i++)
         ok &= fabs(s[i]) <= st->sns_lim[i];         /* NaN, inf fail: the limits are finite */
     double z = s[8];
-    if (ok && st->sns_zmin <= z && z <= st->sns_zmax)
-        return 0;
-    for (int i = 0; i < VEH_N_SENS; i++)
-        if (!isfinite(s[i]))
-            return VEH_F_NONFINITE;
-    double sp = st->sns_speed, ra = st->sns_rate;
-    for (int i = 0; i < 3; i++)
-        if (fabs(s[i]) > sp)
+    if (!(ok && st->sns_zmin <= z && z <= st->sns_zmax)) {
+        for (int i = 0; i < VEH_N_SENS; i++)
+            if (!isfinite(s[i]))
+                return VEH_F_NONFINITE;
+        double sp = st->sns_speed, ra = st->sns_rate;
+        for (int i = 0; i < 3; i++)
+            if (fabs(s[i]) > sp)
+                return VEH_F_RANGE;
+        if (fabs(s[3]) > ra || fabs(s[4]) > ra || fabs(s[5]) > ra || fabs(s[13]) > ra)
             return VEH_F_RANGE;
-    if (fabs(s[3]) > ra || fabs(s[4]) > ra || fabs(s[5]) > ra || fabs(s[13]) > ra)
-        return VEH_F_RANGE;
-    if (fabs(s[6]) > st->sns_pos || fabs(s[7]) > st->sns_pos)
-        return VEH_F_RANGE;
-    if (z < st->sns_zmin || z > st->sns_zmax)
-        return VEH_F_RANGE;
-    if (fabs(s[9]) > st->sns_tilt || fabs(s[10]) > st->sns_tilt)
-        return VEH_F_RANGE;
-    if (fabs(s[11]) > 1e4 || fabs(s[12]) > st->sns_zdot)
-        return VEH_F_RANGE;
-    return 0;
+        if (fabs(s[6]) > st->sns_pos || fabs(s[7]) > st->sns_pos)
+            return VEH_F_RANGE;
+        if (z < st->sns_zmin || z > st->sns_zmax)
+            return VEH_F_RANGE;
+        if (fabs(s[9]) > st->sns_tilt || fabs(s[10]) > st->sns_tilt)
+            return VEH_F_RANGE;
+        if (fabs(s[11]) > 1e4 || fabs(s[12]) > st->sns_zdot)
+            return VEH_F_RANGE;
+    }
+    if (!st->have_z)
+        return 0;                                   /* first frame since boot/reset: the new reference */
+    double dt = st->ts * (double)(st->z_age + 1);
+    if (fabs((z - st->z_prev) / dt) > st->sns_zdot) /* depth rate by difference (eq. 4-11) */
+        return VEH_F_JUMP;
+    const VR *r = (const VR *)st->sens;
+    /* bound = rate * dt + tolerance, as firmware.py's sns_jrate * dt + sns_jtol element-wise */
+    double lv = st->sns_acc * dt + st->sns_vel_tol, lw = st->sns_angacc * dt + st->sns_rate_tol;
+    double lp = st->sns_speed * dt + st->sns_pos_tol, la = st->sns_rate * dt + st->sns_att_tol;
+    ok = fabs(s[0] - (double)r[0]) <= lv;
+    ok &= fabs(s[1] - (double)r[1]) <= lv;
+    ok &= fabs(s[2] - (double)r[2]) <= lv;
+    ok &= fabs(s[12] - (double)r[12]) <= lv;
+    ok &= fabs(s[3] - (double)r[3]) <= lw;
+    ok &= fabs(s[4] - (double)r[4]) <= lw;
+    ok &= fabs(s[5] - (double)r[5]) <= lw;
+    ok &= fabs(s[13] - (double)r[13]) <= lw;
+    ok &= fabs(s[6] - (double)r[6]) <= lp;
+    ok &= fabs(s[7] - (double)r[7]) <= lp;
+    ok &= fabs(s[9] - (double)r[9]) <= la;
+    ok &= fabs(s[10] - (double)r[10]) <= la;
+    ok &= fabs(veh_wrap_pi(s[11] - (double)r[11])) <= la;      /* heading: the short way round */
+    return ok ? 0 : VEH_F_JUMP;
 }
 
 /* guidance/reference.py::reference_at */

@@ -35,12 +35,14 @@ typedef struct {
     double ts, kx, ky, kpsi, kz, r0, u_cmd_min, u_cmd_max, r_cmd_max, zdot_cmd_max;
     double surf_max, rpm_min, rpm_max, spd_unit, adp_min_speed;
     double sns_speed, sns_rate, sns_pos, sns_zmin, sns_zmax, sns_tilt, sns_zdot;
+    double sns_acc, sns_angacc, sns_vel_tol, sns_rate_tol, sns_pos_tol, sns_att_tol;   /* per-tick bounds */
     /* scalar state (doubles) */
     double mission_t, z_prev, y_crs, y_dep, y_spd;
     /* integer parameters and state (booleans 0/1) */
     int64_t zdot_mode, wd_stale, wd_recov, wd_resume, param_version, rebuild_pending;
     int64_t mode, armed, faults_active, faults_latched, tick, mission_ticks, mission_clock, mission_index;
     int64_t failsafe_from_mission, bad_ticks, good_ticks, input_rejects, stale_ticks, watchdog_trips;
+    /* have_z, z_age: a last accepted frame (sens) exists, ticks since it (the plausibility reference) */
     int64_t overflow_count, adapting, have_z, z_age, n_seg, mission_kind, abi;
     /* arrays in the image's dtype: seg (n x 8 row-major), sens (14), ref (7), err (4), cmd (3), out (5) */
     void *seg, *sens, *ref, *err, *cmd, *out;

@@ -462,6 +462,7 @@ def channel_module(target: str):
 _VEH_D = ("ts", "kx", "ky", "kpsi", "kz", "r0", "u_cmd_min", "u_cmd_max", "r_cmd_max", "zdot_cmd_max",
           "surf_max", "rpm_min", "rpm_max", "spd_unit", "adp_min_speed",
           "sns_speed", "sns_rate", "sns_pos", "sns_zmin", "sns_zmax", "sns_tilt", "sns_zdot",
+          "sns_acc", "sns_angacc", "sns_vel_tol", "sns_rate_tol", "sns_pos_tol", "sns_att_tol",
           "mission_t", "z_prev", "y_crs", "y_dep", "y_spd")
 _VEH_I = ("zdot_mode", "wd_stale", "wd_recov", "wd_resume", "param_version", "rebuild_pending",
           "mode", "armed", "faults_active", "faults_latched", "tick", "mission_ticks", "mission_clock",

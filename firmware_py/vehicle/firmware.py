@@ -5,11 +5,12 @@ One fixed step (:func:`step`), in this order:
 1. **Parameters.** If ``params.version`` changed, the scalar parameters (gains, R0, limits, watchdog
    ticks, thresholds) are copied in; a changed *rebuild* parameter only raises ``rebuild_pending``
    (telemetry) until the node calls :func:`apply_params` between ticks.
-2. **Sensor check.** A frame is usable when ``fresh`` and all 14 values are finite and within the
-   ``SNS_*`` plausibility limits. A fresh but unusable frame counts in ``input_rejects`` and latches
-   ``Fault.SENSOR_NONFINITE`` or ``Fault.SENSOR_RANGE``; it is never used.
+2. **Sensor check.** A frame is usable when ``fresh``, all 14 values are finite and within the static
+   ``SNS_*`` plausibility limits, and its change from the last *accepted* frame keeps the per-tick physics
+   bounds (below). A fresh but unusable frame counts in ``input_rejects`` and latches
+   ``Fault.SENSOR_NONFINITE``, ``Fault.SENSOR_RANGE`` or ``Fault.SENSOR_JUMP``; it is never used.
 3. **Watchdog.** ``WD_STALE_TICKS`` (default 3) consecutive ticks without a usable frame (missing,
-   non-finite or out of range) set the active fault ``SENSOR_LOSS`` -> FAILSAFE in that same tick, so a
+   non-finite, out of range or a jump) set the active fault ``SENSOR_LOSS`` -> FAILSAFE in that same tick, so a
    3-tick sensor loss reaches FAILSAFE on its 3rd tick. Before that the last outputs are held (they
    are finite and within limits). ``WD_RECOV_TICKS`` (default 10) consecutive usable frames clear
    ``SENSOR_LOSS``.
@@ -29,6 +30,22 @@ One fixed step (:func:`step`), in this order:
    (110 RPM). Meanwhile the channels keep their filters running on the measured outputs with the
    applied (safe) actuator values and frozen theta, so a later MISSION starts from consistent filter
    states (bumpless transfer).
+
+Per-tick bounds (rate-of-change plausibility against a rogue sender with valid E2E protection, DESIGN.md
+"Trust boundaries"). With n the ticks since the last accepted frame (1 when it was the previous tick; after a
+loss of n - 1 ticks the vehicle may have moved n times as far) and dt = n Ts, a frame is a jump when
+
+- |du|, |dv|, |dw|, |dz_dot| > ``SNS_ACC_MAX`` dt + ``SNS_VEL_TOL``;
+- |dp|, |dq|, |dr|, |dpsi_dot| > ``SNS_ANGACC_MAX`` dt + ``SNS_RATE_TOL``;
+- |dx|, |dy| > ``SNS_SPEED_MAX`` dt + ``SNS_POS_TOL``;
+- |dphi|, |dtheta|, |wrap_pi(dpsi)| > ``SNS_RATE_MAX`` dt + ``SNS_ATT_TOL``;
+- the depth rate by difference |dz| / dt (eq. 4-11, as the depth channel would use it) > ``SNS_ZDOT_MAX``.
+
+The first frame after boot or ``reset`` has no reference and is accepted as the new one (static limits
+only). A rejected frame leaves the reference as it was, so a rogue value that persists ends in
+SENSOR_LOSS -> FAILSAFE while genuine data, consistent with the last accepted frame, is accepted again
+and recovers. The last accepted frame is ``sens``, its age ``z_age`` and its existence ``have_z`` (the
+depth-difference memory below, which is exactly this reference).
 
 Depth rate: ``DEP_ZDOT_MODE`` 0 uses the sensor's z_dot (eq. 4-10); 1 (default, as AUVPATH1.M) the
 difference of the depths of the last two usable frames divided by the time between them (eq. 4-11).
@@ -93,6 +110,7 @@ class Fault(enum.IntFlag):
 _F_LOSS, _F_STALE, _F_NONFINITE, _F_RANGE, _F_CHANNEL = (int(Fault.SENSOR_LOSS), int(Fault.SENSOR_STALE),
                                                          int(Fault.SENSOR_NONFINITE), int(Fault.SENSOR_RANGE),
                                                          int(Fault.CHANNEL))
+_F_JUMP = int(Fault.SENSOR_JUMP)
 _NOT_LOSS = ~_F_LOSS
 
 
@@ -176,6 +194,10 @@ class VehicleState:
         self.sns_lim = np.zeros(len(SENSOR_FIELDS))
         self.sns_abs = np.zeros(len(SENSOR_FIELDS))
         self.sns_ok = np.zeros(len(SENSOR_FIELDS), dtype=bool)
+        # per-tick bounds, SENSOR_FIELDS order: bound = sns_jrate * dt + sns_jtol (set by _pull_params)
+        self.sns_jrate = np.zeros(len(SENSOR_FIELDS))
+        self.sns_jtol = np.zeros(len(SENSOR_FIELDS))
+        self.sns_jlim = np.zeros(len(SENSOR_FIELDS))
         # overflow counters that can count: the float targets' are structurally zero (IEEE floats do not
         # saturate), so the telemetry sums only the fixed-point and analog ones; a channel state that keeps
         # its own total (``ovf_total``, the C fixed-point build) is read instead of summed
@@ -219,6 +241,14 @@ class VehicleState:
         lims = (self.sns_speed,) * 3 + (self.sns_rate,) * 3 + (self.sns_pos,) * 2 + (big,) + \
                (self.sns_tilt,) * 2 + (1e4, self.sns_zdot, self.sns_rate)
         self.sns_lim[...] = [min(float(x), big) for x in lims]
+        self.sns_acc, self.sns_angacc = g("SNS_ACC_MAX"), g("SNS_ANGACC_MAX")
+        self.sns_vel_tol, self.sns_rate_tol = g("SNS_VEL_TOL"), g("SNS_RATE_TOL")
+        self.sns_pos_tol, self.sns_att_tol = g("SNS_POS_TOL"), g("SNS_ATT_TOL")
+        # depth (index 8): no element bound, its difference rate is checked against SNS_ZDOT_MAX instead
+        self.sns_jrate[...] = (self.sns_acc,) * 3 + (self.sns_angacc,) * 3 + (self.sns_speed,) * 2 + (0.0,) + \
+                              (self.sns_rate,) * 3 + (self.sns_acc, self.sns_angacc)
+        self.sns_jtol[...] = (self.sns_vel_tol,) * 3 + (self.sns_rate_tol,) * 3 + (self.sns_pos_tol,) * 2 + (big,) + \
+                             (self.sns_att_tol,) * 3 + (self.sns_vel_tol, self.sns_rate_tol)
         self.param_version = self.params.version
         # rebuild parameters differing from the channel images' snapshot
         self.rebuild_pending = bool(np.any(_REBUILD & (v != self._img_vals)))
@@ -295,34 +325,44 @@ def _safe_outputs(st) -> None:
 
 
 def _check_sensors(st, s) -> int:
-    """0 if the frame is usable, else the fault bit (non-finite or out of range)."""
+    """0 if the frame is usable, else the fault bit (non-finite, out of range, or a jump from the last accepted)."""
     # fast path: |s| <= limit element-wise (NaN and inf fail: the limits are finite) and the depth window
     np.abs(s, out=st.sns_abs)
     np.less_equal(st.sns_abs, st.sns_lim, out=st.sns_ok)
     z = float(s[8])
-    if st.sns_ok.all() and st.sns_zmin <= z <= st.sns_zmax:
-        return 0
-    # slow path: which fault (the first failing check, in this order)
-    for i in range(14):
-        if not math.isfinite(float(s[i])):
-            return _F_NONFINITE
-    sp, ra = st.sns_speed, st.sns_rate
-    for i in (0, 1, 2):
-        if abs(float(s[i])) > sp:
+    if not (st.sns_ok.all() and st.sns_zmin <= z <= st.sns_zmax):
+        # slow path: which fault (the first failing check, in this order)
+        for i in range(14):
+            if not math.isfinite(float(s[i])):
+                return _F_NONFINITE
+        sp, ra = st.sns_speed, st.sns_rate
+        for i in (0, 1, 2):
+            if abs(float(s[i])) > sp:
+                return _F_RANGE
+        for i in (3, 4, 5, 13):
+            if abs(float(s[i])) > ra:
+                return _F_RANGE
+        if abs(float(s[6])) > st.sns_pos or abs(float(s[7])) > st.sns_pos:
             return _F_RANGE
-    for i in (3, 4, 5, 13):
-        if abs(float(s[i])) > ra:
+        if z < st.sns_zmin or z > st.sns_zmax:
             return _F_RANGE
-    if abs(float(s[6])) > st.sns_pos or abs(float(s[7])) > st.sns_pos:
-        return _F_RANGE
-    z = float(s[8])
-    if z < st.sns_zmin or z > st.sns_zmax:
-        return _F_RANGE
-    if abs(float(s[9])) > st.sns_tilt or abs(float(s[10])) > st.sns_tilt:
-        return _F_RANGE
-    if abs(float(s[11])) > 1e4 or abs(float(s[12])) > st.sns_zdot:
-        return _F_RANGE
-    return 0
+        if abs(float(s[9])) > st.sns_tilt or abs(float(s[10])) > st.sns_tilt:
+            return _F_RANGE
+        if abs(float(s[11])) > 1e4 or abs(float(s[12])) > st.sns_zdot:
+            return _F_RANGE
+    if not st.have_z:
+        return 0              # the first frame since boot/reset: accepted as the new reference
+    # per-tick bounds against the last accepted frame st.sens, accepted n = z_age + 1 ticks ago
+    dt = st.ts * (st.z_age + 1)
+    if abs((z - st.z_prev) / dt) > st.sns_zdot:          # depth rate by difference (eq. 4-11)
+        return _F_JUMP
+    np.subtract(s, st.sens, out=st.sns_abs)              # float64 - dtype: exact widening, as vehicle.c does
+    np.abs(st.sns_abs, out=st.sns_abs)
+    st.sns_abs[11] = abs(wrap_pi(float(s[11]) - float(st.sens[11])))     # heading: the short way round
+    np.multiply(st.sns_jrate, dt, out=st.sns_jlim)
+    np.add(st.sns_jlim, st.sns_jtol, out=st.sns_jlim)
+    np.less_equal(st.sns_abs, st.sns_jlim, out=st.sns_ok)
+    return 0 if st.sns_ok.all() else _F_JUMP
 
 
 def _track(c, y, u_applied, chm=dac) -> None:
