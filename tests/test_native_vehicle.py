@@ -21,6 +21,7 @@ from firmware_py.targets import native
 from firmware_py.vehicle import Fault, Mode
 from hil_bridge.runner import make_plant, run_lockstep
 from hil_bridge.scenarios.missions import MISSION_COMMANDS, build_mission, mission_setup
+from test_sensor_plausibility import STEPS as PLAUS_STEPS, _jump_oracle, _step_frame
 
 pytestmark = pytest.mark.skipif(native.shutil.which("gcc") is None, reason="the native targets need gcc")
 
@@ -280,6 +281,49 @@ def test_random_frames_identical(pairs, target, frames, mission, zdot_mode):
         assert np.array_equal(act_c, act_p), k
         assert np.all(np.isfinite(act_c))
         _assert_same(c, p, k)
+
+
+@pytest.mark.parametrize("target", TARGETS)
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(steps=hs.lists(PLAUS_STEPS, min_size=1, max_size=40), mission=hs.booleans(), zdot_mode=hs.sampled_from((0, 1)),
+       psi0=hs.sampled_from((0.4, math.pi - 0.05, -math.pi + 0.05)))
+def test_random_walk_frames_identical_and_as_the_bounds_say(pairs, target, steps, mission, zdot_mode, psi0):
+    """Per-tick plausibility: frames whose fields move by up to 2x their per-tick bound from the last accepted frame
+    (as stored: float32 on c-f32), with lost ticks between, so about half are jumps: the C shell accepts and rejects
+    exactly the frames the Python shell does and the written-out bounds say (test_sensor_plausibility's oracle),
+    with SENSOR_JUMP, and stays identical in every attribute."""
+    c, p = pairs[target]
+    for fw in (c, p):
+        if fw.params.get("DEP_ZDOT_MODE") != zdot_mode:
+            fw.params.set("DEP_ZDOT_MODE", zdot_mode)
+        vehicle.reset(fw)
+    act_c, act_p = np.zeros(5), np.zeros(5)
+    start = _BASE.copy()
+    start[11] = psi0
+    vehicle.step(c, start, True, act_c)
+    vehicle.step(p, start, True, act_p)
+    if mission:
+        _both(c, p, vehicle.command, "arm")
+        _both(c, p, vehicle.command, "mode", "MISSION")
+    _assert_same(c, p, "start")
+    n_ticks = 1
+    for k, (fresh, fracs, moved, turns) in enumerate(steps):
+        ref = np.array(p.sens, dtype=np.float64)           # the last accepted frame as the firmware stored it
+        frame = _step_frame(p.params, ref, n_ticks, fracs, set(moved), turns)
+        rejects = p.input_rejects
+        vehicle.step(c, frame, fresh, act_c)
+        vehicle.step(p, frame, fresh, act_p)
+        assert np.array_equal(act_c, act_p), k
+        _assert_same(c, p, k)
+        if fresh:
+            jump = _jump_oracle(p.params, ref, frame, n_ticks)
+            assert (p.input_rejects == rejects + 1) is jump, (k, n_ticks)
+            if jump:
+                assert p.faults_latched & Fault.SENSOR_JUMP
+            else:
+                assert np.array_equal(p.sens, frame.astype(p.sens.dtype))
+        n_ticks = 1 if fresh and p.input_rejects == rejects else n_ticks + 1
+        assert p.z_age == n_ticks - 1
 
 
 # ------------------------------------------------------------------------------------------- allocation

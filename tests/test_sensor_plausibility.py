@@ -253,18 +253,22 @@ def test_heading_change_is_taken_the_short_way_round():
 
 
 # ------------------------------------------------------------------------------------------- properties
-_STEPS = hs.lists(hs.tuples(hs.booleans() | hs.just(True),
-                            hs.lists(hs.floats(-2.0, 2.0), min_size=14, max_size=14),
-                            hs.lists(hs.integers(0, 13), max_size=3)),
-                  min_size=1, max_size=30)
+#: a change as a fraction of its bound: anywhere in +-2, or on / just beside the bound
+FRACTIONS = hs.floats(-2.0, 2.0) | hs.sampled_from((1.0, -1.0, 1.0 - 1e-9, 1.0 + 1e-9, -1.0 - 1e-9))
+#: per frame: fresh, a fraction per field, the fields moved by that fraction (the others by 0.15 x theirs),
+#: whole turns added to the heading (an unwrapped or wrapped heading sensor)
+STEPS = hs.tuples(hs.booleans() | hs.just(True), hs.lists(FRACTIONS, min_size=14, max_size=14),
+                  hs.lists(hs.integers(0, 13), max_size=3), hs.integers(-2, 2))
 
 
-def _step_frame(p, ref, n_ticks, fracs, moved):
-    """A frame whose moved fields change by fracs[i] x their bound for n_ticks from ``ref``; the others by 0.3 x."""
+def _step_frame(p, ref, n_ticks, fracs, moved, turns=0):
+    """A frame whose moved fields change by fracs[i] x their bound for n_ticks from ``ref``; the others by 0.15 x;
+    the heading ``turns`` whole turns on."""
     s = np.array(ref, dtype=float)
     for i in range(14):
-        f = fracs[i] if i in moved else 0.3 * fracs[i] / 2.0
+        f = fracs[i] if i in moved else 0.15 * fracs[i]
         s[i] = float(ref[i]) + f * _bound(p, i, n_ticks)
+    s[11] += turns * 2.0 * math.pi
     # stay inside the static limits, so only the per-tick bounds decide
     s[0:3] = np.clip(s[0:3], -19.0, 19.0)
     s[[3, 4, 5, 13]] = np.clip(s[[3, 4, 5, 13]], -4.9, 4.9)
@@ -275,22 +279,27 @@ def _step_frame(p, ref, n_ticks, fracs, moved):
 
 
 @settings(max_examples=150, deadline=None)
-@given(steps=_STEPS, mission=hs.booleans())
-def test_property_frames_within_the_bounds_of_the_last_accepted_are_used_beyond_are_rejected(steps, mission):
-    """Random walks of frames, each field moved by up to 2x its bound from the last accepted frame (with lost ticks
-    between): the firmware uses exactly the frames the written-out bounds accept and rejects the others, with
-    SENSOR_JUMP, whatever the mode; the reference it keeps is always the last accepted frame."""
+@given(steps=hs.lists(STEPS, min_size=1, max_size=30), mission=hs.booleans(),
+       psi0=hs.sampled_from((0.4, math.pi - 0.05, -math.pi + 0.05)))
+def test_property_frames_within_the_bounds_of_the_last_accepted_are_used_beyond_are_rejected(steps, mission, psi0):
+    """Random walks of frames, each field moved by up to 2x its bound from the last accepted frame (on the bound,
+    just beside it, the heading across +-pi and whole turns on, lost ticks between): the firmware uses exactly the
+    frames the written-out bounds accept and rejects the others, with SENSOR_JUMP, whatever the mode; the
+    reference it keeps is always the last accepted frame."""
     fw, p = _fw(WD_STALE_TICKS=100)
-    out = _mission(fw) if mission else _standby(fw)
     ref = BASE.copy()
+    ref[11] = psi0
+    out = _standby(fw, ref)
+    if mission:
+        assert V.command(fw, "arm")[0] and V.command(fw, "mode", "MISSION")[0]
     n_ticks = 1
     rejects = 0
-    for fresh, fracs, moved in steps:
+    for fresh, fracs, moved, turns in steps:
         if not fresh:
             V.step(fw, ref, False, out)
             n_ticks += 1
             continue
-        s = _step_frame(p, ref, n_ticks, fracs, set(moved))
+        s = _step_frame(p, ref, n_ticks, fracs, set(moved), turns)
         bad = _jump_oracle(p, ref, s, n_ticks)
         V.step(fw, s, True, out)
         assert np.all(np.isfinite(out))
