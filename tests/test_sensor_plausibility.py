@@ -73,6 +73,11 @@ def _fw(target="f64", **params):
                                   models=THESIS_MODELS)
         _CACHE[key] = (V.init(img), p)
     fw, p = _CACHE[key]
+    assert fw.params is p
+    if any(p.get(q.name) != (params[q.name] if q.name in params else q.default) for q in p.defs):
+        p.reset_defaults()                       # a test changed the table: back to what the key says
+        for name, value in params.items():
+            assert p.set(name, value)[0]
     assert V.command(fw, "reset")[0]
     return fw, p
 
@@ -232,6 +237,26 @@ def test_rejected_frames_age_the_reference_like_lost_ones_and_reset_takes_a_new_
     far[8] = 500.0
     V.step(fw, far, True, out)            # the first frame after reset is the new reference
     assert fw.input_rejects == 0 and fw.mode == V.Mode.STANDBY and float(fw.sens[8]) == 500.0
+
+
+@pytest.mark.parametrize("target", ("f64", "c-f32"))
+def test_a_bound_changed_between_ticks_applies_at_the_next_tick(target):
+    """SNS_* per-tick parameters are read like the other thresholds: the next tick after the table changed (the
+    Python shell caches the bounds per age of the reference; a parameter change must not leave them stale)."""
+    fw, p = _fw(target, SNS_VEL_TOL=0.5)         # its own state (this test changes its parameters)
+    out = _mission(fw)
+    s = BASE.copy()
+    for k in range(1, 4):                         # 0.9 ft/s per tick: inside 5 ft/s^2 x 0.1 s + 0.5 ft/s
+        s[0] = BASE[0] + 0.9 * k
+        V.step(fw, s, True, out)
+    assert fw.input_rejects == 0
+    assert fw.params.set("SNS_VEL_TOL", 0.0)[0]
+    s[0] += 0.9                                   # now beyond 0.5 ft/s per tick
+    V.step(fw, s, True, out)
+    assert fw.input_rejects == 1 and fw.faults_latched & JUMP
+    assert fw.params.set("SNS_ACC_MAX", 10.0)[0]  # 1 ft/s per tick: the same frame, now 2 ticks on, is inside
+    V.step(fw, s, True, out)
+    assert fw.input_rejects == 1
 
 
 def test_heading_change_is_taken_the_short_way_round():

@@ -111,6 +111,7 @@ _F_LOSS, _F_STALE, _F_NONFINITE, _F_RANGE, _F_CHANNEL = (int(Fault.SENSOR_LOSS),
                                                          int(Fault.SENSOR_NONFINITE), int(Fault.SENSOR_RANGE),
                                                          int(Fault.CHANNEL))
 _F_JUMP = int(Fault.SENSOR_JUMP)
+_N_SENS = len(SENSOR_FIELDS)
 _NOT_LOSS = ~_F_LOSS
 
 
@@ -249,6 +250,7 @@ class VehicleState:
                               (self.sns_rate,) * 3 + (self.sns_acc, self.sns_angacc)
         self.sns_jtol[...] = (self.sns_vel_tol,) * 3 + (self.sns_rate_tol,) * 3 + (self.sns_pos_tol,) * 2 + (big,) + \
                              (self.sns_att_tol,) * 3 + (self.sns_vel_tol, self.sns_rate_tol)
+        self.sns_jlim_n = 0      # sns_jlim holds the bounds for this many ticks since the last frame (0: none yet)
         self.param_version = self.params.version
         # rebuild parameters differing from the channel images' snapshot
         self.rebuild_pending = bool(np.any(_REBUILD & (v != self._img_vals)))
@@ -330,7 +332,8 @@ def _check_sensors(st, s) -> int:
     np.abs(s, out=st.sns_abs)
     np.less_equal(st.sns_abs, st.sns_lim, out=st.sns_ok)
     z = float(s[8])
-    if not (st.sns_ok.all() and st.sns_zmin <= z <= st.sns_zmax):
+    # (count_nonzero: a fraction of a microsecond, where ndarray.all() costs 1-2 us on 14 elements)
+    if not (np.count_nonzero(st.sns_ok) == _N_SENS and st.sns_zmin <= z <= st.sns_zmax):
         # slow path: which fault (the first failing check, in this order)
         for i in range(14):
             if not math.isfinite(float(s[i])):
@@ -353,16 +356,19 @@ def _check_sensors(st, s) -> int:
     if not st.have_z:
         return 0              # the first frame since boot/reset: accepted as the new reference
     # per-tick bounds against the last accepted frame st.sens, accepted n = z_age + 1 ticks ago
-    dt = st.ts * (st.z_age + 1)
+    n = st.z_age + 1
+    dt = st.ts * n
     if abs((z - st.z_prev) / dt) > st.sns_zdot:          # depth rate by difference (eq. 4-11)
         return _F_JUMP
+    if n != st.sns_jlim_n:                               # bounds for this age (most ticks: as the last tick's)
+        np.multiply(st.sns_jrate, dt, out=st.sns_jlim)
+        np.add(st.sns_jlim, st.sns_jtol, out=st.sns_jlim)
+        st.sns_jlim_n = n
     np.subtract(s, st.sens, out=st.sns_abs)              # float64 - dtype: exact widening, as vehicle.c does
     np.abs(st.sns_abs, out=st.sns_abs)
     st.sns_abs[11] = abs(wrap_pi(float(s[11]) - float(st.sens[11])))     # heading: the short way round
-    np.multiply(st.sns_jrate, dt, out=st.sns_jlim)
-    np.add(st.sns_jlim, st.sns_jtol, out=st.sns_jlim)
     np.less_equal(st.sns_abs, st.sns_jlim, out=st.sns_ok)
-    return 0 if st.sns_ok.all() else _F_JUMP
+    return 0 if np.count_nonzero(st.sns_ok) == _N_SENS else _F_JUMP
 
 
 def _track(c, y, u_applied, chm=dac) -> None:
