@@ -99,16 +99,19 @@ PARAMS = (
     _p("WD_RECOV_TICKS", "ticks", 1, 1000, 10, "consecutive good frames that clear a sensor fault"),
     _p("WD_RESUME", "bool", 0, 1, 0, "after a sensor fault clears: 1 resume MISSION, 0 go to STANDBY"),
     # sensor plausibility (out of range -> frame rejected)
-    _p("SNS_SPEED_MAX", "ft/s", 1.0, 100.0, 20.0, "largest plausible |u|, |v|, |w|"),
-    _p("SNS_RATE_MAX", "rad/s", 0.1, 20.0, 5.0, "largest plausible |p|, |q|, |r|, |psi_dot|"),
+    _p("SNS_SPEED_MAX", "ft/s", 1.0, 100.0, 20.0, "largest plausible |u|, |v|, |w| (and rate of x, y per tick)"),
+    _p("SNS_RATE_MAX", "rad/s", 0.1, 20.0, 5.0,
+       "largest plausible |p|, |q|, |r|, |psi_dot| (and attitude rate per tick)"),
     _p("SNS_POS_MAX", "ft", 100.0, 1e7, 1e5, "largest plausible |x|, |y|"),
     _p("SNS_DEPTH_MIN", "ft", -100.0, 0.0, -10.0, "smallest plausible depth z (above the surface)"),
     _p("SNS_DEPTH_MAX", "ft", 10.0, 20000.0, 1000.0, "largest plausible depth z"),
     _p("SNS_TILT_MAX", "rad", 0.1, 1.55, 1.4, "largest plausible |roll|, |pitch|"),
-    _p("SNS_ZDOT_MAX", "ft/s", 0.5, 100.0, 20.0, "largest plausible |z_dot|"),
+    _p("SNS_ZDOT_MAX", "ft/s", 0.5, 100.0, 20.0, "largest plausible |z_dot|, measured and by depth difference"),
     # sensor plausibility per tick (a change from the last accepted frame beyond rate * n Ts + tolerance -> frame
     # rejected, SENSOR_JUMP); the NPS AUV's envelope under bang-bang surfaces and shaft at Ts = 0.1 s: 0.6 ft/s^2,
-    # 0.45 rad/s^2, 3.4 ft/s, 0.3 rad/s; the tolerances cover sensor noise and quantization per frame
+    # 0.45 rad/s^2, 3.4 ft/s, 0.3 rad/s; the tolerances cover sensor noise and quantization per frame. Measured
+    # on the 300 s thesis missions: the largest change is 0.11 of its bound, 0.39 with sensor noise (0.05 ft/s,
+    # 0.005 rad/s, 0.5 ft, 0.005 rad), 0.85 with twice that noise (tests/test_sensor_plausibility.py)
     _p("SNS_ACC_MAX", "ft/s^2", 0.1, 1000.0, 5.0, "largest plausible change rate of u, v, w and z_dot"),
     _p("SNS_ANGACC_MAX", "rad/s^2", 0.01, 1000.0, 2.0, "largest plausible change rate of p, q, r and psi_dot"),
     _p("SNS_VEL_TOL", "ft/s", 0.0, 100.0, 0.5, "per-frame tolerance (noise) on a change of u, v, w, z_dot"),
