@@ -97,10 +97,10 @@ def test_packing_bit_exact_with_cantools(group):
         for lay, m, a in zip(tx.layouts, msgs, alive):
             cm = db.get_message_by_frame_id(lay.frame_id)
             d = {"crc8": m.data[0], "alive": a, "tick12": tick % 4096}
+            if lay.session_sig is not None:
+                d["session"] = tx.session
             for s in lay.signals:
-                if s.name == "sync_tick":
-                    d[s.name] = tick
-                elif s.name == "fw_tick_hi":
+                if s.name in ("sync_tick_hi", "fw_tick_hi"):
                     d[s.name] = tick >> 12
                 else:
                     d[s.name] = values[s.field_index]
@@ -110,7 +110,7 @@ def test_packing_bit_exact_with_cantools(group):
             assert rx.feed(m) == Reason.ACCEPTED
             for s in lay.signals:
                 got = rx.values[group][s.field_index]
-                if s.name == "fw_tick_hi":
+                if s.name in ("sync_tick_hi", "fw_tick_hi"):
                     assert got == tick
                 else:
                     assert got == dec[s.name], (lay.name, s.name)
@@ -222,13 +222,14 @@ def test_every_rejection_reason_counted():
     # stale tick: older than the expected tick (fresh counter)
     rx.expect(105)
     assert rx.feed(tx.encode(y, 104)[0]) == Reason.STALE_TICK
-    # out of range: raw value outside [min|max] with a good CRC; inconsistent sync tick
+    # out of range: raw value outside [min|max] with a good CRC (HIL_SYNC's tick is tick12 + 4096 * sync_tick_hi:
+    # it cannot be inconsistent any more)
     assert rx.feed(_craft("SENS_X", {"x_ft": 60000.0}, tick12=105)) == Reason.OUT_OF_RANGE
-    assert rx.feed(_craft("HIL_SYNC", {"sync_tick": 106}, tick12=107)) == Reason.OUT_OF_RANGE
+    assert rx.feed(_craft("SENS_Y", {"y_ft": -60000.0}, tick12=107)) == Reason.OUT_OF_RANGE
     counts = rx.counts_dict()
     assert counts == {"accepted": 3, "unknown_id": 3, "bad_frame": 3, "bad_length": 1,
                       "bad_crc": 1, "out_of_range": 2, "stale_tick": 1, "repeated_counter": 1,
-                      "skipped_counter": 1}
+                      "skipped_counter": 1, "conflict": 0, "session": 0, "auth": 0}
     assert rx.rejected == 13 and rx.accepted == 3 and rx.count("bad_crc") == 1
     assert rx.count(Reason.STALE_TICK) == 1
 

@@ -135,8 +135,12 @@ def test_crc8_detects_every_2_bit_error_on_every_frame():
     exhaustive check of every 2-bit error finds none undetected; the same check on a 48-byte frame finds some."""
     from hil_bridge.can.e2e import e2e_crc
 
-    lengths = {m.name: m.length for m in load_database().messages}
+    msgs = load_database().messages
+    lengths = {m.name: m.length for m in msgs if "secoc_mac" not in [s.name for s in m.signals]}
     assert max(lengths.values()) == 24 and all(16 + 8 * (n - 1) + 8 <= 255 for n in lengths.values())
+    # the longer frames (32, 48 bytes: the secoc set) carry a 64-bit MAC over every byte: integrity is the MAC's
+    secoc = {m.name: m.length for m in msgs if m.name not in lengths}
+    assert secoc and all(n > 24 or name == "HIL_SYNC_A" for name, n in secoc.items())
     rng = np.random.default_rng(5)
 
     def undetected(n, data_id=23312):

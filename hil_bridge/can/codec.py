@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import enum
 import functools
+import hmac
 import math
 import struct
 from pathlib import Path
@@ -64,7 +65,7 @@ import can
 import cantools
 import numpy as np
 
-from .e2e import TICK_BITS, TICK_MOD, e2e_crc, tick_delta
+from .e2e import ALIVE_MOD, TICK_BITS, TICK_MOD, e2e_crc, tick_delta
 
 __all__ = [
     "DBC_PATH",
@@ -119,6 +120,9 @@ class Reason(enum.IntEnum):
     STALE_TICK = 6
     REPEATED_COUNTER = 7
     SKIPPED_COUNTER = 8
+    CONFLICT = 9
+    SESSION = 10
+    AUTH = 11
 
 
 REASONS = tuple(r.name.lower() for r in Reason)
@@ -134,7 +138,7 @@ SYNC_FIELDS = ("tick", "reset", "run")
 
 # field -> (message name, signal name); the signal names are the DBC's, the order is the interface's.
 _GROUP_MAP = {
-    "sync": {"tick": ("HIL_SYNC", "sync_tick"), "reset": ("HIL_SYNC", "sync_reset"),
+    "sync": {"tick": ("HIL_SYNC", "sync_tick_hi"), "reset": ("HIL_SYNC", "sync_reset"),
              "run": ("HIL_SYNC", "sync_run")},
     "sensor": {f: (m, f) for m, fs in (
         ("SENS_UV", ("u_fps", "v_fps")), ("SENS_W_ZDOT", ("w_fps", "zdot_fps")),
@@ -158,17 +162,28 @@ _GROUP_MAP_FD = dict(_GROUP_MAP,
                              for f in SENSOR_FIELDS},
                      actuator={f: ("ACT_ALL", f) for f in ACTUATOR_FIELDS},
                      status={f: ("FW_STATE", sig) for f, (_, sig) in _GROUP_MAP["status"].items()})
+# the secoc frame set (--can-auth): the fd frames with a freshness counter and a truncated MAC (``*_A`` messages)
+_GROUP_MAP_SECOC = {g: {f: (f"{m}_A", sig) for f, (m, sig) in fm.items()} for g, fm in _GROUP_MAP_FD.items()}
 #: frame sets: ``classic`` (8-byte frames; THETA_* excepted) and ``fd`` (one CAN FD frame per group)
 FRAME_SETS = ("classic", "fd")
-_GROUP_MAPS = {"classic": _GROUP_MAP, "fd": _GROUP_MAP_FD}
+#: the authenticated frame set (SecOC style, :mod:`hil_bridge.can.secoc`): the nodes use it with ``--can-auth``
+AUTH_FRAMES = "secoc"
+_GROUP_MAPS = {"classic": _GROUP_MAP, "fd": _GROUP_MAP_FD, AUTH_FRAMES: _GROUP_MAP_SECOC}
+#: groups sent exactly once per tick per frame ID: a second, different frame of one tick is a conflict
+#: (status and theta are not: the firmware's start-up hello repeats the status frames of tick 0)
+ONCE_PER_TICK = frozenset(("sync", "sensor", "actuator"))
 GROUP_FIELDS = {"sync": SYNC_FIELDS, "sensor": SENSOR_FIELDS, "actuator": ACTUATOR_FIELDS,
                 "status": STATUS_FIELDS, "theta": THETA_FIELDS}
 FIRMWARE_RX_GROUPS = ("sync", "sensor")
 PLANT_RX_GROUPS = ("actuator", "status", "theta")
 
 _HEADER = ("crc8", "alive", "tick12")
+# link-level signals, not vector fields: the plant's session id (HIL_SYNC*), the firmware's boot nonce
+# (FW_STATE_A), the SecOC freshness counter and MAC (*_A)
+_EXTRA = ("session", "fw_nonce", "secoc_fv", "secoc_mac")
 _KIND_INT, _KIND_FLOAT, _KIND_TICK_FULL, _KIND_TICK_HI = range(4)
-_SPECIAL_KIND = {"sync_tick": _KIND_TICK_FULL, "fw_tick_hi": _KIND_TICK_HI}
+# sync_tick_hi makes the frame's full tick (hi * 4096 + tick12); fw_tick_hi is a value only
+_SPECIAL_KIND = {"sync_tick_hi": _KIND_TICK_FULL, "fw_tick_hi": _KIND_TICK_HI}
 _ANGLES = frozenset(("phi_rad", "theta_rad", "psi_rad"))  # wrapped to [-pi, pi] before encoding
 _TAU = 2.0 * math.pi
 _F32 = struct.Struct("<f")
@@ -268,9 +283,20 @@ class FrameLayout:
             s = sigs.get(name)
             if s is None or s.start != start or s.length != length or s.is_signed:
                 raise ValueError(f"{message.name}: E2E header signal {name} missing or misplaced")
-        self.signals = tuple(SignalLayout(s) for s in message.signals if s.name not in _HEADER)
+        self.signals = tuple(SignalLayout(s) for s in message.signals if s.name not in _HEADER + _EXTRA)
+        extra = {s.name: SignalLayout(s) for s in message.signals if s.name in _EXTRA}
+        self.session_sig = extra.get("session")
+        self.nonce_sig = extra.get("fw_nonce")
+        fv, mac = extra.get("secoc_fv"), extra.get("secoc_mac")
+        #: SecOC-authenticated frame: freshness counter bytes L-12..L-9, MAC bytes L-8..L-1
+        self.auth = mac is not None
+        if (fv is None) != (mac is None) or (self.auth and not (
+                mac.start == 8 * (self.length - 8) and mac.length == 64 and fv.start == 8 * (self.length - 12)
+                and fv.length == 32)):
+            raise ValueError(f"{message.name}: secoc_fv/secoc_mac must be the last 4 + 8 bytes of the frame")
         self.group = None
         self.index_in_group = -1
+        self.once_per_tick = False
 
 
 @functools.lru_cache(maxsize=4)
@@ -326,6 +352,7 @@ def group_layouts(group, path=DBC_PATH, frames="classic"):
         if msg_name not in by_name:
             lay = FrameLayout(db.get_message_by_name(msg_name))
             lay.group = group
+            lay.once_per_tick = group in ONCE_PER_TICK
             lay.index_in_group = len(frames)
             by_name[msg_name] = lay
             frames.append(lay)
@@ -385,12 +412,22 @@ def _pack_frame(lay, values, tick, alive, tx):
                     if tx is not None:
                         tx.saturated += 1
                 r = _U32.unpack(_F32.pack(v))[0]
-        elif kind == _KIND_TICK_FULL:
-            r = tick & s.mask
-        else:  # _KIND_TICK_HI
+        else:  # _KIND_TICK_FULL, _KIND_TICK_HI: tick >> 12 (tick12 is in the header)
             r = (tick >> TICK_BITS) & s.mask
         raw |= (r & s.mask) << s.start
-    data = bytearray(raw.to_bytes(lay.length, "little"))
+    if lay.session_sig is not None:
+        raw |= (tx.session if tx is not None else 0) << lay.session_sig.start
+    if lay.auth:
+        ctx = tx.auth
+        if lay.nonce_sig is not None:
+            raw |= (ctx.nonce or 0) << lay.nonce_sig.start
+        raw |= ctx.next_fv(lay.frame_id) << (8 * (lay.length - 12))
+        data = bytearray(raw.to_bytes(lay.length, "little"))
+        n = lay.length - 8
+        # S and N as this node knows them (0 while unbound: the firmware's hello before a session)
+        data[n:] = ctx.mac(lay.data_id, ctx.session or 0, ctx.nonce or 0, data[1:n])
+    else:
+        data = bytearray(raw.to_bytes(lay.length, "little"))
     data[0] = e2e_crc(lay.data_id, data)
     return data
 
@@ -404,8 +441,13 @@ class Transmitter:
         ``"sensor"``, ``"actuator"``, ``"status"``, ``"theta"`` or ``"sync"``.
     dbc_path : str or pathlib.Path, optional
         DBC file.
-    frames : {"classic", "fd"}, optional
-        Frame set.
+    frames : {"classic", "fd", "secoc"}, optional
+        Frame set (``secoc``: the authenticated frames, ``auth`` required).
+    session : int, optional
+        Session id carried in HIL_SYNC (masked to the signal's width); default ``auth.session``, else a fresh
+        random one (``os.urandom``).
+    auth : hil_bridge.can.secoc.SecocContext, optional
+        Key, S, N and freshness counters for the ``secoc`` frames.
 
     Notes
     -----
@@ -413,11 +455,22 @@ class Transmitter:
     (python-can's interfaces copy or serialise on ``send``); copy them if you keep them.
     """
 
-    def __init__(self, group, dbc_path=DBC_PATH, frames="classic"):
+    def __init__(self, group, dbc_path=DBC_PATH, frames="classic", session=None, auth=None):
         self.group = group
         self.frames = check_frames(frames)
         self.fields = GROUP_FIELDS[group]
         self.layouts = group_layouts(group, dbc_path, frames)
+        self.auth = auth
+        if auth is None and any(lay.auth for lay in self.layouts):
+            raise ValueError(f"frame set {frames!r} is authenticated: a SecOC context (key) is needed")
+        self.session = 0
+        for lay in self.layouts:
+            if lay.session_sig is not None:
+                from .secoc import random_id
+                if session is None:
+                    session = auth.session if auth is not None and auth.session else random_id(
+                        lay.session_sig.length)
+                self.session = int(session) & lay.session_sig.mask
         self.alive = [0] * len(self.layouts)
         self.saturated = 0
         self.non_finite = 0
@@ -542,8 +595,10 @@ class Receiver:
         Largest accepted alive-counter step (1: every lost frame rejects the next one).
     dbc_path : str or pathlib.Path, optional
         DBC file.
-    frames : {"classic", "fd"}, optional
-        Frame set; frames of the other set are ``unknown_id``.
+    frames : {"classic", "fd", "secoc"}, optional
+        Frame set; frames of the other sets are ``unknown_id``.
+    auth : hil_bridge.can.secoc.SecocContext, optional
+        Key, S, N and freshness state for the ``secoc`` frames (required there).
 
     Attributes
     ----------
@@ -557,11 +612,19 @@ class Receiver:
         Per group, frames older than this tick are ``stale_tick``; set with :meth:`expect`.
     resets : int
         Number of accepted HIL_SYNC reset frames.
+    session : int or None
+        Session id bound by the first accepted HIL_SYNC reset (start); HIL_SYNC of any other session is
+        then ``session``.
+    conflicts : dict[str, int]
+        ``conflict`` rejections per group (a second sender on one of its IDs).
+    last_conflict : tuple or None
+        (frame ID, full tick) of the latest conflict.
     """
 
-    def __init__(self, groups, out=None, max_counter_step=1, dbc_path=DBC_PATH, frames="classic"):
+    def __init__(self, groups, out=None, max_counter_step=1, dbc_path=DBC_PATH, frames="classic", auth=None):
         self.groups = tuple(groups)
         self.frames = check_frames(frames)
+        self.auth = auth
         self.max_counter_step = int(max_counter_step)
         self.values = {}
         self.frame_ticks = {}
@@ -578,13 +641,19 @@ class Receiver:
             lays = group_layouts(g, dbc_path, frames)
             self.frame_ticks[g] = np.full(len(lays), -1, dtype=np.int64)
             for lay in lays:
-                # per-ID slot: layout, destination, tick array, scratch, [last alive, last tick]
+                if lay.auth and auth is None:
+                    raise ValueError(f"frame set {frames!r} is authenticated: a SecOC context (key) is needed")
+                # per-ID slot: layout, destination, tick array, scratch, [last alive, last tick,
+                # last content (frame bits 12.., alive and CRC excluded)]
                 self._by_id[lay.frame_id] = [lay, arr, self.frame_ticks[g],
-                                             [0.0] * len(lay.signals), None, None]
+                                             [0.0] * len(lay.signals), None, None, None]
         self.counts = np.zeros(len(Reason), dtype=np.int64)
         self.expected = dict.fromkeys(self.groups)
         self.resets = 0
         self.last_reason = Reason.ACCEPTED
+        self.session = None
+        self.conflicts = dict.fromkeys(self.groups, 0)
+        self.last_conflict = None
 
     # -- counters -------------------------------------------------------------------------------
     @property
@@ -649,7 +718,7 @@ class Receiver:
             New expected tick of every group.
         """
         for slot in self._by_id.values():
-            slot[4] = slot[5] = None
+            slot[4] = slot[5] = slot[6] = None
         for ft in self.frame_ticks.values():
             ft[:] = -1
         self.expect(expected_tick)
@@ -740,6 +809,8 @@ class Receiver:
                 return self._reject(Reason.BAD_LENGTH)
             if data[0] != e2e_crc(lay.data_id, data):
                 return self._reject(Reason.BAD_CRC)
+            if lay.auth and not self._verify(lay, data):
+                return self._reject(Reason.AUTH)
             raw = int.from_bytes(data, "little")
             alive = (raw >> 8) & 15
             tick12 = (raw >> 12) & (TICK_MOD - 1)
@@ -764,11 +835,9 @@ class Receiver:
                     scratch[j] = r * s.scale + s.offset
                     if s.name == "sync_reset" and r == 1:
                         reset = True
-                elif kind == _KIND_TICK_FULL:
-                    if r & (TICK_MOD - 1) != tick12:
-                        ok = False
-                    full_tick = r
-                    scratch[j] = float(r)
+                elif kind == _KIND_TICK_FULL:  # HIL_SYNC: the frame names its full tick
+                    full_tick = (r << TICK_BITS) | tick12
+                    scratch[j] = float(full_tick)
                 else:  # tick hi
                     scratch[j] = float((r << TICK_BITS) | tick12)
             last_alive, last_tick = slot[4], slot[5]
@@ -778,9 +847,24 @@ class Receiver:
                 if ref is None:
                     ref = last_tick if last_tick is not None else tick12
                 full_tick = ref + tick_delta(tick12, ref)
+            sig = lay.session_sig
+            if sig is not None and self.session is not None and (raw >> sig.start) & sig.mask != self.session:
+                return self._reject(Reason.SESSION)      # HIL_SYNC of another plant session
+            sig = lay.nonce_sig
+            if sig is not None and self.auth.nonce is not None and (raw >> sig.start) & sig.mask != self.auth.nonce:
+                return self._reject(Reason.SESSION)      # status of another firmware boot
+            content = raw >> 12
+            if last_tick is not None and content != slot[6] and (
+                    (alive == last_alive and -ALIVE_MOD < full_tick - last_tick < ALIVE_MOD)
+                    or (full_tick == last_tick and lay.once_per_tick)):
+                # one sender never sends two different frames with one alive counter, nor two different
+                # frames of one tick on a once-per-tick ID: a second sender on this ID
+                self.conflicts[lay.group] += 1
+                self.last_conflict = (lay.frame_id, full_tick)
+                return self._reject(Reason.CONFLICT)
             if not ok:
                 # authentic (CRC good) but unusable: keep the sequence moving
-                slot[4], slot[5] = alive, full_tick
+                slot[4], slot[5], slot[6] = alive, full_tick, content
                 return self._reject(Reason.OUT_OF_RANGE)
             if reset:
                 self.reset(expected_tick=full_tick)
@@ -794,9 +878,15 @@ class Receiver:
                     if step == 0:
                         return self._reject(Reason.REPEATED_COUNTER)
                     if step > self.max_counter_step:
-                        slot[4], slot[5] = alive, full_tick
+                        slot[4], slot[5], slot[6] = alive, full_tick, content
                         return self._reject(Reason.SKIPPED_COUNTER)
-            slot[4], slot[5] = alive, full_tick
+            slot[4], slot[5], slot[6] = alive, full_tick, content
+            if reset and self.session is None and lay.session_sig is not None:
+                self.session = (raw >> lay.session_sig.start) & lay.session_sig.mask   # bound: the first start
+                if self.auth is not None:
+                    self.auth.session = self.session
+            elif lay.nonce_sig is not None and self.auth.nonce is None:
+                self.auth.nonce = (raw >> lay.nonce_sig.start) & lay.nonce_sig.mask  # the firmware's boot
             dest = slot[1]
             for j, s in enumerate(lay.signals):
                 dest[s.field_index] = scratch[j]
@@ -806,6 +896,32 @@ class Receiver:
             return Reason.ACCEPTED
         except Exception:  # never raise on wire data
             return self._reject(Reason.BAD_FRAME)
+
+    def _verify(self, lay, data):
+        """SecOC check of an authenticated frame (:mod:`hil_bridge.can.secoc`): MAC, then freshness."""
+        ctx = self.auth
+        n = len(data) - 8
+        covered = data[1:n]
+        mac = bytes(data[n:])
+        if lay.session_sig is not None:      # HIL_SYNC_A: its own S (the start binds it), this firmware's N
+            sig = lay.session_sig
+            s_id, n_id = (int.from_bytes(data, "little") >> sig.start) & sig.mask, ctx.nonce or 0
+        elif lay.nonce_sig is not None:      # FW_STATE_A: its own N, this plant's S
+            sig = lay.nonce_sig
+            s_id, n_id = ctx.session or 0, (int.from_bytes(data, "little") >> sig.start) & sig.mask
+        else:
+            s_id, n_id = ctx.session or 0, ctx.nonce or 0
+        ok = hmac.compare_digest(ctx.mac(lay.data_id, s_id, n_id, covered), mac)
+        if not ok and lay.nonce_sig is not None and s_id:
+            # the firmware's hello frames before it bound a session are MAC'd with S = 0
+            ok = hmac.compare_digest(ctx.mac(lay.data_id, 0, n_id, covered), mac)
+        if not ok:
+            return False
+        fv = int.from_bytes(data[n - 4:n], "little")
+        if fv <= ctx.rx_fv.get(lay.frame_id, 0):
+            return False                     # not fresh: a replay (or a saturated counter)
+        ctx.rx_fv[lay.frame_id] = fv
+        return True
 
     def drain(self, bus, timeout=0.0, max_frames=10000):
         """Feed every frame waiting on ``bus`` (first wait up to ``timeout`` s, then no wait).

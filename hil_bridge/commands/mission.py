@@ -61,8 +61,9 @@ def add_parser(p) -> None:
                    help="realtime K times faster than the wall clock (default 1)")
     p.add_argument("--can-interface", metavar="NAME", help="python-can interface (default: python-can config, else auto)")
     p.add_argument("--can-channel", metavar="CH", help="python-can channel")
-    from hil_bridge.nodes.common import add_can_frames_argument
+    from hil_bridge.nodes.common import add_can_auth_argument, add_can_frames_argument
     add_can_frames_argument(p)
+    add_can_auth_argument(p)
     p.add_argument("--models", choices=("identified", "thesis"), default="identified",
                    help="initial channel models: identified on the plant (bow = -stern) or the thesis's fits")
     from hil_bridge.nodes.common import add_gcs_arguments
@@ -89,7 +90,7 @@ def _run_nodes(args) -> int:
                                 can_frames=args.can_frames, models=args.models,
                                 params={k: v for k, v in overrides.items() if v is not None}, progress=not args.json,
                                 mavlink=args.mavlink, signing_key=args.signing_key, home=args.home,
-                                param_file=args.param_file)
+                                param_file=args.param_file, can_auth=args.can_auth)
     if args.plot:
         import shutil
         src = os.path.join(out_dir, "mission.png")
@@ -185,6 +186,8 @@ def run(args) -> int:
         raise ValueError("--sync realtime needs --link can or --link mavlink")
     if args.link != "can" and (args.can_interface or args.can_channel or args.can_frames):
         raise ValueError("--can-interface, --can-channel and --can-frames need --link can")
+    if args.link != "can" and args.can_auth:
+        raise ValueError("--can-auth needs --link can")
     from hil_bridge.nodes.common import gcs_options
     gcs = gcs_options(args.mavlink, args.signing_key, args.home, args.param_file)   # checks the flags
     n_ticks = int(round(args.duration / args.ts)) + 1

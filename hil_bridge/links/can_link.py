@@ -28,6 +28,19 @@ plant is silent: the firmware's own watchdog clock keeps ticking, so it reaches 
 Realtime uses the same frames; the plant sends on its wall-clock timer (period Ts / time scale) and
 applies whatever actuator frames of tick k arrived before the next period starts.
 
+Sessions: the plant draws a random session id at start (``os.urandom``) and carries it in every HIL_SYNC;
+the firmware binds to the session of the first accepted start (reset = 1) and rejects HIL_SYNC of any other
+session (reason ``session``); it counts as started, and honours a stop, only once bound.
+
+Conflicts: a second sender on one frame ID (:class:`~hil_bridge.can.codec.Receiver`, reason ``conflict``:
+a different frame with the same alive counter, or a different frame of one tick on a once-per-tick ID) and a
+HIL_SYNC of another session are what :meth:`FirmwareCanEndpoint.link_conflicts` counts; the firmware node turns
+them into the vehicle's LINK_CONFLICT fault (FAILSAFE), the plant node ends the run on an actuator conflict.
+
+Authentication (``auth_key``, ``--can-auth``): both ends use the ``secoc`` frame set (the fd frames with a
+freshness counter and a truncated HMAC-SHA256, :mod:`hil_bridge.can.secoc`); a frame without a valid MAC or
+with an old freshness counter is rejected as ``auth`` before anything else looks at it.
+
 Bus errors (hub gone, socket closed) raise :class:`BusLost` with a one-line reason.
 """
 from __future__ import annotations
@@ -36,7 +49,7 @@ import time
 
 import numpy as np
 
-from hil_bridge.can.codec import Transmitter, firmware_receiver, group_layouts, plant_receiver, Reason
+from hil_bridge.can.codec import AUTH_FRAMES, Reason, Transmitter, firmware_receiver, group_layouts, plant_receiver
 
 __all__ = ["BusLost", "PlantCanEndpoint", "FirmwareCanEndpoint", "CanLink", "frame_bits_worst", "bus_load",
            "status_every", "cycle_ticks", "CLASSIC_FRAMES_PER_S", "SYNC_ID"]
@@ -147,6 +160,16 @@ def bus_load(traffic: dict, seconds: float) -> dict:
                            "stuffing (20-byte theta frame = 272 bits = 2.0 classic 8-byte frames)"}
 
 
+def _auth(auth_key, role, frames):
+    """(frame set, SecOC context or None) of an endpoint: the secoc set when keyed (only on top of fd)."""
+    if auth_key is None:
+        return frames, None
+    from hil_bridge.can.secoc import SecocContext
+    if frames not in ("fd", AUTH_FRAMES):
+        raise ValueError(f"CAN authentication uses the fd frames (secoc set), not {frames!r}")
+    return AUTH_FRAMES, SecocContext(auth_key, role)
+
+
 class _Endpoint:
     def __init__(self, bus, log=None, clock=time.time):
         import can
@@ -209,23 +232,29 @@ class PlantCanEndpoint(_Endpoint):
         Every frame sent and received is logged (``T``/``R``).
     frames : {"classic", "fd"}, optional
         Frame set (:data:`hil_bridge.can.codec.FRAME_SETS`), the same on both ends.
+    auth_key : bytes, optional
+        SecOC key (:func:`hil_bridge.can.secoc.load_key`): the authenticated ``secoc`` frame set (``frames`` fd).
 
     Attributes
     ----------
     rx : hil_bridge.can.codec.Receiver
         Plant receiver; ``rx.values["actuator"]`` is the actuator vector to apply (last accepted).
+    session : int
+        This plant's session id (random, carried in HIL_SYNC).
     t_sensors_sent : float
         ``perf_counter`` time the last sensor frame was handed to the bus.
     t_actuators_done : float
         ``perf_counter`` time the actuator group of the waited tick became complete.
     """
 
-    def __init__(self, bus, log=None, frames: str = "classic"):
+    def __init__(self, bus, log=None, frames: str = "classic", auth_key=None):
         super().__init__(bus, log)
+        frames, self.auth = _auth(auth_key, "plant", frames)
         self.frames = frames
-        self.tx_sync = Transmitter("sync", frames=frames)
-        self.tx_sensor = Transmitter("sensor", frames=frames)
-        self.rx = plant_receiver(frames=frames)
+        self.tx_sync = Transmitter("sync", frames=frames, auth=self.auth)   # draws the session id
+        self.session = self.tx_sync.session
+        self.tx_sensor = Transmitter("sensor", frames=frames, auth=self.auth)
+        self.rx = plant_receiver(frames=frames, auth=self.auth)
         self.actuators = self.rx.values["actuator"]
         self.status = self.rx.values["status"]
         self.theta = self.rx.values["theta"]
@@ -326,29 +355,34 @@ class FirmwareCanEndpoint(_Endpoint):
         Log of every frame sent and received.
     frames : {"classic", "fd"}, optional
         Frame set, the same on both ends.
+    auth_key : bytes, optional
+        SecOC key: the authenticated ``secoc`` frame set (``frames`` fd).
 
     Attributes
     ----------
     rx : hil_bridge.can.codec.Receiver
-        Firmware receiver (its counters are the firmware's rejected-frame counters by reason).
+        Firmware receiver (its counters are the firmware's rejected-frame counters by reason; ``rx.session`` is
+        the bound plant session).
     sensors : numpy.ndarray
         (14,) sensor vector of the last accepted frames (decoded values).
     sync_tick : int
         Tick of the last accepted HIL_SYNC (-1 before the first).
     stopped : bool
-        An accepted HIL_SYNC said run = 0.
+        An accepted HIL_SYNC of the bound session said run = 0.
     last_wait_silent : bool
         The last :meth:`wait_sensors` accepted no frame and the plant was not ahead of the firmware (the plant
         said nothing; a late firmware skipping ticks the plant already left is not silence).
     """
 
-    def __init__(self, bus, log=None, frames: str = "classic"):
+    def __init__(self, bus, log=None, frames: str = "classic", auth_key=None):
         super().__init__(bus, log)
+        frames, self.auth = _auth(auth_key, "firmware", frames)
         self.frames = frames
-        self.tx_act = Transmitter("actuator", frames=frames)
-        self.tx_status = Transmitter("status", frames=frames)
-        self.tx_theta = Transmitter("theta", frames=frames)
-        self.rx = firmware_receiver(frames=frames)
+        self.sync_id = group_layouts("sync", frames=frames)[0].frame_id
+        self.tx_act = Transmitter("actuator", frames=frames, auth=self.auth)
+        self.tx_status = Transmitter("status", frames=frames, auth=self.auth)
+        self.tx_theta = Transmitter("theta", frames=frames, auth=self.auth)
+        self.rx = firmware_receiver(frames=frames, auth=self.auth)
         self.sensors = self.rx.values["sensor"]
         self._syncv = self.rx.values["sync"]
         self._status = np.zeros(5)
@@ -365,13 +399,19 @@ class FirmwareCanEndpoint(_Endpoint):
         t = time.perf_counter()
         r = self.rx.feed(msg)
         self.feed_s += time.perf_counter() - t
-        if r == Reason.ACCEPTED and msg.arbitration_id == SYNC_ID and not msg.is_extended_id:
+        if r == Reason.ACCEPTED and msg.arbitration_id == self.sync_id and not msg.is_extended_id \
+                and self.rx.session is not None:      # only the bound session's HIL_SYNC start, steer or stop
             self.sync_tick = int(self._syncv[0])
             self.t_sync = time.perf_counter()
             self.started = True
             if self._syncv[2] < 0.5:
                 self.stopped = True
         return r
+
+    def link_conflicts(self) -> int:
+        """Frames that show a second sender: ``conflict`` and ``session`` rejections (never decreases)."""
+        c = self.rx.counts
+        return int(c[Reason.CONFLICT] + c[Reason.SESSION])
 
     def _status_frames(self, tick: int, mode: int, fault_bits: int, overflow: int):
         """The encoded status frames of ``tick`` (FW_STATUS + FW_COUNTERS, or FW_STATE); rejected count from the rx."""
@@ -448,7 +488,7 @@ class FirmwareCanEndpoint(_Endpoint):
             if rem <= 0:
                 break
             msg = self._recv(min(rem, 0.1))
-            if msg is not None and self._feed(msg) == Reason.ACCEPTED and msg.arbitration_id == SYNC_ID:
+            if msg is not None and self._feed(msg) == Reason.ACCEPTED and msg.arbitration_id == self.sync_id:
                 if self.sync_tick == tick:
                     deadline = min(deadline, self.t_sync + sensor_wait_s)
                 elif self.sync_tick > tick:
@@ -487,14 +527,16 @@ class CanLink:
         :meth:`close` shuts the buses down.
     frames : {"classic", "fd"}, optional
         Frame set of both ends.
+    auth_key : bytes, optional
+        SecOC key of both ends (the ``secoc`` frame set; ``frames`` fd).
     """
 
     name = "can"
 
     def __init__(self, plant_bus, firmware_bus, timeout_s: float = 2.0, owns_buses: bool = True,
-                 frames: str = "classic"):
-        self.plant = PlantCanEndpoint(plant_bus, frames=frames)
-        self.firmware = FirmwareCanEndpoint(firmware_bus, frames=frames)
+                 frames: str = "classic", auth_key=None):
+        self.plant = PlantCanEndpoint(plant_bus, frames=frames, auth_key=auth_key)
+        self.firmware = FirmwareCanEndpoint(firmware_bus, frames=frames, auth_key=auth_key)
         self.timeout_s = float(timeout_s)
         self.owns = owns_buses
         self._buses = (plant_bus, firmware_bus)

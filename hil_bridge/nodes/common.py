@@ -61,6 +61,7 @@ class NodeConfig:
     can_interface: str | None = None
     can_channel: str | None = None
     can_frames: str = DEFAULT_CAN_FRAMES
+    can_auth: str | None = None
     target: str = "f64"
     models: str = "identified"
     params: dict = field(default_factory=dict)
@@ -129,10 +130,20 @@ class NodeConfig:
             raise ValueError(f"--can-frames must be one of {', '.join(FRAME_SETS)}, not {self.can_frames!r}")
         if self.link not in NODE_LINKS:
             raise ValueError(f"--link must be one of {', '.join(NODE_LINKS)}, not {self.link!r}")
+        self.can_auth_key()
         if not (isinstance(self.hil_port, int) and 1 <= self.hil_port <= 65535):
             raise ValueError(f"--hil-port must be a UDP port 1..65535, got {self.hil_port!r}")
         gcs_options(self.mavlink, self.signing_key, self.home, self.param_file)
         return self
+
+    def can_auth_key(self):
+        """The ``--can-auth`` key (32 bytes) or None; ValueError (one line) for a bad key file or link."""
+        if not self.can_auth:
+            return None
+        if self.link != "can" or self.can_frames != "fd":
+            raise ValueError("--can-auth needs --link can and the fd frame set (the authenticated frames are CAN FD)")
+        from hil_bridge.can.secoc import load_key
+        return load_key(self.can_auth)
 
     def to_json(self) -> str:
         return json.dumps(asdict(self))
@@ -268,6 +279,14 @@ def add_can_frames_argument(p) -> None:
                         "or classic (8 sensor, 3 actuator, 2 status 8-byte frames); the same signals and scaling")
 
 
+def add_can_auth_argument(p) -> None:
+    """``--can-auth KEYFILE`` (the mission command and both nodes; both nodes need the same key)."""
+    p.add_argument("--can-auth", metavar="KEYFILE", default=None,
+                   help="authenticate every CAN frame (SecOC style: freshness counter + HMAC-SHA256 truncated to 8 "
+                        "bytes, in CAN FD frames of 24..48 bytes) with the shared key in KEYFILE (32 bytes or 64 hex "
+                        "digits); frames without a valid MAC are rejected (reason auth)")
+
+
 def add_node_arguments(p, node: str) -> None:
     """Arguments shared by ``hopfield-auv plant`` and ``hopfield-auv firmware``."""
     p.add_argument("mission", nargs="?", default="waypoints", choices=("schedule", "waypoints"),
@@ -280,6 +299,7 @@ def add_node_arguments(p, node: str) -> None:
                    help="python-can interface (default: CAN_INTERFACE / python-can config, else socketcan vcan0)")
     p.add_argument("--can-channel", metavar="CH", default=None, help="python-can channel (e.g. ws://127.0.0.1:PORT/)")
     add_can_frames_argument(p)
+    add_can_auth_argument(p)
     p.add_argument("--sync", choices=SYNC_MODES, default="lockstep", help="lockstep (default) or realtime")
     p.add_argument("--time-scale", type=float, default=1.0, metavar="K",
                    help="realtime K times faster than the wall clock (default 1)")
@@ -327,6 +347,7 @@ def config_from_args(args, node: str) -> NodeConfig:
     cfg = NodeConfig(mission=args.mission, ts=args.ts, duration=args.duration, sync=args.sync,
                      time_scale=args.time_scale, out_dir=args.out, can_interface=args.can_interface,
                      can_channel=args.can_channel, can_frames=getattr(args, "can_frames", None) or DEFAULT_CAN_FRAMES,
+                     can_auth=getattr(args, "can_auth", None),
                      target=getattr(args, "target", "f64"),
                      models=getattr(args, "models", "identified"), params=params,
                      inject=list(getattr(args, "inject", []) or []), start_timeout_s=args.start_timeout,

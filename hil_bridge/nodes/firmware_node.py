@@ -12,8 +12,12 @@ never reads a clock) and counts overruns.
 The firmware's own clock keeps ticking when the plant falls silent (plant killed, hub killed): each
 such tick is a step without sensors, so the watchdog takes the vehicle to FAILSAFE after
 ``WD_STALE_TICKS`` (3) ticks, and the node exits after ``lost_ticks`` silent ticks with a one-line
-reason and status 1. A HIL_SYNC with run = 0 ends the run (status 0 if every planned tick ran).
-Every frame it rejected is counted by reason in ``firmware_result.json``.
+reason and status 1. A HIL_SYNC with run = 0 of the bound plant session ends the run (status 0 if every
+planned tick ran). Every frame it rejected is counted by reason in ``firmware_result.json``.
+
+A second sender on the bus (a ``conflict`` or ``session`` rejection, see :mod:`hil_bridge.links.can_link`) is
+turned, before the tick's step, into ``vehicle.command(state, "link_conflict")``: the LINK_CONFLICT fault and
+FAILSAFE (active until reset); logged once on stderr, in ``commands`` and counted in ``link_conflicts``.
 
 ``--link mavlink``: the same loop over :class:`hil_bridge.nodes.mavlink_hil.FirmwareMavlinkNode`
 (HIL_STATE_QUATERNION in, HIL_ACTUATOR_CONTROLS out, UDP 127.0.0.1 ``--hil-port``).
@@ -78,7 +82,7 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
     status, reason = 1, ""
     if cfg.link == "can":
         bus = open_node_bus(cfg.can_interface, cfg.can_channel)
-        ep = FirmwareEndpoint(bus, frames=cfg.can_frames)
+        ep = FirmwareEndpoint(bus, frames=cfg.can_frames, auth_key=cfg.can_auth_key())
 
         def close_link():
             bus.shutdown()
@@ -99,6 +103,7 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
     k = 0
     failsafe_tick = None
     first_fault_tick = None
+    conflicts_seen, conflict_tick = 0, None
     cmd_log = []
     wall0 = time.perf_counter()
     try:
@@ -132,6 +137,18 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
             if gcs is not None:
                 gcs.before(k)  # outside the control task's time
             tb = time.perf_counter()
+            if cfg.link == "can" and ep.link_conflicts() > conflicts_seen:
+                # a second sender on one of the plant's IDs (or another plant session): fail safe now
+                n_new = ep.link_conflicts() - conflicts_seen
+                conflicts_seen += n_new
+                ok, why = vehicle.command(fw, "link_conflict")
+                cmd_log.append([k, "link_conflict", n_new, ok, why])
+                if conflict_tick is None:
+                    conflict_tick = k
+                    fid, tick = ep.rx.last_conflict or (ep.sync_id, None)
+                    sys.stderr.write(f"firmware: link conflict at tick {k} (a second sender: ID 0x{fid:03X}"
+                                     f"{'' if tick is None else f', frame tick {tick}'}; "
+                                     f"{ep.rx.count('session')} HIL_SYNC of another session): FAILSAFE\n")
             for name, value in by_tick.get(k, ()):
                 ok, why = vehicle.command(fw, name, value)
                 cmd_log.append([k, name, value, ok, why])
@@ -219,6 +236,9 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
         "input_rejects": int(tel[ti["input_rejects"]]), "stale_ticks": int(tel[ti["stale_ticks"]]),
         "tasks": tasks.summary(table), "traffic": ep.traffic.to_dict(), "commands": cmd_log,
         "params": params.to_dict(), "bus_lost": bus_lost, "gcs": gcs_stats,
+        "link_conflicts": ({"count": conflicts_seen, "first_tick": conflict_tick, "by_group": dict(ep.rx.conflicts),
+                            "session": ep.rx.session, "can_auth": ep.auth is not None}
+                           if cfg.link == "can" else None),
         "gcs_url": gcs_opts["url"] if gcs_opts else None,
     })
     write_json(os.path.join(cfg.out_dir, "firmware_result.json"), result)

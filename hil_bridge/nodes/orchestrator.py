@@ -45,6 +45,8 @@ def node_command(node: str, cfg: NodeConfig, models_path=None, extra=()) -> list
            "--time-scale", repr(cfg.time_scale), "--ts", repr(cfg.ts), "--duration", repr(cfg.duration),
            "--out", cfg.out_dir, "--start-timeout", repr(cfg.start_timeout_s), "--link", cfg.link,
            "--hil-port", str(cfg.hil_port), "--can-frames", cfg.can_frames]
+    if cfg.can_auth:
+        cmd += ["--can-auth", cfg.can_auth]
     if node == "plant":
         for spec in cfg.inject:
             cmd += ["--inject", spec]
@@ -149,7 +151,8 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
                       models="identified", params: dict | None = None, inject=(), progress: bool = True,
                       plots: bool = True, timeout_s: float | None = None, node_options: dict | None = None,
                       mavlink: str = "none", signing_key: str | None = None, home: str | None = None,
-                      param_file: str | None = None, hil_port: int | None = None) -> dict:
+                      param_file: str | None = None, hil_port: int | None = None,
+                      can_auth: str | None = None) -> dict:
     """Fly a thesis mission with the plant and the firmware as two processes on a CAN bus or MAVLink HIL.
 
     Parameters
@@ -192,6 +195,8 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
         The endpoint's signing key file, home point ``"LAT,LON[,ALT]"`` and parameter file.
     hil_port : int, optional
         UDP port of ``link="mavlink"`` (default: a free one).
+    can_auth : str, optional
+        Key file of ``--can-auth``: both nodes authenticate every CAN frame (the ``secoc`` frame set).
 
     Returns
     -------
@@ -213,6 +218,7 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
     cfg = NodeConfig(mission=mission, ts=ts, duration=duration, sync=sync, time_scale=time_scale,
                      out_dir=os.path.abspath(out_dir), target=target, models="identified",
                      can_frames=can_frames or DEFAULT_CAN_FRAMES,
+                     can_auth=None if not can_auth else os.path.abspath(can_auth),
                      params=dict(params or {}), inject=list(inject), link=link, mavlink=mavlink or "none",
                      signing_key=None if not signing_key else os.path.abspath(signing_key), home=home,
                      param_file=None if not param_file else os.path.abspath(param_file), **opts).validate()
@@ -316,6 +322,7 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
     lk = {"name": link, "sync": sync, "time_scale": time_scale, "bus": bus_desc}
     if link == "can":
         lk["frame_set"] = cfg.can_frames
+        lk["can_auth"] = bool(cfg.can_auth)
     if link == "can":
         traffic = pres.get("traffic", {"frames": 0, "classic_frames": 0, "fd_frames": 0, "bits_worst": 0})
         lk.update({"frames": traffic, "bus_time_s": bus_s, "bus_load": bus_load(traffic, bus_s),

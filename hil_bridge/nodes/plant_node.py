@@ -11,8 +11,14 @@ files are complete up to tick k-1 (every exit path, ``die:N`` included, also wri
 UDP 127.0.0.1 ``--hil-port``); ``hil.tlog`` instead of ``can.log``.
 
 Exit status: 0 when the last tick ran and the stop was sent; 1 when the run could not finish (firmware
-silent in lockstep, bus lost, firmware never appeared); the one-line reason is printed on stderr and
-stored in ``plant_result.json``.
+silent in lockstep, bus lost, firmware never appeared, a second sender on the actuator frames); the one-line
+reason is printed on stderr and stored in ``plant_result.json``.
+
+A conflict on the actuator frames (a second sender on the firmware's actuator ID, see
+:class:`hil_bridge.can.codec.Receiver`) ends the run at that tick with a stop frame and status 1: the plant is the
+bench's reference, and a trajectory driven partly by someone other than the firmware under test measures
+nothing (the tick's actuators are not applied; the files are complete up to the tick before). Conflicts on the
+status and theta frames are counted (``conflicts``) but do not touch the plant.
 """
 from __future__ import annotations
 
@@ -106,7 +112,7 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
     if cfg.link == "can":
         bus = open_node_bus(cfg.can_interface, cfg.can_channel)
         log = CandumpLog(os.path.join(cfg.out_dir, "can.log"))
-        ep = PlantEndpoint(bus, log, frames=cfg.can_frames)
+        ep = PlantEndpoint(bus, log, frames=cfg.can_frames, auth_key=cfg.can_auth_key())
 
         def close_link():
             log.close()
@@ -116,7 +122,8 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
             return {"sent": {"sync": ep.tx_sync.frames_sent, "sensor": ep.tx_sensor.frames_sent,
                              "saturated": ep.tx_sensor.saturated, "non_finite": ep.tx_sensor.non_finite},
                     "last_status": {"mode": _num(ep.status[0]), "fault_bits": _num(ep.status[1]),
-                                    "rejected_count": _num(ep.status[3]), "tick": _num(ep.status[4])}}
+                                    "rejected_count": _num(ep.status[3]), "tick": _num(ep.status[4])},
+                    "conflicts": dict(ep.rx.conflicts), "can_auth": ep.auth is not None}
     else:
         from hil_bridge.nodes.mavlink_hil import PlantMavlinkNode
         ep = PlantMavlinkNode(cfg.hil_port, ts, tlog_path=os.path.join(cfg.out_dir, "hil.tlog"))
@@ -170,6 +177,12 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
                 ok = ep.wait_actuators(k, t0 + (k + 1) * period)
                 if not ok:
                     missed += 1
+            if cfg.link == "can" and ep.rx.conflicts["actuator"]:
+                fid, tick = ep.rx.last_conflict
+                reason = (f"a second sender on the actuator frames (ID 0x{fid:03X}, tick {tick}): run ended at "
+                          f"tick {k}, its actuators not applied")
+                ep.send_stop(k + 1)
+                break
             lat = ep.t_actuators_done - ep.t_sensors_sent if ok else float("nan")
             if ok:
                 latencies.append(lat)
