@@ -551,6 +551,11 @@ class CanLink:
         return cls(can.Bus(interface="virtual", channel=ch), can.Bus(interface="virtual", channel=ch), **kw)
 
     def send_sensors(self, tick, sensors):
+        if self.plant.auth is not None and self.plant.auth.nonce is None:
+            # the nodes' start-up handshake: the firmware's hello tells the plant its boot nonce
+            self.firmware.send_status(0, 0, 0, 0)
+            if not self.plant.wait_firmware(self.timeout_s):
+                raise TimeoutError(f"no authentic firmware hello within {self.timeout_s} s")
         self.plant.send_tick(tick, sensors, reset=tick == 0)
 
     def recv_sensors(self, tick):
