@@ -351,7 +351,7 @@ def test_fuzz_100k_frames_into_running_firmware_node(tmp_path):
     # on-time frame of that ID a skipped counter (one late tick costs two); both are the plant's frames
     late = counts["stale_tick"] + counts["skipped_counter"]
     assert {k: v for k, v in counts.items() if k not in ("accepted", "stale_tick", "skipped_counter")} == dict(
-        expect, out_of_range=0, repeated_counter=0)
+        expect, out_of_range=0, repeated_counter=0, conflict=0, session=0, auth=0)
     assert counts["stale_tick"] <= 50 and counts["skipped_counter"] <= counts["stale_tick"] + 9
     # none used: the firmware accepted only the plant's frames (all of them but the late ones)
     assert counts["accepted"] + late == pres["sent"]["sync"] + pres["sent"]["sensor"]
