@@ -40,13 +40,21 @@ receiver rejects the frame instead of using a NaN.
 
 Receive side: :class:`Receiver` verifies, in this order, and counts the first failing reason:
 ``unknown_id``, ``bad_frame`` (remote/error frame or unreadable data), ``bad_length``, ``bad_crc``,
-``out_of_range`` (raw value outside [min|max], non-finite float, sync tick inconsistent), ``stale_tick``
+``auth`` (``secoc`` frames: MAC wrong or freshness counter not newer), ``session`` (HIL_SYNC of another plant
+session once one is bound, or FW_STATE_A of another firmware boot), ``conflict`` (a second sender on the ID:
+a different frame with the same alive counter within 16 ticks, or a different frame of the same tick on a
+once-per-tick ID, sync/sensor/actuator), ``out_of_range`` (raw value outside [min|max], non-finite float), ``stale_tick``
 (frame tick older than the expected tick or than the last accepted tick of that ID),
 ``repeated_counter``, ``skipped_counter``. Only accepted frames touch the output arrays. ``feed`` never
 raises. After ``bad_crc`` or ``stale_tick`` the sequence state is untouched; after ``out_of_range`` or
 ``skipped_counter`` (authentic frames) it moves on, so the next in-sequence frame is accepted again.
 A HIL_SYNC frame with ``reset = 1`` and a good CRC is accepted without counter/tick checks and clears
-the sequence state of every frame ID (expected tick := sync tick).
+the sequence state of every frame ID (expected tick := sync tick); the first one binds :attr:`Receiver.session`.
+
+Frame set ``secoc`` (:data:`AUTH_FRAMES`, ``--can-auth``): the fd frames with a freshness counter and a MAC
+(:mod:`hil_bridge.can.secoc`); Transmitter and Receiver then need a :class:`~hil_bridge.can.secoc.SecocContext`.
+Measured on the loaded 2-core machine: encode 20-28 us per frame instead of 8-13 us (the CRC over 48 bytes
+and the HMAC), verify + decode 32 us instead of 26 us.
 
 Hot-path cost per frame (``python -m hil_bridge.can.bench``, 2-core machine, under load): encode
 about 3-5 us, verify + decode about 5-7 us; cantools' encode alone about 11 us.

@@ -16,10 +16,12 @@ XOR 0xFF, no reflection; check value 0x4B for ``b"123456789"``. As in AUTOSAR pr
 except the CRC byte itself, in one pass. The data ID is never sent; it is the message attribute
 ``E2EDataID`` in the DBC, so a payload that is valid for one frame ID does not verify under another.
 
-Because the polynomial is primitive (period 255) and a protected message is at most 2 data-ID bytes + 20
-frame bytes = 176 bits here, every 1-bit and every 2-bit error anywhere in the frame (CRC byte included)
+Because the polynomial is primitive (period 255) and a protected message is at most 2 data-ID bytes + 24
+frame bytes = 208 bits here, every 1-bit and every 2-bit error anywhere in the frame (CRC byte included)
 is detected, and so is any error confined to one byte (a burst of at most 8 bits in CRC bit order).
-Other error patterns pass with probability about 1/256.
+Other error patterns pass with probability about 1/256. The authenticated frames of the ``secoc`` set (32
+and 48 bytes, :mod:`hil_bridge.can.secoc`) are longer than that guarantee; their integrity is the MAC's.
+E2E is integrity, not authentication: anyone on the bus can compute these CRCs.
 """
 
 __all__ = [
