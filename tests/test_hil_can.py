@@ -28,6 +28,8 @@ def test_can_link_over_virtual_bus_equals_quantized_inproc_bit_for_bit():
     assert can_run.fresh.all()
     assert lk.firmware.rx.rejected == 0 and lk.plant.rx.rejected == 0
     assert lk.firmware.rx.accepted == 201 * 9  # HIL_SYNC + 8 sensor frames per tick
+    # the firmware bound to the plant's session at its start; nothing conflicted
+    assert lk.firmware.rx.session == lk.plant.session and lk.firmware.link_conflicts() == 0
 
 
 def test_quantization_changes_the_run_so_the_reference_needs_it():
