@@ -626,7 +626,7 @@ class Receiver:
     conflicts : dict[str, int]
         ``conflict`` rejections per group (a second sender on one of its IDs).
     last_conflict : tuple or None
-        (frame ID, full tick) of the latest conflict.
+        (frame ID, full tick) of the latest conflict; per group in ``last_conflicts``.
     """
 
     def __init__(self, groups, out=None, max_counter_step=1, dbc_path=DBC_PATH, frames="classic", auth=None):
@@ -662,6 +662,7 @@ class Receiver:
         self.session = None
         self.conflicts = dict.fromkeys(self.groups, 0)
         self.last_conflict = None
+        self.last_conflicts = dict.fromkeys(self.groups)
 
     # -- counters -------------------------------------------------------------------------------
     @property
@@ -868,7 +869,7 @@ class Receiver:
                 # one sender never sends two different frames with one alive counter, nor two different
                 # frames of one tick on a once-per-tick ID: a second sender on this ID
                 self.conflicts[lay.group] += 1
-                self.last_conflict = (lay.frame_id, full_tick)
+                self.last_conflict = self.last_conflicts[lay.group] = (lay.frame_id, full_tick)
                 return self._reject(Reason.CONFLICT)
             if not ok:
                 # authentic (CRC good) but unusable: keep the sequence moving

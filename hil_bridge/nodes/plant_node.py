@@ -178,7 +178,7 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
                 if not ok:
                     missed += 1
             if cfg.link == "can" and ep.rx.conflicts["actuator"]:
-                fid, tick = ep.rx.last_conflict
+                fid, tick = ep.rx.last_conflicts["actuator"]
                 reason = (f"a second sender on the actuator frames (ID 0x{fid:03X}, tick {tick}): run ended at "
                           f"tick {k}, its actuators not applied")
                 ep.send_stop(k + 1)
