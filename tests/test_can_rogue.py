@@ -127,8 +127,10 @@ def _fly(tmp_path, name, mode, can_auth=None):
             rogue.join(10)
             bus.shutdown()
     assert rogue.error is None, rogue.error
-    fres = json.load(open(os.path.join(out, "firmware_result.json")))
-    pres = json.load(open(os.path.join(out, "plant_result.json")))
+    with open(os.path.join(out, "firmware_result.json")) as fh:
+        fres = json.load(fh)
+    with open(os.path.join(out, "plant_result.json")) as fh:
+        pres = json.load(fh)
     return s, fres, pres, rogue, out
 
 
