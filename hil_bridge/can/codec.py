@@ -78,6 +78,8 @@ from .e2e import ALIVE_MOD, TICK_BITS, TICK_MOD, e2e_crc, tick_delta
 __all__ = [
     "DBC_PATH",
     "FRAME_SETS",
+    "AUTH_FRAMES",
+    "ONCE_PER_TICK",
     "check_frames",
     "Mode",
     "Reason",
