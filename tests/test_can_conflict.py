@@ -166,6 +166,16 @@ def test_hil_sync_binds_the_first_start_and_rejects_other_sessions(frames):
 
 
 @pytest.mark.parametrize("frames", FRAME_SETS)
+def test_a_rogue_sync_before_the_start_does_not_block_the_start(frames):
+    """Before any start, a stray HIL_SYNC is accepted by the receiver (the endpoint ignores it: not started); the
+    plant's start (reset) that follows is accepted whatever the stray frame's alive counter and tick."""
+    plant, rogue = Transmitter("sync", frames=frames), Transmitter("sync", frames=frames)
+    rx = firmware_receiver(frames=frames)
+    assert rx.feed(rogue.encode([3, 0, 0], 3)[0]) == Reason.ACCEPTED and rx.session is None
+    assert rx.feed(plant.encode([0, 1, 1], 0)[0]) == Reason.ACCEPTED and rx.session == plant.session
+
+
+@pytest.mark.parametrize("frames", FRAME_SETS)
 def test_same_session_conflicting_hil_sync_is_a_conflict(frames):
     """A rogue that copies the session id off the wire: its stop for the current tick is a conflict."""
     plant = Transmitter("sync", frames=frames)

@@ -865,7 +865,8 @@ class Receiver:
             if sig is not None and self.auth.nonce is not None and (raw >> sig.start) & sig.mask != self.auth.nonce:
                 return self._reject(Reason.SESSION)      # status of another firmware boot
             content = raw >> 12
-            if last_tick is not None and content != slot[6] and (
+            # (the first start is accepted whatever came before it: it restarts the E2E state)
+            if last_tick is not None and content != slot[6] and not (reset and self.session is None) and (
                     (alive == last_alive and -ALIVE_MOD < full_tick - last_tick < ALIVE_MOD)
                     or (full_tick == last_tick and lay.once_per_tick)):
                 # one sender never sends two different frames with one alive counter, nor two different
