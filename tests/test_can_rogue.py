@@ -27,6 +27,7 @@ pytestmark = pytest.mark.process
 DURATION_S = 20.0
 N_TICKS = 201
 STOP_AT_TICK = 30
+STOP2_AT_TICK = 60                  # a second forged stop, with the plant's session copied off the wire
 IDS_FD = {"sync": 128, "motion": 272, "pose": 273, "act": 520, "state": 784}
 IDS_AUTH = {"sync": 144, "motion": 288, "pose": 289, "act": 536, "state": 800}
 FW_RX_AUTH = (144, 288, 289)
@@ -51,7 +52,7 @@ class Rogue(threading.Thread):
         self.tx_sens = Transmitter("sensor", frames="fd")
         self.tx_act = Transmitter("actuator", frames="fd")
         self.tx_sync = Transmitter("sync", frames="fd")     # its own session: it cannot know the plant's ahead
-        self.stop_sent = False
+        self.stop_sent = self.stop2_sent = False
         self.error = None
 
     def _send(self, fid, data, is_fd=True):
@@ -79,6 +80,13 @@ class Rogue(threading.Thread):
                             (s,) = self.tx_sync.encode([tick + 1, 0, 0], tick + 1)
                             self._send(s.arbitration_id, s.data, s.is_fd)
                             self.stop_sent = True
+                        elif (self.mode == "sensors" and tick >= STOP2_AT_TICK and not self.stop2_sent
+                              and getattr(self.sync_rx, "session", None) is not None):
+                            copy = Transmitter("sync", frames="fd", session=self.sync_rx.session)
+                            copy.alive[0] = (alive + 1) & 15
+                            (s,) = copy.encode([tick + 1, 0, 0], tick + 1)
+                            self._send(s.arbitration_id, s.data, s.is_fd)
+                            self.stop2_sent = True
                 elif self.mode == "sensors" and fid == IDS_FD["pose"] and tick is not None:
                     v = np.zeros(14)
                     v[0], v[6], v[7], v[8] = 5.0, 300.0, 300.0, 999.0        # x, y +300 ft, depth 999 ft
@@ -141,11 +149,14 @@ def sensor_rogue_run(tmp_path_factory):
 
 def test_rogue_sensor_frames_are_a_link_conflict_and_its_stop_is_rejected(sensor_rogue_run):
     """Without --can-auth: the second sender is a conflict -> LINK_CONFLICT -> FAILSAFE at that tick; the forged
-    stop (another session) is counted and does not end the firmware, which flies every planned tick."""
+    stops (one of another session, one with the plant's session copied off the wire) do not end the firmware,
+    which flies every planned tick."""
     s, fres, pres, rogue, out = sensor_rogue_run
-    assert rogue.stop_sent and rogue.sent.get(IDS_FD["pose"], 0) > 10
+    assert rogue.stop_sent and rogue.stop2_sent and rogue.sent.get(IDS_FD["pose"], 0) > 10
     counts = fres["rx_counts"]
     assert counts["conflict"] >= 1 and counts["session"] == 1, counts
+    # the copied-session stop: the plant's own HIL_SYNC of that tick conflicted with it
+    assert fres["link_conflicts"]["by_group"]["sync"] >= 1
     assert "LINK_CONFLICT" in fres["faults_latched"] and fres["final_mode"] == "FAILSAFE"
     lc = fres["link_conflicts"]
     # (frames read after the last step, while the stop drains, are counted but no longer acted on)

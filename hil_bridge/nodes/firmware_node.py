@@ -13,7 +13,8 @@ The firmware's own clock keeps ticking when the plant falls silent (plant killed
 such tick is a step without sensors, so the watchdog takes the vehicle to FAILSAFE after
 ``WD_STALE_TICKS`` (3) ticks, and the node exits after ``lost_ticks`` silent ticks with a one-line
 reason and status 1. A HIL_SYNC with run = 0 of the bound plant session ends the run (status 0 if every
-planned tick ran). Every frame it rejected is counted by reason in ``firmware_result.json``.
+planned tick ran); a stop before the planned end only once the plant stays silent after it (a stop forged
+ahead of the plant is followed by the plant's own HIL_SYNC of that tick: a conflict). Every frame it rejected is counted by reason in ``firmware_result.json``.
 
 A second sender on the bus (a ``conflict`` or ``session`` rejection, see :mod:`hil_bridge.links.can_link`) is
 turned, before the tick's step, into ``vehicle.command(state, "link_conflict")``: the LINK_CONFLICT fault and
@@ -104,6 +105,7 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
     failsafe_tick = None
     first_fault_tick = None
     conflicts_seen, conflict_tick = 0, None
+    pending_stop, stop_conflicts, rewait_tick = None, 0, None
     cmd_log = []
     wall0 = time.perf_counter()
     try:
@@ -126,11 +128,29 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
             if ep.stopped and not fresh:
                 if k >= n and int(fw.telemetry[ti["mode"]]) == vehicle.Mode.FAILSAFE:
                     reason = f"run ended in FAILSAFE (since tick {failsafe_tick}): the mission could not finish"
-                elif k >= n:
+                    break
+                if k >= n:
                     status, reason = 0, f"run complete: plant stopped the run at tick {ep.sync_tick}"
-                else:
+                    break
+                if cfg.link != "can" or ep.sync_tick >= n:
                     reason = f"plant stopped the run early at tick {ep.sync_tick} ({n} planned)"
-                break
+                    break
+                # a stop before the planned end counts once the plant stays silent after it: a stop forged ahead
+                # of the plant (the session copied off the wire) is followed by the plant's own HIL_SYNC of that
+                # tick (a conflict) or its sensors
+                if pending_stop is None:
+                    pending_stop, stop_conflicts = ep.sync_tick, ep.rx.conflicts["sync"]
+                ep.stopped = False
+                if rewait_tick != k:
+                    rewait_tick = k
+                    continue                    # wait for tick k once more
+                # (a second stop within tick k: step it without sensors, the stop still pending)
+            if pending_stop is not None:
+                if fresh or ep.rx.conflicts["sync"] > stop_conflicts:
+                    pending_stop = None         # the plant runs on: that stop was not its own
+                elif ep.last_wait_silent:
+                    reason = f"plant stopped the run early at tick {pending_stop} ({n} planned)"
+                    break
             if k >= n + cfg.lost_ticks:
                 reason = f"no stop from the plant {cfg.lost_ticks} ticks after the last planned tick {n - 1}"
                 break
