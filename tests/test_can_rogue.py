@@ -161,8 +161,12 @@ def test_rogue_sensor_frames_are_a_link_conflict_and_its_stop_is_rejected(sensor
     lc = fres["link_conflicts"]
     # (frames read after the last step, while the stop drains, are counted but no longer acted on)
     assert 1 <= lc["count"] <= counts["conflict"] + counts["session"] and lc["by_group"]["sensor"] >= 1
-    # FAILSAFE at the tick the conflict was seen (the command comes before that tick's step)
-    assert fres["failsafe_tick"] == lc["first_tick"] is not None
+    # FAILSAFE at the latest from the tick the conflict was seen on (the command comes before that tick's step;
+    # after the merge the plausibility checks may fail safe a tick earlier) to the end
+    assert lc["first_tick"] is not None and fres["failsafe_tick"] <= lc["first_tick"]
+    cols, F = read_csv(os.path.join(out, "firmware_ticks.csv"))
+    mode = F[:, cols.index("fw_mode")]
+    assert np.all(mode[F[:, 0] >= lc["first_tick"]] == 3)          # Mode.FAILSAFE
     assert any(c[1] == "link_conflict" and c[3] for c in fres["commands"])
     # the forged stop did not end the run: every planned tick flown, the plant's own stop ended it
     assert fres["ticks_done"] == N_TICKS and "early" not in fres["reason"], fres["reason"]
