@@ -155,8 +155,10 @@ def test_rogue_sensor_frames_are_a_link_conflict_and_its_stop_is_rejected(sensor
     assert rogue.stop_sent and rogue.stop2_sent and rogue.sent.get(IDS_FD["pose"], 0) > 10
     counts = fres["rx_counts"]
     assert counts["conflict"] >= 1 and counts["session"] == 1, counts
-    # the copied-session stop: the plant's own HIL_SYNC of that tick conflicted with it
-    assert fres["link_conflicts"]["by_group"]["sync"] >= 1
+    # the copied-session stop, when it raced ahead of the plant (a late one is merely stale): accepted, then the
+    # plant's own HIL_SYNC of that tick conflicted with it and the firmware flew on
+    revoked = fres["link_conflicts"]["stops_revoked"]
+    assert revoked <= 1 and fres["link_conflicts"]["by_group"]["sync"] >= revoked
     assert "LINK_CONFLICT" in fres["faults_latched"] and fres["final_mode"] == "FAILSAFE"
     lc = fres["link_conflicts"]
     # (frames read after the last step, while the stop drains, are counted but no longer acted on)

@@ -105,7 +105,7 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
     failsafe_tick = None
     first_fault_tick = None
     conflicts_seen, conflict_tick = 0, None
-    pending_stop, stop_conflicts, rewait_tick = None, 0, None
+    pending_stop, stop_conflicts, rewait_tick, stops_revoked = None, 0, None, 0
     cmd_log = []
     wall0 = time.perf_counter()
     try:
@@ -148,6 +148,7 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
             if pending_stop is not None:
                 if fresh or ep.rx.conflicts["sync"] > stop_conflicts:
                     pending_stop = None         # the plant runs on: that stop was not its own
+                    stops_revoked += 1
                 elif ep.last_wait_silent:
                     reason = f"plant stopped the run early at tick {pending_stop} ({n} planned)"
                     break
@@ -257,7 +258,8 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
         "tasks": tasks.summary(table), "traffic": ep.traffic.to_dict(), "commands": cmd_log,
         "params": params.to_dict(), "bus_lost": bus_lost, "gcs": gcs_stats,
         "link_conflicts": ({"count": conflicts_seen, "first_tick": conflict_tick, "by_group": dict(ep.rx.conflicts),
-                            "session": ep.rx.session, "can_auth": ep.auth is not None}
+                            "session": ep.rx.session, "can_auth": ep.auth is not None,
+                            "stops_revoked": stops_revoked}
                            if cfg.link == "can" else None),
         "gcs_url": gcs_opts["url"] if gcs_opts else None,
     })
