@@ -12,8 +12,13 @@ never reads a clock) and counts overruns.
 The firmware's own clock keeps ticking when the plant falls silent (plant killed, hub killed): each
 such tick is a step without sensors, so the watchdog takes the vehicle to FAILSAFE after
 ``WD_STALE_TICKS`` (3) ticks, and the node exits after ``lost_ticks`` silent ticks with a one-line
-reason and status 1. A HIL_SYNC with run = 0 ends the run (status 0 if every planned tick ran).
-Every frame it rejected is counted by reason in ``firmware_result.json``.
+reason and status 1. A HIL_SYNC with run = 0 of the bound plant session ends the run (status 0 if every
+planned tick ran); a stop before the planned end only once the plant stays silent after it (a stop forged
+ahead of the plant is followed by the plant's own HIL_SYNC of that tick: a conflict). Every frame it rejected is counted by reason in ``firmware_result.json``.
+
+A second sender on the bus (a ``conflict`` or ``session`` rejection, see :mod:`hil_bridge.links.can_link`) is
+turned, before the tick's step, into ``vehicle.command(state, "link_conflict")``: the LINK_CONFLICT fault and
+FAILSAFE (active until reset); logged once on stderr, in ``commands`` and counted in ``link_conflicts``.
 
 ``--link mavlink``: the same loop over :class:`hil_bridge.nodes.mavlink_hil.FirmwareMavlinkNode`
 (HIL_STATE_QUATERNION in, HIL_ACTUATOR_CONTROLS out, UDP 127.0.0.1 ``--hil-port``).
@@ -78,7 +83,7 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
     status, reason = 1, ""
     if cfg.link == "can":
         bus = open_node_bus(cfg.can_interface, cfg.can_channel)
-        ep = FirmwareEndpoint(bus, frames=cfg.can_frames)
+        ep = FirmwareEndpoint(bus, frames=cfg.can_frames, auth_key=cfg.can_auth_key())
 
         def close_link():
             bus.shutdown()
@@ -99,6 +104,8 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
     k = 0
     failsafe_tick = None
     first_fault_tick = None
+    conflicts_seen, conflict_tick = 0, None
+    pending_stop, stop_conflicts, rewait_tick, stops_revoked = None, 0, None, 0
     cmd_log = []
     wall0 = time.perf_counter()
     try:
@@ -121,17 +128,48 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
             if ep.stopped and not fresh:
                 if k >= n and int(fw.telemetry[ti["mode"]]) == vehicle.Mode.FAILSAFE:
                     reason = f"run ended in FAILSAFE (since tick {failsafe_tick}): the mission could not finish"
-                elif k >= n:
+                    break
+                if k >= n:
                     status, reason = 0, f"run complete: plant stopped the run at tick {ep.sync_tick}"
-                else:
+                    break
+                if cfg.link != "can" or ep.sync_tick >= n:
                     reason = f"plant stopped the run early at tick {ep.sync_tick} ({n} planned)"
-                break
+                    break
+                # a stop before the planned end counts once the plant stays silent after it: a stop forged ahead
+                # of the plant (the session copied off the wire) is followed by the plant's own HIL_SYNC of that
+                # tick (a conflict) or its sensors
+                if pending_stop is None:
+                    pending_stop, stop_conflicts = ep.sync_tick, ep.rx.conflicts["sync"]
+                ep.stopped = False
+                if rewait_tick != k:
+                    rewait_tick = k
+                    continue                    # wait for tick k once more
+                # (a second stop within tick k: step it without sensors, the stop still pending)
+            if pending_stop is not None:
+                if fresh or ep.rx.conflicts["sync"] > stop_conflicts:
+                    pending_stop = None         # the plant runs on: that stop was not its own
+                    stops_revoked += 1
+                elif ep.last_wait_silent:
+                    reason = f"plant stopped the run early at tick {pending_stop} ({n} planned)"
+                    break
             if k >= n + cfg.lost_ticks:
                 reason = f"no stop from the plant {cfg.lost_ticks} ticks after the last planned tick {n - 1}"
                 break
             if gcs is not None:
                 gcs.before(k)  # outside the control task's time
             tb = time.perf_counter()
+            if cfg.link == "can" and ep.link_conflicts() > conflicts_seen:
+                # a second sender on one of the plant's IDs (or another plant session): fail safe now
+                n_new = ep.link_conflicts() - conflicts_seen
+                conflicts_seen += n_new
+                ok, why = vehicle.command(fw, "link_conflict")
+                cmd_log.append([k, "link_conflict", n_new, ok, why])
+                if conflict_tick is None:
+                    conflict_tick = k
+                    fid, tick = ep.rx.last_conflict or (ep.sync_id, None)
+                    sys.stderr.write(f"firmware: link conflict at tick {k} (a second sender: ID 0x{fid:03X}"
+                                     f"{'' if tick is None else f', frame tick {tick}'}; "
+                                     f"{ep.rx.count('session')} HIL_SYNC of another session): FAILSAFE\n")
             for name, value in by_tick.get(k, ()):
                 ok, why = vehicle.command(fw, name, value)
                 cmd_log.append([k, name, value, ok, why])
@@ -219,6 +257,10 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
         "input_rejects": int(tel[ti["input_rejects"]]), "stale_ticks": int(tel[ti["stale_ticks"]]),
         "tasks": tasks.summary(table), "traffic": ep.traffic.to_dict(), "commands": cmd_log,
         "params": params.to_dict(), "bus_lost": bus_lost, "gcs": gcs_stats,
+        "link_conflicts": ({"count": conflicts_seen, "first_tick": conflict_tick, "by_group": dict(ep.rx.conflicts),
+                            "session": ep.rx.session, "can_auth": ep.auth is not None,
+                            "stops_revoked": stops_revoked}
+                           if cfg.link == "can" else None),
         "gcs_url": gcs_opts["url"] if gcs_opts else None,
     })
     write_json(os.path.join(cfg.out_dir, "firmware_result.json"), result)
