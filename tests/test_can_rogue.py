@@ -177,11 +177,8 @@ def test_rogue_sensor_frames_are_a_link_conflict_and_its_stop_is_rejected(sensor
     assert s["exit_status"] == 1 and s["link"]["final_mode"] == "FAILSAFE"
 
 
-# PLAUSIBILITY: lands with the firmware engineer's branch (per-tick rate-of-change checks in the vehicle step,
-# Fault.SENSOR_JUMP = 64). Until then the rogue's depth can be used for the one tick before the conflict shows
-# (the rogue won the race for tick k + 1), so this is expected to fail here; after the merge it must pass and the
-# xfail mark must go (strict: an unexpected pass fails the suite, so the lead sees it).
-@pytest.mark.xfail(strict=True, reason="needs the plausibility checks (SENSOR_JUMP) of the firmware branch")
+# The rogue can win the race for tick k + 1 before the conflict shows: the per-tick plausibility checks of the
+# vehicle step (Fault.SENSOR_JUMP) are what keep its absurd values out.
 def test_rogue_absurd_values_are_rejected_by_plausibility(sensor_rogue_run):
     s, fres, pres, rogue, out = sensor_rogue_run
     cols, F = read_csv(os.path.join(out, "firmware_ticks.csv"))
