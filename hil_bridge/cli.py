@@ -5,12 +5,16 @@ Each subcommand lives in its own module ``hil_bridge/commands/<name>.py`` that p
 ``hopfield-auv study ...`` does not pay for pymavlink or cantools.
 
 Error policy: a bad argument or a bad design input prints one line
-``hopfield-auv: error: ...`` on stderr and exits 2, never a traceback.
+``hopfield-auv: error: ...`` on stderr and exits 2, never a traceback. Flags are checked while the
+command line is parsed (typed converters of :mod:`hil_bridge.commands._args`), so no run starts on a
+bad value; every subcommand parser reports as ``hopfield-auv`` (not ``hopfield-auv mission``).
+:func:`main` returns the exit status, also for a parse error (it does not raise ``SystemExit``).
 """
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 __all__ = ["main", "CliError", "COMMANDS"]
@@ -33,14 +37,29 @@ class CliError(Exception):
     """An error to report to the user as one line, exit status 2."""
 
 
+PROG = "hopfield-auv"
+
+
+def _one_line(message: str) -> str:
+    """argparse's ``argument --ts: why`` as ``--ts: why``, on one line."""
+    msg = " ".join(str(message).split())
+    return msg[len("argument "):] if msg.startswith("argument ") else msg
+
+
 class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit 2 (argparse prints usage too; keep it short)
-        sys.stderr.write(f"{self.prog}: error: {message}\n")
+    """argparse parser whose errors are one line ``hopfield-auv: error: ...`` and exit status 2.
+
+    Used for the top-level parser and every subcommand parser, so the line names the program, not
+    ``hopfield-auv mission`` (argparse's default prog of a subparser), and prints no usage block.
+    """
+
+    def error(self, message):
+        sys.stderr.write(f"{PROG}: error: {_one_line(message)}\n")
         raise SystemExit(2)
 
 
 def _build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="hopfield-auv", description=__doc__.splitlines()[0])
+    parser = _Parser(prog=PROG, description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
     for name, (modname, help_text) in COMMANDS.items():
@@ -70,16 +89,26 @@ def main(argv: list[str] | None = None) -> int:
         Process exit status: 0 success, 1 a run that failed its own checks, 2 bad input.
     """
     parser = _build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:       # a parse error (2, already reported on one line) or --help (0)
+        return exc.code if isinstance(exc.code, int) else 2
     try:
         return int(args._run(args) or 0)
     except (CliError, ValueError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        sys.stderr.write(f"hopfield-auv: error: {msg}\n")
+        sys.stderr.write(f"{PROG}: error: {msg}\n")
         return 2
     except KeyboardInterrupt:
-        sys.stderr.write("hopfield-auv: interrupted\n")
+        sys.stderr.write(f"{PROG}: interrupted\n")
         return 130
+    except BrokenPipeError:
+        # the reader went away (``| head``): no traceback, and no second one when Python flushes stdout
+        try:
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError):
+            pass
+        return 1
 
 
 if __name__ == "__main__":

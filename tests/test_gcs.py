@@ -119,7 +119,7 @@ def test_gcs_cli_actions(sim, tmp_path, capsys):
 def test_gcs_cli_bad_input(capsys, tmp_path):
     assert main(["gcs", "--set", "DEP_LAMBDA"]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("hopfield-auv: error: --set expects NAME=VALUE") and err.count("\n") == 1
+    assert err.startswith("hopfield-auv: error: --set: expects NAME=VALUE") and err.count("\n") == 1
     assert main(["gcs", "--upload", str(tmp_path / "missing.txt")]) == 2
     assert main(["gcs", "--connect", "serial0", "--params"]) == 2
     assert main(["gcs", "--connect", f"udpin:127.0.0.1:{free_udp_port()}", "--params", "--timeout", "0.5"]) == 2

@@ -153,7 +153,5 @@ def test_cli_trim_json(capsys):
 def test_cli_bad_input(capsys):
     assert cli.main(["trim", "--speed", "9"]) == 2
     assert "error" in capsys.readouterr().err
-    with pytest.raises(SystemExit) as exc:
-        cli.main(["sysid", "--channel", "roll"])
-    assert exc.value.code == 2
+    assert cli.main(["sysid", "--channel", "roll"]) == 2      # main returns parse errors too
     assert cli.main(["sysid", "--channel", "surge", "--plot", "x.pdf"]) == 2

@@ -1,28 +1,520 @@
-"""Argument types shared by the CLI commands (argparse ``type=`` callables)."""
+"""Typed argument converters shared by every CLI command (argparse ``type=`` callables).
+
+Every value the user types is checked while the command line is parsed, before anything runs: a bad one
+ends the command with one line ``hopfield-auv: error: --flag: why, got 'value'`` and exit status 2 (the
+parser in :mod:`hil_bridge.cli` formats it). A converter raises :class:`argparse.ArgumentTypeError` with
+the reason; argparse adds the flag.
+
+- :func:`number` a finite float in a range (rejects nan, inf, '' and anything outside the range);
+  :func:`param_number` takes the range and unit from the parameter table (:mod:`firmware_py.params`,
+  the one source of truth for tunables);
+- :func:`integer` a whole number in a range, :data:`port` 1..65535;
+- :func:`text` a non-empty string, :func:`choice_or_file`, :func:`existing_file`, :func:`out_dir`
+  (created and probe-written at parse time), :func:`out_file` (its directory probe-written);
+- domain values: :func:`target`, :func:`targets`, :func:`mavlink_url`, :func:`home`, :func:`signing_key`,
+  :func:`param_file`, :func:`param_assignment`, :func:`models`, :func:`wpl_or_builtin`.
+
+Converters carry ``number_kind`` (``"float"``/``"int"``), ``lo``/``hi`` and ``allows_zero`` so a test can
+walk the parsers; their ``__name__`` is what argparse shows as the value's kind.
+"""
 from __future__ import annotations
 
+import argparse
+import json
 import math
+import os
+import tempfile
 
-__all__ = ["positive_float", "nonnegative_float"]
+__all__ = ["positive_float", "nonnegative_float", "number", "param_number", "param_integer", "integer", "port", "text",
+           "existing_file", "out_dir", "out_file", "target", "targets", "mavlink_url", "home", "signing_key",
+           "param_file", "param_assignment", "models", "wpl_or_builtin", "choice_or_file", "set_types",
+           "MAX_TICKS", "check_ticks", "GCS_TYPES", "NODE_TYPES", "PLANT_TYPES", "FIRMWARE_TYPES"]
 
-
-def positive_float(text: str) -> float:
-    """A finite number > 0 (argparse reports 'invalid positive number value')."""
-    v = float(text)
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError
-    return v
-
-
-positive_float.__name__ = "positive number"
-
-
-def nonnegative_float(text: str) -> float:
-    """A finite number >= 0."""
-    v = float(text)
-    if not (math.isfinite(v) and v >= 0):
-        raise ValueError
-    return v
+#: most ticks (samples) of one run: the node bench's limit (``NodeConfig.validate``), also for in-process
+#: runs, whose per-tick records are preallocated (2e6 ticks x ~60 columns x 8 B ~ 1 GB)
+MAX_TICKS = 2_000_000
+#: largest file a converter reads to validate it (models, WPL, parameter files are a few kB)
+_MAX_READ_BYTES = 1 << 20
 
 
-nonnegative_float.__name__ = "non-negative number"
+def _fail(why: str, value) -> argparse.ArgumentTypeError:
+    return argparse.ArgumentTypeError(f"{why}, got {str(value)!r}")
+
+
+def _g(v: float) -> str:
+    """Short number text: 0.1, 3.4, 1e6, 1e-4 (not 1e+06)."""
+    return f"{v:g}".replace("e+0", "e").replace("e+", "e").replace("e-0", "e-")
+
+
+def _range_text(lo, hi, lo_open, hi_open, unit, fmt=_g) -> str:
+    _g = fmt
+    u = f" {unit}" if unit and unit not in ("1",) else ""
+    if lo is None and hi is None:
+        return ""
+    if hi is None:
+        return f" {'>' if lo_open else '>='} {_g(lo)}{u}"
+    if lo is None:
+        return f" {'<' if hi_open else '<='} {_g(hi)}{u}"
+    return f" in {'(' if lo_open else '['}{_g(lo)}, {_g(hi)}{')' if hi_open else ']'}{u}"
+
+
+def number(lo=None, hi=None, *, lo_open=False, hi_open=False, unit="", why="", name=None):
+    """Converter: a finite float in [lo, hi] (``lo_open``/``hi_open``: strict bound).
+
+    Parameters
+    ----------
+    lo, hi : float, optional
+        Bounds (None: none on that side; a finite float is still required).
+    lo_open, hi_open : bool
+        Exclude the bound itself (``number(0, lo_open=True)``: positive).
+    unit : str
+        Shown in the error and in ``--help``.
+    why : str
+        Short reason for the range, appended to the error.
+    name : str, optional
+        What argparse calls the value; default from the range.
+
+    Returns
+    -------
+    callable
+        ``conv(text) -> float``; raises :class:`argparse.ArgumentTypeError`.
+    """
+    rng = _range_text(lo, hi, lo_open, hi_open, unit)
+    need = f"must be a finite number{rng}" + (f" ({why})" if why else "")
+
+    def conv(text_value: str) -> float:
+        try:
+            v = float(str(text_value).strip())
+        except ValueError:
+            raise _fail(need, text_value) from None
+        if not math.isfinite(v):
+            raise _fail(need, text_value)
+        if lo is not None and (v < lo or (lo_open and v == lo)):
+            raise _fail(need, text_value)
+        if hi is not None and (v > hi or (hi_open and v == hi)):
+            raise _fail(need, text_value)
+        return v
+
+    conv.__name__ = name or f"number{rng}"
+    conv.number_kind, conv.lo, conv.hi = "float", lo, hi
+    conv.allows_zero = (lo is None or lo < 0 or (lo == 0 and not lo_open)) and (hi is None or hi >= 0)
+    conv.unit, conv.range_text = unit, rng.strip()
+    return conv
+
+
+def param_number(*names, why=""):
+    """Converter: a finite float in the range of the parameters ``names`` of :data:`firmware_py.params.PARAMS`.
+
+    With several names (the same quantity on several channels, e.g. every ``*_LAMBDA``) the range is
+    their union. The unit is the first parameter's.
+    """
+    from firmware_py.params import ParamTable
+
+    table = ParamTable()
+    defs = [table.definition(n) for n in names]
+    lo, hi = min(d.min for d in defs), max(d.max for d in defs)
+    src = ", ".join(names)
+    conv = number(lo, hi, unit=defs[0].unit, why=why or f"parameter {src}")
+    conv.params = tuple(names)
+    return conv
+
+
+def integer(lo=None, hi=None, *, unit="", why="", name=None):
+    """Converter: a whole number (decimal digits, no exponent) in [lo, hi]."""
+    rng = _range_text(lo, hi, False, False, unit, fmt=str)
+    need = f"must be a whole number{rng}" + (f" ({why})" if why else "")
+
+    def conv(text_value: str) -> int:
+        s = str(text_value).strip()
+        try:
+            v = int(s, 10)
+        except ValueError:
+            raise _fail(need, text_value) from None
+        if (lo is not None and v < lo) or (hi is not None and v > hi):
+            raise _fail(need, text_value)
+        return v
+
+    conv.__name__ = name or f"whole number{rng}"
+    conv.number_kind, conv.lo, conv.hi = "int", lo, hi
+    conv.allows_zero = (lo is None or lo <= 0) and (hi is None or hi >= 0)
+    conv.unit, conv.range_text = unit, rng.strip()
+    return conv
+
+
+def param_integer(name, why=""):
+    """Converter: a whole number in the range of parameter ``name`` (ticks, sub-steps)."""
+    from firmware_py.params import ParamTable
+
+    d = ParamTable().definition(name)
+    conv = integer(int(math.ceil(d.min)), int(math.floor(d.max)), why=why or f"parameter {name}")
+    conv.params = (name,)
+    return conv
+
+
+#: a UDP/TCP port
+port = integer(1, 65535, name="port 1..65535")
+
+#: a finite number > 0 (kept for the commands that used it)
+positive_float = number(0.0, lo_open=True, name="positive number")
+#: a finite number >= 0
+nonnegative_float = number(0.0, name="non-negative number")
+
+
+def text(what="a value"):
+    """Converter: a non-empty string without control characters (returned stripped)."""
+    def conv(text_value: str) -> str:
+        s = str(text_value).strip()
+        if not s:
+            raise _fail(f"needs {what}", text_value)
+        if any(ord(c) < 32 for c in s):
+            raise _fail("must not contain control characters", text_value)
+        return s
+
+    conv.__name__ = what
+    return conv
+
+
+def _path(text_value, what):
+    return text(what)(text_value)
+
+
+def existing_file(what="a readable file"):
+    """Converter: the path of an existing, readable regular file."""
+    def conv(text_value: str) -> str:
+        p = _path(text_value, what)
+        if not os.path.exists(p):
+            raise _fail("no such file", p)
+        if not os.path.isfile(p):
+            raise _fail("is not a regular file", p)
+        try:
+            with open(p, "rb") as fh:
+                fh.read(1)
+        except OSError as exc:
+            raise _fail(f"cannot read it: {exc.strerror or exc}", p) from None
+        return p
+
+    conv.__name__ = what
+    return conv
+
+
+def _probe_dir(d: str) -> None:
+    """Create and remove a file in directory ``d`` (OSError if that is not possible)."""
+    fd, probe = tempfile.mkstemp(prefix=".hopfield-auv-probe-", dir=d)
+    try:
+        os.write(fd, b"x")
+    finally:
+        os.close(fd)
+        os.unlink(probe)
+
+
+def out_dir(text_value: str) -> str:
+    """Converter: a run directory, created if missing and probe-written, so a run never ends on it."""
+    p = _path(text_value, "a directory")
+    if os.path.exists(p) and not os.path.isdir(p):
+        raise _fail("exists and is not a directory", p)
+    try:
+        os.makedirs(p, exist_ok=True)
+    except OSError as exc:
+        raise _fail(f"cannot create the directory: {exc.strerror or exc}", p) from None
+    try:
+        _probe_dir(p)
+    except OSError as exc:
+        raise _fail(f"cannot write into the directory: {exc.strerror or exc}", p) from None
+    return p
+
+
+out_dir.__name__ = "directory"
+
+
+def out_file(suffix=None, what=None):
+    """Converter: a file to write at the end of a run; its directory must exist and take a file now.
+
+    ``suffix`` (e.g. ``".png"``): the name must end with it (case-insensitive). An existing file is
+    opened for append (not changed); a missing one is not created here.
+    """
+    what = what or (f"a {suffix} file name" if suffix else "a file name")
+
+    def conv(text_value: str) -> str:
+        p = _path(text_value, what)
+        if suffix and not p.lower().endswith(suffix):
+            raise _fail(f"needs {what}", p)
+        if os.path.isdir(p):
+            raise _fail("is a directory", p)
+        d = os.path.dirname(os.path.abspath(p))
+        if not os.path.isdir(d):
+            raise _fail(f"directory {d} does not exist", p)
+        try:
+            if os.path.exists(p):
+                with open(p, "ab"):
+                    pass
+            else:
+                _probe_dir(d)
+        except OSError as exc:
+            raise _fail(f"cannot write it: {exc.strerror or exc}", p) from None
+        return p
+
+    conv.__name__ = what
+    return conv
+
+
+def target(text_value: str) -> str:
+    """Converter: a firmware arithmetic target (f64, f32, fxW with W 8..32, analog, c-f32, c-fx32)."""
+    from firmware_py.design.target_image import parse_target
+
+    s = _path(text_value, "a target")
+    try:
+        parse_target(s)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return s
+
+
+target.__name__ = "target"
+
+
+def targets(text_value: str) -> str:
+    """Converter: a comma list of targets to compare with the f64 reference (f64 itself not allowed)."""
+    s = _path(text_value, "a comma list of targets")
+    items = [t.strip() for t in s.split(",") if t.strip()]
+    if not items:
+        raise _fail("needs at least one target", text_value)
+    for t in items:
+        if t == "f64":
+            raise _fail("f64 is the reference; list the targets to compare (f32, fx32, fx16, analog)", text_value)
+        target(t)
+    return ",".join(items)
+
+
+targets.__name__ = "target list"
+
+#: pymavlink URL schemes the CLI accepts (UDP and TCP on loopback)
+_URL_KINDS = ("udpin", "udpout", "udp", "tcp", "tcpin")
+#: schemes that bind a local socket: pymavlink's ``udp:`` is ``udpin:``
+_BIND_KINDS = ("udpin", "udp", "tcpin")
+_LOOPBACK = ("127.0.0.1", "localhost", "::1")
+
+
+def mavlink_url(allow_none=False):
+    """Converter: a pymavlink UDP/TCP URL ``kind:host:port`` (port 1..65535; a bound socket on loopback).
+
+    With ``allow_none`` the word ``none`` (any case) is accepted too and returned as ``"none"``.
+    """
+    example = "udpin:127.0.0.1:14550" if not allow_none else "none or udpout:127.0.0.1:14550"
+
+    def conv(text_value: str) -> str:
+        s = _path(text_value, "a URL")
+        if allow_none and s.lower() == "none":
+            return "none"
+        kind, sep, rest = s.partition(":")
+        host, sep2, port_text = rest.rpartition(":")
+        if not (sep and sep2 and kind in _URL_KINDS and host):
+            raise _fail(f"must be a pymavlink UDP/TCP URL like {example}", s)
+        if not (port_text.isdigit() and 1 <= int(port_text) <= 65535):
+            raise _fail("port must be 1..65535", s)
+        if kind in _BIND_KINDS and not (host in _LOOPBACK or host.startswith("127.")):
+            raise _fail("binds only on loopback (127.0.0.1)", s)
+        return s
+
+    conv.__name__ = "URL"
+    return conv
+
+
+def home(text_value: str) -> str:
+    """Converter: ``LAT,LON[,ALT]`` (deg, deg, m), checked by :func:`hil_bridge.mavlink.geo.parse_home`."""
+    from hil_bridge.mavlink.geo import parse_home
+
+    s = _path(text_value, "LAT,LON[,ALT]")
+    try:
+        parse_home(s)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return s
+
+
+home.__name__ = "LAT,LON[,ALT]"
+
+
+def signing_key(text_value: str) -> str:
+    """Converter: a readable MAVLink 2 signing key file (32 bytes or 64 hex digits)."""
+    from hil_bridge.mavlink.endpoint import load_signing_key
+
+    p = existing_file("a key file")(text_value)
+    try:
+        load_signing_key(p)
+    except OSError as exc:
+        raise _fail(f"cannot read it: {exc.strerror or exc}", p) from None
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return p
+
+
+signing_key.__name__ = "key file"
+
+
+def param_file(text_value: str) -> str:
+    """Converter: a parameter file; loaded and range-checked now when it exists, else its directory must exist."""
+    from firmware_py.params import ParamTable
+
+    p = _path(text_value, "a parameter file")
+    if os.path.isdir(p):
+        raise _fail("is a directory", p)
+    if os.path.exists(p):
+        if os.path.getsize(p) > _MAX_READ_BYTES:
+            raise _fail("is too large for a parameter file", p)
+        try:
+            ParamTable().load(p)
+        except OSError as exc:
+            raise _fail(f"cannot read it: {exc.strerror or exc}", p) from None
+        except (ValueError, TypeError, AttributeError) as exc:      # bad JSON or an entry out of range
+            raise argparse.ArgumentTypeError(str(exc).splitlines()[0]) from None
+    elif not os.path.isdir(os.path.dirname(os.path.abspath(p))):
+        raise _fail("its directory does not exist", p)
+    return p
+
+
+param_file.__name__ = "parameter file"
+
+
+def param_assignment(text_value: str) -> str:
+    """Converter: ``NAME=VALUE`` for a parameter of the table, VALUE finite and within its range."""
+    from firmware_py.params import ParamTable
+
+    s = _path(text_value, "NAME=VALUE")
+    name, sep, val = s.partition("=")
+    if not sep or not name.strip():
+        raise _fail("expected NAME=VALUE", s)
+    ok, why = ParamTable().set(name.strip(), val.strip())
+    if not ok:
+        raise argparse.ArgumentTypeError(why)
+    return s
+
+
+param_assignment.__name__ = "NAME=VALUE"
+
+
+def models(text_value: str) -> str:
+    """Converter: ``identified``, ``thesis`` or a JSON file ``{channel: [num, den]}`` of first-order models.
+
+    The file needs exactly the channels course, depth and surge, each ``[[b], [1, a]]`` (finite numbers,
+    b != 0), as :func:`firmware_py.design.vehicle_image.build_vehicle_image` takes them.
+    """
+    from firmware_py.design.vehicle_image import CHANNELS, _check_models
+
+    s = _path(text_value, "identified, thesis or FILE.json")
+    if s in ("identified", "thesis"):
+        return s
+    p = existing_file("identified, thesis or FILE.json")(s)
+    if os.path.getsize(p) > _MAX_READ_BYTES:
+        raise _fail("is too large for a models file", p)
+    try:
+        with open(p, encoding="utf-8") as fh:
+            raw = json.load(fh)
+    except (OSError, ValueError) as exc:
+        raise _fail(f"not a JSON file ({type(exc).__name__})", p) from None
+    shape = 'a JSON object {"course": [[b], [1, a]], "depth": ..., "surge": ...}'
+    if not isinstance(raw, dict) or set(raw) != set(CHANNELS):
+        raise _fail(f"needs {shape}", p)
+    for ch, nd in raw.items():
+        ok = (isinstance(nd, list) and len(nd) == 2 and all(isinstance(x, list) for x in nd)
+              and all(isinstance(v, (int, float)) and not isinstance(v, bool) for x in nd for v in x))
+        if not ok:
+            raise _fail(f"{ch}: needs [[b], [1, a]] numbers", p)
+    try:
+        _check_models({ch: (tuple(nd[0]), tuple(nd[1])) for ch, nd in raw.items()})
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"{p}: {exc}") from None
+    return p
+
+
+models.__name__ = "identified|thesis|FILE.json"
+
+
+def wpl_or_builtin(text_value: str) -> str:
+    """Converter: ``waypoints``, ``schedule`` or a QGC WPL 110 file, parsed and range-checked now."""
+    from hil_bridge.mavlink.wpl import parse_wpl
+
+    s = _path(text_value, "waypoints, schedule or FILE")
+    if s in ("waypoints", "schedule"):
+        return s
+    p = existing_file("waypoints, schedule or a QGC WPL file")(s)
+    if os.path.getsize(p) > _MAX_READ_BYTES:
+        raise _fail("is too large for a mission file", p)
+    try:
+        with open(p, encoding="utf-8") as fh:
+            parse_wpl(fh.read(), p)
+    except UnicodeDecodeError:
+        raise _fail("is not a text file", p) from None
+    except OSError as exc:
+        raise _fail(f"cannot read it: {exc.strerror or exc}", p) from None
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return p
+
+
+wpl_or_builtin.__name__ = "mission"
+
+
+def choice_or_file(*choices):
+    """Converter: one of ``choices`` or an existing readable file."""
+    def conv(text_value: str) -> str:
+        s = _path(text_value, f"{'|'.join(choices)} or FILE")
+        return s if s in choices else existing_file(f"{'|'.join(choices)} or FILE")(s)
+
+    conv.__name__ = f"{'|'.join(choices)} or FILE"
+    return conv
+
+
+def set_types(parser, types: dict) -> None:
+    """Give the already-defined options of ``parser`` converters: ``{"--flag": conv}``.
+
+    For flags another module defines (the node arguments of :mod:`hil_bridge.nodes.common`): the
+    converter replaces ``type`` and the default is checked when it is a string (as argparse does).
+    KeyError for a flag the parser does not have, so a renamed flag cannot silently lose its check.
+    """
+    by_flag = {s: a for a in parser._actions for s in a.option_strings}
+    for flag, conv in types.items():
+        by_flag[flag].type = conv
+
+
+def check_ticks(duration_s: float, ts_s: float, flag="--duration / --ts") -> int:
+    """Ticks of a run (``round(duration / ts) + 1``); ValueError past :data:`MAX_TICKS`."""
+    n = int(round(duration_s / ts_s)) + 1
+    if n > MAX_TICKS:
+        raise ValueError(f"{flag}: {duration_s:g} s at a step of {ts_s:g} s gives {n} ticks; at most {MAX_TICKS}")
+    return n
+
+
+#: converters of the ground-station endpoint flags (``nodes.common.add_gcs_arguments``: mission, firmware)
+GCS_TYPES = {"--mavlink": mavlink_url(allow_none=True), "--signing-key": signing_key, "--home": home,
+             "--param-file": param_file}
+
+
+def _inject(text_value: str) -> str:
+    """Converter: one ``--inject`` spec, checked by :func:`hil_bridge.nodes.common.parse_injections`."""
+    from hil_bridge.nodes.common import parse_injections
+
+    s = text("a fault spec")(text_value)
+    try:
+        parse_injections([s])
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).replace("--inject ", "", 1)) from None
+    return s
+
+
+_inject.__name__ = "fault spec"
+
+#: wall-clock bounds of the node waits (s)
+_NODE_WAIT_S = number(0.0, 3600.0, lo_open=True, unit="s")
+_NODE_TIMEOUT_S = number(0.0, 60.0, lo_open=True, unit="s")
+
+#: converters of the flags both HIL nodes share (``nodes.common.add_node_arguments``)
+NODE_TYPES = {"--hil-port": port, "--can-interface": text("an interface name"), "--can-channel": text("a channel"),
+              "--time-scale": number(0.01, 1000.0, why="times the wall clock"), "--ts": number(1e-4, 1.0, unit="s"),
+              "--duration": number(0.0, 2e5, lo_open=True, unit="s"), "--out": out_dir,
+              "--start-timeout": _NODE_WAIT_S}
+#: converters of the plant node's own flags
+PLANT_TYPES = {"--inject": _inject, "--actuator-timeout": _NODE_TIMEOUT_S}
+#: converters of the firmware node's own flags
+FIRMWARE_TYPES = {"--target": target, "--models": models, "--param": param_assignment,
+                  "--tick-timeout": _NODE_TIMEOUT_S, "--sensor-wait": _NODE_TIMEOUT_S,
+                  "--lost-ticks": integer(3, 1_000_000, why="the watchdog needs 3 ticks"), **GCS_TYPES}

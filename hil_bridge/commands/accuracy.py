@@ -1,8 +1,12 @@
 """``hopfield-auv accuracy``: run the f64 reference and each hardware target on one scenario and compare."""
 from __future__ import annotations
 
+import argparse
 import json
 import sys
+
+from hil_bridge.commands import _args as A
+from hil_bridge.jsonsafe import dumps
 
 __all__ = ["add_parser", "run", "parse_word_lengths"]
 
@@ -22,19 +26,32 @@ def parse_word_lengths(text: str) -> list:
     return ws
 
 
+def _word_lengths_arg(text: str) -> str:
+    """argparse type of --word-lengths: checked now, kept as text (``run`` expands it)."""
+    try:
+        parse_word_lengths(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).replace("--word-lengths ", "", 1)) from None
+    return text
+
+
+_word_lengths_arg.__name__ = "word lengths"
+
+
 def add_parser(p) -> None:
     """Arguments of ``accuracy``."""
     g = p.add_mutually_exclusive_group()
     g.add_argument("--mission", choices=("waypoints", "schedule"), help="thesis AUV mission (default waypoints)")
     g.add_argument("--study", choices=("network", "first-order", "linear", "pendulum"), help="single-channel study")
-    p.add_argument("--targets", default="f32,fx32,fx16,analog", help="comma list of f32, fxW (W 8..32), analog, c-f32, c-fx32 (the C builds)")
-    p.add_argument("--word-lengths", help="sweep fixed-point word lengths, e.g. 12:32")
-    p.add_argument("--duration", type=float, help="run length (s)")
-    p.add_argument("--margin", type=float, default=2.0, help="range-analysis headroom factor")
+    p.add_argument("--targets", default="f32,fx32,fx16,analog", type=A.targets, help="comma list of f32, fxW (W 8..32), analog, c-f32, c-fx32 (the C builds)")
+    p.add_argument("--word-lengths", type=_word_lengths_arg, help="sweep fixed-point word lengths, e.g. 12:32")
+    p.add_argument("--duration", type=A.number(0.0, 1e5, lo_open=True, unit="s"), help="run length (s)")
+    p.add_argument("--margin", type=A.number(1.0, 1e3), default=2.0, help="range-analysis headroom factor (1..1000)")
     p.add_argument("--integrator", choices=("implicit", "euler", "rk4"), default=None,
                    help="fixed-point Hopfield sub-steps (default: implicit for missions, the study's integrator else euler)")
     p.add_argument("--json", action="store_true", help="print one JSON object (keyed by target) as the last line")
-    p.add_argument("--plot", metavar="FILE.png", help="write the figure: mission: XY tracks, position divergence, "
+    p.add_argument("--plot", metavar="FILE.png", type=A.out_file(".png"),
+                   help="write the figure: mission: XY tracks, position divergence, "
                    "word-length sweep; study: theta vs time per target")
 
 
@@ -49,12 +66,6 @@ def run(args) -> int:
         if t == "f64":
             raise ValueError("f64 is the reference; list the targets to compare (f32, fx32, fx16, analog)")
     ws = parse_word_lengths(args.word_lengths) if args.word_lengths else None
-    if not (args.margin >= 1.0):
-        raise ValueError(f"--margin must be >= 1, got {args.margin}")
-    if args.duration is not None and not (args.duration > 0):
-        raise ValueError(f"--duration must be positive, got {args.duration}")
-    if args.plot and not args.plot.lower().endswith(".png"):
-        raise ValueError(f"--plot needs a .png file name, got {args.plot!r}")
     series = {} if args.plot else None
 
     def progress(name):
@@ -78,7 +89,7 @@ def run(args) -> int:
             from hil_bridge.plots.accuracy_plots import plot_mission_accuracy
             plot_mission_accuracy(rep, series, args.plot)
     if args.json:
-        print(json.dumps(rep))
+        print(dumps(rep))
         return 0
     print(f"accuracy, {head}")
     for tg, r in rep.items():

@@ -1,8 +1,10 @@
 """``hopfield-auv firmware``: the vehicle firmware node of the HIL bench (sensor frames in, actuator out)."""
 from __future__ import annotations
 
-import json
 import sys
+
+from hil_bridge.commands import _args as A
+from hil_bridge.jsonsafe import dumps
 
 __all__ = ["add_parser", "run"]
 
@@ -11,6 +13,7 @@ def add_parser(p) -> None:
     """Arguments of ``firmware`` (bus, mission, sync, target, tick, duration, run directory, timeouts)."""
     from hil_bridge.nodes.common import add_node_arguments
     add_node_arguments(p, "firmware")
+    A.set_types(p, {**A.NODE_TYPES, **A.FIRMWARE_TYPES})     # every value checked while parsing
 
 
 def run(args) -> int:
@@ -22,5 +25,5 @@ def run(args) -> int:
     status, result = run_firmware_node(cfg)
     sys.stderr.write(f"hopfield-auv firmware: {result['reason']}\n")
     if args.json:
-        print(json.dumps(result))
+        print(dumps(result))
     return status

@@ -4,6 +4,8 @@ from __future__ import annotations
 import json
 import sys
 
+from hil_bridge.commands import _args as A
+
 __all__ = ["add_parser", "run"]
 
 _KINDS = ("waypoints", "schedule", "linear", "pendulum")
@@ -13,11 +15,13 @@ def add_parser(p) -> None:
     """Arguments of ``image``."""
     p.add_argument("name", choices=_KINDS,
                    help="vehicle firmware for a thesis mission, or the channel of a study (linear, pendulum)")
-    p.add_argument("--ts", type=float, default=None, help="sample time (s); default the mission's / study's")
+    p.add_argument("--ts", type=A.number(0.0, 1.0, lo_open=True, unit="s"), default=None,
+                   help="sample time (s, 0 < TS <= 1); default the mission's / study's")
     p.add_argument("--models", choices=("identified", "thesis"), default="identified",
                    help="initial AUV channel models (missions)")
-    p.add_argument("--json", metavar="FILE", help="write the image as JSON (channel images round-trip exactly)")
-    p.add_argument("--header", metavar="FILE.h", help="write a C99 header (exact hex-float constants)")
+    p.add_argument("--json", metavar="FILE", type=A.out_file(),
+                   help="write the image as JSON (channel images round-trip exactly)")
+    p.add_argument("--header", metavar="FILE.h", type=A.out_file(), help="write a C99 header (exact hex-float constants)")
 
 
 def _study_image(name, ts):
@@ -37,8 +41,6 @@ def _study_image(name, ts):
 def run(args) -> int:
     """Build the image; write the requested files."""
     from firmware_py.design.export_c import channel_header, vehicle_header
-    if args.ts is not None and not (0 < args.ts <= 1.0):
-        raise ValueError(f"--ts must be in (0, 1] s, got {args.ts}")
     if not (args.json or args.header):
         raise ValueError("give --json FILE and/or --header FILE.h")
     if args.name in ("linear", "pendulum"):
@@ -51,7 +53,7 @@ def run(args) -> int:
         text_json = json.dumps({"ts_s": image.ts_s, "target": image.target, "mission_kind": image.mission_kind,
                                 "segments": image.segments.tolist(), "params": image.params.to_dict(),
                                 "channels": {ch: json.loads(ci.to_json()) for ch, ci in image.channels.items()}},
-                               sort_keys=True)
+                               sort_keys=True, allow_nan=False)     # strict JSON; never a bare NaN
         text_h = vehicle_header(image, "auv")
     for path, text in ((args.json, text_json), (args.header, text_h)):
         if path:

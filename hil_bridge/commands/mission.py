@@ -5,12 +5,15 @@ Path-follower flags read their defaults and ranges from the parameter table
 """
 from __future__ import annotations
 
-import json
+import argparse
 import math
 import os
 import sys
 
 from firmware_py.params import ParamTable
+
+from hil_bridge.commands import _args as A
+from hil_bridge.jsonsafe import dump, dumps
 
 __all__ = ["add_parser", "run", "FLAG_PARAMS"]
 
@@ -24,17 +27,12 @@ FLAG_PARAMS = {
 }
 
 
-def _param_type(name):
-    table = ParamTable()
-    d = table.definition(name)
-
-    def conv(text):
-        v = float(text)
-        if not (math.isfinite(v) and d.min <= v <= d.max):
-            raise ValueError
-        return v
-    conv.__name__ = f"number in [{d.min:g}, {d.max:g}] {d.unit}"
-    return conv
+#: mission length (s); with --ts also bounded by A.MAX_TICKS ticks
+DURATION_S = A.number(0.0, 2e5, lo_open=True, unit="s")
+#: firmware and plant step (s)
+TS_S = A.number(1e-4, 1.0, unit="s")
+#: realtime speed-up against the wall clock
+TIME_SCALE = A.number(0.01, 1000.0, why="times the wall clock")
 
 
 def add_parser(p) -> None:
@@ -44,11 +42,11 @@ def add_parser(p) -> None:
     for flag, (pname, text) in FLAG_PARAMS.items():
         d = table.definition(pname)
         metavar = "FT" if d.unit == "ft" else "K"
-        p.add_argument(flag, type=_param_type(pname), default=None, metavar=metavar,
+        p.add_argument(flag, type=A.param_number(pname), default=None, metavar=metavar,
                        help=f"{text} ({d.unit}, {d.min:g}..{d.max:g}; default {d.default:g}, parameter {pname})")
-    p.add_argument("--duration", type=float, default=300.0, metavar="S", help="mission length (s, default 300)")
-    p.add_argument("--ts", type=float, default=0.1, metavar="S", help="firmware and plant step (s, default 0.1)")
-    p.add_argument("--target", default="f64", metavar="TARGET",
+    p.add_argument("--duration", type=DURATION_S, default=300.0, metavar="S", help="mission length (s, default 300)")
+    p.add_argument("--ts", type=TS_S, default=0.1, metavar="S", help="firmware and plant step (s, default 0.1, 0.0001..1)")
+    p.add_argument("--target", default="f64", metavar="TARGET", type=A.target,
                    help="firmware arithmetic target: f64, f32, fx32, fx16 (any fxW, W 8..32), analog, or the C builds "
                         "of the channel step c-f32, c-fx32 (gcc); fixed point and analog get their formats/scales from "
                         "a float64 reference run of the same mission")
@@ -57,22 +55,26 @@ def add_parser(p) -> None:
                         "HIL messages (UDP 127.0.0.1, a free port)")
     p.add_argument("--sync", choices=("lockstep", "realtime"), default="lockstep",
                    help="lockstep (deterministic) or realtime (wall-clock timers at Ts); --link can or mavlink")
-    p.add_argument("--time-scale", type=float, default=1.0, metavar="K",
-                   help="realtime K times faster than the wall clock (default 1)")
-    p.add_argument("--can-interface", metavar="NAME", help="python-can interface (default: python-can config, else auto)")
-    p.add_argument("--can-channel", metavar="CH", help="python-can channel")
+    p.add_argument("--time-scale", type=TIME_SCALE, default=1.0, metavar="K",
+                   help="realtime K times faster than the wall clock (default 1, 0.01..1000)")
+    p.add_argument("--can-interface", metavar="NAME", type=A.text("an interface name"),
+                   help="python-can interface (default: python-can config, else auto)")
+    p.add_argument("--can-channel", metavar="CH", type=A.text("a channel"), help="python-can channel")
     from hil_bridge.nodes.common import add_can_frames_argument
     add_can_frames_argument(p)
     p.add_argument("--models", choices=("identified", "thesis"), default="identified",
                    help="initial channel models: identified on the plant (bow = -stern) or the thesis's fits")
     from hil_bridge.nodes.common import add_gcs_arguments
     add_gcs_arguments(p)
-    p.add_argument("--sweep-look-ahead", metavar="A:B:STEP", default=None,
+    A.set_types(p, A.GCS_TYPES)
+    p.add_argument("--sweep-look-ahead", metavar="A:B:STEP", default=None, type=_sweep_arg,
                    help="fly the mission once per following range R0 from A to B ft (ch. IV.D.4 sweep) and print the "
                         "table of mean range, follow and cross-track errors (in-process)")
     p.add_argument("--json", action="store_true", help="print one JSON summary as the last line")
-    p.add_argument("--plot", metavar="FILE.png", help="write the mission figure (Figures 4-12..4-16)")
-    p.add_argument("--out", metavar="DIR", help="write ticks.csv, summary.json and the figures into DIR")
+    p.add_argument("--plot", metavar="FILE.png", type=A.out_file(".png"),
+                   help="write the mission figure (Figures 4-12..4-16)")
+    p.add_argument("--out", metavar="DIR", type=A.out_dir,
+                   help="write ticks.csv, summary.json and the figures into DIR (created and checked first)")
 
 
 def _run_nodes(args) -> int:
@@ -96,7 +98,7 @@ def _run_nodes(args) -> int:
         if os.path.exists(src):
             shutil.copyfile(src, args.plot)
     if args.json:
-        print(json.dumps(summary))
+        print(dumps(summary))
     else:
         _print_summary(summary, summary.get("files", []))
         lk = summary.get("link", {})
@@ -123,6 +125,18 @@ def _run_nodes(args) -> int:
     if status:
         sys.stderr.write(f"hopfield-auv: mission over {args.link.upper()} did not finish: {summary.get('reason', 'see the run directory')}\n")
     return 1 if status else 0
+
+
+def _sweep_arg(text):
+    """argparse type of --sweep-look-ahead: checked now, kept as text (``_run_sweep`` expands it)."""
+    try:
+        _sweep_values(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).replace("--sweep-look-ahead ", "", 1)) from None
+    return text
+
+
+_sweep_arg.__name__ = "A:B:STEP"
 
 
 def _sweep_values(text):
@@ -156,7 +170,7 @@ def _run_sweep(args) -> int:
         plot_r0_sweep(rows, args.plot)
         out["files"] = [args.plot]
     if args.json:
-        print(json.dumps(out))
+        print(dumps(out))
         return 0
     print(f"{args.name}: following-range sweep ({len(rows)} runs of {args.duration:g} s)")
     print("   R0 ft   range mean   range max   follow err mean   cross-track mean")
@@ -172,15 +186,8 @@ def run(args) -> int:
     """Fly the mission; print a short report or JSON."""
     from hil_bridge.scenarios.missions import run_mission
 
-    if not (math.isfinite(args.duration) and args.duration > 0):
-        raise ValueError(f"--duration must be a positive number of seconds, got {args.duration}")
-    if not (math.isfinite(args.ts) and 0 < args.ts <= 1.0):
-        raise ValueError(f"--ts must be in (0, 1] s, got {args.ts}")
-    if args.out:
-        if os.path.exists(args.out) and not os.path.isdir(args.out):
-            raise ValueError(f"--out {args.out} exists and is not a directory")
-    if not (math.isfinite(args.time_scale) and args.time_scale > 0):
-        raise ValueError(f"--time-scale must be a positive number, got {args.time_scale}")
+    # single values are checked by the argument types (commands/_args.py); here what needs two flags
+    A.check_ticks(args.duration, args.ts)
     if args.link == "inproc" and args.sync != "lockstep":
         raise ValueError("--sync realtime needs --link can or --link mavlink")
     if args.link != "can" and (args.can_interface or args.can_channel or args.can_frames):
@@ -207,7 +214,7 @@ def run(args) -> int:
         files.append(write_csv(res, os.path.join(args.out, "ticks.csv")))
         files += plot_mission(res, summary, args.out)
         with open(os.path.join(args.out, "summary.json"), "w", encoding="utf-8") as fh:
-            json.dump(summary, fh, indent=1)
+            dump(summary, fh, indent=1)
         files.append(os.path.join(args.out, "summary.json"))
     if args.plot:
         from hil_bridge.plots.mission_plots import plot_mission_figure
@@ -215,7 +222,7 @@ def run(args) -> int:
         files.append(args.plot)
     summary["files"] = files
     if args.json:
-        print(json.dumps(summary))
+        print(dumps(summary))
         return 0
     _print_summary(summary, files)
     if summary.get("gcs"):

@@ -1,17 +1,19 @@
 """``hopfield-auv study network|first-order|linear|pendulum``: the thesis's single-channel studies."""
 from __future__ import annotations
 
-import json
-import math
 import sys
 
 from firmware_py.design.image import ESTIMATORS, INTEGRATORS, NEURONS
 
-from hil_bridge.commands._args import positive_float as _pos_float
+from hil_bridge.commands import _args as A
+from hil_bridge.jsonsafe import dumps
 
 __all__ = ["add_parser", "run"]
 
-
+#: sample times of the studies (s): 0.1 ms .. 1 s (the thesis uses 0.01..0.1)
+_TS = A.number(1e-4, 1.0, unit="s")
+#: run length (s); the samples are bounded by A.MAX_TICKS too
+_DURATION = A.number(0.0, 1e5, lo_open=True, unit="s")
 
 
 def add_parser(p) -> None:
@@ -20,29 +22,32 @@ def add_parser(p) -> None:
     p.add_argument("--estimator", choices=ESTIMATORS, default="hopfield", help="Hopfield network or RLS baseline")
     p.add_argument("--neuron", choices=NEURONS, help="neuron transfer characteristic")
     p.add_argument("--integrator", choices=INTEGRATORS, help="Hopfield integration over one sample")
-    p.add_argument("--substeps", type=int, help="sub-steps per sample for euler/rk4/implicit")
-    p.add_argument("--maxval", type=_pos_float, help="neuron bound (saturation, sigmoid, tanh)")
-    p.add_argument("--lam", type=_pos_float, help="Hopfield gain lambda")
-    p.add_argument("--alpha", type=_pos_float, help="weight-filter pole alpha (rad/s)")
-    p.add_argument("--ts", type=_pos_float, help="sample time (s)")
-    p.add_argument("--duration", type=_pos_float, help="run length (s)")
+    sub = A.param_integer("ADP_SUBSTEPS")
+    p.add_argument("--substeps", type=sub, help=f"sub-steps per sample for euler/rk4/implicit ({sub.range_text})")
+    p.add_argument("--maxval", type=A.number(0.0, 1e6, lo_open=True), help="neuron bound (saturation, sigmoid, tanh)")
+    lam = A.param_number("CRS_LAMBDA", "DEP_LAMBDA", "SPD_LAMBDA")
+    p.add_argument("--lam", type=lam, help=f"Hopfield gain lambda ({lam.range_text})")
+    alpha = A.param_number("CRS_ALPHA", "DEP_ALPHA", "SPD_ALPHA")
+    p.add_argument("--alpha", type=alpha, help=f"weight-filter pole alpha ({alpha.range_text})")
+    p.add_argument("--ts", type=_TS, help=f"sample time ({_TS.range_text})")
+    p.add_argument("--duration", type=_DURATION, help=f"run length ({_DURATION.range_text})")
     p.add_argument("--no-gp-bound", action="store_true", help="do not bound g_p (linear, pendulum)")
-    p.add_argument("--gp-beta", type=_pos_float, help="g_p bound: |g_p| >= beta |g_p_hat|")
-    p.add_argument("--rls-p0", type=_pos_float, help="RLS initial covariance P0 (times identity)")
-    p.add_argument("--noise", type=float, default=0.0, help="measurement noise standard deviation (output units)")
-    p.add_argument("--seed", type=int, default=0, help="noise seed")
+    beta = A.param_number("CRS_BETA", "DEP_BETA", "SPD_BETA")
+    p.add_argument("--gp-beta", type=beta, help=f"g_p bound: |g_p| >= beta |g_p_hat| ({beta.range_text})")
+    p.add_argument("--rls-p0", type=A.number(0.0, 1e15, lo_open=True), help="RLS initial covariance P0 (times identity)")
+    p.add_argument("--noise", type=A.number(0.0, 1e6), default=0.0,
+                   help="measurement noise standard deviation (output units)")
+    p.add_argument("--seed", type=A.integer(0, 2**32 - 1), default=0, help="noise seed (0..2^32-1)")
     p.add_argument("--json", action="store_true", help="print one JSON summary as the last line")
-    p.add_argument("--plot", metavar="FILE.png", help="write the study's figure")
+    p.add_argument("--plot", metavar="FILE.png", type=A.out_file(".png"), help="write the study's figure")
 
 
 def run(args) -> int:
     """Run the study; print a short report or JSON."""
     from hil_bridge.scenarios import studies
 
-    if args.noise < 0 or not math.isfinite(args.noise):
-        raise ValueError(f"--noise must be >= 0, got {args.noise}")
-    if args.substeps is not None and args.substeps < 1:
-        raise ValueError(f"--substeps must be >= 1, got {args.substeps}")
+    d = studies.DEFAULTS[args.name]
+    A.check_ticks(args.duration or d["duration"], args.ts or d["ts"])
     kw = dict(estimator=args.estimator, neuron=args.neuron, integrator=args.integrator, substeps=args.substeps,
               maxval=args.maxval, lam=args.lam, alpha=args.alpha, ts=args.ts, duration=args.duration,
               gp_beta=args.gp_beta, rls_p0=args.rls_p0, noise=args.noise, seed=args.seed,
@@ -76,7 +81,7 @@ def run(args) -> int:
         plot_study(result, args.plot)
     s = result.summary
     if args.json:
-        print(json.dumps(s))
+        print(dumps(s))
     else:
         print(f"study {s['study']} ({s['params'].get('estimator', 'hopfield')})")
         print(f"  theta_final  {[round(v, 6) for v in s['theta_final']]}")

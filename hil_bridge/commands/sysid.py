@@ -7,28 +7,31 @@ explicitly.
 """
 from __future__ import annotations
 
-import json
 import math
 import sys
 
-from hil_bridge.commands._args import positive_float as _pos_float
+from hil_bridge.commands import _args as A
+from hil_bridge.jsonsafe import dumps
 
 __all__ = ["add_parser", "run"]
 
-
+#: trim forward speed (ft/s): 750 RPM, the shaft limit, holds ~3.43 ft/s
+SPEED_FPS = A.number(0.0, 3.4, lo_open=True, unit="ft/s", why="the 750 RPM shaft limit holds ~3.43 ft/s")
 
 
 def add_parser(p) -> None:
     """Arguments of ``sysid``."""
     p.add_argument("--channel", choices=("course", "depth", "surge", "all"), default="all",
                    help="channel to identify (default all)")
-    p.add_argument("--speed", type=_pos_float, default=2.0, help="trim forward speed, ft/s (default 2)")
-    p.add_argument("--ts", type=_pos_float, default=0.1, help="sample interval of the data, s (default 0.1)")
+    p.add_argument("--speed", type=SPEED_FPS, default=2.0, help="trim forward speed, ft/s (default 2, at most 3.4)")
+    p.add_argument("--ts", type=A.number(1e-3, 1.0, unit="s"), default=0.1,
+                   help="sample interval of the data, s (default 0.1, 0.001..1)")
     p.add_argument("--bow", choices=("opposite", "none"), default="opposite",
                    help="bow surfaces: opposite = -stern as the thesis and firmware (default), none = stern alone")
     p.add_argument("--no-refine", action="store_true", help="least squares only, no output-error refinement")
     p.add_argument("--json", action="store_true", help="print one JSON object as the last line")
-    p.add_argument("--plot", metavar="FILE.png", help="write the data and model comparison figure")
+    p.add_argument("--plot", metavar="FILE.png", type=A.out_file(".png"),
+                   help="write the data and model comparison figure")
 
 
 def _finite_or_none(v):
@@ -39,8 +42,6 @@ def run(args) -> int:
     """Run the identification; print a table per channel (and JSON)."""
     from hil_bridge.scenarios import sysid_study
 
-    if args.plot is not None and not args.plot.lower().endswith(".png"):
-        raise ValueError(f"--plot wants a .png file name, got {args.plot!r}")
     channels = ("course", "depth", "surge") if args.channel == "all" else (args.channel,)
     res = sysid_study.run_sysid(channels, speed_fps=args.speed, ts_s=args.ts, refine=not args.no_refine,
                                 bow=args.bow, progress=True)
@@ -77,5 +78,5 @@ def run(args) -> int:
     if args.json:
         summary["settings"] = {"speed_fps": args.speed, "ts_s": args.ts, "bow": args.bow,
                                "refine": not args.no_refine, "unstable_error": None}
-        print(json.dumps(summary, allow_nan=False))
+        print(dumps(summary))
     return 0

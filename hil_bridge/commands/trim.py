@@ -9,20 +9,19 @@ with bow = -stern) and ``full_rudder_turn`` (speed and attitude in the turns).
 """
 from __future__ import annotations
 
-import json
 import math
 
-from hil_bridge.commands._args import positive_float as _pos_float
+from hil_bridge.commands import _args as A
+from hil_bridge.commands.sysid import SPEED_FPS
+from hil_bridge.jsonsafe import dumps
 
 __all__ = ["add_parser", "run"]
 
 
-
-
 def add_parser(p) -> None:
     """Arguments of ``trim``."""
-    p.add_argument("--speed", type=_pos_float, required=True, help="forward speed, ft/s")
-    p.add_argument("--zg", type=_pos_float, default=0.0864,
+    p.add_argument("--speed", type=SPEED_FPS, required=True, help="forward speed, ft/s (at most 3.4)")
+    p.add_argument("--zg", type=A.number(0.0, 1.0, lo_open=True, unit="ft"), default=0.0864,
                    help="centre of gravity below buoyancy, ft (0.0864 thesis depth gain, 0.0806 pure scaling)")
     p.add_argument("--bow-rudder", choices=("mirror", "drag_only"), default="mirror",
                    help="bow-rudder yaw authority assumption (default mirror of the stern rudder)")
@@ -43,9 +42,6 @@ def run(args) -> int:
     from sim_plant.auv import nps_auv
     from sim_plant.trim import channel_transfer_functions, steady_turn
 
-    if args.speed > 3.4:
-        # 750 RPM holds 3.435 ft/s; beyond that no trim exists within the shaft limits
-        raise ValueError(f"--speed {args.speed} ft/s needs more than the 750 RPM shaft limit (max ~3.43 ft/s)")
     params = nps_auv(zG_ft=args.zg, bow_rudder=args.bow_rudder)
     tf = channel_transfer_functions(params, args.speed)
     tfb = channel_transfer_functions(params, args.speed, bow="opposite")
@@ -70,5 +66,5 @@ def run(args) -> int:
                                           "bow_opposite": turn_b["turn_rate_rad_s"]}
     out["full_rudder_turn"] = {"stern_only": turn_s, "bow_opposite": turn_b}
     if args.json:
-        print(json.dumps(out, allow_nan=False))
+        print(dumps(out))
     return 0

@@ -42,18 +42,32 @@ class GroundStation:
         Record every received message to this ``.tlog`` (pymavlink's timestamped format).
     home : Home
         The vehicle's home point, to show positions in local ft.
+
+    Raises
+    ------
+    ConnectionError
+        The connection cannot be opened (port in use, refused, bad address).
     """
 
     def __init__(self, url="udpin:127.0.0.1:14550", signing_key=None, log=None, home: Home = DEFAULT_HOME,
                  target_system=1, target_component=1):
         from pymavlink import mavutil
-        self.conn = mavutil.mavlink_connection(url, source_system=255, source_component=190, dialect="common")
-        if signing_key is not None:
-            self.conn.setup_signing(bytes(signing_key), sign_outgoing=True,
-                                    allow_unsigned_callback=lambda mav, i: i in ALLOWED_UNSIGNED)
-        # .tlog: 8-byte big-endian microseconds since the epoch, then the raw packet (pymavlink's format;
-        # its udp connection does not write the log itself)
-        self._log = open(log, "wb") if log else None
+        try:
+            self.conn = mavutil.mavlink_connection(url, source_system=255, source_component=190, dialect="common")
+        except (OSError, OverflowError, ValueError) as exc:
+            # bind/connect failures (port in use, refused, port > 65535, bad host) as one exception the
+            # caller can report on one line
+            raise ConnectionError(f"cannot open {url}: {getattr(exc, 'strerror', None) or exc}") from None
+        try:
+            if signing_key is not None:
+                self.conn.setup_signing(bytes(signing_key), sign_outgoing=True,
+                                        allow_unsigned_callback=lambda mav, i: i in ALLOWED_UNSIGNED)
+            # .tlog: 8-byte big-endian microseconds since the epoch, then the raw packet (pymavlink's format;
+            # its udp connection does not write the log itself)
+            self._log = open(log, "wb") if log else None
+        except BaseException:
+            self.conn.close()       # no socket left bound behind a failed construction
+            raise
         self.home = home
         self.ts, self.tc = target_system, target_component
         self.last = {}

@@ -7,6 +7,11 @@ Layout: the first line ``QGC WPL 110``, then one item per line, tab-separated::
 x/y are written in degrees with 7 decimals (degE7 integers exactly), params and z as the shortest text that
 reads back to the same float32. So ``read_wpl(write_wpl(items))`` returns the items unchanged. For this
 vehicle's meaning of the items (param1 = arrival time of a NAV_WAYPOINT) see :mod:`.items`.
+
+:func:`parse_wpl` checks what MISSION_ITEM_INT can carry (seq, command uint16; frame uint8; current and
+autocontinue 0/1; latitude +-90 and longitude +-180 deg; params and z within float32 range; ``nan``/``inf``
+as :func:`format_wpl` writes them pass, the vehicle answers for them) and names the line and field of the
+first value that cannot be sent; whether the vehicle accepts the mission is the vehicle's answer.
 """
 from __future__ import annotations
 
@@ -19,6 +24,11 @@ from .items import MissionItem
 __all__ = ["read_wpl", "write_wpl", "format_wpl", "parse_wpl", "HEADER"]
 
 HEADER = "QGC WPL 110"
+
+_F32_MAX = float(np.finfo(np.float32).max)
+#: (field, lo, hi) of the integer columns, as MISSION_ITEM_INT carries them
+_INT_FIELDS = (("seq", 0, 65535), ("current", 0, 1), ("frame", 0, 255), ("command", 0, 65535),
+               ("autocontinue", 0, 1))
 
 
 def _ftext(v: float) -> str:
@@ -53,14 +63,23 @@ def parse_wpl(text: str, source: str = "mission") -> tuple:
             raise ValueError(f"{source}: line {n}: expected 12 fields, got {len(f)}")
         try:
             seq, cur, frame, cmd = (int(v) for v in f[:4])
-            p = [float(np.float32(float(v))) for v in f[4:8]]
+            raw = [float(v) for v in f[4:8]] + [float(f[10])]
             lat, lon = float(f[8]), float(f[9])
-            z = float(np.float32(float(f[10])))
             auto = int(f[11])
         except ValueError:
             raise ValueError(f"{source}: line {n}: a field is not a number") from None
-        if not (math.isfinite(lat) and math.isfinite(lon)):
-            raise ValueError(f"{source}: line {n}: latitude/longitude must be finite")
+        for (name, lo, hi), v in zip(_INT_FIELDS, (seq, cur, frame, cmd, auto)):
+            if not lo <= v <= hi:
+                raise ValueError(f"{source}: line {n}: {name} must be {lo}..{hi}, got {v}")
+        for name, v, t in zip(("param1", "param2", "param3", "param4", "z"), raw, f[4:8] + [f[10]]):
+            written_inf = t.lower().lstrip("+-") in ("inf", "infinity")
+            if not math.isnan(v) and abs(v) > _F32_MAX and not written_inf:    # would become inf on the wire
+                raise ValueError(f"{source}: line {n}: {name} {v:g} is outside the float32 range")
+        p, z = [float(np.float32(v)) for v in raw[:4]], float(np.float32(raw[4]))
+        if not (math.isfinite(lat) and -90.0 <= lat <= 90.0):
+            raise ValueError(f"{source}: line {n}: latitude must be in [-90, 90] deg, got {f[8]}")
+        if not (math.isfinite(lon) and -180.0 <= lon <= 180.0):
+            raise ValueError(f"{source}: line {n}: longitude must be in [-180, 180] deg, got {f[9]}")
         if seq != len(items):
             raise ValueError(f"{source}: line {n}: item index {seq}, expected {len(items)}")
         items.append(MissionItem(seq, frame, cmd, cur, auto, *p, int(round(lat * 1e7)), int(round(lon * 1e7)), z))

@@ -394,10 +394,11 @@ def build_firmware(cfg: NodeConfig):
 
 
 def write_json(path, obj) -> str:
-    """Write ``obj`` as JSON (atomically: temp file then rename)."""
+    """Write ``obj`` as strict JSON, non-finite floats as null (atomically: temp file then rename)."""
+    from hil_bridge.jsonsafe import dump
     tmp = f"{path}.tmp"
     with open(tmp, "w", encoding="utf-8") as fh:
-        json.dump(obj, fh, indent=1, default=float)
+        dump(obj, fh, indent=1, default=float)
     os.replace(tmp, path)
     return path
 
