@@ -86,7 +86,8 @@ def main(argv: list[str] | None = None) -> int:
     Returns
     -------
     int
-        Process exit status: 0 success, 1 a run that failed its own checks, 2 bad input.
+        Process exit status: 0 success, 1 a run that failed its own checks (or an I/O error mid-run),
+        2 bad input (also argparse's errors: this returns, it does not raise ``SystemExit``).
     """
     parser = _build_parser()
     try:
@@ -108,6 +109,12 @@ def main(argv: list[str] | None = None) -> int:
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         except (OSError, ValueError):
             pass
+        return 1
+    except OSError as exc:
+        # the environment failed mid-run (disk full, a file removed under us): the input was checked
+        # while parsing, so this is a run that could not finish (1), reported on one line
+        where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+        sys.stderr.write(f"{PROG}: error: {where}{exc.strerror or exc}\n")
         return 1
 
 

@@ -418,3 +418,28 @@ def test_console_script_json_is_strict():
                         "--substeps", "1"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
     assert _strict(r.stdout.strip().splitlines()[-1])["theta_rel_err_final"] is None
+
+
+@pytest.mark.parametrize("exc, status, text", [
+    (BrokenPipeError(32, "Broken pipe"), 1, None),                       # ``| head``: quiet
+    (FileNotFoundError(2, "No such file or directory", "/gone/x.csv"), 1, "/gone/x.csv: No such file"),
+    (ValueError("a design input is bad\nsecond line"), 2, "a design input is bad"),
+])
+def test_errors_from_a_run_are_one_line_with_a_truthful_status(exc, status, text, monkeypatch, capsys):
+    real = cli._build_parser
+
+    def raising(args):
+        raise exc
+
+    def build():
+        parser = real()
+        for sp in next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction)).choices.values():
+            sp.set_defaults(_run=raising)
+        return parser
+    monkeypatch.setattr(cli, "_build_parser", build)
+    assert cli.main(["trim", "--speed", "2"]) == status
+    err = capsys.readouterr().err
+    if text is None:
+        assert err == ""
+    else:
+        assert _one_line_error(2, err) is None and text in err, err
