@@ -62,7 +62,8 @@ def _value_actions(sp):
     """Options that take one value (store/append), by their first option string."""
     out = {}
     for a in sp._actions:
-        if a.option_strings and isinstance(a, (argparse._StoreAction, argparse._AppendAction)) and a.nargs in (None, "?"):
+        takes_one = isinstance(a, (argparse._StoreAction, argparse._AppendAction)) and a.nargs in (None, "?")
+        if a.option_strings and takes_one:
             out[a.option_strings[0]] = a
     return out
 

@@ -160,22 +160,23 @@ positive_float = number(0.0, lo_open=True, name="positive number")
 nonnegative_float = number(0.0, name="non-negative number")
 
 
-def text(what="a value"):
-    """Converter: a non-empty string without control characters (returned stripped)."""
+def text(what="a value", strip=True):
+    """Converter: a non-empty string without control characters (returned stripped unless ``strip`` is False)."""
     def conv(text_value: str) -> str:
         s = str(text_value).strip()
         if not s:
             raise _fail(f"needs {what}", text_value)
         if any(ord(c) < 32 for c in s):
             raise _fail("must not contain control characters", text_value)
-        return s
+        return s if strip else str(text_value)
 
     conv.__name__ = what
     return conv
 
 
 def _path(text_value, what):
-    return text(what)(text_value)
+    # a file name is used as typed (a name may end in a space); it must not be blank
+    return text(what, strip=False)(text_value)
 
 
 def existing_file(what="a readable file"):
@@ -261,7 +262,7 @@ def target(text_value: str) -> str:
     """Converter: a firmware arithmetic target (f64, f32, fxW with W 8..32, analog, c-f32, c-fx32)."""
     from firmware_py.design.target_image import parse_target
 
-    s = _path(text_value, "a target")
+    s = text("a target")(text_value)
     try:
         parse_target(s)
     except ValueError as exc:
@@ -274,7 +275,7 @@ target.__name__ = "target"
 
 def targets(text_value: str) -> str:
     """Converter: a comma list of targets to compare with the f64 reference (f64 itself not allowed)."""
-    s = _path(text_value, "a comma list of targets")
+    s = text("a comma list of targets")(text_value)
     items = [t.strip() for t in s.split(",") if t.strip()]
     if not items:
         raise _fail("needs at least one target", text_value)
@@ -302,7 +303,7 @@ def mavlink_url(allow_none=False):
     example = "udpin:127.0.0.1:14550" if not allow_none else "none or udpout:127.0.0.1:14550"
 
     def conv(text_value: str) -> str:
-        s = _path(text_value, "a URL")
+        s = text("a URL")(text_value)
         if allow_none and s.lower() == "none":
             return "none"
         kind, sep, rest = s.partition(":")
@@ -323,7 +324,7 @@ def home(text_value: str) -> str:
     """Converter: ``LAT,LON[,ALT]`` (deg, deg, m), checked by :func:`hil_bridge.mavlink.geo.parse_home`."""
     from hil_bridge.mavlink.geo import parse_home
 
-    s = _path(text_value, "LAT,LON[,ALT]")
+    s = text("LAT,LON[,ALT]")(text_value)
     try:
         parse_home(s)
     except ValueError as exc:
@@ -379,7 +380,7 @@ def param_assignment(text_value: str) -> str:
     """Converter: ``NAME=VALUE`` for a parameter of the table, VALUE finite and within its range."""
     from firmware_py.params import ParamTable
 
-    s = _path(text_value, "NAME=VALUE")
+    s = text("NAME=VALUE")(text_value)
     name, sep, val = s.partition("=")
     if not sep or not name.strip():
         raise _fail("expected NAME=VALUE", s)

@@ -43,7 +43,8 @@ def add_parser(p) -> None:
     g = p.add_mutually_exclusive_group()
     g.add_argument("--mission", choices=("waypoints", "schedule"), help="thesis AUV mission (default waypoints)")
     g.add_argument("--study", choices=("network", "first-order", "linear", "pendulum"), help="single-channel study")
-    p.add_argument("--targets", default="f32,fx32,fx16,analog", type=A.targets, help="comma list of f32, fxW (W 8..32), analog, c-f32, c-fx32 (the C builds)")
+    p.add_argument("--targets", default="f32,fx32,fx16,analog", type=A.targets,
+                   help="comma list of f32, fxW (W 8..32), analog, c-f32, c-fx32 (the C builds)")
     p.add_argument("--word-lengths", type=_word_lengths_arg, help="sweep fixed-point word lengths, e.g. 12:32")
     p.add_argument("--duration", type=A.number(0.0, 1e5, lo_open=True, unit="s"), help="run length (s)")
     p.add_argument("--margin", type=A.number(1.0, 1e3), default=2.0, help="range-analysis headroom factor (1..1000)")

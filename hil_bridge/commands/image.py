@@ -21,7 +21,8 @@ def add_parser(p) -> None:
                    help="initial AUV channel models (missions)")
     p.add_argument("--json", metavar="FILE", type=A.out_file(),
                    help="write the image as JSON (channel images round-trip exactly)")
-    p.add_argument("--header", metavar="FILE.h", type=A.out_file(), help="write a C99 header (exact hex-float constants)")
+    p.add_argument("--header", metavar="FILE.h", type=A.out_file(),
+                   help="write a C99 header (exact hex-float constants)")
 
 
 def _study_image(name, ts):

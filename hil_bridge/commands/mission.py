@@ -45,7 +45,8 @@ def add_parser(p) -> None:
         p.add_argument(flag, type=A.param_number(pname), default=None, metavar=metavar,
                        help=f"{text} ({d.unit}, {d.min:g}..{d.max:g}; default {d.default:g}, parameter {pname})")
     p.add_argument("--duration", type=DURATION_S, default=300.0, metavar="S", help="mission length (s, default 300)")
-    p.add_argument("--ts", type=TS_S, default=0.1, metavar="S", help="firmware and plant step (s, default 0.1, 0.0001..1)")
+    p.add_argument("--ts", type=TS_S, default=0.1, metavar="S",
+                   help="firmware and plant step (s, default 0.1, 0.0001..1)")
     p.add_argument("--target", default="f64", metavar="TARGET", type=A.target,
                    help="firmware arithmetic target: f64, f32, fx32, fx16 (any fxW, W 8..32), analog, or the C builds "
                         "of the channel step c-f32, c-fx32 (gcc); fixed point and analog get their formats/scales from "

@@ -34,7 +34,8 @@ def add_parser(p) -> None:
     p.add_argument("--no-gp-bound", action="store_true", help="do not bound g_p (linear, pendulum)")
     beta = A.param_number("CRS_BETA", "DEP_BETA", "SPD_BETA")
     p.add_argument("--gp-beta", type=beta, help=f"g_p bound: |g_p| >= beta |g_p_hat| ({beta.range_text})")
-    p.add_argument("--rls-p0", type=A.number(0.0, 1e15, lo_open=True), help="RLS initial covariance P0 (times identity)")
+    p.add_argument("--rls-p0", type=A.number(0.0, 1e15, lo_open=True),
+                   help="RLS initial covariance P0 (times identity)")
     p.add_argument("--noise", type=A.number(0.0, 1e6), default=0.0,
                    help="measurement noise standard deviation (output units)")
     p.add_argument("--seed", type=A.integer(0, 2**32 - 1), default=0, help="noise seed (0..2^32-1)")
