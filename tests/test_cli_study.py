@@ -26,10 +26,14 @@ def test_study_json_last_line_has_the_contract_keys(tmp_path):
     ("study", "network", "--no-gp-bound"),
     ("study", "bogus"),
     ("study", "linear", "--neuron", "tanh"),
+    ("study", "linear", "--noise", "nan"),
+    ("study", "linear", "--substeps", "0"),
+    ("study", "network", "--plot", "net.pdf"),
 ])
 def test_bad_input_is_one_line_exit_2(args):
     r = _cli(*args)
     assert r.returncode == 2
     lines = [ln for ln in r.stderr.strip().splitlines() if ln.strip()]
-    assert len(lines) == 1 and "error" in lines[0]
-    assert "Traceback" not in r.stderr
+    # the program's name, not "hopfield-auv study:" (argparse's default for a subcommand)
+    assert len(lines) == 1 and lines[0].startswith("hopfield-auv: error: ")
+    assert "Traceback" not in r.stderr and r.stdout == ""

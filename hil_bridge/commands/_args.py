@@ -9,13 +9,13 @@ the reason; argparse adds the flag.
   :func:`param_number` takes the range and unit from the parameter table (:mod:`firmware_py.params`,
   the one source of truth for tunables);
 - :func:`integer` a whole number in a range, :data:`port` 1..65535;
-- :func:`text` a non-empty string, :func:`choice_or_file`, :func:`existing_file`, :func:`out_dir`
+- :func:`text` a non-empty string, :func:`existing_file`, :func:`out_dir`
   (created and probe-written at parse time), :func:`out_file` (its directory probe-written);
 - domain values: :func:`target`, :func:`targets`, :func:`mavlink_url`, :func:`home`, :func:`signing_key`,
   :func:`param_file`, :func:`param_assignment`, :func:`models`, :func:`wpl_or_builtin`.
 
-Converters carry ``number_kind`` (``"float"``/``"int"``), ``lo``/``hi`` and ``allows_zero`` so a test can
-walk the parsers; their ``__name__`` is what argparse shows as the value's kind.
+Numeric converters carry ``number_kind`` (``"float"``/``"int"``), ``lo``/``hi`` and ``range_text`` so a test
+can walk the parsers and a help text can quote the range; ``__name__`` is what argparse calls the value.
 """
 from __future__ import annotations
 
@@ -25,20 +25,22 @@ import math
 import os
 import tempfile
 
-__all__ = ["positive_float", "nonnegative_float", "number", "param_number", "param_integer", "integer", "port", "text",
-           "existing_file", "out_dir", "out_file", "target", "targets", "mavlink_url", "home", "signing_key",
-           "param_file", "param_assignment", "models", "wpl_or_builtin", "choice_or_file", "set_types",
-           "MAX_TICKS", "check_ticks", "GCS_TYPES", "NODE_TYPES", "PLANT_TYPES", "FIRMWARE_TYPES"]
+__all__ = ["positive_float", "nonnegative_float", "number", "param_number", "param_integer", "integer", "port",
+           "text", "existing_file", "out_dir", "out_file", "target", "targets", "mavlink_url", "home", "signing_key",
+           "param_file", "param_assignment", "models", "wpl_or_builtin", "set_types", "MAX_TICKS",
+           "check_ticks", "STEP_S", "MISSION_S", "TIME_SCALE", "GCS_TYPES", "NODE_TYPES", "PLANT_TYPES",
+           "FIRMWARE_TYPES"]
 
 #: most ticks (samples) of one run: the node bench's limit (``NodeConfig.validate``), also for in-process
-#: runs, whose per-tick records are preallocated (2e6 ticks x ~60 columns x 8 B ~ 1 GB)
+#: runs and studies, whose per-tick records are preallocated
 MAX_TICKS = 2_000_000
 #: largest file a converter reads to validate it (models, WPL, parameter files are a few kB)
 _MAX_READ_BYTES = 1 << 20
 
 
 def _fail(why: str, value) -> argparse.ArgumentTypeError:
-    return argparse.ArgumentTypeError(f"{why}, got {str(value)!r}")
+    shown = str(value) if len(str(value)) <= 80 else str(value)[:77] + "..."     # the line stays one line
+    return argparse.ArgumentTypeError(f"{why}, got {shown!r}")
 
 
 def _g(v: float) -> str:
@@ -47,15 +49,15 @@ def _g(v: float) -> str:
 
 
 def _range_text(lo, hi, lo_open, hi_open, unit, fmt=_g) -> str:
-    _g = fmt
-    u = f" {unit}" if unit and unit not in ("1",) else ""
+    """' in (0, 1] s', ' >= 3', '' (no bounds); unit '1' (dimensionless) is not shown."""
+    u = f" {unit}" if unit and unit != "1" else ""
     if lo is None and hi is None:
         return ""
     if hi is None:
-        return f" {'>' if lo_open else '>='} {_g(lo)}{u}"
+        return f" {'>' if lo_open else '>='} {fmt(lo)}{u}"
     if lo is None:
-        return f" {'<' if hi_open else '<='} {_g(hi)}{u}"
-    return f" in {'(' if lo_open else '['}{_g(lo)}, {_g(hi)}{')' if hi_open else ']'}{u}"
+        return f" {'<' if hi_open else '<='} {fmt(hi)}{u}"
+    return f" in {'(' if lo_open else '['}{fmt(lo)}, {fmt(hi)}{')' if hi_open else ']'}{u}"
 
 
 def number(lo=None, hi=None, *, lo_open=False, hi_open=False, unit="", why="", name=None):
@@ -97,7 +99,6 @@ def number(lo=None, hi=None, *, lo_open=False, hi_open=False, unit="", why="", n
 
     conv.__name__ = name or f"number{rng}"
     conv.number_kind, conv.lo, conv.hi = "float", lo, hi
-    conv.allows_zero = (lo is None or lo < 0 or (lo == 0 and not lo_open)) and (hi is None or hi >= 0)
     conv.unit, conv.range_text = unit, rng.strip()
     return conv
 
@@ -136,7 +137,6 @@ def integer(lo=None, hi=None, *, unit="", why="", name=None):
 
     conv.__name__ = name or f"whole number{rng}"
     conv.number_kind, conv.lo, conv.hi = "int", lo, hi
-    conv.allows_zero = (lo is None or lo <= 0) and (hi is None or hi >= 0)
     conv.unit, conv.range_text = unit, rng.strip()
     return conv
 
@@ -151,10 +151,17 @@ def param_integer(name, why=""):
     return conv
 
 
+#: a firmware / plant / study step (s): 0.1 ms (10 kHz) .. 1 s; the thesis uses 0.01..0.1
+STEP_S = number(1e-4, 1.0, unit="s")
+#: mission length (s) of the in-process and the two-process runs (2e6 ticks at the default 0.1 s)
+MISSION_S = number(0.0, 2e5, lo_open=True, unit="s")
+#: realtime speed-up against the wall clock
+TIME_SCALE = number(0.01, 1000.0, why="times the wall clock")
+
 #: a UDP/TCP port
 port = integer(1, 65535, name="port 1..65535")
 
-#: a finite number > 0 (kept for the commands that used it)
+#: a finite number > 0 (the former API of this module, kept for its callers)
 positive_float = number(0.0, lo_open=True, name="positive number")
 #: a finite number >= 0
 nonnegative_float = number(0.0, name="non-negative number")
@@ -455,16 +462,6 @@ def wpl_or_builtin(text_value: str) -> str:
 wpl_or_builtin.__name__ = "mission"
 
 
-def choice_or_file(*choices):
-    """Converter: one of ``choices`` or an existing readable file."""
-    def conv(text_value: str) -> str:
-        s = _path(text_value, f"{'|'.join(choices)} or FILE")
-        return s if s in choices else existing_file(f"{'|'.join(choices)} or FILE")(s)
-
-    conv.__name__ = f"{'|'.join(choices)} or FILE"
-    return conv
-
-
 def set_types(parser, types: dict) -> None:
     """Give the already-defined options of ``parser`` converters: ``{"--flag": conv}``.
 
@@ -510,8 +507,7 @@ _NODE_TIMEOUT_S = number(0.0, 60.0, lo_open=True, unit="s")
 
 #: converters of the flags both HIL nodes share (``nodes.common.add_node_arguments``)
 NODE_TYPES = {"--hil-port": port, "--can-interface": text("an interface name"), "--can-channel": text("a channel"),
-              "--time-scale": number(0.01, 1000.0, why="times the wall clock"), "--ts": number(1e-4, 1.0, unit="s"),
-              "--duration": number(0.0, 2e5, lo_open=True, unit="s"), "--out": out_dir,
+              "--time-scale": TIME_SCALE, "--ts": STEP_S, "--duration": MISSION_S, "--out": out_dir,
               "--start-timeout": _NODE_WAIT_S}
 #: converters of the plant node's own flags
 PLANT_TYPES = {"--inject": _inject, "--actuator-timeout": _NODE_TIMEOUT_S}

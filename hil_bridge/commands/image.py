@@ -15,8 +15,8 @@ def add_parser(p) -> None:
     """Arguments of ``image``."""
     p.add_argument("name", choices=_KINDS,
                    help="vehicle firmware for a thesis mission, or the channel of a study (linear, pendulum)")
-    p.add_argument("--ts", type=A.number(0.0, 1.0, lo_open=True, unit="s"), default=None,
-                   help="sample time (s, 0 < TS <= 1); default the mission's / study's")
+    p.add_argument("--ts", type=A.STEP_S, default=None,
+                   help="sample time (s, 0.0001..1); default the mission's / study's")
     p.add_argument("--models", choices=("identified", "thesis"), default="identified",
                    help="initial AUV channel models (missions)")
     p.add_argument("--json", metavar="FILE", type=A.out_file(),

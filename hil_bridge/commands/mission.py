@@ -27,14 +27,6 @@ FLAG_PARAMS = {
 }
 
 
-#: mission length (s); with --ts also bounded by A.MAX_TICKS ticks
-DURATION_S = A.number(0.0, 2e5, lo_open=True, unit="s")
-#: firmware and plant step (s)
-TS_S = A.number(1e-4, 1.0, unit="s")
-#: realtime speed-up against the wall clock
-TIME_SCALE = A.number(0.01, 1000.0, why="times the wall clock")
-
-
 def add_parser(p) -> None:
     """Arguments of ``mission`` (added to an already-created subparser)."""
     table = ParamTable()
@@ -44,8 +36,8 @@ def add_parser(p) -> None:
         metavar = "FT" if d.unit == "ft" else "K"
         p.add_argument(flag, type=A.param_number(pname), default=None, metavar=metavar,
                        help=f"{text} ({d.unit}, {d.min:g}..{d.max:g}; default {d.default:g}, parameter {pname})")
-    p.add_argument("--duration", type=DURATION_S, default=300.0, metavar="S", help="mission length (s, default 300)")
-    p.add_argument("--ts", type=TS_S, default=0.1, metavar="S",
+    p.add_argument("--duration", type=A.MISSION_S, default=300.0, metavar="S", help="mission length (s, default 300)")
+    p.add_argument("--ts", type=A.STEP_S, default=0.1, metavar="S",
                    help="firmware and plant step (s, default 0.1, 0.0001..1)")
     p.add_argument("--target", default="f64", metavar="TARGET", type=A.target,
                    help="firmware arithmetic target: f64, f32, fx32, fx16 (any fxW, W 8..32), analog, or the C builds "
@@ -56,7 +48,7 @@ def add_parser(p) -> None:
                         "HIL messages (UDP 127.0.0.1, a free port)")
     p.add_argument("--sync", choices=("lockstep", "realtime"), default="lockstep",
                    help="lockstep (deterministic) or realtime (wall-clock timers at Ts); --link can or mavlink")
-    p.add_argument("--time-scale", type=TIME_SCALE, default=1.0, metavar="K",
+    p.add_argument("--time-scale", type=A.TIME_SCALE, default=1.0, metavar="K",
                    help="realtime K times faster than the wall clock (default 1, 0.01..1000)")
     p.add_argument("--can-interface", metavar="NAME", type=A.text("an interface name"),
                    help="python-can interface (default: python-can config, else auto)")

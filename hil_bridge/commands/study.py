@@ -10,8 +10,6 @@ from hil_bridge.jsonsafe import dumps
 
 __all__ = ["add_parser", "run"]
 
-#: sample times of the studies (s): 0.1 ms .. 1 s (the thesis uses 0.01..0.1)
-_TS = A.number(1e-4, 1.0, unit="s")
 #: run length (s); the samples are bounded by A.MAX_TICKS too
 _DURATION = A.number(0.0, 1e5, lo_open=True, unit="s")
 
@@ -29,7 +27,7 @@ def add_parser(p) -> None:
     p.add_argument("--lam", type=lam, help=f"Hopfield gain lambda ({lam.range_text})")
     alpha = A.param_number("CRS_ALPHA", "DEP_ALPHA", "SPD_ALPHA")
     p.add_argument("--alpha", type=alpha, help=f"weight-filter pole alpha ({alpha.range_text})")
-    p.add_argument("--ts", type=_TS, help=f"sample time ({_TS.range_text})")
+    p.add_argument("--ts", type=A.STEP_S, help=f"sample time ({A.STEP_S.range_text})")
     p.add_argument("--duration", type=_DURATION, help=f"run length ({_DURATION.range_text})")
     p.add_argument("--no-gp-bound", action="store_true", help="do not bound g_p (linear, pendulum)")
     beta = A.param_number("CRS_BETA", "DEP_BETA", "SPD_BETA")
