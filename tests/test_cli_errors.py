@@ -444,3 +444,34 @@ def test_errors_from_a_run_are_one_line_with_a_truthful_status(exc, status, text
         assert err == ""
     else:
         assert _one_line_error(2, err) is None and text in err, err
+
+
+def test_bad_param_file_is_refused_naming_the_flag(tmp_path, capsys):
+    f = tmp_path / "params.json"
+    f.write_text('{"params": {"PF_KX": 99}}')
+    rc, err = _call(["mission", "waypoints", "--mavlink", "none", "--duration", "1", "--param-file", str(f)], capsys)
+    assert _one_line_error(rc, err, "--param-file") is None and "PF_KX" in err, err
+
+
+def test_gcs_vehicle_silent_mid_session_is_one_line_exit_1(monkeypatch, capsys):
+    """A timeout after the vehicle answered is a failed run (1), not bad input, and no traceback."""
+    from hil_bridge.gcs import monitor
+
+    class Silent:                        # answers the heartbeat, then not the parameter list
+        closed = False
+
+        def __init__(self, *a, **kw):
+            pass
+
+        def wait_vehicle(self, timeout):
+            return True
+
+        def list_params(self):
+            raise TimeoutError("parameter list incomplete: 3 of 43")
+
+        def close(self):
+            Silent.closed = True
+    monkeypatch.setattr(monitor, "GroundStation", Silent)
+    rc, err = _call(["gcs", "--connect", f"udpin:127.0.0.1:{free_udp_port()}", "--params"], capsys)
+    assert rc == 1 and _one_line_error(2, err) is None and "parameter list incomplete" in err, err
+    assert Silent.closed                 # the socket is closed on the way out
