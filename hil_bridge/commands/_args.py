@@ -26,7 +26,7 @@ import os
 import tempfile
 
 __all__ = ["positive_float", "nonnegative_float", "number", "param_number", "param_integer", "integer", "port",
-           "text", "existing_file", "out_dir", "out_file", "target", "targets", "mavlink_url", "home", "signing_key",
+           "text", "existing_file", "can_auth_key", "out_dir", "out_file", "target", "targets", "mavlink_url", "home", "signing_key",
            "param_file", "param_assignment", "models", "wpl_or_builtin", "set_types", "MAX_TICKS",
            "check_ticks", "STEP_S", "MISSION_S", "TIME_SCALE", "GCS_TYPES", "NODE_TYPES", "PLANT_TYPES",
            "FIRMWARE_TYPES"]
@@ -359,6 +359,21 @@ def signing_key(text_value: str) -> str:
 signing_key.__name__ = "key file"
 
 
+def can_auth_key(text_value: str) -> str:
+    """Converter: a readable ``--can-auth`` key file (32 bytes or 64 hex digits, :func:`hil_bridge.can.secoc.load_key`)."""
+    from hil_bridge.can.secoc import load_key
+
+    p = existing_file("a key file")(text_value)
+    try:
+        load_key(p)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).replace(f"--can-auth {p}: ", "", 1)) from None
+    return p
+
+
+can_auth_key.__name__ = "key file"
+
+
 def param_file(text_value: str) -> str:
     """Converter: a parameter file; loaded and range-checked now when it exists, else its directory must exist."""
     from firmware_py.params import ParamTable
@@ -508,7 +523,7 @@ _NODE_TIMEOUT_S = number(0.0, 60.0, lo_open=True, unit="s")
 #: converters of the flags both HIL nodes share (``nodes.common.add_node_arguments``)
 NODE_TYPES = {"--hil-port": port, "--can-interface": text("an interface name"), "--can-channel": text("a channel"),
               "--time-scale": TIME_SCALE, "--ts": STEP_S, "--duration": MISSION_S, "--out": out_dir,
-              "--start-timeout": _NODE_WAIT_S}
+              "--start-timeout": _NODE_WAIT_S, "--can-auth": can_auth_key}
 #: converters of the plant node's own flags
 PLANT_TYPES = {"--inject": _inject, "--actuator-timeout": _NODE_TIMEOUT_S}
 #: converters of the firmware node's own flags

@@ -60,7 +60,7 @@ def add_parser(p) -> None:
                    help="initial channel models: identified on the plant (bow = -stern) or the thesis's fits")
     from hil_bridge.nodes.common import add_gcs_arguments
     add_gcs_arguments(p)
-    A.set_types(p, A.GCS_TYPES)
+    A.set_types(p, {**A.GCS_TYPES, "--can-auth": A.can_auth_key})
     p.add_argument("--sweep-look-ahead", metavar="A:B:STEP", default=None, type=_sweep_arg,
                    help="fly the mission once per following range R0 from A to B ft (ch. IV.D.4 sweep) and print the "
                         "table of mean range, follow and cross-track errors (in-process)")
