@@ -97,6 +97,8 @@ def _run_nodes(args) -> int:
             shutil.copyfile(src, args.plot)
     if args.json:
         print(json.dumps(summary))
+    elif "range_ft" not in summary:
+        pass             # no tick flown (a node failed at start-up): only the one-line reason below
     else:
         _print_summary(summary, summary.get("files", []))
         lk = summary.get("link", {})
@@ -119,10 +121,12 @@ def _run_nodes(args) -> int:
         if g.get("url"):
             print(f"  ground st.   {g['url']}: {(g.get('stats') or {}).get('tx', 0)} messages sent")
         print(f"  run dir      {out_dir}")
-    status = summary.get("exit_status", 0)
-    if status:
-        sys.stderr.write(f"hopfield-auv: mission over {args.link.upper()} did not finish: {summary.get('reason', 'see the run directory')}\n")
-    return 1 if status else 0
+    # the exit status tells whether the mission was flown as asked (summary.json: completed, reason)
+    if not summary.get("completed"):
+        why = " ".join(str(summary.get("reason") or "see the run directory").split())   # one line
+        sys.stderr.write(f"hopfield-auv: error: mission over {args.link} not completed: {why} (run dir {out_dir})\n")
+        return 1
+    return 0
 
 
 def _sweep_values(text):
@@ -192,6 +196,9 @@ def run(args) -> int:
         return _run_sweep(args)
     if args.link in ("can", "mavlink"):
         return _run_nodes(args)
+    if args.out and os.path.isdir(args.out):
+        from hil_bridge.nodes.orchestrator import clear_run_files
+        clear_run_files(args.out)        # no figure or CSV of an earlier run stays beside this run's
     params = None
     if args.param_file and os.path.exists(args.param_file):
         params = ParamTable()
@@ -200,6 +207,12 @@ def run(args) -> int:
                                look_ahead=args.look_ahead, duration=args.duration, ts=args.ts, target=args.target,
                                link=args.link, models=args.models, progress=n_ticks > 20000 or not args.json,
                                params=params, gcs=gcs)
+    from firmware_py.vehicle import Mode
+    from hil_bridge.nodes.orchestrator import mission_completion
+    completed, why = mission_completion(nodes_ok=True, final_mode=Mode(int(res.telem("mode")[-1])).name,
+                                        resolve_time_s=summary.get("resolve_time_s"), ticks=res.ticks,
+                                        ticks_planned=n_ticks)
+    summary.update({"completed": completed, "reason": why})
     files = []
     if args.out:
         from hil_bridge.plots.mission_plots import plot_mission, write_csv
@@ -216,10 +229,13 @@ def run(args) -> int:
     summary["files"] = files
     if args.json:
         print(json.dumps(summary))
-        return 0
-    _print_summary(summary, files)
-    if summary.get("gcs"):
-        print(f"  ground st.   {summary['gcs']['url']}: {summary['gcs']['stats'].get('tx', 0)} messages sent")
+    else:
+        _print_summary(summary, files)
+        if summary.get("gcs"):
+            print(f"  ground st.   {summary['gcs']['url']}: {summary['gcs']['stats'].get('tx', 0)} messages sent")
+    if not summary["completed"]:
+        sys.stderr.write(f"hopfield-auv: error: mission not completed: {summary['reason']}\n")
+        return 1
     return 0
 
 

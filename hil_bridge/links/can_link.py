@@ -158,6 +158,8 @@ class _Endpoint:
         # frames are logged at flush_log (end of tick), outside the latency path
         self._pending = []
         self._scratch = can.Message(is_extended_id=False, check=False)
+        self.log_errors = 0          # failed log writes (the run goes on; the node reports the count)
+        self.log_error_first = None
 
     def _send(self, msgs):
         bus, log, tr = self.bus, self.log, self.traffic
@@ -182,20 +184,32 @@ class _Endpoint:
         return msg
 
     def flush_log(self):
-        """Write the frames of this tick to the candump log and push it to the OS (once per tick)."""
+        """Write the frames of this tick to the candump log and push it to the OS (once per tick).
+
+        A failing write (disk full ...) loses this tick's log lines, is counted in ``log_errors`` (one
+        stderr line for the first) and never stops the node.
+        """
         log = self.log
         if log is None:
             return
         sc = self._scratch
-        for entry in self._pending:
-            if entry[1]:
-                log.write(entry[2], timestamp=entry[0], is_rx=True)
-            else:
-                sc.arbitration_id, sc.data, sc.is_fd = entry[2], entry[3], entry[4]
-                sc.dlc = len(entry[3])
-                log.write(sc, timestamp=entry[0], is_rx=False)
+        try:
+            for entry in self._pending:
+                if entry[1]:
+                    log.write(entry[2], timestamp=entry[0], is_rx=True)
+                else:
+                    sc.arbitration_id, sc.data, sc.is_fd = entry[2], entry[3], entry[4]
+                    sc.dlc = len(entry[3])
+                    log.write(sc, timestamp=entry[0], is_rx=False)
+            log.flush()
+        except (OSError, ValueError) as exc:
+            self.log_errors += 1
+            if self.log_error_first is None:
+                import sys
+                self.log_error_first = f"{type(exc).__name__}: {exc}"
+                sys.stderr.write(f"hopfield-auv: warning: cannot write the CAN log: {self.log_error_first} "
+                                 f"(counted; the vehicle keeps flying)\n")
         self._pending.clear()
-        log.flush()
 
 
 class PlantCanEndpoint(_Endpoint):
@@ -291,11 +305,13 @@ class PlantCanEndpoint(_Endpoint):
         rx.expect(tick, groups=("actuator",))
         while not rx.complete("actuator", tick):
             rem = deadline - time.perf_counter()
-            if rem <= 0:
-                return False
-            msg = self._recv(min(rem, 0.1))
+            # past the deadline, still take what already waits (without blocking): a plant that was itself
+            # late (descheduled, stopped) must read the firmware's frames, not call a present firmware silent
+            msg = self._recv(min(rem, 0.1) if rem > 0 else 0.0)
             if msg is not None:
                 rx.feed(msg)
+            elif rem <= 0:
+                return False
         self.t_actuators_done = time.perf_counter()
         return True
 

@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 
@@ -70,6 +71,8 @@ class NodeConfig:
     sensor_wait_s: float | None = None
     actuator_timeout_s: float | None = None
     lost_ticks: int = 4
+    plant_lost_s: float = 3.0
+    firmware_lost_s: float | None = None
     progress: bool = False
     link: str = "can"
     hil_port: int = DEFAULT_HIL_PORT
@@ -103,6 +106,20 @@ class NodeConfig:
                 d[1] if self.tick_timeout_s is None else self.tick_timeout_s,
                 d[2] if self.actuator_timeout_s is None else self.actuator_timeout_s)
 
+    def firmware_lost_bound_s(self) -> float:
+        """Wall-clock bound of the plant's wait for any frame of the firmware (s).
+
+        Lockstep: the per-tick actuator bound (``actuator_timeout_s``, default 2 s). Realtime:
+        ``firmware_lost_s`` or max(1 s, 10 periods of Ts / time scale): measured on this 2-core machine under
+        two busy processes the longest gap between two firmware frames was ~0.2 s, so 1 s is a wide margin,
+        and 10 periods keep slow runs (time scale < 1) from declaring a late firmware lost.
+        """
+        if self.firmware_lost_s is not None:
+            return float(self.firmware_lost_s)
+        if self.sync == "lockstep":
+            return self.timeouts()[2]
+        return max(1.0, 10.0 * self.period_s)
+
     def validate(self):
         """Raise ValueError (one line) for bad values."""
         if self.mission not in ("schedule", "waypoints"):
@@ -124,6 +141,9 @@ class NodeConfig:
                 raise ValueError(f"timeouts must be positive seconds, got {v!r}")
         if self.lost_ticks < 3:
             raise ValueError("--lost-ticks must be at least 3 (the watchdog needs 3 ticks)")
+        for name, v in (("--plant-lost", self.plant_lost_s), ("--firmware-lost", self.firmware_lost_s)):
+            if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and 0 < v <= 3600):
+                raise ValueError(f"{name} must be in (0, 3600] s, got {v!r}")
         parse_injections(self.inject)
         if self.can_frames not in FRAME_SETS:
             raise ValueError(f"--can-frames must be one of {', '.join(FRAME_SETS)}, not {self.can_frames!r}")
@@ -248,6 +268,40 @@ class GcsHost:
         self.ep.close()
 
 
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM reached a node: it ends its run (files closed, result JSON written, status 128 + signal)."""
+
+    def __init__(self, signum):
+        super().__init__(signum)
+        self.signum = int(signum)
+
+    @property
+    def name(self) -> str:
+        import signal
+        return signal.Signals(self.signum).name
+
+
+def install_stop_signals() -> None:
+    """SIGINT and SIGTERM raise :class:`Interrupted` in the node's loop (its ``finally`` writes the result).
+
+    Ctrl-C in a terminal reaches the mission command and both nodes (one process group); the orchestrator
+    stops a node with SIGTERM. Either way the node ends with a reason, never with a traceback.
+    """
+    import signal
+
+    def handler(signum, frame):
+        raise Interrupted(signum)
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, handler)
+
+
+def ignore_stop_signals() -> None:
+    """Once the node is ending: a second SIGINT/SIGTERM must not cut the result JSON short."""
+    import signal
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
+
+
 def freeze_startup_heap() -> None:
     """Move every object built at start-up into the collector's permanent generation (``gc.freeze``).
 
@@ -295,6 +349,9 @@ def add_node_arguments(p, node: str) -> None:
                             "(tick N; repeatable)")
         p.add_argument("--actuator-timeout", type=float, default=None, metavar="S",
                        help="lockstep bound on the wait for the actuator frames of a tick (s, default 2)")
+        p.add_argument("--firmware-lost", type=float, default=None, metavar="S",
+                       help="realtime: end (status 1) after this long without any frame of the firmware "
+                            "(s, default max(1 s, 10 periods)); lockstep uses --actuator-timeout")
         p.add_argument("--progress", action="store_true", help="progress on stderr")
     else:
         p.add_argument("--target", default="f64", metavar="TARGET",
@@ -309,7 +366,10 @@ def add_node_arguments(p, node: str) -> None:
         p.add_argument("--sensor-wait", type=float, default=None, metavar="S",
                        help="step without sensors this long after HIL_SYNC (lockstep default 0.25 s)")
         p.add_argument("--lost-ticks", type=int, default=4, metavar="N",
-                       help="exit after N consecutive ticks without any frame from the plant (default 4)")
+                       help="after a bus failure, step N ticks without sensors (FAILSAFE) before exiting (default 4)")
+        p.add_argument("--plant-lost", type=float, default=3.0, metavar="S",
+                       help="end (status 1) after this long (wall clock) without any frame of the plant; until "
+                            "then the vehicle holds FAILSAFE and recovers when the plant comes back (s, default 3)")
         add_gcs_arguments(p)
 
 
@@ -333,7 +393,8 @@ def config_from_args(args, node: str) -> NodeConfig:
                      tick_timeout_s=getattr(args, "tick_timeout", None),
                      sensor_wait_s=getattr(args, "sensor_wait", None),
                      actuator_timeout_s=getattr(args, "actuator_timeout", None),
-                     lost_ticks=getattr(args, "lost_ticks", 4), progress=getattr(args, "progress", False),
+                     lost_ticks=getattr(args, "lost_ticks", 4), plant_lost_s=getattr(args, "plant_lost", 3.0),
+                     firmware_lost_s=getattr(args, "firmware_lost", None), progress=getattr(args, "progress", False),
                      link=args.link, hil_port=args.hil_port, mavlink=getattr(args, "mavlink", "none"),
                      signing_key=getattr(args, "signing_key", None), home=getattr(args, "home", None),
                      param_file=getattr(args, "param_file", None))
@@ -403,24 +464,71 @@ def write_json(path, obj) -> str:
 
 
 class CsvTicks:
-    """Per-tick CSV writer: header once, one row per tick of ``repr`` floats, flushed per row."""
+    """Per-tick CSV writer: header once, one row per tick of ``repr`` floats, flushed per row.
+
+    A failing write (disk full, file system gone) must not stop control: it is counted in
+    ``write_errors`` (the first one's reason in ``first_error``, one line on stderr) and the row is lost;
+    the node keeps flying and reports the count in its result JSON. Opening the file still raises (the
+    run cannot start without its directory).
+    """
 
     def __init__(self, path, columns):
         self.path = path
         self.fh = open(path, "w", encoding="utf-8", buffering=1 << 16)
-        self.fh.write(",".join(columns) + "\n")
-        self.fh.flush()
         self.rows = 0
+        self.write_errors = 0
+        self.first_error = None
+        self._put(",".join(columns) + "\n")
+
+    def _put(self, line) -> bool:
+        try:
+            self.fh.write(line)
+            self.fh.flush()
+            return True
+        except (OSError, ValueError) as exc:     # ValueError: file closed under us
+            self.log_error(exc)
+            return False
+
+    def log_error(self, exc) -> None:
+        """Count one failed write (stderr line for the first)."""
+        self.write_errors += 1
+        if self.first_error is None:
+            self.first_error = f"{type(exc).__name__}: {exc}"
+            sys.stderr.write(f"hopfield-auv: warning: cannot write {self.path}: {self.first_error} "
+                             f"(counted; the vehicle keeps flying)\n")
+            sys.stderr.flush()
 
     def write(self, values):
-        self.fh.write(",".join(map(repr, values)) + "\n")
-        self.fh.flush()
-        self.rows += 1
+        if self._put(",".join(map(repr, values)) + "\n"):
+            self.rows += 1
 
     def close(self):
         if self.fh is not None:
-            self.fh.close()
+            try:
+                self.fh.close()
+            except OSError as exc:
+                self.log_error(exc)
             self.fh = None
+
+
+class LogErrors:
+    """Counter of failed log writes (candump, tlog) with the first reason; one stderr line for the first."""
+
+    def __init__(self, what):
+        self.what = what
+        self.count = 0
+        self.first = None
+
+    def add(self, exc) -> None:
+        self.count += 1
+        if self.first is None:
+            self.first = f"{type(exc).__name__}: {exc}"
+            sys.stderr.write(f"hopfield-auv: warning: cannot write {self.what}: {self.first} "
+                             f"(counted; the vehicle keeps flying)\n")
+            sys.stderr.flush()
+
+    def to_dict(self) -> dict:
+        return {"count": self.count, "first": self.first}
 
 
 def read_csv(path):

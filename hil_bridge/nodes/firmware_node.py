@@ -9,11 +9,25 @@ and theta frames (one write; after the row, so the hub relays the actuators firs
 measures the wall time of each task of :mod:`firmware_py.vehicle.tasks` around the work (the step code
 never reads a clock) and counts overruns.
 
-The firmware's own clock keeps ticking when the plant falls silent (plant killed, hub killed): each
-such tick is a step without sensors, so the watchdog takes the vehicle to FAILSAFE after
-``WD_STALE_TICKS`` (3) ticks, and the node exits after ``lost_ticks`` silent ticks with a one-line
-reason and status 1. A HIL_SYNC with run = 0 ends the run (status 0 if every planned tick ran).
-Every frame it rejected is counted by reason in ``firmware_result.json``.
+The firmware's own clock keeps ticking when the plant falls silent (plant killed, stopped or late, hub
+killed): each such tick is a step without sensors, so the watchdog takes the vehicle to FAILSAFE after
+``WD_STALE_TICKS`` (3) ticks and holds it there; when the plant's frames come back the watchdog clears
+``SENSOR_LOSS`` (``WD_RECOV_TICKS``) and the vehicle recovers (STANDBY, or MISSION with ``WD_RESUME``),
+so a loaded machine that delays the plant for a few ticks costs FAILSAFE ticks, not the run. The node
+ends only on
+
+- the plant's stop (HIL_SYNC run = 0): status 0 when every planned tick ran and the vehicle is still in
+  MISSION; 1 when it ends in FAILSAFE or STANDBY (the mission was not flown to its end) or the stop came
+  early;
+- ``plant_lost_s`` (``--plant-lost``, default 3 s) of wall-clock time without any frame from the plant
+  (also after the last planned tick while it waits for the stop): status 1;
+- a bus failure (send or receive raised): ``lost_ticks`` more steps without sensors (FAILSAFE), then
+  status 1;
+- SIGINT / SIGTERM: status 128 + signal, reason ``interrupted by SIGINT``.
+
+Each end has a one-line reason (stderr and ``firmware_result.json``). Every frame it rejected is counted
+by reason in ``firmware_result.json``; a failed CSV write is counted (``log_write_errors``) and the vehicle
+keeps flying.
 
 ``--link mavlink``: the same loop over :class:`hil_bridge.nodes.mavlink_hil.FirmwareMavlinkNode`
 (HIL_STATE_QUATERNION in, HIL_ACTUATOR_CONTROLS out, UDP 127.0.0.1 ``--hil-port``).
@@ -32,8 +46,9 @@ import time
 
 import numpy as np
 
-from hil_bridge.nodes.common import (MISSION_COMMANDS, CsvTicks, NodeConfig, build_firmware, freeze_startup_heap,
-                                     open_node_bus, write_json)
+from hil_bridge.nodes.common import (MISSION_COMMANDS, CsvTicks, Interrupted, NodeConfig, build_firmware,
+                                     freeze_startup_heap, ignore_stop_signals, install_stop_signals, open_node_bus,
+                                     write_json)
 
 __all__ = ["run_firmware_node", "firmware_columns"]
 
@@ -95,13 +110,17 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
         raise
     csv = CsvTicks(os.path.join(cfg.out_dir, "firmware_ticks.csv"), cols)
     bus_lost = None
-    silent = 0
+    silent = 0          # ticks stepped after a bus failure
     k = 0
+    plant_lost_s = float(cfg.plant_lost_s)
     failsafe_tick = None
     first_fault_tick = None
     cmd_log = []
     wall0 = time.perf_counter()
+    recoveries = 0      # FAILSAFE -> STANDBY/MISSION transitions (the plant came back)
+    max_silence_s = 0.0
     try:
+        install_stop_signals()
         freeze_startup_heap()      # no 40 ms full collection of the start-up heap inside the run
         try:
             if not ep.wait_start(cfg.start_timeout_s):
@@ -110,25 +129,47 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
             raise RuntimeError(str(exc)) from None
         k = max(0, ep.sync_tick)
         t_prev = time.perf_counter()
+        t_heard = t_prev          # wall time the plant was last heard from (any accepted frame)
+        k_heard = k
+        prev_mode = int(fw.telemetry[ti["mode"]])
         while True:
-            ta = time.perf_counter()
             fresh = False
             if bus_lost is None:
                 try:
                     fresh = ep.wait_sensors(k, t_prev, sensor_wait, tick_timeout)
                 except BusLost as exc:
                     bus_lost = str(exc)
+            now = time.perf_counter()
+            if bus_lost is None and (fresh or not ep.last_wait_silent):
+                t_heard, k_heard = now, k
+            max_silence_s = max(max_silence_s, now - t_heard)
             if ep.stopped and not fresh:
-                if k >= n and int(fw.telemetry[ti["mode"]]) == vehicle.Mode.FAILSAFE:
+                mode_end = vehicle.Mode(int(fw.telemetry[ti["mode"]])).name
+                if k >= n and mode_end == "MISSION":
+                    status, reason = 0, f"run complete: plant stopped the run at tick {ep.sync_tick}"
+                elif k >= n and mode_end == "FAILSAFE":
                     reason = f"run ended in FAILSAFE (since tick {failsafe_tick}): the mission could not finish"
                 elif k >= n:
-                    status, reason = 0, f"run complete: plant stopped the run at tick {ep.sync_tick}"
+                    reason = (f"run ended in {mode_end} (FAILSAFE at tick {failsafe_tick}, not resumed): the "
+                              f"mission was not flown to its end" if failsafe_tick is not None else
+                              f"run ended in {mode_end}: the mission was not flown to its end")
                 else:
                     reason = f"plant stopped the run early at tick {ep.sync_tick} ({n} planned)"
                 break
-            if k >= n + cfg.lost_ticks:
-                reason = f"no stop from the plant {cfg.lost_ticks} ticks after the last planned tick {n - 1}"
+            if bus_lost is None and now - t_heard > plant_lost_s:
+                mode_now = vehicle.Mode(int(fw.telemetry[ti["mode"]])).name
+                what = (f"no stop from the plant within {plant_lost_s:g} s after the last planned tick {n - 1}"
+                        if k >= n else f"no frame from the plant for {now - t_heard:.1f} s (> --plant-lost "
+                                       f"{plant_lost_s:g} s; last heard at tick {k_heard})")
+                reason = f"plant lost: {what}; stopped after tick {k - 1} in {mode_now}"
                 break
+            if k >= n:
+                # every planned tick ran: only the plant's stop is missing (no extra steps; bounded above)
+                if bus_lost is not None:
+                    reason = f"plant lost: {bus_lost}; stopped after tick {k - 1}"
+                    break
+                t_prev = now
+                continue
             if gcs is not None:
                 gcs.before(k)  # outside the control task's time
             tb = time.perf_counter()
@@ -156,6 +197,9 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
             mode = int(fw.telemetry[ti["mode"]])
             if failsafe_tick is None and mode == vehicle.Mode.FAILSAFE:
                 failsafe_tick = k
+            if prev_mode == vehicle.Mode.FAILSAFE and mode != vehicle.Mode.FAILSAFE:
+                recoveries += 1
+            prev_mode = mode
             if first_fault_tick is None and not fresh and k > 0:
                 first_fault_tick = k
             row[0] = k
@@ -188,18 +232,22 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
                 except BusLost as exc:
                     bus_lost = str(exc)
                 tasks.record(table, T_TEL, time.perf_counter() - te)
-            silent = silent + 1 if (bus_lost is not None or ep.last_wait_silent) else 0
+            silent = silent + 1 if bus_lost is not None else 0
             t_prev = tc
             k += 1
             if silent >= cfg.lost_ticks:
-                why = bus_lost or f"no frame from the plant for {silent} ticks"
-                reason = f"plant lost: {why}; stopped after tick {k - 1} in {vehicle.Mode(mode).name}"
+                # the bus itself failed: no frame can come back; the watchdog has reached FAILSAFE
+                reason = f"plant lost: {bus_lost}; stopped after tick {k - 1} in {vehicle.Mode(mode).name}"
                 break
             if cfg.progress and k % max(1, n // 20) == 0:
                 sys.stderr.write(f"\r  firmware tick {k}/{n}")
     except RuntimeError as exc:
         reason = str(exc)
+    except Interrupted as exc:
+        ignore_stop_signals()
+        status, reason = 128 + exc.signum, f"interrupted by {exc.name} after tick {k - 1}"
     finally:
+        ignore_stop_signals()
         csv.close()
         gcs_stats = None
         if gcs is not None:
@@ -219,6 +267,8 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
         "input_rejects": int(tel[ti["input_rejects"]]), "stale_ticks": int(tel[ti["stale_ticks"]]),
         "tasks": tasks.summary(table), "traffic": ep.traffic.to_dict(), "commands": cmd_log,
         "params": params.to_dict(), "bus_lost": bus_lost, "gcs": gcs_stats,
+        "plant_lost_s": plant_lost_s, "max_plant_silence_s": max_silence_s, "failsafe_recoveries": recoveries,
+        "log_write_errors": {"count": csv.write_errors, "first": csv.first_error},
         "gcs_url": gcs_opts["url"] if gcs_opts else None,
     })
     write_json(os.path.join(cfg.out_dir, "firmware_result.json"), result)

@@ -112,6 +112,8 @@ class _Node:
         self.feed_s = 0.0
         self._log = open(tlog_path, "wb", buffering=1 << 16) if tlog_path else None
         self._pending = []
+        self.log_errors = 0
+        self.log_error_first = None
 
     def _write(self, msg, typ):
         """Pack, send (one datagram) and count ``msg``; returns the packet bytes."""
@@ -155,22 +157,36 @@ class _Node:
         return m
 
     def flush_log(self):
-        """Write this tick's messages to the tlog (once per tick, outside the latency path)."""
+        """Write this tick's messages to the tlog (once per tick, outside the latency path).
+
+        A failing write (disk full ...) loses this tick's entries, is counted in ``log_errors`` (one stderr
+        line for the first) and never stops the node.
+        """
         if self._log is None:
             return
         w = self._log.write
-        for t, buf in self._pending:
-            w(struct.pack(">Q", int(t * 1e6)))
-            w(buf)
+        try:
+            for t, buf in self._pending:
+                w(struct.pack(">Q", int(t * 1e6)) + buf)      # one write per entry: no half entry in the tlog
+            self._log.flush()
+        except (OSError, ValueError) as exc:
+            self.log_errors += 1
+            if self.log_error_first is None:
+                import sys
+                self.log_error_first = f"{type(exc).__name__}: {exc}"
+                sys.stderr.write(f"hopfield-auv: warning: cannot write the HIL tlog: {self.log_error_first} "
+                                 f"(counted; the vehicle keeps flying)\n")
         self._pending.clear()
-        self._log.flush()
 
     def close(self):
         try:
             self.flush_log()
         finally:
             if self._log is not None:
-                self._log.close()
+                try:
+                    self._log.close()
+                except OSError:
+                    self.log_errors += 1
                 self._log = None
             self.ep.close()
 

@@ -41,7 +41,8 @@ __all__ = ["run_mission_nodes", "run_mission_can", "load_run", "node_command"]
 
 def node_command(node: str, cfg: NodeConfig, models_path=None, extra=()) -> list:
     """Command line of one node process for ``cfg`` (bus from the environment)."""
-    cmd = [sys.executable, "-m", "hil_bridge.cli", node, cfg.mission, "--sync", cfg.sync,
+    # -P: the node imports the installed package, never a ``hil_bridge/`` that happens to lie in the cwd
+    cmd = [sys.executable, "-P", "-m", "hil_bridge.cli", node, cfg.mission, "--sync", cfg.sync,
            "--time-scale", repr(cfg.time_scale), "--ts", repr(cfg.ts), "--duration", repr(cfg.duration),
            "--out", cfg.out_dir, "--start-timeout", repr(cfg.start_timeout_s), "--link", cfg.link,
            "--hil-port", str(cfg.hil_port), "--can-frames", cfg.can_frames]
@@ -50,8 +51,11 @@ def node_command(node: str, cfg: NodeConfig, models_path=None, extra=()) -> list
             cmd += ["--inject", spec]
         if cfg.actuator_timeout_s is not None:
             cmd += ["--actuator-timeout", repr(cfg.actuator_timeout_s)]
+        if cfg.firmware_lost_s is not None:
+            cmd += ["--firmware-lost", repr(cfg.firmware_lost_s)]
     else:
-        cmd += ["--target", cfg.target, "--models", models_path or cfg.models, "--lost-ticks", str(cfg.lost_ticks)]
+        cmd += ["--target", cfg.target, "--models", models_path or cfg.models, "--lost-ticks", str(cfg.lost_ticks),
+                "--plant-lost", repr(cfg.plant_lost_s)]
         for name, v in cfg.params.items():
             cmd += ["--param", f"{name}={v!r}"]
         if cfg.tick_timeout_s is not None:
@@ -101,6 +105,68 @@ def _last_line(path):
         return ""
 
 
+def _read_or_empty(path, node):
+    """Rows of a node's CSV; no rows when the node never wrote it (it failed before its first tick)."""
+    try:
+        return read_csv(path)[1]
+    except FileNotFoundError:
+        if node == "plant":
+            from hil_bridge.nodes.plant_node import _columns
+            return np.zeros((0, len(_columns())))
+        from hil_bridge.nodes.firmware_node import firmware_columns
+        return np.zeros((0, len(firmware_columns())))
+
+
+#: every file a run writes into its directory (cleared at the start of the next run; nothing else is touched)
+RUN_FILES = ("plant_ticks.csv", "firmware_ticks.csv", "plant_result.json", "firmware_result.json", "can.log",
+             "hil.tlog", "summary.json", "ticks.csv", "models.json", "pids.json", "hub.txt", "plant.err",
+             "firmware.err", "xy.png", "depth.png", "range.png", "theta.png", "mission.png")
+
+
+def clear_run_files(out_dir) -> list:
+    """Remove the files of an earlier run from ``out_dir`` (only :data:`RUN_FILES` and their ``.tmp``)."""
+    removed = []
+    for name in RUN_FILES:
+        for f in (name, f"{name}.tmp"):
+            path = os.path.join(out_dir, f)
+            try:
+                if os.path.isfile(path) or os.path.islink(path):
+                    os.remove(path)
+                    removed.append(f)
+            except FileNotFoundError:
+                pass
+    return removed
+
+
+def node_error_reason(out_dir, node, result) -> str:
+    """The node's own one-line reason: its result JSON, else the last line of its stderr (prefix removed)."""
+    why = (result or {}).get("reason") or _last_line(os.path.join(out_dir, f"{node}.err"))
+    for prefix in ("hopfield-auv: error: ", f"hopfield-auv {node}: "):
+        if why.startswith(prefix):
+            why = why[len(prefix):]
+    return why
+
+
+def mission_completion(*, nodes_ok: bool, final_mode, resolve_time_s, ticks: int, ticks_planned: int,
+                       node_reasons=None) -> tuple:
+    """(completed, reason): was the mission flown as asked?
+
+    Completed means: every node ended its run normally (``nodes_ok``), every planned tick ran, the vehicle
+    is in MISSION at the end (not FAILSAFE, not STANDBY: a failsafe that did not resume leaves STANDBY) and
+    the path resolved (:func:`hil_bridge.scenarios.missions.resolve_time`: range < 5 ft, then < 10 ft for
+    20 s). The reason names the first thing that failed (the nodes' own reasons first).
+    """
+    if not nodes_ok:
+        return False, "; ".join(node_reasons or ()) or "a node failed"
+    if ticks < ticks_planned:
+        return False, f"{ticks} of {ticks_planned} ticks ran"
+    if final_mode != "MISSION":
+        return False, f"the vehicle ended in {final_mode}, not MISSION"
+    if resolve_time_s is None:
+        return False, "the path never resolved (range < 5 ft, then < 10 ft for 20 s)"
+    return True, f"mission flown: {ticks} ticks, path resolved at {resolve_time_s:g} s, ended in MISSION"
+
+
 def load_run(out_dir):
     """Per-tick records of a CAN run directory as a :class:`hil_bridge.runner.RunResult`.
 
@@ -121,8 +187,8 @@ def load_run(out_dir):
         except (OSError, ValueError):
             return {}
     pres, fres = _json("plant_result.json"), _json("firmware_result.json")
-    _, P = read_csv(os.path.join(out_dir, "plant_ticks.csv"))
-    _, F = read_csv(os.path.join(out_dir, "firmware_ticks.csv"))
+    P = _read_or_empty(os.path.join(out_dir, "plant_ticks.csv"), "plant")
+    F = _read_or_empty(os.path.join(out_dir, "firmware_ticks.csv"), "firmware")
     m = min(len(P), len(F))
     P, F = P[:m], F[:m]
     if m and not (np.array_equal(P[:, 0], np.arange(m)) and np.array_equal(F[:, 0], np.arange(m))):
@@ -217,12 +283,7 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
                      signing_key=None if not signing_key else os.path.abspath(signing_key), home=home,
                      param_file=None if not param_file else os.path.abspath(param_file), **opts).validate()
     os.makedirs(cfg.out_dir, exist_ok=True)
-    for stale in ("plant_ticks.csv", "firmware_ticks.csv", "plant_result.json", "firmware_result.json", "can.log",
-                  "hil.tlog"):
-        try:
-            os.remove(os.path.join(cfg.out_dir, stale))
-        except FileNotFoundError:
-            pass
+    clear_run_files(cfg.out_dir)     # no file of an earlier run stays beside this run's
     mdl = _models(models)
     models_path = os.path.join(cfg.out_dir, "models.json")
     write_json(models_path, {ch: [list(map(float, nd[0])), list(map(float, nd[1]))] for ch, nd in mdl.items()})
@@ -241,11 +302,13 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
                               hub_log_path=os.path.join(cfg.out_dir, "hub.txt"))
     else:
         session = contextlib.nullcontext(None)
+    interrupted = None
     with session as bcfg:
         env = dict(os.environ)
         for key in ("CAN_INTERFACE", "CAN_CHANNEL", "CAN_CONFIG"):
             env.pop(key, None)
         if bcfg is not None:
+            _check_bus_crosses_processes(bcfg)
             bus_desc = {"interface": bcfg.interface, "channel": None if bcfg.channel is None else str(bcfg.channel)}
             env.update(bcfg.env())
         else:
@@ -253,6 +316,9 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
         env.setdefault("MPLBACKEND", "Agg")
         env.setdefault("MAVLINK20", "1")
         files = {}
+        # once one node has ended, the other gets its own wall-clock bound (plant: firmware_lost, firmware:
+        # plant_lost) plus a margin to notice, end and write its files; then it is stopped by PID
+        survivor_s = 10.0 + max(cfg.plant_lost_s, cfg.firmware_lost_bound_s(), cfg.timeouts()[2])
         try:
             for node in ("firmware", "plant"):
                 fh = open(os.path.join(cfg.out_dir, f"{node}.err"), "wb")
@@ -263,17 +329,20 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
             write_json(os.path.join(cfg.out_dir, "pids.json"), {k: p.pid for k, p in procs.items()})
             state = [0, 0]
             deadline = t_start + timeout_s
-            plant_done_at = None
+            first_done_at = None
             shown, t_shown = -1, 0.0
             while True:
                 done = {k: p.poll() for k, p in procs.items()}
                 if all(v is not None for v in done.values()):
                     break
                 now = time.perf_counter()
-                if done["plant"] is not None and plant_done_at is None:
-                    plant_done_at = now
-                if plant_done_at is not None and now - plant_done_at > 15.0:
-                    break  # the firmware should have seen the stop or the silence by now
+                if first_done_at is None and any(v is not None for v in done.values()):
+                    first_done_at = now
+                    if any(v not in (None, 0, 1) for v in done.values()) and not os.path.exists(
+                            os.path.join(cfg.out_dir, "plant_ticks.csv")):
+                        break    # a node failed at start-up (bad bus, port taken): its peer would only wait
+                if first_done_at is not None and now - first_done_at > survivor_s:
+                    break
                 if now > deadline:
                     timed_out = True
                     break
@@ -284,6 +353,15 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
                         sys.stderr.flush()
                         shown, t_shown = k, now
                 time.sleep(0.1)
+        except KeyboardInterrupt:
+            # Ctrl-C: a terminal sends SIGINT to the nodes too; give them a moment to end by themselves
+            interrupted = "SIGINT"
+            t_end = time.perf_counter() + 3.0
+            while time.perf_counter() < t_end and any(p.poll() is None for p in procs.values()):
+                try:
+                    time.sleep(0.05)
+                except KeyboardInterrupt:
+                    break
         finally:
             for node in ("plant", "firmware"):
                 exit_codes[node] = _stop(procs.get(node))
@@ -307,12 +385,17 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
     summary["ticks_per_s"] = pres.get("ticks_per_s")
     bus_s = max(res.ticks, 1) * ts
     rej = lambda c: {k: v for k, v in (c or {}).items() if k not in ("accepted", "other", "future_tick") and v}  # noqa: E731
-    reasons = {k: (pres if k == "plant" else fres).get("reason") or _last_line(
-        os.path.join(cfg.out_dir, f"{k}.err")) for k in ("plant", "firmware")}
+    reasons = {k: node_error_reason(cfg.out_dir, k, pres if k == "plant" else fres) for k in ("plant", "firmware")}
     statuses = {k: exit_codes.get(k) for k in ("plant", "firmware")}
     for k, code in statuses.items():
-        if code is not None and code < 0 and not reasons[k]:
-            reasons[k] = f"killed by signal {-code}"
+        if code is not None and code < 0 and not (pres if k == "plant" else fres).get("reason"):
+            import signal as _signal
+            try:
+                name = _signal.Signals(-code).name
+            except ValueError:
+                name = f"signal {-code}"
+            reasons[k] = f"killed by {name}" + (" (--inject die)" if k == "plant" and any(
+                str(x).startswith("die") for x in inject) else "")
     lk = {"name": link, "sync": sync, "time_scale": time_scale, "bus": bus_desc}
     if link == "can":
         lk["frame_set"] = cfg.can_frames
@@ -345,14 +428,51 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
         "gcs": {"url": fres.get("gcs_url"), "stats": fres.get("gcs")},
     })
     summary["link"] = lk
-    summary["exit_status"] = 0 if all(v == 0 for v in statuses.values()) and not timed_out else 1
+    # the verdict (see mission_completion): failing nodes first, in the order a user reads them (a node that
+    # crashed or was killed before the one that noticed it)
+    failing = [k for k in ("plant", "firmware") if statuses[k] != 0]
+    failing.sort(key=lambda k: statuses[k] in (0, 1))
+    node_reasons = [f"{k} node: {reasons[k] or f'exit status {statuses[k]}'}" for k in failing]
+    if interrupted:
+        completed, why = False, f"interrupted by {interrupted} after tick {res.ticks - 1}"
+    elif timed_out:
+        completed, why = False, f"run timed out after {timeout_s:g} s (nodes stopped by PID)"
+    else:
+        completed, why = mission_completion(nodes_ok=not failing, final_mode=fres.get("final_mode"),
+                                            resolve_time_s=summary.get("resolve_time_s"), ticks=res.ticks,
+                                            ticks_planned=n, node_reasons=node_reasons)
+    # faults injected on purpose (--inject) are meant to end the mission early: the run is then a fault test
+    # that passed when every node ended with its own reason and status (no crash, no timeout), the plant
+    # killed only by its own die:N
+    kinds = {str(x).split(":")[0] for x in inject}
+    as_injected = bool(inject) and not completed and not interrupted and not timed_out and all(
+        reasons[k] and (statuses[k] in (0, 1) or (k == "plant" and statuses[k] == -9 and "die" in kinds))
+        for k in statuses)
+    summary.update({"completed": completed, "reason": why, "interrupted": bool(interrupted),
+                    "injected_fault_test": as_injected})
+    summary["exit_status"] = 0 if completed or as_injected else (130 if interrupted else 1)
     out_files = [os.path.join(cfg.out_dir, "can.log" if link == "can" else "hil.tlog")]
     if res.ticks:
         from hil_bridge.plots.mission_plots import plot_mission, write_csv
         out_files.append(write_csv(res, os.path.join(cfg.out_dir, "ticks.csv")))
-        if plots and "metrics_error" not in summary:
+        if plots and not interrupted and "metrics_error" not in summary:
             out_files += plot_mission(res, summary, cfg.out_dir)
     out_files.append(os.path.join(cfg.out_dir, "summary.json"))
     summary["files"] = out_files
     write_json(os.path.join(cfg.out_dir, "summary.json"), summary)
+    if interrupted:
+        raise KeyboardInterrupt        # the summary says "interrupted"; the CLI exits 130
     return summary
+
+
+def _check_bus_crosses_processes(bcfg) -> None:
+    """ValueError (one line) for a bus the two node processes cannot share (before starting them)."""
+    from hil_bridge.can.bus import socketcan_available
+
+    if bcfg.interface == "virtual":
+        raise ValueError("--can-interface virtual connects threads of one process only; the plant and the firmware "
+                         "are two processes: use --can-interface remote (a hub) or leave it out (auto)")
+    if bcfg.interface == "socketcan" and not socketcan_available(str(bcfg.channel or "vcan0")):
+        raise ValueError(f"--can-interface socketcan: no SocketCAN interface {bcfg.channel or 'vcan0'} on this "
+                         f"machine (the kernel has no AF_CAN or the interface is missing); leave --can-interface "
+                         f"out for a hub on 127.0.0.1")

@@ -10,9 +10,17 @@ files are complete up to tick k-1 (every exit path, ``die:N`` included, also wri
 ``--link mavlink``: the same loop over :class:`hil_bridge.nodes.mavlink_hil.PlantMavlinkNode` (listens on
 UDP 127.0.0.1 ``--hil-port``); ``hil.tlog`` instead of ``can.log``.
 
+A silent firmware (killed, stopped, hung) ends the run within a wall-clock bound
+(:meth:`~hil_bridge.nodes.common.NodeConfig.firmware_lost_bound_s`): lockstep, no complete actuator frames
+of the tick within ``actuator_timeout_s`` (2 s); realtime, no frame at all from the firmware for
+``firmware_lost_s`` (default max(1 s, 10 periods)) while the plant keeps its timer: missed deadlines are
+counted, not fatal, until that bound. A plant that was itself late first reads what the firmware sent
+meanwhile, so its own stall is not taken for a silent firmware.
+
 Exit status: 0 when the last tick ran and the stop was sent; 1 when the run could not finish (firmware
-silent in lockstep, bus lost, firmware never appeared); the one-line reason is printed on stderr and
-stored in ``plant_result.json``.
+lost, bus lost, firmware never appeared); 128 + signal after SIGINT / SIGTERM (reason ``interrupted by
+SIGINT``); the one-line reason is printed on stderr and stored in ``plant_result.json``. A failed log
+write (CSV, candump, tlog) is counted (``log_write_errors``) and the run goes on.
 """
 from __future__ import annotations
 
@@ -23,8 +31,8 @@ import time
 
 import numpy as np
 
-from hil_bridge.nodes.common import (CsvTicks, NodeConfig, freeze_startup_heap, open_node_bus, parse_injections,
-                                     percentiles, write_json)
+from hil_bridge.nodes.common import (CsvTicks, Interrupted, NodeConfig, freeze_startup_heap, ignore_stop_signals,
+                                     install_stop_signals, open_node_bus, parse_injections, percentiles, write_json)
 
 __all__ = ["run_plant_node", "PLANT_COLUMNS"]
 
@@ -93,6 +101,8 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
     lockstep = cfg.sync == "lockstep"
     _, _, act_timeout = cfg.timeouts()
     period = cfg.period_s
+    fw_lost_s = cfg.firmware_lost_bound_s()
+    max_silence_s = 0.0
     result = {"node": "plant", "link": cfg.link, "sync": cfg.sync, "ts_s": ts, "time_scale": cfg.time_scale, "ticks_planned": n,
               "inject": cfg.inject, "pid": os.getpid()}
     status, reason = 1, ""
@@ -132,11 +142,14 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
         ep.flush_log()
 
     try:
+        install_stop_signals()
         freeze_startup_heap()      # no 40 ms full collection of the start-up heap inside the run
         if not ep.wait_firmware(cfg.start_timeout_s):
             raise BusLost(f"no firmware status frame within {cfg.start_timeout_s:g} s (firmware not running?)")
         ep.flush_log()
         t0 = time.perf_counter() + (0.0 if lockstep else 2 * period)
+        t_heard = time.perf_counter()      # wall time a frame of the firmware was last accepted
+        acc_heard = ep.rx.accepted
         for k in range(n):
             if inj.die_now(k):
                 flush_prev()
@@ -170,6 +183,14 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
                 ok = ep.wait_actuators(k, t0 + (k + 1) * period)
                 if not ok:
                     missed += 1
+                now = time.perf_counter()
+                if ep.rx.accepted != acc_heard:
+                    t_heard, acc_heard = now, ep.rx.accepted
+                max_silence_s = max(max_silence_s, now - t_heard)
+                if now - t_heard > fw_lost_s:
+                    reason = (f"firmware lost: no frame from the firmware for {now - t_heard:.1f} s (> "
+                              f"{fw_lost_s:g} s) at tick {k}; {missed} deadlines missed")
+                    break
             lat = ep.t_actuators_done - ep.t_sensors_sent if ok else float("nan")
             if ok:
                 latencies.append(lat)
@@ -195,7 +216,11 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
     except BusLost as exc:
         reason = f"{exc} (after tick {k_done - 1})" if k_done else str(exc)
         status = 1
+    except Interrupted as exc:
+        ignore_stop_signals()
+        status, reason = 128 + exc.signum, f"interrupted by {exc.name} after tick {k_done - 1}"
     finally:
+        ignore_stop_signals()
         if cfg.progress:
             sys.stderr.write("\n")
         try:
@@ -219,11 +244,18 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
         "rx_counts": ep.rx.counts_dict(), "traffic": ep.traffic.to_dict(),
         **link_result(),
         "injected": inj.done,
+        "firmware_lost_s": fw_lost_s, "max_firmware_silence_s": max_silence_s,
+        "log_write_errors": {"count": csv.write_errors + _log_errors(ep),
+                             "first": csv.first_error or getattr(ep, "log_error_first", None)},
         "actuator_model": {"nonfinite_count": int(plant.actuators.nonfinite_count),
                            "saturated_count": int(plant.actuators.saturated_count)},
     })
     write_json(os.path.join(cfg.out_dir, "plant_result.json"), result)
     return status, result
+
+
+def _log_errors(ep) -> int:
+    return int(getattr(ep, "log_errors", 0) or 0)
 
 
 def _num(v):
