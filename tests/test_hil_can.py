@@ -125,7 +125,7 @@ def test_injection_specs_and_config_validation():
         NodeConfig(target="fx7").validate()
     NodeConfig(target="fx8").validate()           # any fixed-point word of 8..32 bits
     c = NodeConfig(sync="realtime", ts=0.02, time_scale=2.0).validate()
-    assert c.timeouts() == (0.005, 0.015, 0.01)
+    assert c.timeouts() == (0.0075, 0.03, 0.01)
 
 
 @pytest.mark.parametrize("node", ["plant", "firmware"])

@@ -118,11 +118,13 @@ def test_sensor_faults_failsafe_within_3_ticks(tmp_path, inject, reason, frames)
     s = run_mission_can("waypoints", duration=2.5, out_dir=out, inject=[inject], progress=False, plots=False,
                         node_options={"sensor_wait_s": 0.1}, can_frames=frames)
     link = s["link"]
-    # the plant finished its ticks; the firmware ends in FAILSAFE: mission not finished, status 1
+    # the plant finished its ticks; the firmware ends in FAILSAFE: mission not completed, firmware status 1; the
+    # run is a fault test that went as injected (every node ended with its reason), so the run's status is 0
     assert link["nodes"]["plant"]["exit_status"] == 0
     assert link["nodes"]["firmware"]["exit_status"] == 1
     assert "FAILSAFE" in link["nodes"]["firmware"]["reason"]
-    assert s["exit_status"] == 1 and link["final_mode"] == "FAILSAFE"
+    assert s["completed"] is False and "FAILSAFE" in s["reason"] and s["reason"].startswith("firmware node: ")
+    assert s["injected_fault_test"] is True and s["exit_status"] == 0 and link["final_mode"] == "FAILSAFE"
     assert _assert_failsafe_within_3(out, 15) == 3
     pres = json.load(open(os.path.join(out, "plant_result.json")))
     fres = json.load(open(os.path.join(out, "firmware_result.json")))
@@ -146,13 +148,15 @@ def test_plant_dies_at_tick_n(tmp_path):
     link = s["link"]
     assert link["nodes"]["plant"]["exit_status"] == -signal.SIGKILL
     assert link["nodes"]["firmware"]["exit_status"] == 1
-    assert link["nodes"]["firmware"]["reason"].startswith("plant lost: no frame from the plant for 4 ticks")
+    assert link["nodes"]["firmware"]["reason"].startswith("plant lost: no frame from the plant for ")
+    assert "FAILSAFE" in link["nodes"]["firmware"]["reason"]
     assert _assert_failsafe_within_3(out, 20) == 3
     _, P = read_csv(os.path.join(out, "plant_ticks.csv"))
     assert P[-1, 0] == 19                      # plant CSV complete up to the tick before it died
     ticks = _log_ticks(os.path.join(out, "can.log"))
     assert max(ticks[_first_id("actuator")]) == 19 and max(ticks[_first_id("sensor")]) == 19
-    assert s["ticks"] == 20 and s["exit_status"] == 1
+    assert s["ticks"] == 20 and s["completed"] is False and "plant node: killed by SIGKILL" in s["reason"]
+    assert s["injected_fault_test"] is True and s["exit_status"] == 0      # die:20 is what was asked for
 
 
 def _run_in_thread(kw):
@@ -193,6 +197,8 @@ def test_kill_plant_by_pid(tmp_path):
     link = box["summary"]["link"]
     assert link["nodes"]["plant"]["exit_status"] == -signal.SIGKILL
     assert link["nodes"]["firmware"]["exit_status"] == 1 and "plant lost" in link["nodes"]["firmware"]["reason"]
+    assert box["summary"]["exit_status"] == 1 and box["summary"]["completed"] is False
+    assert box["summary"]["reason"].startswith("plant node: killed by SIGKILL; firmware node: plant lost")
     fw = _fw_csv(out)
     first_bad = int(fw["tick"][fw["fresh"] == 0][0])
     assert _assert_failsafe_within_3(out, first_bad) == 3
@@ -236,7 +242,9 @@ def test_realtime_short_run_reports_latency_jitter_and_deadlines(tmp_path):
     s = run_mission_can("waypoints", duration=4.0, ts=0.02, sync="realtime", out_dir=out, progress=False,
                         plots=False)
     link = s["link"]
-    assert s["exit_status"] == 0, link["nodes"]
+    # both nodes ran the 4 s to the end; 4 s cannot resolve the path (it needs 20 s within 10 ft): not completed
+    assert [v["exit_status"] for v in link["nodes"].values()] == [0, 0], link["nodes"]
+    assert s["completed"] is False and s["reason"].startswith("the path never resolved") and s["exit_status"] == 1
     assert link["latency_ms"]["n"] + link["missed_deadlines"] == 201
     assert 0 < link["latency_ms"]["p50_ms"] <= link["latency_ms"]["p99_ms"] < 20.0  # one period
     assert link["jitter"]["start_lag"]["n"] == 201

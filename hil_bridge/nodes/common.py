@@ -94,14 +94,19 @@ class NodeConfig:
         """(sensor_wait_s, tick_timeout_s, actuator_timeout_s) with the defaults of the sync mode.
 
         Lockstep: 0.25 s after the tick's HIL_SYNC, 0.5 s without one, 2 s for the actuator frames.
-        Realtime: half a period after HIL_SYNC, 1.5 periods without one; the plant waits for the
-        actuators until the end of the period (its deadline).
+        Realtime: 0.75 period after HIL_SYNC, 3 periods without one; the plant waits for the actuators
+        until the end of the period (its deadline). The firmware waits that long for a late plant because a
+        late tick it steps without sensors costs a watchdog tick (3 in a row: FAILSAFE), while actuators
+        that come after the plant's deadline cost one missed deadline (the plant holds the last ones); on a
+        loaded 2-core machine at 10 ms periods the plant is often a few ms late (1.5 periods lost ~40 % of
+        the ticks of a 10x run to FAILSAFE). A plant that is really silent is the wall-clock
+        ``plant_lost_s`` bound's job.
         """
         if self.sync == "lockstep":
             d = (0.25, 0.5, 2.0)
         else:
             p = self.period_s
-            d = (0.5 * p, 1.5 * p, p)
+            d = (0.75 * p, 3.0 * p, p)
         return (d[0] if self.sensor_wait_s is None else self.sensor_wait_s,
                 d[1] if self.tick_timeout_s is None else self.tick_timeout_s,
                 d[2] if self.actuator_timeout_s is None else self.actuator_timeout_s)
@@ -156,6 +161,12 @@ class NodeConfig:
 
     def to_json(self) -> str:
         return json.dumps(asdict(self))
+
+
+#: E2E alive-counter step a realtime receiver accepts (lockstep: 1). In realtime a frame that comes late is
+#: rejected as a stale tick; with a step of 1 the next on-time frame of that ID was rejected too (skipped
+#: counter), so one late tick cost two. Stale, repeated and out-of-order frames are still rejected by the tick.
+REALTIME_MAX_COUNTER_STEP = 3
 
 
 def ticks_for(duration: float, ts: float) -> int:
@@ -362,9 +373,11 @@ def add_node_arguments(p, node: str) -> None:
         p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                        help="parameter table override (repeatable)")
         p.add_argument("--tick-timeout", type=float, default=None, metavar="S",
-                       help="step without sensors after this long without HIL_SYNC (lockstep default 0.5 s)")
+                       help="step without sensors after this long without HIL_SYNC (lockstep default 0.5 s, "
+                            "realtime 3 periods)")
         p.add_argument("--sensor-wait", type=float, default=None, metavar="S",
-                       help="step without sensors this long after HIL_SYNC (lockstep default 0.25 s)")
+                       help="step without sensors this long after HIL_SYNC (lockstep default 0.25 s, realtime "
+                            "0.75 period)")
         p.add_argument("--lost-ticks", type=int, default=4, metavar="N",
                        help="after a bus failure, step N ticks without sensors (FAILSAFE) before exiting (default 4)")
         p.add_argument("--plant-lost", type=float, default=3.0, metavar="S",

@@ -46,9 +46,9 @@ import time
 
 import numpy as np
 
-from hil_bridge.nodes.common import (MISSION_COMMANDS, CsvTicks, Interrupted, NodeConfig, build_firmware,
-                                     freeze_startup_heap, ignore_stop_signals, install_stop_signals, open_node_bus,
-                                     write_json)
+from hil_bridge.nodes.common import (MISSION_COMMANDS, REALTIME_MAX_COUNTER_STEP, CsvTicks, Interrupted, NodeConfig,
+                                     build_firmware, freeze_startup_heap, ignore_stop_signals, install_stop_signals,
+                                     open_node_bus, write_json)
 
 __all__ = ["run_firmware_node", "firmware_columns"]
 
@@ -94,6 +94,8 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
     if cfg.link == "can":
         bus = open_node_bus(cfg.can_interface, cfg.can_channel)
         ep = FirmwareEndpoint(bus, frames=cfg.can_frames)
+        if cfg.sync == "realtime":
+            ep.rx.max_counter_step = REALTIME_MAX_COUNTER_STEP   # a late frame costs one tick, not two
 
         def close_link():
             bus.shutdown()

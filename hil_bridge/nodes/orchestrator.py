@@ -303,6 +303,7 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
     else:
         session = contextlib.nullcontext(None)
     interrupted = None
+    stopped_here = set()
     with session as bcfg:
         env = dict(os.environ)
         for key in ("CAN_INTERFACE", "CAN_CHANNEL", "CAN_CONFIG"):
@@ -338,8 +339,8 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
                 now = time.perf_counter()
                 if first_done_at is None and any(v is not None for v in done.values()):
                     first_done_at = now
-                    if any(v not in (None, 0, 1) for v in done.values()) and not os.path.exists(
-                            os.path.join(cfg.out_dir, "plant_ticks.csv")):
+                    if any(v not in (None, 0, 1) for v in done.values()) and _count_lines(
+                            os.path.join(cfg.out_dir, "plant_ticks.csv"), [0, 0]) <= 1:
                         break    # a node failed at start-up (bad bus, port taken): its peer would only wait
                 if first_done_at is not None and now - first_done_at > survivor_s:
                     break
@@ -364,6 +365,8 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
                     break
         finally:
             for node in ("plant", "firmware"):
+                if procs.get(node) is not None and procs[node].poll() is None:
+                    stopped_here.add(node)     # still running: ended by the bench, not by itself
                 exit_codes[node] = _stop(procs.get(node))
             for fh in files.values():
                 fh.close()
@@ -375,6 +378,8 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
     summary = {"mission": mission, "target": target, "link": link, "ticks": res.ticks, "ts_s": ts,
                "duration_s": duration}
     try:
+        if not res.ticks:
+            raise ValueError("no tick ran")
         summary.update(mission_metrics(res, p.get("PF_R0", 0.0)))
     except (ValueError, IndexError) as exc:  # no MISSION tick (a run that failed early)
         summary["metrics_error"] = f"{type(exc).__name__}: {exc}"
@@ -422,7 +427,7 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
         "failsafe_tick": fres.get("failsafe_tick"),
         "final_mode": fres.get("final_mode"),
         "inject": list(inject),
-        "nodes": {k: {"exit_status": statuses[k], "reason": reasons[k],
+        "nodes": {k: {"exit_status": statuses[k], "reason": reasons[k], "stopped_by_bench": k in stopped_here,
                       "ticks_done": (pres if k == "plant" else fres).get("ticks_done")} for k in statuses},
         "timed_out": timed_out,
         "gcs": {"url": fres.get("gcs_url"), "stats": fres.get("gcs")},
@@ -431,8 +436,9 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
     # the verdict (see mission_completion): failing nodes first, in the order a user reads them (a node that
     # crashed or was killed before the one that noticed it)
     failing = [k for k in ("plant", "firmware") if statuses[k] != 0]
-    failing.sort(key=lambda k: statuses[k] in (0, 1))
-    node_reasons = [f"{k} node: {reasons[k] or f'exit status {statuses[k]}'}" for k in failing]
+    failing.sort(key=lambda k: (k in stopped_here, statuses[k] in (0, 1)))
+    node_reasons = [f"{k} node: {reasons[k] or f'exit status {statuses[k]}'}"
+                    + (" (stopped by the bench)" if k in stopped_here else "") for k in failing]
     if interrupted:
         completed, why = False, f"interrupted by {interrupted} after tick {res.ticks - 1}"
     elif timed_out:

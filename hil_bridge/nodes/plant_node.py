@@ -31,8 +31,9 @@ import time
 
 import numpy as np
 
-from hil_bridge.nodes.common import (CsvTicks, Interrupted, NodeConfig, freeze_startup_heap, ignore_stop_signals,
-                                     install_stop_signals, open_node_bus, parse_injections, percentiles, write_json)
+from hil_bridge.nodes.common import (REALTIME_MAX_COUNTER_STEP, CsvTicks, Interrupted, NodeConfig, freeze_startup_heap,
+                                     ignore_stop_signals, install_stop_signals, open_node_bus, parse_injections,
+                                     percentiles, write_json)
 
 __all__ = ["run_plant_node", "PLANT_COLUMNS"]
 
@@ -117,6 +118,8 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
         bus = open_node_bus(cfg.can_interface, cfg.can_channel)
         log = CandumpLog(os.path.join(cfg.out_dir, "can.log"))
         ep = PlantEndpoint(bus, log, frames=cfg.can_frames)
+        if cfg.sync == "realtime":
+            ep.rx.max_counter_step = REALTIME_MAX_COUNTER_STEP   # a late frame costs one tick, not two
 
         def close_link():
             log.close()
