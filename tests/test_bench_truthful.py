@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from hil_bridge.nodes.common import CsvTicks, NodeConfig, read_csv
-from hil_bridge.nodes.orchestrator import RUN_FILES, node_command, run_mission_can, run_mission_nodes
+from hil_bridge.nodes.orchestrator import node_command, run_mission_can, run_mission_nodes
 
 #: slack on top of a node's own silence bound: its last wait, result JSON, exit, the orchestrator's 0.1 s poll
 MARGIN_S = 8.0
@@ -94,8 +94,9 @@ def test_survivor_of_a_killed_or_stopped_peer_ends_with_a_reason_within_its_boun
     # realtime at 5x (20 ms ticks): 600 s of mission would be 120 s of wall time, far beyond every bound below
     kw = dict(mission="waypoints", duration=600.0, ts=0.1, sync=sync, time_scale=5.0, out_dir=out, progress=False,
               plots=False, timeout_s=150.0)
-    cfg = NodeConfig(sync=sync, time_scale=5.0, duration=600.0)
-    bound_s = cfg.firmware_lost_bound_s() if victim == "firmware" else cfg.plant_lost_s
+    # the survivor's bound: plant realtime max(1 s, 10 periods of 20 ms) = 1 s, plant lockstep the 2 s actuator
+    # bound, firmware --plant-lost 3 s (NodeConfig.firmware_lost_bound_s / plant_lost_s)
+    bound_s = {("firmware", "realtime"): 1.0, ("firmware", "lockstep"): 2.0}.get((victim, sync), 3.0)
     survivor = "plant" if victim == "firmware" else "firmware"
     th, box = _run_in_thread(run_mission_can, **kw)
     pid = None
@@ -303,6 +304,8 @@ def test_sigint_to_the_firmware_node_ends_it_with_a_reason(tmp_path):
 
 
 def test_run_files_are_the_files_a_run_writes(tmp_path):
+    from hil_bridge.nodes.orchestrator import RUN_FILES
+
     out = str(tmp_path / "run")
     s = run_mission_nodes("waypoints", link="mavlink", duration=1.0, out_dir=out, progress=False)
     written = set(os.listdir(out))
