@@ -157,9 +157,9 @@ def test_firmware_holds_failsafe_through_a_stopped_plant_and_recovers(tmp_path, 
     fres = json.load(open(os.path.join(out, "firmware_result.json")))
     pres = json.load(open(os.path.join(out, "plant_result.json")))
     assert pres["exit_status"] == 0, pres["reason"]
+    assert fres["ticks_done"] >= 121 - 1, fres["reason"]   # it flew on to the end (the last tick may be skipped)
     assert fres["failsafe_tick"] is not None and fres["failsafe_recoveries"] >= 1, fres["reason"]
     assert 0.5 < fres["max_plant_silence_s"] < fres["plant_lost_s"]
-    assert fres["ticks_done"] >= 121 - 1            # it flew on to the end (the last tick may be skipped late)
     if resume:
         assert fres["exit_status"] == 0 and fres["final_mode"] == "MISSION", fres["reason"]
     else:
