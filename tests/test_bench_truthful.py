@@ -368,3 +368,14 @@ def test_node_processes_do_not_import_a_hil_bridge_in_the_cwd(tmp_path):
     cmd = node_command("plant", NodeConfig()) + ["--help"]
     r = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=60)
     assert r.returncode == 0 and "usage:" in r.stdout, (r.returncode, r.stderr[-500:])
+
+
+def test_inprocess_mission_that_cannot_resolve_exits_1(capsys):
+    from hil_bridge.cli import main
+
+    # 20 s: the path needs ~27 s to come within 5 ft and then 20 s within 10 ft
+    assert main(["mission", "waypoints", "--mavlink", "none", "--duration", "20", "--json"]) == 1
+    cap = capsys.readouterr()
+    s = json.loads(cap.out.strip().splitlines()[-1])
+    assert s["completed"] is False and s["reason"].startswith("the path never resolved")
+    assert cap.err.strip().splitlines()[-1] == f"hopfield-auv: error: mission not completed: {s['reason']}"

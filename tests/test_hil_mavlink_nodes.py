@@ -71,11 +71,12 @@ def test_lockstep_over_mavlink_processes_reproduces_quantized_inprocess_bit_for_
 def test_mission_command_link_mavlink_writes_the_run_directory(tmp_path):
     out = tmp_path / "run"
     r = subprocess.run([sys.executable, "-m", "hil_bridge.cli", "mission", "waypoints", "--link", "mavlink",
-                        "--duration", "10", "--mavlink", "none", "--out", str(out), "--json"],
+                        "--duration", "60", "--mavlink", "none", "--out", str(out), "--json"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr[-2000:]
     d = json.loads(r.stdout.strip().splitlines()[-1])
-    assert d["ticks"] == 101 and d["exit_status"] == 0 and d["link"]["name"] == "mavlink"
+    # 60 s: the shortest waypoint run whose path resolves, so the mission completes (exit 0)
+    assert d["ticks"] == 601 and d["exit_status"] == 0 and d["completed"] is True and d["link"]["name"] == "mavlink"
     assert d["link"]["nodes"]["firmware"]["exit_status"] == 0
     for name in ("hil.tlog", "ticks.csv", "summary.json", "mission.png"):
         assert (out / name).stat().st_size > 0, name
@@ -115,8 +116,10 @@ def test_inprocess_mission_hosts_the_endpoint_and_none_turns_it_off(tmp_path):
     sock.settimeout(0.5)
     try:
         out = tmp_path / "a"
+        # 20 s and 5 s are too short for the path to resolve: the mission exits 1 (not completed); what counts
+        # here is the endpoint
         assert main(["mission", "waypoints", "--duration", "20", "--mavlink", f"udpout:127.0.0.1:{port}",
-                     "--out", str(out)]) == 0
+                     "--out", str(out)]) == 1
         s = json.loads((out / "summary.json").read_text())
         assert s["gcs"]["url"] == f"udpout:127.0.0.1:{port}" and s["gcs"]["stats"]["tx"] > 0
         mav = mavutil.mavlink.MAVLink(None)
@@ -132,7 +135,7 @@ def test_inprocess_mission_hosts_the_endpoint_and_none_turns_it_off(tmp_path):
         assert len(types) == s["gcs"]["stats"]["tx"]
         # --mavlink none: no endpoint, nothing sent
         out = tmp_path / "b"
-        assert main(["mission", "waypoints", "--duration", "5", "--mavlink", "none", "--out", str(out)]) == 0
+        assert main(["mission", "waypoints", "--duration", "5", "--mavlink", "none", "--out", str(out)]) == 1
         assert "gcs" not in json.loads((out / "summary.json").read_text())
         with pytest.raises(socket.timeout):
             sock.recv(4096)

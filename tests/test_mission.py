@@ -107,7 +107,7 @@ def test_f32_target_flies_the_mission_close_to_f64():
 
 
 def test_cli_json_keys(capsys):
-    rc = main(["mission", "waypoints", "--mavlink", "none", "--duration", "30", "--models", "thesis", "--json", "--look-ahead", "6"])
+    rc = main(["mission", "waypoints", "--mavlink", "none", "--duration", "60", "--models", "thesis", "--json", "--look-ahead", "6"])
     assert rc == 0
     s = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     for k in ("mission", "target", "link", "ticks", "range_ft", "resolve_time_s", "depth_err_ft",
@@ -116,7 +116,7 @@ def test_cli_json_keys(capsys):
     for k in ("mean", "max", "p95", "mean_after_resolve", "max_after_resolve"):
         assert k in s["range_ft"]
     assert set(s["depth_err_ft"]) >= {"mean", "max_after_60s"}
-    assert s["mission"] == "waypoints" and s["link"] == "inproc" and s["ticks"] == 301
+    assert s["mission"] == "waypoints" and s["link"] == "inproc" and s["ticks"] == 601 and s["completed"] is True
     assert s["gains"]["look_ahead_ft"] == 6.0
 
 
@@ -135,7 +135,7 @@ def test_cli_bad_input_one_line_exit_2(argv, text, capsys):
 
 
 def test_cli_out_dir_writes_csv_and_figures(tmp_path, capsys):
-    rc = main(["mission", "schedule", "--mavlink", "none", "--duration", "20", "--models", "thesis", "--out", str(tmp_path)])
+    rc = main(["mission", "schedule", "--mavlink", "none", "--duration", "60", "--models", "thesis", "--out", str(tmp_path)])
     assert rc == 0
     for f in ("ticks.csv", "xy.png", "depth.png", "range.png", "theta.png", "summary.json"):
         assert (tmp_path / f).stat().st_size > 0

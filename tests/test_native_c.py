@@ -333,6 +333,7 @@ def test_mission_command_flies_c_f32_exactly_as_f32(capsys):
     _, a = run_mission("waypoints", duration=40.0, target="f32")
     _, b = run_mission("waypoints", duration=40.0, target="c-f32")
     assert np.array_equal(a.actuators, b.actuators) and np.array_equal(a.telemetry, b.telemetry)
-    assert main(["mission", "waypoints", "--target", "c-f32", "--mavlink", "none", "--duration", "10", "--json"]) == 0
+    # 10 s: too short for the path to resolve, so the mission exits 1 (not completed); the report is still printed
+    assert main(["mission", "waypoints", "--target", "c-f32", "--mavlink", "none", "--duration", "10", "--json"]) == 1
     rep = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert rep["target"] == "c-f32" and rep["ticks"] == 101
