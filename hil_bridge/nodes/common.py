@@ -115,9 +115,10 @@ class NodeConfig:
         """Wall-clock bound of the plant's wait for any frame of the firmware (s).
 
         Lockstep: the per-tick actuator bound (``actuator_timeout_s``, default 2 s). Realtime:
-        ``firmware_lost_s`` or max(1 s, 10 periods of Ts / time scale): measured on this 2-core machine under
-        two busy processes the longest gap between two firmware frames was ~0.2 s, so 1 s is a wide margin,
-        and 10 periods keep slow runs (time scale < 1) from declaring a late firmware lost.
+        ``firmware_lost_s`` or max(1 s, 10 periods of Ts / time scale): measured on this 2-core machine
+        (load average ~6 plus two CPU-bound processes, 10x) the longest gap without a firmware frame was
+        0.06 s, so 1 s is a wide margin, and 10 periods keep slow runs (long Ts, time scale < 1) from
+        declaring a late firmware lost.
         """
         if self.firmware_lost_s is not None:
             return float(self.firmware_lost_s)

@@ -15,6 +15,20 @@ CSV, bounds every wait, stops what it started by PID, and then writes the run di
   against 1 Mbit/s classic CAN, rejected frames by reason, latency p50/p99, missed deadlines, lockstep
   ticks/s, the firmware task table, each node's exit status and one-line reason).
 
+The run directory is cleared of an earlier run's files first (only :data:`RUN_FILES`, nothing else of the
+directory). The nodes run as ``python -P -m hil_bridge.cli`` (the installed package, never a ``hil_bridge/``
+in the current directory). A bus the two processes cannot share (``virtual``; ``socketcan`` without
+SocketCAN) is refused before they start; a node that fails at start-up ends the run at once with its own
+one-line reason (its stderr), and once one node has ended the other gets its own silence bound plus a
+margin before it is stopped by PID.
+
+Verdict (``summary.json``): ``completed`` (the mission was flown as asked: both nodes ended normally, every
+planned tick ran, the vehicle is in MISSION at the end, the path resolved; :func:`mission_completion`),
+``reason`` (one line: the failing nodes' own reasons, ``plant node: ...; firmware node: ...``, or what
+failed), ``exit_status`` (0 completed; 0 also for a run with ``inject`` whose nodes all ended with their
+own reasons, the fault test as designed: ``injected_fault_test``; 130 interrupted; else 1). Ctrl-C (SIGINT)
+stops the nodes, writes a summary with ``interrupted`` true and no figures, then raises KeyboardInterrupt.
+
 With ``link="mavlink"`` there is no bus: the orchestrator picks a free UDP port on 127.0.0.1 for the HIL
 messages (:mod:`hil_bridge.nodes.mavlink_hil`), the plant writes ``hil.tlog`` (every HIL message) instead of
 ``can.log``, and the ``link`` object counts MAVLink messages (per second of mission time and of wall time,
