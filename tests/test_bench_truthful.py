@@ -90,15 +90,26 @@ def _csv_complete_up_to_the_fault(path):
 @pytest.mark.parametrize("victim", ["firmware", "plant"])
 @pytest.mark.parametrize("sig", ["SIGKILL", "SIGSTOP"])
 def test_survivor_of_a_killed_or_stopped_peer_ends_with_a_reason_within_its_bound(tmp_path, sync, victim, sig):
+    _survivor_case(tmp_path, "can", sync, victim, sig)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sync,victim,sig", [("realtime", "firmware", "SIGSTOP"), ("realtime", "plant", "SIGKILL"),
+                                             ("lockstep", "firmware", "SIGKILL"), ("lockstep", "plant", "SIGSTOP")])
+def test_survivor_over_mavlink_ends_with_a_reason_within_its_bound(tmp_path, sync, victim, sig):
+    _survivor_case(tmp_path, "mavlink", sync, victim, sig)
+
+
+def _survivor_case(tmp_path, link, sync, victim, sig):
     out = str(tmp_path / "run")
     # realtime at 5x (20 ms ticks): 600 s of mission would be 120 s of wall time, far beyond every bound below
-    kw = dict(mission="waypoints", duration=600.0, ts=0.1, sync=sync, time_scale=5.0, out_dir=out, progress=False,
-              plots=False, timeout_s=150.0)
+    kw = dict(mission="waypoints", link=link, duration=600.0, ts=0.1, sync=sync, time_scale=5.0, out_dir=out,
+              progress=False, plots=False, timeout_s=150.0)
     # the survivor's bound: plant realtime max(1 s, 10 periods of 20 ms) = 1 s, plant lockstep the 2 s actuator
     # bound, firmware --plant-lost 3 s (NodeConfig.firmware_lost_bound_s / plant_lost_s)
     bound_s = {("firmware", "realtime"): 1.0, ("firmware", "lockstep"): 2.0}.get((victim, sync), 3.0)
     survivor = "plant" if victim == "firmware" else "firmware"
-    th, box = _run_in_thread(run_mission_can, **kw)
+    th, box = _run_in_thread(run_mission_nodes, **kw)
     pid = None
     try:
         assert _wait_rows(os.path.join(out, "plant_ticks.csv"), 40)
