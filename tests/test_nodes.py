@@ -319,14 +319,18 @@ def _fuzz_frames(seed=2024, frame_set="fd"):
 
 @pytest.mark.slow
 def test_fuzz_100k_frames_into_running_firmware_node(tmp_path):
-    cfg = NodeConfig(mission="waypoints", ts=0.1, duration=20.0, sync="realtime", out_dir=str(tmp_path / "run"),
+    # 40 s of realtime: the fuzz goes out in ~10 s, but the hub relays each sender on its own thread, so under load
+    # its reader of the fuzz connection falls behind (measured: 13 % of the fuzz still unrelayed when the plant
+    # stopped a 20 s run, on a machine at load ~5); frames it relays after the plant's stop never reach the
+    # firmware. 30 s of slack lets a hub at a third of its unloaded rate catch up.
+    cfg = NodeConfig(mission="waypoints", ts=0.1, duration=40.0, sync="realtime", out_dir=str(tmp_path / "run"),
                      models="thesis")
     frames, expect = _fuzz_frames(frame_set=cfg.can_frames)     # the nodes' default set (fd)
     assert len(frames) == 100_000 and sum(expect.values()) == 100_000
     out = cfg.out_dir
     os.makedirs(out)
     procs = []
-    with RemoteHub(max_lifetime_s=120.0) as hub:
+    with RemoteHub(max_lifetime_s=180.0) as hub:
         env = dict(os.environ, **hub.bus_config().env())
         fuzz_bus = None
         try:
@@ -341,7 +345,7 @@ def test_fuzz_100k_frames_into_running_firmware_node(tmp_path):
                     fuzz_bus.send(m)
                 time.sleep(max(0.0, t0 + (i + 250) / 10_000 - time.monotonic()))
             fuzz_done = time.monotonic() - t0
-            codes = [p.wait(60) for p in procs]
+            codes = [p.wait(90) for p in procs]
         finally:
             if fuzz_bus is not None:
                 fuzz_bus.shutdown()
