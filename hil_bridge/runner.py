@@ -131,6 +131,17 @@ class RunResult:
         return self.telemetry[:, TELEMETRY_INDEX[name]]
 
 
+def _progress(text) -> bool:
+    """Write a progress line; False (progress off from then on) when stderr fails (closed pipe, full disk):
+    a log that cannot be written must not stop the control loop."""
+    try:
+        sys.stderr.write(text)
+        sys.stderr.flush()
+        return True
+    except (OSError, ValueError):
+        return False
+
+
 def make_plant(speed_fps: float = 2.0, x0=None, h_max_s: float = 0.05, zdot_mode: str = "analytic",
                noise_std=None, seed=None, current_ned_fps=None):
     """The NPS AUV plant at trim (origin, heading 0) with node-mode actuators and a sensor model."""
@@ -209,11 +220,10 @@ def run_lockstep(plant, sensor_model, fw_state, link=None, ticks: int = 100, com
             rec_ap[k] = plant.command(a_in)
             plant.step(ts)
             if progress and (k + 1) % every == 0:
-                sys.stderr.write(f"\r  tick {k + 1}/{n} ({100 * (k + 1) // n} %)")
-                sys.stderr.flush()
+                progress = _progress(f"\r  tick {k + 1}/{n} ({100 * (k + 1) // n} %)")
     finally:
         if progress:
-            sys.stderr.write("\n")
+            _progress("\n")
     wall = time.perf_counter() - w0
     return RunResult(t_s=rec_t, state=rec_x, sensors=rec_s, fresh=rec_f, actuators=rec_a, applied=rec_ap,
                      telemetry=rec_tel, ticks=n, ts_s=ts, wall_s=wall, link=link.name,

@@ -390,3 +390,22 @@ def test_inprocess_mission_that_cannot_resolve_exits_1(capsys):
     s = json.loads(cap.out.strip().splitlines()[-1])
     assert s["completed"] is False and s["reason"].startswith("the path never resolved")
     assert cap.err.strip().splitlines()[-1] == f"hopfield-auv: error: mission not completed: {s['reason']}"
+
+
+def test_in_process_run_keeps_flying_when_its_progress_log_fails(monkeypatch):
+    """A progress line that cannot be written (stderr a closed pipe) turns progress off; control goes on."""
+    from firmware_py.vehicle import Mode
+    from hil_bridge.scenarios.missions import MISSION_COMMANDS, mission_setup
+    from hil_bridge.runner import make_plant, run_lockstep
+
+    class Broken:
+        def write(self, text):
+            raise BrokenPipeError(32, "Broken pipe")
+
+        def flush(self):
+            raise BrokenPipeError(32, "Broken pipe")
+    _, _, fw = mission_setup("waypoints", 0.1)
+    plant, sensors = make_plant(2.0)
+    monkeypatch.setattr(sys, "stderr", Broken())
+    res = run_lockstep(plant, sensors, fw, ticks=60, commands=list(MISSION_COMMANDS), progress=True)
+    assert res.ticks == 60 and Mode(int(res.telem("mode")[-1])).name == "MISSION"

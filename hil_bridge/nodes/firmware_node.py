@@ -41,7 +41,6 @@ rates, stamped with the firmware time), ``close`` at the end. Its counters are `
 from __future__ import annotations
 
 import os
-import sys
 import time
 
 import numpy as np
@@ -49,6 +48,7 @@ import numpy as np
 from hil_bridge.nodes.common import (MISSION_COMMANDS, REALTIME_MAX_COUNTER_STEP, CsvTicks, Interrupted, NodeConfig,
                                      build_firmware, freeze_startup_heap, ignore_stop_signals, install_stop_signals,
                                      open_node_bus, write_json)
+from hil_bridge.runner import _progress
 
 __all__ = ["run_firmware_node", "firmware_columns"]
 
@@ -242,7 +242,7 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
                 reason = f"plant lost: {bus_lost}; stopped after tick {k - 1} in {vehicle.Mode(mode).name}"
                 break
             if cfg.progress and k % max(1, n // 20) == 0:
-                sys.stderr.write(f"\r  firmware tick {k}/{n}")
+                cfg.progress = _progress(f"\r  firmware tick {k}/{n}")
     except RuntimeError as exc:
         reason = str(exc)
     except Interrupted as exc:

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import os
 import signal
-import sys
 import time
 
 import numpy as np
@@ -34,6 +33,7 @@ import numpy as np
 from hil_bridge.nodes.common import (REALTIME_MAX_COUNTER_STEP, CsvTicks, Interrupted, NodeConfig, freeze_startup_heap,
                                      ignore_stop_signals, install_stop_signals, open_node_bus, parse_injections,
                                      percentiles, write_json)
+from hil_bridge.runner import _progress
 
 __all__ = ["run_plant_node", "PLANT_COLUMNS"]
 
@@ -206,8 +206,7 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
             k_done = k + 1
             t_last = time.perf_counter()
             if cfg.progress and (k + 1) % every == 0:
-                sys.stderr.write(f"\r  plant tick {k + 1}/{n}")
-                sys.stderr.flush()
+                cfg.progress = _progress(f"\r  plant tick {k + 1}/{n}")
         else:
             flush_prev()
             ep.send_stop(n)
@@ -225,7 +224,7 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
     finally:
         ignore_stop_signals()
         if cfg.progress:
-            sys.stderr.write("\n")
+            _progress("\n")
         try:
             flush_prev()
         except Exception:
