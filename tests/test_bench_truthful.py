@@ -311,6 +311,7 @@ def test_sigint_to_the_firmware_node_ends_it_with_a_reason(tmp_path):
     assert fres["exit_status"] == 130 and fres["reason"].startswith("interrupted by SIGINT after tick ")
     s = box["summary"]
     assert s["exit_status"] == 1 and s["reason"].startswith("firmware node: interrupted by SIGINT")
+    assert s["interrupted"] is True and s["completed"] is False
     assert "Traceback" not in open(os.path.join(out, "firmware.err")).read()
 
 

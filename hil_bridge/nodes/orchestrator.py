@@ -169,6 +169,24 @@ def mission_completion(*, nodes_ok: bool, final_mode, resolve_time_s, ticks: int
     is in MISSION at the end (not FAILSAFE, not STANDBY: a failsafe that did not resume leaves STANDBY) and
     the path resolved (:func:`hil_bridge.scenarios.missions.resolve_time`: range < 5 ft, then < 10 ft for
     20 s). The reason names the first thing that failed (the nodes' own reasons first).
+
+    Parameters
+    ----------
+    nodes_ok : bool
+        Every node exited 0 (in-process: True).
+    final_mode : str or None
+        Vehicle mode name after the last tick.
+    resolve_time_s : float or None
+        Mission time the path resolved (None: never).
+    ticks, ticks_planned : int
+        Ticks flown and planned.
+    node_reasons : sequence of str, optional
+        ``"<node> node: <its reason>"`` of the failing nodes (joined into the reason when ``nodes_ok`` is False).
+
+    Returns
+    -------
+    (bool, str)
+        Completed and a one-line reason.
     """
     if not nodes_ok:
         return False, "; ".join(node_reasons or ()) or "a node failed"
@@ -468,7 +486,9 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
     as_injected = bool(inject) and not completed and not interrupted and not timed_out and all(
         reasons[k] and (statuses[k] in (0, 1) or (k == "plant" and statuses[k] == -9 and "die" in kinds))
         for k in statuses)
-    summary.update({"completed": completed, "reason": why, "interrupted": bool(interrupted),
+    # interrupted: Ctrl-C reached this command, or a node ended on a SIGINT/SIGTERM that did not come from the bench
+    node_interrupted = any(k not in stopped_here and str(reasons[k]).startswith("interrupted by") for k in statuses)
+    summary.update({"completed": completed, "reason": why, "interrupted": bool(interrupted) or node_interrupted,
                     "injected_fault_test": as_injected})
     summary["exit_status"] = 0 if completed or as_injected else (130 if interrupted else 1)
     out_files = [os.path.join(cfg.out_dir, "can.log" if link == "can" else "hil.tlog")]
