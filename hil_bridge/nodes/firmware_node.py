@@ -273,5 +273,8 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
         "log_write_errors": {"count": csv.write_errors, "first": csv.first_error},
         "gcs_url": gcs_opts["url"] if gcs_opts else None,
     })
-    write_json(os.path.join(cfg.out_dir, "firmware_result.json"), result)
+    try:
+        write_json(os.path.join(cfg.out_dir, "firmware_result.json"), result)
+    except OSError as exc:      # the run is over: say so on stderr, keep the run's own status and reason
+        _progress(f"hopfield-auv: warning: cannot write firmware_result.json: {exc.strerror or exc}\n")
     return status, result

@@ -252,7 +252,10 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
         "actuator_model": {"nonfinite_count": int(plant.actuators.nonfinite_count),
                            "saturated_count": int(plant.actuators.saturated_count)},
     })
-    write_json(os.path.join(cfg.out_dir, "plant_result.json"), result)
+    try:
+        write_json(os.path.join(cfg.out_dir, "plant_result.json"), result)
+    except OSError as exc:      # the run is over: say so on stderr, keep the run's own status and reason
+        _progress(f"hopfield-auv: warning: cannot write plant_result.json: {exc.strerror or exc}\n")
     return status, result
 
 
