@@ -90,7 +90,8 @@ def main(argv=None):
                     wall = time.perf_counter() - t0
                     res, _, _ = load_run(rd)
                     ref = refs[link]
-                    exact = bool(s["exit_status"] == 0 and res.ticks == ref.ticks
+                    exact = bool(all(v["exit_status"] == 0 for v in s["link"]["nodes"].values())
+                                 and res.ticks == ref.ticks
                                  and np.array_equal(res.actuators, ref.actuators)
                                  and np.array_equal(res.state, ref.state))
                     runs[f"{link}_2proc"].append(s["link"]["ticks_per_s"])
