@@ -212,8 +212,8 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
                     conflict_tick = k
                     fid, tick = ep.rx.last_conflict or (ep.sync_id, None)
                     _progress(f"firmware: link conflict at tick {k} (a second sender: ID 0x{fid:03X}"
-                                     f"{'' if tick is None else f', frame tick {tick}'}; "
-                                     f"{ep.rx.count('session')} HIL_SYNC of another session): FAILSAFE\n")
+                              f"{'' if tick is None else f', frame tick {tick}'}; "
+                              f"{ep.rx.count('session')} HIL_SYNC of another session): FAILSAFE\n")
             for name, value in by_tick.get(k, ()):
                 ok, why = vehicle.command(fw, name, value)
                 cmd_log.append([k, name, value, ok, why])
