@@ -230,7 +230,7 @@ def _mission(args, out, timeout_s=90):
     (["--link", "can", "--can-interface", "virtual", "--mavlink", "none"], 2, ["virtual", "one process"]),
     (["--link", "can", "--can-interface", "socketcan", "--mavlink", "none"], 2, ["socketcan", "SocketCAN"]),
     (["--link", "can", "--can-interface", "remote", "--can-channel", "ws://127.0.0.1:{port}/", "--mavlink", "none"],
-     1, ["firmware node: ", "plant node: ", "cannot open CAN bus remote"]),
+     2, ["firmware node: ", "plant node: ", "cannot open CAN bus remote"]),
 ])
 def test_mission_bus_errors_are_one_line_with_the_node_reason(tmp_path, args, code, words):
     port = _free_tcp_port()      # nobody listens there
@@ -254,12 +254,12 @@ def test_mission_with_a_bound_udpin_port_prints_the_firmware_reason(tmp_path):
         r = _mission(["--link", "mavlink", "--mavlink", f"udpin:127.0.0.1:{port}"], tmp_path / "run")
     finally:
         sock.close()
-    assert r.returncode == 1, r.stderr
+    assert r.returncode == 2, r.stderr          # a node that cannot start: a set-up error
     assert "Traceback" not in r.stderr and r.stderr.count("\n") == 1, r.stderr
     assert r.stderr.startswith("hopfield-auv: error: ") and f"firmware node: --mavlink udpin:127.0.0.1:{port}" \
         in r.stderr
     d = json.loads(open(tmp_path / "run" / "summary.json").read())
-    assert d["completed"] is False and d["exit_status"] == 1 and "firmware node: " in d["reason"]
+    assert d["completed"] is False and d["exit_status"] == 2 and d["startup_failed"] and "firmware node: " in d["reason"]
 
 
 # --------------------------------------------------------------------------------------------------------

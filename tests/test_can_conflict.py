@@ -216,3 +216,27 @@ def test_firmware_endpoint_ignores_a_forged_stop_and_counts_a_link_conflict(fram
     finally:
         rogue_bus.shutdown()
         lk.close()
+
+
+def test_plant_actuator_wait_past_its_deadline_reads_a_bounded_number_of_frames():
+    """A sender that keeps the plant's queue full cannot hold ``wait_actuators`` open: past the deadline the
+    wait reads at most LATE_FRAMES_MAX frames (what queued while the plant was late), then reports the tick
+    missing. 5 000 queued junk frames: the wait reads LATE_FRAMES_MAX of them (unbounded, it read all)."""
+    import can
+
+    from hil_bridge.links.can_link import LATE_FRAMES_MAX
+
+    ch = f"flood-{time.monotonic_ns()}"
+    lk = CanLink.virtual(channel=ch)
+    rogue_bus = can.Bus(interface="virtual", channel=ch)
+    try:
+        plant = lk.plant
+        for i in range(5000):
+            rogue_bus.send(can.Message(arbitration_id=0x7F0, data=bytes([i & 255] * 8), is_extended_id=False))
+        time.sleep(0.2)                      # let the virtual bus deliver the flood
+        assert not plant.wait_actuators(0, time.perf_counter() - 1.0)
+        read = plant.rx.counts_dict()["unknown_id"]
+        assert 1 <= read <= LATE_FRAMES_MAX + 1, read
+    finally:
+        rogue_bus.shutdown()
+        lk.close()

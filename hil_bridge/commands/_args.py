@@ -25,6 +25,8 @@ import math
 import os
 import tempfile
 
+from hil_bridge.mavlink.loopback import is_loopback_host
+
 __all__ = ["positive_float", "nonnegative_float", "number", "param_number", "param_integer", "integer", "port",
            "text", "existing_file", "can_auth_key", "out_dir", "out_file", "target", "targets", "mavlink_url", "home", "signing_key",
            "param_file", "param_assignment", "models", "wpl_or_builtin", "set_types", "MAX_TICKS",
@@ -297,9 +299,6 @@ targets.__name__ = "target list"
 
 #: pymavlink URL schemes the CLI accepts (UDP and TCP on loopback)
 _URL_KINDS = ("udpin", "udpout", "udp", "tcp", "tcpin")
-#: schemes that bind a local socket: pymavlink's ``udp:`` is ``udpin:``
-_BIND_KINDS = ("udpin", "udp", "tcpin")
-_LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
 def mavlink_url(allow_none=False):
@@ -319,8 +318,8 @@ def mavlink_url(allow_none=False):
             raise _fail(f"must be a pymavlink UDP/TCP URL like {example}", s)
         if not (port_text.isdigit() and 1 <= int(port_text) <= 65535):
             raise _fail("port must be 1..65535", s)
-        if kind in _BIND_KINDS and not (host in _LOOPBACK or host.startswith("127.")):
-            raise _fail("binds only on loopback (127.0.0.1)", s)
+        if not is_loopback_host(host) or host == "::1":     # pymavlink's UDP/TCP sockets are IPv4 only
+            raise _fail("talks only on IPv4 loopback (127.0.0.1 or localhost)", s)
         return s
 
     conv.__name__ = "URL"
@@ -525,8 +524,8 @@ NODE_TYPES = {"--hil-port": port, "--can-interface": text("an interface name"), 
               "--time-scale": TIME_SCALE, "--ts": STEP_S, "--duration": MISSION_S, "--out": out_dir,
               "--start-timeout": _NODE_WAIT_S, "--can-auth": can_auth_key}
 #: converters of the plant node's own flags
-PLANT_TYPES = {"--inject": _inject, "--actuator-timeout": _NODE_TIMEOUT_S}
+PLANT_TYPES = {"--inject": _inject, "--actuator-timeout": _NODE_TIMEOUT_S, "--firmware-lost": _NODE_TIMEOUT_S}
 #: converters of the firmware node's own flags
 FIRMWARE_TYPES = {"--target": target, "--models": models, "--param": param_assignment,
-                  "--tick-timeout": _NODE_TIMEOUT_S, "--sensor-wait": _NODE_TIMEOUT_S,
+                  "--tick-timeout": _NODE_TIMEOUT_S, "--sensor-wait": _NODE_TIMEOUT_S, "--plant-lost": _NODE_TIMEOUT_S,
                   "--lost-ticks": integer(3, 1_000_000, why="the watchdog needs 3 ticks"), **GCS_TYPES}

@@ -121,7 +121,7 @@ def _run_nodes(args) -> int:
     if not summary.get("completed"):
         why = " ".join(str(summary.get("reason") or "see the run directory").split())   # one line
         sys.stderr.write(f"hopfield-auv: error: mission over {args.link} not completed: {why} (run dir {out_dir})\n")
-        return 1
+        return 2 if summary.get("startup_failed") else 1
     return 0
 
 

@@ -18,6 +18,7 @@ import time
 os.environ.setdefault("MAVLINK20", "1")
 
 from hil_bridge.mavlink import modes as md  # noqa: E402
+from hil_bridge.mavlink.loopback import pin_to_loopback  # noqa: E402
 from hil_bridge.mavlink.endpoint import ALLOWED_UNSIGNED, pwm_to_shaft, pwm_to_surface  # noqa: E402
 from hil_bridge.mavlink.geo import DEFAULT_HOME, FT, Home  # noqa: E402
 from hil_bridge.mavlink.items import MissionItem  # noqa: E402
@@ -60,6 +61,7 @@ class GroundStation:
         from pymavlink import mavutil
         try:
             self.conn = mavutil.mavlink_connection(url, source_system=255, source_component=190, dialect="common")
+            pin_to_loopback(self.conn)       # udpout: receive from 127.0.0.1 only, never the wildcard address
         except (OSError, OverflowError, ValueError) as exc:
             # bind/connect failures (port in use, refused, port > 65535, bad host) as one exception the
             # caller can report on one line

@@ -59,6 +59,10 @@ CLASSIC_FRAMES_PER_S = 1e6 / 135.0
 SYNC_ID = group_layouts("sync")[0].frame_id
 
 
+#: frames a plant's actuator wait still reads after its deadline (what queued while the plant itself was late)
+LATE_FRAMES_MAX = 256
+
+
 class BusLost(Exception):
     """The bus failed (send or receive raised): the message is the one-line reason."""
 
@@ -332,10 +336,16 @@ class PlantCanEndpoint(_Endpoint):
         """
         rx = self.rx
         rx.expect(tick, groups=("actuator",))
+        late = 0
         while not rx.complete("actuator", tick):
             rem = deadline - time.perf_counter()
             # past the deadline, still take what already waits (without blocking): a plant that was itself
-            # late (descheduled, stopped) must read the firmware's frames, not call a present firmware silent
+            # late (descheduled, stopped) must read the firmware's frames, not call a present firmware silent;
+            # at most LATE_FRAMES_MAX of them, so a sender that keeps the queue full cannot hold the wait open
+            if rem <= 0:
+                late += 1
+                if late > LATE_FRAMES_MAX:
+                    return False
             msg = self._recv(min(rem, 0.1) if rem > 0 else 0.0)
             if msg is not None:
                 rx.feed(msg)

@@ -121,6 +121,7 @@ from . import items as mi  # noqa: E402
 from . import modes as md  # noqa: E402
 from .signing import Signing  # noqa: E402
 from .geo import DEFAULT_HOME, FT, Home  # noqa: E402
+from .loopback import pin_to_loopback  # noqa: E402
 
 __all__ = ["VehicleEndpoint", "NAMED_VALUES", "STREAMS", "DEFAULT_URL", "surface_pwm", "shaft_pwm",
            "pwm_to_surface", "pwm_to_shaft", "load_signing_key", "param_from_wire", "ALLOWED_UNSIGNED"]
@@ -331,6 +332,7 @@ class VehicleEndpoint:
         self._rebuild_ok_s = -math.inf   # earliest time of the next channel rebuild
         self._requested = {}             # messages asked for by REQUEST_MESSAGE & co. this poll (ordered set)
         self._now_s = 0.0
+        self._rx_backlog = []            # messages of a datagram beyond the last poll's budget
         self._pending_old = {}           # {name: value before} of sets not yet applied (revert on a design error)
         self.last_gcs_heartbeat_s = None
         self.conn = None
@@ -341,6 +343,7 @@ class VehicleEndpoint:
         self._mavutil = mavutil
         self.conn = mavutil.mavlink_connection(self.url, source_system=self.sysid, source_component=self.compid,
                                                dialect="common", autoreconnect=True)
+        pin_to_loopback(self.conn)           # udpout: receive from 127.0.0.1 only, never the wildcard address
         self.mav = self.conn.mav
         if signing_key is not None:
             try:
@@ -362,8 +365,11 @@ class VehicleEndpoint:
         if not self.enabled:
             return 0
         self._now_s = float(now_s)
-        if self._signing is not None:
-            self._signing.service()
+        try:
+            if self._signing is not None:
+                self._signing.service()      # persist the signing timestamps when due (a writer thread)
+        except Exception as exc:
+            self._internal_error(exc, None)
         n = 0
         for m in self._receive(max_msgs):
             n += 1
@@ -383,9 +389,10 @@ class VehicleEndpoint:
 
     def _receive(self, max_msgs: int):
         """The messages of the waiting datagrams, at most ``max_msgs`` (a list; never raises)."""
-        out = []
+        # messages of a datagram that did not fit the last poll's budget come first (nothing is dropped)
+        out, self._rx_backlog = self._rx_backlog[:max_msgs], self._rx_backlog[max_msgs:]
         udp = isinstance(self.conn, self._mavutil.mavudp)
-        while len(out) < max_msgs:
+        while len(out) < max_msgs and not self._rx_backlog:
             if udp:
                 try:
                     data = self.conn.recv()      # one datagram; b"" when none waits (mavudp tracks the peer)
@@ -404,8 +411,9 @@ class VehicleEndpoint:
                     break
                 msgs = [m]
             room = max_msgs - len(out)
-            if len(msgs) > room:
+            if len(msgs) > room:                 # the rest waits for the next poll
                 self.counts["rx_over_budget"] += len(msgs) - room
+                self._rx_backlog = msgs[room:]
                 msgs = msgs[:room]
             out.extend(msgs)
         return out
@@ -472,7 +480,7 @@ class VehicleEndpoint:
         d = dict(self.counts)
         d["signing_rejects"] = int(self.mav.signing.reject_count) if self.enabled else 0
         sg = self._signing.counts if self._signing is not None else {}
-        for reason in ("bad_signature", "future_timestamp", "replayed", "stale_stream"):
+        for reason in ("bad_signature", "future_timestamp", "replayed", "stale_stream", "malformed"):
             d["signing_" + reason] = int(sg.get(reason, 0))
         return d
 

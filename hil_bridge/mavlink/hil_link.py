@@ -47,6 +47,7 @@ os.environ.setdefault("MAVLINK20", "1")
 import numpy as np  # noqa: E402
 
 from .geo import DEFAULT_HOME, FT, Home  # noqa: E402
+from .loopback import pin_to_loopback  # noqa: E402
 
 __all__ = ["SURFACE_NORM_RAD", "SHAFT_NORM_RPM", "SensorCodec", "PlantHilEndpoint", "FirmwareHilEndpoint",
            "MavlinkHilLink", "QuantizedMavlinkLink"]
@@ -149,6 +150,7 @@ class _End:
     def __init__(self, url, compid, ts_s, home, want):
         from pymavlink import mavutil
         self.conn = mavutil.mavlink_connection(url, source_system=1, source_component=compid, dialect="common")
+        pin_to_loopback(self.conn)           # udpout: receive from 127.0.0.1 only, never the wildcard address
         self.codec = SensorCodec(ts_s, home)
         self.want = want
         self.frames_in = 0

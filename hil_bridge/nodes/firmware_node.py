@@ -139,6 +139,7 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
         k = max(0, ep.sync_tick)
         t_prev = time.perf_counter()
         t_heard = t_prev          # wall time the plant was last heard from (any accepted frame)
+        t_end_wait = None         # after the last planned tick: wall time by which the stop must have come
         k_heard = k
         prev_mode = int(fw.telemetry[ti["mode"]])
         while True:
@@ -193,9 +194,18 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
                 reason = f"plant lost: {what}; stopped after tick {k - 1} in {mode_now}"
                 break
             if k >= n:
-                # every planned tick ran: only the plant's stop is missing (no extra steps; bounded above)
+                # every planned tick ran: only the plant's stop is missing (no extra steps); bounded by
+                # plant_lost_s from the last tick whatever else arrives (traffic that is not the stop cannot
+                # hold the node open)
                 if bus_lost is not None:
                     reason = f"plant lost: {bus_lost}; stopped after tick {k - 1}"
+                    break
+                if t_end_wait is None:
+                    t_end_wait = now + plant_lost_s
+                elif now > t_end_wait:
+                    mode_now = vehicle.Mode(int(fw.telemetry[ti["mode"]])).name
+                    reason = (f"plant lost: no stop from the plant within {plant_lost_s:g} s after the last planned "
+                              f"tick {n - 1}; stopped in {mode_now}")
                     break
                 t_prev = now
                 continue

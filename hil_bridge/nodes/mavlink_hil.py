@@ -35,7 +35,7 @@ import time
 
 import numpy as np
 
-from hil_bridge.links.can_link import BusLost
+from hil_bridge.links.can_link import LATE_FRAMES_MAX, BusLost
 
 __all__ = ["PlantMavlinkNode", "FirmwareMavlinkNode", "free_udp_port", "hil_urls"]
 
@@ -270,8 +270,13 @@ class PlantMavlinkNode(_Node):
 
     def wait_actuators(self, tick: int, deadline: float) -> bool:
         """Receive until the HIL_ACTUATOR_CONTROLS of ``tick`` was decoded, or ``perf_counter() >= deadline``."""
+        late = 0
         while True:
             rem = deadline - time.perf_counter()
+            if rem <= 0:                     # past the deadline: what already waits, a bounded number of them
+                late += 1
+                if late > LATE_FRAMES_MAX:
+                    return False
             m = self._recv(min(max(rem, 0.0), 0.1))
             if m is not None:
                 if self._feed(m, tick):
@@ -394,9 +399,8 @@ class FirmwareMavlinkNode(_Node):
                 n0 = self.traffic.received
                 m = self._recv(min(rem, 0.1))
                 if m is None:
-                    if self.traffic.received != n0:          # BAD_DATA: the plant sent something unusable
-                        heard = True
-                        deadline = min(deadline, time.perf_counter() + sensor_wait_s)
+                    if self.traffic.received != n0:          # BAD_DATA: something unusable (not proof of a plant:
+                        deadline = min(deadline, time.perf_counter() + sensor_wait_s)   # it ends the wait only)
                     continue
                 kind, k = self._classify(m)
             else:

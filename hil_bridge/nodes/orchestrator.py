@@ -358,6 +358,7 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
         # once one node has ended, the other gets its own wall-clock bound (plant: firmware_lost, firmware:
         # plant_lost) plus a margin to notice, end and write its files; then it is stopped by PID
         survivor_s = 10.0 + max(cfg.plant_lost_s, cfg.firmware_lost_bound_s(), cfg.timeouts()[2])
+        startup_failed = False
         try:
             for node in ("firmware", "plant"):
                 fh = open(os.path.join(cfg.out_dir, f"{node}.err"), "wb")
@@ -377,8 +378,9 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
                 now = time.perf_counter()
                 if first_done_at is None and any(v is not None for v in done.values()):
                     first_done_at = now
-                    if any(v not in (None, 0, 1) for v in done.values()) and _count_lines(
+                    if any(v not in (None, 0) for v in done.values()) and _count_lines(
                             os.path.join(cfg.out_dir, "plant_ticks.csv"), [0, 0]) <= 1:
+                        startup_failed = True
                         break    # a node failed at start-up (bad bus, port taken): its peer would only wait
                 if first_done_at is not None and now - first_done_at > survivor_s:
                     break
@@ -495,9 +497,12 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
         for k in statuses)
     # interrupted: Ctrl-C reached this command, or a node ended on a SIGINT/SIGTERM that did not come from the bench
     node_interrupted = any(k not in stopped_here and str(reasons[k]).startswith("interrupted by") for k in statuses)
+    # a node that failed before the first tick (a bus or port that cannot be opened) is a set-up error: status 2
+    startup_failed = startup_failed and not completed and not interrupted and res.ticks == 0
     summary.update({"completed": completed, "reason": why, "interrupted": bool(interrupted) or node_interrupted,
-                    "injected_fault_test": as_injected})
-    summary["exit_status"] = 0 if completed or as_injected else (130 if interrupted else 1)
+                    "injected_fault_test": as_injected, "startup_failed": startup_failed})
+    summary["exit_status"] = (0 if completed or as_injected else 130 if interrupted else 2 if startup_failed
+                              else 1)
     out_files = [os.path.join(cfg.out_dir, "can.log" if link == "can" else "hil.tlog")]
     if res.ticks:
         from hil_bridge.plots.mission_plots import plot_mission, write_csv
