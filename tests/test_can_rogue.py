@@ -213,7 +213,10 @@ def test_rogue_without_the_key_gets_nothing_used(tmp_path):
     key.write_text(os.urandom(32).hex())
     s, fres, pres, rogue, out = _fly(tmp_path, "auth", "auth", can_auth=str(key))
     assert rogue.stop_sent and sum(rogue.sent.values()) > 4 * N_TICKS
-    assert s["exit_status"] == 0, s["link"]["nodes"]
+    # both nodes flew every tick and ended well (the 20 s run is too short for the path to resolve, so the
+    # mission's own verdict is "not resolved", the one reason)
+    assert all(v["exit_status"] == 0 for v in s["link"]["nodes"].values()), s["link"]["nodes"]
+    assert not s["completed"] and "resolve" in s["reason"], s["reason"]
     fc, pc = fres["rx_counts"], pres["rx_counts"]
     to_fw = sum(rogue.sent.get(i, 0) for i in FW_RX_AUTH)
     to_plant = sum(n for i, n in rogue.sent.items() if i not in FW_RX_AUTH)
