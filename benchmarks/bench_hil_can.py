@@ -16,9 +16,11 @@ waypoint mission, its own hub on 127.0.0.1 and a free port):
 Each part runs once per CAN frame set (``--frames``, default both): ``classic`` (8-byte frames: 14.3 frames per
 tick at Ts 0.1) and ``fd`` (the same signals in CAN FD frames of at most 24 bytes: 5.3 frames per tick); the fd
 results are under the same keys with the suffix ``_fd``. ``--target`` picks the firmware target (default f64).
+``--can-auth``: every part with a fresh random key (the authenticated ``secoc`` frame set on top of fd: a 32-bit
+freshness value and an HMAC-SHA256 truncated to 64 bits in each frame); keys get the suffix ``_auth``.
 
 Prints one JSON object. Run: ``python benchmarks/bench_hil_can.py [--seconds 60] [--lockstep-duration 300]
-[--frames classic,fd] [--target f64]``
+[--frames classic,fd] [--target f64] [--can-auth]``
 """
 import argparse
 import json
@@ -61,6 +63,7 @@ def main(argv=None):
     ap.add_argument("--lockstep-duration", type=float, default=300.0, help="lockstep mission seconds (default 300)")
     ap.add_argument("--frames", default="classic,fd", help="frame sets, comma-separated (default classic,fd)")
     ap.add_argument("--target", default="f64", help="firmware target (default f64)")
+    ap.add_argument("--can-auth", action="store_true", help="authenticated frames (secoc, on top of fd)")
     args = ap.parse_args(argv)
     frame_sets = [f.strip() for f in args.frames.split(",") if f.strip()]
 
@@ -69,20 +72,28 @@ def main(argv=None):
     from hil_bridge.scenarios.missions import run_mission
 
     out = {"python": platform.python_version(), "machine": platform.machine(), "cpus": os.cpu_count(),
-           "loadavg_start": os.getloadavg(), "target": args.target, "frame_sets": frame_sets}
+           "loadavg_start": os.getloadavg(), "target": args.target, "frame_sets": frame_sets,
+           "can_auth": args.can_auth}
+    if args.can_auth and frame_sets != ["fd"]:
+        ap.error("--can-auth runs on the fd frame set only: add --frames fd")
     with tempfile.TemporaryDirectory() as tmp:
+        auth = None
+        if args.can_auth:
+            auth = os.path.join(tmp, "can.key")
+            with open(auth, "w") as fh:
+                fh.write(os.urandom(32).hex())
         d = args.lockstep_duration
         _, ref = run_mission("waypoints", duration=d, link_obj=QuantizedInprocLink(), target=args.target)
         _, plain = run_mission("waypoints", duration=d, target=args.target)
         for frames in frame_sets:
-            sfx = "" if frames == "classic" else "_" + frames
-            _lockstep(out, sfx, frames, d, tmp, ref, plain, args.target)
+            sfx = ("" if frames == "classic" else "_" + frames) + ("_auth" if auth else "")
+            _lockstep(out, sfx, frames, d, tmp, ref, plain, args.target, auth)
             for name, ts in (("realtime_50hz", 0.02), ("realtime_400hz", 0.0025)):
                 dur = args.seconds
                 st0 = _steal_s()
                 s = run_mission_can("waypoints", duration=dur, ts=ts, sync="realtime", target=args.target,
                                     out_dir=os.path.join(tmp, name + sfx), progress=False, plots=False,
-                                    can_frames=frames)
+                                    can_frames=frames, can_auth=auth)
                 st1 = _steal_s()
                 # steal: the VM was not running for that long during the part (host noise, not the bench's)
                 out[name + sfx] = dict(_rt(s), ts_s=ts, wall_seconds=dur, frame_set=frames,
@@ -92,12 +103,12 @@ def main(argv=None):
     return 0
 
 
-def _lockstep(out, sfx, frames, d, tmp, ref, plain, target):
+def _lockstep(out, sfx, frames, d, tmp, ref, plain, target, auth=None):
     from hil_bridge.nodes.orchestrator import load_run, run_mission_can
 
     t0 = time.perf_counter()
     s = run_mission_can("waypoints", duration=d, out_dir=os.path.join(tmp, "lockstep" + sfx), progress=False,
-                        plots=False, can_frames=frames, target=target)
+                        plots=False, can_frames=frames, target=target, can_auth=auth)
     total = time.perf_counter() - t0
     res, _, _ = load_run(os.path.join(tmp, "lockstep" + sfx))
     out["lockstep" + sfx] = {
