@@ -50,6 +50,7 @@ import time
 import numpy as np
 
 from hil_bridge.can.codec import AUTH_FRAMES, Reason, Transmitter, firmware_receiver, group_layouts, plant_receiver
+from hil_bridge.log_errors import LogErrors
 
 __all__ = ["BusLost", "PlantCanEndpoint", "FirmwareCanEndpoint", "CanLink", "frame_bits_worst", "bus_load",
            "status_every", "cycle_ticks", "CLASSIC_FRAMES_PER_S", "SYNC_ID"]
@@ -185,8 +186,7 @@ class _Endpoint:
         # frames are logged at flush_log (end of tick), outside the latency path
         self._pending = []
         self._scratch = can.Message(is_extended_id=False, check=False)
-        self.log_errors = 0          # failed log writes (the run goes on; the node reports the count)
-        self.log_error_first = None
+        self.log_errors = LogErrors("the CAN log")   # failed log writes (the run goes on; the node reports them)
 
     def _send(self, msgs):
         bus, log, tr = self.bus, self.log, self.traffic
@@ -230,12 +230,7 @@ class _Endpoint:
                     log.write(sc, timestamp=entry[0], is_rx=False)
             log.flush()
         except (OSError, ValueError) as exc:
-            self.log_errors += 1
-            if self.log_error_first is None:
-                import sys
-                self.log_error_first = f"{type(exc).__name__}: {exc}"
-                sys.stderr.write(f"hopfield-auv: warning: cannot write the CAN log: {self.log_error_first} "
-                                 f"(counted; the vehicle keeps flying)\n")
+            self.log_errors.add(exc)
         self._pending.clear()
 
 

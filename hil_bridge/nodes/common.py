@@ -27,6 +27,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from hil_bridge.can.codec import FRAME_SETS
+from hil_bridge.log_errors import LogErrors
 
 __all__ = ["NodeConfig", "add_node_arguments", "config_from_args", "open_node_bus", "ticks_for", "SYNC_MODES",
            "parse_injections", "write_json", "read_csv", "percentiles", "MISSION_COMMANDS", "NODE_TARGETS",
@@ -514,9 +515,16 @@ class CsvTicks:
         self.path = path
         self.fh = open(path, "w", encoding="utf-8", buffering=1 << 16)
         self.rows = 0
-        self.write_errors = 0
-        self.first_error = None
+        self.errors = LogErrors(path)
         self._put(",".join(columns) + "\n")
+
+    @property
+    def write_errors(self) -> int:
+        return self.errors.count
+
+    @property
+    def first_error(self):
+        return self.errors.first
 
     def _put(self, line) -> bool:
         try:
@@ -524,17 +532,8 @@ class CsvTicks:
             self.fh.flush()
             return True
         except (OSError, ValueError) as exc:     # ValueError: file closed under us
-            self.log_error(exc)
+            self.errors.add(exc)
             return False
-
-    def log_error(self, exc) -> None:
-        """Count one failed write (stderr line for the first)."""
-        self.write_errors += 1
-        if self.first_error is None:
-            self.first_error = f"{type(exc).__name__}: {exc}"
-            sys.stderr.write(f"hopfield-auv: warning: cannot write {self.path}: {self.first_error} "
-                             f"(counted; the vehicle keeps flying)\n")
-            sys.stderr.flush()
 
     def write(self, values):
         if self._put(",".join(map(repr, values)) + "\n"):
@@ -545,28 +544,8 @@ class CsvTicks:
             try:
                 self.fh.close()
             except OSError as exc:
-                self.log_error(exc)
+                self.errors.add(exc)
             self.fh = None
-
-
-class LogErrors:
-    """Counter of failed log writes (candump, tlog) with the first reason; one stderr line for the first."""
-
-    def __init__(self, what):
-        self.what = what
-        self.count = 0
-        self.first = None
-
-    def add(self, exc) -> None:
-        self.count += 1
-        if self.first is None:
-            self.first = f"{type(exc).__name__}: {exc}"
-            sys.stderr.write(f"hopfield-auv: warning: cannot write {self.what}: {self.first} "
-                             f"(counted; the vehicle keeps flying)\n")
-            sys.stderr.flush()
-
-    def to_dict(self) -> dict:
-        return {"count": self.count, "first": self.first}
 
 
 def read_csv(path):

@@ -323,7 +323,7 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
                             "stops_revoked": stops_revoked}
                            if cfg.link == "can" else None),
         "plant_lost_s": plant_lost_s, "max_plant_silence_s": max_silence_s, "failsafe_recoveries": recoveries,
-        "log_write_errors": {"count": csv.write_errors, "first": csv.first_error},
+        "log_write_errors": csv.errors.to_dict(),
         "gcs_url": gcs_opts["url"] if gcs_opts else None,
     })
     try:

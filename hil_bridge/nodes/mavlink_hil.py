@@ -36,6 +36,7 @@ import time
 import numpy as np
 
 from hil_bridge.links.can_link import LATE_FRAMES_MAX, BusLost
+from hil_bridge.log_errors import LogErrors
 
 __all__ = ["PlantMavlinkNode", "FirmwareMavlinkNode", "free_udp_port", "hil_urls"]
 
@@ -112,8 +113,7 @@ class _Node:
         self.feed_s = 0.0
         self._log = open(tlog_path, "wb", buffering=1 << 16) if tlog_path else None
         self._pending = []
-        self.log_errors = 0
-        self.log_error_first = None
+        self.log_errors = LogErrors("the HIL tlog")
 
     def _write(self, msg, typ):
         """Pack, send (one datagram) and count ``msg``; returns the packet bytes."""
@@ -170,12 +170,7 @@ class _Node:
                 w(struct.pack(">Q", int(t * 1e6)) + buf)      # one write per entry: no half entry in the tlog
             self._log.flush()
         except (OSError, ValueError) as exc:
-            self.log_errors += 1
-            if self.log_error_first is None:
-                import sys
-                self.log_error_first = f"{type(exc).__name__}: {exc}"
-                sys.stderr.write(f"hopfield-auv: warning: cannot write the HIL tlog: {self.log_error_first} "
-                                 f"(counted; the vehicle keeps flying)\n")
+            self.log_errors.add(exc)
         self._pending.clear()
 
     def close(self):
@@ -185,8 +180,8 @@ class _Node:
             if self._log is not None:
                 try:
                     self._log.close()
-                except OSError:
-                    self.log_errors += 1
+                except OSError as exc:
+                    self.log_errors.add(exc)
                 self._log = None
             self.ep.close()
 

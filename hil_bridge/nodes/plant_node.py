@@ -261,8 +261,8 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
         **link_result(),
         "injected": inj.done,
         "firmware_lost_s": fw_lost_s, "max_firmware_silence_s": max_silence_s,
-        "log_write_errors": {"count": csv.write_errors + _log_errors(ep),
-                             "first": csv.first_error or getattr(ep, "log_error_first", None)},
+        "log_write_errors": {"count": csv.errors.count + ep.log_errors.count,
+                             "first": csv.errors.first or ep.log_errors.first},
         "actuator_model": {"nonfinite_count": int(plant.actuators.nonfinite_count),
                            "saturated_count": int(plant.actuators.saturated_count)},
     })
@@ -271,10 +271,6 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
     except OSError as exc:      # the run is over: say so on stderr, keep the run's own status and reason
         _progress(f"hopfield-auv: warning: cannot write plant_result.json: {exc.strerror or exc}\n")
     return status, result
-
-
-def _log_errors(ep) -> int:
-    return int(getattr(ep, "log_errors", 0) or 0)
 
 
 def _num(v):
