@@ -21,6 +21,8 @@ import pytest
 from hil_bridge.nodes.common import CsvTicks, NodeConfig, read_csv
 from hil_bridge.nodes.orchestrator import node_command, run_mission_can, run_mission_nodes
 
+from test_nodes import _wait_rows
+
 #: slack on top of a node's own silence bound: its last wait, result JSON, exit, the orchestrator's 0.1 s poll
 MARGIN_S = 8.0
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -43,19 +45,6 @@ def _run_in_thread(fn, **kw):
     th = threading.Thread(target=target, daemon=True)
     th.start()
     return th, box
-
-
-def _wait_rows(path, rows, timeout_s=60.0):
-    t_end = time.monotonic() + timeout_s
-    while time.monotonic() < t_end:
-        try:
-            with open(path, "rb") as fh:
-                if fh.read().count(b"\n") > rows:
-                    return True
-        except OSError:
-            pass
-        time.sleep(0.02)
-    return False
 
 
 def _wait_file(path, timeout_s):

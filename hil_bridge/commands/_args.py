@@ -20,6 +20,7 @@ can walk the parsers and a help text can quote the range; ``__name__`` is what a
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import math
 import os
@@ -28,7 +29,7 @@ import tempfile
 from hil_bridge.mavlink.loopback import is_loopback_host
 
 __all__ = ["positive_float", "nonnegative_float", "number", "param_number", "param_integer", "integer", "port",
-           "text", "existing_file", "can_auth_key", "out_dir", "out_file", "target", "targets", "mavlink_url", "home", "signing_key",
+           "text", "checked_by", "existing_file", "can_auth_key", "out_dir", "out_file", "target", "targets", "mavlink_url", "home", "signing_key",
            "param_file", "param_assignment", "models", "wpl_or_builtin", "set_types", "MAX_TICKS",
            "check_ticks", "STEP_S", "MISSION_S", "TIME_SCALE", "GCS_TYPES", "NODE_TYPES", "PLANT_TYPES",
            "FIRMWARE_TYPES"]
@@ -267,19 +268,38 @@ def out_file(suffix=None, what=None):
     return conv
 
 
-def target(text_value: str) -> str:
-    """Converter: a firmware arithmetic target (f64, f32, fxW with W 8..32, analog, c-f32, c-fx32)."""
-    from firmware_py.design.target_image import parse_target
-
-    s = text("a target")(text_value)
-    try:
-        parse_target(s)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return s
+def _lazy(module: str, name: str):
+    """``module.name`` imported on the first call (the CLI's start does not pay for what a command does not use)."""
+    def call(*args):
+        return getattr(importlib.import_module(module), name)(*args)
+    return call
 
 
-target.__name__ = "target"
+def checked_by(check, what: str, read=None, drop: str = ""):
+    """Converter: the value read by ``read`` (default :func:`text`) and accepted by ``check(value)``.
+
+    ``check`` raises ValueError with the reason (``drop``, a prefix naming the flag, removed: argparse names
+    it) or OSError for a file it cannot read; either becomes one argparse error line.
+    """
+    read = read or text(what)
+
+    def conv(text_value: str) -> str:
+        s = read(text_value)
+        try:
+            check(s)
+        except OSError as exc:
+            raise _fail(f"cannot read it: {exc.strerror or exc}", s) from None
+        except ValueError as exc:
+            msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise argparse.ArgumentTypeError(msg.replace(drop, "", 1) if drop else msg) from None
+        return s
+
+    conv.__name__ = what
+    return conv
+
+
+#: a firmware arithmetic target (f64, f32, fxW with W 8..32, analog, c-f32, c-fx32)
+target = checked_by(_lazy("firmware_py.design.target_image", "parse_target"), "target", read=text("a target"))
 
 
 def targets(text_value: str) -> str:
@@ -326,51 +346,18 @@ def mavlink_url(allow_none=False):
     return conv
 
 
-def home(text_value: str) -> str:
-    """Converter: ``LAT,LON[,ALT]`` (deg, deg, m), checked by :func:`hil_bridge.mavlink.geo.parse_home`."""
-    from hil_bridge.mavlink.geo import parse_home
-
-    s = text("LAT,LON[,ALT]")(text_value)
-    try:
-        parse_home(s)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return s
+#: ``LAT,LON[,ALT]`` (deg, deg, m), checked by :func:`hil_bridge.mavlink.geo.parse_home`
+home = checked_by(_lazy("hil_bridge.mavlink.geo", "parse_home"), "LAT,LON[,ALT]")
 
 
-home.__name__ = "LAT,LON[,ALT]"
+#: a readable MAVLink 2 signing key file (32 bytes or 64 hex digits)
+signing_key = checked_by(_lazy("hil_bridge.mavlink.endpoint", "load_signing_key"), "key file",
+                         read=existing_file("a key file"))
 
 
-def signing_key(text_value: str) -> str:
-    """Converter: a readable MAVLink 2 signing key file (32 bytes or 64 hex digits)."""
-    from hil_bridge.mavlink.endpoint import load_signing_key
-
-    p = existing_file("a key file")(text_value)
-    try:
-        load_signing_key(p)
-    except OSError as exc:
-        raise _fail(f"cannot read it: {exc.strerror or exc}", p) from None
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return p
-
-
-signing_key.__name__ = "key file"
-
-
-def can_auth_key(text_value: str) -> str:
-    """Converter: a readable ``--can-auth`` key file (32 bytes or 64 hex digits, :func:`hil_bridge.can.secoc.load_key`)."""
-    from hil_bridge.can.secoc import load_key
-
-    p = existing_file("a key file")(text_value)
-    try:
-        load_key(p)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc).replace(f"--can-auth {p}: ", "", 1)) from None
-    return p
-
-
-can_auth_key.__name__ = "key file"
+#: a readable ``--can-auth`` key file (32 bytes or 64 hex digits, :func:`hil_bridge.can.secoc.load_key`)
+can_auth_key = checked_by(_lazy("hil_bridge.can.secoc", "load_key"), "key file", read=existing_file("a key file"),
+                          drop="--can-auth ")
 
 
 def param_file(text_value: str) -> str:
@@ -501,19 +488,9 @@ GCS_TYPES = {"--mavlink": mavlink_url(allow_none=True), "--signing-key": signing
              "--param-file": param_file}
 
 
-def _inject(text_value: str) -> str:
-    """Converter: one ``--inject`` spec, checked by :func:`hil_bridge.nodes.common.parse_injections`."""
-    from hil_bridge.nodes.common import parse_injections
-
-    s = text("a fault spec")(text_value)
-    try:
-        parse_injections([s])
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc).replace("--inject ", "", 1)) from None
-    return s
-
-
-_inject.__name__ = "fault spec"
+#: one ``--inject`` spec, checked by :func:`hil_bridge.nodes.common.parse_injections`
+_inject = checked_by(lambda spec: _lazy("hil_bridge.nodes.common", "parse_injections")([spec]), "fault spec",
+                     read=text("a fault spec"), drop="--inject ")
 
 #: wall-clock bounds of the node waits (s)
 _NODE_WAIT_S = number(0.0, 3600.0, lo_open=True, unit="s")

@@ -1,7 +1,6 @@
 """``hopfield-auv accuracy``: run the f64 reference and each hardware target on one scenario and compare."""
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 
@@ -26,16 +25,8 @@ def parse_word_lengths(text: str) -> list:
     return ws
 
 
-def _word_lengths_arg(text: str) -> str:
-    """argparse type of --word-lengths: checked now, kept as text (``run`` expands it)."""
-    try:
-        parse_word_lengths(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc).replace("--word-lengths ", "", 1)) from None
-    return text
-
-
-_word_lengths_arg.__name__ = "word lengths"
+#: argparse type of --word-lengths: checked now, kept as text (``run`` expands it)
+_word_lengths_arg = A.checked_by(parse_word_lengths, "word lengths", drop="--word-lengths ")
 
 
 def add_parser(p) -> None:

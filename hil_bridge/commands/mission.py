@@ -5,7 +5,6 @@ Path-follower flags read their defaults and ranges from the parameter table
 """
 from __future__ import annotations
 
-import argparse
 import math
 import os
 import sys
@@ -125,16 +124,8 @@ def _run_nodes(args) -> int:
     return 0
 
 
-def _sweep_arg(text):
-    """argparse type of --sweep-look-ahead: checked now, kept as text (``_run_sweep`` expands it)."""
-    try:
-        _sweep_values(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(str(exc).replace("--sweep-look-ahead ", "", 1)) from None
-    return text
-
-
-_sweep_arg.__name__ = "A:B:STEP"
+#: argparse type of --sweep-look-ahead: checked now, kept as text (``_run_sweep`` expands it)
+_sweep_arg = A.checked_by(lambda text: _sweep_values(text), "A:B:STEP", drop="--sweep-look-ahead ")
 
 
 def _sweep_values(text):
