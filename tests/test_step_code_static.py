@@ -22,7 +22,7 @@ STEP_CODE = {
     "firmware_py/targets/analog.py": ["step", "rail", "multiply", "network_derivatives", "first_order_derivatives",
                                       "first_order_nodes", "_filters", "_weight_filter", "_network", "_control", "_clamp",
                                       "_r"],
-    "firmware_py/targets/_fxkern.py": ["Terms.__call__", "MatVec.__call__", "_Final.run"],
+    "fixedpoint/kernels.py": ["Terms.__call__", "MatVec.__call__", "RoundSaturate.__call__"],
     "firmware_py/targets/native.py": ["step_f32", "step_fx32", "step_vehicle"],
     "firmware_py/vehicle/firmware.py": ["step", "_check_sensors", "_track", "_safe_outputs", "_telemetry"],
     "firmware_py/guidance/path_follower.py": ["wrap_pi", "error_posture", "commands"],

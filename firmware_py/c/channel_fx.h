@@ -22,7 +22,7 @@ enum { CFX_AY, CFX_AU, CFX_AQY, CFX_AQU, CFX_AM, CFX_QC, CFX_CONSTS, CFX_THETA0,
        CFX_TC_AUG, CFX_ZC, CFX_THETA, CFX_THETA_PREV, CFX_UR, CFX_YMR, CFX_YPREV, CFX_VPREV, CFX_MI, CFX_EI,
        CFX_LI, CFX_DI, CFX_XI, CFX_ACC, CFX_STATE1, CFX_NOFF };
 
-/* kernels (parameters from firmware_py/targets/_fxkern.py MatVec / Terms) */
+/* kernels (parameters from fixedpoint/kernels.py MatVec / Terms) */
 enum { CFX_K_Y, CFX_K_U, CFX_K_QY, CFX_K_QU, CFX_K_M, CFX_K_X, CFX_K_CTL, CFX_K_GPHI, CFX_K_GX, CFX_K_T, CFX_K_C,
        CFX_K_PV, CFX_K_YM, CFX_NK };
 

@@ -1,11 +1,11 @@
 /* c-fxW target (c-fx32): the fixed-point DAC channel of firmware_py/targets/fixed.py in C, bit-exact.
  *
- * Same algorithm and integer arithmetic as fixed.py with _fxkern.py (per-element Q formats, W-bit words):
+ * Same algorithm and integer arithmetic as fixed.py with fixedpoint/kernels.py (per-element Q formats, W-bit words):
  * exact int64 products, nearest rounding (ties toward +inf: add half an LSB, arithmetic shift right),
  * saturation at the output word, never a wrap, every saturated element counted under its signal's name;
  * the implicit Hopfield step's LDL' solve in __int128 (Python's unbounded ints there: exact, floor shifts
  * and floor division).  All shifts, half-LSBs, accumulator bounds and formats are computed at init by the
- * Python kernels (firmware_py/targets/_fxkern.py) and copied into one int64 buffer; this file only runs
+ * Python kernels (fixedpoint/kernels.py) and copied into one int64 buffer; this file only runs
  * them.  Build: gcc -O2 -std=c99 -ffp-contract=off (gcc's __int128 and arithmetic >> on signed values).
  * cfx_step allocates nothing.
  */
@@ -23,7 +23,7 @@ int64_t cfx_sizeof(void) { return (int64_t)sizeof(cfx_state); }
 static inline int64_t shl64(int64_t a, int64_t s) { return s >= 64 ? 0 : (int64_t)((uint64_t)a << s); }
 static inline int64_t shr64(int64_t a, int64_t s) { return s >= 64 ? (a < 0 ? -1 : 0) : (a >> s); }
 
-/* _Final.run: acc -> out (round, shift, saturate; optional pre-clip and left shift) */
+/* RoundSaturate: acc -> out (round, shift, saturate; optional pre-clip and left shift) */
 static void fin(const cfx_state *st, const int64_t *acc, int64_t *out, int len, const int64_t *K, int any_l,
                 int64_t *cnt)
 {

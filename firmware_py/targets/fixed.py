@@ -2,7 +2,7 @@
 
 Same per-tick algorithm as :mod:`firmware_py.dac.channel` (read its docstring), in int64 raw arrays of W-bit
 words, one Q format per signal *element* (fraction lengths from range analysis of a float64 reference run,
-:func:`firmware_py.design.target_image.build_target_image`). Arithmetic: :mod:`._fxkern` (exact products,
+:func:`firmware_py.design.target_image.build_target_image`). Arithmetic: :mod:`fixedpoint.kernels` (exact products,
 nearest rounding, saturation at every result, never a wrap-around; each saturated element counted in
 ``state.overflow`` under its signal's name). Inputs y, v and the applied actuator value are quantized by
 :class:`fixedpoint.Quantizer` plans (nearest, saturate) as an ADC would.
@@ -21,10 +21,10 @@ import math
 import numpy as np
 
 from fixedpoint import OverflowCounters, QFormat, Quantizer
+from fixedpoint.kernels import MatVec, Terms
 
 from ..dac.channel import FAULT_INPUT, FAULT_OUTPUT, reset_outputs
 
-from ._fxkern import MatVec, Terms
 from .float_channel import SIGNALS
 
 __all__ = ["FixedChannelState", "init", "reset", "step", "FAULT_INPUT", "FAULT_OUTPUT"]

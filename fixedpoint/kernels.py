@@ -1,25 +1,31 @@
-"""Per-element Q-format kernels for the fixed-point channel targets (int64 raw arrays).
+# Per-element Q-format kernels of the fixed-point firmware targets (fxW, c-fxW).
+# hopfield-auv, fixedpoint package.
+"""Per-element Q-format kernels: exact int64 products, nearest rounding, saturation at the word.
+
+These are the kernels the fixed-point channel targets (:mod:`firmware_py.targets.fixed`, and through their
+parameter blocks the C build ``channel_fx32.c``) run every tick.
 
 Why per element: one DAC channel's regressor mixes quantities three orders of magnitude apart (surge:
 w_u ~ 500 RPM next to y ~ 2 ft/s), so one format per vector would waste ~10 bits on the small entries.
-Every signal element therefore has its own fraction length (from range analysis, one
-:class:`fixedpoint.QFormat` per element) while all signals share the target's word length ``w`` (<= 32),
-so all saturation bounds are the same ``[-2**(w-1), 2**(w-1) - 1]``. The fixedpoint plans take one format
-per array; these kernels generalize them to fraction-length arrays with the same semantics:
+Every signal element therefore has its own fraction length (from range analysis, one :class:`QFormat` per
+element) while all signals share the target's word length ``w`` (<= 32), so all saturation bounds are the
+same ``[-2**(w-1), 2**(w-1) - 1]`` (:func:`word_bounds`). Semantics:
 
 * products are exact in int64 (two words of <= 32 bits);
-* rounding is ``nearest`` (ties toward +inf: add half an LSB, arithmetic shift right), as the fixedpoint
-  ``"nearest"`` mode / MATLAB ``Nearest`` / apytypes ``RND``;
-* saturation (never wrap) once, at the output word, each saturated element counted in ``counter[0]``.
+* each product is aligned to an accumulator fraction ``f_acc`` (``GUARD_FRAC`` bits below the output LSB,
+  fewer where the worst-case sum would reach 2**62) with ``nearest`` rounding (ties toward +inf: add half
+  an LSB, arithmetic shift right; MATLAB ``Nearest``, apytypes ``RND``);
+* the sum is rounded once more (nearest) to the output fraction and saturated (never wrapped) once, at the
+  output word (:class:`RoundSaturate`), each saturated element counted in ``counter[0]``.
 
 All shift amounts, bounds and guard bits are fixed when a kernel is built (design/``init`` time); a call
-runs numpy ufuncs into preallocated buffers only.
+runs numpy ufuncs into preallocated buffers only (no allocation, no Python-level loop over elements).
 """
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["Terms", "MatVec", "GUARD_FRAC", "word_bounds"]
+__all__ = ["GUARD_FRAC", "word_bounds", "RoundSaturate", "Terms", "MatVec"]
 
 #: extra fraction bits the accumulators keep below the output LSB (before the final rounding)
 GUARD_FRAC = 16
@@ -27,7 +33,18 @@ _ACC_LIMIT = 1 << 62          # accumulators stay strictly inside +-2**62
 
 
 def word_bounds(w: int):
-    """(lo, hi) raw bounds of a signed w-bit word."""
+    """Raw bounds of a signed word.
+
+    Parameters
+    ----------
+    w : int
+        Word length in bits.
+
+    Returns
+    -------
+    tuple of int
+        ``(lo, hi) == (-2**(w-1), 2**(w-1) - 1)``.
+    """
     return -(1 << (w - 1)), (1 << (w - 1)) - 1
 
 
@@ -35,8 +52,27 @@ def _i(a):
     return np.ascontiguousarray(np.asarray(a, dtype=np.int64))
 
 
-class _Final:
-    """acc (frac f_acc) -> out (frac f_out, word w): round-nearest right shift or left shift, saturate."""
+class RoundSaturate:
+    """Plan: accumulator (fraction ``f_acc``) -> output (fraction ``f_out``, word ``w``), per element.
+
+    Parameters
+    ----------
+    f_acc : array_like of int
+        Fraction length of each accumulator element (broadcastable to ``shape``).
+    f_out : array_like of int
+        Fraction length of each output element (broadcastable to ``shape``).
+    w : int
+        Output word length (<= 32); signed.
+    shape : tuple of int
+        Shape of the arrays passed to :meth:`__call__`.
+
+    Notes
+    -----
+    Where ``f_acc > f_out``: nearest rounding (add half an LSB, arithmetic shift right); where
+    ``f_acc < f_out``: exact left shift, inputs beyond ``[pre_lo, pre_hi]`` clamped first so the shift
+    cannot overflow. Saturation once, at the output word; never wraps. Inputs must lie strictly inside
+    +-2**62 (the accumulators of :class:`Terms` and :class:`MatVec` do, by construction).
+    """
 
     def __init__(self, f_acc, f_out, w, shape):
         f_acc = np.broadcast_to(np.asarray(f_acc, np.int64), shape)
@@ -53,7 +89,23 @@ class _Final:
         self.pre_lo = _i(-np.right_shift(-lo, self.l))
         self.b = np.zeros(shape, np.bool_)
 
-    def run(self, acc, out, counter):
+    def __call__(self, acc, out, counter):
+        """Round and saturate ``acc`` into ``out``.
+
+        Parameters
+        ----------
+        acc : numpy.ndarray
+            int64 accumulator raws of ``shape``; used as scratch (overwritten).
+        out : numpy.ndarray
+            int64 output buffer of ``shape`` (may be ``acc``).
+        counter : numpy.ndarray
+            int64 counter; element 0 += number of saturated elements.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``out``.
+        """
         b = self.b
         if self.any_l:
             np.greater(acc, self.pre_hi, out=b)
@@ -69,10 +121,11 @@ class _Final:
         np.less(acc, self.lo, out=b)
         counter[0] += np.count_nonzero(b)
         np.clip(acc, self.lo, self.hi, out=out)
+        return out
 
 
 class Terms:
-    """out = sat_w(round(sum_t a_t * b_t)), elementwise with broadcasting, per-element fraction lengths.
+    """Plan: ``out = sat_w(round(sum_t a_t * b_t))``, elementwise with broadcasting, per-element fractions.
 
     Parameters
     ----------
@@ -82,14 +135,16 @@ class Terms:
         Fraction-length arrays (broadcastable to ``shape``) and word lengths of each term's operands.
     w : int
         Output word length (<= 32).
-    shape : tuple
+    shape : tuple of int
+        Shape of the output (and of the broadcast operands).
 
     Notes
     -----
     Formats: operands raw int64 at fractions f_a, f_b; each exact product (frac f_a + f_b) is shifted right
-    with nearest rounding to the accumulator fraction f_acc = min(f_out + GUARD_FRAC, min_t(f_a + f_b)), reduced
-    further until the worst-case sum of the terms stays below 2**62 (no int64 overflow, ever). Rounding:
-    nearest at each term's alignment and once more at the output. Saturation: once, at the output word.
+    with nearest rounding to the accumulator fraction ``f_acc = min(f_out + GUARD_FRAC, min_t(f_a + f_b))``,
+    reduced further until the worst-case sum of the terms stays below 2**62 (no int64 overflow, ever).
+    Rounding: nearest at each term's alignment and once more at the output. Saturation: once, at the
+    output word. ``f_acc`` is kept as an attribute.
     """
 
     def __init__(self, f_out, terms, w, shape):
@@ -108,15 +163,31 @@ class Terms:
             if not np.any(bad):
                 break
             f_acc = f_acc - bad.astype(np.int64)
+        self.f_acc = _i(f_acc)
         self.sh = [_i(f - f_acc) for f in fp]
         self.half = [_i(np.where(s > 0, np.left_shift(1, np.maximum(s - 1, 0)), 0)) for s in self.sh]
         self.acc = np.zeros(shape, np.int64)
         self.p = np.zeros(shape, np.int64)
-        self.fin = _Final(f_acc, f_out, w, shape)
+        self.fin = RoundSaturate(f_acc, f_out, w, shape)
         self.n = len(terms)
 
     def __call__(self, operands, out, counter):
-        """``operands``: tuple (a0, b0, a1, b1, ...) of int64 raw arrays; result into ``out``."""
+        """Evaluate the sum of products into ``out``.
+
+        Parameters
+        ----------
+        operands : tuple of numpy.ndarray
+            ``(a0, b0, a1, b1, ...)``: int64 raw arrays broadcastable to ``shape``, within their words.
+        out : numpy.ndarray
+            int64 output buffer of ``shape``.
+        counter : numpy.ndarray
+            int64 counter; element 0 += number of saturated output elements.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``out``.
+        """
         acc, p = self.acc, self.p
         for t in range(self.n):
             dst = acc if t == 0 else p
@@ -125,27 +196,30 @@ class Terms:
             np.right_shift(dst, self.sh[t], out=dst)
             if t:
                 np.add(acc, p, out=acc)
-        self.fin.run(acc, out, counter)
+        self.fin(acc, out, counter)
         return out
 
 
 class MatVec:
-    """out = sat_w(round(A @ x)), per-element fraction lengths of A (m, n), x (n,) and out (m,).
+    """Plan: ``out = sat_w(round(A @ x))``, per-element fractions of A (m, n), x (n,) and out (m,).
 
     Parameters
     ----------
     f_a : array_like of int, shape (m, n)
+        Fraction length of each element of A.
     f_x : array_like of int, shape (n,)
+        Fraction length of each element of x.
     f_out : array_like of int, shape (m,)
+        Fraction length of each output element.
     w_a, w_x, w : int
         Word lengths of A, x and the output (<= 32 each).
 
     Notes
     -----
     Formats: products A_ij x_j exact (frac f_a + f_x), shifted right with nearest rounding to the row's
-    accumulator fraction f_acc_i = min(f_out_i + GUARD_FRAC, min_j(f_a_ij + f_x_j)), lowered until n worst-case
-    products sum below 2**62. Rounding: nearest per product alignment and at the output. Saturation: once,
-    at the output word; never wraps.
+    accumulator fraction ``f_acc_i = min(f_out_i + GUARD_FRAC, min_j(f_a_ij + f_x_j))``, lowered until n
+    worst-case products sum below 2**62. Rounding: nearest per product alignment and at the output.
+    Saturation: once, at the output word; never wraps. ``f_acc`` is kept as an attribute.
     """
 
     def __init__(self, f_a, f_x, f_out, w_a, w_x, w):
@@ -164,18 +238,36 @@ class MatVec:
                     ok = False
             if ok:
                 break
+        self.f_acc = _i(f_acc)
         self.sh = _i(fp - f_acc[:, None])
         self.half = _i(np.where(self.sh > 0, np.left_shift(1, np.maximum(self.sh - 1, 0)), 0))
         self.p = np.zeros((m, n), np.int64)
         self.acc = np.zeros(m, np.int64)
-        self.fin = _Final(f_acc, f_out, w, (m,))
+        self.fin = RoundSaturate(f_acc, f_out, w, (m,))
 
     def __call__(self, a, x, out, counter):
-        """A (m, n) and x (n,) int64 raw; result (m,) into ``out`` (may alias ``x``'s storage)."""
+        """Evaluate ``A @ x`` into ``out``.
+
+        Parameters
+        ----------
+        a : numpy.ndarray
+            int64 raws of A, shape (m, n), within word ``w_a``.
+        x : numpy.ndarray
+            int64 raws of x, shape (n,), within word ``w_x``.
+        out : numpy.ndarray
+            int64 output buffer, shape (m,) (may alias ``x``'s storage).
+        counter : numpy.ndarray
+            int64 counter; element 0 += number of saturated output elements.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``out``.
+        """
         p = self.p
         np.multiply(a, x, out=p)
         np.add(p, self.half, out=p)
         np.right_shift(p, self.sh, out=p)
         np.sum(p, axis=1, out=self.acc)
-        self.fin.run(self.acc, out, counter)
+        self.fin(self.acc, out, counter)
         return out
