@@ -1,13 +1,14 @@
-# Overflow counters shared by all fixed-point ops.
+# Overflow counters shared by all fixed-point plans.
 # hopfield-auv, fixedpoint package.
 """Overflow counters.
 
-Every op takes ``counter=``: an ``int64`` numpy array whose element 0 the op
-increments by the number of elements that saturated or wrapped (NaN inputs to
-:func:`~fixedpoint.quantize` count too).  ``None`` skips counting (slightly
-faster).  :class:`OverflowCounters` holds one such slot per named signal in a
-single preallocated array, which is what the firmware targets keep in their
-state; :meth:`OverflowCounters.slot` returns the 1-element view to pass to ops.
+Every plan (:class:`~fixedpoint.Quantizer`, the :mod:`fixedpoint.kernels`) takes a
+``counter``: an ``int64`` numpy array whose element 0 the plan increments by the
+number of elements that saturated or wrapped (NaN inputs to a Quantizer count too);
+a Quantizer also accepts ``None`` (no counting).  :class:`OverflowCounters` holds
+one such slot per named signal in a single preallocated array, which is what the
+firmware targets keep in their state; :meth:`OverflowCounters.slot` returns the
+1-element view to pass to a plan.
 """
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ def new_counter() -> np.ndarray:
     Returns
     -------
     numpy.ndarray
-        Shape (1,), int64; pass it as ``counter=`` to any op.
+        Shape (1,), int64; pass it as ``counter`` to any plan.
     """
     return np.zeros(1, dtype=np.int64)
 

@@ -68,10 +68,17 @@ class RoundSaturate:
 
     Notes
     -----
-    Where ``f_acc > f_out``: nearest rounding (add half an LSB, arithmetic shift right); where
-    ``f_acc < f_out``: exact left shift, inputs beyond ``[pre_lo, pre_hi]`` clamped first so the shift
-    cannot overflow. Saturation once, at the output word; never wraps. Inputs must lie strictly inside
-    +-2**62 (the accumulators of :class:`Terms` and :class:`MatVec` do, by construction).
+    Per element, ``r = max(f_acc - f_out, 0)`` and ``l = max(f_out - f_acc, 0)``. When no element has
+    ``l > 0``: nearest rounding (add half an LSB, arithmetic shift right by ``r``), then saturation at the
+    word bounds ``[lo, hi]``. When any element has ``l > 0`` (``any_l``), every element's input is first
+    clamped to ``[pre_lo, pre_hi] = [-(-lo >> l), hi >> l]`` at its own accumulator fraction (so the left
+    shift cannot overflow) and shifted left by ``l``, then rounded and saturated as above. Two
+    consequences, which the fx targets and the C build ``channel_fx32.c`` share bit for bit: a clamped
+    left-shift element becomes ``pre_hi << l`` (``hi - (2**l - 1)``, not ``hi``) or ``lo``; and in such
+    a plan an element with ``l == 0`` is clamped to ``[lo, hi]`` *before* its right shift, i.e. at
+    ``hi * 2**-f_acc`` instead of ``hi * 2**-f_out``. Each saturated element is counted once; nothing
+    wraps. Inputs must lie strictly inside +-2**62 (the accumulators of :class:`Terms` and
+    :class:`MatVec` do, by construction).
     """
 
     def __init__(self, f_acc, f_out, w, shape):

@@ -80,6 +80,16 @@ _OVERFLOW_ALIASES = {
 }
 
 
+def _as_mode(mode, cls, aliases: dict, hint: str):
+    """``mode`` itself when already a ``cls``, else its alias (case-insensitive) or ValueError."""
+    if isinstance(mode, cls):
+        return mode
+    try:
+        return aliases[str(mode).lower()]
+    except KeyError:
+        raise ValueError(f"unknown {cls.__name__.lower()} mode {mode!r}; {hint}") from None
+
+
 def as_rounding(mode: "Rounding | str") -> Rounding:
     """Return the :class:`Rounding` for a mode or alias name.
 
@@ -93,13 +103,8 @@ def as_rounding(mode: "Rounding | str") -> Rounding:
     Rounding
         The canonical mode. Raises ``ValueError`` for unknown names.
     """
-    if isinstance(mode, Rounding):
-        return mode
-    try:
-        return _ROUNDING_ALIASES[str(mode).lower()]
-    except KeyError:
-        raise ValueError(f"unknown rounding mode {mode!r}; use one of "
-                         f"{sorted(r.value for r in Rounding)}") from None
+    return _as_mode(mode, Rounding, _ROUNDING_ALIASES,
+                    f"use one of {sorted(r.value for r in Rounding)}")
 
 
 def as_overflow(mode: "Overflow | str") -> Overflow:
@@ -115,12 +120,7 @@ def as_overflow(mode: "Overflow | str") -> Overflow:
     Overflow
         The canonical mode. Raises ``ValueError`` for unknown names.
     """
-    if isinstance(mode, Overflow):
-        return mode
-    try:
-        return _OVERFLOW_ALIASES[str(mode).lower()]
-    except KeyError:
-        raise ValueError(f"unknown overflow mode {mode!r}; use 'saturate' or 'wrap'") from None
+    return _as_mode(mode, Overflow, _OVERFLOW_ALIASES, "use 'saturate' or 'wrap'")
 
 
 _PARSE_S = re.compile(r"^\s*([su])(\d+)\.(-?\d+)\s*$", re.IGNORECASE)

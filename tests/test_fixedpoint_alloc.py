@@ -11,9 +11,10 @@ import pytest
 
 import fixedpoint as fx
 from fixedpoint import QFormat
+from fixedpoint.kernels import MatVec, RoundSaturate, Terms
 
 N_CALLS = 10_000
-q15, s32, s48 = QFormat(True, 16, 15), QFormat(True, 32, 20), QFormat(True, 48, 40)
+q15 = QFormat(True, 16, 15)
 
 
 def _calls():
@@ -29,31 +30,24 @@ def _calls():
     fout = np.empty(n)
     cnt = fx.OverflowCounters(["q", "m"])
     cq, cm = cnt.slot("q"), cnt.slot("m")
+    f_el = rng.integers(4, 15, n)                   # per-element fraction lengths
+    a_acc = a.copy()                                # RoundSaturate overwrites its input (and w)
     plans = {
         "quantize": fx.Quantizer(q15, "nearest", "saturate", (n,)),
         "quantize_wrap": fx.Quantizer(q15, "round", "wrap", (n,)),
-        "mul": fx.Multiplier(q15, q15, q15, "convergent", "saturate", (n,)),
-        "add": fx.Adder(q15, s32, q15, "nearest", "saturate", (n,)),
-        "mac": fx.Mac(q15, q15, q15, (8, n), (n,), rounding="nearest"),
-        "shift48": fx.Shifter(s48, -7, "round", "saturate", (n,)),
-        "requant48": fx.Requantizer(s48, q15, "zero", "wrap", (n,)),
-        "negate": fx.Negator(q15, "saturate", (n,)),
+        "terms": Terms(f_el, [(f_el, 15, 16, 16), (15, f_el, 16, 16)], 16, (n,)),
+        "matvec": MatVec(np.full((8, n), 15), f_el, rng.integers(0, 20, 8), 16, 16, 16),
+        "round_sat": RoundSaturate(40, f_el, 16, (n,)),
+        "round_sat_left": RoundSaturate(2, f_el, 16, (n,)),
     }
     return [
         ("quantize", lambda: plans["quantize"](xf, out, cq)),
         ("quantize_wrap", lambda: plans["quantize_wrap"](xf, out, cq)),
-        ("mul", lambda: plans["mul"](a, b, out, cm)),
-        ("add", lambda: plans["add"](a, b, out, cm)),
-        ("mac", lambda: plans["mac"](A, b, out8, cm)),
-        ("shift48", lambda: plans["shift48"](w, out, cm)),
-        ("requant48", lambda: plans["requant48"](w, out, cm)),
-        ("negate", lambda: plans["negate"](a, out, cm)),
+        ("terms", lambda: plans["terms"]((a, b, b, a), out, cm)),
+        ("matvec", lambda: plans["matvec"](A, b, out8, cm)),
+        ("round_sat", lambda: plans["round_sat"](w, out, cm)),
+        ("round_sat_left", lambda: plans["round_sat_left"](a_acc, out, cm)),
         ("to_float", lambda: fx.to_float(a, q15, out=fout)),
-        ("fn_quantize", lambda: fx.quantize(xf, q15, "nearest", "saturate", out=out, counter=cq)),
-        ("fn_mul", lambda: fx.mul(a, q15, b, q15, q15, "nearest", "saturate", out=out, counter=cm)),
-        ("fn_add", lambda: fx.add(a, q15, b, q15, q15, "floor", "wrap", out=out, counter=cm)),
-        ("fn_mac", lambda: fx.mac(A, q15, b, q15, q15, out=out8, counter=cm)),
-        ("fn_shift", lambda: fx.shift_right(a, q15, 3, "convergent", out=out)),
     ]
 
 

@@ -4,14 +4,17 @@ import inspect
 import pytest
 
 import fixedpoint as fx
+import fixedpoint.kernels as kernels
+import fixedpoint.qformat as qformat
 import fixedpoint.range_analysis as ra
 
 
 def _public():
-    for name in fx.__all__:
-        obj = getattr(fx, name)
-        if inspect.isclass(obj) or inspect.isfunction(obj):
-            yield name, obj
+    for mod in (fx, kernels):
+        for name in mod.__all__:
+            obj = getattr(mod, name)
+            if inspect.isclass(obj) or inspect.isfunction(obj):
+                yield name, obj
 
 
 def _check(func, doc, where):
@@ -37,9 +40,9 @@ def test_public_api_documents_parameters(name, obj):
 
 
 def test_module_docstrings_have_mode_table():
-    for mod in (fx, fx.qformat):
-        doc = mod.__doc__
-        for word in ("Floor", "TRN", "Zero", "TRN_ZERO", "Nearest", "RND", "Round", "RND_INF",
-                     "Convergent", "RND_CONV", "Saturate", "SAT", "Wrap", "WRAP"):
-            assert word in doc, (mod.__name__, word)
-    assert ra.__doc__
+    """The mode table lives once, in fixedpoint.qformat; the package docstring points to it."""
+    for word in ("Floor", "TRN", "Zero", "TRN_ZERO", "Nearest", "RND", "Round", "RND_INF",
+                 "Convergent", "RND_CONV", "Saturate", "SAT", "Wrap", "WRAP"):
+        assert word in qformat.__doc__, word
+    assert "fixedpoint.qformat" in fx.__doc__
+    assert ra.__doc__ and kernels.__doc__

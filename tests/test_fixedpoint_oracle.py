@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from apytypes import APyFixedArray, OverflowMode, QuantizationMode
 
-from fixedpoint import Overflow, QFormat, Rounding
+from fixedpoint import Overflow, QFormat, Quantizer, Rounding
 
 APY_Q = {Rounding.FLOOR: QuantizationMode.TRN, Rounding.ZERO: QuantizationMode.TRN_ZERO,
          Rounding.NEAREST: QuantizationMode.RND, Rounding.ROUND: QuantizationMode.RND_INF,
@@ -51,6 +51,12 @@ def model_cast(value: Fraction, fmt: QFormat, rounding: Rounding, overflow: Over
 
 def raw_value(raw: int, fmt: QFormat) -> Fraction:
     return Fraction(int(raw)) * Fraction(2) ** (-fmt.frac_bits)
+
+
+def quantize(x, fmt: QFormat, rounding="nearest", overflow="saturate", counter=None) -> np.ndarray:
+    """One-shot :class:`fixedpoint.Quantizer` (a fresh plan per call) of ``x`` as float64."""
+    x = np.asarray(x, dtype=np.float64)
+    return Quantizer(fmt, rounding, overflow, x.shape)(x, np.empty(x.shape, np.int64), counter)
 
 
 # ---------------------------------------------------------------- apytypes helpers
