@@ -27,6 +27,10 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy import optimize
+
+from .actuators import ActuatorModel
+from .integrators import Rk4
 
 __all__ = [
     "STATE_NAMES",
@@ -36,6 +40,7 @@ __all__ = [
     "nps_auv",
     "rigid_body_only",
     "auv_derivatives",
+    "trim_rpm",
     "kinetic_energy",
     "AuvPlant",
 ]
@@ -500,6 +505,39 @@ def auv_derivatives(params: AuvParams, x, u_act, out=None, current_ned_fps=None)
     return out
 
 
+def trim_rpm(params: AuvParams, speed_fps: float) -> float:
+    """Shaft RPM that holds ``speed_fps`` straight and level (root of the surge acceleration).
+
+    Parameters
+    ----------
+    params : AuvParams
+        Vehicle parameters (with propulsion).
+    speed_fps : float
+        Trim speed, ft/s (> 0).
+
+    Returns
+    -------
+    float
+        Shaft RPM (Brent's method to ~1e-13 RPM); ValueError for a bad speed or no propulsion.
+    """
+    if not (math.isfinite(speed_fps) and speed_fps > 0.0):
+        raise ValueError(f"trim speed must be a positive number of ft/s, got {speed_fps!r}")
+    if not params.propulsion or params.c_fps_per_rpm <= 0.0:
+        raise ValueError("the parameter set has no propulsion")
+    x = np.zeros(12)
+    x[0] = speed_fps
+    ua = np.zeros(5)
+    buf = np.empty(12)
+
+    def udot(n):
+        ua[4] = n
+        return auv_derivatives(params, x, ua, buf)[0]
+
+    n_guess = speed_fps / params.c_fps_per_rpm
+    lo, hi = 0.5 * n_guess, 2.0 * n_guess
+    return float(optimize.brentq(udot, lo, hi, xtol=1e-13, rtol=4 * np.finfo(float).eps, maxiter=200))
+
+
 class AuvPlant:
     """The NPS AUV with actuators, integrated at a fixed step.
 
@@ -526,10 +564,6 @@ class AuvPlant:
 
     def __init__(self, params: AuvParams | None = None, x0=None, speed_fps: float = 2.0, actuators=None,
                  h_max_s: float = 0.05, current_ned_fps=None):
-        from .actuators import ActuatorModel
-        from .integrators import Rk4
-        from .trim import trim_rpm
-
         self.params = nps_auv() if params is None else params
         if x0 is None:
             x0 = np.zeros(12)

@@ -7,15 +7,14 @@ fits; ``bow="opposite"`` drives bow = -stern as the thesis's firmware does.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
-from scipy import optimize, signal
+from scipy import signal
 
-from .auv import AuvParams, auv_derivatives
+from .auv import AuvParams, auv_derivatives, trim_rpm
+from .integrators import Rk4
 
 __all__ = [
-    "trim_rpm",
+    "trim_rpm",           # defined in sim_plant.auv (AuvPlant starts at trim), re-exported here
     "trim_point",
     "linearize",
     "channel_input_vector",
@@ -27,26 +26,6 @@ __all__ = [
 CHANNELS = ("course", "depth", "surge")
 #: states the dynamics depend on (x, y, z and psi only integrate)
 DYN_STATES = (0, 1, 2, 3, 4, 5, 9, 10)
-
-
-def trim_rpm(params: AuvParams, speed_fps: float) -> float:
-    """Shaft RPM that holds ``speed_fps`` straight and level (root of the surge acceleration)."""
-    if not (math.isfinite(speed_fps) and speed_fps > 0.0):
-        raise ValueError(f"trim speed must be a positive number of ft/s, got {speed_fps!r}")
-    if not params.propulsion or params.c_fps_per_rpm <= 0.0:
-        raise ValueError("the parameter set has no propulsion")
-    x = np.zeros(12)
-    x[0] = speed_fps
-    ua = np.zeros(5)
-    buf = np.empty(12)
-
-    def udot(n):
-        ua[4] = n
-        return auv_derivatives(params, x, ua, buf)[0]
-
-    n_guess = speed_fps / params.c_fps_per_rpm
-    lo, hi = 0.5 * n_guess, 2.0 * n_guess
-    return float(optimize.brentq(udot, lo, hi, xtol=1e-13, rtol=4 * np.finfo(float).eps, maxiter=200))
 
 
 def trim_point(params: AuvParams, speed_fps: float):
@@ -63,8 +42,39 @@ def _outputs(x, xdot):
     return np.array([xdot[11], xdot[8], x[0]])
 
 
+def _central_columns(params: AuvParams, x0, u0, wrt_input: bool, rel_step: float):
+    """Central differences of (xdot, outputs) with respect to each state (or each input, ``wrt_input``)."""
+    v0 = u0 if wrt_input else x0
+    J = np.zeros((12, v0.size))
+    G = np.zeros((3, v0.size))
+    for j in range(v0.size):
+        h = rel_step * max(1.0, abs(v0[j]))
+        ends = []
+        for step in (h, -h):
+            v = v0.copy()
+            v[j] += step
+            x, u = (x0, v) if wrt_input else (v, u0)
+            f = auv_derivatives(params, x, u)
+            ends.append((f, _outputs(x, f)))
+        (fp, yp), (fm, ym) = ends
+        J[:, j] = (fp - fm) / (2 * h)
+        G[:, j] = (yp - ym) / (2 * h)
+    return J, G
+
+
 def linearize(params: AuvParams, x0, u0, rel_step: float = 1e-6):
     """Central-difference linearization of the full 12-state model.
+
+    Parameters
+    ----------
+    params : AuvParams
+        Vehicle parameters.
+    x0 : array_like, shape (12,)
+        State to linearize about.
+    u0 : array_like, shape (5,)
+        Actuator positions to linearize about.
+    rel_step : float
+        Difference step relative to ``max(1, |value|)`` of each state or input.
 
     Returns
     -------
@@ -73,29 +83,8 @@ def linearize(params: AuvParams, x0, u0, rel_step: float = 1e-6):
     """
     x0 = np.asarray(x0, dtype=float)
     u0 = np.asarray(u0, dtype=float)
-    nx, nu = 12, 5
-    A = np.zeros((nx, nx))
-    B = np.zeros((nx, nu))
-    C = np.zeros((3, nx))
-    D = np.zeros((3, nu))
-    for j in range(nx):
-        h = rel_step * max(1.0, abs(x0[j]))
-        xp, xm = x0.copy(), x0.copy()
-        xp[j] += h
-        xm[j] -= h
-        fp = auv_derivatives(params, xp, u0)
-        fm = auv_derivatives(params, xm, u0)
-        A[:, j] = (fp - fm) / (2 * h)
-        C[:, j] = (_outputs(xp, fp) - _outputs(xm, fm)) / (2 * h)
-    for j in range(nu):
-        h = rel_step * max(1.0, abs(u0[j]))
-        up, um = u0.copy(), u0.copy()
-        up[j] += h
-        um[j] -= h
-        fp = auv_derivatives(params, x0, up)
-        fm = auv_derivatives(params, x0, um)
-        B[:, j] = (fp - fm) / (2 * h)
-        D[:, j] = (_outputs(x0, fp) - _outputs(x0, fm)) / (2 * h)
+    A, C = _central_columns(params, x0, u0, False, rel_step)
+    B, D = _central_columns(params, x0, u0, True, rel_step)
     return A, B, C, D
 
 
@@ -192,8 +181,6 @@ def steady_turn(params: AuvParams, speed_fps: float = 2.0, rudder_rad: float = 0
         ``turn_rate_rad_s`` (psi_dot at the end), ``u_fps``, ``phi_rad``, ``theta_rad``, ``residual``
         (max |d(nu)/dt| at the end, a steady-state check) and ``trim_rpm``.
     """
-    from .integrators import Rk4
-
     x, u0 = trim_point(params, speed_fps)
     ua = u0 + rudder_rad * channel_input_vector("course", bow)
 
