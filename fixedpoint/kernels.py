@@ -185,15 +185,8 @@ class Terms:
         ----------
         operands : tuple of numpy.ndarray
             ``(a0, b0, a1, b1, ...)``: int64 raw arrays broadcastable to ``shape``, within their words.
-        out : numpy.ndarray
-            int64 output buffer of ``shape``.
-        counter : numpy.ndarray
-            int64 counter; element 0 += number of saturated output elements.
-
-        Returns
-        -------
-        numpy.ndarray
-            ``out``.
+        out, counter : numpy.ndarray
+            int64 output of ``shape`` (returned) and counter (``counter[0]`` += saturated elements).
         """
         acc, p = self.acc, self.p
         for t in range(self.n):
@@ -257,19 +250,11 @@ class MatVec:
 
         Parameters
         ----------
-        a : numpy.ndarray
-            int64 raws of A, shape (m, n), within word ``w_a``.
-        x : numpy.ndarray
-            int64 raws of x, shape (n,), within word ``w_x``.
-        out : numpy.ndarray
-            int64 output buffer, shape (m,) (may alias ``x``'s storage).
-        counter : numpy.ndarray
-            int64 counter; element 0 += number of saturated output elements.
-
-        Returns
-        -------
-        numpy.ndarray
-            ``out``.
+        a, x : numpy.ndarray
+            int64 raws of A (m, n) and x (n,), within the words ``w_a`` and ``w_x``.
+        out, counter : numpy.ndarray
+            int64 output (m,), returned (may alias ``x``'s storage), and counter (``counter[0]`` +=
+            saturated elements).
         """
         p = self.p
         np.multiply(a, x, out=p)
