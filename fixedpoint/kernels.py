@@ -20,6 +20,8 @@ same ``[-2**(w-1), 2**(w-1) - 1]`` (:func:`word_bounds`). Semantics:
 
 All shift amounts, bounds and guard bits are fixed when a kernel is built (design/``init`` time); a call
 runs numpy ufuncs into preallocated buffers only (no allocation, no Python-level loop over elements).
+The plan attributes ``sh``, ``half`` and ``fin`` (``r``, ``l``, ``half``, ``pre_lo``, ``pre_hi``, ``any_l``)
+are the parameter block :mod:`firmware_py.targets.native` copies for the C build: keep their names.
 """
 from __future__ import annotations
 
