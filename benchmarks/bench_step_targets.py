@@ -1,7 +1,7 @@
 """Step time per target: one DAC channel (course) and the whole vehicle (3 channels + path follower), against
 the f64 target with exact integration (``f64-exact``, ADP_INTEGRATOR = 0), measured in the same run; ``f64`` is
 the default implicit network every other target shares; ``c-f32``/``c-fx32`` are the f32/fx32 step code
-compiled from C (:mod:`firmware_py.targets.native`, ctypes call included). Prints one JSON object.
+compiled from C (:mod:`firmware_py.targets.c_channel`, ctypes call included). Prints one JSON object.
 
 For the native targets ``vehicle_us`` is the C vehicle shell (:file:`firmware_py/c/vehicle.c`, the whole vehicle
 step in one ctypes call, what ``vehicle.init`` gives for them) and ``vehicle_python_shell_us`` the Python vehicle

@@ -16,10 +16,10 @@ from firmware_py import vehicle
 from firmware_py.design import build_image
 from firmware_py.design.target_image import build_target_image, parse_target
 from firmware_py.design.vehicle_image import THESIS_MODELS, build_vehicle_image
-from firmware_py.targets import channel_module, native
+from firmware_py.targets import c_build, channel_module
 from hil_bridge.scenarios.missions import build_mission, mission_params
 
-pytestmark = pytest.mark.skipif(native.shutil.which("gcc") is None, reason="c-f32 needs gcc")
+pytestmark = pytest.mark.skipif(c_build.shutil.which("gcc") is None, reason="c-f32 needs gcc")
 
 #: reference levels per channel: a square wave between them, x1.8 over ticks 500..650 (saturation episodes)
 REF = {"course": (-0.1, 0.1), "depth": (-0.3, 0.3), "surge": (1.5, 2.5)}
@@ -192,18 +192,18 @@ def test_unsupported_configurations_are_value_errors(vehicle_image):
 def test_missing_compiler_is_named(tmp_path, monkeypatch):
     monkeypatch.setenv("HOPFIELD_AUV_CACHE", str(tmp_path))
     monkeypatch.setenv("CC", "no-such-gcc-xyz")
-    with pytest.raises(native.NativeBuildError, match="no-such-gcc-xyz"):
-        native.library_path()
+    with pytest.raises(c_build.NativeBuildError, match="no-such-gcc-xyz"):
+        c_build.library_path()
 
 
 def test_build_into_a_fresh_cache(tmp_path, monkeypatch):
     monkeypatch.setenv("HOPFIELD_AUV_CACHE", str(tmp_path))
     monkeypatch.delenv("CC", raising=False)
-    lib = native.library_path()
+    lib = c_build.library_path()
     assert lib.exists() and lib.parent.parent == tmp_path
     assert [p.name for p in lib.parent.iterdir()] == [lib.name]     # no temporary left behind
     mtime = lib.stat().st_mtime_ns
-    assert native.library_path() == lib and lib.stat().st_mtime_ns == mtime     # cached: not rebuilt
+    assert c_build.library_path() == lib and lib.stat().st_mtime_ns == mtime     # cached: not rebuilt
 
 
 def _assert_no_net_allocation(step, st, yl, vl, n=100_000):

@@ -17,13 +17,13 @@ from hypothesis import strategies as hs
 
 from firmware_py import vehicle
 from firmware_py.design.vehicle_image import build_channel_image as _build_channel_image
-from firmware_py.targets import native
+from firmware_py.targets import c_build, c_vehicle
 from firmware_py.vehicle import Fault, Mode
 from hil_bridge.runner import make_plant, run_lockstep
 from hil_bridge.scenarios.missions import MISSION_COMMANDS, build_mission, mission_setup
 from test_sensor_plausibility import STEPS as PLAUS_STEPS, _jump_oracle, _step_frame
 
-pytestmark = pytest.mark.skipif(native.shutil.which("gcc") is None, reason="the native targets need gcc")
+pytestmark = pytest.mark.skipif(c_build.shutil.which("gcc") is None, reason="the native targets need gcc")
 
 TARGETS = ("c-f32", "c-fx32")
 #: state attributes every reader may look at (hil_bridge, tests), compared value and type
@@ -45,7 +45,7 @@ def images():
 def _pair(img):
     c = vehicle.init(img, img.params.copy())
     p = vehicle.init(img, img.params.copy(), shell="python")
-    assert isinstance(c, native.NativeVehicleState) and c.native_step is native.step_vehicle
+    assert isinstance(c, c_vehicle.NativeVehicleState) and c.native_step is c_vehicle.step_vehicle
     assert type(p) is vehicle.VehicleState and p.native_step is None
     return c, p
 
@@ -92,7 +92,7 @@ def test_full_mission_bit_identical(images, target, kind):
 
 def test_helpers_match_python():
     """vehicle.c's wrap_pi (Python float %) and hypot (CPython's algorithm, not libm's) on random and edge values."""
-    wrap, hyp = native.vehicle_helpers()
+    wrap, hyp = c_vehicle.vehicle_helpers()
     rng = np.random.default_rng(7)
     a = (rng.standard_normal(20_000) * 10.0 ** rng.integers(-4, 6, 20_000)).tolist()
     a += [0.0, -0.0, math.pi, -math.pi, 3 * math.pi, -3 * math.pi, 1e-300, -1e-300, math.nan, math.inf]
@@ -370,7 +370,7 @@ def test_c_shell_allocates_nothing(images, target):
 def test_shell_selection_and_attribute_types(images):
     img = images[("c-f32", "waypoints")]
     fw = vehicle.init(img)
-    assert isinstance(fw, native.NativeVehicleState) and fw.sens.dtype == np.float32
+    assert isinstance(fw, c_vehicle.NativeVehicleState) and fw.sens.dtype == np.float32
     assert type(fw.mode) is Mode and type(fw.armed) is bool and type(fw.tick) is int
     assert type(vehicle.init(img, shell="python")) is vehicle.VehicleState
     with pytest.raises(ValueError, match="shell"):

@@ -211,7 +211,7 @@ static int gp_bound(cf32_state *s)
 double cf32_step(cf32_state *s, double y, double v, int adapt)
 {
     if (!(isfinite(y) && isfinite(v))) {
-        s->faults |= CF32_FAULT_INPUT;
+        s->faults |= DAC_FAULT_INPUT;
         s->input_rejects += 1;
         return s->u;
     }
@@ -268,7 +268,7 @@ double cf32_step(cf32_state *s, double y, double v, int adapt)
     double u_raw = control(s, v);
     double uu;
     if (!isfinite(u_raw)) {
-        s->faults |= CF32_FAULT_OUTPUT;
+        s->faults |= DAC_FAULT_OUTPUT;
         s->output_rejects += 1;
         u_raw = u_prev;          /* telemetry keeps the value actually used */
     }

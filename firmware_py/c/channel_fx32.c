@@ -234,7 +234,7 @@ void cfx_reset(cfx_state *st)
 double cfx_step(cfx_state *st, double y, double v, int adapt)
 {
     if (!(isfinite(y) && isfinite(v))) {
-        st->faults |= CFX_FAULT_INPUT;
+        st->faults |= DAC_FAULT_INPUT;
         st->input_rejects += 1;
         return st->u;
     }

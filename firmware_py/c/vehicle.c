@@ -141,49 +141,50 @@ static int64_t VNAME(check_sensors)(const veh_state *st, const double *s)
     int ok = 1;
     for (int i = 0; i < VEH_N_SENS; i++)
         ok &= fabs(s[i]) <= st->sns_lim[i];         /* NaN, inf fail: the limits are finite */
-    double z = s[8];
+    double z = s[VEH_S_Z_FT];
     if (!(ok && st->sns_zmin <= z && z <= st->sns_zmax)) {
         for (int i = 0; i < VEH_N_SENS; i++)
             if (!isfinite(s[i]))
-                return VEH_F_NONFINITE;
+                return VEH_F_SENSOR_NONFINITE;
         double sp = st->sns_speed, ra = st->sns_rate;
         for (int i = 0; i < 3; i++)
             if (fabs(s[i]) > sp)
-                return VEH_F_RANGE;
-        if (fabs(s[3]) > ra || fabs(s[4]) > ra || fabs(s[5]) > ra || fabs(s[13]) > ra)
-            return VEH_F_RANGE;
-        if (fabs(s[6]) > st->sns_pos || fabs(s[7]) > st->sns_pos)
-            return VEH_F_RANGE;
+                return VEH_F_SENSOR_RANGE;
+        if (fabs(s[VEH_S_P_RPS]) > ra || fabs(s[VEH_S_Q_RPS]) > ra || fabs(s[VEH_S_R_RPS]) > ra
+            || fabs(s[VEH_S_PSIDOT_RPS]) > ra)
+            return VEH_F_SENSOR_RANGE;
+        if (fabs(s[VEH_S_X_FT]) > st->sns_pos || fabs(s[VEH_S_Y_FT]) > st->sns_pos)
+            return VEH_F_SENSOR_RANGE;
         if (z < st->sns_zmin || z > st->sns_zmax)
-            return VEH_F_RANGE;
-        if (fabs(s[9]) > st->sns_tilt || fabs(s[10]) > st->sns_tilt)
-            return VEH_F_RANGE;
-        if (fabs(s[11]) > 1e4 || fabs(s[12]) > st->sns_zdot)
-            return VEH_F_RANGE;
+            return VEH_F_SENSOR_RANGE;
+        if (fabs(s[VEH_S_PHI_RAD]) > st->sns_tilt || fabs(s[VEH_S_THETA_RAD]) > st->sns_tilt)
+            return VEH_F_SENSOR_RANGE;
+        if (fabs(s[VEH_S_PSI_RAD]) > 1e4 || fabs(s[VEH_S_ZDOT_FPS]) > st->sns_zdot)
+            return VEH_F_SENSOR_RANGE;
     }
     if (!st->have_z)
         return 0;                                   /* first frame since boot/reset: the new reference */
     double dt = st->ts * (double)(st->z_age + 1);
     if (fabs((z - st->z_prev) / dt) > st->sns_zdot) /* depth rate by difference (eq. 4-11) */
-        return VEH_F_JUMP;
+        return VEH_F_SENSOR_JUMP;
     const VR *r = (const VR *)st->sens;
     /* bound = rate * dt + tolerance, as firmware.py's sns_jrate * dt + sns_jtol element-wise */
     double lv = st->sns_acc * dt + st->sns_vel_tol, lw = st->sns_angacc * dt + st->sns_rate_tol;
     double lp = st->sns_speed * dt + st->sns_pos_tol, la = st->sns_rate * dt + st->sns_att_tol;
-    ok = fabs(s[0] - (double)r[0]) <= lv;
-    ok &= fabs(s[1] - (double)r[1]) <= lv;
-    ok &= fabs(s[2] - (double)r[2]) <= lv;
-    ok &= fabs(s[12] - (double)r[12]) <= lv;
-    ok &= fabs(s[3] - (double)r[3]) <= lw;
-    ok &= fabs(s[4] - (double)r[4]) <= lw;
-    ok &= fabs(s[5] - (double)r[5]) <= lw;
-    ok &= fabs(s[13] - (double)r[13]) <= lw;
-    ok &= fabs(s[6] - (double)r[6]) <= lp;
-    ok &= fabs(s[7] - (double)r[7]) <= lp;
-    ok &= fabs(s[9] - (double)r[9]) <= la;
-    ok &= fabs(s[10] - (double)r[10]) <= la;
-    ok &= fabs(veh_wrap_pi(s[11] - (double)r[11])) <= la;      /* heading: the short way round */
-    return ok ? 0 : VEH_F_JUMP;
+    ok = fabs(s[VEH_S_U_FPS] - (double)r[VEH_S_U_FPS]) <= lv;
+    ok &= fabs(s[VEH_S_V_FPS] - (double)r[VEH_S_V_FPS]) <= lv;
+    ok &= fabs(s[VEH_S_W_FPS] - (double)r[VEH_S_W_FPS]) <= lv;
+    ok &= fabs(s[VEH_S_ZDOT_FPS] - (double)r[VEH_S_ZDOT_FPS]) <= lv;
+    ok &= fabs(s[VEH_S_P_RPS] - (double)r[VEH_S_P_RPS]) <= lw;
+    ok &= fabs(s[VEH_S_Q_RPS] - (double)r[VEH_S_Q_RPS]) <= lw;
+    ok &= fabs(s[VEH_S_R_RPS] - (double)r[VEH_S_R_RPS]) <= lw;
+    ok &= fabs(s[VEH_S_PSIDOT_RPS] - (double)r[VEH_S_PSIDOT_RPS]) <= lw;
+    ok &= fabs(s[VEH_S_X_FT] - (double)r[VEH_S_X_FT]) <= lp;
+    ok &= fabs(s[VEH_S_Y_FT] - (double)r[VEH_S_Y_FT]) <= lp;
+    ok &= fabs(s[VEH_S_PHI_RAD] - (double)r[VEH_S_PHI_RAD]) <= la;
+    ok &= fabs(s[VEH_S_THETA_RAD] - (double)r[VEH_S_THETA_RAD]) <= la;
+    ok &= fabs(veh_wrap_pi(s[VEH_S_PSI_RAD] - (double)r[VEH_S_PSI_RAD])) <= la;   /* heading: the short way round */
+    return ok ? 0 : VEH_F_SENSOR_JUMP;
 }
 
 /* guidance/reference.py::reference_at */
@@ -237,50 +238,54 @@ static void VNAME(telemetry)(veh_state *st)
     double *t = st->telemetry;
     const VR *s = (const VR *)st->sens, *r = (const VR *)st->ref, *e = (const VR *)st->err;
     const VR *cm = (const VR *)st->cmd;
-    t[0] = (double)st->tick;
-    t[1] = (double)st->tick * st->ts;
-    t[2] = st->mission_t;
-    t[3] = (double)st->mode;
-    t[4] = st->armed ? 1.0 : 0.0;
-    t[5] = (double)st->faults_active;
-    t[6] = (double)st->faults_latched;
-    t[7] = s[6]; t[8] = s[7]; t[9] = s[8]; t[10] = s[11]; t[11] = s[0];
-    for (int k = 0; k < 7; k++) t[12 + k] = r[k];
-    t[15] = veh_wrap_pi((double)r[3]);
-    for (int k = 0; k < 4; k++) t[19 + k] = e[k];
-    t[23] = veh_py_hypot((double)r[0] - (double)s[6], (double)r[1] - (double)s[7]);
-    for (int k = 0; k < 3; k++) t[24 + k] = cm[k];
+    t[VEH_T_TICK] = (double)st->tick;
+    t[VEH_T_T_S] = (double)st->tick * st->ts;
+    t[VEH_T_MISSION_T_S] = st->mission_t;
+    t[VEH_T_MODE] = (double)st->mode;
+    t[VEH_T_ARMED] = st->armed ? 1.0 : 0.0;
+    t[VEH_T_FAULTS_ACTIVE] = (double)st->faults_active;
+    t[VEH_T_FAULTS_LATCHED] = (double)st->faults_latched;
+    t[VEH_T_X_FT] = s[VEH_S_X_FT];
+    t[VEH_T_Y_FT] = s[VEH_S_Y_FT];
+    t[VEH_T_Z_FT] = s[VEH_S_Z_FT];
+    t[VEH_T_PSI_RAD] = s[VEH_S_PSI_RAD];
+    t[VEH_T_U_FPS] = s[VEH_S_U_FPS];
+    for (int k = 0; k < 7; k++) t[VEH_T_REF_X_FT + k] = r[k];       /* x y z psi u r zdot */
+    t[VEH_T_REF_PSI_RAD] = veh_wrap_pi((double)r[3]);
+    for (int k = 0; k < 4; k++) t[VEH_T_ERR_X_FT + k] = e[k];       /* x y psi z */
+    t[VEH_T_RANGE_FT] = veh_py_hypot((double)r[0] - (double)s[VEH_S_X_FT], (double)r[1] - (double)s[VEH_S_Y_FT]);
+    for (int k = 0; k < 3; k++) t[VEH_T_U_CMD_FPS + k] = cm[k];     /* u r zdot */
     VCH *chs[3] = {(VCH *)st->crs, (VCH *)st->dep, (VCH *)st->spd};
     double ys[3] = {st->y_crs, st->y_dep, st->y_spd};
-    int i = 27;
     int64_t gp = 0, sf = 0, ovf = 0;
     for (int k = 0; k < 3; k++) {
         VCH *c = chs[k];
-        t[i] = c->theta[0]; t[i + 1] = c->theta[1]; t[i + 2] = c->theta[2];
-        t[i + 3] = ys[k];
-        t[i + 4] = c->y_model;
-        t[i + 5] = c->track_err;
-        t[i + 6] = c->u_raw * (k == 2 ? st->spd_unit : 1.0);
-        t[i + 7] = (double)c->sat;
-        i += 8;
+        double *tc = t + k * VEH_T_CH_STRIDE;       /* the crs_* names index every channel's block */
+        tc[VEH_T_CRS_H1] = c->theta[0];
+        tc[VEH_T_CRS_K1] = c->theta[1];
+        tc[VEH_T_CRS_GP] = c->theta[2];
+        tc[VEH_T_CRS_Y] = ys[k];
+        tc[VEH_T_CRS_Y_MODEL] = c->y_model;
+        tc[VEH_T_CRS_TRACK_ERR] = c->track_err;
+        tc[VEH_T_CRS_U_RAW] = c->u_raw * (k == 2 ? st->spd_unit : 1.0);
+        tc[VEH_T_CRS_SAT] = (double)c->sat;
         gp += c->gp_bound_hits;
         sf += c->sat_freezes;
         ovf += VCH_OVF(c);
     }
-    for (int k = 0; k < VEH_N_ACT; k++) t[i + k] = st->act[k];
-    i += VEH_N_ACT;
-    t[i] = st->adapting ? 1.0 : 0.0;
-    t[i + 1] = (double)st->input_rejects;
-    t[i + 2] = (double)st->stale_ticks;
-    t[i + 3] = (double)st->watchdog_trips;
-    t[i + 4] = (double)gp;
-    t[i + 5] = (double)sf;
+    for (int k = 0; k < VEH_N_ACT; k++) t[VEH_T_ACT_STERN_RUDDER_RAD + k] = st->act[k];
+    t[VEH_T_ADAPTING] = st->adapting ? 1.0 : 0.0;
+    t[VEH_T_INPUT_REJECTS] = (double)st->input_rejects;
+    t[VEH_T_STALE_TICKS] = (double)st->stale_ticks;
+    t[VEH_T_WATCHDOG_TRIPS] = (double)st->watchdog_trips;
+    t[VEH_T_GP_BOUND_HITS] = (double)gp;
+    t[VEH_T_SAT_FREEZES] = (double)sf;
     st->overflow_count = ovf;
-    t[i + 6] = (double)ovf;
+    t[VEH_T_OVERFLOW_COUNT] = (double)ovf;
     int64_t cur = st->mission_kind == VEH_KIND_WAYPOINTS ? st->mission_index + 1 : st->mission_index;
-    t[i + 7] = (double)(cur < st->n_seg - 1 ? cur : st->n_seg - 1);
-    t[i + 8] = st->rebuild_pending ? 1.0 : 0.0;
-    t[i + 9] = (double)st->param_version;
+    t[VEH_T_MISSION_INDEX] = (double)(cur < st->n_seg - 1 ? cur : st->n_seg - 1);
+    t[VEH_T_REBUILD_PENDING] = st->rebuild_pending ? 1.0 : 0.0;
+    t[VEH_T_PARAM_VERSION] = (double)st->param_version;
 }
 
 /* firmware.py::step after the parameter-version check (done in Python before the call); the sensor
@@ -302,7 +307,7 @@ void VNAME(step)(veh_state *st, int fresh)
         }
     } else {
         st->stale_ticks += 1;
-        st->faults_latched |= VEH_F_STALE;
+        st->faults_latched |= VEH_F_SENSOR_STALE;
     }
     if (usable) {
         for (int i = 0; i < VEH_N_SENS; i++) sens[i] = (VR)st->sens_in[i];
@@ -313,20 +318,20 @@ void VNAME(step)(veh_state *st, int fresh)
         st->good_ticks = 0;
     }
     if (st->mode != VEH_BOOT) {
-        if (st->bad_ticks >= st->wd_stale && !(st->faults_active & VEH_F_LOSS)) {
-            st->faults_active |= VEH_F_LOSS;
-            st->faults_latched |= VEH_F_LOSS;
+        if (st->bad_ticks >= st->wd_stale && !(st->faults_active & VEH_F_SENSOR_LOSS)) {
+            st->faults_active |= VEH_F_SENSOR_LOSS;
+            st->faults_latched |= VEH_F_SENSOR_LOSS;
             st->watchdog_trips += 1;
-        } else if ((st->faults_active & VEH_F_LOSS) && st->good_ticks >= st->wd_recov) {
-            st->faults_active &= ~(int64_t)VEH_F_LOSS;
+        } else if ((st->faults_active & VEH_F_SENSOR_LOSS) && st->good_ticks >= st->wd_recov) {
+            st->faults_active &= ~(int64_t)VEH_F_SENSOR_LOSS;
         }
     }
     /* depth rate by difference (eq. 4-11) from the last two usable frames */
     double zdot_diff = 0.0;
     if (usable) {
-        double z = sens[8];
+        double z = sens[VEH_S_Z_FT];
         st->z_age += 1;
-        zdot_diff = st->have_z ? (z - st->z_prev) / (st->ts * (double)st->z_age) : (double)sens[12];
+        zdot_diff = st->have_z ? (z - st->z_prev) / (st->ts * (double)st->z_age) : (double)sens[VEH_S_ZDOT_FPS];
         st->have_z = 1;
         st->z_prev = z;
         st->z_age = 0;
@@ -353,16 +358,16 @@ void VNAME(step)(veh_state *st, int fresh)
     }
     st->mode = mode;
     /* --- outputs --- */
-    double y_crs = sens[13];
-    double y_dep = st->zdot_mode == 1 ? zdot_diff : (double)sens[12];
-    double y_spd = sens[0];
+    double y_crs = sens[VEH_S_PSIDOT_RPS];
+    double y_dep = st->zdot_mode == 1 ? zdot_diff : (double)sens[VEH_S_ZDOT_FPS];
+    double y_spd = sens[VEH_S_U_FPS];
     if (st->mission_clock)
         st->mission_index = VNAME(reference_at)((const VR *)st->seg, st->n_seg, st->mission_t, ref);
     st->adapting = 0;
     if (mode == VEH_MISSION) {
         if (usable) {
             /* error posture (eq. 4-9), guidance/path_follower.py::error_posture */
-            double x = sens[6], y = sens[7], z = sens[8], psi = sens[11];
+            double x = sens[VEH_S_X_FT], y = sens[VEH_S_Y_FT], z = sens[VEH_S_Z_FT], psi = sens[VEH_S_PSI_RAD];
             double rx = ref[0], ry = ref[1], rz = ref[2], rpsi = ref[3];
             double cr = cos(rpsi), sr = sin(rpsi);
             double dx = rx - st->r0 * cr - x;
@@ -386,7 +391,7 @@ void VNAME(step)(veh_state *st, int fresh)
             double uc = VCH_STEP(crs, y_crs, (double)cmd[1], adapt);
             double ud = VCH_STEP(dep, y_dep, (double)cmd[2], adapt);
             double us = VCH_STEP(spd, y_spd, (double)cmd[0], adapt) * st->spd_unit;   /* channel units -> RPM */
-            if ((crs->faults | dep->faults | spd->faults) & VEH_CH_FAULT_OUTPUT) {
+            if ((crs->faults | dep->faults | spd->faults) & DAC_FAULT_OUTPUT) {
                 st->faults_active |= VEH_F_CHANNEL;
                 st->faults_latched |= VEH_F_CHANNEL;
             }

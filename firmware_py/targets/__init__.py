@@ -12,8 +12,8 @@ Images come from :func:`firmware_py.design.target_image.build_target_image`.
 ``fxW``       integer state, W-bit words (8..32), per-element Q formats from range analysis (:mod:`.fixed`)
 ``analog``    continuous circuit: integrators, filters, AD534 multipliers, +-10 V rails (:mod:`.analog`)
 ``record``    f64 reference that logs every signal for range analysis (:mod:`.record`)
-``c-f32``     the ``f32`` step code compiled from C (``firmware_py/c/``, gcc; :mod:`.native`)
-``c-fx32``    the ``fx32`` step code compiled from C, bit-exact integers (:mod:`.native`)
+``c-f32``     the ``f32`` step code compiled from C (``firmware_py/c/``, gcc; :mod:`.c_channel`)
+``c-fx32``    the ``fx32`` step code compiled from C, bit-exact integers (:mod:`.c_channel`)
 ============  ===========================================================================================
 """
 from __future__ import annotations
@@ -25,7 +25,7 @@ __all__ = ["TARGETS", "channel_module", "register_channel_module", "parse_target
 #: the named targets (``fxW`` accepts any W in 8..32)
 TARGETS = ("f64", "f32", "fx32", "fx16", "analog")
 _EXTRA = {}
-#: targets whose step code is C (compiled on first use, :mod:`.native`); not in TARGETS (they need gcc)
+#: targets whose step code is C (compiled on first use, :mod:`.c_build`); not in TARGETS (they need gcc)
 _NATIVE = ("c-f32", "c-fx32")
 
 
@@ -45,7 +45,7 @@ def channel_module(target: str):
     if target in _EXTRA:
         return _EXTRA[target]
     if target in _NATIVE:
-        from .native import channel_module as _native_module
+        from .c_channel import channel_module as _native_module
         return _native_module(target)
     kind, _ = parse_target(target)
     name = {"float": target, "fixed": "fixed", "analog": "analog", "record": "record"}[kind]

@@ -95,9 +95,9 @@ TARGETS: dict[str, Target] = {t.name: t for t in (
            summary="the thesis's circuit: integrators, AD534 multipliers, +-10 V rails"),
     Target("record", "record", dtype=np.float64, channel_module="record", listed=False,
            summary="f64 reference logging every signal for range analysis"),
-    Target("c-f32", "float", dtype=np.float32, channel_module="native", native=True, c_shell=True,
+    Target("c-f32", "float", dtype=np.float32, channel_module="c_channel", native=True, c_shell=True,
            summary="the f32 step code compiled from C"),
-    Target("c-fx32", "fixed", word_bits=32, channel_module="native", native=True, c_shell=True, needs_ranges=True,
+    Target("c-fx32", "fixed", word_bits=32, channel_module="c_channel", native=True, c_shell=True, needs_ranges=True,
            summary="the fx32 step code compiled from C, bit-exact integers"),
 )}
 

@@ -54,7 +54,7 @@ Telemetry: ``state.telemetry`` (float64, :data:`TELEMETRY_FIELDS` order) is writ
 step. Step is allocation-free (checked with tracemalloc in the tests): preallocated arrays, Python floats.
 
 On the native targets (c-f32, c-fx32) :func:`init` returns the C shell
-(:class:`firmware_py.targets.native.NativeVehicleState`): this step, operation by operation, in
+(:class:`firmware_py.targets.c_vehicle.NativeVehicleState`): this step, operation by operation, in
 ``firmware_py/c/vehicle.c``; ``init(image, shell="python")`` keeps this module's step (the reference).
 """
 from __future__ import annotations
@@ -270,14 +270,14 @@ def init(image, params: ParamTable | None = None, shell: str = "auto") -> Vehicl
         The live parameter table to watch; default the table the image was built from.
     shell : {"auto", "c", "python"}
         Who runs the vehicle step around the channels: "auto" is C for the native targets (c-f32, c-fx32:
-        :class:`firmware_py.targets.native.NativeVehicleState`, one ctypes call per step) and Python
+        :class:`firmware_py.targets.c_vehicle.NativeVehicleState`, one ctypes call per step) and Python
         otherwise; "python" forces this module's step (the reference the C shell is tested against);
         "c" requires the C shell.
     """
     if shell not in ("auto", "c", "python"):
         raise ValueError(f"shell must be 'auto', 'c' or 'python', not {shell!r}")
     if shell != "python" and image.target in _C_SHELL_TARGETS:
-        from ..targets.native import NativeVehicleState
+        from ..targets.c_vehicle import NativeVehicleState
         return NativeVehicleState(image, params)
     if shell == "c":
         raise ValueError(f"the C vehicle shell runs {' and '.join(_C_SHELL_TARGETS)} images, not {image.target!r}")

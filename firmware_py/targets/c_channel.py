@@ -1,0 +1,291 @@
+"""The c-f32 and c-fx32 channel step code: C (``firmware_py/c/channel_f32.c``, ``channel_fx32.c``) through ctypes.
+
+``c-f32``: :file:`channel_f32.c`, the ``f32`` target's algorithm and arithmetic (float32 arrays, double-word
+T and C, implicit Hopfield network with a linear neuron, g_p bound, sat-freeze) operation by operation, for
+the per-tick cost of an MCU instead of ~80 numpy calls. It implements what the vehicle images configure;
+other configurations (RLS, the exact/Euler/RK4/RKF45 networks, non-linear neurons) are a ValueError at init.
+
+``c-fx32``: :file:`channel_fx32.c`, the ``fx32`` target's integer kernels with the shifts and bounds of the
+Python fixed-point channel built for the same image (:func:`firmware_py.targets.fixed.init`).
+
+The state is a ctypes mirror of :mod:`.c_layout` (:class:`~.c_layout.F32ChannelState`,
+:class:`~.c_layout.FxChannelState`): the scalar outputs and counters the vehicle reads (``u``, ``u_raw``,
+``x``, ``y_model``, ``track_err``, ``sat``, ``faults``, ``input_rejects``, ``output_rejects``,
+``gp_bound_hits``, ``sat_freezes``, ``adapt_ticks``, ``tick``) are its fields (writing ``state.u`` writes the
+C state), ``theta`` is a numpy view, ``overflow`` a :class:`fixedpoint.OverflowCounters` (always zero for
+c-f32: IEEE floats do not saturate). The build and loading are :mod:`.c_build`'s.
+"""
+from __future__ import annotations
+
+import ctypes
+
+import numpy as np
+
+from fixedpoint import OverflowCounters
+
+from ..dac.channel import FAULT_INPUT, FAULT_OUTPUT
+from . import c_build, fixed
+from .c_layout import ABI_VERSION, FX_OFF, F32ChannelState, FxChannelState
+from .float_channel import SIGNALS
+from .registry import target_names
+
+__all__ = ["NATIVE_TARGETS", "channel_module", "F32ChannelState", "init_f32", "reset_f32", "step_f32",
+           "FxChannelState", "init_fx32", "reset_fx32", "step_fx32", "FAULT_INPUT", "FAULT_OUTPUT"]
+
+#: targets this module provides
+NATIVE_TARGETS = target_names(native=True)
+#: the f32 state's array pointers (p_<name>), in cf32_layout's order
+_PTRS = tuple(f[2:] for f, _ in F32ChannelState._fields_ if f.startswith("p_"))
+#: the C entry points, bound by _load (step_* call them with no lookup)
+_STEP_F32 = _STEP_FX = _RESET_F32 = _RESET_FX = None
+
+
+def _load():
+    global _STEP_F32, _STEP_FX, _RESET_F32, _RESET_FX
+    lib = c_build.lib()
+    _STEP_F32, _STEP_FX, _RESET_F32, _RESET_FX = lib.cf32_step, lib.cfx_step, lib.cf32_reset, lib.cfx_reset
+    return lib
+
+
+def _channel_image(image):
+    return getattr(image, "channel", image)
+
+
+def _check_supported(im) -> None:
+    spec = im.spec
+    if spec.estimator != "hopfield":
+        raise ValueError(f"c-f32 implements the Hopfield estimator only, not {spec.estimator!r}")
+    if spec.integrator != "implicit":
+        raise ValueError(f"c-f32 implements the implicit Hopfield integrator only (the vehicle default, "
+                         f"ADP_INTEGRATOR 1), not {spec.integrator!r}")
+    if spec.neuron != "linear":
+        raise ValueError(f"c-f32 implements the linear neuron only, not {spec.neuron!r}")
+    if int(spec.substeps) < 1 or int(spec.tc_hold_ticks) < 1:
+        raise ValueError("c-f32 needs substeps >= 1 and tc_hold_ticks >= 1")
+    if im.n_params != 2 * im.n_order + 1:
+        raise ValueError(f"c-f32 expects 2 n + 1 parameters, got {im.n_params} for n = {im.n_order}")
+
+
+def _split32(value: np.float32):
+    # Dekker's split with 4097 (as firmware_py.dac.channel._split for float32)
+    c = np.float32(4097.0) * value
+    hi = c - (c - value)
+    return np.float32(hi), np.float32(value - hi)
+
+
+def init_f32(image) -> F32ChannelState:
+    """Allocate a c-f32 channel for ``image`` (TargetImage of target 'c-f32', or a ChannelImage).
+
+    Raises
+    ------
+    ValueError
+        A configuration the C code does not implement (see :func:`_check_supported`).
+    NativeBuildError
+        The C code cannot be built.
+    """
+    im = _channel_image(image)
+    _check_supported(im)
+    lib = _load()
+    spec = im.spec
+    st = F32ChannelState()
+    st.abi = ABI_VERSION
+    n, nf, npar = im.n_order, im.n_filter, im.n_params
+    st.n, st.nf, st.npar, st.nm = n, nf, npar, int(im.m_phi.shape[0])
+    st.tc_hold = int(spec.tc_hold_ticks)
+    st.sat_freeze = 1 if spec.sat_freeze else 0
+    st.gp_bound_on = 1 if im.gp_bound_on else 0
+    st.substeps = int(spec.substeps)
+    st.u_min, st.u_max = float(spec.u_min), float(spec.u_max)
+    st.gp_min_abs, st.gp_sign = float(im.gp_min_abs), float(im.gp_sign)
+    f32 = np.float32
+    st.pstar0 = float(f32(im.pstar0))
+    decay = f32(im.tc_decay)
+    st.tc_decay = float(decay)
+    st.tc_gain = float(f32(im.tc_gain))
+    dh, dl = _split32(decay)
+    st.decay_hi, st.decay_lo = float(dh), float(dl)
+    st.h = float(f32(float(spec.ts_s) / int(spec.substeps)))
+    st.lam = float(f32(spec.lam))
+    size = lib.cf32_layout(st, None)
+    buf = np.zeros(size, dtype=np.float32)
+    lib.cf32_layout(st, buf.ctypes.data)
+    base = buf.ctypes.data
+    shapes = {"f_phi": (nf, nf), "q_phi": (n, n), "m_phi": (st.nm, st.nm), "t_used": (npar, npar),
+              "chol": (npar, npar)}
+    sizes = {}
+    names = list(_PTRS)
+    addrs = [getattr(st, "p_" + k) for k in names] + [base + 4 * size]
+    arrays = {}
+    for i, k in enumerate(names):
+        off, cnt = (addrs[i] - base) // 4, (addrs[i + 1] - addrs[i]) // 4
+        sizes[k] = cnt
+        view = buf[off:off + cnt]
+        arrays[k] = view.reshape(shapes[k]) if k in shapes else view
+    for k in ("f_phi", "f_gy_prev", "f_gy_now", "f_gu", "q_phi", "q_gy_prev", "q_gy_now", "q_gu", "m_phi", "m_g"):
+        arrays[k][...] = np.asarray(getattr(im, k), dtype=np.float64).reshape(arrays[k].shape)
+    arrays["q_coef"][...] = np.asarray(im.q, dtype=np.float64).ravel()
+    arrays["theta0"][...] = np.asarray(im.theta0, dtype=np.float64)
+    st.buf = buf
+    st.arrays = arrays
+    st.theta = arrays["theta"]
+    st.image = image
+    st.target = "c-f32"
+    st.overflow = OverflowCounters(SIGNALS)
+    st._ptr = ctypes.pointer(st)
+    reset_f32(st)
+    return st
+
+
+def reset_f32(state: F32ChannelState) -> None:
+    """Filters, T, C zero; theta = theta0; outputs and counters cleared (the reference reset)."""
+    _RESET_F32(state._ptr)
+    state.overflow.reset()
+
+
+
+def step_f32(state: F32ChannelState, y: float, v: float, adapt: bool = True) -> float:
+    """One channel step in C (see :func:`firmware_py.dac.channel.step`); returns the saturated control."""
+    return _STEP_F32(state, y, v, adapt)      # a Structure for a POINTER argtype: passed by reference, fastest
+
+
+def _fin_data(fin):
+    return [fin.r, fin.l, fin.half, np.broadcast_to(fin.pre_lo, fin.r.shape), np.broadcast_to(fin.pre_hi, fin.r.shape)]
+
+
+def _kernel_data(k):
+    """int64 parameter block of a MatVec or Terms kernel (the layout channel_fx32.c reads)."""
+    if hasattr(k, "acc") and isinstance(k.sh, np.ndarray):          # MatVec
+        parts = [k.sh, k.half] + _fin_data(k.fin)
+    else:                                                           # Terms
+        parts = []
+        for sh, half in zip(k.sh, k.half):
+            parts += [sh, half]
+        parts += _fin_data(k.fin)
+    return np.concatenate([np.ravel(np.asarray(a, np.int64)) for a in parts]), bool(k.fin.any_l)
+
+
+def init_fx32(image) -> FxChannelState:
+    """Allocate a c-fx32 channel for a TargetImage built by ``build_target_image(ch, 'c-fx32', ranges)``.
+
+    The integer kernels' shifts and bounds are taken from the Python fixed-point channel built for the same
+    image (:func:`firmware_py.targets.fixed.init`), so both run the same plan.
+
+    Raises
+    ------
+    ValueError
+        Not a fixed-point image, a word other than 32 bits, an integrator other than implicit, a
+        saturation neuron.
+    """
+    if getattr(image, "kind", None) != "fixed":
+        raise ValueError("c-fx32 needs a TargetImage built by build_target_image(..., 'c-fx32', ranges)")
+    if image.word_bits != 32:
+        raise ValueError(f"c-fx32 runs 32-bit words, not {image.word_bits}")
+    if image.integrator != "implicit":
+        raise ValueError(f"c-fx32 implements the implicit Hopfield integrator only, not {image.integrator!r}")
+    ref = fixed.init(image)
+    if ref.saturating:
+        raise ValueError("c-fx32 implements the linear neuron only (no saturation neuron)")
+    _load()
+    st = FxChannelState()
+    st.abi = ABI_VERSION
+    n, nf, npar, nm = ref.n, ref.nf, ref.npar, ref.nm
+    st.n, st.nf, st.npar, st.nm = n, nf, npar, nm
+    st.tc_hold, st.substeps = ref.tc_hold, ref.substeps
+    st.sat_freeze, st.gp_bound_on = int(ref.sat_freeze), int(ref.gp_bound_on)
+    st.u_min, st.u_max = ref.u_min, ref.u_max
+    st.u_scale, st.x_scale, st.ym_scale = ref.u_scale, ref.x_scale, ref.ym_scale
+    st.hi_w, st.lo_w = ref.hi_w, ref.lo_w
+    st.u_lo, st.u_hi, st.gp_min, st.gp_sign = ref.u_lo, ref.u_hi, ref.gp_min, ref.gp_sign
+    st.hl_raw, st.hl_frac = ref.hl_raw, ref.hl_frac
+    qs = (ref.q_y, ref.q_v, ref.q_u)
+    st.q_big = float(qs[0].c_big)
+    for i, q in enumerate(qs):
+        if q.rounding.name != "NEAREST" or q.overflow.name != "SATURATE" or float(q.c_big) != st.q_big:
+            raise ValueError("c-fx32 quantizes inputs with nearest rounding and saturation only")
+        st.q_xbig[i], st.q_hi_f[i], st.q_lo_f[i] = q.x_big, q.hi_f, q.lo_f
+        st.q_hi[i], st.q_frac[i], st.q_hi_exact[i] = q.hi, q.fmt.frac_bits, int(q.hi_exact)
+    blocks = {
+        "AY": ref.Ay, "AU": ref.Au, "AQY": ref.Aqy, "AQU": ref.Aqu, "AM": ref.Am, "QC": ref.qc,
+        "CONSTS": np.concatenate([ref.decay, ref.gain, ref.ngain, ref.pstar0]), "THETA0": ref.theta0_raw,
+        "FM": ref.fM, "FE": ref.fE, "FL": ref.fL, "FD": ref.fD, "FT": ref.fT, "FC": ref.fC, "FTH": ref.fth,
+        "FB": ref.fb, "FZ": ref.fz, "FYD": ref.fyd}
+    sizes = {"STATE0": 0, "ZY": nf + 2, "ZU": nf + 1, "ZQY": n + 2, "ZQU": n + 1, "ZM": nm + 1, "PHI": npar, "XR": 1,
+             "GPHI": npar, "GX": 1, "TMAT": npar * npar, "CVEC": npar, "TC_AUG": npar * (npar + 1), "ZC": npar,
+             "THETA": npar, "THETA_PREV": npar, "UR": 1, "YMR": 1, "YPREV": 1, "VPREV": 1, "MI": npar * npar,
+             "EI": npar * npar, "LI": npar * npar, "DI": npar, "XI": npar, "ACC": max(nf, npar * npar, nm, n, 1),
+             "STATE1": 0}
+    kdata = [_kernel_data(k) for k in (ref.mv_y, ref.mv_u, ref.mv_qy, ref.mv_qu, ref.mv_m, ref.mv_x, ref.mv_ctl,
+                                       ref.k_gphi, ref.k_gx, ref.k_T, ref.k_C, ref.k_pv, ref.k_ym)]
+    flat = {k: np.ravel(np.asarray(v, np.int64)) for k, v in blocks.items()}
+    total = sum(a.size for a in flat.values()) + sum(sizes.values()) + sum(d.size for d, _ in kdata)
+    buf = np.zeros(total, np.int64)
+    off = 0
+    views = {}
+    for i, name in enumerate(FX_OFF):
+        cnt = flat[name].size if name in flat else sizes[name]
+        st.off[i] = off
+        views[name] = buf[off:off + cnt]
+        if name in flat:
+            views[name][...] = flat[name]
+        off += cnt
+    for i, (d, any_l) in enumerate(kdata):
+        st.koff[i] = off
+        st.kanyl[i] = int(any_l)
+        buf[off:off + d.size] = d
+        off += d.size
+    assert off == total
+    theta = np.zeros(npar)
+    theta_scale = np.array(ref.theta_scale, np.float64)
+    overflow = OverflowCounters(SIGNALS)
+    st.p_B, st.p_ovf = buf.ctypes.data, overflow.counts.ctypes.data
+    st.p_theta, st.p_theta_scale = theta.ctypes.data, theta_scale.ctypes.data
+    st.buf, st.theta, st.theta_scale, st.overflow = buf, theta, theta_scale, overflow
+    st.raw = {"zy": views["ZY"], "zu": views["ZU"], "zqy": views["ZQY"], "zqu": views["ZQU"], "zm": views["ZM"],
+              "phi": views["PHI"], "t_mat": views["TMAT"].reshape(npar, npar), "c_vec": views["CVEC"],
+              "tc_aug": views["TC_AUG"].reshape(npar, npar + 1), "theta_raw": views["THETA"], "xr": views["XR"],
+              "y_prev": views["YPREV"], "v_prev": views["VPREV"], "ur": views["UR"], "ymr": views["YMR"]}
+    st.image = image
+    st.target = "c-fx32"
+    reset_fx32(st)
+    return st
+
+
+def reset_fx32(state: FxChannelState) -> None:
+    """Filters, T and C to zero; theta to theta0 (raw); outputs and overflow counters cleared."""
+    _RESET_FX(state)
+    state.overflow.reset()
+    state.ovf_total = 0
+
+
+
+def step_fx32(state: FxChannelState, y: float, v: float, adapt: bool = True) -> float:
+    """One fixed-point channel step in C (see :func:`firmware_py.targets.fixed.step`); returns u (float)."""
+    return _STEP_FX(state, y, v, adapt)
+
+
+class _ChannelModule:
+    """A target's channel module: ``init``, ``reset``, ``step``, ``FAULT_INPUT``, ``FAULT_OUTPUT``, ``TARGET``."""
+
+    FAULT_INPUT = FAULT_INPUT
+    FAULT_OUTPUT = FAULT_OUTPUT
+
+    def __init__(self, target, init, reset, step):
+        self.TARGET = target
+        self.init = init
+        self.reset = reset
+        self.step = step
+
+    def __repr__(self):
+        return f"<native channel module {self.TARGET!r}>"
+
+
+_MODULES = {"c-f32": _ChannelModule("c-f32", init_f32, reset_f32, step_f32),
+            "c-fx32": _ChannelModule("c-fx32", init_fx32, reset_fx32, step_fx32)}
+
+
+def channel_module(target):
+    """The channel module of a native target ('c-f32', 'c-fx32': a name or a registry Target)."""
+    try:
+        return _MODULES[str(target)]
+    except KeyError:
+        raise ValueError(f"native targets are {', '.join(NATIVE_TARGETS)}, not {target!r}") from None

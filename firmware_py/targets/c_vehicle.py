@@ -1,0 +1,159 @@
+"""The C vehicle shell: a vehicle firmware state whose whole step is :file:`firmware_py/c/vehicle.c`.
+
+For a c-f32 / c-fx32 vehicle image ``vehicle.init`` returns a :class:`NativeVehicleState`, whose step
+(:func:`step_vehicle`) is :file:`vehicle.c`, the whole of :func:`firmware_py.vehicle.firmware.step` (sensor
+check, watchdog, depth rate, modes, reference point, path follower, the three C channel steps of
+:mod:`.c_channel` called directly, output guard, telemetry) in one ctypes call: measured 2.3 us (c-f32) and
+3.3 us (c-fx32) per vehicle step against 20-22 us for the Python shell around the same channels,
+bit-identical actuators and telemetry (tests/test_native_vehicle.py). The parameter-version check stays in
+Python before the call; commands, reset, parameter pull and mission upload are the Python code working on
+properties of the C struct (:class:`~.c_layout.VehicleCState`, the layout generated into :file:`layout.h`).
+"""
+from __future__ import annotations
+
+import ctypes
+
+import numpy as np
+
+from ..vehicle.firmware import ACTUATOR_FIELDS, SENSOR_FIELDS, Mode, VehicleState
+from . import c_build
+from .c_layout import ABI_VERSION, VEH_SEG_COLS, VEH_STATE, F32ChannelState, FxChannelState, VehicleCState
+
+__all__ = ["VehicleCState", "NativeVehicleState", "step_vehicle", "vehicle_helpers"]
+
+#: the scalar members of veh_state (doubles, then int64)
+_VEH_SCALARS = tuple(k for ctype, names, _ in VEH_STATE if not ctype.endswith("*") for k in names)
+
+#: the VehicleState attributes that are booleans in the Python shell
+_VEH_BOOL = ("wd_resume", "rebuild_pending", "armed", "mission_clock", "failsafe_from_mission", "adapting", "have_z")
+#: arrays the C step reads or writes: attribute -> (pointer field, dtype: None = the image's)
+_VEH_ARRAYS = {"seg": ("p_seg", None), "sens": ("p_sens", None), "ref": ("p_ref", None), "err": ("p_err", None),
+               "cmd": ("p_cmd", None), "out": ("p_out", None), "telemetry": ("p_telemetry", np.float64),
+               "sns_lim": ("p_sns_lim", np.float64), "_sin": ("p_sens_in", np.float64),
+               "_act": ("p_act", np.float64)}
+_VEH_CHANNELS = {"crs": "p_crs", "dep": "p_dep", "spd": "p_spd"}
+#: C entry point per (channel build, array dtype): c_build.VEHICLE_STEPS
+_VEH_STEPS = dict(zip((("c-f32", np.float32), ("c-f32", np.float64), ("c-fx32", np.float64)),
+                      c_build.VEHICLE_STEPS))
+
+
+def _scalar_property(name, conv):
+    if conv is None:
+        def fget(self):
+            return getattr(self._c, name)
+    else:
+        def fget(self):
+            return conv(getattr(self._c, name))
+
+    def fset(self, value):
+        setattr(self._c, name, value)
+    return property(fget, fset, doc=f"``{name}`` (in the C state)")
+
+
+def _array_property(name, field, dtype):
+    key = "_arr_" + name
+
+    def fget(self):
+        return self.__dict__[key]
+
+    def fset(self, a):
+        want = self.dtype if dtype is None else dtype
+        if not isinstance(a, np.ndarray) or a.dtype != want or not a.flags.c_contiguous or not a.flags.writeable:
+            raise TypeError(f"{name}: the C shell needs a writeable C-contiguous {np.dtype(want)} array")
+        self.__dict__[key] = a            # keeps the buffer alive while C points into it
+        setattr(self._c, field, a.ctypes.data)
+    return property(fget, fset, doc=f"``{name}`` array (the C state points into it)")
+
+
+def _channel_property(name, field):
+    key = "_chan_" + name
+
+    def fget(self):
+        return self.__dict__[key]
+
+    def fset(self, c):
+        if not isinstance(c, self._chan_type):
+            raise TypeError(f"{name}: a {self._chan_type.__name__} channel state is needed, got {type(c).__name__}")
+        self.__dict__[key] = c
+        setattr(self._c, field, ctypes.addressof(c))
+    return property(fget, fset, doc=f"``{name}`` channel state (the C state points to it)")
+
+
+class NativeVehicleState(VehicleState):
+    """The vehicle firmware state whose step runs in C (:file:`vehicle.c`) in one ctypes call.
+
+    A :class:`~firmware_py.vehicle.firmware.VehicleState` whose scalar attributes (mode, armed, faults,
+    counters, watchdog counts, mission clock, depth-rate memory, pulled parameters) are properties on the
+    :class:`VehicleCState` struct (same Python types as the Python shell: ``mode`` a ``Mode``, booleans
+    ``bool``), whose arrays (``seg``, ``sens``, ``ref``, ``err``, ``cmd``, ``out``, ``telemetry``,
+    ``sns_lim``) and channel states (``crs``, ``dep``, ``spd``) the struct points to (assigning one rebinds
+    the pointer: :func:`~firmware_py.vehicle.firmware.apply_params` rebuilding channels keeps working).
+    Everything else (commands, reset, parameter pull, mission upload) is the Python code, unchanged.
+    """
+
+    def __init__(self, image, params=None):
+        target = image.target
+        dt = np.dtype(image.dtype).type
+        if (target, dt) not in _VEH_STEPS:
+            raise ValueError(f"the C vehicle shell runs c-f32 images (float32 or float64 arrays) and c-fx32 images "
+                             f"(float64 arrays), not {target!r} with {np.dtype(image.dtype)}")
+        lib = c_build.lib()
+        self.__dict__["_c"] = VehicleCState()
+        self._c.abi = ABI_VERSION
+        self.__dict__["_chan_type"] = F32ChannelState if target == "c-f32" else FxChannelState
+        self._sin = np.zeros(len(SENSOR_FIELDS))
+        self._act = np.zeros(len(ACTUATOR_FIELDS))
+        self._cstep = getattr(lib, _VEH_STEPS[(target, dt)])
+        super().__init__(image, params)
+        if self.seg.shape[1] != VEH_SEG_COLS:
+            raise ValueError(f"the C vehicle shell reads {VEH_SEG_COLS}-column segment rows, not {self.seg.shape[1]}")
+        for c in self.ch.values():
+            if len(c.theta) != 3:
+                raise ValueError(f"the C vehicle shell's telemetry holds 3 parameters per channel, not {len(c.theta)}")
+        self.native_step = step_vehicle
+
+
+for _n in _VEH_SCALARS:
+    if _n == "abi":
+        continue
+    setattr(NativeVehicleState, _n, _scalar_property(_n, bool if _n in _VEH_BOOL else None))
+
+
+def _mode_property():
+    modes = tuple(Mode)
+
+    def fget(self):
+        return modes[self._c.mode]
+
+    def fset(self, value):
+        self._c.mode = int(value)
+    return property(fget, fset, doc="``mode`` (a Mode; in the C state)")
+
+
+NativeVehicleState.mode = _mode_property()
+for _n, (_f, _dt) in _VEH_ARRAYS.items():
+    setattr(NativeVehicleState, _n, _array_property(_n, _f, _dt))
+for _n, _f in _VEH_CHANNELS.items():
+    setattr(NativeVehicleState, _n, _channel_property(_n, _f))
+del _n, _f, _dt
+
+
+def step_vehicle(state: NativeVehicleState, sensors, fresh: bool, actuators_out) -> None:
+    """:func:`firmware_py.vehicle.firmware.step` of a :class:`NativeVehicleState`: the parameter-version check
+    here, then the whole step in C (``sensors`` copied into the state's input buffer when ``fresh``, the
+    guarded actuator outputs copied into ``actuators_out``)."""
+    c = state._c
+    if state.params.version != c.param_version:
+        state._pull_params()
+    if fresh:
+        state._sin[...] = sensors
+        state._cstep(c, 1)
+    else:
+        state._cstep(c, 0)
+    actuators_out[...] = state._act
+
+
+def vehicle_helpers():
+    """(wrap_pi, hypot) of :file:`vehicle.c` as Python callables (for the tests)."""
+    lib = c_build.lib()
+    return lib.veh_wrap_pi, lib.veh_py_hypot
