@@ -211,6 +211,20 @@ static int64_t control(cfx_state *st)
     return ur[0];
 }
 
+/* One pair of filters, in place (kernel, matrix region, state, overflow signal for each): the y filter's
+ * state zy[0..len) extended by the previous and the current output, the u filter's zu[0..len) by the
+ * previous control. */
+static void filter_pair(cfx_state *st, int k_y, int a_y, int64_t *zy, int sig_y, int k_u, int a_u, int64_t *zu,
+                        int sig_u, int len, int64_t y_prev, int64_t y, int64_t u_prev)
+{
+    int64_t *B = st->B;
+    zy[len] = y_prev;
+    zy[len + 1] = y;
+    matvec(st, k_y, B + st->off[a_y], zy, zy, len, len + 2, sig_y);
+    zu[len] = u_prev;
+    matvec(st, k_u, B + st->off[a_u], zu, zu, len, len + 1, sig_u);
+}
+
 void cfx_reset(cfx_state *st)
 {
     int64_t *B = st->B;
@@ -253,11 +267,7 @@ double cfx_step(cfx_state *st, double y, double v, int adapt)
     int64_t *zc = B + st->off[CFX_ZC], *th = B + st->off[CFX_THETA], *thp = B + st->off[CFX_THETA_PREV];
     const int64_t *cst = B + st->off[CFX_CONSTS];  /* decay, gain, ngain, pstar0 */
     /* 1. regressor filters 1/(p* q), eq. 4-2 */
-    zy[nf] = ypr;
-    zy[nf + 1] = yr;
-    matvec(st, CFX_K_Y, B + st->off[CFX_AY], zy, zy, nf, nf + 2, CFX_SIG_W_Y);
-    zu[nf] = upr;
-    matvec(st, CFX_K_U, B + st->off[CFX_AU], zu, zu, nf, nf + 1, CFX_SIG_W_U);
+    filter_pair(st, CFX_K_Y, CFX_AY, zy, CFX_SIG_W_Y, CFX_K_U, CFX_AU, zu, CFX_SIG_W_U, nf, ypr, yr, upr);
     /* 2. regressor and target, eq. 3-12 */
     for (int i = 0; i < n; i++) {
         phi[i] = zy[nf - n + i];
@@ -283,11 +293,7 @@ double cfx_step(cfx_state *st, double y, double v, int adapt)
             ta[i * (np_ + 1) + np_] = cv[i];
         }
     /* 5a. control-law filters 1/q, eq. 4-3 */
-    zqy[n] = ypr;
-    zqy[n + 1] = yr;
-    matvec(st, CFX_K_QY, B + st->off[CFX_AQY], zqy, zqy, n, n + 2, CFX_SIG_XQ_Y);
-    zqu[n] = upr;
-    matvec(st, CFX_K_QU, B + st->off[CFX_AQU], zqu, zqu, n, n + 1, CFX_SIG_XQ_U);
+    filter_pair(st, CFX_K_QY, CFX_AQY, zqy, CFX_SIG_XQ_Y, CFX_K_QU, CFX_AQU, zqu, CFX_SIG_XQ_U, n, ypr, yr, upr);
     for (int i = 0; i < n; i++) {
         zc[i] = zqy[i];
         zc[n + i] = zqu[i];
