@@ -245,11 +245,8 @@ static void VNAME(telemetry)(veh_state *st)
     t[VEH_T_ARMED] = st->armed ? 1.0 : 0.0;
     t[VEH_T_FAULTS_ACTIVE] = (double)st->faults_active;
     t[VEH_T_FAULTS_LATCHED] = (double)st->faults_latched;
-    t[VEH_T_X_FT] = s[VEH_S_X_FT];
-    t[VEH_T_Y_FT] = s[VEH_S_Y_FT];
-    t[VEH_T_Z_FT] = s[VEH_S_Z_FT];
-    t[VEH_T_PSI_RAD] = s[VEH_S_PSI_RAD];
-    t[VEH_T_U_FPS] = s[VEH_S_U_FPS];
+    t[VEH_T_X_FT] = s[VEH_S_X_FT]; t[VEH_T_Y_FT] = s[VEH_S_Y_FT]; t[VEH_T_Z_FT] = s[VEH_S_Z_FT];
+    t[VEH_T_PSI_RAD] = s[VEH_S_PSI_RAD]; t[VEH_T_U_FPS] = s[VEH_S_U_FPS];
     for (int k = 0; k < 7; k++) t[VEH_T_REF_X_FT + k] = r[k];       /* x y z psi u r zdot */
     t[VEH_T_REF_PSI_RAD] = veh_wrap_pi((double)r[3]);
     for (int k = 0; k < 4; k++) t[VEH_T_ERR_X_FT + k] = e[k];       /* x y psi z */
@@ -261,9 +258,7 @@ static void VNAME(telemetry)(veh_state *st)
     for (int k = 0; k < 3; k++) {
         VCH *c = chs[k];
         double *tc = t + k * VEH_T_CH_STRIDE;       /* the crs_* names index every channel's block */
-        tc[VEH_T_CRS_H1] = c->theta[0];
-        tc[VEH_T_CRS_K1] = c->theta[1];
-        tc[VEH_T_CRS_GP] = c->theta[2];
+        tc[VEH_T_CRS_H1] = c->theta[0]; tc[VEH_T_CRS_K1] = c->theta[1]; tc[VEH_T_CRS_GP] = c->theta[2];
         tc[VEH_T_CRS_Y] = ys[k];
         tc[VEH_T_CRS_Y_MODEL] = c->y_model;
         tc[VEH_T_CRS_TRACK_ERR] = c->track_err;

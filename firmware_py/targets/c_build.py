@@ -1,14 +1,10 @@
-"""The C step code's build: compile ``firmware_py/c/`` with gcc into a cache, load it with ctypes, once.
+"""The C step code's build: ``firmware_py/c/`` compiled with gcc into a cache and loaded with ctypes, once.
 
-The sources are compiled once with ``gcc -O2 -std=c99 -ffp-contract=off`` (no fused multiply-add: the
-error-free transforms of the double-word weight filter need plain IEEE rounding; never -ffast-math) into a
-cache directory (``$HOPFIELD_AUV_CACHE``, else ``$XDG_CACHE_HOME/hopfield-auv``, else ``~/.cache/hopfield-auv``),
-one shared object per hash of sources, headers (the generated :file:`layout.h` included), flags and platform,
-written to a temporary name and renamed atomically. ``$CC`` overrides the compiler (default ``gcc``); a
-missing compiler is a :class:`NativeBuildError` that names it.
-
-:func:`lib` loads the library (building it if needed), declares the entry points and checks that the C
-structs have the size of their ctypes mirrors (:mod:`.c_layout`) and that :file:`layout.h` is current.
+Flags ``-O2 -std=c99 -ffp-contract=off``: no fused multiply-add (the error-free transforms of the double-word
+weight filter need plain IEEE rounding; never -ffast-math). Cache: ``$HOPFIELD_AUV_CACHE``, else
+``$XDG_CACHE_HOME/hopfield-auv``, else ``~/.cache/hopfield-auv``; one shared object per hash of sources,
+headers (the generated :file:`layout.h` too), flags and platform, renamed into place atomically. ``$CC``
+overrides the compiler (default ``gcc``); a missing one is a :class:`NativeBuildError` that names it.
 """
 from __future__ import annotations
 

@@ -1,29 +1,25 @@
 """The c-f32 and c-fx32 channel step code: C (``firmware_py/c/channel_f32.c``, ``channel_fx32.c``) through ctypes.
 
-``c-f32``: :file:`channel_f32.c`, the ``f32`` target's algorithm and arithmetic (float32 arrays, double-word
-T and C, implicit Hopfield network with a linear neuron, g_p bound, sat-freeze) operation by operation, for
-the per-tick cost of an MCU instead of ~80 numpy calls. It implements what the vehicle images configure;
-other configurations (RLS, the exact/Euler/RK4/RKF45 networks, non-linear neurons) are a ValueError at init.
+``c-f32`` is the ``f32`` target's algorithm and arithmetic (float32 arrays, double-word T and C, implicit
+Hopfield network with a linear neuron, g_p bound, sat-freeze) operation by operation, for the per-tick cost of
+an MCU instead of ~80 numpy calls; other configurations (RLS, the exact/Euler/RK4/RKF45 networks, non-linear
+neurons) are a ValueError at init. ``c-fx32`` runs the integer kernels of the Python fixed-point channel built
+for the same image (:func:`firmware_py.targets.fixed.init`), bit for bit.
 
-``c-fx32``: :file:`channel_fx32.c`, the ``fx32`` target's integer kernels with the shifts and bounds of the
-Python fixed-point channel built for the same image (:func:`firmware_py.targets.fixed.init`).
-
-The state is a ctypes mirror of :mod:`.c_layout` (:class:`~.c_layout.F32ChannelState`,
-:class:`~.c_layout.FxChannelState`): the scalar outputs and counters the vehicle reads (``u``, ``u_raw``,
-``x``, ``y_model``, ``track_err``, ``sat``, ``faults``, ``input_rejects``, ``output_rejects``,
-``gp_bound_hits``, ``sat_freezes``, ``adapt_ticks``, ``tick``) are its fields (writing ``state.u`` writes the
-C state), ``theta`` is a numpy view, ``overflow`` a :class:`fixedpoint.OverflowCounters` (always zero for
-c-f32: IEEE floats do not saturate). The build and loading are :mod:`.c_build`'s.
+The states are the ctypes mirrors of :mod:`.c_layout`: the scalar outputs and counters the vehicle reads are
+their fields (writing ``state.u`` writes the C state), ``theta`` a numpy view, ``overflow`` a
+:class:`fixedpoint.OverflowCounters` (always zero for c-f32: IEEE floats do not saturate).
 """
 from __future__ import annotations
 
 import ctypes
+from types import SimpleNamespace
 
 import numpy as np
 
 from fixedpoint import OverflowCounters
 
-from ..dac.channel import FAULT_INPUT, FAULT_OUTPUT
+from ..dac.channel import FAULT_INPUT, FAULT_OUTPUT, _split
 from . import c_build, fixed
 from .c_layout import ABI_VERSION, FX_OFF, F32ChannelState, FxChannelState
 from .float_channel import SIGNALS
@@ -66,13 +62,6 @@ def _check_supported(im) -> None:
         raise ValueError(f"c-f32 expects 2 n + 1 parameters, got {im.n_params} for n = {im.n_order}")
 
 
-def _split32(value: np.float32):
-    # Dekker's split with 4097 (as firmware_py.dac.channel._split for float32)
-    c = np.float32(4097.0) * value
-    hi = c - (c - value)
-    return np.float32(hi), np.float32(value - hi)
-
-
 def init_f32(image) -> F32ChannelState:
     """Allocate a c-f32 channel for ``image`` (TargetImage of target 'c-f32', or a ChannelImage).
 
@@ -102,7 +91,7 @@ def init_f32(image) -> F32ChannelState:
     decay = f32(im.tc_decay)
     st.tc_decay = float(decay)
     st.tc_gain = float(f32(im.tc_gain))
-    dh, dl = _split32(decay)
+    dh, dl = _split(decay)          # Dekker's split with 4097, as the f32 target's double-word filter
     st.decay_hi, st.decay_lo = float(dh), float(dl)
     st.h = float(f32(float(spec.ts_s) / int(spec.substeps)))
     st.lam = float(f32(spec.lam))
@@ -112,13 +101,11 @@ def init_f32(image) -> F32ChannelState:
     base = buf.ctypes.data
     shapes = {"f_phi": (nf, nf), "q_phi": (n, n), "m_phi": (st.nm, st.nm), "t_used": (npar, npar),
               "chol": (npar, npar)}
-    sizes = {}
     names = list(_PTRS)
     addrs = [getattr(st, "p_" + k) for k in names] + [base + 4 * size]
     arrays = {}
     for i, k in enumerate(names):
         off, cnt = (addrs[i] - base) // 4, (addrs[i + 1] - addrs[i]) // 4
-        sizes[k] = cnt
         view = buf[off:off + cnt]
         arrays[k] = view.reshape(shapes[k]) if k in shapes else view
     for k in ("f_phi", "f_gy_prev", "f_gy_now", "f_gu", "q_phi", "q_gy_prev", "q_gy_now", "q_gu", "m_phi", "m_g"):
@@ -263,24 +250,9 @@ def step_fx32(state: FxChannelState, y: float, v: float, adapt: bool = True) -> 
     return _STEP_FX(state, y, v, adapt)
 
 
-class _ChannelModule:
-    """A target's channel module: ``init``, ``reset``, ``step``, ``FAULT_INPUT``, ``FAULT_OUTPUT``, ``TARGET``."""
-
-    FAULT_INPUT = FAULT_INPUT
-    FAULT_OUTPUT = FAULT_OUTPUT
-
-    def __init__(self, target, init, reset, step):
-        self.TARGET = target
-        self.init = init
-        self.reset = reset
-        self.step = step
-
-    def __repr__(self):
-        return f"<native channel module {self.TARGET!r}>"
-
-
-_MODULES = {"c-f32": _ChannelModule("c-f32", init_f32, reset_f32, step_f32),
-            "c-fx32": _ChannelModule("c-fx32", init_fx32, reset_fx32, step_fx32)}
+#: the two targets' channel modules (``init``, ``reset``, ``step``, ``FAULT_INPUT``, ``FAULT_OUTPUT``, ``TARGET``)
+_MODULES = {t: SimpleNamespace(TARGET=t, init=i, reset=r, step=f, FAULT_INPUT=FAULT_INPUT, FAULT_OUTPUT=FAULT_OUTPUT)
+            for t, i, r, f in (("c-f32", init_f32, reset_f32, step_f32), ("c-fx32", init_fx32, reset_fx32, step_fx32))}
 
 
 def channel_module(target):

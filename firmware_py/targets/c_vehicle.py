@@ -1,13 +1,10 @@
 """The C vehicle shell: a vehicle firmware state whose whole step is :file:`firmware_py/c/vehicle.c`.
 
-For a c-f32 / c-fx32 vehicle image ``vehicle.init`` returns a :class:`NativeVehicleState`, whose step
-(:func:`step_vehicle`) is :file:`vehicle.c`, the whole of :func:`firmware_py.vehicle.firmware.step` (sensor
-check, watchdog, depth rate, modes, reference point, path follower, the three C channel steps of
-:mod:`.c_channel` called directly, output guard, telemetry) in one ctypes call: measured 2.3 us (c-f32) and
-3.3 us (c-fx32) per vehicle step against 20-22 us for the Python shell around the same channels,
-bit-identical actuators and telemetry (tests/test_native_vehicle.py). The parameter-version check stays in
-Python before the call; commands, reset, parameter pull and mission upload are the Python code working on
-properties of the C struct (:class:`~.c_layout.VehicleCState`, the layout generated into :file:`layout.h`).
+For a c-f32 / c-fx32 image ``vehicle.init`` returns a :class:`NativeVehicleState`: its step
+(:func:`step_vehicle`) is all of :func:`firmware_py.vehicle.firmware.step` in one ctypes call (2.3 us c-f32,
+3.3 us c-fx32 against 20-22 us for the Python shell around the same channels; bit-identical actuators and
+telemetry, tests/test_native_vehicle.py). The parameter-version check stays in Python before the call;
+commands, reset, parameter pull and mission upload are the Python code working on the C struct's properties.
 """
 from __future__ import annotations
 
@@ -17,12 +14,9 @@ import numpy as np
 
 from ..vehicle.firmware import ACTUATOR_FIELDS, SENSOR_FIELDS, Mode, VehicleState
 from . import c_build
-from .c_layout import ABI_VERSION, VEH_SEG_COLS, VEH_STATE, F32ChannelState, FxChannelState, VehicleCState
+from .c_layout import ABI_VERSION, VEH_SEG_COLS, F32ChannelState, FxChannelState, VehicleCState
 
 __all__ = ["VehicleCState", "NativeVehicleState", "step_vehicle", "vehicle_helpers"]
-
-#: the scalar members of veh_state (doubles, then int64)
-_VEH_SCALARS = tuple(k for ctype, names, _ in VEH_STATE if not ctype.endswith("*") for k in names)
 
 #: the VehicleState attributes that are booleans in the Python shell
 _VEH_BOOL = ("wd_resume", "rebuild_pending", "armed", "mission_clock", "failsafe_from_mission", "adapting", "have_z")
@@ -113,8 +107,8 @@ class NativeVehicleState(VehicleState):
         self.native_step = step_vehicle
 
 
-for _n in _VEH_SCALARS:
-    if _n == "abi":
+for _n, _ in VehicleCState._fields_:
+    if _n == "abi" or _n.startswith("p_"):      # abi: the loader's; p_*: the arrays and channels below
         continue
     setattr(NativeVehicleState, _n, _scalar_property(_n, bool if _n in _VEH_BOOL else None))
 
