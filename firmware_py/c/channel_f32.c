@@ -56,11 +56,7 @@ void cf32_reset(cf32_state *s)
     s->track_err = 0.0;
     s->sat = 0;
     s->faults = 0;
-    s->input_rejects = 0;
-    s->output_rejects = 0;
-    s->gp_bound_hits = 0;
-    s->sat_freezes = 0;
-    s->adapt_ticks = 0;
+    s->input_rejects = s->output_rejects = s->gp_bound_hits = s->sat_freezes = s->adapt_ticks = 0;
 }
 
 /* float dot product, left to right, one rounding per product and per sum (numpy's float32 result) */

@@ -87,20 +87,20 @@ enum {
 typedef struct {
     /* outputs and per-tick scalars (doubles: the Python code keeps them as Python floats) */
     double u, u_raw, x, y_model, track_err, y_prev, v_prev;
-    double u_min, u_max, gp_min_abs, gp_sign;                       /* limits and g_p bound */
+    double u_min, u_max, gp_min_abs, gp_sign;               /* limits and g_p bound */
     int64_t tick, input_rejects, output_rejects, gp_bound_hits, sat_freezes, adapt_ticks;
     int32_t sat, faults, first, abi;
-    int32_t n, nf, npar, nm, tc_hold, sat_freeze, gp_bound_on, substeps;   /* dimensions and switches */
-    float pstar0, tc_decay, tc_gain, decay_hi, decay_lo, h, lam, pad0;  /* float32 scalar constants */
+    int32_t n, nf, npar, nm, tc_hold, sat_freeze, gp_bound_on, substeps; /* dimensions and switches */
+    float pstar0, tc_decay, tc_gain, decay_hi, decay_lo, h, lam, pad0; /* float32 scalar constants */
     /* constants (filled by the loader from the image), then the signals; in cf32_layout's order */
-    float *f_phi, *f_gy_prev, *f_gy_now, *f_gu;   /* regressor filter 1/(p* q): nf x nf, nf, nf, nf */
-    float *q_phi, *q_gy_prev, *q_gy_now, *q_gu;   /* control-law filter 1/q: n x n, n, n, n */
-    float *m_phi, *m_g;                           /* reference model: nm x nm, nm */
-    float *q_coef, *theta0;                       /* n + 1, npar */
+    float *f_phi, *f_gy_prev, *f_gy_now, *f_gu;             /* regressor filter 1/(p* q): nf x nf, nf, nf, nf */
+    float *q_phi, *q_gy_prev, *q_gy_now, *q_gu;             /* control-law filter 1/q: n x n, n, n, n */
+    float *m_phi, *m_g;                                     /* reference model: nm x nm, nm */
+    float *q_coef, *theta0;                                 /* n + 1, npar */
     float *w_y, *w_u, *xq_y, *xq_u, *m, *phi;
-    float *tc_hi, *tc_lo, *tc_inc;                /* packed [T row-major, C], npar^2 + npar each */
-    float *t_used, *c_used;                       /* held T (npar x npar) and C (npar) */
-    float *theta, *uh;                            /* neuron outputs V = theta and inputs U */
+    float *tc_hi, *tc_lo, *tc_inc;                          /* packed [T row-major, C], npar^2 + npar each */
+    float *t_used, *c_used;                                 /* held T (npar x npar) and C (npar) */
+    float *theta, *uh;                                      /* neuron outputs V = theta and inputs U */
     float *chol, *tmp, *ystage, *theta_prev, *u_est_prev, *tmp_f;
 } cf32_state;
 
@@ -109,14 +109,14 @@ typedef struct {
     double u, u_raw, x, y_model, track_err, u_min, u_max, u_scale, x_scale, ym_scale, q_big;
     double q_xbig[3], q_hi_f[3], q_lo_f[3];                 /* quantizers of y, v, u */
     int64_t tick, input_rejects, output_rejects, gp_bound_hits, sat_freezes, adapt_ticks;
-    int64_t ovf_total;      /* sum of ovf[0..CFX_NSIG), refreshed at the end of every step (telemetry) */
+    int64_t ovf_total;                                      /* sum of ovf[], refreshed every step (telemetry) */
     int64_t hi_w, lo_w, u_lo, u_hi, gp_min, gp_sign, hl_raw, hl_frac;
     int64_t q_hi[3], q_frac[3], q_hi_exact[3];
     int32_t sat, faults, first, abi, n, nf, npar, nm, tc_hold, sat_freeze, gp_bound_on, substeps;
     int64_t off[CFX_NOFF], koff[CFX_NK], kanyl[CFX_NK];     /* regions and kernels in B */
-    int64_t *B;             /* the int64 buffer */
-    int64_t *ovf;           /* OverflowCounters.counts (CFX_NSIG) */
-    double *theta;          /* float view of theta for telemetry (npar) */
+    int64_t *B;                                             /* the int64 buffer */
+    int64_t *ovf;                                           /* OverflowCounters.counts (CFX_NSIG) */
+    double *theta;                                          /* float view of theta for telemetry (npar) */
     const double *theta_scale;
 } cfx_state;
 
@@ -126,8 +126,8 @@ typedef struct {
     double ts, kx, ky, kpsi, kz, r0, u_cmd_min, u_cmd_max, r_cmd_max, zdot_cmd_max;
     double surf_max, rpm_min, rpm_max, spd_unit, adp_min_speed;
     double sns_speed, sns_rate, sns_pos, sns_zmin, sns_zmax, sns_tilt, sns_zdot;
-    double sns_acc, sns_angacc, sns_vel_tol, sns_rate_tol, sns_pos_tol, sns_att_tol;   /* per-tick bounds */
-    double mission_t, z_prev, y_crs, y_dep, y_spd;     /* scalar state */
+    double sns_acc, sns_angacc, sns_vel_tol, sns_rate_tol, sns_pos_tol, sns_att_tol; /* per-tick bounds */
+    double mission_t, z_prev, y_crs, y_dep, y_spd;          /* scalar state */
     /* integer parameters and state (booleans 0/1) */
     int64_t zdot_mode, wd_stale, wd_recov, wd_resume, param_version, rebuild_pending;
     int64_t mode, armed, faults_active, faults_latched, tick, mission_ticks, mission_clock, mission_index;
@@ -136,8 +136,8 @@ typedef struct {
     int64_t overflow_count, adapting, have_z, z_age, n_seg, mission_kind, abi;
     /* arrays in the image's dtype: seg (n x VEH_SEG_COLS row-major), sens, ref (7), err (4), cmd (3), out */
     void *seg, *sens, *ref, *err, *cmd, *out;
-    double *telemetry, *sns_lim, *sens_in, *act;       /* float64: telemetry, |sensor| limits, input, output */
-    void *crs, *dep, *spd;                             /* channel states (cf32_state* or cfx_state*) */
+    double *telemetry, *sns_lim, *sens_in, *act;            /* float64: telemetry, |sensor| limits, in, out */
+    void *crs, *dep, *spd;                                  /* channel states (cf32_state* or cfx_state*) */
 } veh_state;
 
 #endif

@@ -35,76 +35,88 @@ FX_OFF = ("AY", "AU", "AQY", "AQU", "AM", "QC", "CONSTS", "THETA0", "FM", "FE", 
 #: c-fx32 integer kernels (parameter blocks of the MatVec / Terms kernels of :mod:`.fixed`), in order
 FX_KERNELS = ("Y", "U", "QY", "QU", "M", "X", "CTL", "GPHI", "GX", "T", "C", "PV", "YM")
 
-# the struct members, as C declarations (the header holds them verbatim; _fields parses them for ctypes)
-CF32_STATE = """
-    /* outputs and per-tick scalars (doubles: the Python code keeps them as Python floats) */
-    double u, u_raw, x, y_model, track_err, y_prev, v_prev;
-    double u_min, u_max, gp_min_abs, gp_sign;                       /* limits and g_p bound */
-    int64_t tick, input_rejects, output_rejects, gp_bound_hits, sat_freezes, adapt_ticks;
-    int32_t sat, faults, first, abi;
-    int32_t n, nf, npar, nm, tc_hold, sat_freeze, gp_bound_on, substeps;   /* dimensions and switches */
-    float pstar0, tc_decay, tc_gain, decay_hi, decay_lo, h, lam, pad0;  /* float32 scalar constants */
-    /* constants (filled by the loader from the image), then the signals; in cf32_layout's order */
-    float *f_phi, *f_gy_prev, *f_gy_now, *f_gu;   /* regressor filter 1/(p* q): nf x nf, nf, nf, nf */
-    float *q_phi, *q_gy_prev, *q_gy_now, *q_gu;   /* control-law filter 1/q: n x n, n, n, n */
-    float *m_phi, *m_g;                           /* reference model: nm x nm, nm */
-    float *q_coef, *theta0;                       /* n + 1, npar */
-    float *w_y, *w_u, *xq_y, *xq_u, *m, *phi;
-    float *tc_hi, *tc_lo, *tc_inc;                /* packed [T row-major, C], npar^2 + npar each */
-    float *t_used, *c_used;                       /* held T (npar x npar) and C (npar) */
-    float *theta, *uh;                            /* neuron outputs V = theta and inputs U */
-    float *chol, *tmp, *ystage, *theta_prev, *u_est_prev, *tmp_f;
-"""
-CFX_STATE = """
-    double u, u_raw, x, y_model, track_err, u_min, u_max, u_scale, x_scale, ym_scale, q_big;
-    double q_xbig[3], q_hi_f[3], q_lo_f[3];                 /* quantizers of y, v, u */
-    int64_t tick, input_rejects, output_rejects, gp_bound_hits, sat_freezes, adapt_ticks;
-    int64_t ovf_total;      /* sum of ovf[0..CFX_NSIG), refreshed at the end of every step (telemetry) */
-    int64_t hi_w, lo_w, u_lo, u_hi, gp_min, gp_sign, hl_raw, hl_frac;
-    int64_t q_hi[3], q_frac[3], q_hi_exact[3];
-    int32_t sat, faults, first, abi, n, nf, npar, nm, tc_hold, sat_freeze, gp_bound_on, substeps;
-    int64_t off[CFX_NOFF], koff[CFX_NK], kanyl[CFX_NK];     /* regions and kernels in B */
-    int64_t *B;             /* the int64 buffer */
-    int64_t *ovf;           /* OverflowCounters.counts (CFX_NSIG) */
-    double *theta;          /* float view of theta for telemetry (npar) */
-    const double *theta_scale;
-"""
-VEH_STATE = """
-    /* pulled parameters (written by Python's _pull_params) */
-    double ts, kx, ky, kpsi, kz, r0, u_cmd_min, u_cmd_max, r_cmd_max, zdot_cmd_max;
-    double surf_max, rpm_min, rpm_max, spd_unit, adp_min_speed;
-    double sns_speed, sns_rate, sns_pos, sns_zmin, sns_zmax, sns_tilt, sns_zdot;
-    double sns_acc, sns_angacc, sns_vel_tol, sns_rate_tol, sns_pos_tol, sns_att_tol;   /* per-tick bounds */
-    double mission_t, z_prev, y_crs, y_dep, y_spd;     /* scalar state */
-    /* integer parameters and state (booleans 0/1) */
-    int64_t zdot_mode, wd_stale, wd_recov, wd_resume, param_version, rebuild_pending;
-    int64_t mode, armed, faults_active, faults_latched, tick, mission_ticks, mission_clock, mission_index;
-    int64_t failsafe_from_mission, bad_ticks, good_ticks, input_rejects, stale_ticks, watchdog_trips;
-    /* have_z, z_age: a last accepted frame (sens) exists, ticks since it (the plausibility reference) */
-    int64_t overflow_count, adapting, have_z, z_age, n_seg, mission_kind, abi;
-    /* arrays in the image's dtype: seg (n x VEH_SEG_COLS row-major), sens, ref (7), err (4), cmd (3), out */
-    void *seg, *sens, *ref, *err, *cmd, *out;
-    double *telemetry, *sns_lim, *sens_in, *act;       /* float64: telemetry, |sensor| limits, input, output */
-    void *crs, *dep, *spd;                             /* channel states (cf32_state* or cfx_state*) */
-"""
+# the struct members in order: (C type, names, comment); a string is a comment line, "T *" a pointer type
+CF32_STATE = (
+    "outputs and per-tick scalars (doubles: the Python code keeps them as Python floats)",
+    ("double", "u u_raw x y_model track_err y_prev v_prev"),
+    ("double", "u_min u_max gp_min_abs gp_sign", "limits and g_p bound"),
+    ("int64_t", "tick input_rejects output_rejects gp_bound_hits sat_freezes adapt_ticks"),
+    ("int32_t", "sat faults first abi"),
+    ("int32_t", "n nf npar nm tc_hold sat_freeze gp_bound_on substeps", "dimensions and switches"),
+    ("float", "pstar0 tc_decay tc_gain decay_hi decay_lo h lam pad0", "float32 scalar constants"),
+    "constants (filled by the loader from the image), then the signals; in cf32_layout's order",
+    ("float *", "f_phi f_gy_prev f_gy_now f_gu", "regressor filter 1/(p* q): nf x nf, nf, nf, nf"),
+    ("float *", "q_phi q_gy_prev q_gy_now q_gu", "control-law filter 1/q: n x n, n, n, n"),
+    ("float *", "m_phi m_g", "reference model: nm x nm, nm"),
+    ("float *", "q_coef theta0", "n + 1, npar"),
+    ("float *", "w_y w_u xq_y xq_u m phi"),
+    ("float *", "tc_hi tc_lo tc_inc", "packed [T row-major, C], npar^2 + npar each"),
+    ("float *", "t_used c_used", "held T (npar x npar) and C (npar)"),
+    ("float *", "theta uh", "neuron outputs V = theta and inputs U"),
+    ("float *", "chol tmp ystage theta_prev u_est_prev tmp_f"),
+)
+CFX_STATE = (
+    ("double", "u u_raw x y_model track_err u_min u_max u_scale x_scale ym_scale q_big"),
+    ("double", "q_xbig[3] q_hi_f[3] q_lo_f[3]", "quantizers of y, v, u"),
+    ("int64_t", "tick input_rejects output_rejects gp_bound_hits sat_freezes adapt_ticks"),
+    ("int64_t", "ovf_total", "sum of ovf[], refreshed every step (telemetry)"),
+    ("int64_t", "hi_w lo_w u_lo u_hi gp_min gp_sign hl_raw hl_frac"),
+    ("int64_t", "q_hi[3] q_frac[3] q_hi_exact[3]"),
+    ("int32_t", "sat faults first abi n nf npar nm tc_hold sat_freeze gp_bound_on substeps"),
+    ("int64_t", "off[CFX_NOFF] koff[CFX_NK] kanyl[CFX_NK]", "regions and kernels in B"),
+    ("int64_t *", "B", "the int64 buffer"),
+    ("int64_t *", "ovf", "OverflowCounters.counts (CFX_NSIG)"),
+    ("double *", "theta", "float view of theta for telemetry (npar)"),
+    ("const double *", "theta_scale"),
+)
+VEH_STATE = (
+    "pulled parameters (written by Python's _pull_params)",
+    ("double", "ts kx ky kpsi kz r0 u_cmd_min u_cmd_max r_cmd_max zdot_cmd_max"),
+    ("double", "surf_max rpm_min rpm_max spd_unit adp_min_speed"),
+    ("double", "sns_speed sns_rate sns_pos sns_zmin sns_zmax sns_tilt sns_zdot"),
+    ("double", "sns_acc sns_angacc sns_vel_tol sns_rate_tol sns_pos_tol sns_att_tol", "per-tick bounds"),
+    ("double", "mission_t z_prev y_crs y_dep y_spd", "scalar state"),
+    "integer parameters and state (booleans 0/1)",
+    ("int64_t", "zdot_mode wd_stale wd_recov wd_resume param_version rebuild_pending"),
+    ("int64_t", "mode armed faults_active faults_latched tick mission_ticks mission_clock mission_index"),
+    ("int64_t", "failsafe_from_mission bad_ticks good_ticks input_rejects stale_ticks watchdog_trips"),
+    "have_z, z_age: a last accepted frame (sens) exists, ticks since it (the plausibility reference)",
+    ("int64_t", "overflow_count adapting have_z z_age n_seg mission_kind abi"),
+    "arrays in the image's dtype: seg (n x VEH_SEG_COLS row-major), sens, ref (7), err (4), cmd (3), out",
+    ("void *", "seg sens ref err cmd out"),
+    ("double *", "telemetry sns_lim sens_in act", "float64: telemetry, |sensor| limits, in, out"),
+    ("void *", "crs dep spd", "channel states (cf32_state* or cfx_state*)"),
+)
 
 _CTYPES = {"double": ctypes.c_double, "int64_t": ctypes.c_int64, "int32_t": ctypes.c_int32, "float": ctypes.c_float}
 _COUNTS = {"CFX_NOFF": len(FX_OFF), "CFX_NK": len(FX_KERNELS)}
 
 
-def _fields(members: str) -> list:
-    """ctypes ``_fields_`` of C member declarations (pointers as ``p_<name>`` addresses)."""
+def _fields(table) -> list:
+    """ctypes ``_fields_`` of a member table (pointers as ``p_<name>`` addresses; strings are comments)."""
     out = []
-    for decl in re.sub(r"/\*.*?\*/", "", members).split(";")[:-1]:
-        ctype, names = re.fullmatch(r"\s*(?:const )?(\w+)\s+(.+)", decl, re.S).groups()
-        for name in (n.strip() for n in names.split(",")):
-            m = re.fullmatch(r"(\*?)(\w+)(?:\[(\w+)\])?", name)
-            if m[1]:
-                out.append(("p_" + m[2], ctypes.c_void_p))
-            else:
-                n = m[3] and (_COUNTS[m[3]] if m[3] in _COUNTS else int(m[3]))
-                out.append((m[2], _CTYPES[ctype] * n if n else _CTYPES[ctype]))
+    for ctype, names, *_ in (row for row in table if not isinstance(row, str)):
+        base = None if ctype.endswith("*") else ctype
+        for name in names.split():
+            m = re.fullmatch(r"(\w+)(?:\[(\w+)\])?", name)
+            n = m[2] and (_COUNTS[m[2]] if m[2] in _COUNTS else int(m[2]))
+            out.append(("p_" + m[1], ctypes.c_void_p) if base is None
+                       else (m[1], _CTYPES[base] * n if n else _CTYPES[base]))
     return out
+
+
+def _struct(name: str, table) -> str:
+    """The C typedef of a member table (one declaration a row, its comment behind it)."""
+    lines = []
+    for row in table:
+        if isinstance(row, str):
+            lines.append(f"    /* {row} */")
+            continue
+        ctype, names, *comment = row
+        star = "*" if ctype.endswith("*") else ""
+        decl = f"    {ctype.rstrip(' *')} " + ", ".join(star + n for n in names.split()) + ";"
+        lines.append(decl + (f"{' ' * max(1, 60 - len(decl))}/* {comment[0]} */" if comment else ""))
+    return "typedef struct {\n" + "\n".join(lines) + f"\n}} {name};"
 
 
 class F32ChannelState(ctypes.Structure):
@@ -185,13 +197,13 @@ def header_text() -> str:
 {_enum("c-fx32 buffer regions (c_layout.FX_OFF)", _c_names("CFX_", FX_OFF), count="CFX_NOFF")}
 {_enum("c-fx32 kernels (c_layout.FX_KERNELS)", _c_names("CFX_K_", FX_KERNELS), count="CFX_NK")}
 /* c-f32 channel state (channel_f32.h); its arrays point into one float buffer (cf32_layout) */
-typedef struct {{{CF32_STATE}}} cf32_state;
+{_struct("cf32_state", CF32_STATE)}
 
 /* c-fx32 channel state (channel_fx.h); every array lives in B at the offsets off[] and koff[] */
-typedef struct {{{CFX_STATE}}} cfx_state;
+{_struct("cfx_state", CFX_STATE)}
 
 /* vehicle state (vehicle.h) */
-typedef struct {{{VEH_STATE}}} veh_state;
+{_struct("veh_state", VEH_STATE)}
 
 #endif
 """
