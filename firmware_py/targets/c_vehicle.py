@@ -21,11 +21,10 @@ __all__ = ["VehicleCState", "NativeVehicleState", "step_vehicle", "vehicle_helpe
 #: the VehicleState attributes that are booleans in the Python shell
 _VEH_BOOL = ("wd_resume", "rebuild_pending", "armed", "mission_clock", "failsafe_from_mission", "adapting", "have_z")
 #: arrays the C step reads or writes: attribute -> (pointer field, dtype: None = the image's)
-_VEH_ARRAYS = {"seg": ("p_seg", None), "sens": ("p_sens", None), "ref": ("p_ref", None), "err": ("p_err", None),
-               "cmd": ("p_cmd", None), "out": ("p_out", None), "telemetry": ("p_telemetry", np.float64),
-               "sns_lim": ("p_sns_lim", np.float64), "_sin": ("p_sens_in", np.float64),
-               "_act": ("p_act", np.float64)}
-_VEH_CHANNELS = {"crs": "p_crs", "dep": "p_dep", "spd": "p_spd"}
+_VEH_ARRAYS = {**{k: ("p_" + k, None) for k in ("seg", "sens", "ref", "err", "cmd", "out")},
+               **{k: ("p_" + k, np.float64) for k in ("telemetry", "sns_lim")},
+               "_sin": ("p_sens_in", np.float64), "_act": ("p_act", np.float64)}
+_VEH_CHANNELS = {k: "p_" + k for k in ("crs", "dep", "spd")}
 #: C entry point per (channel build, array dtype): c_build.VEHICLE_STEPS
 _VEH_STEPS = dict(zip((("c-f32", np.float32), ("c-f32", np.float64), ("c-fx32", np.float64)),
                       c_build.VEHICLE_STEPS))
