@@ -56,11 +56,7 @@ void cf32_reset(cf32_state *s)
     s->track_err = 0.0;
     s->sat = 0;
     s->faults = 0;
-    s->input_rejects = 0;
-    s->output_rejects = 0;
-    s->gp_bound_hits = 0;
-    s->sat_freezes = 0;
-    s->adapt_ticks = 0;
+    s->input_rejects = s->output_rejects = s->gp_bound_hits = s->sat_freezes = s->adapt_ticks = 0;
 }
 
 /* float dot product, left to right, one rounding per product and per sum (numpy's float32 result) */
@@ -211,7 +207,7 @@ static int gp_bound(cf32_state *s)
 double cf32_step(cf32_state *s, double y, double v, int adapt)
 {
     if (!(isfinite(y) && isfinite(v))) {
-        s->faults |= CF32_FAULT_INPUT;
+        s->faults |= DAC_FAULT_INPUT;
         s->input_rejects += 1;
         return s->u;
     }
@@ -268,7 +264,7 @@ double cf32_step(cf32_state *s, double y, double v, int adapt)
     double u_raw = control(s, v);
     double uu;
     if (!isfinite(u_raw)) {
-        s->faults |= CF32_FAULT_OUTPUT;
+        s->faults |= DAC_FAULT_OUTPUT;
         s->output_rejects += 1;
         u_raw = u_prev;          /* telemetry keeps the value actually used */
     }

@@ -1,0 +1,215 @@
+"""The memory layout shared by the C step code (``firmware_py/c/``) and its ctypes mirrors, written once.
+
+From the Python tables (here: the three state structs' members and the c-fx32 buffer regions; in their own
+modules: sensor/actuator/telemetry order, Mode, Fault, the channel fault bits, the overflow signals) this
+module builds the ctypes mirrors and the text of :file:`firmware_py/c/layout.h` (:func:`header_text`), which
+the C sources include. Regenerate it with ``python -m firmware_py.targets.c_layout``; tests/test_c_layout.py
+fails when the committed file is stale and :mod:`.c_build` refuses to load a library built from it. A C
+pointer member ``name`` is the ctypes field ``p_name`` (an address): the attribute ``name`` is its numpy view.
+"""
+from __future__ import annotations
+
+import ctypes
+import pathlib
+import re
+
+from ..dac.channel import FAULT_INPUT, FAULT_OUTPUT
+from ..vehicle.firmware import ACTUATOR_FIELDS, SENSOR_FIELDS, TELEMETRY_FIELDS, Fault, Mode
+from ..vehicle.mission import KIND_WAYPOINTS
+from fixedpoint.kernels import GUARD_FRAC as _GUARD
+from .float_channel import SIGNALS
+
+__all__ = ["ABI_VERSION", "HEADER", "REGENERATE", "FX_OFF", "FX_KERNELS", "VEH_SEG_COLS", "F32ChannelState",
+           "FxChannelState", "VehicleCState", "header_text"]
+
+#: version stamped into every state struct (``abi``)
+ABI_VERSION = 1
+HEADER = pathlib.Path(__file__).resolve().parents[1] / "c" / "layout.h"
+REGENERATE = "python -m firmware_py.targets.c_layout"
+#: columns of a mission segment row (t0, x, y, z, psi, u, r, zdot: :mod:`firmware_py.guidance.reference`)
+VEH_SEG_COLS = 8
+#: c-fx32 buffer regions in order: constants, then the state [STATE0, STATE1) that reset zeroes
+FX_OFF = ("AY", "AU", "AQY", "AQU", "AM", "QC", "CONSTS", "THETA0", "FM", "FE", "FL", "FD", "FT", "FC", "FTH", "FB",
+          "FZ", "FYD", "STATE0", "ZY", "ZU", "ZQY", "ZQU", "ZM", "PHI", "XR", "GPHI", "GX", "TMAT", "CVEC", "TC_AUG",
+          "ZC", "THETA", "THETA_PREV", "UR", "YMR", "YPREV", "VPREV", "MI", "EI", "LI", "DI", "XI", "ACC", "STATE1")
+#: c-fx32 integer kernels (parameter blocks of the MatVec / Terms kernels of :mod:`.fixed`), in order
+FX_KERNELS = ("Y", "U", "QY", "QU", "M", "X", "CTL", "GPHI", "GX", "T", "C", "PV", "YM")
+
+# the struct members in order: (C type, names, comment); a string is a comment line, "T *" a pointer type
+CF32_STATE = (
+    "outputs and per-tick scalars (doubles: the Python code keeps them as Python floats)",
+    ("double", "u u_raw x y_model track_err y_prev v_prev"),
+    ("double", "u_min u_max gp_min_abs gp_sign", "limits and g_p bound"),
+    ("int64_t", "tick input_rejects output_rejects gp_bound_hits sat_freezes adapt_ticks"),
+    ("int32_t", "sat faults first abi"),
+    ("int32_t", "n nf npar nm tc_hold sat_freeze gp_bound_on substeps", "dimensions and switches"),
+    ("float", "pstar0 tc_decay tc_gain decay_hi decay_lo h lam pad0", "float32 scalar constants"),
+    "constants (filled by the loader from the image), then the signals; in cf32_layout's order",
+    ("float *", "f_phi f_gy_prev f_gy_now f_gu", "regressor filter 1/(p* q): nf x nf, nf, nf, nf"),
+    ("float *", "q_phi q_gy_prev q_gy_now q_gu", "control-law filter 1/q: n x n, n, n, n"),
+    ("float *", "m_phi m_g", "reference model: nm x nm, nm"),
+    ("float *", "q_coef theta0", "n + 1, npar"),
+    ("float *", "w_y w_u xq_y xq_u m phi"),
+    ("float *", "tc_hi tc_lo tc_inc", "packed [T row-major, C], npar^2 + npar each"),
+    ("float *", "t_used c_used", "held T (npar x npar) and C (npar)"),
+    ("float *", "theta uh", "neuron outputs V = theta and inputs U"),
+    ("float *", "chol tmp ystage theta_prev u_est_prev tmp_f"),
+)
+CFX_STATE = (
+    ("double", "u u_raw x y_model track_err u_min u_max u_scale x_scale ym_scale q_big"),
+    ("double", "q_xbig[3] q_hi_f[3] q_lo_f[3]", "quantizers of y, v, u"),
+    ("int64_t", "tick input_rejects output_rejects gp_bound_hits sat_freezes adapt_ticks"),
+    ("int64_t", "ovf_total", "sum of ovf[], refreshed every step (telemetry)"),
+    ("int64_t", "hi_w lo_w u_lo u_hi gp_min gp_sign hl_raw hl_frac"),
+    ("int64_t", "q_hi[3] q_frac[3] q_hi_exact[3]"),
+    ("int32_t", "sat faults first abi n nf npar nm tc_hold sat_freeze gp_bound_on substeps"),
+    ("int64_t", "off[CFX_NOFF] koff[CFX_NK] kanyl[CFX_NK]", "regions and kernels in B"),
+    ("int64_t *", "B", "the int64 buffer"),
+    ("int64_t *", "ovf", "OverflowCounters.counts (CFX_NSIG)"),
+    ("double *", "theta", "float view of theta for telemetry (npar)"),
+    ("const double *", "theta_scale"),
+)
+VEH_STATE = (
+    "pulled parameters (written by Python's _pull_params)",
+    ("double", "ts kx ky kpsi kz r0 u_cmd_min u_cmd_max r_cmd_max zdot_cmd_max"),
+    ("double", "surf_max rpm_min rpm_max spd_unit adp_min_speed"),
+    ("double", "sns_speed sns_rate sns_pos sns_zmin sns_zmax sns_tilt sns_zdot"),
+    ("double", "sns_acc sns_angacc sns_vel_tol sns_rate_tol sns_pos_tol sns_att_tol", "per-tick bounds"),
+    ("double", "mission_t z_prev y_crs y_dep y_spd", "scalar state"),
+    "integer parameters and state (booleans 0/1)",
+    ("int64_t", "zdot_mode wd_stale wd_recov wd_resume param_version rebuild_pending"),
+    ("int64_t", "mode armed faults_active faults_latched tick mission_ticks mission_clock mission_index"),
+    ("int64_t", "failsafe_from_mission bad_ticks good_ticks input_rejects stale_ticks watchdog_trips"),
+    "have_z, z_age: a last accepted frame (sens) exists, ticks since it (the plausibility reference)",
+    ("int64_t", "overflow_count adapting have_z z_age n_seg mission_kind abi"),
+    "arrays in the image's dtype: seg (n x VEH_SEG_COLS row-major), sens, ref (7), err (4), cmd (3), out",
+    ("void *", "seg sens ref err cmd out"),
+    ("double *", "telemetry sns_lim sens_in act", "float64: telemetry, |sensor| limits, in, out"),
+    ("void *", "crs dep spd", "channel states (cf32_state* or cfx_state*)"),
+)
+
+_CTYPES = {"double": ctypes.c_double, "int64_t": ctypes.c_int64, "int32_t": ctypes.c_int32, "float": ctypes.c_float}
+_COUNTS = {"CFX_NOFF": len(FX_OFF), "CFX_NK": len(FX_KERNELS)}
+
+
+def _fields(table) -> list:
+    """ctypes ``_fields_`` of a member table (pointers as ``p_<name>`` addresses; strings are comments)."""
+    out = []
+    for ctype, names, *_ in (row for row in table if not isinstance(row, str)):
+        base = None if ctype.endswith("*") else ctype
+        for name in names.split():
+            m = re.fullmatch(r"(\w+)(?:\[(\w+)\])?", name)
+            n = m[2] and (_COUNTS[m[2]] if m[2] in _COUNTS else int(m[2]))
+            out.append(("p_" + m[1], ctypes.c_void_p) if base is None
+                       else (m[1], _CTYPES[base] * n if n else _CTYPES[base]))
+    return out
+
+
+def _struct(name: str, table) -> str:
+    """The C typedef of a member table (one declaration a row, its comment behind it)."""
+    lines = []
+    for row in table:
+        if isinstance(row, str):
+            lines.append(f"    /* {row} */")
+            continue
+        ctype, names, *comment = row
+        star = "*" if ctype.endswith("*") else ""
+        decl = f"    {ctype.rstrip(' *')} " + ", ".join(star + n for n in names.split()) + ";"
+        lines.append(decl + (f"{' ' * max(1, 60 - len(decl))}/* {comment[0]} */" if comment else ""))
+    return "typedef struct {\n" + "\n".join(lines) + f"\n}} {name};"
+
+
+class F32ChannelState(ctypes.Structure):
+    """``cf32_state``; :func:`.c_channel.init_f32` adds ``theta`` (float32 view), ``overflow``, ``image``,
+    ``target``, ``buf`` (the float buffer the arrays live in) and ``arrays`` ({name: float32 view})."""
+
+    _fields_ = _fields(CF32_STATE)
+
+
+class FxChannelState(ctypes.Structure):
+    """``cfx_state``; :func:`.c_channel.init_fx32` adds ``theta`` (float64 view), ``overflow`` (counts written
+    by C), ``image``, ``target``, ``buf`` (the int64 buffer) and ``raw`` ({name: int64 view}: 'zy', 'zu',
+    'zqy', 'zqu', 'zm', 'phi', 't_mat', 'c_vec', 'tc_aug', 'theta_raw', ...)."""
+
+    _fields_ = _fields(CFX_STATE)
+
+
+class VehicleCState(ctypes.Structure):
+    """``veh_state`` (every scalar member 8 bytes: no padding)."""
+
+    _fields_ = _fields(VEH_STATE)
+
+
+def _enum(comment: str, names, values=None, count: str | None = None) -> str:
+    items = [f"{n} = {i if values is None else values[i]}" for i, n in enumerate(names)]
+    items += [f"{count} = {len(names)}"] if count else []
+    lines, cur = [], "   "
+    for item in items:                    # wrapped at 116 columns
+        if len(cur) + len(item) > 114:
+            lines.append(cur)
+            cur = "   "
+        cur += f" {item},"
+    return f"/* {comment} */\nenum {{\n" + "\n".join(lines + [cur[:-1]]) + "\n};\n"
+
+
+def _c_names(prefix: str, names) -> list[str]:
+    return [prefix + re.sub(r"\W", "_", n).upper() for n in names]
+
+
+def header_text() -> str:
+    """The text of :file:`firmware_py/c/layout.h` for the current Python tables."""
+    i = {n: k for k, n in enumerate(TELEMETRY_FIELDS)}
+    stride = i["dep_h1"] - i["crs_h1"]
+    if any(i["dep" + n[3:]] - i[n] != stride or i["spd" + n[3:]] - i[n] != 2 * stride
+           for n in TELEMETRY_FIELDS if n.startswith("crs_")):
+        raise ValueError("the channels' telemetry blocks differ: vehicle.c indexes them with one stride")
+    # "m" (reference-model state) and "M" (implicit-solve matrix) differ in case only: the lower one gets a "_"
+    sig = [n + ("_" if s != s.upper() and [t.upper() for t in SIGNALS].count(s.upper()) > 1 else "")
+           for n, s in zip(_c_names("CFX_SIG_", SIGNALS), SIGNALS)]
+    faults = [f for f in Fault if int(f)]
+    return f"""\
+/* layout.h: GENERATED by `{REGENERATE}` from the Python tables of
+ * firmware_py/targets/c_layout.py and the modules it reads. DO NOT EDIT: change the tables and regenerate
+ * (tests/test_c_layout.py checks that this file is current).
+ * The ctypes mirrors F32ChannelState, FxChannelState and VehicleCState are built from the same tables. */
+#ifndef HOPFIELD_AUV_LAYOUT_H
+#define HOPFIELD_AUV_LAYOUT_H
+
+#include <stdint.h>
+
+#define HA_ABI_VERSION {ABI_VERSION}
+#define DAC_FAULT_INPUT {FAULT_INPUT}       /* channel fault bits (firmware_py.dac.channel) */
+#define DAC_FAULT_OUTPUT {FAULT_OUTPUT}
+#define VEH_KIND_WAYPOINTS {KIND_WAYPOINTS}    /* firmware_py.vehicle.mission */
+#define VEH_SEG_COLS {VEH_SEG_COLS}          /* mission segment row: t0 x y z psi u r zdot */
+#define VEH_T_CH_STRIDE {stride}       /* telemetry: crs_*, dep_*, spd_* blocks, one after the other */
+#define CFX_GUARD {_GUARD}            /* accumulator fraction bits below the output LSB (implicit solve) */
+
+{_enum("vehicle modes (firmware_py.vehicle.firmware.Mode)", _c_names("VEH_", [m.name for m in Mode]),
+       [int(m) for m in Mode])}
+{_enum("fault bits (firmware_py.vehicle.firmware.Fault)", _c_names("VEH_F_", [f.name for f in faults]),
+       [int(f) for f in faults])}
+{_enum("sensor vector (SENSOR_FIELDS)", _c_names("VEH_S_", SENSOR_FIELDS), count="VEH_N_SENS")}
+{_enum("actuator vector (ACTUATOR_FIELDS)", _c_names("VEH_A_", ACTUATOR_FIELDS), count="VEH_N_ACT")}
+{_enum("telemetry vector (TELEMETRY_FIELDS)", _c_names("VEH_T_", TELEMETRY_FIELDS), count="VEH_N_TELEM")}
+{_enum("c-fx32 overflow counter of each signal (firmware_py.targets.float_channel.SIGNALS)", sig,
+       count="CFX_NSIG")}
+{_enum("c-fx32 buffer regions (c_layout.FX_OFF)", _c_names("CFX_", FX_OFF), count="CFX_NOFF")}
+{_enum("c-fx32 kernels (c_layout.FX_KERNELS)", _c_names("CFX_K_", FX_KERNELS), count="CFX_NK")}
+/* c-f32 channel state (channel_f32.h); its arrays point into one float buffer (cf32_layout) */
+{_struct("cf32_state", CF32_STATE)}
+
+/* c-fx32 channel state (channel_fx.h); every array lives in B at the offsets off[] and koff[] */
+{_struct("cfx_state", CFX_STATE)}
+
+/* vehicle state (vehicle.h) */
+{_struct("veh_state", VEH_STATE)}
+
+#endif
+"""
+
+
+if __name__ == "__main__":
+    if not HEADER.exists() or HEADER.read_text() != header_text():
+        HEADER.write_text(header_text())
+        print(f"{HEADER}: written")
