@@ -17,6 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from firmware_py import vehicle
+from firmware_py.design import rebuild
 from firmware_py.params import PARAMS, ParamTable
 from firmware_py.vehicle.mission import DEFAULT_LIMITS, MissionError, MissionLimits, MissionStore
 from hil_bridge.mavlink import items as mi
@@ -446,14 +447,14 @@ def test_rebuild_parameters_rate_limited(bench, monkeypatch):
     REBUILD_MIN_INTERVAL_S (main rebuilt on every set: ~20-45 ms each), the last value wins."""
     b = bench
     rebuilds = []
-    apply_params = vehicle.apply_params
+    apply_params = rebuild.apply_params
 
     def counted(*a, **kw):                            # counts the rebuilds independently of the endpoint
         ok, why = apply_params(*a, **kw)
         rebuilds.append(why.startswith("rebuilt"))
         return ok, why
 
-    monkeypatch.setattr(vehicle, "apply_params", counted)
+    monkeypatch.setattr(rebuild, "apply_params", counted)
     for k in range(50):
         lam = 2.0 + k
         got = exchange(b, lambda: b.gcs.mav.param_set_send(1, 1, b"CRS_LAMBDA", lam, 9),
@@ -574,7 +575,7 @@ def test_fuzz_every_message_type(fuzz_bench, start, msgs):
     # a known starting state each example
     vehicle.command(b.fw, "reset")
     b.params.reset_defaults()
-    vehicle.apply_params(b.fw, b.params)
+    rebuild.apply_params(b.fw, b.params)
     b.ep._rebuild_ok_s = -math.inf
     b.ep._plist_next, b.ep._plist_again, b.ep._plist_started_s = None, False, -math.inf
     b.ep._up = None

@@ -16,6 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as hs
 
 from firmware_py import vehicle
+from firmware_py.design import rebuild
 from firmware_py.design.vehicle_image import build_channel_image as _build_channel_image
 from firmware_py.targets import native
 from firmware_py.vehicle import Fault, Mode
@@ -165,7 +166,7 @@ def test_scripted_modes_and_faults(images, target):
         elif k == 80:
             param("PF_KX", 1.0)
         elif k == 85:
-            assert _both(c, p, vehicle.apply_params) == (True, "")     # nothing to rebuild: channels re-bound
+            assert _both(c, p, rebuild.apply_params) == (True, "")     # nothing to rebuild: channels re-bound
         elif k == 90:
             param("DEP_ZDOT_MODE", 0)
         elif k == 110:
@@ -173,7 +174,7 @@ def test_scripted_modes_and_faults(images, target):
         elif k == 120:
             param("ACT_SURF_MAX", 0.3)         # a rebuild parameter: rebuild_pending, the new guard limit now
         elif k == 125:
-            ok, why = _both(c, p, vehicle.apply_params)
+            ok, why = _both(c, p, rebuild.apply_params)
             if target == "c-f32":
                 # a c-f32 rebuild (the f32 design, then its c-f32 image): new channel states for course and depth,
                 # pointers re-bound; the same as the independent construction below

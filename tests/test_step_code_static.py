@@ -24,7 +24,8 @@ STEP_CODE = {
                                       "_r"],
     "firmware_py/targets/_fxkern.py": ["Terms.__call__", "MatVec.__call__", "_Final.run"],
     "firmware_py/targets/native.py": ["step_f32", "step_fx32", "step_vehicle"],
-    "firmware_py/vehicle/firmware.py": ["step", "_check_sensors", "_track", "_safe_outputs", "_telemetry"],
+    "firmware_py/vehicle/control.py": ["step", "_check_sensors", "_track", "_safe_outputs", "_telemetry"],
+    "firmware_py/vehicle/firmware.py": ["step"],
     "firmware_py/guidance/path_follower.py": ["wrap_pi", "error_posture", "commands"],
     "firmware_py/guidance/reference.py": ["reference_at", "_arc"],
 }

@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from firmware_py import vehicle as V
+from firmware_py.design.rebuild import apply_params
 from firmware_py.design.vehicle_image import THESIS_MODELS, build_vehicle_image
 from firmware_py.params import NAME_MAX, PARAMS, ParamTable
 
@@ -83,7 +84,7 @@ def test_gain_change_is_picked_up_next_tick_and_rebuild_params_wait_for_apply():
     V.step(fw, _good(), True, out)
     assert fw.rebuild_pending
     assert fw.ch_images["course"].spec.ref_bw_rad_s == 0.2
-    ok, why = V.apply_params(fw)
+    ok, why = apply_params(fw)
     assert ok and "course" in why and "depth" not in why
     assert fw.ch_images["course"].spec.ref_bw_rad_s == 0.3 and not fw.rebuild_pending
     assert fw.ch_images["course"].pstar0 == pytest.approx(0.3)
@@ -307,4 +308,4 @@ def test_property_sensor_check_matches_the_written_rules(edits):
         if i == 8 and k == -1.0:
             vals[i] = p.get("SNS_DEPTH_MIN") - 1e-9
     s = np.array(vals, dtype=float)
-    assert V.firmware._check_sensors(fw, s) == _sensor_fault_oracle(p, vals)
+    assert V.control._check_sensors(fw, s) == _sensor_fault_oracle(p, vals)

@@ -531,7 +531,7 @@ def _channel_property(name, field):
 
 
 def _vehicle_base():
-    from ..vehicle.firmware import VehicleState
+    from ..vehicle.control import VehicleState
     return VehicleState
 
 
@@ -553,7 +553,7 @@ class NativeVehicleState(_vehicle_base()):
         if (target, dt) not in _VEH_STEPS:
             raise ValueError(f"the C vehicle shell runs c-f32 images (float32 or float64 arrays) and c-fx32 images "
                              f"(float64 arrays), not {target!r} with {np.dtype(image.dtype)}")
-        from ..vehicle.firmware import TELEMETRY_FIELDS, SENSOR_FIELDS, ACTUATOR_FIELDS
+        from ..vehicle.layout import TELEMETRY_FIELDS, SENSOR_FIELDS, ACTUATOR_FIELDS
         if (len(TELEMETRY_FIELDS), len(SENSOR_FIELDS), len(ACTUATOR_FIELDS)) != (66, 14, 5):
             raise ValueError("the telemetry/sensor/actuator layout changed: update vehicle.c")
         lib = _lib()
@@ -577,7 +577,7 @@ for _n in _VEH_D + _VEH_I:
 
 
 def _mode_property():
-    from ..vehicle.firmware import Mode
+    from ..vehicle.layout import Mode
     modes = tuple(Mode)
 
     def fget(self):

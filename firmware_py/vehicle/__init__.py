@@ -1,11 +1,14 @@
-"""Vehicle firmware: modes and watchdog, path follower, three DAC channels, mission store, telemetry."""
-from .firmware import (ACTUATOR_FIELDS, COMMANDS, SENSOR_FIELDS, TELEMETRY_FIELDS, TELEMETRY_INDEX,
-                       TELEMETRY_UNITS, Fault, Mode, VehicleState, apply_mission, apply_params, command, init,
-                       reset, step)
+"""Vehicle firmware: the layout tables (:mod:`.layout`), the pure control step (:mod:`.control`: watchdog,
+modes, path follower, three DAC channels, telemetry), the application layer (:mod:`.firmware`: parameter
+pick-up, commands, rebuild requests, mission upload), the mission store (:mod:`.mission`) and the task table
+(:mod:`.tasks`). Channel images are rebuilt outside the vehicle (:mod:`firmware_py.design.rebuild`)."""
+from .firmware import (COMMANDS, VehicleState, apply_mission, command, init, install_channel_images, pull_params,
+                       rebuild_request, reset, step)
+from .layout import ACTUATOR_FIELDS, SENSOR_FIELDS, TELEMETRY_FIELDS, TELEMETRY_INDEX, TELEMETRY_UNITS, Fault, Mode
 from .mission import (MissionError, MissionStore, ScheduleRow, Waypoint, thesis_schedule, thesis_waypoints,
                       validate_schedule, validate_waypoints)
 
-__all__ = ["Mode", "Fault", "VehicleState", "init", "reset", "step", "command", "apply_params", "apply_mission",
-           "TELEMETRY_FIELDS", "TELEMETRY_UNITS", "TELEMETRY_INDEX", "SENSOR_FIELDS", "ACTUATOR_FIELDS",
-           "COMMANDS", "MissionError", "MissionStore", "ScheduleRow", "Waypoint", "thesis_schedule",
-           "thesis_waypoints", "validate_schedule", "validate_waypoints"]
+__all__ = ["Mode", "Fault", "VehicleState", "init", "reset", "step", "command", "pull_params", "rebuild_request",
+           "install_channel_images", "apply_mission", "TELEMETRY_FIELDS", "TELEMETRY_UNITS", "TELEMETRY_INDEX",
+           "SENSOR_FIELDS", "ACTUATOR_FIELDS", "COMMANDS", "MissionError", "MissionStore", "ScheduleRow", "Waypoint",
+           "thesis_schedule", "thesis_waypoints", "validate_schedule", "validate_waypoints"]

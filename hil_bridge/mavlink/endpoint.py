@@ -54,7 +54,7 @@ shortest decimal that rounds to it (so 0.63 sets 0.63, not 0.6299999952), and a 
 float32 as a range limit is that limit. Refused (unknown, out of range, not whole for ticks/bool/enum):
 value unchanged, PARAM_VALUE with the current value echoed (known name) and STATUSTEXT WARNING with the
 table's reason; unknown name / index past the end on a read: STATUSTEXT only. Accepted sets are applied by
-:func:`firmware_py.vehicle.apply_params` at the end of the same :meth:`VehicleEndpoint.poll`, i.e. before
+:func:`firmware_py.design.rebuild.apply_params` at the end of the same :meth:`VehicleEndpoint.poll`, i.e. before
 the next tick (a channel whose image constants changed is rebuilt; a design error reverts the value), except
 that channel rebuilds happen at most once per :data:`REBUILD_MIN_INTERVAL_S` (see Robustness).
 MAV_CMD_PREFLIGHT_STORAGE param1 = 1 writes ``param_file`` (JSON, :meth:`ParamTable.save`), 0 reads it,
@@ -114,6 +114,7 @@ os.environ.setdefault("MAVLINK20", "1")
 import numpy as np  # noqa: E402
 
 from firmware_py import vehicle  # noqa: E402
+from firmware_py.design import rebuild  # noqa: E402
 from firmware_py.vehicle import TELEMETRY_INDEX as TI  # noqa: E402
 from firmware_py.vehicle.mission import KIND_SCHEDULE, KIND_WAYPOINTS, MAX_ITEMS, MissionLimits  # noqa: E402
 
@@ -752,7 +753,7 @@ class VehicleEndpoint:
         self._apply_params()
 
     def _apply_params(self):
-        ok, why = vehicle.apply_params(self.fw, self.params)
+        ok, why = rebuild.apply_params(self.fw, self.params)
         olds = self._pending_old
         self._pending_old = {}
         if why.startswith("rebuilt") or not ok:
@@ -762,7 +763,7 @@ class VehicleEndpoint:
             for name, old in olds.items():
                 self.params.set(name, old)
                 self._send_param(self.params.index(name))
-            vehicle.apply_params(self.fw, self.params)
+            rebuild.apply_params(self.fw, self.params)
             self.statustext(SEV_ERROR, f"param change reverted: {why}")
         elif why:
             self.statustext(SEV_INFO, f"params applied: {why}")

@@ -1,0 +1,45 @@
+"""Between-ticks channel rebuild: answers the vehicle application layer's rebuild request with new images.
+
+The vehicle (:mod:`firmware_py.vehicle.firmware`) never designs images: a changed rebuild parameter raises
+``rebuild_pending`` and :func:`~firmware_py.vehicle.firmware.rebuild_request` names the changed parameters.
+:func:`apply_params` (called by the node, the runner or the MAVLink endpoint between ticks) maps them to the
+channels whose images hold them, designs those images for the live parameters and hands them in.
+"""
+from __future__ import annotations
+
+from ..vehicle.firmware import install_channel_images, rebuild_request
+from .vehicle_image import CHANNEL_PREFIX, build_channel_image
+
+__all__ = ["channels_to_rebuild", "apply_params"]
+
+#: parameters outside a channel's prefix that channel images hold (actuator limits, adaptation options)
+_SHARED = {"ACT_SURF_MAX": ("course", "depth"), "ACT_RPM_MIN": ("surge",), "ACT_RPM_MAX": ("surge",),
+           "ADP_SAT_FREEZE": ("course", "depth", "surge"), "ADP_INTEGRATOR": ("course", "depth", "surge"),
+           "ADP_SUBSTEPS": ("course", "depth", "surge")}
+
+
+def channels_to_rebuild(changed) -> set:
+    """The channels whose images hold one of the ``changed`` rebuild parameters (names)."""
+    out = set()
+    for name in changed:
+        if name in _SHARED:
+            out.update(_SHARED[name])
+        else:
+            out.update(ch for ch, pre in CHANNEL_PREFIX.items() if name.startswith(pre + "_"))
+    return out
+
+
+def apply_params(state, params=None) -> tuple:
+    """Between ticks: pick up parameter changes; rebuild channel images whose constants changed.
+
+    A rebuilt channel gets a fresh filter state with theta0 of the new image (its initial model is
+    unchanged). Returns (ok, reason); on a design error nothing changes.
+    """
+    rebuild = channels_to_rebuild(rebuild_request(state, params))
+    try:
+        new = {ch: build_channel_image(state.params, ch, state.models[ch], state.ts, state.image.target)
+               for ch in rebuild}
+    except ValueError as exc:
+        return False, str(exc)
+    install_channel_images(state, new)
+    return True, ("rebuilt " + ", ".join(sorted(rebuild))) if rebuild else ""
