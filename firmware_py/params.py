@@ -3,7 +3,7 @@
 Each :class:`ParamDef` has a name of at most 16 characters (the MAVLink ``param_id`` length), a unit, an
 inclusive range, a default, a description and ``rebuild``: True when a DAC channel image holds a constant
 that depends on the value (reference/observer bandwidth, alpha, lambda, beta, actuator limits), so a
-change must rebuild that image between ticks (``firmware_py.vehicle.apply_params``). Other parameters
+change must rebuild that image between ticks (``firmware_py.design.rebuild.apply_params``). Other parameters
 (path-follower gains, watchdog ticks, thresholds) are read by the step code directly from
 ``ParamTable.values`` the next tick after the table's ``version`` changed.
 

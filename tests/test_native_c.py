@@ -166,7 +166,7 @@ def test_vehicle_on_c_f32_runs_its_telemetry(vehicle_image):
     fw = vehicle.init(img)
     assert fw.chm is channel_module("c-f32")
     act = np.zeros(5)
-    sens = np.zeros(len(vehicle.firmware.SENSOR_FIELDS))
+    sens = np.zeros(len(vehicle.SENSOR_FIELDS))
     sens[0] = 3.0
     vehicle.command(fw, "arm")
     vehicle.command(fw, "mode", "MISSION")

@@ -309,3 +309,36 @@ def test_property_sensor_check_matches_the_written_rules(edits):
             vals[i] = p.get("SNS_DEPTH_MIN") - 1e-9
     s = np.array(vals, dtype=float)
     assert V.control._check_sensors(fw, s) == _sensor_fault_oracle(p, vals)
+
+
+# ---------------- rooms ----------------
+
+def _imports(path):
+    import ast
+    mods = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom):
+            mods.add("." * node.level + (node.module or ""))
+        elif isinstance(node, ast.Import):
+            mods.update(a.name for a in node.names)
+    return mods
+
+
+def test_vehicle_rooms_import_no_design_and_layout_is_a_leaf():
+    """The vehicle never designs images (rebuilds answer its requests from outside, design/rebuild.py), the
+    control step does not know the application layer or the C shell, and the layout imports nothing."""
+    import pathlib
+    room = pathlib.Path(V.__file__).parent
+    for f in room.glob("*.py"):
+        assert not any("design" in m for m in _imports(f)), f
+    for f in ("control.py", "layout.py", "mission.py"):
+        assert not any(m in (".firmware", "..targets.native") or "native" in m for m in _imports(room / f)), f
+    assert _imports(room / "layout.py") <= {"__future__", "enum"}
+
+
+def test_sensor_layout_is_the_plant_s():
+    # sim_plant may not import firmware_py (nor the reverse): the two sensor vectors are held equal here
+    from hil_bridge.can import codec
+    from sim_plant.sensors import SENSOR_FIELDS
+    assert V.SENSOR_FIELDS == SENSOR_FIELDS and codec.SENSOR_FIELDS is V.SENSOR_FIELDS
+    assert codec.ACTUATOR_FIELDS is V.ACTUATOR_FIELDS and codec.Mode is V.Mode

@@ -1,9 +1,8 @@
-"""Between-ticks channel rebuild: answers the vehicle application layer's rebuild request with new images.
+"""Between-ticks channel rebuild: the answer to the vehicle's rebuild request (the vehicle designs no image).
 
-The vehicle (:mod:`firmware_py.vehicle.firmware`) never designs images: a changed rebuild parameter raises
-``rebuild_pending`` and :func:`~firmware_py.vehicle.firmware.rebuild_request` names the changed parameters.
-:func:`apply_params` (called by the node, the runner or the MAVLink endpoint between ticks) maps them to the
-channels whose images hold them, designs those images for the live parameters and hands them in.
+:func:`apply_params` (the node, the runner or the MAVLink endpoint call it between ticks) maps the changed
+rebuild parameters (:func:`~firmware_py.vehicle.firmware.rebuild_request`) to the channels whose images hold
+them, designs those for the live parameters and hands them in.
 """
 from __future__ import annotations
 

@@ -183,25 +183,12 @@ def _check_sensors(st, s) -> int:
     z = float(s[8])
     # (count_nonzero: a fraction of a microsecond, where ndarray.all() costs 1-2 us on 14 elements)
     if not (np.count_nonzero(st.sns_ok) == _N_SENS and st.sns_zmin <= z <= st.sns_zmax):
-        # slow path: which fault (the first failing check, in this order)
+        # slow path: which fault. A non-finite value first; a finite frame failing the fast path is outside
+        # a limit (sns_lim holds exactly the static limits, the depth window is checked above)
         for i in range(14):
             if not math.isfinite(float(s[i])):
                 return _F_NONFINITE
-        sp, ra = st.sns_speed, st.sns_rate
-        for i in (0, 1, 2):
-            if abs(float(s[i])) > sp:
-                return _F_RANGE
-        for i in (3, 4, 5, 13):
-            if abs(float(s[i])) > ra:
-                return _F_RANGE
-        if abs(float(s[6])) > st.sns_pos or abs(float(s[7])) > st.sns_pos:
-            return _F_RANGE
-        if z < st.sns_zmin or z > st.sns_zmax:
-            return _F_RANGE
-        if abs(float(s[9])) > st.sns_tilt or abs(float(s[10])) > st.sns_tilt:
-            return _F_RANGE
-        if abs(float(s[11])) > 1e4 or abs(float(s[12])) > st.sns_zdot:
-            return _F_RANGE
+        return _F_RANGE
     if not st.have_z:
         return 0              # the first frame since boot/reset: accepted as the new reference
     # per-tick bounds against the last accepted frame st.sens, accepted n = z_age + 1 ticks ago

@@ -1,20 +1,11 @@
-"""Vehicle application layer: parameter pick-up, operator commands, mission upload, rebuild requests.
+"""Vehicle application layer (PX4-style, around the pure step of :mod:`.control`): what runs between ticks.
 
-Around the pure control step (:mod:`.control`), PX4-style, everything that happens between ticks or at the
-start of one:
-
-- :func:`init` allocates the state of an image (the Python step, or the C shell for the native targets:
-  :class:`firmware_py.targets.native.NativeVehicleState`, chosen by the target's ``c_shell``), picks up the
-  parameters and resets it; mode BOOT.
-- :func:`step` picks up the parameters when ``params.version`` changed (the scalar parameters: gains, R0,
-  limits, watchdog ticks, thresholds), then runs the control step (Python or C).
-- **Rebuild requests.** A changed *rebuild* parameter (one a channel image holds as a constant) only raises
-  ``rebuild_pending`` (telemetry): this layer does not design images. Between ticks the caller asks
-  :func:`rebuild_request` for the changed parameters, builds the new channel images
-  (:func:`firmware_py.design.rebuild.apply_params` does both) and hands them in with
-  :func:`install_channel_images`.
-- :func:`command` (arm, disarm, mode, failsafe_test, link_conflict, reset, mission_current) and
-  :func:`apply_mission` between ticks.
+:func:`init` allocates the state (the Python step, or the C shell :class:`firmware_py.targets.native.NativeVehicleState`
+when the target has ``c_shell``), picks up the parameters and resets; :func:`step` picks up the scalar parameters
+(gains, limits, watchdog ticks, thresholds) when ``params.version`` changed, then runs the step. A changed
+*rebuild* parameter (a channel image constant) only raises ``rebuild_pending``: this layer designs no image. The
+caller asks :func:`rebuild_request`, builds the images and hands them in (:func:`install_channel_images`;
+:func:`firmware_py.design.rebuild.apply_params` does all three). :func:`command` and :func:`apply_mission`.
 """
 from __future__ import annotations
 
@@ -22,16 +13,14 @@ import numpy as np
 
 from ..guidance.reference import build_segments
 from ..params import PARAMS, ParamTable
-from ..targets.registry import get_target
+from ..targets.registry import TARGETS, get_target
 from . import control
 from .control import VehicleState, _safe_outputs, reset
-from .layout import (ACTUATOR_FIELDS, SENSOR_FIELDS, TELEMETRY_FIELDS, TELEMETRY_INDEX, TELEMETRY_UNITS, Fault,
-                     Mode)
-from .mission import MissionLimits
+from .layout import Fault, Mode
+from .mission import MissionLimits, item_index
 
-__all__ = ["Mode", "Fault", "VehicleState", "init", "reset", "step", "command", "pull_params", "rebuild_request",
-           "install_channel_images", "apply_mission", "TELEMETRY_FIELDS", "TELEMETRY_UNITS", "TELEMETRY_INDEX",
-           "SENSOR_FIELDS", "ACTUATOR_FIELDS", "COMMANDS"]
+__all__ = ["VehicleState", "init", "reset", "step", "command", "pull_params", "rebuild_request",
+           "install_channel_images", "apply_mission", "COMMANDS"]
 
 COMMANDS = ("arm", "disarm", "mode", "failsafe_test", "link_conflict", "reset", "mission_current")
 
@@ -77,8 +66,7 @@ def pull_params(st: VehicleState) -> None:
                        (st.sns_att_tol,) * 3 + (st.sns_vel_tol, st.sns_rate_tol)
     st.sns_jlim_n = 0      # sns_jlim holds the bounds for this many ticks since the last frame (0: none yet)
     st.param_version = st.params.version
-    # rebuild parameters differing from the channel images' snapshot
-    st.rebuild_pending = bool(np.any(_REBUILD & (v != st._img_vals)))
+    st.rebuild_pending = bool(rebuild_request(st))     # rebuild parameters differing from the images' snapshot
 
 
 def init(image, params: ParamTable | None = None, shell: str = "auto") -> VehicleState:
@@ -101,7 +89,8 @@ def init(image, params: ParamTable | None = None, shell: str = "auto") -> Vehicl
         from ..targets.native import NativeVehicleState     # loaded only when a C shell is asked for
         st = NativeVehicleState(image, params)
     elif shell == "c":
-        raise ValueError(f"the C vehicle shell runs c-f32 and c-fx32 images, not {image.target!r}")
+        shells = " and ".join(t.name for t in TARGETS.values() if t.c_shell)
+        raise ValueError(f"the C vehicle shell runs {shells} images, not {image.target!r}")
     else:
         st = VehicleState(image, params)
     pull_params(st)
@@ -112,16 +101,7 @@ def init(image, params: ParamTable | None = None, shell: str = "auto") -> Vehicl
 def step(state: VehicleState, sensors, fresh: bool, actuators_out) -> None:
     """One fixed firmware step: the parameter pick-up when the table changed, then the control step.
 
-    Parameters
-    ----------
-    state : VehicleState
-    sensors : numpy.ndarray
-        (14,) in :data:`SENSOR_FIELDS` order (ignored when ``fresh`` is False).
-    fresh : bool
-        False: no new sensor frame arrived this tick.
-    actuators_out : numpy.ndarray
-        (5,) receives [stern rudder, bow rudder, stern planes, bow planes (rad), shaft (RPM)]; always
-        finite and within the actuator limits.
+    Arguments as :func:`.control.step`; the C shell (``state.native_step``) runs the whole step in one call.
     """
     if state.params.version != state.param_version:
         pull_params(state)
@@ -132,14 +112,9 @@ def step(state: VehicleState, sensors, fresh: bool, actuators_out) -> None:
 
 
 def _parse_mode(value):
-    if isinstance(value, str):
-        try:
-            return Mode[value.strip().upper()]
-        except KeyError:
-            return None
     try:
-        return Mode(int(value))
-    except (TypeError, ValueError):
+        return Mode[value.strip().upper()] if isinstance(value, str) else Mode(int(value))
+    except (KeyError, TypeError, ValueError):
         return None
 
 
@@ -207,13 +182,9 @@ def command(state: VehicleState, name: str, value=None) -> tuple:
         reset(st)
         return True, ""
     if name == "mission_current":
-        try:
-            i = int(value)
-        except (TypeError, ValueError):
-            return False, f"mission item index {value!r} is not an integer"
-        n_items = st.n_seg  # schedule rows, or waypoints (n - 1 legs + the last waypoint)
-        if i != value or not 0 <= i < n_items:
-            return False, f"mission item {value!r} outside 0..{n_items - 1}"
+        i, why = item_index(value, st.n_seg)   # schedule rows, or waypoints (n - 1 legs + the last waypoint)
+        if i is None:
+            return False, why
         st.mission_ticks = int(round(float(st.seg[i, 0]) / st.ts))
         st.mission_t = st.mission_ticks * st.ts
         st.mission_index = i

@@ -137,6 +137,37 @@ def _check_depth(what, i, z_ft, lim, field="z_ft"):
                            "(SNS_DEPTH_MIN/MAX)", i, field)
 
 
+def _item(cls, what, i, item, shape, count_shape=""):
+    # one mission item as ``cls``: 4 finite numbers, else a MissionError naming the item and the field
+    try:
+        vals = tuple(item)
+    except TypeError:
+        raise MissionError(f"{what} {i}: expected {shape}", i) from None
+    if len(vals) != 4:
+        raise MissionError(f"{what} {i}: expected 4 values{count_shape}, got {len(vals)}", i)
+    for name, v in zip(cls._fields, vals):
+        if not _finite(v):
+            raise MissionError(f"{what} {i}: {name} = {v!r} is not a finite number", i, name)
+    return cls(*(float(v) for v in vals))
+
+
+def _check_after(what, prev_what, i, t_s, out):
+    if out and not t_s > out[-1].t_s:
+        raise MissionError(f"{what} {i}: t_s = {t_s:g} s is not after {prev_what} {i - 1} "
+                           f"(t_s = {out[-1].t_s:g} s); times must increase strictly", i, "t_s")
+
+
+def item_index(value, n_items: int) -> tuple:
+    """(index, "") when ``value`` is an integral item index in 0..n_items-1, else (None, reason)."""
+    try:
+        i = int(value)
+    except (TypeError, ValueError):
+        return None, f"mission item index {value!r} is not an integer"
+    if i != value or not 0 <= i < n_items:
+        return None, f"mission item {value!r} outside 0..{n_items - 1}"
+    return i, ""
+
+
 def _check_interval(what, i, dt_s, lim):
     if not dt_s >= lim.min_interval_s:
         raise MissionError(f"{what} {i}: {dt_s:g} s after {what} {i - 1}, less than the minimum interval "
@@ -164,21 +195,10 @@ def validate_waypoints(waypoints, limits: MissionLimits | None = None) -> tuple:
     lim = DEFAULT_LIMITS if limits is None else limits
     out = []
     for i, w in enumerate(items):
-        try:
-            vals = tuple(w)
-        except TypeError:
-            raise MissionError(f"waypoint {i}: expected (t_s, x_ft, y_ft, z_ft), got {w!r}", i) from None
-        if len(vals) != 4:
-            raise MissionError(f"waypoint {i}: expected 4 values (t_s, x_ft, y_ft, z_ft), got {len(vals)}", i)
-        for name, v in zip(Waypoint._fields, vals):
-            if not _finite(v):
-                raise MissionError(f"waypoint {i}: {name} = {v!r} is not a finite number", i, name)
-        wp = Waypoint(*(float(v) for v in vals))
+        wp = _item(Waypoint, "waypoint", i, w, f"(t_s, x_ft, y_ft, z_ft), got {w!r}", " (t_s, x_ft, y_ft, z_ft)")
         if i == 0 and wp.t_s < 0:
             raise MissionError(f"waypoint 0: t_s = {wp.t_s:g} s must be >= 0", i, "t_s")
-        if out and not wp.t_s > out[-1].t_s:
-            raise MissionError(f"waypoint {i}: t_s = {wp.t_s:g} s is not after waypoint {i - 1} "
-                               f"(t_s = {out[-1].t_s:g} s); times must increase strictly", i, "t_s")
+        _check_after("waypoint", "waypoint", i, wp.t_s, out)
         for name, v in (("x_ft", wp.x_ft), ("y_ft", wp.y_ft)):
             if not abs(v) <= lim.pos_max_ft:
                 raise MissionError(f"waypoint {i}: {name} = {v:g} ft outside +-{lim.pos_max_ft:g} ft (SNS_POS_MAX)",
@@ -217,22 +237,10 @@ def validate_schedule(rows, limits: MissionLimits | None = None, start=None) -> 
     lim = DEFAULT_LIMITS if limits is None else limits
     out = []
     for i, r in enumerate(items):
-        try:
-            vals = tuple(r)
-        except TypeError:
-            raise MissionError(f"schedule row {i}: expected (t_s, course_rate_rps, depth_rate_fps, speed_fps)",
-                               i) from None
-        if len(vals) != 4:
-            raise MissionError(f"schedule row {i}: expected 4 values, got {len(vals)}", i)
-        for name, v in zip(ScheduleRow._fields, vals):
-            if not _finite(v):
-                raise MissionError(f"schedule row {i}: {name} = {v!r} is not a finite number", i, name)
-        row = ScheduleRow(*(float(v) for v in vals))
+        row = _item(ScheduleRow, "schedule row", i, r, "(t_s, course_rate_rps, depth_rate_fps, speed_fps)")
         if i == 0 and row.t_s != 0.0:
             raise MissionError(f"schedule row 0: t_s = {row.t_s:g} s must be 0", i, "t_s")
-        if out and not row.t_s > out[-1].t_s:
-            raise MissionError(f"schedule row {i}: t_s = {row.t_s:g} s is not after row {i - 1} "
-                               f"(t_s = {out[-1].t_s:g} s); times must increase strictly", i, "t_s")
+        _check_after("schedule row", "row", i, row.t_s, out)
         if out:
             _check_interval("schedule row", i, row.t_s - out[-1].t_s, lim)
         if not 0.0 <= row.speed_fps <= lim.speed_max_fps * (1.0 + _LIMIT_SLACK):
@@ -259,8 +267,8 @@ def validate_schedule(rows, limits: MissionLimits | None = None, start=None) -> 
 class MissionStore:
     """The vehicle's mission: kind, validated items, schedule start posture and the current item.
 
-    Build with :meth:`waypoints` or :meth:`schedule`; replace contents with :meth:`set_waypoints` /
-    :meth:`set_schedule` (validated: on error nothing changes). ``current`` is the item index the
+    Build with :meth:`waypoints` or :meth:`schedule`; replace waypoints with :meth:`set_waypoints`
+    (validated: on error nothing changes). ``current`` is the item index the
     firmware reports (MAVLink MISSION_CURRENT); :meth:`set_current` range-checks it.
     """
 
@@ -301,12 +309,6 @@ class MissionStore:
         self.kind = KIND_WAYPOINTS
         self.current = 0
 
-    def set_schedule(self, rows, start=None, limits: MissionLimits | None = None) -> None:
-        new = MissionStore.schedule(rows, self.start if start is None else start, limits)
-        self.items, self.start = new.items, new.start
-        self.kind = KIND_SCHEDULE
-        self.current = 0
-
     def check(self, limits: MissionLimits) -> tuple:
         """Plausibility of the stored mission against ``limits`` (e.g. the live parameters); (ok, reason)."""
         try:
@@ -320,14 +322,10 @@ class MissionStore:
 
     def set_current(self, index) -> tuple:
         """Select item ``index``; returns (ok, reason)."""
-        try:
-            i = int(index)
-        except (TypeError, ValueError):
-            return False, f"mission item index {index!r} is not an integer"
-        if i != index or not 0 <= i < len(self.items):
-            return False, f"mission item {index!r} outside 0..{len(self.items) - 1}"
-        self.current = i
-        return True, ""
+        i, why = item_index(index, len(self.items))
+        if i is not None:
+            self.current = i
+        return i is not None, why
 
     def table(self) -> np.ndarray:
         """Items as a float64 (n, 4) array (the firmware's mission table)."""

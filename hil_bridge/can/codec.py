@@ -73,6 +73,8 @@ import can
 import cantools
 import numpy as np
 
+from firmware_py.vehicle.layout import ACTUATOR_FIELDS, SENSOR_FIELDS, Mode   # the firmware's vectors and modes
+
 from .e2e import ALIVE_MOD, TICK_BITS, TICK_MOD, e2e_crc, tick_delta
 
 __all__ = [
@@ -109,15 +111,6 @@ __all__ = [
 DBC_PATH = Path(__file__).with_name("auv_hil.dbc")
 
 
-class Mode(enum.IntEnum):
-    """Firmware mode carried in FW_STATUS.fw_mode."""
-
-    BOOT = 0
-    STANDBY = 1
-    MISSION = 2
-    FAILSAFE = 3
-
-
 class Reason(enum.IntEnum):
     """Outcome of :meth:`Receiver.feed`; index into :attr:`Receiver.counts`."""
 
@@ -137,10 +130,6 @@ class Reason(enum.IntEnum):
 
 REASONS = tuple(r.name.lower() for r in Reason)
 
-SENSOR_FIELDS = ("u_fps", "v_fps", "w_fps", "p_rps", "q_rps", "r_rps", "x_ft", "y_ft", "z_ft",
-                 "phi_rad", "theta_rad", "psi_rad", "zdot_fps", "psidot_rps")
-ACTUATOR_FIELDS = ("stern_rudder_rad", "bow_rudder_rad", "stern_planes_rad", "bow_planes_rad",
-                   "shaft_rpm")
 STATUS_FIELDS = ("mode", "fault_bits", "overflow_count", "rejected_count", "tick")
 CHANNELS = ("course", "depth", "surge")
 THETA_FIELDS = tuple(f"{c}_{p}" for c in CHANNELS for p in ("h1", "k1", "gp", "track_err"))
