@@ -9,23 +9,12 @@ from __future__ import annotations
 from ..vehicle.firmware import install_channel_images, rebuild_request
 from .vehicle_image import CHANNEL_PREFIX, build_channel_image
 
-__all__ = ["channels_to_rebuild", "apply_params"]
+__all__ = ["apply_params"]
 
 #: parameters outside a channel's prefix that channel images hold (actuator limits, adaptation options)
 _SHARED = {"ACT_SURF_MAX": ("course", "depth"), "ACT_RPM_MIN": ("surge",), "ACT_RPM_MAX": ("surge",),
            "ADP_SAT_FREEZE": ("course", "depth", "surge"), "ADP_INTEGRATOR": ("course", "depth", "surge"),
            "ADP_SUBSTEPS": ("course", "depth", "surge")}
-
-
-def channels_to_rebuild(changed) -> set:
-    """The channels whose images hold one of the ``changed`` rebuild parameters (names)."""
-    out = set()
-    for name in changed:
-        if name in _SHARED:
-            out.update(_SHARED[name])
-        else:
-            out.update(ch for ch, pre in CHANNEL_PREFIX.items() if name.startswith(pre + "_"))
-    return out
 
 
 def apply_params(state, params=None) -> tuple:
@@ -34,7 +23,9 @@ def apply_params(state, params=None) -> tuple:
     A rebuilt channel gets a fresh filter state with theta0 of the new image (its initial model is
     unchanged). Returns (ok, reason); on a design error nothing changes.
     """
-    rebuild = channels_to_rebuild(rebuild_request(state, params))
+    rebuild = set()
+    for name in rebuild_request(state, params):
+        rebuild.update(_SHARED.get(name) or (ch for ch, pre in CHANNEL_PREFIX.items() if name.startswith(pre + "_")))
     try:
         new = {ch: build_channel_image(state.params, ch, state.models[ch], state.ts, state.image.target)
                for ch in rebuild}

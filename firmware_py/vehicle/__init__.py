@@ -1,7 +1,5 @@
-"""Vehicle firmware: the layout tables (:mod:`.layout`), the pure control step (:mod:`.control`: watchdog,
-modes, path follower, three DAC channels, telemetry), the application layer (:mod:`.firmware`: parameter
-pick-up, commands, rebuild requests, mission upload), the mission store (:mod:`.mission`) and the task table
-(:mod:`.tasks`). Channel images are rebuilt outside the vehicle (:mod:`firmware_py.design.rebuild`)."""
+"""Vehicle firmware: vectors and enums (:mod:`.layout`), the pure step (:mod:`.control`), the application layer
+(:mod:`.firmware`: parameter pick-up, commands, rebuild requests), the mission store and the task table."""
 from .firmware import (COMMANDS, VehicleState, apply_mission, command, init, install_channel_images, pull_params,
                        rebuild_request, reset, step)
 from .layout import ACTUATOR_FIELDS, SENSOR_FIELDS, TELEMETRY_FIELDS, TELEMETRY_INDEX, TELEMETRY_UNITS, Fault, Mode

@@ -83,12 +83,8 @@ _NOT_LOSS = ~_F_LOSS
 
 
 class VehicleState:
-    """Preallocated firmware state for one :class:`~firmware_py.design.vehicle_image.VehicleImage`.
-
-    Allocation only: the configuration attributes (gains, limits, watchdog ticks, ...) are set by the
-    application layer's parameter pick-up (:func:`firmware_py.vehicle.firmware.pull_params`), then
-    :func:`reset`; :func:`firmware_py.vehicle.firmware.init` does both.
-    """
+    """Preallocated firmware state for one :class:`~firmware_py.design.vehicle_image.VehicleImage` (allocation
+    only: :func:`firmware_py.vehicle.firmware.init` then picks up the parameters and resets it)."""
 
     #: a step function replacing :func:`step`'s Python body (the C shell of the native targets), else None
     native_step = None

@@ -29,10 +29,7 @@ _REBUILD = np.array([p.rebuild for p in PARAMS])
 
 
 def pull_params(st: VehicleState) -> None:
-    """Copy the live parameter table's scalar parameters into the state (the control step's configuration).
-
-    Rebuild parameters that differ from the channel images' snapshot only set ``rebuild_pending``.
-    """
+    """Copy the live table's scalar parameters into the state; changed rebuild parameters set ``rebuild_pending``."""
     v = st.params.values
     g = lambda name: float(v[_P[name]])  # noqa: E731
     st.kx, st.ky, st.kpsi, st.kz = g("PF_KX"), g("PF_KY"), g("PF_KPSI"), g("PF_KZ")
@@ -193,11 +190,8 @@ def command(state: VehicleState, name: str, value=None) -> tuple:
 
 
 def rebuild_request(state: VehicleState, params: ParamTable | None = None) -> tuple:
-    """Between ticks: the rebuild parameters whose live values differ from the channel images' (names).
-
-    ``params`` replaces the watched table first. The caller answers a non-empty request with new channel
-    images (:func:`install_channel_images`); :func:`firmware_py.design.rebuild.apply_params` does both.
-    """
+    """Between ticks: names of the rebuild parameters whose live values differ from the channel images'
+    (``params`` replaces the watched table first); the caller answers with :func:`install_channel_images`."""
     if params is not None:
         state.params = params
     v = state.params.values
@@ -205,11 +199,8 @@ def rebuild_request(state: VehicleState, params: ParamTable | None = None) -> tu
 
 
 def install_channel_images(state: VehicleState, images: dict) -> None:
-    """Between ticks: hand in rebuilt channel images ({channel: image}, maybe empty) for the live parameters.
-
-    A rebuilt channel gets a fresh filter state with theta0 of the new image; the images' parameter snapshot
-    becomes the live table's, and the parameters are picked up again.
-    """
+    """Between ticks: hand in channel images ({channel: image}, maybe empty) built for the live parameters: a
+    fresh filter state with theta0 of each, the live table becomes the images' snapshot, parameters picked up."""
     st = state
     for ch, img in images.items():
         st.ch_images[ch] = img

@@ -1,8 +1,7 @@
 """Vehicle firmware layout: the sensor, actuator and telemetry vectors and the Mode and Fault enums.
 
-The tables the Python step (:mod:`.control`), the application layer (:mod:`.firmware`), the C vehicle shell
-(``firmware_py/c/vehicle.c`` and its ctypes mirror) and the links share. A leaf: it imports nothing of the
-vehicle (nor of ``firmware_py``), so every room may import it without a cycle.
+Shared by the Python step, the application layer, the C vehicle shell (its header is generated from these) and
+the links. A leaf: it imports nothing of ``firmware_py``, so every room may import it without a cycle.
 """
 from __future__ import annotations
 
