@@ -1,7 +1,7 @@
 """The C vehicle shell (firmware_py/c/vehicle.c) against the Python vehicle step on the same native image.
 
 Independent paths: ``vehicle.init(image)`` on a c-f32 / c-fx32 image runs the whole vehicle step in C (one ctypes
-call); ``vehicle.init(image, shell="python")`` runs firmware_py/vehicle/firmware.py around the same C channel
+call); ``vehicle.init(image, shell="python")`` runs firmware_py/vehicle/control.py around the same C channel
 steps. Both get the same inputs and commands; every tick the actuator outputs, the telemetry vector (all 66
 fields: range_ft too, vehicle.c reproduces CPython's math.hypot) and the state's attributes must be identical
 bit for bit, over the full 300 s missions, a scripted run through every mode and fault path, and random frames.

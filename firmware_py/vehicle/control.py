@@ -1,9 +1,8 @@
 """Vehicle control step: sensor check, watchdog, mode manager, path follower, three DAC channels, telemetry.
 
 The pure per-tick code of the vehicle (PX4's module ``Run()``): :class:`VehicleState` (init), :func:`reset`
-and :func:`step`. It reads its configuration from the state's scalar attributes, which the application layer
-(:mod:`.firmware`: parameter pick-up, commands, rebuild requests) sets between ticks; it handles no parameter
-and imports nothing of ``firmware_py.design``.
+and :func:`step`. Its configuration is the state's scalar attributes, set by the application layer
+(:mod:`.firmware`); it handles no parameter and imports nothing of ``firmware_py.design``.
 
 One fixed step (:func:`step`), in this order:
 

@@ -75,10 +75,9 @@ def init(image, params: ParamTable | None = None, shell: str = "auto") -> Vehicl
     params : ParamTable, optional
         The live parameter table to watch; default the table the image was built from.
     shell : {"auto", "c", "python"}
-        Who runs the vehicle step around the channels: "auto" is C for the targets with a C shell (c-f32,
-        c-fx32: :class:`firmware_py.targets.native.NativeVehicleState`, one ctypes call per step) and Python
-        otherwise; "python" forces :mod:`.control`'s step (the reference the C shell is tested against);
-        "c" requires the C shell.
+        Who runs the vehicle step around the channels: "auto" is C for the targets with ``c_shell``
+        (:class:`firmware_py.targets.native.NativeVehicleState`, one ctypes call per step), else Python;
+        "python" forces :mod:`.control`'s step (the reference the C shell is tested against); "c" requires C.
     """
     if shell not in ("auto", "c", "python"):
         raise ValueError(f"shell must be 'auto', 'c' or 'python', not {shell!r}")

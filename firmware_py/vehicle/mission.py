@@ -137,6 +137,13 @@ def _check_depth(what, i, z_ft, lim, field="z_ft"):
                            "(SNS_DEPTH_MIN/MAX)", i, field)
 
 
+def _as_list(items, why):
+    try:
+        return list(items)
+    except TypeError:
+        raise MissionError(why) from None
+
+
 def _item(cls, what, i, item, shape, count_shape=""):
     # one mission item as ``cls``: 4 finite numbers, else a MissionError naming the item and the field
     try:
@@ -184,10 +191,7 @@ def validate_waypoints(waypoints, limits: MissionLimits | None = None) -> tuple:
     ------
     MissionError
     """
-    try:
-        items = list(waypoints)
-    except TypeError:
-        raise MissionError("waypoints must be a sequence of (t_s, x_ft, y_ft, z_ft)") from None
+    items = _as_list(waypoints, "waypoints must be a sequence of (t_s, x_ft, y_ft, z_ft)")
     if len(items) < 2:
         raise MissionError(f"a waypoint mission needs at least 2 waypoints, got {len(items)}")
     if len(items) > MAX_ITEMS:
@@ -227,10 +231,7 @@ def validate_schedule(rows, limits: MissionLimits | None = None, start=None) -> 
     ------
     MissionError
     """
-    try:
-        items = list(rows)
-    except TypeError:
-        raise MissionError("a schedule must be a sequence of (t_s, course_rate, depth_rate, speed)") from None
+    items = _as_list(rows, "a schedule must be a sequence of (t_s, course_rate, depth_rate, speed)")
     if not 1 <= len(items) <= MAX_ITEMS:
         raise MissionError(f"a schedule needs 1..{MAX_ITEMS} rows, got {len(items)}", None,
                            "count" if items else None)
