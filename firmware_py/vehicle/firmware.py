@@ -144,13 +144,11 @@ def command(state: VehicleState, name: str, value=None) -> tuple:
         if m is None or m not in (Mode.STANDBY, Mode.MISSION):
             return False, f"mode must be STANDBY or MISSION, got {value!r}"
         if m == Mode.STANDBY:
-            if st.mode == Mode.MISSION:
-                st.mode = Mode.STANDBY
-                st.mission_clock = False
-                return True, ""
-            if st.mode == Mode.STANDBY:
-                return True, ""
-            return False, f"cannot command STANDBY from {Mode(st.mode).name}"
+            if st.mode not in (Mode.MISSION, Mode.STANDBY):
+                return False, f"cannot command STANDBY from {Mode(st.mode).name}"
+            st.mode = Mode.STANDBY          # (in STANDBY the mission clock is already stopped)
+            st.mission_clock = False
+            return True, ""
         if st.mode == Mode.MISSION:
             return True, ""
         if st.mode != Mode.STANDBY:
