@@ -4,8 +4,8 @@ Each :class:`ParamDef` has a name of at most 16 characters (the MAVLink ``param_
 inclusive range, a default, a description and ``rebuild``: True when a DAC channel image holds a constant
 that depends on the value (reference/observer bandwidth, alpha, lambda, beta, actuator limits), so a
 change must rebuild that image between ticks (``firmware_py.design.rebuild.apply_params``). Other parameters
-(path-follower gains, watchdog ticks, thresholds) are read by the step code directly from
-``ParamTable.values`` the next tick after the table's ``version`` changed.
+(path-follower gains, watchdog ticks, thresholds) are picked up from ``ParamTable.values`` at the start of
+the next tick after the table's ``version`` changed (``firmware_py.vehicle.firmware.pull_params``).
 
 Prefixes: ``PF_`` path follower, ``CRS_`` course-rate channel, ``DEP_`` depth-rate channel, ``SPD_`` surge
 channel, ``ACT_`` actuators, ``ADP_`` adaptation, ``WD_`` watchdog, ``SNS_`` sensor plausibility limits
