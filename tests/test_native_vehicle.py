@@ -1,7 +1,7 @@
 """The C vehicle shell (firmware_py/c/vehicle.c) against the Python vehicle step on the same native image.
 
 Independent paths: ``vehicle.init(image)`` on a c-f32 / c-fx32 image runs the whole vehicle step in C (one ctypes
-call); ``vehicle.init(image, shell="python")`` runs firmware_py/vehicle/firmware.py around the same C channel
+call); ``vehicle.init(image, shell="python")`` runs firmware_py/vehicle/control.py around the same C channel
 steps. Both get the same inputs and commands; every tick the actuator outputs, the telemetry vector (all 66
 fields: range_ft too, vehicle.c reproduces CPython's math.hypot) and the state's attributes must be identical
 bit for bit, over the full 300 s missions, a scripted run through every mode and fault path, and random frames.
@@ -16,6 +16,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as hs
 
 from firmware_py import vehicle
+from firmware_py.design import rebuild
 from firmware_py.design.vehicle_image import build_channel_image as _build_channel_image
 from firmware_py.targets import c_build, c_vehicle
 from firmware_py.vehicle import Fault, Mode
@@ -165,7 +166,7 @@ def test_scripted_modes_and_faults(images, target):
         elif k == 80:
             param("PF_KX", 1.0)
         elif k == 85:
-            assert _both(c, p, vehicle.apply_params) == (True, "")     # nothing to rebuild: channels re-bound
+            assert _both(c, p, rebuild.apply_params) == (True, "")     # nothing to rebuild: channels re-bound
         elif k == 90:
             param("DEP_ZDOT_MODE", 0)
         elif k == 110:
@@ -173,7 +174,7 @@ def test_scripted_modes_and_faults(images, target):
         elif k == 120:
             param("ACT_SURF_MAX", 0.3)         # a rebuild parameter: rebuild_pending, the new guard limit now
         elif k == 125:
-            ok, why = _both(c, p, vehicle.apply_params)
+            ok, why = _both(c, p, rebuild.apply_params)
             if target == "c-f32":
                 # a c-f32 rebuild (the f32 design, then its c-f32 image): new channel states for course and depth,
                 # pointers re-bound; the same as the independent construction below

@@ -25,7 +25,8 @@ STEP_CODE = {
     "fixedpoint/kernels.py": ["Terms.__call__", "MatVec.__call__", "RoundSaturate.__call__"],
     "firmware_py/targets/c_channel.py": ["step_f32", "step_fx32"],
     "firmware_py/targets/c_vehicle.py": ["step_vehicle"],
-    "firmware_py/vehicle/firmware.py": ["step", "_check_sensors", "_track", "_safe_outputs", "_telemetry"],
+    "firmware_py/vehicle/control.py": ["step", "_check_sensors", "_track", "_safe_outputs", "_telemetry"],
+    "firmware_py/vehicle/firmware.py": ["step"],
     "firmware_py/guidance/path_follower.py": ["wrap_pi", "error_posture", "commands"],
     "firmware_py/guidance/reference.py": ["reference_at", "_arc"],
 }

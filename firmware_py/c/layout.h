@@ -122,7 +122,7 @@ typedef struct {
 
 /* vehicle state (vehicle.h) */
 typedef struct {
-    /* pulled parameters (written by Python's _pull_params) */
+    /* pulled parameters (written by firmware_py.vehicle.firmware.pull_params) */
     double ts, kx, ky, kpsi, kz, r0, u_cmd_min, u_cmd_max, r_cmd_max, zdot_cmd_max;
     double surf_max, rpm_min, rpm_max, spd_unit, adp_min_speed;
     double sns_speed, sns_rate, sns_pos, sns_zmin, sns_zmax, sns_tilt, sns_zdot;

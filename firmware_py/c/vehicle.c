@@ -1,6 +1,6 @@
 /* Vehicle firmware step in C (see vehicle.h): sensor check, watchdog, depth rate (eq. 4-10, 4-11), mode
  * manager, reference point, Kanayama path follower (eq. 4-8, 4-9), three DAC channel steps, output guard
- * and telemetry, operation by operation as firmware_py/vehicle/firmware.py::step.
+ * and telemetry, operation by operation as firmware_py/vehicle/control.py::step.
  *
  * This file is a template instantiated three times (it includes itself with VEH_BODY defined), one per
  * channel build and array dtype: vf32f_step (cf32 channels, float arrays: the f32 vehicle image of c-f32),
@@ -283,7 +283,7 @@ static void VNAME(telemetry)(veh_state *st)
     t[VEH_T_PARAM_VERSION] = (double)st->param_version;
 }
 
-/* firmware.py::step after the parameter-version check (done in Python before the call); the sensor
+/* control.py::step (the parameter pick-up is done by the application layer before the call); the sensor
  * frame is st->sens_in (read only when fresh), the guarded actuator outputs go to st->act. */
 void VNAME(step)(veh_state *st, int fresh)
 {

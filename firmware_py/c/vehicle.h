@@ -1,4 +1,4 @@
-/* The whole vehicle firmware step (firmware_py/vehicle/firmware.py::step) in C, for the native targets.
+/* The whole vehicle firmware step (firmware_py/vehicle/control.py::step) in C, for the native targets.
  *
  * One struct holds the scalar state and the pulled parameters (every field 8 bytes: no padding) and
  * pointers to the arrays Python preallocated: the segment table, last usable frame, reference point,

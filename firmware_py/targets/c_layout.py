@@ -14,7 +14,7 @@ import pathlib
 import re
 
 from ..dac.channel import FAULT_INPUT, FAULT_OUTPUT
-from ..vehicle.firmware import ACTUATOR_FIELDS, SENSOR_FIELDS, TELEMETRY_FIELDS, Fault, Mode
+from ..vehicle.layout import ACTUATOR_FIELDS, SENSOR_FIELDS, TELEMETRY_FIELDS, Fault, Mode
 from ..vehicle.mission import KIND_WAYPOINTS
 from fixedpoint.kernels import GUARD_FRAC as _GUARD
 from .float_channel import SIGNALS
@@ -70,7 +70,7 @@ CFX_STATE = (
     ("const double *", "theta_scale"),
 )
 VEH_STATE = (
-    "pulled parameters (written by Python's _pull_params)",
+    "pulled parameters (written by firmware_py.vehicle.firmware.pull_params)",
     ("double", "ts kx ky kpsi kz r0 u_cmd_min u_cmd_max r_cmd_max zdot_cmd_max"),
     ("double", "surf_max rpm_min rpm_max spd_unit adp_min_speed"),
     ("double", "sns_speed sns_rate sns_pos sns_zmin sns_zmax sns_tilt sns_zdot"),

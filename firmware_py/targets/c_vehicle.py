@@ -1,7 +1,7 @@
 """The C vehicle shell: a vehicle firmware state whose whole step is :file:`firmware_py/c/vehicle.c`.
 
 For a c-f32 / c-fx32 image ``vehicle.init`` returns a :class:`NativeVehicleState`: its step
-(:func:`step_vehicle`) is all of :func:`firmware_py.vehicle.firmware.step` in one ctypes call (2.3 us c-f32,
+(:func:`step_vehicle`) is all of :func:`firmware_py.vehicle.control.step` in one ctypes call (2.3 us c-f32,
 3.3 us c-fx32 against 20-22 us for the Python shell around the same channels; bit-identical actuators and
 telemetry, tests/test_native_vehicle.py). The parameter-version check stays in Python before the call;
 commands, reset, parameter pull and mission upload are the Python code working on the C struct's properties.
@@ -12,7 +12,8 @@ import ctypes
 
 import numpy as np
 
-from ..vehicle.firmware import ACTUATOR_FIELDS, SENSOR_FIELDS, Mode, VehicleState
+from ..vehicle.control import VehicleState
+from ..vehicle.layout import ACTUATOR_FIELDS, SENSOR_FIELDS, Mode
 from . import c_build
 from .c_layout import ABI_VERSION, VEH_SEG_COLS, F32ChannelState, FxChannelState, VehicleCState
 
@@ -132,12 +133,10 @@ del _n, _f, _dt
 
 
 def step_vehicle(state: NativeVehicleState, sensors, fresh: bool, actuators_out) -> None:
-    """:func:`firmware_py.vehicle.firmware.step` of a :class:`NativeVehicleState`: the parameter-version check
-    here, then the whole step in C (``sensors`` copied into the state's input buffer when ``fresh``, the
-    guarded actuator outputs copied into ``actuators_out``)."""
+    """:func:`firmware_py.vehicle.control.step` of a :class:`NativeVehicleState` in C (the application layer
+    :func:`firmware_py.vehicle.firmware.step` has picked up the parameters; ``sensors`` copied into the state's
+    input buffer when ``fresh``, the guarded actuator outputs copied into ``actuators_out``)."""
     c = state._c
-    if state.params.version != c.param_version:
-        state._pull_params()
     if fresh:
         state._sin[...] = sensors
         state._cstep(c, 1)
