@@ -6,7 +6,7 @@ import shutil
 import pytest
 
 from firmware_py.targets import c_build, c_layout
-from firmware_py.vehicle.firmware import ACTUATOR_FIELDS, SENSOR_FIELDS, TELEMETRY_FIELDS, Fault, Mode
+from firmware_py.vehicle.layout import ACTUATOR_FIELDS, SENSOR_FIELDS, TELEMETRY_FIELDS, Fault, Mode
 
 
 def test_committed_header_is_current():
