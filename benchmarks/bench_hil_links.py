@@ -58,7 +58,7 @@ def main(argv=None):
 
     from hil_bridge.links import QuantizedInprocLink
     from hil_bridge.mavlink.hil_link import QuantizedMavlinkLink
-    from hil_bridge.nodes.common import gcs_options
+    from hil_bridge.nodes.gcs_host import gcs_options
     from hil_bridge.nodes.orchestrator import load_run, run_mission_nodes
     from hil_bridge.scenarios.missions import run_mission
 

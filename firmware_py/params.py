@@ -35,7 +35,8 @@ NAME_MAX = 16
 
 @dataclass(frozen=True)
 class ParamDef:
-    """One tunable: name (<= 16 chars), unit, inclusive range [min, max], default, description, rebuild."""
+    """One tunable: name (<= 16 chars), unit, inclusive range [min, max], default, description, rebuild, and
+    ``flag``: the CLI flag that sets it (``"--kx"``; None for most: ``--param NAME=VALUE`` sets any)."""
 
     name: str
     unit: str
@@ -44,20 +45,24 @@ class ParamDef:
     default: float
     description: str
     rebuild: bool = False
+    flag: str | None = None
 
 
-def _p(name, unit, lo, hi, default, desc, rebuild=False):
-    return ParamDef(name, unit, float(lo), float(hi), float(default), desc, rebuild)
+def _p(name, unit, lo, hi, default, desc, rebuild=False, flag=None):
+    return ParamDef(name, unit, float(lo), float(hi), float(default), desc, rebuild, flag)
 
 
 #: every tunable of the vehicle firmware, in table order (``ParamTable.values`` uses this order)
 PARAMS = (
     # path follower (eq. 4-8, 4-9, 4-12, 4-13)
-    _p("PF_KX", "1/s", 0.0, 5.0, 0.5, "along-track gain Kx: 1/Kx is the along-track error time constant (eq. 4-8)"),
-    _p("PF_KY", "1/ft^2", 0.0, 2.0, 0.1, "cross-track gain Ky (eq. 4-8, 4-12)"),
-    _p("PF_KPSI", "1/ft", 0.0, 5.0, 0.63, "heading-error gain K_psi; critically damped at 2 sqrt(Ky) (eq. 4-13)"),
-    _p("PF_KZ", "1/s", 0.0, 5.0, 0.5, "depth gain Kz: 1/Kz is the depth error time constant (eq. 4-8)"),
-    _p("PF_R0", "ft", 0.0, 50.0, 0.0, "following range R0: error posture taken from a point R0 behind the reference point"),
+    _p("PF_KX", "1/s", 0.0, 5.0, 0.5, "along-track gain Kx: 1/Kx is the along-track error time constant (eq. 4-8)",
+       flag="--kx"),
+    _p("PF_KY", "1/ft^2", 0.0, 2.0, 0.1, "cross-track gain Ky (eq. 4-8, 4-12)", flag="--ky"),
+    _p("PF_KPSI", "1/ft", 0.0, 5.0, 0.63, "heading-error gain K_psi; critically damped at 2 sqrt(Ky) (eq. 4-13)",
+       flag="--kpsi"),
+    _p("PF_KZ", "1/s", 0.0, 5.0, 0.5, "depth gain Kz: 1/Kz is the depth error time constant (eq. 4-8)", flag="--kz"),
+    _p("PF_R0", "ft", 0.0, 50.0, 0.0, "following range R0: error posture taken from a point R0 behind the reference "
+       "point", flag="--look-ahead"),
     _p("PF_U_MAX", "ft/s", 0.5, 10.0, 5.0, "largest surge command (thesis: 5 ft/s)"),
     _p("PF_U_MIN", "ft/s", 0.0, 5.0, 0.0, "smallest surge command (thesis: 0 ft/s)"),
     _p("PF_R_MAX", "rad/s", 0.01, 2.0, 1.0, "course-rate command limit"),

@@ -21,7 +21,7 @@ from firmware_py.design.vehicle_image import THESIS_MODELS, build_vehicle_image
 from firmware_py.params import ParamTable
 from hil_bridge.mavlink import signing as sg
 from hil_bridge.mavlink.endpoint import VehicleEndpoint
-from hil_bridge.nodes.common import GcsHost, gcs_options
+from hil_bridge.nodes.gcs_host import GcsHost, gcs_options
 
 from test_mavlink_helpers import Bench, free_udp_port
 

@@ -26,7 +26,9 @@ import math
 import os
 import tempfile
 
+from firmware_py.targets.registry import get_target
 from hil_bridge.mavlink.loopback import is_loopback_host
+from hil_bridge.scenarios.config import MAX_TICKS, check_ticks
 
 __all__ = ["positive_float", "nonnegative_float", "number", "param_number", "param_integer", "integer", "port",
            "text", "checked_by", "existing_file", "can_auth_key", "out_dir", "out_file", "target", "targets", "mavlink_url", "home", "signing_key",
@@ -34,9 +36,6 @@ __all__ = ["positive_float", "nonnegative_float", "number", "param_number", "par
            "check_ticks", "STEP_S", "MISSION_S", "TIME_SCALE", "GCS_TYPES", "NODE_TYPES", "PLANT_TYPES",
            "FIRMWARE_TYPES"]
 
-#: most ticks (samples) of one run: the node bench's limit (``NodeConfig.validate``), also for in-process
-#: runs and studies, whose per-tick records are preallocated
-MAX_TICKS = 2_000_000
 #: largest file a converter reads to validate it (models, WPL, parameter files are a few kB)
 _MAX_READ_BYTES = 1 << 20
 
@@ -298,21 +297,27 @@ def checked_by(check, what: str, read=None, drop: str = ""):
     return conv
 
 
-#: a firmware arithmetic target (f64, f32, fxW with W 8..32, analog, c-f32, c-fx32)
-target = checked_by(_lazy("firmware_py.design.target_image", "parse_target"), "target", read=text("a target"))
+def target(text_value: str):
+    """Converter: a registry target name -> its :class:`~firmware_py.targets.registry.Target` (parsed once, here)."""
+    s = text("a target")(text_value)
+    try:
+        return get_target(s)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).splitlines()[0]) from None
 
 
-def targets(text_value: str) -> str:
-    """Converter: a comma list of targets to compare with the f64 reference (f64 itself not allowed)."""
+target.__name__ = "target"
+
+
+def targets(text_value: str) -> tuple:
+    """Converter: a comma list of targets to compare with the f64 reference -> tuple of Target (f64 not allowed)."""
     s = text("a comma list of targets")(text_value)
     items = [t.strip() for t in s.split(",") if t.strip()]
     if not items:
         raise _fail("needs at least one target", text_value)
-    for t in items:
-        if t == "f64":
-            raise _fail("f64 is the reference; list the targets to compare (f32, fx32, fx16, analog)", text_value)
-        target(t)
-    return ",".join(items)
+    if "f64" in items:
+        raise _fail("f64 is the reference; list the targets to compare (f32, fx32, fx16, analog)", text_value)
+    return tuple(target(t) for t in items)
 
 
 targets.__name__ = "target list"
@@ -473,14 +478,6 @@ def set_types(parser, types: dict) -> None:
     by_flag = {s: a for a in parser._actions for s in a.option_strings}
     for flag, conv in types.items():
         by_flag[flag].type = conv
-
-
-def check_ticks(duration_s: float, ts_s: float, flag="--duration / --ts") -> int:
-    """Ticks of a run (``round(duration / ts) + 1``); ValueError past :data:`MAX_TICKS`."""
-    n = int(round(duration_s / ts_s)) + 1
-    if n > MAX_TICKS:
-        raise ValueError(f"{flag}: {duration_s:g} s at a step of {ts_s:g} s gives {n} ticks; at most {MAX_TICKS}")
-    return n
 
 
 #: converters of the ground-station endpoint flags (``nodes.common.add_gcs_arguments``: mission, firmware)

@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import sys
 
+from firmware_py.targets.registry import target_names
 from hil_bridge.commands import _args as A
 from hil_bridge.jsonsafe import dumps
 
@@ -35,7 +36,8 @@ def add_parser(p) -> None:
     g.add_argument("--mission", choices=("waypoints", "schedule"), help="thesis AUV mission (default waypoints)")
     g.add_argument("--study", choices=("network", "first-order", "linear", "pendulum"), help="single-channel study")
     p.add_argument("--targets", default="f32,fx32,fx16,analog", type=A.targets,
-                   help="comma list of f32, fxW (W 8..32), analog, c-f32, c-fx32 (the C builds)")
+                   help="comma list of targets other than the f64 reference: "
+                        + ", ".join(t for t in target_names() if t != "f64") + " or any fxW (W 8..32)")
     p.add_argument("--word-lengths", type=_word_lengths_arg, help="sweep fixed-point word lengths, e.g. 12:32")
     p.add_argument("--duration", type=A.number(0.0, 1e5, lo_open=True, unit="s"), help="run length (s)")
     p.add_argument("--margin", type=A.number(1.0, 1e3), default=2.0, help="range-analysis headroom factor (1..1000)")
@@ -49,14 +51,9 @@ def add_parser(p) -> None:
 
 def run(args) -> int:
     """Run the comparison; print a table or JSON."""
-    from firmware_py.design.target_image import parse_target
     from hil_bridge.scenarios import accuracy
 
-    targets = [t.strip() for t in args.targets.split(",") if t.strip()]
-    for t in targets:
-        parse_target(t)
-        if t == "f64":
-            raise ValueError("f64 is the reference; list the targets to compare (f32, fx32, fx16, analog)")
+    targets = [t.name for t in args.targets]      # checked by the converter (A.targets)
     ws = parse_word_lengths(args.word_lengths) if args.word_lengths else None
     series = {} if args.plot else None
 

@@ -9,55 +9,40 @@ import math
 import os
 import sys
 
-from firmware_py.params import ParamTable
-
 from hil_bridge.commands import _args as A
 from hil_bridge.jsonsafe import dump, dumps
+from hil_bridge.nodes.common import add_can_auth_argument, add_can_frames_argument
+from hil_bridge.nodes.gcs_host import add_gcs_arguments
+from hil_bridge.scenarios.config import LINKS, MISSIONS, SYNC_MODES, TARGET_HELP, MissionConfig, flag_params
 
-__all__ = ["add_parser", "run", "FLAG_PARAMS"]
-
-#: flag -> (parameter name, help)
-FLAG_PARAMS = {
-    "--kx": ("PF_KX", "along-track gain Kx"),
-    "--ky": ("PF_KY", "cross-track gain Ky"),
-    "--kpsi": ("PF_KPSI", "heading gain K_psi"),
-    "--kz": ("PF_KZ", "depth gain Kz"),
-    "--look-ahead": ("PF_R0", "following range R0 behind the reference point"),
-}
+__all__ = ["add_parser", "run"]
 
 
 def add_parser(p) -> None:
     """Arguments of ``mission`` (added to an already-created subparser)."""
-    table = ParamTable()
-    p.add_argument("name", choices=("schedule", "waypoints"), help="Table 4-4 schedule or Table 4-5 waypoints")
-    for flag, (pname, text) in FLAG_PARAMS.items():
-        d = table.definition(pname)
-        metavar = "FT" if d.unit == "ft" else "K"
-        p.add_argument(flag, type=A.param_number(pname), default=None, metavar=metavar,
-                       help=f"{text} ({d.unit}, {d.min:g}..{d.max:g}; default {d.default:g}, parameter {pname})")
+    p.add_argument("name", choices=MISSIONS, help="Table 4-4 schedule or Table 4-5 waypoints")
+    for flag, d in flag_params().items():      # the parameters with a CLI flag (firmware_py.params)
+        p.add_argument(flag, type=A.param_number(d.name), default=None, metavar="FT" if d.unit == "ft" else "K",
+                       help=f"{d.description} ({d.unit}, {d.min:g}..{d.max:g}; default {d.default:g}, "
+                            f"parameter {d.name})")
     p.add_argument("--duration", type=A.MISSION_S, default=300.0, metavar="S", help="mission length (s, default 300)")
     p.add_argument("--ts", type=A.STEP_S, default=0.1, metavar="S",
                    help="firmware and plant step (s, default 0.1, 0.0001..1)")
-    p.add_argument("--target", default="f64", metavar="TARGET", type=A.target,
-                   help="firmware arithmetic target: f64, f32, fx32, fx16 (any fxW, W 8..32), analog, or the C builds "
-                        "of the channel step c-f32, c-fx32 (gcc); fixed point and analog get their formats/scales from "
-                        "a float64 reference run of the same mission")
-    p.add_argument("--link", choices=("inproc", "can", "mavlink"), default="inproc",
+    p.add_argument("--target", default="f64", metavar="TARGET", type=A.target, help=TARGET_HELP)
+    p.add_argument("--link", choices=LINKS, default="inproc",
                    help="plant <-> firmware link: in one process, or two processes on a CAN bus or over MAVLink "
                         "HIL messages (UDP 127.0.0.1, a free port)")
-    p.add_argument("--sync", choices=("lockstep", "realtime"), default="lockstep",
+    p.add_argument("--sync", choices=SYNC_MODES, default="lockstep",
                    help="lockstep (deterministic) or realtime (wall-clock timers at Ts); --link can or mavlink")
     p.add_argument("--time-scale", type=A.TIME_SCALE, default=1.0, metavar="K",
                    help="realtime K times faster than the wall clock (default 1, 0.01..1000)")
     p.add_argument("--can-interface", metavar="NAME", type=A.text("an interface name"),
                    help="python-can interface (default: python-can config, else auto)")
     p.add_argument("--can-channel", metavar="CH", type=A.text("a channel"), help="python-can channel")
-    from hil_bridge.nodes.common import add_can_auth_argument, add_can_frames_argument
     add_can_frames_argument(p)
     add_can_auth_argument(p)
     p.add_argument("--models", choices=("identified", "thesis"), default="identified",
                    help="initial channel models: identified on the plant (bow = -stern) or the thesis's fits")
-    from hil_bridge.nodes.common import add_gcs_arguments
     add_gcs_arguments(p)
     A.set_types(p, {**A.GCS_TYPES, "--can-auth": A.can_auth_key})
     p.add_argument("--sweep-look-ahead", metavar="A:B:STEP", default=None, type=_sweep_arg,
@@ -70,21 +55,14 @@ def add_parser(p) -> None:
                    help="write ticks.csv, summary.json and the figures into DIR (created and checked first)")
 
 
-def _run_nodes(args) -> int:
+def _run_nodes(args, cfg: MissionConfig) -> int:
     """Plant and firmware as two processes on a CAN bus or MAVLink HIL (the HIL main job)."""
     import tempfile
 
     from hil_bridge.nodes.orchestrator import run_mission_nodes
 
-    overrides = {FLAG_PARAMS[f][0]: getattr(args, f.lstrip("-").replace("-", "_")) for f in FLAG_PARAMS}
-    out_dir = args.out or tempfile.mkdtemp(prefix=f"hopfield-auv-{args.name}-")
-    summary = run_mission_nodes(args.name, link=args.link, duration=args.duration, ts=args.ts, out_dir=out_dir,
-                                sync=args.sync, time_scale=args.time_scale, target=args.target,
-                                can_interface=args.can_interface, can_channel=args.can_channel,
-                                can_frames=args.can_frames, models=args.models,
-                                params={k: v for k, v in overrides.items() if v is not None}, progress=not args.json,
-                                mavlink=args.mavlink, signing_key=args.signing_key, home=args.home,
-                                param_file=args.param_file, can_auth=args.can_auth)
+    out_dir = args.out or tempfile.mkdtemp(prefix=f"hopfield-auv-{cfg.mission}-")
+    summary = run_mission_nodes(cfg, out_dir=out_dir, progress=not args.json)
     if args.plot:
         import shutil
         src = os.path.join(out_dir, "mission.png")
@@ -101,7 +79,7 @@ def _run_nodes(args) -> int:
         lat = lk.get("latency_ms") or {}
         nan = float("nan")
         rejected = sum(sum(v.values()) for v in (lk.get("rejected") or {}).values())
-        if args.link == "can":
+        if cfg.link == "can":
             traffic = (f"{load.get('frames_per_s', nan):.0f} frames/s of bus time, "
                        f"{100 * load.get('load_fraction_1mbit', nan):.1f} % of 1 Mbit/s")
         else:
@@ -119,7 +97,7 @@ def _run_nodes(args) -> int:
     # the exit status tells whether the mission was flown as asked (summary.json: completed, reason)
     if not summary.get("completed"):
         why = " ".join(str(summary.get("reason") or "see the run directory").split())   # one line
-        sys.stderr.write(f"hopfield-auv: error: mission over {args.link} not completed: {why} (run dir {out_dir})\n")
+        sys.stderr.write(f"hopfield-auv: error: mission over {cfg.link} not completed: {why} (run dir {out_dir})\n")
         return 2 if summary.get("startup_failed") else 1
     return 0
 
@@ -141,15 +119,15 @@ def _sweep_values(text):
     return [a + i * step for i in range(n)]
 
 
-def _run_sweep(args) -> int:
+def _run_sweep(args, cfg: MissionConfig) -> int:
     """One in-process run per following range R0; the table the thesis reports in ch. IV.D.4."""
     from hil_bridge.scenarios.missions import r0_sweep
 
-    if args.link != "inproc" or args.look_ahead is not None:
+    if cfg.link != "inproc" or args.look_ahead is not None:
         raise ValueError("--sweep-look-ahead runs in-process and sets --look-ahead itself")
     values = _sweep_values(args.sweep_look_ahead)
-    rows = r0_sweep(values, kind=args.name, ky=args.ky, kpsi=args.kpsi, kx=args.kx, kz=args.kz,
-                    duration=args.duration, ts=args.ts, target=args.target, models=args.models)
+    # no ground-station endpoint and no parameter file in a sweep: only the flags' parameters
+    rows = r0_sweep(values, kind=cfg.replace(mavlink="none", signing_key=None, home=None, param_file=None))
     best = min(rows, key=lambda r: r["range_mean_ft"])
     best_f = min(rows, key=lambda r: r["follow_err_mean_ft"])
     out = {"mission": args.name, "sweep": "look_ahead_ft", "rows": rows, "best_range_mean_r0_ft": best["r0_ft"],
@@ -175,32 +153,17 @@ def run(args) -> int:
     """Fly the mission; print a short report or JSON."""
     from hil_bridge.scenarios.missions import run_mission
 
-    # single values are checked by the argument types (commands/_args.py); here what needs two flags
-    A.check_ticks(args.duration, args.ts)
-    if args.link == "inproc" and args.sync != "lockstep":
-        raise ValueError("--sync realtime needs --link can or --link mavlink")
-    if args.link != "can" and (args.can_interface or args.can_channel or args.can_frames):
-        raise ValueError("--can-interface, --can-channel and --can-frames need --link can")
-    if args.link != "can" and args.can_auth:
-        raise ValueError("--can-auth needs --link can")
-    from hil_bridge.nodes.common import gcs_options
-    gcs = gcs_options(args.mavlink, args.signing_key, args.home, args.param_file)   # checks the flags
-    n_ticks = int(round(args.duration / args.ts)) + 1
+    # single values are checked by the argument types (commands/_args.py), the rest once here
+    cfg = MissionConfig.from_args(args)
     if args.sweep_look_ahead is not None:
-        return _run_sweep(args)
-    if args.link in ("can", "mavlink"):
-        return _run_nodes(args)
+        return _run_sweep(args, cfg)
+    if cfg.link in ("can", "mavlink"):
+        return _run_nodes(args, cfg)
     if args.out and os.path.isdir(args.out):
         from hil_bridge.nodes.orchestrator import clear_run_files
         clear_run_files(args.out)        # no figure or CSV of an earlier run stays beside this run's
-    params = None
-    if args.param_file and os.path.exists(args.param_file):
-        params = ParamTable()
-        params.load(args.param_file)
-    summary, res = run_mission(args.name, ky=args.ky, kpsi=args.kpsi, kx=args.kx, kz=args.kz,
-                               look_ahead=args.look_ahead, duration=args.duration, ts=args.ts, target=args.target,
-                               link=args.link, models=args.models, progress=n_ticks > 20000 or not args.json,
-                               params=params, gcs=gcs)
+    n_ticks = cfg.ticks
+    summary, res = run_mission(cfg, progress=n_ticks > 20000 or not args.json)
     from firmware_py.vehicle import Mode
     from hil_bridge.nodes.orchestrator import mission_completion
     completed, why = mission_completion(nodes_ok=True, final_mode=Mode(int(res.telem("mode")[-1])).name,

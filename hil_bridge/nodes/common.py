@@ -20,39 +20,39 @@ from __future__ import annotations
 import json
 import math
 import os
-import sys
-import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from firmware_py.targets.registry import Target
 from hil_bridge.can.codec import FRAME_SETS
 from hil_bridge.log_errors import LogErrors
+from hil_bridge.nodes.gcs_host import DEFAULT_GCS_URL, add_gcs_arguments
+from hil_bridge.scenarios.config import (MISSION_COMMANDS, NODE_LINKS, SYNC_MODES, TARGET_HELP, MissionConfig,
+                                        ticks_for)
 
 __all__ = ["NodeConfig", "add_node_arguments", "config_from_args", "open_node_bus", "ticks_for", "SYNC_MODES",
-           "parse_injections", "write_json", "read_csv", "percentiles", "MISSION_COMMANDS", "NODE_TARGETS",
-           "build_firmware", "CsvTicks", "NODE_LINKS", "DEFAULT_GCS_URL", "DEFAULT_HIL_PORT", "add_gcs_arguments",
-           "gcs_options", "GcsHost"]
+           "parse_injections", "write_json", "read_csv", "percentiles", "MISSION_COMMANDS", "build_firmware",
+           "CsvTicks", "NODE_LINKS", "DEFAULT_HIL_PORT"]
 
-SYNC_MODES = ("lockstep", "realtime")
-#: plant <-> firmware links of the two-process bench
-NODE_LINKS = ("can", "mavlink")
-#: the ground-station endpoint's default (the vehicle sends to the port ground stations listen on)
-DEFAULT_GCS_URL = "udpout:127.0.0.1:14550"
 #: default HIL port of ``--link mavlink`` (PX4's simulator port); the orchestrator picks a free one
 DEFAULT_HIL_PORT = 4560
-NODE_TARGETS = ("f64", "f32", "fx32", "fx16", "analog")
-#: operator commands the mission applies (as :func:`hil_bridge.scenarios.missions.run_mission`)
-from hil_bridge.scenarios.missions import MISSION_COMMANDS  # noqa: E402  (one definition, shared with run_mission)
 INJECTIONS = ("stop-sensors", "corrupt", "replay", "die")
 #: the nodes' default: fd (5.3 frames per tick instead of 14.3, the same signals and scaling; the bus already
 #: needs CAN FD for THETA_*); classic for 8-byte sensor/actuator/status frames
 DEFAULT_CAN_FRAMES = "fd"
+#: the fields a node run shares with its :class:`~hil_bridge.scenarios.config.MissionConfig` (same names)
+_MISSION_FIELDS = tuple(f.name for f in fields(MissionConfig) if f.init)
 
 
 @dataclass
 class NodeConfig:
-    """Configuration of one node run (both nodes of a run get the same one)."""
+    """Configuration of one node run (both nodes of a run get the same one).
+
+    The mission fields (:data:`_MISSION_FIELDS`: mission, ts, duration, target, link, sync, CAN and
+    ground-station options, ...) are those of a :class:`~hil_bridge.scenarios.config.MissionConfig`
+    (:meth:`from_mission`, :meth:`mission_config`), checked there; the rest are the node's own bounds.
+    """
 
     mission: str = "waypoints"
     ts: float = 0.1
@@ -64,7 +64,7 @@ class NodeConfig:
     can_channel: str | None = None
     can_frames: str = DEFAULT_CAN_FRAMES
     can_auth: str | None = None
-    target: str = "f64"
+    target: Target | str = "f64"
     models: str = "identified"
     params: dict = field(default_factory=dict)
     inject: list = field(default_factory=list)
@@ -128,22 +128,28 @@ class NodeConfig:
             return self.timeouts()[2]
         return max(1.0, 10.0 * self.period_s)
 
+    @classmethod
+    def from_mission(cls, mission: MissionConfig, **node) -> "NodeConfig":
+        """The node run of ``mission`` with the node-only fields ``node`` (validated)."""
+        kw = {n: getattr(mission, n) for n in _MISSION_FIELDS}
+        kw["can_frames"] = kw["can_frames"] or DEFAULT_CAN_FRAMES
+        return cls(**{**kw, **node}).validate()
+
+    def mission_config(self) -> MissionConfig:
+        """The :class:`~hil_bridge.scenarios.config.MissionConfig` of the run (ValueError for a bad value)."""
+        kw = {n: getattr(self, n) for n in _MISSION_FIELDS}
+        if self.link != "can":
+            kw["can_frames"] = None          # the nodes' default frame set, not a --can-frames of another link
+        return MissionConfig(**kw)
+
     def validate(self):
-        """Raise ValueError (one line) for bad values."""
-        if self.mission not in ("schedule", "waypoints"):
-            raise ValueError(f"mission must be schedule or waypoints, not {self.mission!r}")
-        for name in ("ts", "duration", "time_scale", "start_timeout_s"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"--{name.replace('_s', '').replace('_', '-')} must be a positive number, got {v!r}")
-        if self.ts > 1.0:
-            raise ValueError(f"--ts must be at most 1 s, got {self.ts}")
-        if self.ticks > 2_000_000:
-            raise ValueError(f"--duration / --ts gives {self.ticks} ticks; at most 2000000")
-        if self.sync not in SYNC_MODES:
-            raise ValueError(f"--sync must be one of {', '.join(SYNC_MODES)}, not {self.sync!r}")
-        from firmware_py.design.target_image import parse_target
-        parse_target(self.target)       # f64, f32, fxW (W = 8..32), analog
+        """Raise ValueError (one line) for bad values: the mission's (:meth:`mission_config`), then the node's."""
+        self.target = self.mission_config().target
+        if self.link not in NODE_LINKS:
+            raise ValueError(f"--link must be one of {', '.join(NODE_LINKS)}, not {self.link!r}")
+        if not (isinstance(self.start_timeout_s, (int, float)) and math.isfinite(self.start_timeout_s)
+                and self.start_timeout_s > 0):
+            raise ValueError(f"--start-timeout must be a positive number, got {self.start_timeout_s!r}")
         for v in (self.tick_timeout_s, self.sensor_wait_s, self.actuator_timeout_s):
             if v is not None and not (math.isfinite(v) and v > 0):
                 raise ValueError(f"timeouts must be positive seconds, got {v!r}")
@@ -153,38 +159,23 @@ class NodeConfig:
             if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and 0 < v <= 3600):
                 raise ValueError(f"{name} must be in (0, 3600] s, got {v!r}")
         parse_injections(self.inject)
-        if self.can_frames not in FRAME_SETS:
-            raise ValueError(f"--can-frames must be one of {', '.join(FRAME_SETS)}, not {self.can_frames!r}")
-        if self.link not in NODE_LINKS:
-            raise ValueError(f"--link must be one of {', '.join(NODE_LINKS)}, not {self.link!r}")
         self.can_auth_key()
         if not (isinstance(self.hil_port, int) and 1 <= self.hil_port <= 65535):
             raise ValueError(f"--hil-port must be a UDP port 1..65535, got {self.hil_port!r}")
-        gcs_options(self.mavlink, self.signing_key, self.home, self.param_file)
         return self
 
     def can_auth_key(self):
-        """The ``--can-auth`` key (32 bytes) or None; ValueError (one line) for a bad key file or link."""
+        """The ``--can-auth`` key (32 bytes) or None; ValueError (one line) for a bad key file."""
         if not self.can_auth:
             return None
-        if self.link != "can" or self.can_frames != "fd":
-            raise ValueError("--can-auth needs --link can and the fd frame set (the authenticated frames are CAN FD)")
         from hil_bridge.can.secoc import load_key
         return load_key(self.can_auth)
-
-    def to_json(self) -> str:
-        return json.dumps(asdict(self))
 
 
 #: E2E alive-counter step a realtime receiver accepts (lockstep: 1). In realtime a frame that comes late is
 #: rejected as a stale tick; with a step of 1 the next on-time frame of that ID was rejected too (skipped
 #: counter), so one late tick cost two. Stale, repeated and out-of-order frames are still rejected by the tick.
 REALTIME_MAX_COUNTER_STEP = 3
-
-
-def ticks_for(duration: float, ts: float) -> int:
-    """Number of ticks of a run (as the in-process mission: ``round(duration / ts) + 1``)."""
-    return int(round(duration / ts)) + 1
 
 
 def parse_injections(specs) -> dict:
@@ -211,87 +202,6 @@ def parse_injections(specs) -> dict:
             raise ValueError(f"--inject {kind} given twice")
         out[kind] = (nums[0], nums[1] if len(nums) > 1 else None)
     return out
-
-
-def add_gcs_arguments(p) -> None:
-    """``--mavlink``, ``--signing-key``, ``--home``, ``--param-file``: the vehicle's ground-station endpoint."""
-    p.add_argument("--mavlink", metavar="URL", default=DEFAULT_GCS_URL,
-                   help=f"ground-station endpoint (pymavlink URL, default {DEFAULT_GCS_URL}; none: off)")
-    p.add_argument("--signing-key", metavar="FILE", default=None,
-                   help="MAVLink 2 signing key (32 bytes or 64 hex digits): sign, reject unsigned; "
-                        "signing timestamps kept in FILE.timestamps")
-    p.add_argument("--home", metavar="LAT,LON[,ALT]", default=None,
-                   help="home point of the local frame (deg, deg, m; default 36.6,-121.9,0 Monterey Bay)")
-    p.add_argument("--param-file", metavar="FILE", default=None,
-                   help="parameter file: loaded at boot when it exists; MAV_CMD_PREFLIGHT_STORAGE saves to it")
-
-
-def gcs_options(url, signing_key=None, home=None, param_file=None) -> dict | None:
-    """Checked :class:`~hil_bridge.mavlink.endpoint.VehicleEndpoint` options, None when ``url`` is ``none``.
-
-    Raises ValueError (one line) for a bad URL, key file or home point.
-    """
-    from hil_bridge.mavlink.endpoint import load_signing_key
-    from hil_bridge.mavlink.geo import DEFAULT_HOME, parse_home
-
-    home_pt = parse_home(home) if home else DEFAULT_HOME
-    key = None
-    if signing_key:
-        try:
-            key = load_signing_key(signing_key)
-        except OSError as exc:
-            raise ValueError(f"--signing-key {signing_key}: {exc.strerror or exc}") from None
-    if param_file and os.path.isdir(param_file):
-        raise ValueError(f"--param-file {param_file} is a directory")
-    url = str(url or DEFAULT_GCS_URL).strip()
-    if url.lower() == "none":
-        return None
-    kind, sep, rest = url.partition(":")
-    host, sep2, port = rest.rpartition(":")
-    if not (sep and sep2 and kind in ("udpout", "udpin", "udp", "tcp", "tcpin") and port.isdigit()
-            and 1 <= int(port) <= 65535 and host):
-        raise ValueError(f"--mavlink must be none or like udpout:127.0.0.1:14550, got {url!r}")
-    return {"url": url, "home": home_pt, "signing_key": key, "param_file": param_file,
-            "signing_state": f"{signing_key}.timestamps" if key is not None else None}
-
-
-class GcsHost:
-    """The ground-station endpoint hosted between firmware ticks (firmware node, in-process mission).
-
-    ``before(k)`` polls (commands, parameter sets applied before step k), ``after(k)`` publishes what is
-    due after step k, ``close()`` at the end. Measured cost: a poll with nothing waiting 2.7 us, a publish
-    2.1 us (stream rates are wall-clock rates, so a fast lockstep run sends few messages): about 1 % of a
-    2 500 ticks/s in-process run, within its run-to-run noise. ``min_poll_s`` > 0 polls at most that often
-    (wall time) instead of every tick.
-    """
-
-    def __init__(self, opts: dict, params, fw_state, mission, min_poll_s: float = 0.0):
-        from hil_bridge.mavlink.endpoint import VehicleEndpoint
-
-        kw = dict(opts)
-        url = kw.pop("url")
-        try:
-            self.ep = VehicleEndpoint(url, params, fw_state, mission, **kw)
-        except OSError as exc:
-            raise ValueError(f"--mavlink {url}: {exc.strerror or exc}") from None
-        self.min_poll_s = float(min_poll_s)
-        self._next_poll = 0.0
-        self._clock = time.monotonic
-
-    def before(self, tick: int) -> None:
-        now = self._clock()
-        if now >= self._next_poll:
-            self.ep.poll(now)
-            self._next_poll = now + self.min_poll_s
-
-    def after(self, tick: int) -> None:
-        self.ep.publish(self._clock(), tick)
-
-    def stats(self) -> dict:
-        return self.ep.stats()
-
-    def close(self) -> None:
-        self.ep.close()
 
 
 class Interrupted(BaseException):
@@ -389,8 +299,7 @@ def add_node_arguments(p, node: str) -> None:
                             "(s, default max(1 s, 10 periods)); lockstep uses --actuator-timeout")
         p.add_argument("--progress", action="store_true", help="progress on stderr")
     else:
-        p.add_argument("--target", default="f64", metavar="TARGET",
-                       help="firmware arithmetic target: f64, f32, fx32, fx16 (any fxW, W 8..32) or analog")
+        p.add_argument("--target", default="f64", metavar="TARGET", help=TARGET_HELP)
         p.add_argument("--models", default="identified", metavar="identified|thesis|FILE.json",
                        help="initial channel models (identified on the plant, the thesis's fits, or a JSON file "
                             "{channel: [num, den]})")
@@ -411,34 +320,16 @@ def add_node_arguments(p, node: str) -> None:
 
 
 def config_from_args(args, node: str) -> NodeConfig:
-    """A validated :class:`NodeConfig` from parsed arguments (ValueError on bad input)."""
-    params = {}
-    for item in getattr(args, "param", []) or []:
-        name, sep, val = item.partition("=")
-        if not sep:
-            raise ValueError(f"--param {item!r}: expected NAME=VALUE")
-        try:
-            params[name.strip()] = float(val)
-        except ValueError:
-            raise ValueError(f"--param {item!r}: value is not a number") from None
-    cfg = NodeConfig(mission=args.mission, ts=args.ts, duration=args.duration, sync=args.sync,
-                     time_scale=args.time_scale, out_dir=args.out, can_interface=args.can_interface,
-                     can_channel=args.can_channel, can_frames=getattr(args, "can_frames", None) or DEFAULT_CAN_FRAMES,
-                     can_auth=getattr(args, "can_auth", None),
-                     target=getattr(args, "target", "f64"),
-                     models=getattr(args, "models", "identified"), params=params,
-                     inject=list(getattr(args, "inject", []) or []), start_timeout_s=args.start_timeout,
-                     tick_timeout_s=getattr(args, "tick_timeout", None),
-                     sensor_wait_s=getattr(args, "sensor_wait", None),
-                     actuator_timeout_s=getattr(args, "actuator_timeout", None),
-                     lost_ticks=getattr(args, "lost_ticks", 4), plant_lost_s=getattr(args, "plant_lost", 3.0),
-                     firmware_lost_s=getattr(args, "firmware_lost", None), progress=getattr(args, "progress", False),
-                     link=args.link, hil_port=args.hil_port, mavlink=getattr(args, "mavlink", "none"),
-                     signing_key=getattr(args, "signing_key", None), home=getattr(args, "home", None),
-                     param_file=getattr(args, "param_file", None))
-    if os.path.exists(cfg.out_dir) and not os.path.isdir(cfg.out_dir):
-        raise ValueError(f"--out {cfg.out_dir} exists and is not a directory")
-    return cfg.validate()
+    """A validated :class:`NodeConfig` from parsed node arguments (ValueError on bad input)."""
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise ValueError(f"--out {args.out} exists and is not a directory")
+    node_only = {"out_dir": args.out, "start_timeout_s": args.start_timeout, "hil_port": args.hil_port,
+                 "inject": list(getattr(args, "inject", []) or []), "tick_timeout_s": getattr(args, "tick_timeout", None),
+                 "sensor_wait_s": getattr(args, "sensor_wait", None),
+                 "actuator_timeout_s": getattr(args, "actuator_timeout", None),
+                 "lost_ticks": getattr(args, "lost_ticks", 4), "plant_lost_s": getattr(args, "plant_lost", 3.0),
+                 "firmware_lost_s": getattr(args, "firmware_lost", None), "progress": getattr(args, "progress", False)}
+    return NodeConfig.from_mission(MissionConfig.from_args(args), **node_only)
 
 
 def open_node_bus(interface=None, channel=None):
@@ -474,18 +365,9 @@ def build_firmware(cfg: NodeConfig):
 
     Mirrors :func:`hil_bridge.scenarios.missions.run_mission` (the exactness test compares the two).
     """
-    from hil_bridge.scenarios.missions import mission_params, mission_setup
+    from hil_bridge.scenarios.missions import mission_setup
 
-    table = mission_params()
-    if cfg.param_file and os.path.exists(cfg.param_file):
-        try:
-            table.load(cfg.param_file)          # persisted values first, --param overrides on top
-        except OSError as exc:
-            raise ValueError(f"--param-file {cfg.param_file}: {exc.strerror}") from None
-    for name, v in cfg.params.items():
-        ok, why = table.set(name, v)
-        if not ok:
-            raise ValueError(why)
+    table = cfg.mission_config().param_table()      # the --param-file values, --param overrides on top
     try:
         return mission_setup(cfg.mission, cfg.ts, cfg.target, _models_arg(cfg.models), table, cfg.ticks)
     except OSError as exc:

@@ -70,7 +70,7 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
     from firmware_py.vehicle import tasks
     from hil_bridge.links.can_link import BusLost
     from hil_bridge.nodes.can_endpoints import FirmwareEndpoint, cycle_ticks
-    from hil_bridge.nodes.common import GcsHost, gcs_options
+    from hil_bridge.nodes.gcs_host import GcsHost, gcs_options
     from hil_bridge.scenarios.missions import build_mission
 
     cfg.validate()
@@ -93,7 +93,7 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
     by_tick = {}
     for k, name, value in MISSION_COMMANDS:
         by_tick.setdefault(k, []).append((name, value))
-    result = {"node": "firmware", "link": cfg.link, "sync": cfg.sync, "target": cfg.target, "ts_s": cfg.ts,
+    result = {"node": "firmware", "link": cfg.link, "sync": cfg.sync, "target": str(cfg.target), "ts_s": cfg.ts,
               "ticks_planned": n, "pid": os.getpid()}
     status, reason = 1, ""
     if cfg.link == "can":

@@ -48,7 +48,8 @@ import time
 
 import numpy as np
 
-from hil_bridge.nodes.common import DEFAULT_CAN_FRAMES, NodeConfig, read_csv, write_json
+from hil_bridge.nodes.common import NodeConfig, read_csv, write_json
+from hil_bridge.scenarios.config import MissionConfig
 
 __all__ = ["run_mission_nodes", "run_mission_can", "load_run", "node_command"]
 
@@ -70,7 +71,7 @@ def node_command(node: str, cfg: NodeConfig, models_path=None, extra=()) -> list
         if cfg.firmware_lost_s is not None:
             cmd += ["--firmware-lost", repr(cfg.firmware_lost_s)]
     else:
-        cmd += ["--target", cfg.target, "--models", models_path or cfg.models, "--lost-ticks", str(cfg.lost_ticks),
+        cmd += ["--target", str(cfg.target), "--models", models_path or cfg.models, "--lost-ticks", str(cfg.lost_ticks),
                 "--plant-lost", repr(cfg.plant_lost_s)]
         for name, v in cfg.params.items():
             cmd += ["--param", f"{name}={v!r}"]
@@ -243,7 +244,7 @@ def run_mission_can(mission: str = "waypoints", **kw) -> dict:
     return run_mission_nodes(mission, link="can", **kw)
 
 
-def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration: float = 300.0, ts: float = 0.1,
+def run_mission_nodes(mission="waypoints", *, link: str = "can", duration: float = 300.0, ts: float = 0.1,
                       out_dir: str, sync: str = "lockstep", time_scale: float = 1.0, target: str = "f64",
                       can_interface: str | None = None, can_channel: str | None = None, can_frames: str | None = None,
                       models="identified", params: dict | None = None, inject=(), progress: bool = True,
@@ -255,7 +256,9 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
 
     Parameters
     ----------
-    mission : {"schedule", "waypoints"}
+    mission : {"schedule", "waypoints"} or MissionConfig
+        The mission, or its whole configuration (then the keywords from ``link`` to ``can_auth`` that a
+        :class:`~hil_bridge.scenarios.config.MissionConfig` holds are not used).
     link : {"can", "mavlink"}
         Plant <-> firmware link: CAN frames (bus below) or HIL_STATE_QUATERNION / HIL_ACTUATOR_CONTROLS on
         UDP 127.0.0.1 (``hil_port``, default a free port).
@@ -308,18 +311,19 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
     from hil_bridge.nodes.mavlink_hil import free_udp_port
     from hil_bridge.scenarios.missions import _models, mission_metrics
 
+    mc = mission if isinstance(mission, MissionConfig) else MissionConfig(
+        mission=mission, link=link, duration=duration, ts=ts, sync=sync, time_scale=time_scale, target=target,
+        can_interface=can_interface, can_channel=can_channel, can_frames=can_frames, models=models,
+        params=dict(params or {}), mavlink=mavlink or "none", signing_key=signing_key, home=home,
+        param_file=param_file, can_auth=can_auth)
+    mission, link, sync, ts, duration, models = mc.mission, mc.link, mc.sync, mc.ts, mc.duration, mc.models
     opts = dict(node_options or {})
-    if link == "mavlink" and (can_interface or can_channel or can_frames):
-        raise ValueError("--can-interface, --can-channel and --can-frames need --link can")
     if link == "mavlink":
         opts["hil_port"] = int(hil_port) if hil_port is not None else free_udp_port()
-    cfg = NodeConfig(mission=mission, ts=ts, duration=duration, sync=sync, time_scale=time_scale,
-                     out_dir=os.path.abspath(out_dir), target=target, models="identified",
-                     can_frames=can_frames or DEFAULT_CAN_FRAMES,
-                     can_auth=None if not can_auth else os.path.abspath(can_auth),
-                     params=dict(params or {}), inject=list(inject), link=link, mavlink=mavlink or "none",
-                     signing_key=None if not signing_key else os.path.abspath(signing_key), home=home,
-                     param_file=None if not param_file else os.path.abspath(param_file), **opts).validate()
+    # the node processes run in the run directory's terms: file names made absolute
+    absolute = {k: os.path.abspath(getattr(mc, k)) for k in ("can_auth", "signing_key", "param_file") if getattr(mc, k)}
+    cfg = NodeConfig.from_mission(mc.replace(**absolute), out_dir=os.path.abspath(out_dir), models="identified",
+                                  inject=list(inject), **opts)
     os.makedirs(cfg.out_dir, exist_ok=True)
     clear_run_files(cfg.out_dir)     # no file of an earlier run stays beside this run's
     mdl = _models(models)
@@ -336,7 +340,7 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
     bus_desc = {}
     if link == "can":
         from hil_bridge.can.bus import bus_session
-        session = bus_session(can_interface, can_channel, hub_max_lifetime_s=timeout_s + 30.0,
+        session = bus_session(mc.can_interface, mc.can_channel, hub_max_lifetime_s=timeout_s + 30.0,
                               hub_log_path=os.path.join(cfg.out_dir, "hub.txt"))
     else:
         session = contextlib.nullcontext(None)
@@ -415,7 +419,7 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
     wall = time.perf_counter() - t_start
     res, pres, fres = load_run(cfg.out_dir)
     p = fres.get("params", {})
-    summary = {"mission": mission, "target": target, "link": link, "ticks": res.ticks, "ts_s": ts,
+    summary = {"mission": mission, "target": mc.target.name, "link": link, "ticks": res.ticks, "ts_s": ts,
                "duration_s": duration}
     try:
         if not res.ticks:

@@ -24,24 +24,19 @@ Metrics (:func:`mission_metrics`, over the MISSION ticks):
 from __future__ import annotations
 
 import math
-import sys
-import time
 
 import numpy as np
 
 from firmware_py import vehicle
 from firmware_py.design.vehicle_image import THESIS_MODELS, build_vehicle_image
 from firmware_py.params import ParamTable
+from firmware_py.targets.registry import get_target
+from hil_bridge.nodes.gcs_host import GcsHost
 from hil_bridge.runner import InProcessLink, make_plant, run_lockstep
+from hil_bridge.scenarios.config import MISSION_COMMANDS, MISSIONS, MissionConfig, flag_dest, flag_params
 
-__all__ = ["MISSIONS", "LINKS", "TARGETS", "mission_params", "build_mission", "run_mission", "mission_metrics",
-           "r0_sweep", "CLI_PARAMS", "resolve_time"]
-
-MISSIONS = ("schedule", "waypoints")
-LINKS = ("inproc",)
-TARGETS = ("f64", "f32", "fx32", "fx16", "analog")
-#: CLI flag -> parameter name (defaults and ranges come from the parameter table)
-CLI_PARAMS = {"kx": "PF_KX", "ky": "PF_KY", "kpsi": "PF_KPSI", "kz": "PF_KZ", "look_ahead": "PF_R0"}
+__all__ = ["MISSIONS", "mission_params", "build_mission", "run_mission", "mission_metrics", "r0_sweep",
+           "resolve_time", "MissionConfig"]
 
 
 def mission_params(**overrides) -> ParamTable:
@@ -64,9 +59,6 @@ def build_mission(kind: str) -> vehicle.MissionStore:
         return vehicle.MissionStore.waypoints(vehicle.thesis_waypoints())
     raise ValueError(f"mission must be one of {', '.join(MISSIONS)}, not {kind!r}")
 
-
-#: operator commands every thesis mission starts with (tick 0 is the boot)
-MISSION_COMMANDS = ((1, "arm", None), (1, "mode", "MISSION"))
 
 
 def target_vehicle_image(params: ParamTable, kind: str, ts: float, target: str, models, ticks: int):
@@ -93,7 +85,7 @@ def target_vehicle_image(params: ParamTable, kind: str, ts: float, target: str, 
     return dataclasses.replace(ref, target=name, channels=chans, dtype=np.float64)
 
 
-def mission_setup(kind: str, ts: float, target: str = "f64", models="identified", params: ParamTable | None = None,
+def mission_setup(kind: str, ts: float, target="f64", models="identified", params: ParamTable | None = None,
                   ticks: int = 3001):
     """Vehicle image and firmware state of a thesis mission, as every link builds them.
 
@@ -105,13 +97,12 @@ def mission_setup(kind: str, ts: float, target: str = "f64", models="identified"
     -------
     (ParamTable, VehicleImage, VehicleState)
     """
-    from firmware_py.design.target_image import parse_target
-
+    tgt = get_target(target)
     p = params if params is not None else ParamTable()
-    if parse_target(target)[0] == "float":      # f64, f32 and the C build c-f32
-        image = build_vehicle_image(p, build_mission(kind), ts, target=target, models=_models(models))
+    if tgt.is_float:                            # f64, f32 and the C build c-f32
+        image = build_vehicle_image(p, build_mission(kind), ts, target=tgt.name, models=_models(models))
     else:
-        image = target_vehicle_image(p, kind, ts, target, models, ticks)
+        image = target_vehicle_image(p, kind, ts, tgt.name, models, ticks)
     return p, image, vehicle.init(image)
 
 
@@ -181,7 +172,6 @@ def mission_metrics(result, r0_ft: float = 0.0) -> dict:
     step = max(1, int(round(1.0 / result.ts_s)))     # path sampled at 1 s for the cross-track distance
     ct = _polyline_distance(x[::step], y[::step], rx, ry)
     act = result.actuators[sel]
-    lim_lo = np.array([-1, -1, -1, -1, 0.0])
     p = result.info.get("params", {})
     surf = p.get("ACT_SURF_MAX", 0.4)
     rpm_lo, rpm_hi = p.get("ACT_RPM_MIN", 110.0), p.get("ACT_RPM_MAX", 750.0)
@@ -190,7 +180,6 @@ def mission_metrics(result, r0_ft: float = 0.0) -> dict:
         "stern_planes": float(np.mean(np.abs(act[:, 2]) >= surf - 1e-9)),
         "shaft": float(np.mean((act[:, 4] <= rpm_lo + 1e-9) | (act[:, 4] >= rpm_hi - 1e-9))),
     }
-    del lim_lo
     theta_final, theta_max = {}, {}
     for pre, ch in (("crs", "course"), ("dep", "depth"), ("spd", "surge")):
         th = np.column_stack([tel(f"{pre}_h1"), tel(f"{pre}_k1"), tel(f"{pre}_gp")])[sel]
@@ -230,62 +219,55 @@ def mission_metrics(result, r0_ft: float = 0.0) -> dict:
     }
 
 
-def run_mission(kind: str = "schedule", ky=None, kpsi=None, kx=None, kz=None, look_ahead=None,
-                duration: float = 300.0, ts: float = 0.1, target: str = "f64", link: str = "inproc",
+def run_mission(kind="schedule", ky=None, kpsi=None, kx=None, kz=None, look_ahead=None,
+                duration: float = 300.0, ts: float = 0.1, target="f64", link: str = "inproc",
                 models="identified", params: ParamTable | None = None, progress: bool = False,
                 link_obj=None, commands=(), gcs: dict | None = None):
     """Fly one thesis mission in-process; returns (summary dict, RunResult).
 
     Parameters
     ----------
-    kind : {"schedule", "waypoints"}
+    kind : {"schedule", "waypoints"} or MissionConfig
+        The mission, or its whole configuration (then the keywords up to ``models`` are not used and the
+        ground-station endpoint is the configuration's unless ``gcs`` is given).
     ky, kpsi, kx, kz, look_ahead : float, optional
         Path-follower overrides (None: the parameter table's defaults).
     duration, ts : float
         Mission length and firmware/plant step (s).
-    target : {"f64", "f32"}
+    target : str or Target
+        Any registry target (f64, f32, fxW, analog, c-f32, c-fx32).
     link : {"inproc"}
     models : "identified", "thesis" or {channel: (num, den)}
     params : ParamTable, optional
-        Full table (the overrides are applied on top).
+        Full table (the configuration's parameter file, if any, and its overrides are applied on top).
     link_obj : Link, optional
         A link object instead of a new in-process link (fault-injection tests).
     commands : iterable of (tick, name, value)
         Extra operator commands.
     gcs : dict, optional
         Host a ground-station endpoint between the ticks: the checked options of
-        :func:`hil_bridge.nodes.common.gcs_options` (``url``, ``home``, ``signing_key``, ``param_file``).
+        :func:`hil_bridge.nodes.gcs_host.gcs_options` (``url``, ``home``, ``signing_key``, ``param_file``).
         It polls before tick k's commands and step and publishes after step k; its counters are ``gcs``
         in the summary. None (default): no endpoint.
     """
-    if kind not in MISSIONS:
-        raise ValueError(f"mission must be one of {', '.join(MISSIONS)}, not {kind!r}")
-    if link not in LINKS:
-        raise ValueError(f"link must be one of {', '.join(LINKS)} (others are added with their issues), not {link!r}")
-    from firmware_py.design.target_image import parse_target
-    parse_target(target)               # f64, f32, fxW (W = 8..32), analog; ValueError names them
-    for name, v in (("duration", duration), ("ts", ts)):
-        if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-            raise ValueError(f"--{name} must be a positive number of seconds, got {v!r}")
-    if ts > 1.0:
-        raise ValueError(f"--ts must be at most 1 s, got {ts}")
-    ticks = int(round(duration / ts)) + 1
-    if ticks > 2_000_000:
-        raise ValueError(f"--duration / --ts gives {ticks} ticks; at most 2000000")
-    p = params.copy() if params is not None else ParamTable()
-    for flag, name in CLI_PARAMS.items():
-        v = {"kx": kx, "ky": ky, "kpsi": kpsi, "kz": kz, "look_ahead": look_ahead}[flag]
-        if v is not None:
-            ok, why = p.set(name, v)
-            if not ok:
-                raise ValueError(why)
-    p, image, fw = mission_setup(kind, ts, target, models, p, ticks)
+    if isinstance(kind, MissionConfig):
+        cfg = kind
+        gcs = cfg.gcs if gcs is None else gcs
+    else:
+        gains = {"kx": kx, "ky": ky, "kpsi": kpsi, "kz": kz, "look_ahead": look_ahead}
+        cfg = MissionConfig(mission=kind, duration=duration, ts=ts, target=target, link=link, models=models,
+                            params={d.name: gains[flag_dest(f)] for f, d in flag_params().items()
+                                    if gains[flag_dest(f)] is not None})
+    if cfg.link != "inproc":
+        raise ValueError(f"run_mission flies in one process; --link {cfg.link} runs the two node processes")
+    kind, ts, duration, ticks = cfg.mission, cfg.ts, cfg.duration, cfg.ticks
+    p = cfg.param_table(params)        # the parameter file's values (if any), the overrides on top
+    p, image, fw = mission_setup(kind, ts, cfg.target, cfg.models, p, ticks)
     plant, sensors = make_plant(2.0)
     lk = link_obj if link_obj is not None else InProcessLink()
     cmds = list(MISSION_COMMANDS) + list(commands)
     host = between = None
     if gcs is not None:
-        from hil_bridge.nodes.common import GcsHost
         host = GcsHost(gcs, fw.params, fw, build_mission(kind))
 
         def between(k, _fw):
@@ -303,7 +285,7 @@ def run_mission(kind: str = "schedule", ky=None, kpsi=None, kx=None, kz=None, lo
             host.close()
     res.info["params"] = p.to_dict()
     summary = {
-        "mission": kind, "target": target, "link": lk.name, "ticks": res.ticks, "ts_s": ts,
+        "mission": kind, "target": cfg.target.name, "link": lk.name, "ticks": res.ticks, "ts_s": ts,
         "duration_s": duration,
     }
     summary.update(mission_metrics(res, p.get("PF_R0")))
@@ -318,10 +300,13 @@ def run_mission(kind: str = "schedule", ky=None, kpsi=None, kx=None, kz=None, lo
 
 
 def r0_sweep(r0_values=(0, 2, 4, 6, 8, 10, 12), kind="waypoints", **kw) -> list:
-    """Mission summaries for each following range R0 (ft)."""
+    """Mission summaries for each following range R0 (ft); ``kind`` a mission name or a MissionConfig."""
     rows = []
     for r0 in r0_values:
-        s, _ = run_mission(kind, look_ahead=float(r0), **kw)
+        if isinstance(kind, MissionConfig):
+            s, _ = run_mission(kind.replace(params={**kind.params, "PF_R0": float(r0)}), **kw)
+        else:
+            s, _ = run_mission(kind, look_ahead=float(r0), **kw)
         rows.append({"r0_ft": float(r0), "range_mean_ft": s["range_ft"]["mean"],
                      "follow_err_mean_ft": s["follow_err_ft"]["mean"], "cross_track_mean_ft": s["cross_track_ft"]["mean"],
                      "cross_track_max_ft": s["cross_track_ft"]["max"], "range_max_ft": s["range_ft"]["max"]})
