@@ -52,6 +52,17 @@ def _p(name, unit, lo, hi, default, desc, rebuild=False, flag=None):
     return ParamDef(name, unit, float(lo), float(hi), float(default), desc, rebuild, flag)
 
 
+def _channel(prefix, what, sub, lambda_min, lambda_default, lambda_note=""):
+    """The five design constants of one DAC channel (reference, observer, alpha, lambda, beta), all rebuild."""
+    return (
+        _p(f"{prefix}_REF_BW", "rad/s", 0.01, 5.0, 0.2, f"{what} reference model p*_{sub} Butterworth bandwidth", True),
+        _p(f"{prefix}_OBS_BW", "rad/s", 0.01, 20.0, 0.8, f"{what} observer q_{sub} Butterworth bandwidth", True),
+        _p(f"{prefix}_ALPHA", "rad/s", 0.001, 100.0, 1.0, f"{what} weight-filter pole alpha (eq. 3-11)", True),
+        _p(f"{prefix}_LAMBDA", "1", lambda_min, 1e12, lambda_default, f"{what} Hopfield gain lambda{lambda_note}", True),
+        _p(f"{prefix}_BETA", "1", 0.01, 1.0, 0.2, f"{what} g_p bound: |g_p| >= beta |g_p_hat|", True),
+    )
+
+
 #: every tunable of the vehicle firmware, in table order (``ParamTable.values`` uses this order)
 PARAMS = (
     # path follower (eq. 4-8, 4-9, 4-12, 4-13)
@@ -67,25 +78,12 @@ PARAMS = (
     _p("PF_U_MIN", "ft/s", 0.0, 5.0, 0.0, "smallest surge command (thesis: 0 ft/s)"),
     _p("PF_R_MAX", "rad/s", 0.01, 2.0, 1.0, "course-rate command limit"),
     _p("PF_ZDOT_MAX", "ft/s", 0.1, 10.0, 5.0, "depth-rate command limit"),
-    # course-rate channel: rudders -> psi_dot
-    _p("CRS_REF_BW", "rad/s", 0.01, 5.0, 0.2, "course reference model p*_c Butterworth bandwidth", True),
-    _p("CRS_OBS_BW", "rad/s", 0.01, 20.0, 0.8, "course observer q_c Butterworth bandwidth", True),
-    _p("CRS_ALPHA", "rad/s", 0.001, 100.0, 1.0, "course weight-filter pole alpha (eq. 3-11)", True),
-    _p("CRS_LAMBDA", "1", 1e-6, 1e12, 1.0, "course Hopfield gain lambda", True),
-    _p("CRS_BETA", "1", 0.01, 1.0, 0.2, "course g_p bound: |g_p| >= beta |g_p_hat|", True),
-    # depth-rate channel: planes -> z_dot
-    _p("DEP_REF_BW", "rad/s", 0.01, 5.0, 0.2, "depth reference model p*_d Butterworth bandwidth", True),
-    _p("DEP_OBS_BW", "rad/s", 0.01, 20.0, 0.8, "depth observer q_d Butterworth bandwidth", True),
-    _p("DEP_ALPHA", "rad/s", 0.001, 100.0, 1.0, "depth weight-filter pole alpha (eq. 3-11)", True),
-    _p("DEP_LAMBDA", "1", 1e-6, 1e12, 100.0, "depth Hopfield gain lambda", True),
-    _p("DEP_BETA", "1", 0.01, 1.0, 0.2, "depth g_p bound: |g_p| >= beta |g_p_hat|", True),
+    # course-rate channel: rudders -> psi_dot; depth-rate channel: planes -> z_dot
+    *_channel("CRS", "course", "c", 1e-6, 1.0),
+    *_channel("DEP", "depth", "d", 1e-6, 100.0),
     _p("DEP_ZDOT_MODE", "enum", 0, 1, 1, "depth rate: 0 sensor z_dot (eq. 4-10), 1 depth difference (eq. 4-11)"),
     # surge channel: shaft RPM -> u
-    _p("SPD_REF_BW", "rad/s", 0.01, 5.0, 0.2, "surge reference model p*_s Butterworth bandwidth", True),
-    _p("SPD_OBS_BW", "rad/s", 0.01, 20.0, 0.8, "surge observer q_s Butterworth bandwidth", True),
-    _p("SPD_ALPHA", "rad/s", 0.001, 100.0, 1.0, "surge weight-filter pole alpha (eq. 3-11)", True),
-    _p("SPD_LAMBDA", "1", 1e-12, 1e12, 100.0, "surge Hopfield gain lambda (in SPD_U_UNIT channel units)", True),
-    _p("SPD_BETA", "1", 0.01, 1.0, 0.2, "surge g_p bound: |g_p| >= beta |g_p_hat|", True),
+    *_channel("SPD", "surge", "s", 1e-12, 100.0, " (in SPD_U_UNIT channel units)"),
     _p("SPD_U_UNIT", "RPM", 1.0, 1000.0, 100.0, "surge channel signal scaling: shaft RPM per channel unit, so "
        "the regressor is O(1) (conditioning for f32/fixed point)", True),
     # actuators
@@ -136,6 +134,9 @@ def param_index(name: str) -> int:
 
 
 def _check_defs(defs) -> None:
+    flags = [p.flag for p in defs if p.flag]
+    if len(flags) != len(set(flags)):
+        raise ValueError(f"a CLI flag names two parameters: {sorted(flags)}")
     seen = set()
     for p in defs:
         if not (1 <= len(p.name) <= NAME_MAX):

@@ -406,6 +406,17 @@ def param_assignment(text_value: str) -> str:
 param_assignment.__name__ = "NAME=VALUE"
 
 
+def _builtin_or_file(text_value, builtins, what, kind, file_what=None):
+    """``(name, None)`` for one of ``builtins``, else ``(None, path)`` of a readable file of at most 1 MiB."""
+    s = _path(text_value, what)
+    if s in builtins:
+        return s, None
+    p = existing_file(file_what or what)(s)
+    if os.path.getsize(p) > _MAX_READ_BYTES:
+        raise _fail(f"is too large for a {kind} file", p)
+    return None, p
+
+
 def models(text_value: str) -> str:
     """Converter: ``identified``, ``thesis`` or a JSON file ``{channel: [num, den]}`` of first-order models.
 
@@ -414,12 +425,9 @@ def models(text_value: str) -> str:
     """
     from firmware_py.design.vehicle_image import CHANNELS, _check_models
 
-    s = _path(text_value, "identified, thesis or FILE.json")
-    if s in ("identified", "thesis"):
-        return s
-    p = existing_file("identified, thesis or FILE.json")(s)
-    if os.path.getsize(p) > _MAX_READ_BYTES:
-        raise _fail("is too large for a models file", p)
+    name, p = _builtin_or_file(text_value, ("identified", "thesis"), "identified, thesis or FILE.json", "models")
+    if name:
+        return name
     try:
         with open(p, encoding="utf-8") as fh:
             raw = json.load(fh)
@@ -447,12 +455,10 @@ def wpl_or_builtin(text_value: str) -> str:
     """Converter: ``waypoints``, ``schedule`` or a QGC WPL 110 file, parsed and range-checked now."""
     from hil_bridge.mavlink.wpl import parse_wpl
 
-    s = _path(text_value, "waypoints, schedule or FILE")
-    if s in ("waypoints", "schedule"):
-        return s
-    p = existing_file("waypoints, schedule or a QGC WPL file")(s)
-    if os.path.getsize(p) > _MAX_READ_BYTES:
-        raise _fail("is too large for a mission file", p)
+    name, p = _builtin_or_file(text_value, ("waypoints", "schedule"), "waypoints, schedule or FILE", "mission",
+                               "waypoints, schedule or a QGC WPL file")
+    if name:
+        return name
     try:
         with open(p, encoding="utf-8") as fh:
             parse_wpl(fh.read(), p)
