@@ -41,6 +41,11 @@ INJECTIONS = ("stop-sensors", "corrupt", "replay", "die")
 #: the nodes' default: fd (5.3 frames per tick instead of 14.3, the same signals and scaling; the bus already
 #: needs CAN FD for THETA_*); classic for 8-byte sensor/actuator/status frames
 DEFAULT_CAN_FRAMES = "fd"
+def _off_can(link: str) -> dict:
+    """A node off the CAN link ignores the CAN bus flags (its command line and defaults carry them)."""
+    return {} if link == "can" else dict.fromkeys(("can_interface", "can_channel", "can_frames"))
+
+
 #: the fields a node run shares with its :class:`~hil_bridge.scenarios.config.MissionConfig` (same names)
 _MISSION_FIELDS = tuple(f.name for f in fields(MissionConfig) if f.init)
 
@@ -138,9 +143,7 @@ class NodeConfig:
     def mission_config(self) -> MissionConfig:
         """The :class:`~hil_bridge.scenarios.config.MissionConfig` of the run (ValueError for a bad value)."""
         kw = {n: getattr(self, n) for n in _MISSION_FIELDS}
-        if self.link != "can":
-            kw["can_frames"] = None          # the nodes' default frame set, not a --can-frames of another link
-        return MissionConfig(**kw)
+        return MissionConfig(**{**kw, **_off_can(self.link)})
 
     def validate(self):
         """Raise ValueError (one line) for bad values: the mission's (:meth:`mission_config`), then the node's."""
@@ -329,7 +332,7 @@ def config_from_args(args, node: str) -> NodeConfig:
                  "actuator_timeout_s": getattr(args, "actuator_timeout", None),
                  "lost_ticks": getattr(args, "lost_ticks", 4), "plant_lost_s": getattr(args, "plant_lost", 3.0),
                  "firmware_lost_s": getattr(args, "firmware_lost", None), "progress": getattr(args, "progress", False)}
-    return NodeConfig.from_mission(MissionConfig.from_args(args), **node_only)
+    return NodeConfig.from_mission(MissionConfig.from_args(args, **_off_can(args.link)), **node_only)
 
 
 def open_node_bus(interface=None, channel=None):
