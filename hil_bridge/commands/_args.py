@@ -32,9 +32,8 @@ from hil_bridge.scenarios.config import MAX_TICKS, check_ticks
 
 __all__ = ["positive_float", "nonnegative_float", "number", "param_number", "param_integer", "integer", "port",
            "text", "checked_by", "existing_file", "can_auth_key", "out_dir", "out_file", "target", "targets", "mavlink_url", "home", "signing_key",
-           "param_file", "param_assignment", "models", "wpl_or_builtin", "set_types", "MAX_TICKS",
-           "check_ticks", "STEP_S", "MISSION_S", "TIME_SCALE", "GCS_TYPES", "NODE_TYPES", "PLANT_TYPES",
-           "FIRMWARE_TYPES"]
+           "param_file", "param_assignment", "models", "wpl_or_builtin", "MAX_TICKS",
+           "check_ticks", "STEP_S", "MISSION_S", "TIME_SCALE"]
 
 #: largest file a converter reads to validate it (models, WPL, parameter files are a few kB)
 _MAX_READ_BYTES = 1 << 20
@@ -472,40 +471,3 @@ def wpl_or_builtin(text_value: str) -> str:
 
 
 wpl_or_builtin.__name__ = "mission"
-
-
-def set_types(parser, types: dict) -> None:
-    """Give the already-defined options of ``parser`` converters: ``{"--flag": conv}``.
-
-    For flags another module defines (the node arguments of :mod:`hil_bridge.nodes.common`): the
-    converter replaces ``type`` and the default is checked when it is a string (as argparse does).
-    KeyError for a flag the parser does not have, so a renamed flag cannot silently lose its check.
-    """
-    by_flag = {s: a for a in parser._actions for s in a.option_strings}
-    for flag, conv in types.items():
-        by_flag[flag].type = conv
-
-
-#: converters of the ground-station endpoint flags (``nodes.common.add_gcs_arguments``: mission, firmware)
-GCS_TYPES = {"--mavlink": mavlink_url(allow_none=True), "--signing-key": signing_key, "--home": home,
-             "--param-file": param_file}
-
-
-#: one ``--inject`` spec, checked by :func:`hil_bridge.nodes.common.parse_injections`
-_inject = checked_by(lambda spec: _lazy("hil_bridge.nodes.common", "parse_injections")([spec]), "fault spec",
-                     read=text("a fault spec"), drop="--inject ")
-
-#: wall-clock bounds of the node waits (s)
-_NODE_WAIT_S = number(0.0, 3600.0, lo_open=True, unit="s")
-_NODE_TIMEOUT_S = number(0.0, 60.0, lo_open=True, unit="s")
-
-#: converters of the flags both HIL nodes share (``nodes.common.add_node_arguments``)
-NODE_TYPES = {"--hil-port": port, "--can-interface": text("an interface name"), "--can-channel": text("a channel"),
-              "--time-scale": TIME_SCALE, "--ts": STEP_S, "--duration": MISSION_S, "--out": out_dir,
-              "--start-timeout": _NODE_WAIT_S, "--can-auth": can_auth_key}
-#: converters of the plant node's own flags
-PLANT_TYPES = {"--inject": _inject, "--actuator-timeout": _NODE_TIMEOUT_S, "--firmware-lost": _NODE_TIMEOUT_S}
-#: converters of the firmware node's own flags
-FIRMWARE_TYPES = {"--target": target, "--models": models, "--param": param_assignment,
-                  "--tick-timeout": _NODE_TIMEOUT_S, "--sensor-wait": _NODE_TIMEOUT_S, "--plant-lost": _NODE_TIMEOUT_S,
-                  "--lost-ticks": integer(3, 1_000_000, why="the watchdog needs 3 ticks"), **GCS_TYPES}

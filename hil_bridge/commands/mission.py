@@ -11,9 +11,8 @@ import sys
 
 from hil_bridge.commands import _args as A
 from hil_bridge.jsonsafe import dump, dumps
-from hil_bridge.nodes.common import add_can_auth_argument, add_can_frames_argument
-from hil_bridge.nodes.gcs_host import add_gcs_arguments
-from hil_bridge.scenarios.config import LINKS, MISSIONS, SYNC_MODES, TARGET_HELP, MissionConfig, flag_params
+from hil_bridge.commands._run import add_gcs_arguments, add_run_arguments, add_target_argument
+from hil_bridge.scenarios.config import LINKS, MISSIONS, MissionConfig, flag_params
 
 __all__ = ["add_parser", "run"]
 
@@ -25,26 +24,14 @@ def add_parser(p) -> None:
         p.add_argument(flag, type=A.param_number(d.name), default=None, metavar="FT" if d.unit == "ft" else "K",
                        help=f"{d.description} ({d.unit}, {d.min:g}..{d.max:g}; default {d.default:g}, "
                             f"parameter {d.name})")
-    p.add_argument("--duration", type=A.MISSION_S, default=300.0, metavar="S", help="mission length (s, default 300)")
-    p.add_argument("--ts", type=A.STEP_S, default=0.1, metavar="S",
-                   help="firmware and plant step (s, default 0.1, 0.0001..1)")
-    p.add_argument("--target", default="f64", metavar="TARGET", type=A.target, help=TARGET_HELP)
     p.add_argument("--link", choices=LINKS, default="inproc",
                    help="plant <-> firmware link: in one process, or two processes on a CAN bus or over MAVLink "
                         "HIL messages (UDP 127.0.0.1, a free port)")
-    p.add_argument("--sync", choices=SYNC_MODES, default="lockstep",
-                   help="lockstep (deterministic) or realtime (wall-clock timers at Ts); --link can or mavlink")
-    p.add_argument("--time-scale", type=A.TIME_SCALE, default=1.0, metavar="K",
-                   help="realtime K times faster than the wall clock (default 1, 0.01..1000)")
-    p.add_argument("--can-interface", metavar="NAME", type=A.text("an interface name"),
-                   help="python-can interface (default: python-can config, else auto)")
-    p.add_argument("--can-channel", metavar="CH", type=A.text("a channel"), help="python-can channel")
-    add_can_frames_argument(p)
-    add_can_auth_argument(p)
+    add_run_arguments(p)
+    add_target_argument(p)
     p.add_argument("--models", choices=("identified", "thesis"), default="identified",
                    help="initial channel models: identified on the plant (bow = -stern) or the thesis's fits")
     add_gcs_arguments(p)
-    A.set_types(p, {**A.GCS_TYPES, "--can-auth": A.can_auth_key})
     p.add_argument("--sweep-look-ahead", metavar="A:B:STEP", default=None, type=_sweep_arg,
                    help="fly the mission once per following range R0 from A to B ft (ch. IV.D.4 sweep) and print the "
                         "table of mean range, follow and cross-track errors (in-process)")

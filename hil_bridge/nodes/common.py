@@ -25,13 +25,11 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from firmware_py.targets.registry import Target
-from hil_bridge.can.codec import FRAME_SETS
 from hil_bridge.log_errors import LogErrors
-from hil_bridge.nodes.gcs_host import DEFAULT_GCS_URL, add_gcs_arguments
-from hil_bridge.scenarios.config import (MISSION_COMMANDS, NODE_LINKS, SYNC_MODES, TARGET_HELP, MissionConfig,
-                                        ticks_for)
+from hil_bridge.nodes.gcs_host import DEFAULT_GCS_URL
+from hil_bridge.scenarios.config import MISSION_COMMANDS, NODE_LINKS, SYNC_MODES, MissionConfig, ticks_for
 
-__all__ = ["NodeConfig", "add_node_arguments", "config_from_args", "open_node_bus", "ticks_for", "SYNC_MODES",
+__all__ = ["NodeConfig", "config_from_args", "open_node_bus", "ticks_for", "SYNC_MODES",
            "parse_injections", "write_json", "read_csv", "percentiles", "MISSION_COMMANDS", "build_firmware",
            "CsvTicks", "NODE_LINKS", "DEFAULT_HIL_PORT"]
 
@@ -252,74 +250,6 @@ def freeze_startup_heap() -> None:
 
     gc.collect()
     gc.freeze()
-
-
-def add_can_frames_argument(p) -> None:
-    """``--can-frames classic|fd`` (the mission command and both nodes; both nodes must use the same)."""
-    p.add_argument("--can-frames", choices=FRAME_SETS, default=None,
-                   help="CAN frame set: fd (default: CAN FD frames of up to 24 bytes, 2 sensor, 1 actuator, 1 status) "
-                        "or classic (8 sensor, 3 actuator, 2 status 8-byte frames); the same signals and scaling")
-
-
-def add_can_auth_argument(p) -> None:
-    """``--can-auth KEYFILE`` (the mission command and both nodes; both nodes need the same key)."""
-    p.add_argument("--can-auth", metavar="KEYFILE", default=None,
-                   help="authenticate every CAN frame (SecOC style: freshness counter + HMAC-SHA256 truncated to 8 "
-                        "bytes, in CAN FD frames of 24..48 bytes) with the shared key in KEYFILE (32 bytes or 64 hex "
-                        "digits); frames without a valid MAC are rejected (reason auth)")
-
-
-def add_node_arguments(p, node: str) -> None:
-    """Arguments shared by ``hopfield-auv plant`` and ``hopfield-auv firmware``."""
-    p.add_argument("mission", nargs="?", default="waypoints", choices=("schedule", "waypoints"),
-                   help="thesis mission (Table 4-4 schedule or Table 4-5 waypoints; default waypoints)")
-    p.add_argument("--link", choices=NODE_LINKS, default="can",
-                   help="plant <-> firmware link: CAN bus (default) or MAVLink HIL messages on UDP 127.0.0.1")
-    p.add_argument("--hil-port", type=int, default=DEFAULT_HIL_PORT, metavar="PORT",
-                   help=f"UDP port of --link mavlink on 127.0.0.1 (default {DEFAULT_HIL_PORT})")
-    p.add_argument("--can-interface", metavar="NAME", default=None,
-                   help="python-can interface (default: CAN_INTERFACE / python-can config, else socketcan vcan0)")
-    p.add_argument("--can-channel", metavar="CH", default=None, help="python-can channel (e.g. ws://127.0.0.1:PORT/)")
-    add_can_frames_argument(p)
-    add_can_auth_argument(p)
-    p.add_argument("--sync", choices=SYNC_MODES, default="lockstep", help="lockstep (default) or realtime")
-    p.add_argument("--time-scale", type=float, default=1.0, metavar="K",
-                   help="realtime K times faster than the wall clock (default 1)")
-    p.add_argument("--ts", type=float, default=0.1, metavar="S", help="tick (s, default 0.1)")
-    p.add_argument("--duration", type=float, default=300.0, metavar="S", help="mission length (s, default 300)")
-    p.add_argument("--out", metavar="DIR", default=".", help="run directory for the node's files (default .)")
-    p.add_argument("--start-timeout", type=float, default=30.0, metavar="S",
-                   help="bound on the wait for the other node (s, default 30)")
-    p.add_argument("--json", action="store_true", help="print the node's result JSON as the last line")
-    if node == "plant":
-        p.add_argument("--inject", action="append", default=[], metavar="SPEC",
-                       help="fault on purpose: stop-sensors:N, corrupt:N[:COUNT], replay:N[:COUNT], die:N "
-                            "(tick N; repeatable)")
-        p.add_argument("--actuator-timeout", type=float, default=None, metavar="S",
-                       help="lockstep bound on the wait for the actuator frames of a tick (s, default 2)")
-        p.add_argument("--firmware-lost", type=float, default=None, metavar="S",
-                       help="realtime: end (status 1) after this long without any frame of the firmware "
-                            "(s, default max(1 s, 10 periods)); lockstep uses --actuator-timeout")
-        p.add_argument("--progress", action="store_true", help="progress on stderr")
-    else:
-        p.add_argument("--target", default="f64", metavar="TARGET", help=TARGET_HELP)
-        p.add_argument("--models", default="identified", metavar="identified|thesis|FILE.json",
-                       help="initial channel models (identified on the plant, the thesis's fits, or a JSON file "
-                            "{channel: [num, den]})")
-        p.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
-                       help="parameter table override (repeatable)")
-        p.add_argument("--tick-timeout", type=float, default=None, metavar="S",
-                       help="step without sensors after this long without HIL_SYNC (lockstep default 0.5 s, "
-                            "realtime 3 periods)")
-        p.add_argument("--sensor-wait", type=float, default=None, metavar="S",
-                       help="step without sensors this long after HIL_SYNC (lockstep default 0.25 s, realtime "
-                            "0.75 period)")
-        p.add_argument("--lost-ticks", type=int, default=4, metavar="N",
-                       help="after a bus failure, step N ticks without sensors (FAILSAFE) before exiting (default 4)")
-        p.add_argument("--plant-lost", type=float, default=3.0, metavar="S",
-                       help="end (status 1) after this long (wall clock) without any frame of the plant; until "
-                            "then the vehicle holds FAILSAFE and recovers when the plant comes back (s, default 3)")
-        add_gcs_arguments(p)
 
 
 def config_from_args(args, node: str) -> NodeConfig:

@@ -1,4 +1,4 @@
-"""The vehicle's ground-station endpoint: its flags, their check, and its host between firmware ticks.
+"""The vehicle's ground-station endpoint: its options, checked, and its host between firmware ticks.
 
 Shared by the in-process mission (:func:`hil_bridge.scenarios.missions.run_mission`), the firmware node and
 the mission configuration (:class:`hil_bridge.scenarios.config.MissionConfig` checks the options once).
@@ -8,23 +8,10 @@ from __future__ import annotations
 import os
 import time
 
-__all__ = ["DEFAULT_GCS_URL", "add_gcs_arguments", "gcs_options", "GcsHost"]
+__all__ = ["DEFAULT_GCS_URL", "gcs_options", "GcsHost"]
 
 #: the ground-station endpoint's default (the vehicle sends to the port ground stations listen on)
 DEFAULT_GCS_URL = "udpout:127.0.0.1:14550"
-
-
-def add_gcs_arguments(p) -> None:
-    """``--mavlink``, ``--signing-key``, ``--home``, ``--param-file``: the vehicle's ground-station endpoint."""
-    p.add_argument("--mavlink", metavar="URL", default=DEFAULT_GCS_URL,
-                   help=f"ground-station endpoint (pymavlink URL, default {DEFAULT_GCS_URL}; none: off)")
-    p.add_argument("--signing-key", metavar="FILE", default=None,
-                   help="MAVLink 2 signing key (32 bytes or 64 hex digits): sign, reject unsigned; "
-                        "signing timestamps kept in FILE.timestamps")
-    p.add_argument("--home", metavar="LAT,LON[,ALT]", default=None,
-                   help="home point of the local frame (deg, deg, m; default 36.6,-121.9,0 Monterey Bay)")
-    p.add_argument("--param-file", metavar="FILE", default=None,
-                   help="parameter file: loaded at boot when it exists; MAV_CMD_PREFLIGHT_STORAGE saves to it")
 
 
 def gcs_options(url, signing_key=None, home=None, param_file=None) -> dict | None:
