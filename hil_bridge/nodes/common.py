@@ -20,11 +20,9 @@ from __future__ import annotations
 import json
 import math
 import os
-from dataclasses import dataclass, field, fields
 
 import numpy as np
 
-from firmware_py.targets.registry import Target
 from hil_bridge.log_errors import LogErrors
 from hil_bridge.nodes.gcs_host import DEFAULT_GCS_URL
 from hil_bridge.scenarios.config import MISSION_COMMANDS, NODE_LINKS, SYNC_MODES, MissionConfig, ticks_for
@@ -39,56 +37,46 @@ INJECTIONS = ("stop-sensors", "corrupt", "replay", "die")
 #: the nodes' default: fd (5.3 frames per tick instead of 14.3, the same signals and scaling; the bus already
 #: needs CAN FD for THETA_*); classic for 8-byte sensor/actuator/status frames
 DEFAULT_CAN_FRAMES = "fd"
+#: the node's own settings and their defaults; the rest of a node run is its MissionConfig
+_NODE_DEFAULTS = {"out_dir": ".", "inject": (), "start_timeout_s": 30.0, "tick_timeout_s": None, "sensor_wait_s": None,
+                  "actuator_timeout_s": None, "lost_ticks": 4, "plant_lost_s": 3.0, "firmware_lost_s": None,
+                  "progress": False, "hil_port": DEFAULT_HIL_PORT}
+
+
 def _off_can(link: str) -> dict:
     """A node off the CAN link ignores the CAN bus flags (its command line and defaults carry them)."""
     return {} if link == "can" else dict.fromkeys(("can_interface", "can_channel", "can_frames"))
 
 
-#: the fields a node run shares with its :class:`~hil_bridge.scenarios.config.MissionConfig` (same names)
-_MISSION_FIELDS = tuple(f.name for f in fields(MissionConfig) if f.init)
-
-
-@dataclass
 class NodeConfig:
     """Configuration of one node run (both nodes of a run get the same one).
 
-    The mission fields (:data:`_MISSION_FIELDS`: mission, ts, duration, target, link, sync, CAN and
-    ground-station options, ...) are those of a :class:`~hil_bridge.scenarios.config.MissionConfig`
-    (:meth:`from_mission`, :meth:`mission_config`), checked there; the rest are the node's own bounds.
+    ``run``, a :class:`~hil_bridge.scenarios.config.MissionConfig` (checked when built), holds the mission:
+    its fields read through (``cfg.ts``, ``cfg.target``, ``cfg.ticks``, ...). The node's own settings
+    (:data:`_NODE_DEFAULTS`: run directory, fault injections, wait bounds, HIL port) are attributes, checked by
+    :meth:`validate`. ``NodeConfig(ts=0.02, out_dir=...)`` takes both kinds by name; the mission then defaults
+    to the nodes' link ``can`` with the ground-station endpoint on.
     """
 
-    mission: str = "waypoints"
-    ts: float = 0.1
-    duration: float = 300.0
-    sync: str = "lockstep"
-    time_scale: float = 1.0
-    out_dir: str = "."
-    can_interface: str | None = None
-    can_channel: str | None = None
-    can_frames: str = DEFAULT_CAN_FRAMES
-    can_auth: str | None = None
-    target: Target | str = "f64"
-    models: str = "identified"
-    params: dict = field(default_factory=dict)
-    inject: list = field(default_factory=list)
-    start_timeout_s: float = 30.0
-    tick_timeout_s: float | None = None
-    sensor_wait_s: float | None = None
-    actuator_timeout_s: float | None = None
-    lost_ticks: int = 4
-    plant_lost_s: float = 3.0
-    firmware_lost_s: float | None = None
-    progress: bool = False
-    link: str = "can"
-    hil_port: int = DEFAULT_HIL_PORT
-    mavlink: str = DEFAULT_GCS_URL
-    signing_key: str | None = None
-    home: str | None = None
-    param_file: str | None = None
+    def __init__(self, run: MissionConfig | None = None, **kw):
+        node = {k: kw.pop(k, v) for k, v in _NODE_DEFAULTS.items()}
+        if run is None:
+            kw = {"link": "can", "mavlink": DEFAULT_GCS_URL, **kw}
+            run = MissionConfig(**{**kw, **_off_can(kw["link"])})
+        elif kw:
+            raise TypeError(f"NodeConfig: {', '.join(kw)} belong to its MissionConfig")
+        self.run = run
+        self.__dict__.update(node, inject=list(node["inject"]))
+
+    def __getattr__(self, name):
+        if name == "run":                  # not set yet (copy, pickle): no recursion
+            raise AttributeError(name)
+        return getattr(self.run, name)
 
     @property
-    def ticks(self) -> int:
-        return ticks_for(self.duration, self.ts)
+    def can_frames(self) -> str:
+        """The CAN frame set (the nodes' default fd unless ``--can-frames`` says otherwise)."""
+        return self.run.can_frames or DEFAULT_CAN_FRAMES
 
     @property
     def period_s(self) -> float:
@@ -131,21 +119,8 @@ class NodeConfig:
             return self.timeouts()[2]
         return max(1.0, 10.0 * self.period_s)
 
-    @classmethod
-    def from_mission(cls, mission: MissionConfig, **node) -> "NodeConfig":
-        """The node run of ``mission`` with the node-only fields ``node`` (validated)."""
-        kw = {n: getattr(mission, n) for n in _MISSION_FIELDS}
-        kw["can_frames"] = kw["can_frames"] or DEFAULT_CAN_FRAMES
-        return cls(**{**kw, **node}).validate()
-
-    def mission_config(self) -> MissionConfig:
-        """The :class:`~hil_bridge.scenarios.config.MissionConfig` of the run (ValueError for a bad value)."""
-        kw = {n: getattr(self, n) for n in _MISSION_FIELDS}
-        return MissionConfig(**{**kw, **_off_can(self.link)})
-
     def validate(self):
-        """Raise ValueError (one line) for bad values: the mission's (:meth:`mission_config`), then the node's."""
-        self.target = self.mission_config().target
+        """Raise ValueError (one line) for a bad node setting (the mission's were checked when it was built)."""
         if self.link not in NODE_LINKS:
             raise ValueError(f"--link must be one of {', '.join(NODE_LINKS)}, not {self.link!r}")
         if not (isinstance(self.start_timeout_s, (int, float)) and math.isfinite(self.start_timeout_s)
@@ -262,7 +237,7 @@ def config_from_args(args, node: str) -> NodeConfig:
                  "actuator_timeout_s": getattr(args, "actuator_timeout", None),
                  "lost_ticks": getattr(args, "lost_ticks", 4), "plant_lost_s": getattr(args, "plant_lost", 3.0),
                  "firmware_lost_s": getattr(args, "firmware_lost", None), "progress": getattr(args, "progress", False)}
-    return NodeConfig.from_mission(MissionConfig.from_args(args, **_off_can(args.link)), **node_only)
+    return NodeConfig(MissionConfig.from_args(args, **_off_can(args.link)), **node_only).validate()
 
 
 def open_node_bus(interface=None, channel=None):
@@ -300,7 +275,7 @@ def build_firmware(cfg: NodeConfig):
     """
     from hil_bridge.scenarios.missions import mission_setup
 
-    table = cfg.mission_config().param_table()      # the --param-file values, --param overrides on top
+    table = cfg.run.param_table()      # the --param-file values, --param overrides on top
     try:
         return mission_setup(cfg.mission, cfg.ts, cfg.target, _models_arg(cfg.models), table, cfg.ticks)
     except OSError as exc:

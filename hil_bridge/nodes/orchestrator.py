@@ -322,8 +322,7 @@ def run_mission_nodes(mission="waypoints", *, link: str = "can", duration: float
         opts["hil_port"] = int(hil_port) if hil_port is not None else free_udp_port()
     # the node processes run in the run directory's terms: file names made absolute
     absolute = {k: os.path.abspath(getattr(mc, k)) for k in ("can_auth", "signing_key", "param_file") if getattr(mc, k)}
-    cfg = NodeConfig.from_mission(mc.replace(**absolute), out_dir=os.path.abspath(out_dir), models="identified",
-                                  inject=list(inject), **opts)
+    cfg = NodeConfig(mc.replace(**absolute), out_dir=os.path.abspath(out_dir), inject=list(inject), **opts).validate()
     os.makedirs(cfg.out_dir, exist_ok=True)
     clear_run_files(cfg.out_dir)     # no file of an earlier run stays beside this run's
     mdl = _models(models)
