@@ -244,60 +244,35 @@ def run_mission_can(mission: str = "waypoints", **kw) -> dict:
     return run_mission_nodes(mission, link="can", **kw)
 
 
-def run_mission_nodes(mission="waypoints", *, link: str = "can", duration: float = 300.0, ts: float = 0.1,
-                      out_dir: str, sync: str = "lockstep", time_scale: float = 1.0, target: str = "f64",
-                      can_interface: str | None = None, can_channel: str | None = None, can_frames: str | None = None,
-                      models="identified", params: dict | None = None, inject=(), progress: bool = True,
+def run_mission_nodes(mission="waypoints", *, out_dir: str, link: str = "can", inject=(), progress: bool = True,
                       plots: bool = True, timeout_s: float | None = None, node_options: dict | None = None,
-                      mavlink: str = "none", signing_key: str | None = None, home: str | None = None,
-                      param_file: str | None = None, hil_port: int | None = None,
-                      can_auth: str | None = None) -> dict:
+                      hil_port: int | None = None, **mission_kw) -> dict:
     """Fly a thesis mission with the plant and the firmware as two processes on a CAN bus or MAVLink HIL.
 
     Parameters
     ----------
     mission : {"schedule", "waypoints"} or MissionConfig
-        The mission, or its whole configuration (then the keywords from ``link`` to ``can_auth`` that a
-        :class:`~hil_bridge.scenarios.config.MissionConfig` holds are not used).
-    link : {"can", "mavlink"}
-        Plant <-> firmware link: CAN frames (bus below) or HIL_STATE_QUATERNION / HIL_ACTUATOR_CONTROLS on
-        UDP 127.0.0.1 (``hil_port``, default a free port).
-    duration, ts : float
-        Mission length and tick (s); ``round(duration / ts) + 1`` ticks, as in-process.
+        The mission, or its whole configuration (then ``link`` and ``mission_kw`` are not used).
     out_dir : str
         Run directory (created).
-    sync : {"lockstep", "realtime"}
-    time_scale : float
-        Realtime K times faster than the wall clock.
-    target : {"f64", "f32"}
-    can_frames : {"fd", "classic"}, optional
-        CAN frame set of both nodes (default fd: one CAN FD frame per group; classic: 8-byte frames; the same
-        signals and scaling).
-    can_interface, can_channel : str, optional
-        python-can bus; None: python-can configuration, else ``auto`` (vcan0 or a hub started here).
-    models : "identified", "thesis" or {channel: (num, den)}
-        Initial channel models (resolved here once, handed to the firmware as ``models.json``).
-    params : dict, optional
-        Parameter-table overrides {NAME: value} (e.g. ``{"PF_KY": 0.1}``).
+    link : {"can", "mavlink"}
+        Plant <-> firmware link: CAN frames (``can_interface``, ``can_channel``; None: python-can
+        configuration, else ``auto``: vcan0 or a hub started here) or HIL_STATE_QUATERNION /
+        HIL_ACTUATOR_CONTROLS on UDP 127.0.0.1 (``hil_port``, default a free port).
     inject : sequence of str
         Plant fault injections (``stop-sensors:N``, ``corrupt:N[:C]``, ``replay:N[:C]``, ``die:N``).
-    progress : bool
-        Progress on stderr.
-    plots : bool
-        Write the mission figures.
+    progress, plots : bool
+        Progress on stderr; write the mission figures.
     timeout_s : float, optional
         Bound on the whole run (default from the tick count and the sync mode).
     node_options : dict, optional
-        Further :class:`NodeConfig` fields (``tick_timeout_s``, ``sensor_wait_s``, ``actuator_timeout_s``,
+        Further :class:`NodeConfig` settings (``tick_timeout_s``, ``sensor_wait_s``, ``actuator_timeout_s``,
         ``lost_ticks``, ``start_timeout_s``).
-    mavlink : str
-        Ground-station endpoint of the firmware process (pymavlink URL; default ``"none"``: off).
-    signing_key, home, param_file : str, optional
-        The endpoint's signing key file, home point ``"LAT,LON[,ALT]"`` and parameter file.
-    hil_port : int, optional
-        UDP port of ``link="mavlink"`` (default: a free one).
-    can_auth : str, optional
-        Key file of ``--can-auth``: both nodes authenticate every CAN frame (the ``secoc`` frame set).
+    **mission_kw
+        The other :class:`~hil_bridge.scenarios.config.MissionConfig` fields (``duration``, ``ts``, ``sync``,
+        ``time_scale``, ``target``, ``models``: resolved here once and handed to the firmware as
+        ``models.json``, ``params``, ``can_frames``, ``can_auth``, ``mavlink``: the firmware process's
+        ground-station endpoint, default ``"none"``, ``signing_key``, ``home``, ``param_file``).
 
     Returns
     -------
@@ -311,11 +286,7 @@ def run_mission_nodes(mission="waypoints", *, link: str = "can", duration: float
     from hil_bridge.nodes.mavlink_hil import free_udp_port
     from hil_bridge.scenarios.missions import _models, mission_metrics
 
-    mc = mission if isinstance(mission, MissionConfig) else MissionConfig(
-        mission=mission, link=link, duration=duration, ts=ts, sync=sync, time_scale=time_scale, target=target,
-        can_interface=can_interface, can_channel=can_channel, can_frames=can_frames, models=models,
-        params=dict(params or {}), mavlink=mavlink or "none", signing_key=signing_key, home=home,
-        param_file=param_file, can_auth=can_auth)
+    mc = mission if isinstance(mission, MissionConfig) else MissionConfig(mission=mission, link=link, **mission_kw)
     mission, link, sync, ts, duration, models = mc.mission, mc.link, mc.sync, mc.ts, mc.duration, mc.models
     opts = dict(node_options or {})
     if link == "mavlink":
@@ -444,7 +415,7 @@ def run_mission_nodes(mission="waypoints", *, link: str = "can", duration: float
                 name = f"signal {-code}"
             reasons[k] = f"killed by {name}" + (" (--inject die)" if k == "plant" and any(
                 str(x).startswith("die") for x in inject) else "")
-    lk = {"name": link, "sync": sync, "time_scale": time_scale, "bus": bus_desc}
+    lk = {"name": link, "sync": sync, "time_scale": mc.time_scale, "bus": bus_desc}
     if link == "can":
         lk["frame_set"] = cfg.can_frames
         lk["can_auth"] = bool(cfg.can_auth)

@@ -40,15 +40,8 @@ __all__ = ["MISSIONS", "mission_params", "build_mission", "run_mission", "missio
 
 
 def mission_params(**overrides) -> ParamTable:
-    """Parameter table with overrides {PARAM_NAME: value}; ValueError (the table's reason) if refused."""
-    p = ParamTable()
-    for name, v in overrides.items():
-        if v is None:
-            continue
-        ok, why = p.set(name, v)
-        if not ok:
-            raise ValueError(why)
-    return p
+    """Parameter table with overrides {PARAM_NAME: value} (None: default); ValueError (the table's reason) if refused."""
+    return MissionConfig(params={k: v for k, v in overrides.items() if v is not None}).param_table()
 
 
 def build_mission(kind: str) -> vehicle.MissionStore:
