@@ -30,7 +30,7 @@ from firmware_py.targets.registry import get_target
 from hil_bridge.mavlink.loopback import is_loopback_host
 from hil_bridge.scenarios.config import MAX_TICKS, check_ticks
 
-__all__ = ["positive_float", "nonnegative_float", "number", "param_number", "param_integer", "integer", "port",
+__all__ = ["number", "param_number", "param_integer", "integer", "port",
            "text", "checked_by", "existing_file", "can_auth_key", "out_dir", "out_file", "target", "targets", "mavlink_url", "home", "signing_key",
            "param_file", "param_assignment", "models", "wpl_or_builtin", "MAX_TICKS",
            "check_ticks", "STEP_S", "MISSION_S", "TIME_SCALE"]
@@ -161,11 +161,6 @@ TIME_SCALE = number(0.01, 1000.0, why="times the wall clock")
 
 #: a UDP/TCP port
 port = integer(1, 65535, name="port 1..65535")
-
-#: a finite number > 0 (the former API of this module, kept for its callers)
-positive_float = number(0.0, lo_open=True, name="positive number")
-#: a finite number >= 0
-nonnegative_float = number(0.0, name="non-negative number")
 
 
 def text(what="a value", strip=True):
