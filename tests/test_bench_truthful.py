@@ -322,7 +322,7 @@ def test_csv_write_failure_is_counted_not_raised(capsys):
     for k in range(5):
         csv.write([float(k), 1.0])
     csv.close()
-    assert csv.rows == 0 and csv.write_errors >= 5 and "No space left" in csv.first_error
+    assert csv.rows == 0 and csv.errors.count >= 5 and "No space left" in csv.errors.first
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "keeps flying" in err
 

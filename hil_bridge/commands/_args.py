@@ -30,10 +30,10 @@ from firmware_py.targets.registry import get_target
 from hil_bridge.mavlink.loopback import is_loopback_host
 from hil_bridge.scenarios.config import MAX_TICKS, check_ticks
 
-__all__ = ["number", "param_number", "param_integer", "integer", "port",
-           "text", "checked_by", "existing_file", "can_auth_key", "out_dir", "out_file", "target", "targets", "mavlink_url", "home", "signing_key",
-           "param_file", "param_assignment", "models", "wpl_or_builtin", "MAX_TICKS",
-           "check_ticks", "STEP_S", "MISSION_S", "TIME_SCALE"]
+__all__ = ["number", "param_number", "param_integer", "integer", "port", "text", "checked_by", "existing_file",
+           "can_auth_key", "out_dir", "out_file", "target", "targets", "mavlink_url", "home", "signing_key",
+           "param_file", "param_assignment", "models", "wpl_or_builtin", "MAX_TICKS", "check_ticks", "STEP_S",
+           "MISSION_S", "TIME_SCALE"]
 
 #: largest file a converter reads to validate it (models, WPL, parameter files are a few kB)
 _MAX_READ_BYTES = 1 << 20

@@ -27,7 +27,7 @@ _inject = A.checked_by(lambda spec: parse_injections([spec]), "fault spec", read
 
 
 def add_run_arguments(p) -> None:
-    """``--ts``, ``--duration``, ``--sync``, ``--time-scale`` and the CAN bus flags (the mission command, both nodes)."""
+    """``--duration``, ``--ts``, ``--sync``, ``--time-scale`` and the CAN bus flags (mission command, both nodes)."""
     p.add_argument("--duration", type=A.MISSION_S, default=300.0, metavar="S", help="mission length (s, default 300)")
     p.add_argument("--ts", type=A.STEP_S, default=0.1, metavar="S",
                    help="firmware and plant step (s, default 0.1, 0.0001..1)")

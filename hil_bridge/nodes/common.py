@@ -17,7 +17,6 @@ Numbers in the CSV files are Python ``repr`` floats (shortest round trip), so th
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 
@@ -231,12 +230,9 @@ def config_from_args(args, node: str) -> NodeConfig:
     """A validated :class:`NodeConfig` from parsed node arguments (ValueError on bad input)."""
     if os.path.exists(args.out) and not os.path.isdir(args.out):
         raise ValueError(f"--out {args.out} exists and is not a directory")
-    node_only = {"out_dir": args.out, "start_timeout_s": args.start_timeout, "hil_port": args.hil_port,
-                 "inject": list(getattr(args, "inject", []) or []), "tick_timeout_s": getattr(args, "tick_timeout", None),
-                 "sensor_wait_s": getattr(args, "sensor_wait", None),
-                 "actuator_timeout_s": getattr(args, "actuator_timeout", None),
-                 "lost_ticks": getattr(args, "lost_ticks", 4), "plant_lost_s": getattr(args, "plant_lost", 3.0),
-                 "firmware_lost_s": getattr(args, "firmware_lost", None), "progress": getattr(args, "progress", False)}
+    # the node's own settings by their flags (--out, --start-timeout, ...); a flag the node lacks: the default
+    node_only = {k: getattr(args, "out" if k == "out_dir" else k.removesuffix("_s"), v)
+                 for k, v in _NODE_DEFAULTS.items()}
     return NodeConfig(MissionConfig.from_args(args, **_off_can(args.link)), **node_only).validate()
 
 
@@ -260,14 +256,6 @@ def open_node_bus(interface=None, channel=None):
         raise ValueError(f"cannot open CAN bus {cfg.interface} {cfg.channel}: {type(exc).__name__}: {exc}") from None
 
 
-def _models_arg(models):
-    if models in ("identified", "thesis"):
-        return models
-    with open(models, encoding="utf-8") as fh:
-        raw = json.load(fh)
-    return {ch: (tuple(float(v) for v in nd[0]), tuple(float(v) for v in nd[1])) for ch, nd in raw.items()}
-
-
 def build_firmware(cfg: NodeConfig):
     """Parameter table, vehicle image and firmware state for the run, as the in-process mission builds them.
 
@@ -277,7 +265,7 @@ def build_firmware(cfg: NodeConfig):
 
     table = cfg.run.param_table()      # the --param-file values, --param overrides on top
     try:
-        return mission_setup(cfg.mission, cfg.ts, cfg.target, _models_arg(cfg.models), table, cfg.ticks)
+        return mission_setup(cfg.mission, cfg.ts, cfg.target, cfg.models, table, cfg.ticks)
     except OSError as exc:
         raise ValueError(f"--models {cfg.models}: {exc.strerror}") from None
 
@@ -295,8 +283,8 @@ def write_json(path, obj) -> str:
 class CsvTicks:
     """Per-tick CSV writer: header once, one row per tick of ``repr`` floats, flushed per row.
 
-    A failing write (disk full, file system gone) must not stop control: it is counted in
-    ``write_errors`` (the first one's reason in ``first_error``, one line on stderr) and the row is lost;
+    A failing write (disk full, file system gone) must not stop control: it is counted in ``errors`` (a
+    :class:`~hil_bridge.log_errors.LogErrors`: count, the first one's reason, one line on stderr), the row is lost;
     the node keeps flying and reports the count in its result JSON. Opening the file still raises (the
     run cannot start without its directory).
     """
@@ -307,14 +295,6 @@ class CsvTicks:
         self.rows = 0
         self.errors = LogErrors(path)
         self._put(",".join(columns) + "\n")
-
-    @property
-    def write_errors(self) -> int:
-        return self.errors.count
-
-    @property
-    def first_error(self):
-        return self.errors.first
 
     def _put(self, line) -> bool:
         try:

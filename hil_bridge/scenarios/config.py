@@ -73,26 +73,19 @@ class MissionConfig:
     Attributes
     ----------
     mission : {"schedule", "waypoints"}
-        Table 4-4 schedule or Table 4-5 waypoints.
     duration, ts : float
         Mission length and firmware/plant step (s); at most :data:`MAX_TICKS` ticks.
     target : Target
-        Firmware arithmetic (a name is parsed once here, :func:`~firmware_py.targets.registry.get_target`).
-    link : {"inproc", "can", "mavlink"}
-    sync : {"lockstep", "realtime"}
-        Realtime needs a two-process link.
-    time_scale : float
-        Realtime speed-up against the wall clock.
+        Firmware arithmetic (a name given is parsed here, once, by the registry's ``get_target``).
+    link, sync, time_scale
+        ``inproc``, ``can`` or ``mavlink``; ``lockstep`` or ``realtime`` (two-process links) K times the wall clock.
     models : "identified", "thesis", a JSON file name or {channel: (num, den)}
-        Initial channel models.
     params : dict
         Parameter-table overrides ``{NAME: value}`` (the path-follower flags, ``--param``), range-checked.
     can_interface, can_channel, can_frames, can_auth : str or None
         CAN bus, frame set (None: the nodes' default, fd) and ``--can-auth`` key file; ``--link can`` only.
     mavlink, signing_key, home, param_file : str or None
-        Ground-station endpoint (URL, ``"none"``: off) and its options; checked into :attr:`gcs`.
-    gcs : dict or None
-        The checked endpoint options (:func:`hil_bridge.nodes.gcs_host.gcs_options`), derived.
+        Ground-station endpoint (URL, ``"none"``: off) and its options, checked into ``gcs`` (a dict or None).
     """
 
     mission: str = "waypoints"

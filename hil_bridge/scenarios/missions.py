@@ -23,6 +23,7 @@ Metrics (:func:`mission_metrics`, over the MISSION ticks):
 """
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -100,6 +101,7 @@ def mission_setup(kind: str, ts: float, target="f64", models="identified", param
 
 
 def _models(which):
+    """Channel models: ``identified`` (on the plant, bow = -stern), ``thesis``, a dict or a JSON file of them."""
     if which == "thesis":
         return THESIS_MODELS
     if which == "identified":
@@ -107,7 +109,10 @@ def _models(which):
         return initial_channel_models(2.0, bow="opposite")
     if isinstance(which, dict):
         return which
-    raise ValueError(f"models must be 'identified', 'thesis' or a dict, not {which!r}")
+    if not isinstance(which, str):
+        raise ValueError(f"models must be 'identified', 'thesis', a dict or a file, not {which!r}")
+    with open(which, encoding="utf-8") as fh:       # {channel: [num, den]}, checked by the --models converter
+        return {ch: (tuple(map(float, nd[0])), tuple(map(float, nd[1]))) for ch, nd in json.load(fh).items()}
 
 
 def resolve_time(t, rng, below=5.0, stay=10.0, hold_s=20.0):
@@ -223,14 +228,9 @@ def run_mission(kind="schedule", ky=None, kpsi=None, kx=None, kz=None, look_ahea
     kind : {"schedule", "waypoints"} or MissionConfig
         The mission, or its whole configuration (then the keywords up to ``models`` are not used and the
         ground-station endpoint is the configuration's unless ``gcs`` is given).
-    ky, kpsi, kx, kz, look_ahead : float, optional
-        Path-follower overrides (None: the parameter table's defaults).
-    duration, ts : float
-        Mission length and firmware/plant step (s).
-    target : str or Target
-        Any registry target (f64, f32, fxW, analog, c-f32, c-fx32).
-    link : {"inproc"}
-    models : "identified", "thesis" or {channel: (num, den)}
+    ky, kpsi, kx, kz, look_ahead, duration, ts, target, link, models
+        The :class:`~hil_bridge.scenarios.config.MissionConfig` of the run: path-follower overrides (None:
+        the table's default), mission length and step (s), any registry target, ``"inproc"``, channel models.
     params : ParamTable, optional
         Full table (the configuration's parameter file, if any, and its overrides are applied on top).
     link_obj : Link, optional
