@@ -82,24 +82,35 @@ def number(lo=None, hi=None, *, lo_open=False, hi_open=False, unit="", why="", n
     callable
         ``conv(text) -> float``; raises :class:`argparse.ArgumentTypeError`.
     """
-    rng = _range_text(lo, hi, lo_open, hi_open, unit)
-    need = f"must be a finite number{rng}" + (f" ({why})" if why else "")
+    return _ranged("float", _finite_float, lo, hi, lo_open, hi_open, unit, why, name, _g)
 
-    def conv(text_value: str) -> float:
+
+def _finite_float(s: str) -> float:
+    v = float(s)
+    if not math.isfinite(v):
+        raise ValueError(s)
+    return v
+
+
+def _ranged(kind, parse, lo, hi, lo_open, hi_open, unit, why, name, fmt):
+    """The converter of :func:`number` (``kind`` "float") and :func:`integer` ("int"): ``parse`` then the range."""
+    rng = _range_text(lo, hi, lo_open, hi_open, unit, fmt)
+    what = "finite number" if kind == "float" else "whole number"
+    need = f"must be a {what}{rng}" + (f" ({why})" if why else "")
+
+    def conv(text_value: str):
         try:
-            v = float(str(text_value).strip())
+            v = parse(str(text_value).strip())
         except ValueError:
             raise _fail(need, text_value) from None
-        if not math.isfinite(v):
-            raise _fail(need, text_value)
         if lo is not None and (v < lo or (lo_open and v == lo)):
             raise _fail(need, text_value)
         if hi is not None and (v > hi or (hi_open and v == hi)):
             raise _fail(need, text_value)
         return v
 
-    conv.__name__ = name or f"number{rng}"
-    conv.number_kind, conv.lo, conv.hi = "float", lo, hi
+    conv.__name__ = name or f"{'number' if kind == 'float' else what}{rng}"
+    conv.number_kind, conv.lo, conv.hi = kind, lo, hi
     conv.unit, conv.range_text = unit, rng.strip()
     return conv
 
@@ -123,23 +134,7 @@ def param_number(*names, why=""):
 
 def integer(lo=None, hi=None, *, unit="", why="", name=None):
     """Converter: a whole number (decimal digits, no exponent) in [lo, hi]."""
-    rng = _range_text(lo, hi, False, False, unit, fmt=str)
-    need = f"must be a whole number{rng}" + (f" ({why})" if why else "")
-
-    def conv(text_value: str) -> int:
-        s = str(text_value).strip()
-        try:
-            v = int(s, 10)
-        except ValueError:
-            raise _fail(need, text_value) from None
-        if (lo is not None and v < lo) or (hi is not None and v > hi):
-            raise _fail(need, text_value)
-        return v
-
-    conv.__name__ = name or f"whole number{rng}"
-    conv.number_kind, conv.lo, conv.hi = "int", lo, hi
-    conv.unit, conv.range_text = unit, rng.strip()
-    return conv
+    return _ranged("int", lambda s: int(s, 10), lo, hi, False, False, unit, why, name, str)
 
 
 def param_integer(name, why=""):
