@@ -54,7 +54,6 @@ def build_mission(kind: str) -> vehicle.MissionStore:
     raise ValueError(f"mission must be one of {', '.join(MISSIONS)}, not {kind!r}")
 
 
-
 def target_vehicle_image(params: ParamTable, kind: str, ts: float, target: str, models, ticks: int):
     """Design time: the vehicle image of a fixed-point or analog target for one mission.
 
