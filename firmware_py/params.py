@@ -35,7 +35,8 @@ NAME_MAX = 16
 
 @dataclass(frozen=True)
 class ParamDef:
-    """One tunable: name (<= 16 chars), unit, inclusive range [min, max], default, description, rebuild."""
+    """One tunable: name (<= 16 chars), unit, inclusive range [min, max], default, description, rebuild, and
+    ``flag``: the CLI flag that sets it (``"--kx"``; None for most: ``--param NAME=VALUE`` sets any)."""
 
     name: str
     unit: str
@@ -44,43 +45,45 @@ class ParamDef:
     default: float
     description: str
     rebuild: bool = False
+    flag: str | None = None
 
 
-def _p(name, unit, lo, hi, default, desc, rebuild=False):
-    return ParamDef(name, unit, float(lo), float(hi), float(default), desc, rebuild)
+def _p(name, unit, lo, hi, default, desc, rebuild=False, flag=None):
+    return ParamDef(name, unit, float(lo), float(hi), float(default), desc, rebuild, flag)
+
+
+def _channel(prefix, what, sub, lambda_min, lambda_default, lambda_note=""):
+    """The five design constants of one DAC channel (reference, observer, alpha, lambda, beta), all rebuild."""
+    return (
+        _p(f"{prefix}_REF_BW", "rad/s", 0.01, 5.0, 0.2, f"{what} reference model p*_{sub} Butterworth bandwidth", True),
+        _p(f"{prefix}_OBS_BW", "rad/s", 0.01, 20.0, 0.8, f"{what} observer q_{sub} Butterworth bandwidth", True),
+        _p(f"{prefix}_ALPHA", "rad/s", 0.001, 100.0, 1.0, f"{what} weight-filter pole alpha (eq. 3-11)", True),
+        _p(f"{prefix}_LAMBDA", "1", lambda_min, 1e12, lambda_default, f"{what} Hopfield gain lambda{lambda_note}", True),
+        _p(f"{prefix}_BETA", "1", 0.01, 1.0, 0.2, f"{what} g_p bound: |g_p| >= beta |g_p_hat|", True),
+    )
 
 
 #: every tunable of the vehicle firmware, in table order (``ParamTable.values`` uses this order)
 PARAMS = (
     # path follower (eq. 4-8, 4-9, 4-12, 4-13)
-    _p("PF_KX", "1/s", 0.0, 5.0, 0.5, "along-track gain Kx: 1/Kx is the along-track error time constant (eq. 4-8)"),
-    _p("PF_KY", "1/ft^2", 0.0, 2.0, 0.1, "cross-track gain Ky (eq. 4-8, 4-12)"),
-    _p("PF_KPSI", "1/ft", 0.0, 5.0, 0.63, "heading-error gain K_psi; critically damped at 2 sqrt(Ky) (eq. 4-13)"),
-    _p("PF_KZ", "1/s", 0.0, 5.0, 0.5, "depth gain Kz: 1/Kz is the depth error time constant (eq. 4-8)"),
-    _p("PF_R0", "ft", 0.0, 50.0, 0.0, "following range R0: error posture taken from a point R0 behind the reference point"),
+    _p("PF_KX", "1/s", 0.0, 5.0, 0.5, "along-track gain Kx: 1/Kx is the along-track error time constant (eq. 4-8)",
+       flag="--kx"),
+    _p("PF_KY", "1/ft^2", 0.0, 2.0, 0.1, "cross-track gain Ky (eq. 4-8, 4-12)", flag="--ky"),
+    _p("PF_KPSI", "1/ft", 0.0, 5.0, 0.63, "heading-error gain K_psi; critically damped at 2 sqrt(Ky) (eq. 4-13)",
+       flag="--kpsi"),
+    _p("PF_KZ", "1/s", 0.0, 5.0, 0.5, "depth gain Kz: 1/Kz is the depth error time constant (eq. 4-8)", flag="--kz"),
+    _p("PF_R0", "ft", 0.0, 50.0, 0.0, "following range R0: error posture taken from a point R0 behind the reference "
+       "point", flag="--look-ahead"),
     _p("PF_U_MAX", "ft/s", 0.5, 10.0, 5.0, "largest surge command (thesis: 5 ft/s)"),
     _p("PF_U_MIN", "ft/s", 0.0, 5.0, 0.0, "smallest surge command (thesis: 0 ft/s)"),
     _p("PF_R_MAX", "rad/s", 0.01, 2.0, 1.0, "course-rate command limit"),
     _p("PF_ZDOT_MAX", "ft/s", 0.1, 10.0, 5.0, "depth-rate command limit"),
-    # course-rate channel: rudders -> psi_dot
-    _p("CRS_REF_BW", "rad/s", 0.01, 5.0, 0.2, "course reference model p*_c Butterworth bandwidth", True),
-    _p("CRS_OBS_BW", "rad/s", 0.01, 20.0, 0.8, "course observer q_c Butterworth bandwidth", True),
-    _p("CRS_ALPHA", "rad/s", 0.001, 100.0, 1.0, "course weight-filter pole alpha (eq. 3-11)", True),
-    _p("CRS_LAMBDA", "1", 1e-6, 1e12, 1.0, "course Hopfield gain lambda", True),
-    _p("CRS_BETA", "1", 0.01, 1.0, 0.2, "course g_p bound: |g_p| >= beta |g_p_hat|", True),
-    # depth-rate channel: planes -> z_dot
-    _p("DEP_REF_BW", "rad/s", 0.01, 5.0, 0.2, "depth reference model p*_d Butterworth bandwidth", True),
-    _p("DEP_OBS_BW", "rad/s", 0.01, 20.0, 0.8, "depth observer q_d Butterworth bandwidth", True),
-    _p("DEP_ALPHA", "rad/s", 0.001, 100.0, 1.0, "depth weight-filter pole alpha (eq. 3-11)", True),
-    _p("DEP_LAMBDA", "1", 1e-6, 1e12, 100.0, "depth Hopfield gain lambda", True),
-    _p("DEP_BETA", "1", 0.01, 1.0, 0.2, "depth g_p bound: |g_p| >= beta |g_p_hat|", True),
+    # course-rate channel: rudders -> psi_dot; depth-rate channel: planes -> z_dot
+    *_channel("CRS", "course", "c", 1e-6, 1.0),
+    *_channel("DEP", "depth", "d", 1e-6, 100.0),
     _p("DEP_ZDOT_MODE", "enum", 0, 1, 1, "depth rate: 0 sensor z_dot (eq. 4-10), 1 depth difference (eq. 4-11)"),
     # surge channel: shaft RPM -> u
-    _p("SPD_REF_BW", "rad/s", 0.01, 5.0, 0.2, "surge reference model p*_s Butterworth bandwidth", True),
-    _p("SPD_OBS_BW", "rad/s", 0.01, 20.0, 0.8, "surge observer q_s Butterworth bandwidth", True),
-    _p("SPD_ALPHA", "rad/s", 0.001, 100.0, 1.0, "surge weight-filter pole alpha (eq. 3-11)", True),
-    _p("SPD_LAMBDA", "1", 1e-12, 1e12, 100.0, "surge Hopfield gain lambda (in SPD_U_UNIT channel units)", True),
-    _p("SPD_BETA", "1", 0.01, 1.0, 0.2, "surge g_p bound: |g_p| >= beta |g_p_hat|", True),
+    *_channel("SPD", "surge", "s", 1e-12, 100.0, " (in SPD_U_UNIT channel units)"),
     _p("SPD_U_UNIT", "RPM", 1.0, 1000.0, 100.0, "surge channel signal scaling: shaft RPM per channel unit, so "
        "the regressor is O(1) (conditioning for f32/fixed point)", True),
     # actuators
@@ -131,6 +134,9 @@ def param_index(name: str) -> int:
 
 
 def _check_defs(defs) -> None:
+    flags = [p.flag for p in defs if p.flag]
+    if len(flags) != len(set(flags)):
+        raise ValueError(f"a CLI flag names two parameters: {sorted(flags)}")
     seen = set()
     for p in defs:
         if not (1 <= len(p.name) <= NAME_MAX):

@@ -26,17 +26,15 @@ import math
 import os
 import tempfile
 
+from firmware_py.targets.registry import get_target
 from hil_bridge.mavlink.loopback import is_loopback_host
+from hil_bridge.scenarios.config import MAX_TICKS, check_ticks
 
-__all__ = ["positive_float", "nonnegative_float", "number", "param_number", "param_integer", "integer", "port",
-           "text", "checked_by", "existing_file", "can_auth_key", "out_dir", "out_file", "target", "targets", "mavlink_url", "home", "signing_key",
-           "param_file", "param_assignment", "models", "wpl_or_builtin", "set_types", "MAX_TICKS",
-           "check_ticks", "STEP_S", "MISSION_S", "TIME_SCALE", "GCS_TYPES", "NODE_TYPES", "PLANT_TYPES",
-           "FIRMWARE_TYPES"]
+__all__ = ["number", "param_number", "param_integer", "integer", "port", "text", "checked_by", "existing_file",
+           "can_auth_key", "out_dir", "out_file", "target", "targets", "mavlink_url", "home", "signing_key",
+           "param_file", "param_assignment", "models", "wpl_or_builtin", "MAX_TICKS", "check_ticks", "STEP_S",
+           "MISSION_S", "TIME_SCALE"]
 
-#: most ticks (samples) of one run: the node bench's limit (``NodeConfig.validate``), also for in-process
-#: runs and studies, whose per-tick records are preallocated
-MAX_TICKS = 2_000_000
 #: largest file a converter reads to validate it (models, WPL, parameter files are a few kB)
 _MAX_READ_BYTES = 1 << 20
 
@@ -84,24 +82,35 @@ def number(lo=None, hi=None, *, lo_open=False, hi_open=False, unit="", why="", n
     callable
         ``conv(text) -> float``; raises :class:`argparse.ArgumentTypeError`.
     """
-    rng = _range_text(lo, hi, lo_open, hi_open, unit)
-    need = f"must be a finite number{rng}" + (f" ({why})" if why else "")
+    return _ranged("float", _finite_float, lo, hi, lo_open, hi_open, unit, why, name, _g)
 
-    def conv(text_value: str) -> float:
+
+def _finite_float(s: str) -> float:
+    v = float(s)
+    if not math.isfinite(v):
+        raise ValueError(s)
+    return v
+
+
+def _ranged(kind, parse, lo, hi, lo_open, hi_open, unit, why, name, fmt):
+    """The converter of :func:`number` (``kind`` "float") and :func:`integer` ("int"): ``parse`` then the range."""
+    rng = _range_text(lo, hi, lo_open, hi_open, unit, fmt)
+    what = "finite number" if kind == "float" else "whole number"
+    need = f"must be a {what}{rng}" + (f" ({why})" if why else "")
+
+    def conv(text_value: str):
         try:
-            v = float(str(text_value).strip())
+            v = parse(str(text_value).strip())
         except ValueError:
             raise _fail(need, text_value) from None
-        if not math.isfinite(v):
-            raise _fail(need, text_value)
         if lo is not None and (v < lo or (lo_open and v == lo)):
             raise _fail(need, text_value)
         if hi is not None and (v > hi or (hi_open and v == hi)):
             raise _fail(need, text_value)
         return v
 
-    conv.__name__ = name or f"number{rng}"
-    conv.number_kind, conv.lo, conv.hi = "float", lo, hi
+    conv.__name__ = name or f"{'number' if kind == 'float' else what}{rng}"
+    conv.number_kind, conv.lo, conv.hi = kind, lo, hi
     conv.unit, conv.range_text = unit, rng.strip()
     return conv
 
@@ -125,23 +134,7 @@ def param_number(*names, why=""):
 
 def integer(lo=None, hi=None, *, unit="", why="", name=None):
     """Converter: a whole number (decimal digits, no exponent) in [lo, hi]."""
-    rng = _range_text(lo, hi, False, False, unit, fmt=str)
-    need = f"must be a whole number{rng}" + (f" ({why})" if why else "")
-
-    def conv(text_value: str) -> int:
-        s = str(text_value).strip()
-        try:
-            v = int(s, 10)
-        except ValueError:
-            raise _fail(need, text_value) from None
-        if (lo is not None and v < lo) or (hi is not None and v > hi):
-            raise _fail(need, text_value)
-        return v
-
-    conv.__name__ = name or f"whole number{rng}"
-    conv.number_kind, conv.lo, conv.hi = "int", lo, hi
-    conv.unit, conv.range_text = unit, rng.strip()
-    return conv
+    return _ranged("int", lambda s: int(s, 10), lo, hi, False, False, unit, why, name, str)
 
 
 def param_integer(name, why=""):
@@ -163,11 +156,6 @@ TIME_SCALE = number(0.01, 1000.0, why="times the wall clock")
 
 #: a UDP/TCP port
 port = integer(1, 65535, name="port 1..65535")
-
-#: a finite number > 0 (the former API of this module, kept for its callers)
-positive_float = number(0.0, lo_open=True, name="positive number")
-#: a finite number >= 0
-nonnegative_float = number(0.0, name="non-negative number")
 
 
 def text(what="a value", strip=True):
@@ -298,21 +286,27 @@ def checked_by(check, what: str, read=None, drop: str = ""):
     return conv
 
 
-#: a firmware arithmetic target (f64, f32, fxW with W 8..32, analog, c-f32, c-fx32)
-target = checked_by(_lazy("firmware_py.design.target_image", "parse_target"), "target", read=text("a target"))
+def target(text_value: str):
+    """Converter: a registry target name -> its :class:`~firmware_py.targets.registry.Target` (parsed once, here)."""
+    s = text("a target")(text_value)
+    try:
+        return get_target(s)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc).splitlines()[0]) from None
 
 
-def targets(text_value: str) -> str:
-    """Converter: a comma list of targets to compare with the f64 reference (f64 itself not allowed)."""
+target.__name__ = "target"
+
+
+def targets(text_value: str) -> tuple:
+    """Converter: a comma list of targets to compare with the f64 reference -> tuple of Target (f64 not allowed)."""
     s = text("a comma list of targets")(text_value)
     items = [t.strip() for t in s.split(",") if t.strip()]
     if not items:
         raise _fail("needs at least one target", text_value)
-    for t in items:
-        if t == "f64":
-            raise _fail("f64 is the reference; list the targets to compare (f32, fx32, fx16, analog)", text_value)
-        target(t)
-    return ",".join(items)
+    if "f64" in items:
+        raise _fail("f64 is the reference; list the targets to compare (f32, fx32, fx16, analog)", text_value)
+    return tuple(target(t) for t in items)
 
 
 targets.__name__ = "target list"
@@ -401,6 +395,17 @@ def param_assignment(text_value: str) -> str:
 param_assignment.__name__ = "NAME=VALUE"
 
 
+def _builtin_or_file(text_value, builtins, what, kind, file_what=None):
+    """``(name, None)`` for one of ``builtins``, else ``(None, path)`` of a readable file of at most 1 MiB."""
+    s = _path(text_value, what)
+    if s in builtins:
+        return s, None
+    p = existing_file(file_what or what)(s)
+    if os.path.getsize(p) > _MAX_READ_BYTES:
+        raise _fail(f"is too large for a {kind} file", p)
+    return None, p
+
+
 def models(text_value: str) -> str:
     """Converter: ``identified``, ``thesis`` or a JSON file ``{channel: [num, den]}`` of first-order models.
 
@@ -409,12 +414,9 @@ def models(text_value: str) -> str:
     """
     from firmware_py.design.vehicle_image import CHANNELS, _check_models
 
-    s = _path(text_value, "identified, thesis or FILE.json")
-    if s in ("identified", "thesis"):
-        return s
-    p = existing_file("identified, thesis or FILE.json")(s)
-    if os.path.getsize(p) > _MAX_READ_BYTES:
-        raise _fail("is too large for a models file", p)
+    name, p = _builtin_or_file(text_value, ("identified", "thesis"), "identified, thesis or FILE.json", "models")
+    if name:
+        return name
     try:
         with open(p, encoding="utf-8") as fh:
             raw = json.load(fh)
@@ -442,12 +444,10 @@ def wpl_or_builtin(text_value: str) -> str:
     """Converter: ``waypoints``, ``schedule`` or a QGC WPL 110 file, parsed and range-checked now."""
     from hil_bridge.mavlink.wpl import parse_wpl
 
-    s = _path(text_value, "waypoints, schedule or FILE")
-    if s in ("waypoints", "schedule"):
-        return s
-    p = existing_file("waypoints, schedule or a QGC WPL file")(s)
-    if os.path.getsize(p) > _MAX_READ_BYTES:
-        raise _fail("is too large for a mission file", p)
+    name, p = _builtin_or_file(text_value, ("waypoints", "schedule"), "waypoints, schedule or FILE", "mission",
+                               "waypoints, schedule or a QGC WPL file")
+    if name:
+        return name
     try:
         with open(p, encoding="utf-8") as fh:
             parse_wpl(fh.read(), p)
@@ -461,48 +461,3 @@ def wpl_or_builtin(text_value: str) -> str:
 
 
 wpl_or_builtin.__name__ = "mission"
-
-
-def set_types(parser, types: dict) -> None:
-    """Give the already-defined options of ``parser`` converters: ``{"--flag": conv}``.
-
-    For flags another module defines (the node arguments of :mod:`hil_bridge.nodes.common`): the
-    converter replaces ``type`` and the default is checked when it is a string (as argparse does).
-    KeyError for a flag the parser does not have, so a renamed flag cannot silently lose its check.
-    """
-    by_flag = {s: a for a in parser._actions for s in a.option_strings}
-    for flag, conv in types.items():
-        by_flag[flag].type = conv
-
-
-def check_ticks(duration_s: float, ts_s: float, flag="--duration / --ts") -> int:
-    """Ticks of a run (``round(duration / ts) + 1``); ValueError past :data:`MAX_TICKS`."""
-    n = int(round(duration_s / ts_s)) + 1
-    if n > MAX_TICKS:
-        raise ValueError(f"{flag}: {duration_s:g} s at a step of {ts_s:g} s gives {n} ticks; at most {MAX_TICKS}")
-    return n
-
-
-#: converters of the ground-station endpoint flags (``nodes.common.add_gcs_arguments``: mission, firmware)
-GCS_TYPES = {"--mavlink": mavlink_url(allow_none=True), "--signing-key": signing_key, "--home": home,
-             "--param-file": param_file}
-
-
-#: one ``--inject`` spec, checked by :func:`hil_bridge.nodes.common.parse_injections`
-_inject = checked_by(lambda spec: _lazy("hil_bridge.nodes.common", "parse_injections")([spec]), "fault spec",
-                     read=text("a fault spec"), drop="--inject ")
-
-#: wall-clock bounds of the node waits (s)
-_NODE_WAIT_S = number(0.0, 3600.0, lo_open=True, unit="s")
-_NODE_TIMEOUT_S = number(0.0, 60.0, lo_open=True, unit="s")
-
-#: converters of the flags both HIL nodes share (``nodes.common.add_node_arguments``)
-NODE_TYPES = {"--hil-port": port, "--can-interface": text("an interface name"), "--can-channel": text("a channel"),
-              "--time-scale": TIME_SCALE, "--ts": STEP_S, "--duration": MISSION_S, "--out": out_dir,
-              "--start-timeout": _NODE_WAIT_S, "--can-auth": can_auth_key}
-#: converters of the plant node's own flags
-PLANT_TYPES = {"--inject": _inject, "--actuator-timeout": _NODE_TIMEOUT_S, "--firmware-lost": _NODE_TIMEOUT_S}
-#: converters of the firmware node's own flags
-FIRMWARE_TYPES = {"--target": target, "--models": models, "--param": param_assignment,
-                  "--tick-timeout": _NODE_TIMEOUT_S, "--sensor-wait": _NODE_TIMEOUT_S, "--plant-lost": _NODE_TIMEOUT_S,
-                  "--lost-ticks": integer(3, 1_000_000, why="the watchdog needs 3 ticks"), **GCS_TYPES}

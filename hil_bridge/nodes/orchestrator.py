@@ -48,7 +48,8 @@ import time
 
 import numpy as np
 
-from hil_bridge.nodes.common import DEFAULT_CAN_FRAMES, NodeConfig, read_csv, write_json
+from hil_bridge.nodes.common import NodeConfig, read_csv, write_json
+from hil_bridge.scenarios.config import MissionConfig
 
 __all__ = ["run_mission_nodes", "run_mission_can", "load_run", "node_command"]
 
@@ -70,7 +71,7 @@ def node_command(node: str, cfg: NodeConfig, models_path=None, extra=()) -> list
         if cfg.firmware_lost_s is not None:
             cmd += ["--firmware-lost", repr(cfg.firmware_lost_s)]
     else:
-        cmd += ["--target", cfg.target, "--models", models_path or cfg.models, "--lost-ticks", str(cfg.lost_ticks),
+        cmd += ["--target", str(cfg.target), "--models", models_path or cfg.models, "--lost-ticks", str(cfg.lost_ticks),
                 "--plant-lost", repr(cfg.plant_lost_s)]
         for name, v in cfg.params.items():
             cmd += ["--param", f"{name}={v!r}"]
@@ -243,58 +244,35 @@ def run_mission_can(mission: str = "waypoints", **kw) -> dict:
     return run_mission_nodes(mission, link="can", **kw)
 
 
-def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration: float = 300.0, ts: float = 0.1,
-                      out_dir: str, sync: str = "lockstep", time_scale: float = 1.0, target: str = "f64",
-                      can_interface: str | None = None, can_channel: str | None = None, can_frames: str | None = None,
-                      models="identified", params: dict | None = None, inject=(), progress: bool = True,
+def run_mission_nodes(mission="waypoints", *, out_dir: str, link: str = "can", inject=(), progress: bool = True,
                       plots: bool = True, timeout_s: float | None = None, node_options: dict | None = None,
-                      mavlink: str = "none", signing_key: str | None = None, home: str | None = None,
-                      param_file: str | None = None, hil_port: int | None = None,
-                      can_auth: str | None = None) -> dict:
+                      hil_port: int | None = None, **mission_kw) -> dict:
     """Fly a thesis mission with the plant and the firmware as two processes on a CAN bus or MAVLink HIL.
 
     Parameters
     ----------
-    mission : {"schedule", "waypoints"}
-    link : {"can", "mavlink"}
-        Plant <-> firmware link: CAN frames (bus below) or HIL_STATE_QUATERNION / HIL_ACTUATOR_CONTROLS on
-        UDP 127.0.0.1 (``hil_port``, default a free port).
-    duration, ts : float
-        Mission length and tick (s); ``round(duration / ts) + 1`` ticks, as in-process.
+    mission : {"schedule", "waypoints"} or MissionConfig
+        The mission, or its whole configuration (then ``link`` and ``mission_kw`` are not used).
     out_dir : str
         Run directory (created).
-    sync : {"lockstep", "realtime"}
-    time_scale : float
-        Realtime K times faster than the wall clock.
-    target : {"f64", "f32"}
-    can_frames : {"fd", "classic"}, optional
-        CAN frame set of both nodes (default fd: one CAN FD frame per group; classic: 8-byte frames; the same
-        signals and scaling).
-    can_interface, can_channel : str, optional
-        python-can bus; None: python-can configuration, else ``auto`` (vcan0 or a hub started here).
-    models : "identified", "thesis" or {channel: (num, den)}
-        Initial channel models (resolved here once, handed to the firmware as ``models.json``).
-    params : dict, optional
-        Parameter-table overrides {NAME: value} (e.g. ``{"PF_KY": 0.1}``).
+    link : {"can", "mavlink"}
+        Plant <-> firmware link: CAN frames (``can_interface``, ``can_channel``; None: python-can
+        configuration, else ``auto``: vcan0 or a hub started here) or HIL_STATE_QUATERNION /
+        HIL_ACTUATOR_CONTROLS on UDP 127.0.0.1 (``hil_port``, default a free port).
     inject : sequence of str
         Plant fault injections (``stop-sensors:N``, ``corrupt:N[:C]``, ``replay:N[:C]``, ``die:N``).
-    progress : bool
-        Progress on stderr.
-    plots : bool
-        Write the mission figures.
+    progress, plots : bool
+        Progress on stderr; write the mission figures.
     timeout_s : float, optional
         Bound on the whole run (default from the tick count and the sync mode).
     node_options : dict, optional
-        Further :class:`NodeConfig` fields (``tick_timeout_s``, ``sensor_wait_s``, ``actuator_timeout_s``,
+        Further :class:`NodeConfig` settings (``tick_timeout_s``, ``sensor_wait_s``, ``actuator_timeout_s``,
         ``lost_ticks``, ``start_timeout_s``).
-    mavlink : str
-        Ground-station endpoint of the firmware process (pymavlink URL; default ``"none"``: off).
-    signing_key, home, param_file : str, optional
-        The endpoint's signing key file, home point ``"LAT,LON[,ALT]"`` and parameter file.
-    hil_port : int, optional
-        UDP port of ``link="mavlink"`` (default: a free one).
-    can_auth : str, optional
-        Key file of ``--can-auth``: both nodes authenticate every CAN frame (the ``secoc`` frame set).
+    **mission_kw
+        The other :class:`~hil_bridge.scenarios.config.MissionConfig` fields (``duration``, ``ts``, ``sync``,
+        ``time_scale``, ``target``, ``models``: resolved here once and handed to the firmware as
+        ``models.json``, ``params``, ``can_frames``, ``can_auth``, ``mavlink``: the firmware process's
+        ground-station endpoint, default ``"none"``, ``signing_key``, ``home``, ``param_file``).
 
     Returns
     -------
@@ -308,18 +286,14 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
     from hil_bridge.nodes.mavlink_hil import free_udp_port
     from hil_bridge.scenarios.missions import _models, mission_metrics
 
+    mc = mission if isinstance(mission, MissionConfig) else MissionConfig(mission=mission, link=link, **mission_kw)
+    mission, link, sync, ts, duration, models = mc.mission, mc.link, mc.sync, mc.ts, mc.duration, mc.models
     opts = dict(node_options or {})
-    if link == "mavlink" and (can_interface or can_channel or can_frames):
-        raise ValueError("--can-interface, --can-channel and --can-frames need --link can")
     if link == "mavlink":
         opts["hil_port"] = int(hil_port) if hil_port is not None else free_udp_port()
-    cfg = NodeConfig(mission=mission, ts=ts, duration=duration, sync=sync, time_scale=time_scale,
-                     out_dir=os.path.abspath(out_dir), target=target, models="identified",
-                     can_frames=can_frames or DEFAULT_CAN_FRAMES,
-                     can_auth=None if not can_auth else os.path.abspath(can_auth),
-                     params=dict(params or {}), inject=list(inject), link=link, mavlink=mavlink or "none",
-                     signing_key=None if not signing_key else os.path.abspath(signing_key), home=home,
-                     param_file=None if not param_file else os.path.abspath(param_file), **opts).validate()
+    # the node processes run in the run directory's terms: file names made absolute
+    absolute = {k: os.path.abspath(getattr(mc, k)) for k in ("can_auth", "signing_key", "param_file") if getattr(mc, k)}
+    cfg = NodeConfig(mc.replace(**absolute), out_dir=os.path.abspath(out_dir), inject=list(inject), **opts).validate()
     os.makedirs(cfg.out_dir, exist_ok=True)
     clear_run_files(cfg.out_dir)     # no file of an earlier run stays beside this run's
     mdl = _models(models)
@@ -336,7 +310,7 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
     bus_desc = {}
     if link == "can":
         from hil_bridge.can.bus import bus_session
-        session = bus_session(can_interface, can_channel, hub_max_lifetime_s=timeout_s + 30.0,
+        session = bus_session(mc.can_interface, mc.can_channel, hub_max_lifetime_s=timeout_s + 30.0,
                               hub_log_path=os.path.join(cfg.out_dir, "hub.txt"))
     else:
         session = contextlib.nullcontext(None)
@@ -415,7 +389,7 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
     wall = time.perf_counter() - t_start
     res, pres, fres = load_run(cfg.out_dir)
     p = fres.get("params", {})
-    summary = {"mission": mission, "target": target, "link": link, "ticks": res.ticks, "ts_s": ts,
+    summary = {"mission": mission, "target": mc.target.name, "link": link, "ticks": res.ticks, "ts_s": ts,
                "duration_s": duration}
     try:
         if not res.ticks:
@@ -441,7 +415,7 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
                 name = f"signal {-code}"
             reasons[k] = f"killed by {name}" + (" (--inject die)" if k == "plant" and any(
                 str(x).startswith("die") for x in inject) else "")
-    lk = {"name": link, "sync": sync, "time_scale": time_scale, "bus": bus_desc}
+    lk = {"name": link, "sync": sync, "time_scale": mc.time_scale, "bus": bus_desc}
     if link == "can":
         lk["frame_set"] = cfg.can_frames
         lk["can_auth"] = bool(cfg.can_auth)
