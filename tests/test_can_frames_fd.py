@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from hil_bridge.can.codec import (FRAME_SETS, GROUP_FIELDS, Reason, Receiver, Transmitter, check_frames,
                                   group_layouts, load_database, quantize)
 from hil_bridge.links import CanLink, QuantizedInprocLink
-from hil_bridge.nodes.can_endpoints import cycle_ticks
+from hil_bridge.links.can_link import cycle_ticks
 from hil_bridge.scenarios.missions import run_mission
 
 

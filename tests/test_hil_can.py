@@ -80,7 +80,7 @@ def test_worst_case_frame_bits_and_bus_load():
 
 
 def test_node_frame_rates_follow_the_dbc_cycle_times():
-    from hil_bridge.nodes.can_endpoints import cycle_ticks
+    from hil_bridge.links.can_link import cycle_ticks
     # status 100 ms, theta 1000 ms (GenMsgCycleTime), in ticks of the run, at least every tick
     assert [cycle_ticks("status", ts) for ts in (0.1, 0.02, 0.0025, 0.5)] == [1, 5, 40, 1]
     assert [cycle_ticks("theta", ts) for ts in (0.1, 0.02, 0.0025, 1.0)] == [10, 50, 400, 1]

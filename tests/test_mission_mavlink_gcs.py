@@ -21,7 +21,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil  # noqa: E402
 
 from hil_bridge.mavlink.geo import DEFAULT_HOME, FT  # noqa: E402
-from hil_bridge.nodes.mavlink_hil import free_udp_port  # noqa: E402
+from hil_bridge.links.mavlink_link import free_udp_port  # noqa: E402
 
 pytestmark = pytest.mark.process
 

@@ -50,22 +50,19 @@ import time
 import numpy as np
 
 from hil_bridge.can.codec import AUTH_FRAMES, Reason, Transmitter, firmware_receiver, group_layouts, plant_receiver
-from hil_bridge.log_errors import LogErrors
+from hil_bridge.links.endpoint import AHEAD, MARK, BusLost, FirmwareEndpoint, PlantEndpoint
 
 __all__ = ["BusLost", "PlantCanEndpoint", "FirmwareCanEndpoint", "CanLink", "frame_bits_worst", "bus_load",
-           "status_every", "cycle_ticks", "CLASSIC_FRAMES_PER_S", "SYNC_ID"]
+           "status_every", "cycle_ticks", "CLASSIC_FRAMES_PER_S", "SYNC_ID", "REALTIME_MAX_COUNTER_STEP"]
 
 #: 1 Mbit/s classic CAN, 8-byte standard frames, worst-case bit stuffing (135 bits each)
 CLASSIC_FRAMES_PER_S = 1e6 / 135.0
 SYNC_ID = group_layouts("sync")[0].frame_id
 
-
-#: frames a plant's actuator wait still reads after its deadline (what queued while the plant itself was late)
-LATE_FRAMES_MAX = 256
-
-
-class BusLost(Exception):
-    """The bus failed (send or receive raised): the message is the one-line reason."""
+#: E2E alive-counter step a realtime receiver accepts (lockstep: 1). In realtime a frame that comes late is
+#: rejected as a stale tick; with a step of 1 the next on-time frame of that ID was rejected too (skipped
+#: counter), so one late tick cost two. Stale, repeated and out-of-order frames are still rejected by the tick.
+REALTIME_MAX_COUNTER_STEP = 3
 
 
 def cycle_ticks(group: str, ts_s: float, frames: str = "classic") -> int:
@@ -175,27 +172,48 @@ def _auth(auth_key, role, frames):
     return AUTH_FRAMES, SecocContext(auth_key, role)
 
 
-class _Endpoint:
-    def __init__(self, bus, log=None, clock=time.time):
+class _CanEndpoint:
+    """The CAN transport of an endpoint (a mixin before :class:`~hil_bridge.links.endpoint.PlantEndpoint` or
+    :class:`~hil_bridge.links.endpoint.FirmwareEndpoint`): frame set and SecOC context, send (one
+    ``send_many`` write per frame group when the bus has it: :class:`hil_bridge.can.remote.FastRemoteBus`,
+    frame by frame otherwise), receive, traffic, candump entries."""
+
+    log_name = "the CAN log"
+    role = ""
+
+    def __init__(self, bus, log=None, frames: str = "classic", auth_key=None, realtime: bool = False):
         import can
 
+        super().__init__(log)
         self.bus = bus
-        self.log = log
-        self.clock = clock
+        self._send_many = getattr(bus, "send_many", None)
+        self.clock = time.time
         self.traffic = _Traffic()
-        # frames are logged at flush_log (end of tick), outside the latency path
-        self._pending = []
         self._scratch = can.Message(is_extended_id=False, check=False)
-        self.log_errors = LogErrors("the CAN log")   # failed log writes (the run goes on; the node reports them)
+        self.frames, self.auth = _auth(auth_key, self.role, frames)
+        self.rx = (plant_receiver if self.role == "plant" else firmware_receiver)(frames=self.frames, auth=self.auth)
+        if realtime:
+            self.rx.max_counter_step = REALTIME_MAX_COUNTER_STEP   # a late frame costs one tick, not two
+
+    def _tx(self, group):
+        return Transmitter(group, frames=self.frames, auth=self.auth)
+
+    def _sent(self, m):
+        self.traffic.add(m)
+        if self.log is not None:
+            self._pending.append((self.clock(), False, m.arbitration_id, bytes(m.data), m.is_fd))
 
     def _send(self, msgs):
-        bus, log, tr = self.bus, self.log, self.traffic
+        """Send one group of frames (one write when the bus can), counted and logged."""
         try:
-            for m in msgs:
-                bus.send(m, timeout=0.5)
-                tr.add(m)
-                if log is not None:
-                    self._pending.append((self.clock(), False, m.arbitration_id, bytes(m.data), m.is_fd))
+            if self._send_many is not None:
+                self._send_many(msgs)
+                for m in msgs:
+                    self._sent(m)
+            else:
+                for m in msgs:
+                    self.bus.send(m, timeout=0.5)
+                    self._sent(m)
         except Exception as exc:  # hub gone: BrokenPipeError, ConnectionError, WebsocketClosed ...
             raise BusLost(f"bus send failed: {type(exc).__name__}: {exc}".strip().rstrip(":")) from None
 
@@ -210,43 +228,34 @@ class _Endpoint:
                 self._pending.append((self.clock(), True, msg))
         return msg
 
-    def flush_log(self):
-        """Write the frames of this tick to the candump log and push it to the OS (once per tick).
+    def _log_entry(self, log, entry):
+        if entry[1]:
+            log.write(entry[2], timestamp=entry[0], is_rx=True)
+        else:
+            sc = self._scratch
+            sc.arbitration_id, sc.data, sc.is_fd = entry[2], entry[3], entry[4]
+            sc.dlc = len(entry[3])
+            log.write(sc, timestamp=entry[0], is_rx=False)
 
-        A failing write (disk full ...) loses this tick's log lines, is counted in ``log_errors`` (one
-        stderr line for the first) and never stops the node.
-        """
-        log = self.log
-        if log is None:
-            return
-        sc = self._scratch
-        try:
-            for entry in self._pending:
-                if entry[1]:
-                    log.write(entry[2], timestamp=entry[0], is_rx=True)
-                else:
-                    sc.arbitration_id, sc.data, sc.is_fd = entry[2], entry[3], entry[4]
-                    sc.dlc = len(entry[3])
-                    log.write(sc, timestamp=entry[0], is_rx=False)
-            log.flush()
-        except (OSError, ValueError) as exc:
-            self.log_errors.add(exc)
-        self._pending.clear()
+    def _close_transport(self):
+        self.bus.shutdown()
 
 
-class PlantCanEndpoint(_Endpoint):
+class PlantCanEndpoint(_CanEndpoint, PlantEndpoint):
     """Plant end: sends HIL_SYNC + sensor frames, receives actuator, status and theta frames.
 
     Parameters
     ----------
     bus : can.BusABC
-        Open bus.
+        Open bus (:meth:`close` shuts it down).
     log : hil_bridge.can.CandumpLog, optional
-        Every frame sent and received is logged (``T``/``R``).
+        Every frame sent and received is logged (``T``/``R``); :meth:`close` closes it.
     frames : {"classic", "fd"}, optional
         Frame set (:data:`hil_bridge.can.codec.FRAME_SETS`), the same on both ends.
     auth_key : bytes, optional
         SecOC key (:func:`hil_bridge.can.secoc.load_key`): the authenticated ``secoc`` frame set (``frames`` fd).
+    realtime : bool, optional
+        Realtime sync: the receiver accepts an alive-counter step of :data:`REALTIME_MAX_COUNTER_STEP`.
 
     Attributes
     ----------
@@ -254,65 +263,44 @@ class PlantCanEndpoint(_Endpoint):
         Plant receiver; ``rx.values["actuator"]`` is the actuator vector to apply (last accepted).
     session : int
         This plant's session id (random, carried in HIL_SYNC).
-    t_sensors_sent : float
-        ``perf_counter`` time the last sensor frame was handed to the bus.
-    t_actuators_done : float
-        ``perf_counter`` time the actuator group of the waited tick became complete.
     """
 
-    def __init__(self, bus, log=None, frames: str = "classic", auth_key=None):
-        super().__init__(bus, log)
-        frames, self.auth = _auth(auth_key, "plant", frames)
-        self.frames = frames
-        self.tx_sync = Transmitter("sync", frames=frames, auth=self.auth)   # draws the session id
+    role = "plant"
+
+    def __init__(self, bus, log=None, frames: str = "classic", auth_key=None, realtime: bool = False):
+        super().__init__(bus, log, frames, auth_key, realtime)
+        self.tx_sync = self._tx("sync")   # draws the session id
         self.session = self.tx_sync.session
-        self.tx_sensor = Transmitter("sensor", frames=frames, auth=self.auth)
-        self.rx = plant_receiver(frames=frames, auth=self.auth)
+        self.tx_sensor = self._tx("sensor")
         self.actuators = self.rx.values["actuator"]
         self.status = self.rx.values["status"]
         self.theta = self.rx.values["theta"]
         self._sync = np.zeros(3)
-        self.t_sensors_sent = 0.0
-        self.t_actuators_done = 0.0
 
-    def _feed(self, msg):
+    def _feed(self, msg, tick=None):
         self.rx.feed(msg)
 
-    def wait_firmware(self, timeout_s: float) -> bool:
-        """Wait (bounded) until a firmware status frame was accepted; True when it was."""
-        t_end = time.perf_counter() + timeout_s
-        while self.rx.group_tick("status") < 0:
-            rem = t_end - time.perf_counter()
-            if rem <= 0:
-                return False
-            msg = self._recv(min(rem, 0.1))
-            if msg is not None:
-                self._feed(msg)
-        return True
+    def _firmware_seen(self):
+        return self.rx.group_tick("status") >= 0
+
+    def _expect_actuators(self, tick):
+        self.rx.expect(tick, groups=("actuator",))
+
+    def _actuators_ready(self, tick):
+        return self.rx.complete("actuator", tick)
 
     def send_tick(self, tick: int, sensors, reset: bool = False, run: bool = True, send_sensors: bool = True,
                   mutate=None):
-        """HIL_SYNC then the sensor frames of ``tick`` (8 classic, or SENS_MOTION and SENS_POSE).
-
-        Parameters
-        ----------
-        tick : int
-        sensors : array_like (14,)
-        reset, run : bool
-            HIL_SYNC flags.
-        send_sensors : bool
-            False sends HIL_SYNC only (fault injection: sensors stopped).
-        mutate : callable, optional
-            ``f(tick, messages)`` may change the sensor messages before they are sent (corruption, replay).
-        """
+        """HIL_SYNC then the sensor frames of ``tick`` (8 classic, or SENS_MOTION and SENS_POSE), one group."""
         self._sync[1] = 1.0 if reset else 0.0
         self._sync[2] = 1.0 if run else 0.0
-        self._send(self.tx_sync.encode(self._sync, tick))
+        msgs = list(self.tx_sync.encode(self._sync, tick))
         if send_sensors:
-            msgs = self.tx_sensor.encode(sensors, tick)
+            sens = self.tx_sensor.encode(sensors, tick)
             if mutate is not None:
-                mutate(tick, msgs)
-            self._send(msgs)
+                mutate(tick, sens)
+            msgs += sens
+        self._send(msgs)
         self.t_sensors_sent = time.perf_counter()
 
     def send_stop(self, tick: int):
@@ -321,99 +309,65 @@ class PlantCanEndpoint(_Endpoint):
         self._sync[2] = 0.0
         self._send(self.tx_sync.encode(self._sync, tick))
 
-    def wait_actuators(self, tick: int, deadline: float) -> bool:
-        """Feed frames until every ACT_* frame of ``tick`` was accepted or ``perf_counter() >= deadline``.
+    def actuator_conflict(self):
+        """``"ID 0x..., tick k"`` of a second sender on the actuator frames, or None."""
+        if not self.rx.conflicts["actuator"]:
+            return None
+        fid, tick = self.rx.last_conflicts["actuator"]
+        return f"ID 0x{fid:03X}, tick {tick}"
 
-        Returns
-        -------
-        bool
-            True when the actuator group of ``tick`` is complete (``t_actuators_done`` set).
-        """
-        rx = self.rx
-        rx.expect(tick, groups=("actuator",))
-        late = 0
-        while not rx.complete("actuator", tick):
-            rem = deadline - time.perf_counter()
-            # past the deadline, still take what already waits (without blocking): a plant that was itself
-            # late (descheduled, stopped) must read the firmware's frames, not call a present firmware silent;
-            # at most LATE_FRAMES_MAX of them, so a sender that keeps the queue full cannot hold the wait open
-            if rem <= 0:
-                late += 1
-                if late > LATE_FRAMES_MAX:
-                    return False
-            msg = self._recv(min(rem, 0.1) if rem > 0 else 0.0)
-            if msg is not None:
-                rx.feed(msg)
-            elif rem <= 0:
-                return False
-        self.t_actuators_done = time.perf_counter()
-        return True
-
-    def drain(self, timeout: float = 0.0, max_frames: int = 100000, quiet_s: float = 0.0,
-              max_s: float = 1.0) -> int:
-        """Feed every frame waiting: the first wait up to ``timeout``, then until the bus has been quiet for
-        ``quiet_s`` (0: only what is already there), at most ``max_s`` in all."""
-        n = 0
-        t_end = time.perf_counter() + max_s
-        msg = self._recv(timeout)
-        while msg is not None:
-            self.rx.feed(msg)
-            n += 1
-            if n >= max_frames or time.perf_counter() >= t_end:
-                break
-            msg = self._recv(quiet_s)
-        return n
+    def result_extra(self) -> dict:
+        st = self.status
+        return {"sent": {"sync": self.tx_sync.frames_sent, "sensor": self.tx_sensor.frames_sent,
+                         "saturated": self.tx_sensor.saturated, "non_finite": self.tx_sensor.non_finite},
+                "last_status": {"mode": _num(st[0]), "fault_bits": _num(st[1]), "rejected_count": _num(st[3]),
+                                "tick": _num(st[4])},
+                "conflicts": dict(self.rx.conflicts), "can_auth": self.auth is not None}
 
 
-class FirmwareCanEndpoint(_Endpoint):
+def _num(v):
+    v = float(v)
+    return None if v != v else v
+
+
+class FirmwareCanEndpoint(_CanEndpoint, FirmwareEndpoint):
     """Firmware end: receives HIL_SYNC + sensor frames, sends actuator, status and theta frames.
 
     Parameters
     ----------
     bus : can.BusABC
-        Open bus.
+        Open bus (:meth:`close` shuts it down).
     log : hil_bridge.can.CandumpLog, optional
         Log of every frame sent and received.
     frames : {"classic", "fd"}, optional
         Frame set, the same on both ends.
     auth_key : bytes, optional
         SecOC key: the authenticated ``secoc`` frame set (``frames`` fd).
+    realtime : bool, optional
+        Realtime sync: the receiver accepts an alive-counter step of :data:`REALTIME_MAX_COUNTER_STEP`.
 
     Attributes
     ----------
     rx : hil_bridge.can.codec.Receiver
         Firmware receiver (its counters are the firmware's rejected-frame counters by reason; ``rx.session`` is
         the bound plant session).
-    sensors : numpy.ndarray
-        (14,) sensor vector of the last accepted frames (decoded values).
     sync_tick : int
-        Tick of the last accepted HIL_SYNC (-1 before the first).
-    stopped : bool
-        An accepted HIL_SYNC of the bound session said run = 0.
-    last_wait_silent : bool
-        The last :meth:`wait_sensors` accepted no frame and the plant was not ahead of the firmware (the plant
-        said nothing; a late firmware skipping ticks the plant already left is not silence).
+        Tick of the last accepted HIL_SYNC (-1 before the first); ``stopped``: it said run = 0.
     """
 
-    def __init__(self, bus, log=None, frames: str = "classic", auth_key=None):
-        super().__init__(bus, log)
-        frames, self.auth = _auth(auth_key, "firmware", frames)
-        self.frames = frames
-        self.sync_id = group_layouts("sync", frames=frames)[0].frame_id
-        self.tx_act = Transmitter("actuator", frames=frames, auth=self.auth)
-        self.tx_status = Transmitter("status", frames=frames, auth=self.auth)
-        self.tx_theta = Transmitter("theta", frames=frames, auth=self.auth)
-        self.rx = firmware_receiver(frames=frames, auth=self.auth)
+    role = "firmware"
+    stop_needs_silence = True       # a stop forged ahead of the plant is followed by the plant's own HIL_SYNC
+
+    def __init__(self, bus, log=None, frames: str = "classic", auth_key=None, realtime: bool = False):
+        super().__init__(bus, log, frames, auth_key, realtime)
+        self.sync_id = group_layouts("sync", frames=self.frames)[0].frame_id
+        self.tx_act = self._tx("actuator")
+        self.tx_status = self._tx("status")
+        self.tx_theta = self._tx("theta")
         self.sensors = self.rx.values["sensor"]
         self._syncv = self.rx.values["sync"]
         self._status = np.zeros(5)
-        self.sync_tick = -1
-        self.t_sync = 0.0
-        self.stopped = False
-        self.started = False
-        self.last_wait_silent = False
-        self.t_actuators_sent = 0.0
-        self.feed_s = 0.0  # time spent verifying/decoding frames since the node last cleared it
+        self._acc0 = 0
 
     def _feed(self, msg):
         """Feed one frame; track HIL_SYNC (start, stop, tick, arrival time)."""
@@ -434,6 +388,17 @@ class FirmwareCanEndpoint(_Endpoint):
         c = self.rx.counts
         return int(c[Reason.CONFLICT] + c[Reason.SESSION])
 
+    def stop_conflicts(self) -> int:
+        return self.rx.conflicts["sync"]
+
+    def describe_conflict(self) -> str:
+        fid, tick = self.rx.last_conflict or (self.sync_id, None)
+        return (f"ID 0x{fid:03X}{'' if tick is None else f', frame tick {tick}'}; "
+                f"{self.rx.count('session')} HIL_SYNC of another session")
+
+    def conflict_state(self):
+        return {"by_group": dict(self.rx.conflicts), "session": self.rx.session, "can_auth": self.auth is not None}
+
     def _status_frames(self, tick: int, mode: int, fault_bits: int, overflow: int):
         """The encoded status frames of ``tick`` (FW_STATUS + FW_COUNTERS, or FW_STATE); rejected count from the rx."""
         v = self._status
@@ -452,84 +417,41 @@ class FirmwareCanEndpoint(_Endpoint):
         """The three THETA_* CAN FD frames of ``tick`` (h1, k1, gp, tracking error per channel)."""
         self._send(self.tx_theta.encode(theta, tick))
 
+    def send_telemetry(self, tick: int, mode: int, fault_bits: int, overflow: int, theta=None):
+        """The status frames and (``theta`` given) the three THETA_* frames of ``tick``, one group."""
+        msgs = list(self._status_frames(tick, mode, fault_bits, overflow))
+        if theta is not None:
+            msgs += self.tx_theta.encode(theta, tick)
+        self._send(msgs)
+
     def send_actuators(self, tick: int, act):
         """The actuator frames of ``tick`` (3 ACT_* or one ACT_ALL)."""
         self._send(self.tx_act.encode(act, tick))
         self.t_actuators_sent = time.perf_counter()
 
-    def wait_start(self, timeout_s: float, hello_period_s: float = 0.05) -> bool:
-        """Announce (status frames, mode BOOT) every ``hello_period_s`` until the first HIL_SYNC arrives."""
-        t_end = time.perf_counter() + timeout_s
-        next_hello = 0.0
-        while not self.started:
-            now = time.perf_counter()
-            if now >= t_end:
-                return False
-            if now >= next_hello:
-                self.send_status(0, 0, 0, 0)
-                next_hello = now + hello_period_s
-            msg = self._recv(min(t_end, next_hello) - now)
-            if msg is not None:
-                self._feed(msg)
-        return True
-
-    def wait_sensors(self, tick: int, t_prev_step: float, sensor_wait_s: float, tick_timeout_s: float) -> bool:
-        """Feed frames until the sensor frames of ``tick`` are accepted (True) or the deadline (False).
-
-        Parameters
-        ----------
-        tick : int
-            Firmware tick about to run.
-        t_prev_step : float
-            ``perf_counter`` time of the previous step (start of this wait if none).
-        sensor_wait_s : float
-            Deadline after the HIL_SYNC of ``tick`` arrived.
-        tick_timeout_s : float
-            Deadline after ``t_prev_step`` when no HIL_SYNC of ``tick`` arrived.
-
-        Returns
-        -------
-        bool
-            Fresh: all sensor frames of ``tick`` accepted. Also returns False at once after a stop.
-        """
-        rx = self.rx
-        rx.expect(tick, groups=("sensor",))
-        acc0 = rx.accepted
-        deadline = t_prev_step + tick_timeout_s
+    def _begin_wait(self, tick, deadline, sensor_wait_s):
+        self.rx.expect(tick, groups=("sensor",))
+        self._acc0 = self.rx.accepted
         if self.sync_tick >= tick:
             deadline = min(deadline, self.t_sync + sensor_wait_s) if self.sync_tick == tick else 0.0
-        fresh = False
-        while True:
-            if rx.complete("sensor", tick):
-                fresh = True
-                break
-            if self.stopped:
-                break
-            rem = deadline - time.perf_counter()
-            if rem <= 0:
-                break
-            msg = self._recv(min(rem, 0.1))
-            if msg is not None and self._feed(msg) == Reason.ACCEPTED and msg.arbitration_id == self.sync_id:
-                if self.sync_tick == tick:
-                    deadline = min(deadline, self.t_sync + sensor_wait_s)
-                elif self.sync_tick > tick:
-                    deadline = 0.0  # the plant moved on: this tick's sensors will not come
+        return deadline
+
+    def _sensors_ready(self, tick):
+        return self.rx.complete("sensor", tick)
+
+    def _next_event(self, tick, timeout):
+        msg = self._recv(timeout)
+        if msg is not None and self._feed(msg) == Reason.ACCEPTED and msg.arbitration_id == self.sync_id:
+            if self.sync_tick == tick:
+                return MARK
+            if self.sync_tick > tick:
+                return AHEAD
+        return None
+
+    def _silent(self, tick, fresh):
         # silent: nothing accepted and the plant is not ahead (a firmware running late skips ticks the plant
         # already left with a zero-length wait: that is lateness, counted as not fresh, not a lost plant)
-        self.last_wait_silent = rx.accepted == acc0 and not fresh and self.sync_tick < tick
-        return fresh
-
-    def drain(self, timeout: float = 0.0, max_frames: int = 1000000) -> int:
-        """Feed every frame already waiting (first wait up to ``timeout``)."""
-        n = 0
-        msg = self._recv(timeout)
-        while msg is not None:
-            self._feed(msg)
-            n += 1
-            if n >= max_frames:
-                break
-            msg = self._recv(0.0)
-        return n
+        return self.rx.accepted == self._acc0 and not fresh and self.sync_tick < tick
 
 
 class CanLink:

@@ -176,12 +176,6 @@ class NodeConfig:
         return json.dumps(asdict(self))
 
 
-#: E2E alive-counter step a realtime receiver accepts (lockstep: 1). In realtime a frame that comes late is
-#: rejected as a stale tick; with a step of 1 the next on-time frame of that ID was rejected too (skipped
-#: counter), so one late tick cost two. Stale, repeated and out-of-order frames are still rejected by the tick.
-REALTIME_MAX_COUNTER_STEP = 3
-
-
 def ticks_for(duration: float, ts: float) -> int:
     """Number of ticks of a run (as the in-process mission: ``round(duration / ts) + 1``)."""
     return int(round(duration / ts)) + 1

@@ -4,7 +4,7 @@ Per tick k: wait for the sensor frames of tick k (fresh) or the deadline (not fr
 :mod:`hil_bridge.links.can_link`), apply the mission's operator commands of tick k (arm and MISSION at
 tick 1, as the in-process mission), run :func:`firmware_py.vehicle.step`, send the actuator frames (one
 write), write the tick's CSV row and flush it, then, at their DBC cycle times (status and counters 100 ms,
-theta 1000 ms, in ticks of Ts: :func:`hil_bridge.nodes.can_endpoints.cycle_ticks`), the status, counters
+theta 1000 ms, in ticks of Ts: :func:`hil_bridge.links.can_link.cycle_ticks`), the status, counters
 and theta frames (one write; after the row, so the hub relays the actuators first). The node
 measures the wall time of each task of :mod:`firmware_py.vehicle.tasks` around the work (the step code
 never reads a clock) and counts overruns.
@@ -34,8 +34,9 @@ A second sender on the bus (a ``conflict`` or ``session`` rejection, see :mod:`h
 turned, before the tick's step, into ``vehicle.command(state, "link_conflict")``: the LINK_CONFLICT fault and
 FAILSAFE (active until reset); logged once on stderr, in ``commands`` and counted in ``link_conflicts``.
 
-``--link mavlink``: the same loop over :class:`hil_bridge.nodes.mavlink_hil.FirmwareMavlinkNode`
-(HIL_STATE_QUATERNION in, HIL_ACTUATOR_CONTROLS out, UDP 127.0.0.1 ``--hil-port``).
+``--link mavlink``: the same loop over :class:`hil_bridge.links.mavlink_link.FirmwareMavlinkEndpoint`
+(HIL_STATE_QUATERNION in, HIL_ACTUATOR_CONTROLS out, UDP 127.0.0.1 ``--hil-port``): the loop talks only to
+:class:`hil_bridge.links.endpoint.FirmwareEndpoint`, what differs between the links is in the endpoint.
 
 Ground station (``--mavlink URL``, default ``udpout:127.0.0.1:14550``, ``none`` off): the node hosts a
 :class:`hil_bridge.mavlink.endpoint.VehicleEndpoint` on the live parameter table, firmware state and mission
@@ -50,9 +51,9 @@ import time
 
 import numpy as np
 
-from hil_bridge.nodes.common import (MISSION_COMMANDS, REALTIME_MAX_COUNTER_STEP, CsvTicks, Interrupted, NodeConfig,
-                                     build_firmware, freeze_startup_heap, ignore_stop_signals, install_stop_signals,
-                                     open_node_bus, write_json)
+from hil_bridge.nodes.common import (MISSION_COMMANDS, CsvTicks, Interrupted, NodeConfig, build_firmware,
+                                     freeze_startup_heap, ignore_stop_signals, install_stop_signals, open_node_bus,
+                                     write_json)
 from hil_bridge.runner import _progress
 
 __all__ = ["run_firmware_node", "firmware_columns"]
@@ -64,12 +65,22 @@ def firmware_columns():
             + ["rx_s", "control_s", "tx_s"])
 
 
+def _open_endpoint(cfg: NodeConfig):
+    """The firmware's end of ``cfg.link`` (:class:`~hil_bridge.links.endpoint.FirmwareEndpoint`)."""
+    if cfg.link == "can":
+        from hil_bridge.links.can_link import FirmwareCanEndpoint
+        return FirmwareCanEndpoint(open_node_bus(cfg.can_interface, cfg.can_channel), frames=cfg.can_frames,
+                                   auth_key=cfg.can_auth_key(), realtime=cfg.sync == "realtime")
+    from hil_bridge.links.mavlink_link import FirmwareMavlinkEndpoint
+    return FirmwareMavlinkEndpoint(cfg.hil_port, cfg.ts)
+
+
 def run_firmware_node(cfg: NodeConfig) -> tuple:
     """Run the firmware node; returns (exit status, result dict). Writes its files into ``cfg.out_dir``."""
     from firmware_py import vehicle
     from firmware_py.vehicle import tasks
-    from hil_bridge.links.can_link import BusLost
-    from hil_bridge.nodes.can_endpoints import FirmwareEndpoint, cycle_ticks
+    from hil_bridge.links.can_link import cycle_ticks
+    from hil_bridge.links.endpoint import BusLost
     from hil_bridge.nodes.common import GcsHost, gcs_options
     from hil_bridge.scenarios.missions import build_mission
 
@@ -96,24 +107,13 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
     result = {"node": "firmware", "link": cfg.link, "sync": cfg.sync, "target": cfg.target, "ts_s": cfg.ts,
               "ticks_planned": n, "pid": os.getpid()}
     status, reason = 1, ""
-    if cfg.link == "can":
-        bus = open_node_bus(cfg.can_interface, cfg.can_channel)
-        ep = FirmwareEndpoint(bus, frames=cfg.can_frames, auth_key=cfg.can_auth_key())
-        if cfg.sync == "realtime":
-            ep.rx.max_counter_step = REALTIME_MAX_COUNTER_STEP   # a late frame costs one tick, not two
-
-        def close_link():
-            bus.shutdown()
-    else:
-        from hil_bridge.nodes.mavlink_hil import FirmwareMavlinkNode
-        ep = FirmwareMavlinkNode(cfg.hil_port, cfg.ts)
-        close_link = ep.close
+    ep = _open_endpoint(cfg)
     gcs = None
     try:
         if gcs_opts is not None:
             gcs = GcsHost(gcs_opts, fw.params, fw, build_mission(cfg.mission))
     except Exception:
-        close_link()
+        ep.close()
         raise
     csv = CsvTicks(os.path.join(cfg.out_dir, "firmware_ticks.csv"), cols)
     bus_lost = None
@@ -164,14 +164,14 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
                     reason = (f"run ended in {mode_end} (FAILSAFE at tick {failsafe_tick}, not resumed): the "
                               f"mission was not flown to its end" if failsafe_tick is not None else
                               f"run ended in {mode_end}: the mission was not flown to its end")
-                elif cfg.link != "can" or ep.sync_tick >= n:
+                elif not ep.stop_needs_silence or ep.sync_tick >= n:
                     reason = f"plant stopped the run early at tick {ep.sync_tick} ({n} planned)"
                 else:
                     # a stop before the planned end counts once the plant stays silent after it: a stop forged
                     # ahead of the plant (the session copied off the wire) is followed by the plant's own HIL_SYNC
                     # of that tick (a conflict) or its sensors
                     if pending_stop is None:
-                        pending_stop, stop_conflicts = ep.sync_tick, ep.rx.conflicts["sync"]
+                        pending_stop, stop_conflicts = ep.sync_tick, ep.stop_conflicts()
                     ep.stopped = False
                     if rewait_tick != k:
                         rewait_tick = k
@@ -180,7 +180,7 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
                 if end_run:
                     break
             if pending_stop is not None:
-                if fresh or ep.rx.conflicts["sync"] > stop_conflicts:
+                if fresh or ep.stop_conflicts() > stop_conflicts:
                     pending_stop = None         # the plant runs on: that stop was not its own
                     stops_revoked += 1
                 elif ep.last_wait_silent:
@@ -212,7 +212,7 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
             if gcs is not None:
                 gcs.before(k)  # outside the control task's time
             tb = time.perf_counter()
-            if cfg.link == "can" and ep.link_conflicts() > conflicts_seen:
+            if ep.link_conflicts() > conflicts_seen:
                 # a second sender on one of the plant's IDs (or another plant session): fail safe now
                 n_new = ep.link_conflicts() - conflicts_seen
                 conflicts_seen += n_new
@@ -220,10 +220,8 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
                 cmd_log.append([k, "link_conflict", n_new, ok, why])
                 if conflict_tick is None:
                     conflict_tick = k
-                    fid, tick = ep.rx.last_conflict or (ep.sync_id, None)
-                    _progress(f"firmware: link conflict at tick {k} (a second sender: ID 0x{fid:03X}"
-                              f"{'' if tick is None else f', frame tick {tick}'}; "
-                              f"{ep.rx.count('session')} HIL_SYNC of another session): FAILSAFE\n")
+                    _progress(f"firmware: link conflict at tick {k} (a second sender: {ep.describe_conflict()}): "
+                              f"FAILSAFE\n")
             for name, value in by_tick.get(k, ()):
                 ok, why = vehicle.command(fw, name, value)
                 cmd_log.append([k, name, value, ok, why])
@@ -274,12 +272,7 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
                 mode_k, faults_k, ovf_k = (int(tel[ti["mode"]]), int(tel[ti["faults_active"]]),
                                            int(tel[ti["overflow_count"]]))
                 try:
-                    if cfg.link == "can":
-                        ep.send_telemetry(k, mode_k, faults_k, ovf_k, th)   # one write for the group
-                    else:
-                        ep.send_status(k, mode_k, faults_k, ovf_k)
-                        if th is not None:
-                            ep.send_theta(k, th)
+                    ep.send_telemetry(k, mode_k, faults_k, ovf_k, th)   # one write for the group
                 except BusLost as exc:
                     bus_lost = str(exc)
                 tasks.record(table, T_TEL, time.perf_counter() - te)
@@ -305,10 +298,11 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
             gcs_stats = gcs.stats()
             gcs.close()
         try:
-            close_link()
+            ep.close()
         except Exception:
             pass
     tel = fw.telemetry
+    conflicts = ep.conflict_state()
     result.update({
         "exit_status": status, "reason": reason, "ticks_done": csv.rows, "wall_s": time.perf_counter() - wall0,
         "final_mode": vehicle.Mode(int(tel[ti["mode"]])).name, "failsafe_tick": failsafe_tick,
@@ -318,10 +312,9 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
         "input_rejects": int(tel[ti["input_rejects"]]), "stale_ticks": int(tel[ti["stale_ticks"]]),
         "tasks": tasks.summary(table), "traffic": ep.traffic.to_dict(), "commands": cmd_log,
         "params": params.to_dict(), "bus_lost": bus_lost, "gcs": gcs_stats,
-        "link_conflicts": ({"count": conflicts_seen, "first_tick": conflict_tick, "by_group": dict(ep.rx.conflicts),
-                            "session": ep.rx.session, "can_auth": ep.auth is not None,
-                            "stops_revoked": stops_revoked}
-                           if cfg.link == "can" else None),
+        "link_conflicts": (None if conflicts is None else
+                           {"count": conflicts_seen, "first_tick": conflict_tick, **conflicts,
+                            "stops_revoked": stops_revoked}),
         "plant_lost_s": plant_lost_s, "max_plant_silence_s": max_silence_s, "failsafe_recoveries": recoveries,
         "log_write_errors": csv.errors.to_dict(),
         "gcs_url": gcs_opts["url"] if gcs_opts else None,

@@ -30,7 +30,7 @@ own reasons, the fault test as designed: ``injected_fault_test``; 130 interrupte
 stops the nodes, writes a summary with ``interrupted`` true and no figures, then raises KeyboardInterrupt.
 
 With ``link="mavlink"`` there is no bus: the orchestrator picks a free UDP port on 127.0.0.1 for the HIL
-messages (:mod:`hil_bridge.nodes.mavlink_hil`), the plant writes ``hil.tlog`` (every HIL message) instead of
+messages (:mod:`hil_bridge.links.mavlink_link`), the plant writes ``hil.tlog`` (every HIL message) instead of
 ``can.log``, and the ``link`` object counts MAVLink messages (per second of mission time and of wall time,
 by type, rejected by reason) with the same latency, deadline, ticks/s and task entries.
 
@@ -305,7 +305,7 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
     import contextlib
 
     from hil_bridge.links.can_link import bus_load
-    from hil_bridge.nodes.mavlink_hil import free_udp_port
+    from hil_bridge.links.mavlink_link import free_udp_port
     from hil_bridge.scenarios.missions import _models, mission_metrics
 
     opts = dict(node_options or {})

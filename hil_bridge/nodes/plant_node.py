@@ -7,8 +7,9 @@ every frame so far (while the firmware computes tick k), wait for the actuator f
 hand the actuators to the actuator model and integrate over [t_k, t_k+1]. So after a crash in tick k the
 files are complete up to tick k-1 (every exit path, ``die:N`` included, also writes tick k-1's row). The plant logs every frame on the bus, so ``can.log`` is the whole bus traffic.
 
-``--link mavlink``: the same loop over :class:`hil_bridge.nodes.mavlink_hil.PlantMavlinkNode` (listens on
-UDP 127.0.0.1 ``--hil-port``); ``hil.tlog`` instead of ``can.log``.
+``--link mavlink``: the same loop over :class:`hil_bridge.links.mavlink_link.PlantMavlinkEndpoint` (listens on
+UDP 127.0.0.1 ``--hil-port``); ``hil.tlog`` instead of ``can.log``. The loop talks only to
+:class:`hil_bridge.links.endpoint.PlantEndpoint`; what differs between the links is in the endpoint.
 
 A silent firmware (killed, stopped, hung) ends the run within a wall-clock bound
 (:meth:`~hil_bridge.nodes.common.NodeConfig.firmware_lost_bound_s`): lockstep, no complete actuator frames
@@ -37,9 +38,8 @@ import time
 
 import numpy as np
 
-from hil_bridge.nodes.common import (REALTIME_MAX_COUNTER_STEP, CsvTicks, Interrupted, NodeConfig, freeze_startup_heap,
-                                     ignore_stop_signals, install_stop_signals, open_node_bus, parse_injections,
-                                     percentiles, write_json)
+from hil_bridge.nodes.common import (CsvTicks, Interrupted, NodeConfig, freeze_startup_heap, ignore_stop_signals,
+                                     install_stop_signals, open_node_bus, parse_injections, percentiles, write_json)
 from hil_bridge.runner import _progress
 
 __all__ = ["run_plant_node", "PLANT_COLUMNS"]
@@ -89,6 +89,20 @@ class _Injector:
             self.done["corrupt"] += 1
 
 
+def _open_endpoint(cfg: NodeConfig):
+    """The plant's end of ``cfg.link`` (:class:`~hil_bridge.links.endpoint.PlantEndpoint`), logging every message
+    into ``can.log`` (candump) or ``hil.tlog``."""
+    if cfg.link == "can":
+        from hil_bridge.can.log import CandumpLog
+        from hil_bridge.links.can_link import PlantCanEndpoint
+        bus = open_node_bus(cfg.can_interface, cfg.can_channel)
+        log = CandumpLog(os.path.join(cfg.out_dir, "can.log"))
+        return PlantCanEndpoint(bus, log, frames=cfg.can_frames, auth_key=cfg.can_auth_key(),
+                                realtime=cfg.sync == "realtime")
+    from hil_bridge.links.mavlink_link import PlantMavlinkEndpoint
+    return PlantMavlinkEndpoint(cfg.hil_port, cfg.ts, tlog_path=os.path.join(cfg.out_dir, "hil.tlog"))
+
+
 def run_plant_node(cfg: NodeConfig) -> tuple:
     """Run the plant node; returns (exit status, result dict). Writes its files into ``cfg.out_dir``.
 
@@ -96,9 +110,7 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
     ----------
     cfg : NodeConfig
     """
-    from hil_bridge.can.log import CandumpLog
-    from hil_bridge.links.can_link import BusLost
-    from hil_bridge.nodes.can_endpoints import PlantEndpoint
+    from hil_bridge.links.endpoint import BusLost
     from hil_bridge.runner import make_plant
 
     cfg.validate()
@@ -121,28 +133,7 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
     k_done = 0
     wall0 = time.perf_counter()
     t_first = t_last = None
-    if cfg.link == "can":
-        bus = open_node_bus(cfg.can_interface, cfg.can_channel)
-        log = CandumpLog(os.path.join(cfg.out_dir, "can.log"))
-        ep = PlantEndpoint(bus, log, frames=cfg.can_frames, auth_key=cfg.can_auth_key())
-        if cfg.sync == "realtime":
-            ep.rx.max_counter_step = REALTIME_MAX_COUNTER_STEP   # a late frame costs one tick, not two
-
-        def close_link():
-            log.close()
-            bus.shutdown()
-
-        def link_result():
-            return {"sent": {"sync": ep.tx_sync.frames_sent, "sensor": ep.tx_sensor.frames_sent,
-                             "saturated": ep.tx_sensor.saturated, "non_finite": ep.tx_sensor.non_finite},
-                    "last_status": {"mode": _num(ep.status[0]), "fault_bits": _num(ep.status[1]),
-                                    "rejected_count": _num(ep.status[3]), "tick": _num(ep.status[4])},
-                    "conflicts": dict(ep.rx.conflicts), "can_auth": ep.auth is not None}
-    else:
-        from hil_bridge.nodes.mavlink_hil import PlantMavlinkNode
-        ep = PlantMavlinkNode(cfg.hil_port, ts, tlog_path=os.path.join(cfg.out_dir, "hil.tlog"))
-        close_link = ep.close
-        link_result = ep.result_extra
+    ep = _open_endpoint(cfg)
     csv = CsvTicks(os.path.join(cfg.out_dir, "plant_ticks.csv"), _columns())
     every = max(1, n // 20)
     pending = []  # the previous tick's CSV row, written while the firmware computes the next tick
@@ -202,10 +193,10 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
                     reason = (f"firmware lost: no frame from the firmware for {now - t_heard:.1f} s (> "
                               f"{fw_lost_s:g} s) at tick {k}; {missed} deadlines missed")
                     break
-            if cfg.link == "can" and ep.rx.conflicts["actuator"]:
-                fid, tick = ep.rx.last_conflicts["actuator"]
-                reason = (f"a second sender on the actuator frames (ID 0x{fid:03X}, tick {tick}): run ended at "
-                          f"tick {k}, its actuators not applied")
+            conflict = ep.actuator_conflict()
+            if conflict is not None:
+                reason = (f"a second sender on the actuator frames ({conflict}): run ended at tick {k}, its actuators "
+                          f"not applied")
                 ep.send_stop(k + 1)
                 break
             lat = ep.t_actuators_done - ep.t_sensors_sent if ok else float("nan")
@@ -245,7 +236,7 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
             pass
         csv.close()
         try:
-            close_link()
+            ep.close()
         except Exception:
             pass
     wall = time.perf_counter() - wall0
@@ -258,7 +249,7 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
         "jitter": ({"start_lag": percentiles(lags), "period_std_ms": 1e3 * float(np.std(np.diff(lag_arr)))
                     if lag_arr.size > 2 else None} if lags else None),
         "rx_counts": ep.rx.counts_dict(), "traffic": ep.traffic.to_dict(),
-        **link_result(),
+        **ep.result_extra(),
         "injected": inj.done,
         "firmware_lost_s": fw_lost_s, "max_firmware_silence_s": max_silence_s,
         "log_write_errors": {"count": csv.errors.count + ep.log_errors.count,
@@ -271,8 +262,3 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
     except OSError as exc:      # the run is over: say so on stderr, keep the run's own status and reason
         _progress(f"hopfield-auv: warning: cannot write plant_result.json: {exc.strerror or exc}\n")
     return status, result
-
-
-def _num(v):
-    v = float(v)
-    return None if v != v else v

@@ -1,4 +1,4 @@
-"""The node side of the HIL exchange over MAVLink (``--link mavlink``): the CAN endpoints' interface on UDP.
+"""The nodes' MAVLink HIL endpoints (``--link mavlink``): :mod:`hil_bridge.links.endpoint` over UDP.
 
 The wire is :mod:`hil_bridge.mavlink.hil_link` (HIL_STATE_QUATERNION plant -> firmware, HIL_ACTUATOR_CONTROLS
 firmware -> plant, both stamped ``time_usec = tick Ts``, :class:`~hil_bridge.mavlink.hil_link.SensorCodec`
@@ -35,10 +35,9 @@ import time
 
 import numpy as np
 
-from hil_bridge.links.can_link import LATE_FRAMES_MAX, BusLost
-from hil_bridge.log_errors import LogErrors
+from hil_bridge.links.endpoint import AHEAD, FRESH, MARK, NEAR, BusLost, FirmwareEndpoint, PlantEndpoint
 
-__all__ = ["PlantMavlinkNode", "FirmwareMavlinkNode", "free_udp_port", "hil_urls"]
+__all__ = ["PlantMavlinkEndpoint", "FirmwareMavlinkEndpoint", "free_udp_port", "hil_urls"]
 
 MAV_TYPE_SUBMARINE = 12
 MAV_STATE_ACTIVE = 4
@@ -102,18 +101,20 @@ class _Traffic:
                 "bytes": self.bytes, "by_type": dict(self.by_type)}
 
 
-class _Node:
+class _MavlinkEndpoint:
+    """The UDP transport of an endpoint (a mixin before the endpoint base): one datagram per message, the
+    counters, the tlog entries."""
+
+    log_name = "the HIL tlog"
+
     def __init__(self, ep, tlog_path=None):
+        super().__init__(open(tlog_path, "wb", buffering=1 << 16) if tlog_path else None)
         self.ep = ep
         self.conn = ep.conn
         self.mav = ep.conn.mav
         self.codec = ep.codec
         self.rx = _Counts()
         self.traffic = _Traffic()
-        self.feed_s = 0.0
-        self._log = open(tlog_path, "wb", buffering=1 << 16) if tlog_path else None
-        self._pending = []
-        self.log_errors = LogErrors("the HIL tlog")
 
     def _write(self, msg, typ):
         """Pack, send (one datagram) and count ``msg``; returns the packet bytes."""
@@ -130,11 +131,11 @@ class _Node:
         except OSError as exc:
             raise BusLost(f"HIL UDP send failed: {type(exc).__name__}: {exc}") from None
         self.traffic.add(typ, len(buf), True)
-        if self._log is not None:
+        if self.log is not None:
             self._pending.append((time.time(), bytes(buf)))
 
     def _recv(self, timeout):
-        """Next message (None after ``timeout`` s without one)."""
+        """Next message (None after ``timeout`` s without one; a CRC failure is counted and is None too)."""
         conn = self.conn
         try:
             m = conn.recv_msg()
@@ -152,42 +153,29 @@ class _Node:
             return None
         buf = m.get_msgbuf()
         self.traffic.add(typ, len(buf), False)
-        if self._log is not None:
+        if self.log is not None:
             self._pending.append((time.time(), bytes(buf)))
         return m
 
-    def flush_log(self):
-        """Write this tick's messages to the tlog (once per tick, outside the latency path).
+    def _log_entry(self, log, entry):
+        log.write(struct.pack(">Q", int(entry[0] * 1e6)) + entry[1])    # one write per entry: no half entry
 
-        A failing write (disk full ...) loses this tick's entries, is counted in ``log_errors`` (one stderr
-        line for the first) and never stops the node.
-        """
-        if self._log is None:
-            return
-        w = self._log.write
-        try:
-            for t, buf in self._pending:
-                w(struct.pack(">Q", int(t * 1e6)) + buf)      # one write per entry: no half entry in the tlog
-            self._log.flush()
-        except (OSError, ValueError) as exc:
-            self.log_errors.add(exc)
-        self._pending.clear()
-
-    def close(self):
-        try:
-            self.flush_log()
-        finally:
-            if self._log is not None:
-                try:
-                    self._log.close()
-                except OSError as exc:
-                    self.log_errors.add(exc)
-                self._log = None
-            self.ep.close()
+    def _close_transport(self):
+        self.ep.close()
 
 
-class PlantMavlinkNode(_Node):
-    """Plant end (the :class:`~hil_bridge.links.can_link.PlantCanEndpoint` interface the plant node uses)."""
+class PlantMavlinkEndpoint(_MavlinkEndpoint, PlantEndpoint):
+    """Plant end: listens on UDP 127.0.0.1 ``port``, sends HIL_STATE_QUATERNION, receives HIL_ACTUATOR_CONTROLS.
+
+    Parameters
+    ----------
+    port : int
+        HIL port.
+    ts_s : float
+        Tick (s): the messages' ``time_usec`` is the tick's time.
+    tlog_path : str, optional
+        The ``.tlog`` of every message sent and received.
+    """
 
     def __init__(self, port: int, ts_s: float, tlog_path=None):
         from hil_bridge.mavlink.hil_link import PlantHilEndpoint
@@ -199,16 +187,21 @@ class PlantMavlinkNode(_Node):
         self.actuators = np.zeros(5)
         self.status = np.full(5, np.nan)       # mode, fault bits, -, rejected, tick (as on CAN)
         self._addr = None
-        self.t_sensors_sent = 0.0
-        self.t_actuators_done = 0.0
+        self._act_tick = -1                    # tick of the last decoded actuators
         self.sensor_sent = 0
         self.marker_sent = 0
 
     def _dest(self):
         return self._addr
 
+    def _firmware_seen(self):
+        return self._addr is not None
+
+    def _actuators_ready(self, tick):
+        return self._act_tick == tick
+
     def _feed(self, m, tick=None):
-        """Handle one message; True when it is the actuator message of ``tick`` (decoded)."""
+        """Handle one message; the actuator message of ``tick`` is decoded."""
         typ = m.get_type()
         if typ == "HIL_ACTUATOR_CONTROLS":
             k = self.codec.tick_of(m.time_usec)
@@ -217,29 +210,16 @@ class PlantMavlinkNode(_Node):
                 self.codec.decode_actuators(m, self.actuators)
                 self.feed_s += time.perf_counter() - t
                 self.rx.c["accepted"] += 1
-                return True
+                self._act_tick = tick
+                return
             self.rx.c["stale_tick" if tick is None or k < tick else "future_tick"] += 1
         elif typ == "HEARTBEAT" and m.get_srcComponent() == 1:
+            if self._addr is None:
+                self._addr = next(iter(self.conn.clients))    # udpin learns the sender's address from recvfrom
             self.rx.c["accepted"] += 1
             self.status[0] = m.custom_mode
         else:
             self.rx.c["other"] += 1
-        return False
-
-    def wait_firmware(self, timeout_s: float) -> bool:
-        """Wait (bounded) for the firmware's hello HEARTBEAT (its address); True when it came."""
-        t_end = time.perf_counter() + timeout_s
-        while self._addr is None:
-            rem = t_end - time.perf_counter()
-            if rem <= 0:
-                return False
-            m = self._recv(min(rem, 0.1))
-            if m is not None:
-                if m.get_type() == "HEARTBEAT" and m.get_srcComponent() == 1:
-                    # udpin learns the sender's address from recvfrom
-                    self._addr = next(iter(self.conn.clients))
-                self._feed(m)
-        return True
 
     def send_tick(self, tick: int, sensors, reset: bool = False, run: bool = True, send_sensors: bool = True,
                   mutate=None):
@@ -263,35 +243,6 @@ class PlantMavlinkNode(_Node):
         for _ in range(3):
             self._write(self.mav.heartbeat_encode(MAV_TYPE_SUBMARINE, 8, 0, tick, MAV_STATE_POWEROFF), "HEARTBEAT")
 
-    def wait_actuators(self, tick: int, deadline: float) -> bool:
-        """Receive until the HIL_ACTUATOR_CONTROLS of ``tick`` was decoded, or ``perf_counter() >= deadline``."""
-        late = 0
-        while True:
-            rem = deadline - time.perf_counter()
-            if rem <= 0:                     # past the deadline: what already waits, a bounded number of them
-                late += 1
-                if late > LATE_FRAMES_MAX:
-                    return False
-            m = self._recv(min(max(rem, 0.0), 0.1))
-            if m is not None:
-                if self._feed(m, tick):
-                    self.t_actuators_done = time.perf_counter()
-                    return True
-                continue
-            if rem <= 0:
-                return False
-
-    def drain(self, timeout: float = 0.0, max_frames: int = 100000, quiet_s: float = 0.0, max_s: float = 1.0) -> int:
-        """Feed what is waiting: first wait ``timeout``, then until quiet for ``quiet_s``, at most ``max_s``."""
-        n = 0
-        t_end = time.perf_counter() + max_s
-        m = self._recv(timeout)
-        while m is not None and n < max_frames and time.perf_counter() < t_end:
-            self._feed(m)
-            n += 1
-            m = self._recv(quiet_s)
-        return n
-
     def result_extra(self) -> dict:
         return {"sent": {"sensor": self.sensor_sent, "tick_marker": self.marker_sent},
                 "last_status": {"mode": None if self.status[0] != self.status[0] else float(self.status[0])}}
@@ -304,25 +255,26 @@ class _Frame:
         self.data = bytearray(buf)
 
 
-class FirmwareMavlinkNode(_Node):
-    """Firmware end (the :class:`~hil_bridge.links.can_link.FirmwareCanEndpoint` interface the firmware node uses)."""
+class FirmwareMavlinkEndpoint(_MavlinkEndpoint, FirmwareEndpoint):
+    """Firmware end: sends to UDP 127.0.0.1 ``port``, receives HIL_STATE_QUATERNION and the plant's HEARTBEATs.
+
+    A message of this tick that is no use (CRC failure, an older tick's replay) or the plant's marker of this
+    tick starts the ``sensor_wait_s`` deadline, as HIL_SYNC does on CAN; ``last_wait_silent`` is True only
+    when nothing at all came from the plant.
+    """
 
     def __init__(self, port: int, ts_s: float):
         from hil_bridge.mavlink.hil_link import FirmwareHilEndpoint
         super().__init__(FirmwareHilEndpoint(hil_urls(port)[1], ts_s))
         self._addr_t = self.conn.destination_addr
         self.sensors = np.zeros(14)
-        self.sync_tick = -1
-        self.t_sync = 0.0
-        self.stopped = False
-        self.started = False
-        self.last_wait_silent = False
         self._held = None          # a message of a later tick, kept for the tick it belongs to
+        self._heard = False
 
     def _dest(self):
         return self._addr_t
 
-    def _classify(self, m):
+    def _feed(self, m):
         """(kind, tick) of a plant message: ("sensor", k), ("marker", k), ("stop", n) or (None, None)."""
         typ = m.get_type()
         if typ == "HIL_STATE_QUATERNION":
@@ -344,6 +296,11 @@ class FirmwareMavlinkNode(_Node):
             self.t_sync = time.perf_counter()
         return ("sensor" if typ == "HIL_STATE_QUATERNION" else "marker"), k
 
+    def _feed_start(self, m):
+        kind, k = self._feed(m)
+        if kind in ("sensor", "marker"):
+            self._held = (m, kind, k)
+
     def send_status(self, tick: int, mode: int, fault_bits: int, overflow: int):
         """HEARTBEAT with the firmware mode (every 100 ms, and as the hello before tick 0)."""
         self._write(self.mav.heartbeat_encode(MAV_TYPE_SUBMARINE, 8, 0, int(mode), _FW_STATUS.get(int(mode), 0)),
@@ -355,80 +312,43 @@ class FirmwareMavlinkNode(_Node):
     def send_actuators(self, tick: int, act):
         self._write(self.codec.actuators_msg(self.mav, tick, act), "HIL_ACTUATOR_CONTROLS")
 
-    def wait_start(self, timeout_s: float, hello_period_s: float = 0.05) -> bool:
-        """Hello every ``hello_period_s`` until the plant's first message of a tick arrived (kept)."""
-        t_end = time.perf_counter() + timeout_s
-        next_hello = 0.0
-        while not self.started:
-            now = time.perf_counter()
-            if now >= t_end:
-                return False
-            if now >= next_hello:
-                self.send_status(0, 0, 0, 0)
-                next_hello = now + hello_period_s
-            m = self._recv(min(t_end, next_hello) - now)
-            if m is not None:
-                kind, k = self._classify(m)
-                if kind in ("sensor", "marker"):
-                    self._held = (m, kind, k)
-        return True
+    def _begin_wait(self, tick, deadline, sensor_wait_s):
+        self._heard = False
+        return deadline
 
-    def wait_sensors(self, tick: int, t_prev_step: float, sensor_wait_s: float, tick_timeout_s: float) -> bool:
-        """Receive until the sensors of ``tick`` were decoded (True) or the deadline (False); see the module.
+    def _held_event(self, tick):
+        held, self._held = self._held, None
+        if held is None:
+            return None
+        self._heard = True
+        return self._event(tick, *held)
 
-        A message of this tick that is no use (CRC failure, an older tick's replay) or the plant's marker
-        of this tick starts the ``sensor_wait_s`` deadline, as HIL_SYNC does on CAN; ``last_wait_silent``
-        is True only when nothing at all came from the plant.
-        """
-        deadline = t_prev_step + tick_timeout_s
-        fresh = False
-        heard = False
-        while True:
-            held, self._held = self._held, None
-            if held is None:
-                if self.stopped:
-                    break
-                rem = deadline - time.perf_counter()
-                if rem <= 0:
-                    break
-                n0 = self.traffic.received
-                m = self._recv(min(rem, 0.1))
-                if m is None:
-                    if self.traffic.received != n0:          # BAD_DATA: something unusable (not proof of a plant:
-                        deadline = min(deadline, time.perf_counter() + sensor_wait_s)   # it ends the wait only)
-                    continue
-                kind, k = self._classify(m)
-            else:
-                m, kind, k = held
-            heard = True
-            if kind is None or kind == "stop":
-                continue
-            if k < tick:
-                self.rx.c["stale_tick"] += 1
-                deadline = min(deadline, time.perf_counter() + sensor_wait_s)
-                continue
-            if k > tick:
-                self._held = (m, kind, k)                    # the plant moved on: this tick's sensors will not come
-                self.rx.c["future_tick"] += 1
-                break
-            if kind == "marker":
-                self.rx.c["accepted"] += 1
-                deadline = min(deadline, self.t_sync + sensor_wait_s)
-                continue
-            t = time.perf_counter()
-            self.codec.decode_sensors(m, self.sensors)
-            self.feed_s += time.perf_counter() - t
-            self.rx.c["accepted"] += 1
-            fresh = True
-            break
-        self.last_wait_silent = not heard
-        return fresh
-
-    def drain(self, timeout: float = 0.0, max_frames: int = 1000000) -> int:
-        n = 0
+    def _next_event(self, tick, timeout):
+        n0 = self.traffic.received
         m = self._recv(timeout)
-        while m is not None and n < max_frames:
-            self._classify(m)
-            n += 1
-            m = self._recv(0.0)
-        return n
+        if m is None:
+            # BAD_DATA: something unusable (not proof of a plant: it shortens the wait only)
+            return NEAR if self.traffic.received != n0 else None
+        self._heard = True
+        return self._event(tick, m, *self._feed(m))
+
+    def _event(self, tick, m, kind, k):
+        if kind is None or kind == "stop":
+            return None
+        if k < tick:
+            self.rx.c["stale_tick"] += 1
+            return NEAR
+        if k > tick:
+            self._held = (m, kind, k)                    # the plant moved on: this tick's sensors will not come
+            self.rx.c["future_tick"] += 1
+            return AHEAD
+        self.rx.c["accepted"] += 1
+        if kind == "marker":
+            return MARK
+        t = time.perf_counter()
+        self.codec.decode_sensors(m, self.sensors)
+        self.feed_s += time.perf_counter() - t
+        return FRESH
+
+    def _silent(self, tick, fresh):
+        return not self._heard
