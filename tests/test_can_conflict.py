@@ -224,7 +224,7 @@ def test_plant_actuator_wait_past_its_deadline_reads_a_bounded_number_of_frames(
     missing. 5 000 queued junk frames: the wait reads LATE_FRAMES_MAX of them (unbounded, it read all)."""
     import can
 
-    from hil_bridge.links.can_link import LATE_FRAMES_MAX
+    from hil_bridge.links.endpoint import LATE_FRAMES_MAX
 
     ch = f"flood-{time.monotonic_ns()}"
     lk = CanLink.virtual(channel=ch)

@@ -18,7 +18,7 @@ import sys
 import time
 from pathlib import Path
 
-from .bus import BusConfig
+from .config import BusConfig
 
 __all__ = ["RemoteHub", "free_port", "wait_for_port", "port_is_free"]
 
