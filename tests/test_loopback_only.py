@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from hil_bridge import cli
-from hil_bridge.mavlink.hil_link import MavlinkHilLink
+from hil_bridge.links.mavlink_link import MavlinkHilLink
 from hil_bridge.mavlink.loopback import is_loopback_host, pin_to_loopback
 from pymavlink import mavutil
 

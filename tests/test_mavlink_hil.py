@@ -7,7 +7,8 @@ in-process run is measured and bounded. Throughput (ticks/s) is printed beside t
 import numpy as np
 import pytest
 
-from hil_bridge.mavlink.hil_link import MavlinkHilLink, QuantizedMavlinkLink, SensorCodec
+from hil_bridge.links.mavlink_link import MavlinkHilLink
+from hil_bridge.mavlink.hil_link import QuantizedMavlinkLink, SensorCodec
 from hil_bridge.scenarios.missions import run_mission
 
 DURATION = 120.0

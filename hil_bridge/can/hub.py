@@ -20,7 +20,7 @@ from pathlib import Path
 
 from .config import BusConfig
 
-__all__ = ["RemoteHub", "free_port", "wait_for_port", "port_is_free"]
+__all__ = ["RemoteHub", "free_port", "wait_for_port", "port_is_free", "stop_process"]
 
 _LAUNCHER = Path(__file__).with_name("_hub_main.py")
 
@@ -107,6 +107,20 @@ def wait_for_port(port, host="127.0.0.1", timeout_s=10.0, process=None):
         except OSError:
             time.sleep(0.02)
     return False
+
+
+def stop_process(proc, timeout_s: float = 3.0):
+    """Stop a child by PID: SIGTERM, then SIGKILL after ``timeout_s``; returns its exit status (None: no child)."""
+    if proc is None:
+        return None
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout_s)
+    return proc.returncode
 
 
 class RemoteHub:
@@ -227,15 +241,8 @@ class RemoteHub:
         if proc is None:
             return None
         atexit.unregister(self.stop)
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(timeout_s)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(timeout_s)
         self.process = None
-        return proc.returncode
+        return stop_process(proc, timeout_s)
 
     def __enter__(self):
         return self.start()

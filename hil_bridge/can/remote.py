@@ -97,19 +97,10 @@ class FastRemoteBus(RemoteBus):
 
     # -- send -----------------------------------------------------------------------------------
     def _frame(self, msg) -> bytes:
-        flags = 0
-        if msg.is_extended_id:
-            flags |= IS_EXTENDED_ID
-        if msg.is_remote_frame:
-            flags |= IS_REMOTE_FRAME
-        if msg.is_error_frame:
-            flags |= IS_ERROR_FRAME
-        if msg.is_fd:
-            flags |= IS_FD
-            if msg.bitrate_switch:
-                flags |= IS_BRS
-            if msg.error_state_indicator:
-                flags |= IS_ESI
+        fd = msg.is_fd
+        flags = ((IS_EXTENDED_ID if msg.is_extended_id else 0) | (IS_REMOTE_FRAME if msg.is_remote_frame else 0)
+                 | (IS_ERROR_FRAME if msg.is_error_frame else 0) | (IS_FD if fd else 0)
+                 | (IS_BRS if fd and msg.bitrate_switch else 0) | (IS_ESI if fd and msg.error_state_indicator else 0))
         payload = _HEAD.pack(BINARY_MESSAGE_TYPE, msg.timestamp, msg.arbitration_id, msg.dlc, flags) + bytes(msg.data)
         return ws_client_frame(BINARY, payload, self._rand.getrandbits(32).to_bytes(4, "little"))
 

@@ -50,7 +50,7 @@ import time
 import numpy as np
 
 from hil_bridge.can.codec import AUTH_FRAMES, Reason, Transmitter, firmware_receiver, group_layouts, plant_receiver
-from hil_bridge.links.endpoint import AHEAD, MARK, BusLost, FirmwareEndpoint, PlantEndpoint
+from hil_bridge.links.endpoint import AHEAD, MARK, BusLost, EndpointLink, FirmwareEndpoint, PlantEndpoint
 
 __all__ = ["BusLost", "PlantCanEndpoint", "FirmwareCanEndpoint", "CanLink", "frame_bits_worst", "bus_load",
            "status_every", "cycle_ticks", "CLASSIC_FRAMES_PER_S", "SYNC_ID", "REALTIME_MAX_COUNTER_STEP"]
@@ -176,7 +176,21 @@ class _CanEndpoint:
     """The CAN transport of an endpoint (a mixin before :class:`~hil_bridge.links.endpoint.PlantEndpoint` or
     :class:`~hil_bridge.links.endpoint.FirmwareEndpoint`): frame set and SecOC context, send (one
     ``send_many`` write per frame group when the bus has it: :class:`hil_bridge.can.remote.FastRemoteBus`,
-    frame by frame otherwise), receive, traffic, candump entries."""
+    frame by frame otherwise), receive, traffic, candump entries.
+
+    Parameters
+    ----------
+    bus : can.BusABC
+        Open bus (:meth:`close` shuts it down).
+    log : hil_bridge.can.CandumpLog, optional
+        Every frame sent and received is logged (``T``/``R``); :meth:`close` closes it.
+    frames : {"classic", "fd"}, optional
+        Frame set (:data:`hil_bridge.can.codec.FRAME_SETS`), the same on both ends.
+    auth_key : bytes, optional
+        SecOC key (:func:`hil_bridge.can.secoc.load_key`): the authenticated ``secoc`` frame set (``frames`` fd).
+    realtime : bool, optional
+        Realtime sync: the receiver accepts an alive-counter step of :data:`REALTIME_MAX_COUNTER_STEP`.
+    """
 
     log_name = "the CAN log"
     role = ""
@@ -244,18 +258,7 @@ class _CanEndpoint:
 class PlantCanEndpoint(_CanEndpoint, PlantEndpoint):
     """Plant end: sends HIL_SYNC + sensor frames, receives actuator, status and theta frames.
 
-    Parameters
-    ----------
-    bus : can.BusABC
-        Open bus (:meth:`close` shuts it down).
-    log : hil_bridge.can.CandumpLog, optional
-        Every frame sent and received is logged (``T``/``R``); :meth:`close` closes it.
-    frames : {"classic", "fd"}, optional
-        Frame set (:data:`hil_bridge.can.codec.FRAME_SETS`), the same on both ends.
-    auth_key : bytes, optional
-        SecOC key (:func:`hil_bridge.can.secoc.load_key`): the authenticated ``secoc`` frame set (``frames`` fd).
-    realtime : bool, optional
-        Realtime sync: the receiver accepts an alive-counter step of :data:`REALTIME_MAX_COUNTER_STEP`.
+    Parameters: bus, log, frames, auth_key, realtime as :class:`_CanEndpoint`.
 
     Attributes
     ----------
@@ -333,18 +336,7 @@ def _num(v):
 class FirmwareCanEndpoint(_CanEndpoint, FirmwareEndpoint):
     """Firmware end: receives HIL_SYNC + sensor frames, sends actuator, status and theta frames.
 
-    Parameters
-    ----------
-    bus : can.BusABC
-        Open bus (:meth:`close` shuts it down).
-    log : hil_bridge.can.CandumpLog, optional
-        Log of every frame sent and received.
-    frames : {"classic", "fd"}, optional
-        Frame set, the same on both ends.
-    auth_key : bytes, optional
-        SecOC key: the authenticated ``secoc`` frame set (``frames`` fd).
-    realtime : bool, optional
-        Realtime sync: the receiver accepts an alive-counter step of :data:`REALTIME_MAX_COUNTER_STEP`.
+    Parameters: bus, log, frames, auth_key, realtime as :class:`_CanEndpoint`.
 
     Attributes
     ----------
@@ -454,7 +446,7 @@ class FirmwareCanEndpoint(_CanEndpoint, FirmwareEndpoint):
         return self.rx.accepted == self._acc0 and not fresh and self.sync_tick < tick
 
 
-class CanLink:
+class CanLink(EndpointLink):
     """Both ends of the CAN link in one process, behind the runner's :class:`~hil_bridge.runner.Link`.
 
     ``run_lockstep(plant, sensors, fw, CanLink(bus_a, bus_b))`` runs the lockstep protocol through real
@@ -465,7 +457,7 @@ class CanLink:
     plant_bus, firmware_bus : can.BusABC
         Two buses on one wire (each receives what the other sends).
     timeout_s : float
-        Bound on every wait (a timeout raises ``TimeoutError``).
+        Bound on every wait (missing actuators raise ``TimeoutError``).
     owns_buses : bool
         :meth:`close` shuts the buses down.
     frames : {"classic", "fd"}, optional
@@ -478,11 +470,9 @@ class CanLink:
 
     def __init__(self, plant_bus, firmware_bus, timeout_s: float = 2.0, owns_buses: bool = True,
                  frames: str = "classic", auth_key=None):
-        self.plant = PlantCanEndpoint(plant_bus, frames=frames, auth_key=auth_key)
-        self.firmware = FirmwareCanEndpoint(firmware_bus, frames=frames, auth_key=auth_key)
-        self.timeout_s = float(timeout_s)
+        super().__init__(PlantCanEndpoint(plant_bus, frames=frames, auth_key=auth_key),
+                         FirmwareCanEndpoint(firmware_bus, frames=frames, auth_key=auth_key), timeout_s, strict=True)
         self.owns = owns_buses
-        self._buses = (plant_bus, firmware_bus)
 
     @classmethod
     def virtual(cls, channel=None, **kw):
@@ -497,27 +487,15 @@ class CanLink:
         if self.plant.auth is not None and self.plant.auth.nonce is None:
             # the nodes' start-up handshake: the firmware's hello tells the plant its boot nonce
             self.firmware.send_status(0, 0, 0, 0)
-            if not self.plant.wait_firmware(self.timeout_s):
-                raise TimeoutError(f"no authentic firmware hello within {self.timeout_s} s")
-        self.plant.send_tick(tick, sensors, reset=tick == 0)
-
-    def recv_sensors(self, tick):
-        fresh = self.firmware.wait_sensors(tick, time.perf_counter(), self.timeout_s, self.timeout_s)
-        return fresh, self.firmware.sensors
-
-    def send_actuators(self, tick, act):
-        self.firmware.send_actuators(tick, act)
-
-    def recv_actuators(self, tick):
-        if not self.plant.wait_actuators(tick, time.perf_counter() + self.timeout_s):
-            raise TimeoutError(f"no complete actuator frames for tick {tick} within {self.timeout_s} s")
-        return self.plant.actuators
+            if not self.plant.wait_firmware(self.wait_s):
+                raise TimeoutError(f"no authentic firmware hello within {self.wait_s} s")
+        super().send_sensors(tick, sensors)
 
     def close(self):
         if self.owns:
-            for b in self._buses:
+            for ep in (self.plant, self.firmware):
                 try:
-                    b.shutdown()
+                    ep.close()
                 except Exception:
                     pass
             self.owns = False

@@ -13,6 +13,9 @@ tick is the same on every link, and is written here:
 - both read what is left at the end (:meth:`NodeEndpoint.drain`), log every message sent and received
   at the end of the tick (:meth:`NodeEndpoint.flush_log`) and count their traffic.
 
+:class:`EndpointLink` puts both ends in one process behind the runner's Link protocol (the CAN and MAVLink
+HIL in-process links).
+
 A link implements only how a message is sent, received and classified: ``_recv`` (one message or None,
 counted in ``traffic``), ``_feed`` (classify one message: the receiver's accepted/rejected counters by
 reason, ``rx``), ``_log_entry``, ``_close_transport``, and for the waits the small hooks named below. The CAN
@@ -25,7 +28,7 @@ import time
 
 from hil_bridge.log_errors import LogErrors
 
-__all__ = ["BusLost", "LATE_FRAMES_MAX", "NodeEndpoint", "PlantEndpoint", "FirmwareEndpoint",
+__all__ = ["BusLost", "LATE_FRAMES_MAX", "NodeEndpoint", "PlantEndpoint", "FirmwareEndpoint", "EndpointLink",
            "FRESH", "MARK", "NEAR", "AHEAD"]
 
 #: messages a plant's actuator wait still reads after its deadline (what queued while the plant itself was late)
@@ -367,3 +370,57 @@ class FirmwareEndpoint(NodeEndpoint):
                 deadline = min(deadline, time.perf_counter() + sensor_wait_s)
         self.last_wait_silent = self._silent(tick, fresh)
         return fresh
+
+
+class EndpointLink:
+    """Both ends of a node link in one process, behind the runner's :class:`~hil_bridge.runner.Link`.
+
+    ``run_lockstep(plant, sensors, fw, link)`` then runs through the real wire (a CAN bus, UDP loopback) with
+    the nodes' own waits: each receive waits at most ``wait_s``.
+
+    Parameters
+    ----------
+    plant : PlantEndpoint
+    firmware : FirmwareEndpoint
+    wait_s : float
+        Bound on each wait (sensors: then not fresh; actuators: see ``strict``).
+    strict : bool
+        Actuators missing after ``wait_s`` raise ``TimeoutError`` (else the plant applies the last ones).
+    """
+
+    name = "endpoints"
+
+    def __init__(self, plant, firmware, wait_s: float, strict: bool = False):
+        self.plant = plant
+        self.firmware = firmware
+        self.wait_s = float(wait_s)
+        self.strict = strict
+        self.sensor_frames = self.actuator_frames = self.sensor_late = self.actuator_late = 0
+
+    def send_sensors(self, tick, sensors):
+        self.plant.send_tick(tick, sensors, reset=tick == 0)
+
+    def recv_sensors(self, tick):
+        fresh = self.firmware.wait_sensors(tick, time.perf_counter(), self.wait_s, self.wait_s)
+        if fresh:
+            self.sensor_frames += 1
+        else:
+            self.sensor_late += 1
+        return fresh, self.firmware.sensors
+
+    def send_actuators(self, tick, act):
+        self.firmware.send_actuators(tick, act)
+
+    def recv_actuators(self, tick):
+        if self.plant.wait_actuators(tick, time.perf_counter() + self.wait_s):
+            self.actuator_frames += 1
+        elif self.strict:
+            raise TimeoutError(f"no complete actuator frames for tick {tick} within {self.wait_s} s")
+        else:
+            self.actuator_late += 1
+        return self.plant.actuators
+
+    def stats(self) -> dict:
+        """Sensor/actuator ticks received in time and late."""
+        return {"sensor_frames": self.sensor_frames, "actuator_frames": self.actuator_frames,
+                "sensor_late": self.sensor_late, "actuator_late": self.actuator_late}

@@ -35,9 +35,12 @@ import time
 
 import numpy as np
 
-from hil_bridge.links.endpoint import AHEAD, FRESH, MARK, NEAR, BusLost, FirmwareEndpoint, PlantEndpoint
+from hil_bridge.links.endpoint import AHEAD, FRESH, MARK, NEAR, BusLost, EndpointLink, FirmwareEndpoint, PlantEndpoint
+from hil_bridge.mavlink.geo import DEFAULT_HOME, Home
+from hil_bridge.mavlink.hil_link import FIRMWARE_COMPID, PLANT_COMPID, SensorCodec
+from hil_bridge.mavlink.loopback import pin_to_loopback
 
-__all__ = ["PlantMavlinkEndpoint", "FirmwareMavlinkEndpoint", "free_udp_port", "hil_urls"]
+__all__ = ["PlantMavlinkEndpoint", "FirmwareMavlinkEndpoint", "MavlinkHilLink", "free_udp_port", "hil_urls"]
 
 MAV_TYPE_SUBMARINE = 12
 MAV_STATE_ACTIVE = 4
@@ -101,18 +104,24 @@ class _Traffic:
                 "bytes": self.bytes, "by_type": dict(self.by_type)}
 
 
+def _connect(url, compid):
+    from pymavlink import mavutil
+    conn = mavutil.mavlink_connection(url, source_system=1, source_component=compid, dialect="common")
+    pin_to_loopback(conn)           # udpout: receive from 127.0.0.1 only, never the wildcard address
+    return conn
+
+
 class _MavlinkEndpoint:
     """The UDP transport of an endpoint (a mixin before the endpoint base): one datagram per message, the
     counters, the tlog entries."""
 
     log_name = "the HIL tlog"
 
-    def __init__(self, ep, tlog_path=None):
+    def __init__(self, conn, ts_s, home, tlog_path=None):
+        self.conn = conn
+        self.mav = conn.mav
+        self.codec = SensorCodec(ts_s, home)
         super().__init__(open(tlog_path, "wb", buffering=1 << 16) if tlog_path else None)
-        self.ep = ep
-        self.conn = ep.conn
-        self.mav = ep.conn.mav
-        self.codec = ep.codec
         self.rx = _Counts()
         self.traffic = _Traffic()
 
@@ -161,7 +170,7 @@ class _MavlinkEndpoint:
         log.write(struct.pack(">Q", int(entry[0] * 1e6)) + entry[1])    # one write per entry: no half entry
 
     def _close_transport(self):
-        self.ep.close()
+        self.conn.close()
 
 
 class PlantMavlinkEndpoint(_MavlinkEndpoint, PlantEndpoint):
@@ -175,15 +184,16 @@ class PlantMavlinkEndpoint(_MavlinkEndpoint, PlantEndpoint):
         Tick (s): the messages' ``time_usec`` is the tick's time.
     tlog_path : str, optional
         The ``.tlog`` of every message sent and received.
+    home : hil_bridge.mavlink.geo.Home, optional
+        Origin of the position encoding.
     """
 
-    def __init__(self, port: int, ts_s: float, tlog_path=None):
-        from hil_bridge.mavlink.hil_link import PlantHilEndpoint
+    def __init__(self, port: int, ts_s: float, tlog_path=None, home: Home = DEFAULT_HOME):
         try:
-            ep = PlantHilEndpoint(hil_urls(port)[0], ts_s)
+            conn = _connect(hil_urls(port)[0], PLANT_COMPID)
         except OSError as exc:
             raise ValueError(f"cannot listen on HIL port 127.0.0.1:{port}: {exc.strerror or exc}") from None
-        super().__init__(ep, tlog_path)
+        super().__init__(conn, ts_s, home, tlog_path)
         self.actuators = np.zeros(5)
         self.status = np.full(5, np.nan)       # mode, fault bits, -, rejected, tick (as on CAN)
         self._addr = None
@@ -213,7 +223,7 @@ class PlantMavlinkEndpoint(_MavlinkEndpoint, PlantEndpoint):
                 self._act_tick = tick
                 return
             self.rx.c["stale_tick" if tick is None or k < tick else "future_tick"] += 1
-        elif typ == "HEARTBEAT" and m.get_srcComponent() == 1:
+        elif typ == "HEARTBEAT" and m.get_srcComponent() == FIRMWARE_COMPID:
             if self._addr is None:
                 self._addr = next(iter(self.conn.clients))    # udpin learns the sender's address from recvfrom
             self.rx.c["accepted"] += 1
@@ -263,9 +273,8 @@ class FirmwareMavlinkEndpoint(_MavlinkEndpoint, FirmwareEndpoint):
     when nothing at all came from the plant.
     """
 
-    def __init__(self, port: int, ts_s: float):
-        from hil_bridge.mavlink.hil_link import FirmwareHilEndpoint
-        super().__init__(FirmwareHilEndpoint(hil_urls(port)[1], ts_s))
+    def __init__(self, port: int, ts_s: float, home: Home = DEFAULT_HOME):
+        super().__init__(_connect(hil_urls(port)[1], FIRMWARE_COMPID), ts_s, home)
         self._addr_t = self.conn.destination_addr
         self.sensors = np.zeros(14)
         self._held = None          # a message of a later tick, kept for the tick it belongs to
@@ -279,7 +288,7 @@ class FirmwareMavlinkEndpoint(_MavlinkEndpoint, FirmwareEndpoint):
         typ = m.get_type()
         if typ == "HIL_STATE_QUATERNION":
             k = self.codec.tick_of(m.time_usec)
-        elif typ == "HEARTBEAT" and m.get_srcComponent() == 200:
+        elif typ == "HEARTBEAT" and m.get_srcComponent() == PLANT_COMPID:
             k = int(m.custom_mode)
             if m.system_status == MAV_STATE_POWEROFF:
                 self.stopped = True
@@ -352,3 +361,45 @@ class FirmwareMavlinkEndpoint(_MavlinkEndpoint, FirmwareEndpoint):
 
     def _silent(self, tick, fresh):
         return not self._heard
+
+
+class MavlinkHilLink(EndpointLink):
+    """The runner's :class:`~hil_bridge.runner.Link` over MAVLink UDP loopback (both ends in this process).
+
+    The nodes' endpoints (:class:`PlantMavlinkEndpoint`, :class:`FirmwareMavlinkEndpoint`) on one port; a
+    lockstep run reproduces :class:`~hil_bridge.mavlink.hil_link.QuantizedMavlinkLink` bit for bit.
+
+    Parameters
+    ----------
+    ts_s : float
+        Firmware step (tick <-> time_usec).
+    port : int, optional
+        UDP port on 127.0.0.1 (default: a free one).
+    sync : {"lockstep", "realtime"}
+    timeout_s : float
+        Lockstep: longest wait for a message (then it counts as missing).
+    budget_s : float
+        Realtime: longest wait for a message (default Ts / 2).
+    home : hil_bridge.mavlink.geo.Home, optional
+    """
+
+    name = "mavlink"
+
+    def __init__(self, ts_s, port=None, sync="lockstep", timeout_s=2.0, budget_s=None, home: Home = DEFAULT_HOME):
+        if sync not in ("lockstep", "realtime"):
+            raise ValueError(f"sync must be lockstep or realtime, not {sync!r}")
+        self.port = free_udp_port() if port is None else int(port)
+        self.sync = sync
+        plant = PlantMavlinkEndpoint(self.port, ts_s, home=home)
+        fw = FirmwareMavlinkEndpoint(self.port, ts_s, home=home)
+        super().__init__(plant, fw, timeout_s if sync == "lockstep" else (budget_s if budget_s is not None
+                                                                            else 0.5 * ts_s))
+        self.fw = fw
+        fw.send_status(0, 0, 0, 0)         # the hello: the plant end learns the firmware's address
+        if not plant.wait_firmware(2.0):
+            self.close()
+            raise OSError(f"MAVLink HIL link on 127.0.0.1:{self.port}: firmware end not heard")
+
+    def close(self):
+        self.plant.close()
+        self.fw.close()

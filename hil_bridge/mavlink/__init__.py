@@ -8,7 +8,7 @@ Modules (import what you need; pymavlink is only imported by the modules that ta
   missions, commands, signing) hosted by the firmware node or the in-process runner;
 - :mod:`.signing`: MAVLink 2 signing checked signature-first, timestamps persisted beside the key;
 - :mod:`.modes`: the firmware modes in PX4's custom-mode layout, as stock ground stations name and set them;
-- :mod:`.hil_link`: the plant <-> firmware exchange over MAVLink (HIL_STATE_QUATERNION,
+- :mod:`.hil_link`: the plant <-> firmware messages over MAVLink (HIL_STATE_QUATERNION,
   HIL_ACTUATOR_CONTROLS) and the quantizing in-process twin;
 - :mod:`.sim_vehicle`: the in-process runner with an endpoint at a realtime pace (tests, demos).
 """

@@ -28,29 +28,24 @@ float32. ``mode`` = 0, ``flags`` = 0.
 
 So the MAVLink link quantizes the exchange. :class:`QuantizedMavlinkLink` is the in-process twin: it runs
 every frame through the same encoder, pymavlink's pack and parse, and the same decoder without a socket,
-so a lockstep run over :class:`MavlinkHilLink` must reproduce it bit for bit (the test checks that); the
+so a lockstep run over :class:`hil_bridge.links.mavlink_link.MavlinkHilLink` must reproduce it bit for bit (the test checks that); the
 difference to the unquantized in-process run is the wire's resolution, measured in the test.
 
-Sync: ``lockstep`` (each recv waits, bounded by ``timeout_s``, for the frame of that tick; deterministic) or
-``realtime`` (each recv waits at most ``budget_s`` of wall time; a late frame counts as missing, the
-firmware holds its outputs and the watchdog decides).
+The sockets, the waits and the lockstep/realtime sync are the nodes' endpoints' (:mod:`hil_bridge.links.mavlink_link`).
 """
 from __future__ import annotations
 
 import math
 import os
-import select
-import time
 
 os.environ.setdefault("MAVLINK20", "1")
 
 import numpy as np  # noqa: E402
 
 from .geo import DEFAULT_HOME, FT, Home  # noqa: E402
-from .loopback import pin_to_loopback  # noqa: E402
 
-__all__ = ["SURFACE_NORM_RAD", "SHAFT_NORM_RPM", "SensorCodec", "PlantHilEndpoint", "FirmwareHilEndpoint",
-           "MavlinkHilLink", "QuantizedMavlinkLink"]
+__all__ = ["SURFACE_NORM_RAD", "SHAFT_NORM_RPM", "PLANT_COMPID", "FIRMWARE_COMPID", "SensorCodec",
+           "QuantizedMavlinkLink"]
 
 SURFACE_NORM_RAD = 0.6
 SHAFT_NORM_RPM = 1500.0
@@ -144,150 +139,6 @@ class SensorCodec:
             out[i] = float(c[i]) * SURFACE_NORM_RAD
         out[4] = float(c[4]) * SHAFT_NORM_RPM
         return self.tick_of(m.time_usec)
-
-
-class _End:
-    def __init__(self, url, compid, ts_s, home, want):
-        from pymavlink import mavutil
-        self.conn = mavutil.mavlink_connection(url, source_system=1, source_component=compid, dialect="common")
-        pin_to_loopback(self.conn)           # udpout: receive from 127.0.0.1 only, never the wildcard address
-        self.codec = SensorCodec(ts_s, home)
-        self.want = want
-        self.frames_in = 0
-        self.frames_out = 0
-        self.late = 0
-        self.discarded = 0
-
-    def _wait(self, tick, out, timeout_s):
-        """Wait for the ``want`` message of ``tick`` (older ones discarded); True if it arrived in time."""
-        t_end = time.monotonic() + timeout_s
-        dec = self.codec.decode_sensors if self.want == "HIL_STATE_QUATERNION" else self.codec.decode_actuators
-        while True:
-            m = self.conn.recv_msg()
-            if m is None:
-                left = t_end - time.monotonic()
-                if left <= 0:
-                    self.late += 1
-                    return False
-                select.select([self.conn.port], [], [], min(left, 0.05))
-                continue
-            if m.get_type() != self.want:
-                continue
-            if self.codec.tick_of(m.time_usec) != tick:
-                self.discarded += 1
-                if self.codec.tick_of(m.time_usec) > tick:
-                    dec(m, self._future)
-                    self.late += 1
-                    return False
-                continue
-            dec(m, out)
-            self.frames_in += 1
-            return True
-
-    def close(self):
-        self.conn.close()
-
-
-class PlantHilEndpoint(_End):
-    """Plant side: listens on ``udpin:127.0.0.1:PORT``; sends sensors, waits for the actuators of a tick."""
-
-    def __init__(self, url, ts_s, home: Home = DEFAULT_HOME):
-        super().__init__(url, PLANT_COMPID, ts_s, home, "HIL_ACTUATOR_CONTROLS")
-        self._future = np.zeros(5)
-
-    def send_sensors(self, tick, sensors):
-        self.conn.mav.send(self.codec.sensors_msg(self.conn.mav, tick, sensors))
-        self.frames_out += 1
-
-    def wait_actuators(self, tick, out, timeout_s) -> bool:
-        return self._wait(tick, out, timeout_s)
-
-
-class FirmwareHilEndpoint(_End):
-    """Firmware side: sends with ``udpout:127.0.0.1:PORT``; waits for the sensors of a tick, sends actuators.
-
-    Send something first (:meth:`hello`) so the plant end learns the firmware's address.
-    """
-
-    def __init__(self, url, ts_s, home: Home = DEFAULT_HOME):
-        super().__init__(url, FIRMWARE_COMPID, ts_s, home, "HIL_STATE_QUATERNION")
-        self._future = np.zeros(14)
-
-    def hello(self):
-        self.conn.mav.heartbeat_send(12, 0, 0, 0, 0)
-
-    def wait_sensors(self, tick, out, timeout_s) -> bool:
-        return self._wait(tick, out, timeout_s)
-
-    def send_actuators(self, tick, act):
-        self.conn.mav.send(self.codec.actuators_msg(self.conn.mav, tick, act))
-        self.frames_out += 1
-
-
-class MavlinkHilLink:
-    """The runner's :class:`~hil_bridge.runner.Link` over MAVLink UDP loopback (both ends in this process).
-
-    Parameters
-    ----------
-    ts_s : float
-        Firmware step (tick <-> time_usec).
-    port : int, optional
-        UDP port on 127.0.0.1 (default: a free one).
-    sync : {"lockstep", "realtime"}
-    timeout_s : float
-        Lockstep: longest wait for a frame (then it counts as missing).
-    budget_s : float
-        Realtime: longest wait for a frame.
-    """
-
-    name = "mavlink"
-
-    def __init__(self, ts_s, port=None, sync="lockstep", timeout_s=2.0, budget_s=None, home: Home = DEFAULT_HOME):
-        if sync not in ("lockstep", "realtime"):
-            raise ValueError(f"sync must be lockstep or realtime, not {sync!r}")
-        if port is None:
-            import socket
-            s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-            s.bind(("127.0.0.1", 0))
-            port = s.getsockname()[1]
-            s.close()
-        self.port = port
-        self.sync = sync
-        self.wait_s = timeout_s if sync == "lockstep" else (budget_s if budget_s is not None else 0.5 * ts_s)
-        self.plant = PlantHilEndpoint(f"udpin:127.0.0.1:{port}", ts_s, home)
-        self.fw = FirmwareHilEndpoint(f"udpout:127.0.0.1:{port}", ts_s, home)
-        self.fw.hello()
-        self._s = np.zeros(14)
-        self._a = np.zeros(5)
-        # the plant end learns the firmware's address from the hello
-        t_end = time.monotonic() + 2.0
-        while not self.plant.conn.clients and time.monotonic() < t_end:
-            self.plant.conn.recv_msg()
-            time.sleep(0.001)
-        if not self.plant.conn.clients:
-            raise OSError(f"MAVLink HIL link on 127.0.0.1:{port}: firmware end not heard")
-
-    def send_sensors(self, tick, sensors):
-        self.plant.send_sensors(tick, sensors)
-
-    def recv_sensors(self, tick):
-        fresh = self.fw.wait_sensors(tick, self._s, self.wait_s)
-        return fresh, self._s
-
-    def send_actuators(self, tick, act):
-        self.fw.send_actuators(tick, act)
-
-    def recv_actuators(self, tick):
-        self.plant.wait_actuators(tick, self._a, self.wait_s)
-        return self._a
-
-    def stats(self) -> dict:
-        return {"sensor_frames": self.fw.frames_in, "actuator_frames": self.plant.frames_in,
-                "sensor_late": self.fw.late, "actuator_late": self.plant.late}
-
-    def close(self):
-        self.plant.close()
-        self.fw.close()
 
 
 class QuantizedMavlinkLink:

@@ -85,20 +85,6 @@ def node_command(node: str, cfg: NodeConfig, models_path=None, extra=()) -> list
     return cmd + list(extra)
 
 
-def _stop(proc, timeout_s=3.0):
-    """Stop a child by PID: SIGTERM, then SIGKILL; returns its exit status."""
-    if proc is None:
-        return None
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout_s)
-    return proc.returncode
-
-
 def _count_lines(path, state):
     """Lines added to ``path`` since the last call (state: [offset, lines])."""
     try:
@@ -329,6 +315,8 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
     if timeout_s is None:
         per_tick = 0.02 if sync == "lockstep" else cfg.period_s
         timeout_s = 60.0 + 1.5 * n * per_tick
+    from hil_bridge.can.hub import stop_process
+
     t_start = time.perf_counter()
     procs = {}
     exit_codes = {}
@@ -407,7 +395,7 @@ def run_mission_nodes(mission: str = "waypoints", *, link: str = "can", duration
             for node in ("plant", "firmware"):
                 if procs.get(node) is not None and procs[node].poll() is None:
                     stopped_here.add(node)     # still running: ended by the bench, not by itself
-                exit_codes[node] = _stop(procs.get(node))
+                exit_codes[node] = stop_process(procs.get(node))
             for fh in files.values():
                 fh.close()
             if progress:
