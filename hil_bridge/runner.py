@@ -12,7 +12,8 @@ So firmware step k uses the sensors of tick k, and the plant integrates over [t_
 actuators of tick k. Every tick records time, plant state, sensors (as measured), actuators (as applied
 by the actuator model), firmware telemetry and the link's freshness flag.
 
-:class:`Link` is the protocol every link implements (in-process here; CAN and MAVLink elsewhere).
+:class:`Link` is the protocol every link implements (in-process here; over CAN or MAVLink HIL both node endpoints
+in one process, :class:`hil_bridge.links.endpoint.EndpointLink`).
 """
 from __future__ import annotations
 
