@@ -48,6 +48,9 @@ class BusLost(Exception):
 class NodeEndpoint:
     """What both ends share: the deferred log, its write errors, ``drain`` and ``close``.
 
+    A link implements ``_recv(timeout)`` (the next message or None, counted in ``traffic``, logged),
+    ``_feed(msg)`` (classify it: the counters of ``rx``), ``_log_entry(log, entry)`` and ``_close_transport()``.
+
     Parameters
     ----------
     log : object, optional
@@ -69,22 +72,6 @@ class NodeEndpoint:
         self._pending = []      # messages are logged at flush_log (end of tick), outside the latency path
         self.feed_s = 0.0
         self.log_errors = LogErrors(self.log_name)
-
-    def _recv(self, timeout):
-        """The next message, or None after ``timeout`` s without one (counted in ``traffic``, logged)."""
-        raise NotImplementedError
-
-    def _feed(self, msg):
-        """Classify one received message (counters of ``rx``; state such as the plant's tick)."""
-        raise NotImplementedError
-
-    def _log_entry(self, log, entry):
-        """Write one pending log entry."""
-        raise NotImplementedError
-
-    def _close_transport(self):
-        """Close the bus or socket."""
-        raise NotImplementedError
 
     def flush_log(self):
         """Write the messages of this tick to the log and push it to the OS (once per tick).
@@ -136,9 +123,12 @@ class NodeEndpoint:
 class PlantEndpoint(NodeEndpoint):
     """The plant's end: sends the sensors of each tick, waits for the firmware's actuators.
 
-    A link implements :meth:`send_tick`, :meth:`send_stop`, :meth:`result_extra`, ``_firmware_seen()``
-    (the firmware's announcement was accepted), ``_expect_actuators(tick)`` and ``_actuators_ready(tick)``;
-    its ``_feed(msg, tick=None)`` gets the tick waited for.
+    A link implements ``send_tick(tick, sensors, reset=False, run=True, send_sensors=True, mutate=None)``
+    (the plant's marker and the sensors of ``tick``; ``send_sensors`` False: the marker only, fault injection;
+    ``mutate(tick, messages)`` may change the messages' ``.data`` first), ``send_stop(tick)`` (the end of the
+    run), ``result_extra()`` (its entries of ``plant_result.json``), ``_firmware_seen()`` (the firmware's
+    announcement was accepted), ``_actuators_ready(tick)`` and optionally ``_expect_actuators(tick)``; its
+    ``_feed(msg, tick=None)`` gets the tick waited for.
 
     Attributes
     ----------
@@ -154,31 +144,6 @@ class PlantEndpoint(NodeEndpoint):
         super().__init__(log)
         self.t_sensors_sent = 0.0
         self.t_actuators_done = 0.0
-
-    def send_tick(self, tick: int, sensors, reset: bool = False, run: bool = True, send_sensors: bool = True,
-                  mutate=None):
-        """The plant's marker and the sensors of ``tick``.
-
-        Parameters
-        ----------
-        tick : int
-        sensors : array_like (14,)
-        reset, run : bool
-            First tick of the run; the run goes on.
-        send_sensors : bool
-            False sends the marker only (fault injection: sensors stopped).
-        mutate : callable, optional
-            ``f(tick, messages)`` may change the sensor messages (``.data``) before they are sent.
-        """
-        raise NotImplementedError
-
-    def send_stop(self, tick: int):
-        """The end of the run (the firmware exits)."""
-        raise NotImplementedError
-
-    def result_extra(self) -> dict:
-        """The link's own entries of ``plant_result.json``."""
-        raise NotImplementedError
 
     def actuator_conflict(self):
         """None, or what shows a second sender on the actuator messages (the plant ends the run)."""
@@ -230,7 +195,8 @@ class PlantEndpoint(NodeEndpoint):
 class FirmwareEndpoint(NodeEndpoint):
     """The firmware's end: waits for the sensors of each tick, sends actuators, status and theta.
 
-    A link implements :meth:`send_status`, :meth:`send_theta`, :meth:`send_actuators` and, for
+    A link implements ``send_status(tick, mode, fault_bits, overflow)`` (also the announcement before tick 0),
+    ``send_theta(tick, theta)``, ``send_actuators(tick, act)`` and, for
     :meth:`wait_sensors`, ``_next_event(tick, timeout)`` (receive and classify one message: None or one of
     :data:`FRESH`, :data:`MARK`, :data:`NEAR`, :data:`AHEAD`) and ``_silent(tick, fresh)``; optionally
     ``_begin_wait``, ``_held_event``, ``_sensors_ready`` and ``_feed_start``.
@@ -262,18 +228,6 @@ class FirmwareEndpoint(NodeEndpoint):
         self.started = False
         self.last_wait_silent = False
         self.t_actuators_sent = 0.0
-
-    def send_status(self, tick: int, mode: int, fault_bits: int, overflow: int):
-        """The firmware's status of ``tick`` (also its announcement before tick 0)."""
-        raise NotImplementedError
-
-    def send_theta(self, tick: int, theta):
-        """The estimator parameters of ``tick`` (h1, k1, gp, tracking error per channel)."""
-        raise NotImplementedError
-
-    def send_actuators(self, tick: int, act):
-        """The actuators of ``tick``."""
-        raise NotImplementedError
 
     def send_telemetry(self, tick: int, mode: int, fault_bits: int, overflow: int, theta=None):
         """The status and (``theta`` given) the theta messages of ``tick``."""

@@ -16,11 +16,12 @@ import math
 import numpy as np
 
 from hil_bridge.can.codec import quantize
+from hil_bridge.runner import InProcessLink
 
 __all__ = ["QuantizedInprocLink"]
 
 
-class QuantizedInprocLink:
+class QuantizedInprocLink(InProcessLink):
     """Arrays passed through :func:`~hil_bridge.can.codec.quantize` into preallocated buffers.
 
     Parameters
@@ -32,15 +33,10 @@ class QuantizedInprocLink:
     name = "inproc-quantized"
 
     def __init__(self, drop_sensor_ticks=()):
-        self._s = np.zeros(14)
+        super().__init__(drop_sensor_ticks)
         self._sq = np.zeros(14)
-        self._a = np.zeros(5)
         self._aq = np.zeros(5)
-        self._s_tick = -1
         self._s_ok = False
-        self.drop = frozenset(int(k) for k in drop_sensor_ticks)
-        self.sensor_frames = 0
-        self.actuator_frames = 0
 
     def send_sensors(self, tick, sensors):
         quantize("sensor", sensors, out=self._sq)
@@ -55,18 +51,13 @@ class QuantizedInprocLink:
         self.sensor_frames += 1
 
     def recv_sensors(self, tick):
-        fresh = self._s_ok and self._s_tick == tick and tick not in self.drop
-        return fresh, self._s
+        fresh, s = super().recv_sensors(tick)
+        return fresh and self._s_ok, s
 
     def send_actuators(self, tick, act):
         quantize("actuator", act, out=self._aq)
         for i in range(5):
             if not math.isnan(self._aq[i]):
                 self._a[i] = self._aq[i]
+        self._a_tick = tick
         self.actuator_frames += 1
-
-    def recv_actuators(self, tick):
-        return self._a
-
-    def close(self):
-        pass

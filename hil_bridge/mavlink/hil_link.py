@@ -40,7 +40,7 @@ import os
 
 os.environ.setdefault("MAVLINK20", "1")
 
-import numpy as np  # noqa: E402
+from hil_bridge.runner import InProcessLink  # noqa: E402
 
 from .geo import DEFAULT_HOME, FT, Home  # noqa: E402
 
@@ -141,20 +141,18 @@ class SensorCodec:
         return self.tick_of(m.time_usec)
 
 
-class QuantizedMavlinkLink:
+class QuantizedMavlinkLink(InProcessLink):
     """In-process link with the MAVLink HIL wire's quantization: encode, pack, parse, decode, no socket."""
 
     name = "inproc-mavlink-quantized"
 
     def __init__(self, ts_s, home: Home = DEFAULT_HOME):
         from pymavlink.dialects.v20 import common
+        super().__init__()
         self.codec = SensorCodec(ts_s, home)
         self._tx_p = common.MAVLink(None, srcSystem=1, srcComponent=PLANT_COMPID)
         self._tx_f = common.MAVLink(None, srcSystem=1, srcComponent=FIRMWARE_COMPID)
         self._rx = common.MAVLink(None)
-        self._s = np.zeros(14)
-        self._a = np.zeros(5)
-        self._s_tick = -1
 
     def _roundtrip(self, mav, msg):
         buf = msg.pack(mav)
@@ -164,16 +162,9 @@ class QuantizedMavlinkLink:
     def send_sensors(self, tick, sensors):
         m = self._roundtrip(self._tx_p, self.codec.sensors_msg(self._tx_p, tick, sensors))
         self._s_tick = self.codec.decode_sensors(m, self._s)
-
-    def recv_sensors(self, tick):
-        return self._s_tick == tick, self._s
+        self.sensor_frames += 1
 
     def send_actuators(self, tick, act):
         m = self._roundtrip(self._tx_f, self.codec.actuators_msg(self._tx_f, tick, act))
-        self.codec.decode_actuators(m, self._a)
-
-    def recv_actuators(self, tick):
-        return self._a
-
-    def close(self):
-        pass
+        self._a_tick = self.codec.decode_actuators(m, self._a)
+        self.actuator_frames += 1
