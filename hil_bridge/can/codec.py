@@ -383,13 +383,13 @@ def group_layouts(group, path=DBC_PATH, frames="classic"):
 def _pack_frame(lay, values, tick, alive, tx):
     """Raw frame bytes of one layout; ``tx`` collects saturation / non-finite counts (or None)."""
     raw = ((tick & (TICK_MOD - 1)) << 12) | ((alive & 15) << 8)
+    saturated = non_finite = 0
     for s in lay.signals:
         kind = s.kind
         if kind == _KIND_INT:
             v = float(values[s.field_index])
             if v - v != 0.0:  # nan or inf
-                if tx is not None:
-                    tx.non_finite += 1
+                non_finite += 1
                 if s.invalid_raw is not None:
                     r = s.invalid_raw
                 else:
@@ -400,31 +400,29 @@ def _pack_frame(lay, values, tick, alive, tx):
                 r = round((v - s.offset) / s.scale)
                 if r < s.raw_min:
                     r = s.raw_min
-                    if tx is not None:
-                        tx.saturated += 1
+                    saturated += 1
                 elif r > s.raw_max:
                     r = s.raw_max
-                    if tx is not None:
-                        tx.saturated += 1
+                    saturated += 1
         elif kind == _KIND_FLOAT:
             v = float(values[s.field_index])
             if v - v != 0.0:
-                if tx is not None:
-                    tx.non_finite += 1
+                non_finite += 1
                 r = _NAN32_BITS
             else:
                 if v < s.minimum:
                     v = s.minimum
-                    if tx is not None:
-                        tx.saturated += 1
+                    saturated += 1
                 elif v > s.maximum:
                     v = s.maximum
-                    if tx is not None:
-                        tx.saturated += 1
+                    saturated += 1
                 r = _U32.unpack(_F32.pack(v))[0]
         else:  # _KIND_TICK_FULL, _KIND_TICK_HI: tick >> 12 (tick12 is in the header)
             r = (tick >> TICK_BITS) & s.mask
         raw |= (r & s.mask) << s.start
+    if tx is not None:
+        tx.saturated += saturated
+        tx.non_finite += non_finite
     if lay.session_sig is not None:
         raw |= (tx.session if tx is not None else 0) << lay.session_sig.start
     if lay.auth:

@@ -53,11 +53,10 @@ from hil_bridge.can.codec import AUTH_FRAMES, Reason, Transmitter, firmware_rece
 from hil_bridge.links.endpoint import AHEAD, MARK, BusLost, EndpointLink, FirmwareEndpoint, PlantEndpoint
 
 __all__ = ["BusLost", "PlantCanEndpoint", "FirmwareCanEndpoint", "CanLink", "frame_bits_worst", "bus_load",
-           "status_every", "cycle_ticks", "CLASSIC_FRAMES_PER_S", "SYNC_ID", "REALTIME_MAX_COUNTER_STEP"]
+           "status_every", "cycle_ticks", "CLASSIC_FRAMES_PER_S", "REALTIME_MAX_COUNTER_STEP"]
 
 #: 1 Mbit/s classic CAN, 8-byte standard frames, worst-case bit stuffing (135 bits each)
 CLASSIC_FRAMES_PER_S = 1e6 / 135.0
-SYNC_ID = group_layouts("sync")[0].frame_id
 
 #: E2E alive-counter step a realtime receiver accepts (lockstep: 1). In realtime a frame that comes late is
 #: rejected as a stale tick; with a step of 1 the next on-time frame of that ID was rejected too (skipped
@@ -277,7 +276,6 @@ class PlantCanEndpoint(_CanEndpoint, PlantEndpoint):
         self.tx_sensor = self._tx("sensor")
         self.actuators = self.rx.values["actuator"]
         self.status = self.rx.values["status"]
-        self.theta = self.rx.values["theta"]
         self._sync = np.zeros(3)
 
     def _feed(self, msg, tick=None):
@@ -419,7 +417,6 @@ class FirmwareCanEndpoint(_CanEndpoint, FirmwareEndpoint):
     def send_actuators(self, tick: int, act):
         """The actuator frames of ``tick`` (3 ACT_* or one ACT_ALL)."""
         self._send(self.tx_act.encode(act, tick))
-        self.t_actuators_sent = time.perf_counter()
 
     def _begin_wait(self, tick, deadline, sensor_wait_s):
         self.rx.expect(tick, groups=("sensor",))

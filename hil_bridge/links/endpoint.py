@@ -13,14 +13,11 @@ tick is the same on every link, and is written here:
 - both read what is left at the end (:meth:`NodeEndpoint.drain`), log every message sent and received
   at the end of the tick (:meth:`NodeEndpoint.flush_log`) and count their traffic.
 
-:class:`EndpointLink` puts both ends in one process behind the runner's Link protocol (the CAN and MAVLink
-HIL in-process links).
+:class:`EndpointLink` puts both ends in one process behind the runner's Link protocol.
 
-A link implements only how a message is sent, received and classified: ``_recv`` (one message or None,
-counted in ``traffic``), ``_feed`` (classify one message: the receiver's accepted/rejected counters by
-reason, ``rx``), ``_log_entry``, ``_close_transport``, and for the waits the small hooks named below. The CAN
-endpoints are in :mod:`hil_bridge.links.can_link`, the MAVLink HIL endpoints in
-:mod:`hil_bridge.links.mavlink_link`. A bus/socket failure raises :class:`BusLost`.
+A link implements only send, receive and classify (the hooks named in each class); the CAN endpoints are in
+:mod:`hil_bridge.links.can_link`, the MAVLink HIL ones in :mod:`hil_bridge.links.mavlink_link`. A bus or
+socket failure raises :class:`BusLost`.
 """
 from __future__ import annotations
 
@@ -227,7 +224,6 @@ class FirmwareEndpoint(NodeEndpoint):
         self.stopped = False
         self.started = False
         self.last_wait_silent = False
-        self.t_actuators_sent = 0.0
 
     def send_telemetry(self, tick: int, mode: int, fault_bits: int, overflow: int, theta=None):
         """The status and (``theta`` given) the theta messages of ``tick``."""
