@@ -398,11 +398,8 @@ def _pack_frame(lay, values, tick, alive, tx):
                 if s.wrap:
                     v = math.remainder(v, _TAU)
                 r = round((v - s.offset) / s.scale)
-                if r < s.raw_min:
-                    r = s.raw_min
-                    saturated += 1
-                elif r > s.raw_max:
-                    r = s.raw_max
+                if r < s.raw_min or r > s.raw_max:
+                    r = s.raw_min if r < s.raw_min else s.raw_max
                     saturated += 1
         elif kind == _KIND_FLOAT:
             v = float(values[s.field_index])
@@ -410,11 +407,8 @@ def _pack_frame(lay, values, tick, alive, tx):
                 non_finite += 1
                 r = _NAN32_BITS
             else:
-                if v < s.minimum:
-                    v = s.minimum
-                    saturated += 1
-                elif v > s.maximum:
-                    v = s.maximum
+                if v < s.minimum or v > s.maximum:
+                    v = s.minimum if v < s.minimum else s.maximum
                     saturated += 1
                 r = _U32.unpack(_F32.pack(v))[0]
         else:  # _KIND_TICK_FULL, _KIND_TICK_HI: tick >> 12 (tick12 is in the header)
