@@ -140,3 +140,23 @@ def test_node_loops_have_no_per_link_branch():
     for fn in (run_firmware_node, run_plant_node):
         src = inspect.getsource(fn)
         assert "cfg.link ==" not in src and "cfg.link !=" not in src and '"can"' not in src, fn.__name__
+
+
+def test_telemetry_cadence_is_the_dbc_cycle_time_on_both_links():
+    import can
+
+    from hil_bridge.links.can_link import FirmwareCanEndpoint, cycle_ticks
+    from hil_bridge.links.mavlink_link import FirmwareMavlinkEndpoint, free_udp_port
+
+    for ts in (0.1, 0.02, 0.013, 0.0025):
+        want = (cycle_ticks("status", ts), cycle_ticks("theta", ts))
+        ends = [FirmwareCanEndpoint(can.Bus(interface="virtual", channel=f"cad-{time.monotonic_ns()}"), frames="fd",
+                                    ts_s=ts), FirmwareMavlinkEndpoint(free_udp_port(), ts)]
+        try:
+            for ep in ends:
+                assert (ep.status_every, ep.theta_every) == want, (type(ep).__name__, ts)
+                due = [ep.telemetry_due(k) for k in range(2 * want[1] + 1)]
+                assert due == [(k % want[0] == 0 or k % want[1] == 0, k % want[1] == 0) for k in range(len(due))]
+        finally:
+            for ep in ends:
+                ep.close()

@@ -50,7 +50,7 @@ import time
 import numpy as np
 
 from hil_bridge.can.codec import AUTH_FRAMES, Reason, Transmitter, firmware_receiver, group_layouts, plant_receiver
-from hil_bridge.links.endpoint import AHEAD, MARK, BusLost, EndpointLink, FirmwareEndpoint, PlantEndpoint
+from hil_bridge.links.endpoint import AHEAD, MARK, BusLost, EndpointLink, FirmwareEndpoint, PlantEndpoint, every_ticks
 
 __all__ = ["BusLost", "PlantCanEndpoint", "FirmwareCanEndpoint", "CanLink", "frame_bits_worst", "bus_load",
            "status_every", "cycle_ticks", "CLASSIC_FRAMES_PER_S", "REALTIME_MAX_COUNTER_STEP"]
@@ -80,8 +80,7 @@ def cycle_ticks(group: str, ts_s: float, frames: str = "classic") -> int:
     -------
     int
     """
-    cycle_ms = max(lay.cycle_time_ms or 0 for lay in group_layouts(group, frames=frames))
-    return max(1, int(round(cycle_ms / (1000.0 * float(ts_s)))))
+    return every_ticks(max(lay.cycle_time_ms or 0 for lay in group_layouts(group, frames=frames)), ts_s)
 
 
 def status_every(ts_s: float, frames: str = "classic") -> int:
@@ -334,7 +333,8 @@ def _num(v):
 class FirmwareCanEndpoint(_CanEndpoint, FirmwareEndpoint):
     """Firmware end: receives HIL_SYNC + sensor frames, sends actuator, status and theta frames.
 
-    Parameters: bus, log, frames, auth_key, realtime as :class:`_CanEndpoint`.
+    Parameters: bus, log, frames, auth_key, realtime as :class:`_CanEndpoint`; ``ts_s`` (tick, s), when given,
+    sets the status and theta cadence to the DBC's cycle times (:func:`cycle_ticks`).
 
     Attributes
     ----------
@@ -348,8 +348,11 @@ class FirmwareCanEndpoint(_CanEndpoint, FirmwareEndpoint):
     role = "firmware"
     stop_needs_silence = True       # a stop forged ahead of the plant is followed by the plant's own HIL_SYNC
 
-    def __init__(self, bus, log=None, frames: str = "classic", auth_key=None, realtime: bool = False):
+    def __init__(self, bus, log=None, frames: str = "classic", auth_key=None, realtime: bool = False, ts_s=None):
         super().__init__(bus, log, frames, auth_key, realtime)
+        if ts_s is not None:
+            self.status_every = cycle_ticks("status", ts_s, self.frames)   # GenMsgCycleTime in ticks (>= 1)
+            self.theta_every = cycle_ticks("theta", ts_s, self.frames)
         self.sync_id = group_layouts("sync", frames=self.frames)[0].frame_id
         self.tx_act = self._tx("actuator")
         self.tx_status = self._tx("status")

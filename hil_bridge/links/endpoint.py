@@ -25,7 +25,7 @@ import time
 
 from hil_bridge.log_errors import LogErrors
 
-__all__ = ["BusLost", "LATE_FRAMES_MAX", "NodeEndpoint", "PlantEndpoint", "FirmwareEndpoint", "EndpointLink",
+__all__ = ["BusLost", "LATE_FRAMES_MAX", "every_ticks", "NodeEndpoint", "PlantEndpoint", "FirmwareEndpoint", "EndpointLink",
            "FRESH", "MARK", "NEAR", "AHEAD"]
 
 #: messages a plant's actuator wait still reads after its deadline (what queued while the plant itself was late)
@@ -36,6 +36,11 @@ FRESH = 1   # the sensors of the tick are complete
 MARK = 2    # the plant's marker of the tick: the deadline becomes ``t_sync + sensor_wait_s``
 NEAR = 3    # something from the plant that is no use for the tick: the deadline becomes now + ``sensor_wait_s``
 AHEAD = 4   # the plant moved on to a later tick: this tick's sensors will not come
+
+
+def every_ticks(period_ms: float, ts_s: float) -> int:
+    """Ticks of ``ts_s`` between two transmissions with a period of ``period_ms``, at least 1."""
+    return max(1, int(round(period_ms / (1000.0 * float(ts_s)))))
 
 
 class BusLost(Exception):
@@ -216,6 +221,8 @@ class FirmwareEndpoint(NodeEndpoint):
     #: a stop before the planned end counts only once the plant stays silent after it (a link whose stop can
     #: be forged by another sender on the wire)
     stop_needs_silence = False
+    #: ticks between status / theta transmissions (:meth:`telemetry_due`)
+    status_every = theta_every = 1
 
     def __init__(self, log=None):
         super().__init__(log)
@@ -224,6 +231,11 @@ class FirmwareEndpoint(NodeEndpoint):
         self.stopped = False
         self.started = False
         self.last_wait_silent = False
+
+    def telemetry_due(self, tick: int) -> tuple:
+        """(status, theta): what tick ``tick`` sends after its step (a theta tick sends the status too)."""
+        theta = tick % self.theta_every == 0
+        return theta or tick % self.status_every == 0, theta
 
     def send_telemetry(self, tick: int, mode: int, fault_bits: int, overflow: int, theta=None):
         """The status and (``theta`` given) the theta messages of ``tick``."""

@@ -35,7 +35,8 @@ import time
 
 import numpy as np
 
-from hil_bridge.links.endpoint import AHEAD, FRESH, MARK, NEAR, BusLost, EndpointLink, FirmwareEndpoint, PlantEndpoint
+from hil_bridge.links.endpoint import (AHEAD, FRESH, MARK, NEAR, BusLost, EndpointLink, FirmwareEndpoint, PlantEndpoint,
+                                      every_ticks)
 from hil_bridge.mavlink.geo import DEFAULT_HOME, Home
 from hil_bridge.mavlink.hil_link import FIRMWARE_COMPID, PLANT_COMPID, SensorCodec
 from hil_bridge.mavlink.loopback import pin_to_loopback
@@ -275,6 +276,8 @@ class FirmwareMavlinkEndpoint(_MavlinkEndpoint, FirmwareEndpoint):
 
     def __init__(self, port: int, ts_s: float, home: Home = DEFAULT_HOME):
         super().__init__(_connect(hil_urls(port)[1], FIRMWARE_COMPID), ts_s, home)
+        # the status HEARTBEAT every 100 ms; at the CAN theta ticks (1000 ms) too, where theta itself is not sent
+        self.status_every, self.theta_every = every_ticks(100.0, ts_s), every_ticks(1000.0, ts_s)
         self._addr_t = self.conn.destination_addr
         self.sensors = np.zeros(14)
         self._held = None          # a message of a later tick, kept for the tick it belongs to

@@ -4,7 +4,7 @@ Per tick k: wait for the sensor frames of tick k (fresh) or the deadline (not fr
 :mod:`hil_bridge.links.can_link`), apply the mission's operator commands of tick k (arm and MISSION at
 tick 1, as the in-process mission), run :func:`firmware_py.vehicle.step`, send the actuator frames (one
 write), write the tick's CSV row and flush it, then, at their DBC cycle times (status and counters 100 ms,
-theta 1000 ms, in ticks of Ts: :func:`hil_bridge.links.can_link.cycle_ticks`), the status, counters
+theta 1000 ms, in ticks of Ts: :meth:`~hil_bridge.links.endpoint.FirmwareEndpoint.telemetry_due`), the status, counters
 and theta frames (one write; after the row, so the hub relays the actuators first). The node
 measures the wall time of each task of :mod:`firmware_py.vehicle.tasks` around the work (the step code
 never reads a clock) and counts overruns.
@@ -70,7 +70,7 @@ def _open_endpoint(cfg: NodeConfig):
     if cfg.link == "can":
         from hil_bridge.links.can_link import FirmwareCanEndpoint
         return FirmwareCanEndpoint(open_node_bus(cfg.can_interface, cfg.can_channel), frames=cfg.can_frames,
-                                   auth_key=cfg.can_auth_key(), realtime=cfg.sync == "realtime")
+                                   auth_key=cfg.can_auth_key(), realtime=cfg.sync == "realtime", ts_s=cfg.ts)
     from hil_bridge.links.mavlink_link import FirmwareMavlinkEndpoint
     return FirmwareMavlinkEndpoint(cfg.hil_port, cfg.ts)
 
@@ -79,7 +79,6 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
     """Run the firmware node; returns (exit status, result dict). Writes its files into ``cfg.out_dir``."""
     from firmware_py import vehicle
     from firmware_py.vehicle import tasks
-    from hil_bridge.links.can_link import cycle_ticks
     from hil_bridge.links.endpoint import BusLost
     from hil_bridge.nodes.common import GcsHost, gcs_options
     from hil_bridge.scenarios.missions import build_mission
@@ -92,8 +91,6 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
     sensor_wait, tick_timeout, _ = cfg.timeouts()
     table = tasks.init(cfg.ts)
     T_RX, T_CTL, T_TX, T_TEL = (table.index[x] for x in ("rx", "control", "tx", "telemetry"))
-    status_every = cycle_ticks("status", cfg.ts, cfg.can_frames)   # the DBC's GenMsgCycleTime in ticks (>= 1)
-    theta_every = cycle_ticks("theta", cfg.ts, cfg.can_frames)
     ti = vehicle.TELEMETRY_INDEX
     th_idx = [ti[f"{c}_{p}"] for c in ("crs", "dep", "spd") for p in ("h1", "k1", "gp", "track_err")]
     theta = np.zeros(12)
@@ -259,13 +256,14 @@ def run_firmware_node(cfg: NodeConfig) -> tuple:
             row[8 + nt] = tc - tb
             row[9 + nt] = td - tc
             csv.write(row.tolist())
-            if bus_lost is None and (k % status_every == 0 or k % theta_every == 0):
+            status_due, theta_due = ep.telemetry_due(k)
+            if bus_lost is None and status_due:
                 # status (100 ms) and theta (1000 ms) after the tick's row: the hub relays them after the
                 # actuators, not in the plant's latency path
                 te = time.perf_counter()
                 tel = fw.telemetry
                 th = None
-                if k % theta_every == 0:
+                if theta_due:
                     for i, j in enumerate(th_idx):
                         theta[i] = tel[j]
                     th = theta
