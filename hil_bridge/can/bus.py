@@ -1,4 +1,4 @@
-"""Bus sessions: the configured transport, or a hub started for the run (:func:`bus_session`), and :func:`open_bus`.
+"""Bus sessions: the configured transport, or a hub started for the run (:func:`bus_session`).
 
 The configuration itself (:class:`BusConfig`, :func:`resolve_config`, :func:`socketcan_available`, the ``auto``
 rules) is :mod:`hil_bridge.can.config`, re-exported here; a hub (:mod:`hil_bridge.can.hub`) needs only that.
@@ -10,7 +10,7 @@ import contextlib
 from .config import BusConfig, resolve_config, socketcan_available
 from .hub import RemoteHub
 
-__all__ = ["BusConfig", "socketcan_available", "resolve_config", "bus_session", "open_bus"]
+__all__ = ["BusConfig", "socketcan_available", "resolve_config", "bus_session"]
 
 
 @contextlib.contextmanager
@@ -51,22 +51,3 @@ def bus_session(interface=None, channel=None, *, context=None, hub_port=None, hu
     with RemoteHub(port=hub_port, start_timeout_s=hub_timeout_s, max_lifetime_s=hub_max_lifetime_s,
                    log_path=hub_log_path) as hub:
         yield hub.bus_config(**cfg.options)
-
-
-def open_bus(config=None, **overrides):
-    """Open a bus from a :class:`BusConfig` (default: :meth:`BusConfig.from_env`).
-
-    Parameters
-    ----------
-    config : BusConfig, optional
-        Configuration; None reads the environment set by :meth:`BusConfig.env`.
-    **overrides
-        ``can.Bus`` arguments that win over the configuration.
-
-    Returns
-    -------
-    can.BusABC
-    """
-    if config is None:
-        config = BusConfig.from_env()
-    return config.open(**overrides)

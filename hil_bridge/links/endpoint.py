@@ -25,8 +25,8 @@ import time
 
 from hil_bridge.log_errors import LogErrors
 
-__all__ = ["BusLost", "LATE_FRAMES_MAX", "every_ticks", "NodeEndpoint", "PlantEndpoint", "FirmwareEndpoint", "EndpointLink",
-           "FRESH", "MARK", "NEAR", "AHEAD"]
+__all__ = ["BusLost", "LATE_FRAMES_MAX", "every_ticks", "NodeEndpoint", "PlantEndpoint", "FirmwareEndpoint",
+           "EndpointLink", "FRESH", "MARK", "NEAR", "AHEAD"]
 
 #: messages a plant's actuator wait still reads after its deadline (what queued while the plant itself was late)
 LATE_FRAMES_MAX = 256

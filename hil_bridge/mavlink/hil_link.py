@@ -28,8 +28,8 @@ float32. ``mode`` = 0, ``flags`` = 0.
 
 So the MAVLink link quantizes the exchange. :class:`QuantizedMavlinkLink` is the in-process twin: it runs
 every frame through the same encoder, pymavlink's pack and parse, and the same decoder without a socket,
-so a lockstep run over :class:`hil_bridge.links.mavlink_link.MavlinkHilLink` must reproduce it bit for bit (the test checks that); the
-difference to the unquantized in-process run is the wire's resolution, measured in the test.
+so a lockstep run over :class:`hil_bridge.links.mavlink_link.MavlinkHilLink` must reproduce it bit for bit (the
+test checks that); the difference to the unquantized in-process run is the wire's resolution, measured in the test.
 
 The sockets, the waits and the lockstep/realtime sync are the nodes' endpoints' (:mod:`hil_bridge.links.mavlink_link`).
 """
