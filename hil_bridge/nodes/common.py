@@ -147,12 +147,6 @@ class NodeConfig:
         return load_key(self.can_auth)
 
 
-#: E2E alive-counter step a realtime receiver accepts (lockstep: 1). In realtime a frame that comes late is
-#: rejected as a stale tick; with a step of 1 the next on-time frame of that ID was rejected too (skipped
-#: counter), so one late tick cost two. Stale, repeated and out-of-order frames are still rejected by the tick.
-REALTIME_MAX_COUNTER_STEP = 3
-
-
 def parse_injections(specs) -> dict:
     """``["stop-sensors:20", "corrupt:10:3", ...]`` -> ``{kind: (start_tick, count or None)}``.
 

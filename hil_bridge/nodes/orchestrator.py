@@ -30,7 +30,7 @@ own reasons, the fault test as designed: ``injected_fault_test``; 130 interrupte
 stops the nodes, writes a summary with ``interrupted`` true and no figures, then raises KeyboardInterrupt.
 
 With ``link="mavlink"`` there is no bus: the orchestrator picks a free UDP port on 127.0.0.1 for the HIL
-messages (:mod:`hil_bridge.nodes.mavlink_hil`), the plant writes ``hil.tlog`` (every HIL message) instead of
+messages (:mod:`hil_bridge.links.mavlink_link`), the plant writes ``hil.tlog`` (every HIL message) instead of
 ``can.log``, and the ``link`` object counts MAVLink messages (per second of mission time and of wall time,
 by type, rejected by reason) with the same latency, deadline, ticks/s and task entries.
 
@@ -84,20 +84,6 @@ def node_command(node: str, cfg: NodeConfig, models_path=None, extra=()) -> list
             if v:
                 cmd += [flag, v]
     return cmd + list(extra)
-
-
-def _stop(proc, timeout_s=3.0):
-    """Stop a child by PID: SIGTERM, then SIGKILL; returns its exit status."""
-    if proc is None:
-        return None
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(timeout_s)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout_s)
-    return proc.returncode
 
 
 def _count_lines(path, state):
@@ -283,7 +269,7 @@ def run_mission_nodes(mission="waypoints", *, out_dir: str, link: str = "can", i
     import contextlib
 
     from hil_bridge.links.can_link import bus_load
-    from hil_bridge.nodes.mavlink_hil import free_udp_port
+    from hil_bridge.links.mavlink_link import free_udp_port
     from hil_bridge.scenarios.missions import _models, mission_metrics
 
     mc = mission if isinstance(mission, MissionConfig) else MissionConfig(mission=mission, link=link, **mission_kw)
@@ -303,6 +289,8 @@ def run_mission_nodes(mission="waypoints", *, out_dir: str, link: str = "can", i
     if timeout_s is None:
         per_tick = 0.02 if sync == "lockstep" else cfg.period_s
         timeout_s = 60.0 + 1.5 * n * per_tick
+    from hil_bridge.can.hub import stop_process
+
     t_start = time.perf_counter()
     procs = {}
     exit_codes = {}
@@ -381,7 +369,7 @@ def run_mission_nodes(mission="waypoints", *, out_dir: str, link: str = "can", i
             for node in ("plant", "firmware"):
                 if procs.get(node) is not None and procs[node].poll() is None:
                     stopped_here.add(node)     # still running: ended by the bench, not by itself
-                exit_codes[node] = _stop(procs.get(node))
+                exit_codes[node] = stop_process(procs.get(node))
             for fh in files.values():
                 fh.close()
             if progress:
