@@ -20,14 +20,15 @@ import numpy as np
 from firmware_py import vehicle
 from firmware_py.design.target_image import build_target_image
 from firmware_py.design.vehicle_image import build_vehicle_image
-from firmware_py.targets import channel_module, record
+from firmware_py.targets import TARGETS as REGISTRY, channel_module, record, target_names
 from hil_bridge.scenarios import accuracy
 from hil_bridge.scenarios.missions import build_mission, mission_params
 
-TARGETS = ("f64-exact", "f64", "f32", "fx32", "fx16", "c-f32", "c-fx32")
+#: the float and fixed-point targets of the registry (analog is a study, not a step-time figure), after the baseline
+TARGETS = ("f64-exact",) + tuple(n for n in target_names() if REGISTRY[n].kind in ("float", "fixed"))
 #: the fast targets: more repetitions
 _FAST = ("f64", "f32", "f64-exact")
-_NATIVE = ("c-f32", "c-fx32")
+_NATIVE = target_names(native=True)
 
 
 def _time(fn, n):

@@ -14,9 +14,9 @@ import pytest
 
 from firmware_py import vehicle
 from firmware_py.design import build_image
-from firmware_py.design.target_image import build_target_image, parse_target
+from firmware_py.design.target_image import build_target_image
 from firmware_py.design.vehicle_image import THESIS_MODELS, build_vehicle_image
-from firmware_py.targets import channel_module, native
+from firmware_py.targets import channel_module, get_target, native
 from hil_bridge.scenarios.missions import build_mission, mission_params
 
 pytestmark = pytest.mark.skipif(native.shutil.which("gcc") is None, reason="c-f32 needs gcc")
@@ -185,7 +185,7 @@ def test_unsupported_configurations_are_value_errors(vehicle_image):
         img = build_image(dataclasses.replace(ci.spec, **change))
         with pytest.raises(ValueError, match="c-f32"):
             cm.init(img)
-    assert parse_target("c-f32")[0] == "float"
+    assert get_target("c-f32").kind == "float"
     assert build_target_image(ci, "c-f32").target == "c-f32"
 
 
@@ -301,7 +301,8 @@ def test_c_fx32_bad_input_and_configuration(vehicle_image):
         cm.init(build_target_image(ci, "c-f32"))
     with pytest.raises(ValueError, match="32"):
         cm.init(dataclasses.replace(tc, word_bits=16))
-    assert parse_target("c-fx32") == ("fixed", 32)
+    t = get_target("c-fx32")
+    assert (t.kind, t.word_bits) == ("fixed", 32)
 
 
 def test_c_fx32_no_net_allocation(vehicle_image):

@@ -13,15 +13,17 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 #: file -> functions that run per tick (helpers they call included; Class.method for methods)
 STEP_CODE = {
-    "firmware_py/dac/channel.py": ["step", "_filter", "_weight_filter_dw", "_control", "saturate_output"],
+    "firmware_py/dac/channel.py": ["step", "_filter", "_weight_filter_dw", "_control", "saturate_output", "reject_input",
+                                   "end_tick"],
     "firmware_py/dac/first_order.py": ["step", "derivatives", "control"],
     "firmware_py/estimators/hopfield.py": ["update", "_rhs", "_g_into", "_implicit", "_rkf45", "apply_gp_bound"],
     "firmware_py/estimators/rls.py": ["update", "apply_gp_bound"],
-    "firmware_py/targets/fixed.py": ["step", "_control", "_hopfield", "_quantize", "_implicit", "_rnd", "_sat"],
+    "firmware_py/targets/fixed.py": ["step", "_control", "_hopfield", "_quantize", "_implicit", "_rnd", "_sat",
+                                     "_filter_y"],
     "firmware_py/targets/record.py": ["step"],
     "firmware_py/targets/analog.py": ["step", "rail", "multiply", "network_derivatives", "first_order_derivatives",
-                                      "first_order_nodes", "_filters", "_weight_filter", "_network", "_control", "_clamp",
-                                      "_r"],
+                                      "first_order_nodes", "_filters", "_advance", "_weight_filter", "_network", "_control",
+                                      "_clamp", "_r"],
     "firmware_py/targets/_fxkern.py": ["Terms.__call__", "MatVec.__call__", "_Final.run"],
     "firmware_py/targets/native.py": ["step_f32", "step_fx32", "step_vehicle"],
     "firmware_py/vehicle/firmware.py": ["step", "_check_sensors", "_track", "_safe_outputs", "_telemetry"],

@@ -8,10 +8,10 @@ import pytest
 
 from firmware_py import dac
 from firmware_py.design import build_image
-from firmware_py.design.target_image import build_target_image, parse_target
+from firmware_py.design.target_image import build_target_image
 from firmware_py.design.vehicle_image import THESIS_MODELS, build_channel_image
 from firmware_py.params import ParamTable
-from firmware_py.targets import channel_module, record
+from firmware_py.targets import channel_module, get_target, record
 
 
 def _course_image(integrator="exact", substeps=1):
@@ -33,12 +33,13 @@ def _drive(mod, st, ys, vs):
     return us, th
 
 
-def test_parse_target():
-    assert parse_target("fx16") == ("fixed", 16)
-    assert parse_target("f32")[0] == "float"
+def test_get_target():
+    t = get_target("fx16")
+    assert (t.kind, t.word_bits) == ("fixed", 16)
+    assert get_target("f32").kind == "float"
     for bad in ("fx7", "fx33", "f16", "x"):
         with pytest.raises(ValueError):
-            parse_target(bad)
+            get_target(bad)
 
 
 def test_f32_target_is_the_reference_code_in_float32():

@@ -131,6 +131,16 @@ def reset_outputs(state) -> None:
     state.adapt_ticks = 0
 
 
+def reject_input(state, y: float, v: float) -> bool:
+    """True (FAULT_INPUT set, counted) when y or v is not finite: the caller skips the tick and holds u.
+    Shared by every channel target."""
+    if math.isfinite(y) and math.isfinite(v):
+        return False
+    state.faults |= FAULT_INPUT
+    state.input_rejects += 1
+    return True
+
+
 def saturate_output(state, u_raw: float, u_prev: float) -> float:
     """Actuator limits on a float control: a non-finite u_raw repeats u_prev (FAULT_OUTPUT, counted); sets
     ``state.sat`` and returns u within [u_min, u_max]. Shared by the float and analog targets."""
@@ -146,6 +156,20 @@ def saturate_output(state, u_raw: float, u_prev: float) -> float:
         return state.u_min
     state.sat = 0
     return u_raw
+
+
+def end_tick(state, y: float, v: float, u_raw: float, u_prev: float, u: float) -> float:
+    """Close a float tick once ``y_model`` is set: tracking error, outputs, the samples the next tick starts
+    from, tick count; returns u. A non-finite u_raw (counted by :func:`saturate_output`) is kept as u_prev, the
+    value actually used. Shared by the float and analog targets."""
+    state.track_err = y - state.y_model
+    state.u_raw = u_raw if math.isfinite(u_raw) else u_prev
+    state.u = u
+    state.y_prev = y
+    state.v_prev = v
+    state.first = False
+    state.tick += 1
+    return u
 
 
 def _filter(phi, g_prev, g_now, x, tmp, w_prev, w_now) -> None:
@@ -242,9 +266,7 @@ def step(state: ChannelState, y: float, v: float, adapt: bool = True) -> float:
     float
         Control output, within [u_min, u_max]; on bad input the previous output.
     """
-    if not (math.isfinite(y) and math.isfinite(v)):
-        state.faults |= FAULT_INPUT
-        state.input_rejects += 1
+    if reject_input(state, y, v):
         return state.u
     n, nf = state.n, state.nf
     y_prev = y if state.first else state.y_prev
@@ -301,16 +323,7 @@ def step(state: ChannelState, y: float, v: float, adapt: bool = True) -> float:
     # 5b. control law (eq. 4-3 with the p*(0) reference scaling) and saturation
     u_raw = _control(state, v)
     u = saturate_output(state, u_raw, u_prev)
-    if not math.isfinite(u_raw):
-        u_raw = u_prev          # counted by saturate_output; telemetry keeps the value actually used
     # 6. reference model p*(0)/p*(s), ZOH in v
     _filter(state.m_phi, state.m_g, state.m_g, state.m, state.tmp_m, state.v_prev, 0.0)
     state.y_model = float(state.pstar0) * float(state.m[-1])
-    state.track_err = y - state.y_model
-    state.u_raw = u_raw
-    state.u = u
-    state.y_prev = y
-    state.v_prev = v
-    state.first = False
-    state.tick += 1
-    return u
+    return end_tick(state, y, v, u_raw, u_prev, u)

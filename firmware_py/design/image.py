@@ -4,7 +4,8 @@ A :class:`ChannelSpec` says what the engineer wants (plant order, reference and 
 weight-filter pole, Hopfield gain, neuron, integrator, sample time, initial model). :func:`build_image`
 turns it into a :class:`ChannelImage`: every discretized matrix and constant the step code needs, and
 nothing it must compute at run time. Images serialize to JSON and back exactly (floats are written with
-``repr``, which round-trips every float64).
+``repr``, which round-trips every float64). A :class:`TargetImage` is one target's constants derived from a
+channel image (built by :mod:`.target_image` and :mod:`.analog_design`).
 """
 from __future__ import annotations
 
@@ -15,11 +16,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fixedpoint import QFormat
+
 from .diophantine import DesignError, find_hk
 from .polynomials import as_poly, butterworth
 from .realization import controllable_canonical, discretize
 
-__all__ = ["ChannelSpec", "ChannelImage", "build_image", "NEURONS", "INTEGRATORS", "ESTIMATORS"]
+__all__ = ["ChannelSpec", "ChannelImage", "TargetImage", "build_image", "NEURONS", "INTEGRATORS", "ESTIMATORS"]
 
 NEURONS = ("linear", "saturation", "sigmoid", "tanh")
 INTEGRATORS = ("exact", "euler", "rk4", "rkf45", "implicit")
@@ -333,3 +336,57 @@ def build_image(spec: ChannelSpec) -> ChannelImage:
         tc_decay=decay, tc_gain=1.0 - decay, theta0=_ro(theta0),
         gp_bound_on=gp_bound_on, gp_min_abs=gp_min_abs, gp_sign=gp_sign, rls_forget=float(forget),
     )
+
+
+@dataclass(frozen=True, eq=False)
+class TargetImage:
+    """Constants of one channel on one target (read-only; built by
+    :func:`firmware_py.design.target_image.build_target_image`).
+
+    Attributes
+    ----------
+    target : str
+    kind : {'float', 'fixed', 'analog', 'record'}
+    channel : ChannelImage
+        The float64 image it was derived from.
+    word_bits : int or None
+    frac : dict
+        Fixed point: signal name -> int64 array of per-element fraction lengths.
+    consts : dict
+        Fixed point: constant name -> (raw int64 array, frac int64 array).
+    integrator : str
+        'implicit', 'euler' or 'rk4' (fixed point), 'analog-implicit'; the float targets use the channel image's.
+    substeps : int
+    ranges : dict
+        Signal name -> abs-max array used (JSON-ready through :meth:`summary`).
+    analog : dict
+        Analog target: volts per unit per signal and the circuit's error settings.
+    """
+
+    target: str
+    kind: str
+    channel: object
+    word_bits: int | None = None
+    frac: dict = field(default_factory=dict)
+    consts: dict = field(default_factory=dict)
+    integrator: str = "exact"
+    substeps: int = 1
+    margin: float = 2.0
+    ranges: dict = field(default_factory=dict)
+    analog: dict = field(default_factory=dict)
+    capacity: int = 0
+
+    def formats(self) -> dict:
+        """{signal: [QFormat string per element]} (fixed point)."""
+        w = self.word_bits
+        return {k: [str(QFormat(True, w, int(f))) for f in np.ravel(v)] for k, v in self.frac.items()}
+
+    def summary(self) -> dict:
+        """JSON-ready description: target, word, integrator, sub-steps, formats."""
+        d = {"target": self.target, "kind": self.kind, "word_bits": self.word_bits, "integrator": self.integrator,
+             "substeps": self.substeps, "margin": self.margin}
+        if self.kind == "fixed":
+            d["formats"] = self.formats()
+        if self.kind == "analog":
+            d["analog"] = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in self.analog.items()}
+        return d

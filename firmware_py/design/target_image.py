@@ -1,8 +1,9 @@
 """Design time: a :class:`~firmware_py.design.image.ChannelImage` + ranges of a reference run -> one target's image.
 
-Targets (:data:`firmware_py.targets.TARGETS`): ``f64``, ``f32`` (float, no ranges needed), ``fxW`` for a
-word length W in 8..32 (``fx32``, ``fx16``; integer state, per-element Q formats from range analysis) and
-``analog`` (volt scales from the same ranges, see :mod:`firmware_py.targets.analog`).
+Targets (:data:`firmware_py.targets.registry.TARGETS`, by their ``kind``): float (``f64``, ``f32``, ``c-f32``; no
+ranges needed), fixed point (``fxW`` for a word length W in 8..32 and ``c-fx32``; integer state, per-element Q
+formats from range analysis) and ``analog`` (volt scales from the same ranges, see
+:mod:`firmware_py.design.analog_design`).
 
 Ranges come from a float64 reference run of the same scenario logged by the ``record`` target
 (:func:`firmware_py.targets.record.signals`): every firmware signal w_y, w_u, xq_y, xq_u, m, phi, x, T, C,
@@ -21,96 +22,28 @@ limits about 2 and 2.8, which stiff channels turn into thousands of sub-steps).
 from __future__ import annotations
 
 import math
-import re
-from dataclasses import dataclass, field
 
 import numpy as np
 
-from fixedpoint import QFormat, analyze_ranges, propose_format
+from fixedpoint import propose_format
 
-__all__ = ["TargetImage", "build_target_image", "derived_signals", "implicit_signals", "parse_target", "MAX_WORD",
-           "MIN_WORD"]
+from ..targets.registry import MAX_WORD, MIN_WORD, fixed_target, get_target
+from .analog_design import design_channel
+from .image import TargetImage
 
-MIN_WORD, MAX_WORD = 8, 32
+__all__ = ["TargetImage", "build_target_image", "derived_signals", "implicit_signals", "parse_target"]
+
 #: explicit Euler/RK4 sub-steps per tick a fixed-point image may ask for (more: the channel is stiff)
 MAX_EXPLICIT_SUBSTEPS = 256
-_FLOAT = {"f64": np.float64, "f32": np.float32}
-#: native (C) float targets: float images like their Python counterpart (firmware_py.targets.native)
-_NATIVE_FLOAT = {"c-f32": np.float32}
-#: native (C) fixed-point targets: fixed images like fxW, keeping the target name
-_NATIVE_FIXED = {"c-fx32": 32}
 
 
-def parse_target(target: str):
-    """('float', dtype) | ('fixed', word_bits) | ('analog', None) | ('record', None); ValueError if unknown."""
-    if target in _FLOAT:
-        return "float", _FLOAT[target]
-    if target in _NATIVE_FLOAT:
-        return "float", _NATIVE_FLOAT[target]
-    if target in _NATIVE_FIXED:
-        return "fixed", _NATIVE_FIXED[target]
-    if target in ("analog", "record"):
-        return target, None
-    m = re.fullmatch(r"fx(\d+)", str(target))
-    if m:
-        w = int(m.group(1))
-        if not MIN_WORD <= w <= MAX_WORD:
-            raise ValueError(f"fixed-point word length must be {MIN_WORD}..{MAX_WORD} bits, got {w} ({target!r})")
-        return "fixed", w
-    raise ValueError(f"target must be f64, f32, fx<8..32> (fx32, fx16), analog, c-f32 or c-fx32, not {target!r}")
+def parse_target(target):
+    """Transitional alias of :func:`~firmware_py.targets.registry.get_target` for the hil_bridge callers.
 
-
-@dataclass(frozen=True, eq=False)
-class TargetImage:
-    """Constants of one channel on one target (read-only; built by :func:`build_target_image`).
-
-    Attributes
-    ----------
-    target : str
-    kind : {'float', 'fixed', 'analog', 'record'}
-    channel : ChannelImage
-        The float64 image it was derived from.
-    word_bits : int or None
-    frac : dict
-        Fixed point: signal name -> int64 array of per-element fraction lengths.
-    consts : dict
-        Fixed point: constant name -> (raw int64 array, frac int64 array).
-    integrator : str
-        'euler' or 'rk4' (fixed point); the float targets use the channel image's.
-    substeps : int
-    ranges : dict
-        Signal name -> abs-max array used (JSON-ready through :meth:`summary`).
-    analog : dict
-        Analog target: volts per unit per signal and the circuit's error settings.
+    ('float', dtype) | ('fixed', word_bits) | ('analog', None) | ('record', None); ValueError if unknown.
     """
-
-    target: str
-    kind: str
-    channel: object
-    word_bits: int | None = None
-    frac: dict = field(default_factory=dict)
-    consts: dict = field(default_factory=dict)
-    integrator: str = "exact"
-    substeps: int = 1
-    margin: float = 2.0
-    ranges: dict = field(default_factory=dict)
-    analog: dict = field(default_factory=dict)
-    capacity: int = 0
-
-    def formats(self) -> dict:
-        """{signal: [QFormat string per element]} (fixed point)."""
-        w = self.word_bits
-        return {k: [str(QFormat(True, w, int(f))) for f in np.ravel(v)] for k, v in self.frac.items()}
-
-    def summary(self) -> dict:
-        """JSON-ready description: target, word, integrator, sub-steps, formats."""
-        d = {"target": self.target, "kind": self.kind, "word_bits": self.word_bits, "integrator": self.integrator,
-             "substeps": self.substeps, "margin": self.margin}
-        if self.kind == "fixed":
-            d["formats"] = self.formats()
-        if self.kind == "analog":
-            d["analog"] = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in self.analog.items()}
-        return d
+    t = get_target(target)
+    return t.kind, (t.word_bits if t.is_fixed else t.dtype if t.is_float else None)
 
 
 def derived_signals(image, sig: dict) -> dict:
@@ -172,7 +105,7 @@ def _const(values, w):
     return raw.reshape(np.shape(values) or (1,)), frac.reshape(np.shape(values) or (1,))
 
 
-def build_target_image(channel_image, target: str, ranges: dict | None = None, word_bits: int | None = None,
+def build_target_image(channel_image, target, ranges: dict | None = None, word_bits: int | None = None,
                        margin: float = 2.0, integrator: str | None = None, substeps: int | None = None,
                        stab_target: float | None = None, analog_options: dict | None = None,
                        capacity: int = 200_000) -> TargetImage:
@@ -181,8 +114,9 @@ def build_target_image(channel_image, target: str, ranges: dict | None = None, w
     Parameters
     ----------
     channel_image : ChannelImage
-    target : str
-        'f64', 'f32', 'fxW' (W = 8..32), 'analog' or 'record' (the logging reference).
+    target : str or Target
+        A name or record of :mod:`firmware_py.targets.registry` ('f64', 'f32', 'fxW' with W = 8..32, 'analog',
+        'c-f32', 'c-fx32', or 'record', the logging reference).
     ranges : dict, optional
         Reference log {signal: array (ticks, ...)} from :func:`firmware_py.targets.record.signals`; needed
         for fixed point, optional for analog (None: unscaled, 1 V per unit).
@@ -198,7 +132,7 @@ def build_target_image(channel_image, target: str, ranges: dict | None = None, w
     stab_target : float, optional
         lam h margin max tr(-T) limit for the automatic sub-step count.
     analog_options : dict, optional
-        Analog circuit settings (see :mod:`firmware_py.targets.analog`).
+        Analog circuit settings (see :func:`firmware_py.design.analog_design.design_channel`).
     capacity : int
         Log rows of the 'record' target.
 
@@ -207,19 +141,19 @@ def build_target_image(channel_image, target: str, ranges: dict | None = None, w
     ValueError
         Unknown target, unsupported estimator/neuron on the target, missing ranges.
     """
-    kind, arg = parse_target(target)
-    if kind == "float":
-        return TargetImage(target=target, kind="float", channel=channel_image, integrator=channel_image.spec.integrator,
+    t = get_target(target)
+    if t.is_float:
+        return TargetImage(target=t.name, kind="float", channel=channel_image, integrator=channel_image.spec.integrator,
                            substeps=int(channel_image.spec.substeps), margin=margin)
-    if kind == "record":
-        return TargetImage(target="record", kind="record", channel=channel_image, capacity=int(capacity))
-    if kind == "analog":
-        from ..targets.analog import design_channel
+    if t.kind == "record":
+        return TargetImage(target=t.name, kind="record", channel=channel_image, capacity=int(capacity))
+    if t.kind == "analog":
         return design_channel(channel_image, ranges, margin=margin, options=analog_options or {})
-    w = int(word_bits) if word_bits is not None else int(arg)
+    w = int(word_bits) if word_bits is not None else t.word_bits
     if not MIN_WORD <= w <= MAX_WORD:
         raise ValueError(f"word length must be {MIN_WORD}..{MAX_WORD} bits, got {w}")
-    target = target if target in _NATIVE_FIXED and w == _NATIVE_FIXED[target] else f"fx{w}"
+    # a C build keeps its name at its own word length; any other word is the Python fxW
+    target = t.name if t.native and w == t.word_bits else fixed_target(w).name
     spec = channel_image.spec
     if spec.estimator != "hopfield":
         raise ValueError(f"the fixed-point targets run the Hopfield estimator only (RLS needs a division), not {spec.estimator!r}")

@@ -11,8 +11,10 @@ channels' ``sat_freeze``.
 Channels and units: course: rudder (rad) -> psi_dot (rad/s); depth: planes (rad) -> z_dot (ft/s); surge:
 shaft (RPM, absolute) -> u (ft/s, absolute; the surge fit passes through the origin: u = 0.00458 n).
 
-Targets: ``f64`` (exact matrix-exponential Hopfield step), ``f32`` (float32 state, backward-Euler
-sub-steps, which are A-stable for any lambda |eig T|; the exact step is f64 only).
+Targets: the float targets of :mod:`firmware_py.targets.registry` (``f64``, ``f32``, ``c-f32``); the
+fixed-point and analog images are derived from these with ranges (:mod:`.target_image`). The network is
+the implicit (backward-Euler) one by default, A-stable for any lambda |eig T|; the exact (matrix-exponential)
+step is f64 only.
 """
 from __future__ import annotations
 
@@ -22,10 +24,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..params import ParamTable
+from ..targets.registry import TARGETS, get_target, target_names
 from .image import ChannelImage, ChannelSpec, build_image
+from .target_image import build_target_image
 
 __all__ = ["VehicleImage", "build_vehicle_image", "build_channel_image", "channel_spec", "THESIS_MODELS",
-           "CHANNELS", "CHANNEL_PREFIX", "TARGETS"]
+           "CHANNELS", "CHANNEL_PREFIX"]
 
 CHANNELS = ("course", "depth", "surge")
 CHANNEL_PREFIX = {"course": "CRS", "depth": "DEP", "surge": "SPD"}
@@ -35,7 +39,6 @@ THESIS_MODELS = {
     "depth": ((0.1832,), (1.0, 0.08809)),
     "surge": ((0.0007173,), (1.0, 0.1566)),
 }
-TARGETS = {"f64": np.float64, "f32": np.float32}
 
 
 @dataclass(frozen=True, eq=False)
@@ -75,12 +78,12 @@ class VehicleImage:
     params: ParamTable = field(repr=False)
 
 
-def channel_spec(params: ParamTable, channel: str, model, ts_s: float, target: str = "f64") -> ChannelSpec:
-    """The :class:`ChannelSpec` of one vehicle channel from the parameter table."""
+def channel_spec(params: ParamTable, channel: str, model, ts_s: float, target="f64") -> ChannelSpec:
+    """The :class:`ChannelSpec` of one vehicle channel from the parameter table (``target``: a Python float one)."""
     if channel not in CHANNEL_PREFIX:
         raise ValueError(f"channel must be one of {', '.join(CHANNELS)}, not {channel!r}")
-    if target not in TARGETS:
-        raise ValueError(f"target must be one of {', '.join(TARGETS)}, not {target!r}")
+    if str(target) not in _PY_FLOAT:
+        raise ValueError(f"target must be one of {', '.join(_PY_FLOAT)}, not {target!r}")
     pre = CHANNEL_PREFIX[channel]
     g = params.get
     num, den = model
@@ -105,28 +108,29 @@ def channel_spec(params: ParamTable, channel: str, model, ts_s: float, target: s
         sat_freeze=bool(g("ADP_SAT_FREEZE") >= 0.5), y_hold="foh")
 
 
-def _float_base(target: str):
-    """(f64 or f32, dtype) of a float target or its C build; ValueError for fixed point and analog."""
-    from .target_image import parse_target
+#: the Python float targets: every float target (a C build too) is designed as the one of its dtype
+_PY_FLOAT = target_names(kind="float", native=False)
 
-    kind, dtype = parse_target(target)
-    if kind != "float":
-        raise ValueError(f"a {target} channel image is not designed from parameters alone: its formats come from a "
+
+def _float_base(target):
+    """The Python float Target of a float target's dtype (c-f32 -> f32); ValueError for fixed point and analog."""
+    t = get_target(target)
+    if not t.is_float:
+        raise ValueError(f"a {t} channel image is not designed from parameters alone: its formats come from a "
                          "range-analysis run of the f64 image (build_target_image with ranges)")
-    return ("f32" if dtype == np.float32 else "f64"), dtype
+    return next(TARGETS[n] for n in _PY_FLOAT if TARGETS[n].dtype is t.dtype)
 
 
-def build_channel_image(params: ParamTable, channel: str, model, ts_s: float, target: str = "f64"):
+def build_channel_image(params: ParamTable, channel: str, model, ts_s: float, target="f64"):
     """Build one channel's image (used again by ``apply_params`` when a rebuild parameter changed).
 
-    ``target`` is a float target (f64, f32) or its C build (c-f32: the f32 design as a c-f32 target image).
+    ``target`` (a name or Target) is a float target (f64, f32) or its C build (c-f32: the f32 design as a
+    c-f32 target image).
     """
-    base, _ = _float_base(target)
+    t = get_target(target)
+    base = _float_base(t)
     img = build_image(channel_spec(params, channel, model, ts_s, base))
-    if target == base:
-        return img
-    from .target_image import build_target_image
-    return build_target_image(img, target)
+    return img if t == base else build_target_image(img, t)
 
 
 def _check_models(models) -> dict:
@@ -143,7 +147,7 @@ def _check_models(models) -> dict:
     return out
 
 
-def build_vehicle_image(params: ParamTable, mission, ts_s: float, target: str = "f64", models=None) -> VehicleImage:
+def build_vehicle_image(params: ParamTable, mission, ts_s: float, target="f64", models=None) -> VehicleImage:
     """Design the vehicle firmware image.
 
     Parameters
@@ -154,7 +158,8 @@ def build_vehicle_image(params: ParamTable, mission, ts_s: float, target: str = 
         Validated mission.
     ts_s : float
         Firmware step (s).
-    target : {"f64", "f32", "c-f32"}
+    target : str or Target
+        A float target: "f64", "f32" or "c-f32".
     models : dict, optional
         {channel: (num, den)} first-order initial models; default :data:`THESIS_MODELS`.
 
@@ -167,13 +172,14 @@ def build_vehicle_image(params: ParamTable, mission, ts_s: float, target: str = 
 
     if not (isinstance(ts_s, (int, float)) and math.isfinite(ts_s) and 0 < ts_s <= 1.0):
         raise ValueError(f"firmware step must be in (0, 1] s, got {ts_s!r}")
-    _, dtype = _float_base(target)
+    target = get_target(target)
+    dtype = _float_base(target).dtype
     models = _check_models(THESIS_MODELS if models is None else models)
     chans = {ch: build_channel_image(params, ch, models[ch], ts_s, target) for ch in CHANNELS}
     seg = build_segments(mission.kind, mission.items, mission.start)
     seg.flags.writeable = False
     vals = params.values.copy()
     vals.flags.writeable = False
-    return VehicleImage(ts_s=float(ts_s), target=target, dtype=dtype, channels=chans, models=models,
+    return VehicleImage(ts_s=float(ts_s), target=target.name, dtype=dtype, channels=chans, models=models,
                         mission_kind=int(mission.kind), segments=seg, param_values=vals,
                         param_version=int(params.version), params=params)

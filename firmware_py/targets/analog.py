@@ -10,33 +10,34 @@ limited to the op-amp rails (+-10 V from +-12 V supplies, ``v_rail``):
 * integrator: ``dV/dt = input - leak_per_s V``, output clamped at the rails.
 
 Signal scaling: a loop signal of value s is the voltage ``k s``; products of two loop signals carry
-``k**2``, theta is 1 V per unit (it is a ratio). ``k = 1`` is the unscaled circuit; :func:`loop_scale` picks
-``k`` from :func:`fixedpoint.analog_scales` of a reference run so that every node fits the rails with the
-given margin (the thesis's remedy: scale the signals down). Since T and C carry ``k**2``, the network's
+``k**2``, theta is 1 V per unit (it is a ratio). ``k = 1`` is the unscaled circuit;
+:func:`firmware_py.design.analog_design.loop_scale` picks ``k`` from :func:`fixedpoint.analog_scales` of a
+reference run so that every node fits the rails with the given margin (the thesis's remedy: scale the signals
+down). Since T and C carry ``k**2``, the network's
 eigenvalues, hence its convergence rate, drop by ``k**2`` (the thesis's cost of scaling).
 
 The circuit is continuous: :func:`first_order_derivatives` / :func:`network_derivatives` give the state
 derivative in volts; the studies integrate circuit and plant together (RK4 at ``h`` <= 5 ms).
 
-**N-th order DAC channel** (the AUV channels; :func:`design_channel`, :func:`init`, :func:`reset`, :func:`step`
-with the interface of every target): the channel of :mod:`firmware_py.dac.channel` as a continuous circuit.
-State-variable filters 1/(p* q) and 1/q and the reference model are op-amp integrator chains (advanced
-exactly over each sub-step, leakage folded into their matrices), the weight filters alpha/(s+alpha) are
-summers into integrators of gain alpha fed by AD534 products phi_i phi_j and x phi_i, the network is
-integrators of gain lambda fed by summers of the products T_ij theta_j and C_i, and the control law is a
-summer of the products theta_i z_i. The circuit runs between samples in ``substeps`` sub-steps of the
-sample time (default 10 ms): y enters linear between samples (the image's ``y_hold='foh'``; 'zoh': held),
-the applied actuator value (``state.u``, which the caller may overwrite) is held (ZOH), the reference
-model sees v held, and the control is sampled at the tick and held by a ZOH to the actuator. The network
-sub-step is piecewise-linear backward Euler (multipliers inside their rails linear, railed ones constant;
-a railed summer limits the slew), so the stiff network of a large lambda |T| is integrated stably; the
-circuit's realizable lambda is bounded by the op-amp bandwidth: ``lam * max tr(-T)`` well under the
-1 MHz gain-bandwidth (``network_bw_rad_s``, ``lam_max_realizable`` in the image). Each node n has its own
-scale (V per unit) from range analysis with the circuit gains re-derived, so ideal scaled parts compute the
-f64 equations; rails (``v_rail`` / scale, in units) and multiplier offsets (``10 offset / (s_a s_b)`` units)
-are where scaling shows. Every railed element is counted in ``overflow`` (names of
-:data:`firmware_py.targets.float_channel.SIGNALS`: ``gphi`` the phi phi' multipliers, ``gx`` x phi,
-``dtheta`` the network multipliers and summers, ``u_raw`` the control multipliers and summer).
+**N-th order DAC channel** (the AUV channels; :func:`init`, :func:`reset`, :func:`step` with the interface of
+every target, on an image from :func:`firmware_py.design.analog_design.design_channel`): the channel of
+:mod:`firmware_py.dac.channel` as a continuous circuit. State-variable filters 1/(p* q) and 1/q and the reference
+model are op-amp integrator chains (advanced exactly over each sub-step, leakage folded into their matrices), the
+weight filters alpha/(s+alpha) are summers into integrators of gain alpha fed by AD534 products phi_i phi_j and x
+phi_i, the network is integrators of gain lambda fed by summers of the products T_ij theta_j and C_i, and the
+control law is a summer of the products theta_i z_i. The circuit runs between samples in ``substeps`` sub-steps of
+the sample time (default 10 ms): y enters linear between samples (the image's ``y_hold='foh'``; 'zoh': held), the
+applied actuator value (``state.u``, which the caller may overwrite) is held (ZOH), the reference model sees v
+held, and the control is sampled at the tick and held by a ZOH to the actuator. The network sub-step is
+piecewise-linear backward Euler (multipliers inside their rails linear, railed ones constant; a railed summer
+limits the slew), so the stiff network of a large lambda |T| is integrated stably; the circuit's realizable lambda
+is bounded by the op-amp bandwidth: ``lam * max tr(-T)`` well under the 1 MHz gain-bandwidth
+(``network_bw_rad_s``, ``lam_max_realizable`` in the image). Each node n has its own scale (V per unit) from range
+analysis with the circuit gains re-derived, so ideal scaled parts compute the f64 equations; rails (``v_rail`` /
+scale, in units) and multiplier offsets (``10 offset / (s_a s_b)`` units) are where scaling shows. Every railed
+element is counted in ``overflow`` (names of :data:`firmware_py.targets.float_channel.SIGNALS`: ``gphi`` the phi
+phi' multipliers, ``gx`` x phi, ``dtheta`` the network multipliers and summers, ``u_raw`` the control multipliers
+and summer).
 """
 from __future__ import annotations
 
@@ -45,12 +46,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fixedpoint import OverflowCounters, analog_scales
+from fixedpoint import OverflowCounters
 
-from ..dac.channel import FAULT_INPUT, FAULT_OUTPUT, reset_outputs, saturate_output
+from ..dac.channel import FAULT_INPUT, FAULT_OUTPUT, end_tick, reject_input, reset_outputs, saturate_output
 
-__all__ = ["AnalogOptions", "rail", "multiply", "network_derivatives", "first_order_derivatives",
-           "loop_scale", "FO_NODES", "first_order_nodes", "init", "design_channel"]
+__all__ = ["AnalogOptions", "rail", "multiply", "network_derivatives", "first_order_derivatives", "FO_NODES",
+           "first_order_nodes", "init", "reset", "step", "FAULT_INPUT", "FAULT_OUTPUT"]
 
 TARGET = "analog"
 
@@ -163,156 +164,7 @@ def first_order_derivatives(image, xv, y_v: float, v_v: float, k: float, o: Anal
     return u_v
 
 
-def loop_scale(node_series: dict, v_rail: float = 10.0, margin: float = 2.0) -> float:
-    """Loop scale k from a reference run's node values (in units): the largest k with every node's
-    ``k**deg * margin * max|node|`` within the rails (:func:`fixedpoint.analog_scales` per node)."""
-    sc = analog_scales({n: np.asarray(v) for n, v in node_series.items()}, v_rail=v_rail, margin=margin)
-    k = 1.0
-    for name, s in sc.items():
-        deg = FO_NODES.get(name, 1)
-        if deg > 0:
-            k = min(k, s.volts_per_unit ** (1.0 / deg))
-    return k
-
-
 # ------------------------------------------------------------------------------------ N-th order DAC channel
-#: op-amp gain-bandwidth product assumed for the realizability figure of the network (1 MHz)
-GBW_RAD_S = 2.0 * math.pi * 1e6
-
-
-def _absmax(a, shape):
-    a = np.asarray(a, np.float64)
-    if a.size == 0:
-        return np.zeros(shape)
-    a = np.where(np.isfinite(a), np.abs(a), 0.0)
-    return a.reshape((-1,) + shape).max(axis=0) if a.ndim > len(shape) else a.reshape(shape)
-
-
-def channel_node_ranges(channel_image, sig: dict) -> dict:
-    """Abs-max (in units) of every node of the channel circuit from a ``record`` log (design time).
-
-    Besides the logged signals: the multiplier outputs phi_i phi_j (``P``), x phi_i (``Px``), T_ij theta_j
-    (``PT``), theta_i z_i of the control law (``Pu``, z = [xq_y, xq_u, p*(0) v]), the network summers
-    T theta + C (``dtheta``) and p*(0) v (``pv``).
-    """
-    im = channel_image
-    n, nf, npar = im.n_order, im.n_filter, im.n_params
-    nm = im.m_phi.shape[0]
-    phi = np.asarray(sig["phi"], float).reshape(-1, npar)
-    th = np.asarray(sig["theta_prev"], float).reshape(-1, npar)
-    t = np.asarray(sig["T"], float).reshape(-1, npar, npar)
-    c = np.asarray(sig["C"], float).reshape(-1, npar)
-    x = np.asarray(sig["x"], float).reshape(-1)
-    v = np.asarray(sig["v"], float).reshape(-1)
-    pv = float(im.pstar0) * v
-    z = np.column_stack([np.asarray(sig["xq_y"], float).reshape(-1, n), np.asarray(sig["xq_u"], float).reshape(-1, n), pv])
-    th_all = np.vstack([th, np.asarray(sig["theta"], float).reshape(-1, npar), np.asarray(im.theta0)[None, :]])
-    th_max = np.max(np.abs(th_all), axis=0)
-    th_max[-1] = max(th_max[-1], abs(im.gp_min_abs))
-    u_all = np.concatenate([np.ravel(sig["u_raw"]), np.ravel(sig["u_prev"])])
-    lims = [abs(float(q)) for q in (im.spec.u_min, im.spec.u_max) if math.isfinite(q)]
-    return {
-        "y": _absmax(sig["y"], ()), "v": _absmax(sig["v"], ()), "u": max([float(_absmax(u_all, ()))] + lims),
-        "w_y": _absmax(sig["w_y"], (nf,)), "w_u": _absmax(sig["w_u"], (nf,)), "xq_y": _absmax(sig["xq_y"], (n,)),
-        "xq_u": _absmax(sig["xq_u"], (n,)), "m": _absmax(sig["m"], (nm,)), "x": _absmax(x, ()),
-        "T": _absmax(t, (npar, npar)), "C": _absmax(c, (npar,)), "theta": th_max,
-        "P": _absmax(phi[:, :, None] * phi[:, None, :], (npar, npar)), "Px": _absmax(x[:, None] * phi, (npar,)),
-        "PT": _absmax(t * th[:, None, :], (npar, npar)), "dtheta": _absmax(np.einsum("kij,kj->ki", t, th) + c, (npar,)),
-        "pv": _absmax(pv, ()), "Pu": _absmax(th * z, (npar,)), "u_raw": _absmax(sig["u_raw"], ()),
-        "y_model": _absmax(sig["y_model"], ()),
-    }
-
-
-def design_channel(channel_image, ranges, margin=2.0, options=None):
-    """Analog image of an N-th order DAC channel: sub-step filter matrices, node scales and rail limits.
-
-    Parameters
-    ----------
-    channel_image : ChannelImage
-    ranges : dict or None
-        ``record`` log of a float64 reference run; None: unscaled (1 V per unit at every node).
-    margin : float
-        Range headroom: a node of abs-max r is scaled to ``v_rail / (margin r)`` V per unit.
-    options : dict, optional
-        ``v_rail``, ``mult_gain_err``, ``mult_offset_v``, ``leak_per_s`` (see :class:`AnalogOptions`),
-        ``substeps`` (per sample; default Ts / 10 ms), ``scaled`` (default: ranges given).
-
-    Notes
-    -----
-    Every node n has a scale s_n (V per unit) and the circuit's gains (resistor ratios) are set so that the
-    node equations are those of the f64 channel in units, whatever the scales; the scales therefore change
-    only where the rails (``v_rail / s_n`` units) and the multiplier offsets (``10 offset / (s_a s_b)`` units
-    at a product of nodes a and b) bite. The network integrators have gain lambda = 1/(R C).
-    """
-    from firmware_py.design.realization import controllable_canonical, discretize
-    from firmware_py.design.target_image import TargetImage
-
-    opts = dict(options or {})
-    o = AnalogOptions(**{k: float(opts.pop(k)) for k in ("v_rail", "mult_gain_err", "mult_offset_v", "leak_per_s")
-                         if k in opts})
-    im = channel_image
-    spec = im.spec
-    ts = float(spec.ts_s)
-    substeps = int(opts.pop("substeps", 0) or max(1, int(math.ceil(ts / 0.01 - 1e-9))))
-    scaled = bool(opts.pop("scaled", ranges is not None))
-    if opts:
-        raise ValueError(f"unknown analog options: {', '.join(sorted(opts))}")
-    if spec.estimator != "hopfield":
-        raise ValueError(f"the analog target is the Hopfield network circuit, not {spec.estimator!r}")
-    if spec.neuron not in ("linear", "saturation"):
-        raise ValueError(f"the analog channel circuit has linear or clamped (saturation) neurons, not {spec.neuron!r}")
-    if not 1 <= substeps <= 100_000:
-        raise ValueError(f"analog sub-steps must be 1..100000, got {substeps}")
-    if scaled and ranges is None:
-        raise ValueError("a scaled analog channel needs ranges from a float64 reference run (record target)")
-    n, nf, npar = im.n_order, im.n_filter, im.n_params
-    nm = im.m_phi.shape[0]
-    h = ts / substeps
-    leak = o.leak_per_s
-
-    def disc(den, hold):
-        a_m, b_v = controllable_canonical(den)
-        return discretize(a_m - leak * np.eye(a_m.shape[0]), b_v, h, hold)
-    fy, fu = disc(np.polymul(im.pstar, im.q), spec.y_hold), disc(np.polymul(im.pstar, im.q), "zoh")
-    qy, qu = disc(im.q, spec.y_hold), disc(im.q, "zoh")
-    mz = disc(im.pstar, "zoh")
-    amax = channel_node_ranges(im, ranges) if ranges is not None else None
-    shapes = {"y": (), "v": (), "u": (), "w_y": (nf,), "w_u": (nf,), "xq_y": (n,), "xq_u": (n,), "m": (nm,), "x": (),
-              "T": (npar, npar), "C": (npar,), "theta": (npar,), "P": (npar, npar), "Px": (npar,), "PT": (npar, npar),
-              "dtheta": (npar,), "pv": (), "Pu": (npar,), "u_raw": (), "y_model": ()}
-    vpu = {}
-    for name, shp in shapes.items():
-        if scaled:
-            r = np.asarray(amax[name], float).reshape(shp) * float(margin)
-            vpu[name] = np.where(r > 0, o.v_rail / np.where(r > 0, r, 1.0), 1.0)
-        else:
-            vpu[name] = np.ones(shp)
-    s_phi = np.concatenate([vpu["w_y"][nf - n:], vpu["w_u"][nf - n:], [float(vpu["y"])]])
-    s_z = np.concatenate([vpu["xq_y"], vpu["xq_u"], [float(vpu["pv"])]])
-    off = 10.0 * o.mult_offset_v
-    trmax = 0.0
-    if ranges is not None and len(np.asarray(ranges["T"])):
-        trmax = float(np.max(np.einsum("kii->k", -np.asarray(ranges["T"], float)), initial=0.0))
-    net_bw = float(spec.lam) * trmax
-    a = {
-        "v_rail": o.v_rail, "mult_gain_err": o.mult_gain_err, "mult_offset_v": o.mult_offset_v, "leak_per_s": leak,
-        "scaled": scaled, "h_s": h,
-        "volts_per_unit": {k: np.asarray(v, float) for k, v in vpu.items()},
-        "limit": {k: o.v_rail / np.asarray(v, float) for k, v in vpu.items()},
-        "off_P": off / (s_phi[:, None] * s_phi[None, :]), "off_Px": off / (float(vpu["x"]) * s_phi),
-        "off_PT": off / (vpu["T"] * vpu["theta"][None, :]), "off_Pu": off / (vpu["theta"] * s_z),
-        "Fy": np.column_stack([fy.phi, fy.g_prev, fy.g_now]), "Fu": np.column_stack([fu.phi, fu.g_prev]),
-        "Qy": np.column_stack([qy.phi, qy.g_prev, qy.g_now]), "Qu": np.column_stack([qu.phi, qu.g_prev]),
-        "Mz": np.column_stack([mz.phi, mz.g_prev]), "wf_gain": 1.0 - math.exp(-float(spec.alpha_rad_s) * h),
-        "leak_decay": math.exp(-leak * h),
-        "network_bw_rad_s": net_bw, "gbw_rad_s": GBW_RAD_S, "lam_realizable": bool(net_bw < 0.1 * GBW_RAD_S),
-        "lam_max_realizable": (0.1 * GBW_RAD_S / trmax) if trmax > 0 else math.inf,
-    }
-    return TargetImage(target="analog", kind="analog", channel=im, integrator="analog-implicit", substeps=substeps,
-                       margin=float(margin), ranges={k: np.asarray(v, float).tolist() for k, v in (amax or {}).items()},
-                       analog=a)
-
-
 class AnalogChannelState:
     """Preallocated state of the channel circuit (values in units; rails as per-node limits in units)."""
 
@@ -418,31 +270,28 @@ def _r(st, v: float, lim: float, idx: int) -> float:
     return v
 
 
+def _advance(st, a, z, x, tmp, lim, idx) -> None:
+    """x <- rail(A z): one sub-step of an integrator chain whose augmented vector z holds x and its inputs."""
+    np.matmul(a, z, out=tmp)
+    x[...] = tmp
+    _clamp(st, x, lim, idx)
+
+
 def _filters(st, y_a: float, y_b: float, u: float, v: float) -> None:
     """One sub-step of the state-variable filters (exact for y linear over it, u and v held), railed."""
     ci = st._ci
     st.zy[st.nf] = y_a
     st.zy[st.nf + 1] = y_b
-    np.matmul(st.Fy, st.zy, out=st.tf)
-    st.w_y[...] = st.tf
-    _clamp(st, st.w_y, st.l_wy, ci["w_y"])
+    _advance(st, st.Fy, st.zy, st.w_y, st.tf, st.l_wy, ci["w_y"])
     st.zu[st.nf] = u
-    np.matmul(st.Fu, st.zu, out=st.tf)
-    st.w_u[...] = st.tf
-    _clamp(st, st.w_u, st.l_wu, ci["w_u"])
+    _advance(st, st.Fu, st.zu, st.w_u, st.tf, st.l_wu, ci["w_u"])
     st.zqy[st.n] = y_a
     st.zqy[st.n + 1] = y_b
-    np.matmul(st.Qy, st.zqy, out=st.tq)
-    st.xq_y[...] = st.tq
-    _clamp(st, st.xq_y, st.l_qy, ci["xq_y"])
+    _advance(st, st.Qy, st.zqy, st.xq_y, st.tq, st.l_qy, ci["xq_y"])
     st.zqu[st.n] = u
-    np.matmul(st.Qu, st.zqu, out=st.tq)
-    st.xq_u[...] = st.tq
-    _clamp(st, st.xq_u, st.l_qu, ci["xq_u"])
+    _advance(st, st.Qu, st.zqu, st.xq_u, st.tq, st.l_qu, ci["xq_u"])
     st.zm[st.nm] = v
-    np.matmul(st.Mz, st.zm, out=st.tm)
-    st.m[...] = st.tm
-    _clamp(st, st.m, st.l_m, ci["m"])
+    _advance(st, st.Mz, st.zm, st.m, st.tm, st.l_m, ci["m"])
 
 
 def _weight_filter(st, y_b: float) -> None:
@@ -561,9 +410,7 @@ def step(state, y, v, adapt=True):
     at the sample the control law takes v_k. ``adapt=False`` holds the network integrators.
     """
     st = state
-    if not (math.isfinite(y) and math.isfinite(v)):
-        st.faults |= FAULT_INPUT
-        st.input_rejects += 1
+    if reject_input(st, y, v):
         return st.u
     ci = st._ci
     y = _r(st, y, st.lim_y, ci["y"])
@@ -606,14 +453,5 @@ def step(state, y, v, adapt=True):
             st.adapt_ticks += 1
     u_raw = _control(st, v, st.theta)
     u = saturate_output(st, u_raw, u_prev)
-    if not math.isfinite(u_raw):
-        u_raw = u_prev
     st.y_model = _r(st, st.pstar0 * float(st.m[st.nm - 1]), st.lim_ym, ci["y_model"])
-    st.track_err = y - st.y_model
-    st.u_raw = u_raw
-    st.u = u
-    st.y_prev = y
-    st.v_prev = v
-    st.first = False
-    st.tick += 1
-    return u
+    return end_tick(st, y, v, u_raw, u_prev, u)

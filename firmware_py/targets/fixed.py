@@ -9,10 +9,12 @@ nearest rounding, saturation at every result, never a wrap-around; each saturate
 
 Filters: the filter state and its inputs are one augmented vector, e.g. ``[w_y, y_prev, y]``, so each
 filter update is a single MAC ``[Phi | g_prev | g_now] @ z``. The Hopfield network (linear or saturation
-neuron) integrates ``dtheta/dt = lam (T theta + C)`` over Ts in ``substeps`` fixed Euler or RK4 sub-steps
-(MAC ``[T | C] @ [theta; 1]``; no matrix exponential, no division); the g_p bound and the actuator limits are
-integer comparisons on raw values. ``theta``, ``u_raw``, ``y_model`` and ``track_err`` are float views for
-telemetry. Step allocates nothing.
+neuron) integrates ``dtheta/dt = lam (T theta + C)`` over Ts in ``substeps`` fixed sub-steps, no matrix
+exponential: by default (image integrator ``implicit``, the vehicle's) backward Euler, (I - lam h T) theta+ =
+theta + lam h C solved by an integer LDL' factorization once per tick (:func:`_implicit`; A-stable, with
+divisions by the pivots rounded to nearest), or the explicit ``euler``/``rk4`` (MAC ``[T | C] @ [theta; 1]``,
+no division). The g_p bound and the actuator limits are integer comparisons on raw values. ``theta``,
+``u_raw``, ``y_model`` and ``track_err`` are float views for telemetry. Step allocates nothing.
 """
 from __future__ import annotations
 
@@ -22,7 +24,7 @@ import numpy as np
 
 from fixedpoint import OverflowCounters, QFormat, Quantizer
 
-from ..dac.channel import FAULT_INPUT, FAULT_OUTPUT, reset_outputs
+from ..dac.channel import FAULT_INPUT, FAULT_OUTPUT, reject_input, reset_outputs
 
 from ._fxkern import MatVec, Terms
 from .float_channel import SIGNALS
@@ -210,6 +212,13 @@ def _control(st) -> int:
 _GUARD = 16   # accumulator fraction bits below the output LSB (implicit solve)
 
 
+def _filter_y(mv, a, z, w, counter, k: int, y_prev: int, y: int) -> None:
+    """w <- A [w; y_prev; y]: a filter of y (linear over the tick) as one MAC on its augmented vector z."""
+    z[k] = y_prev
+    z[k + 1] = y
+    mv(a, z, w, counter)
+
+
 def _rnd(a: int, s: int) -> int:
     """a * 2**-s with nearest rounding (ties toward +inf) for s > 0; exact left shift for s <= 0."""
     return (a + (1 << (s - 1))) >> s if s > 0 else a << -s
@@ -346,9 +355,7 @@ def step(state: FixedChannelState, y: float, v: float, adapt: bool = True) -> fl
         u_k within [u_min, u_max]; the previous output on non-finite input.
     """
     st = state
-    if not (math.isfinite(y) and math.isfinite(v)):
-        st.faults |= FAULT_INPUT
-        st.input_rejects += 1
+    if reject_input(st, y, v):
         return st.u
     c = st._c
     n, nf, npar = st.n, st.nf, st.npar
@@ -359,9 +366,7 @@ def step(state: FixedChannelState, y: float, v: float, adapt: bool = True) -> fl
         st.y_prev[0] = st.yq[0]
     yr, ypr, upr = st.yq[0], st.y_prev[0], st.uq[0]
     # 1. regressor filters 1/(p* q), eq. 4-2: w <- [Phi | g_prev | g_now] [w; y_prev; y]
-    st.zy[nf] = ypr
-    st.zy[nf + 1] = yr
-    st.mv_y(st.Ay, st.zy, st.w_y, c["w_y"])
+    _filter_y(st.mv_y, st.Ay, st.zy, st.w_y, c["w_y"], nf, ypr, yr)
     st.zu[nf] = upr
     st.mv_u(st.Au, st.zu, st.w_u, c["w_u"])
     # 2. regressor and target, eq. 3-12 (raw copies: phi's formats are those of its sources)
@@ -379,9 +384,7 @@ def step(state: FixedChannelState, y: float, v: float, adapt: bool = True) -> fl
         st.tc_aug[:, :npar] = st.t_mat
         st.tc_aug[:, npar] = st.c_vec
     # 5a. control-law filters 1/q, eq. 4-3
-    st.zqy[n] = ypr
-    st.zqy[n + 1] = yr
-    st.mv_qy(st.Aqy, st.zqy, st.xq_y, c["xq_y"])
+    _filter_y(st.mv_qy, st.Aqy, st.zqy, st.xq_y, c["xq_y"], n, ypr, yr)
     st.zqu[n] = upr
     st.mv_qu(st.Aqu, st.zqu, st.xq_u, c["xq_u"])
     zc = st.zc

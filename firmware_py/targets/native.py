@@ -43,6 +43,7 @@ from fixedpoint import OverflowCounters
 
 from ..dac.channel import FAULT_INPUT, FAULT_OUTPUT
 from .float_channel import SIGNALS
+from .registry import target_names
 
 __all__ = ["NATIVE_TARGETS", "NativeBuildError", "channel_module", "library_path", "CFLAGS",
            "F32ChannelState", "init_f32", "reset_f32", "step_f32", "FxChannelState", "init_fx32", "reset_fx32",
@@ -50,7 +51,7 @@ __all__ = ["NATIVE_TARGETS", "NativeBuildError", "channel_module", "library_path
            "vehicle_helpers"]
 
 #: targets this module provides
-NATIVE_TARGETS = ("c-f32", "c-fx32")
+NATIVE_TARGETS = target_names(native=True)
 #: compiler flags (part of the cache key)
 CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared")
 _SRC_DIR = pathlib.Path(__file__).resolve().parents[1] / "c"

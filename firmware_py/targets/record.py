@@ -20,6 +20,10 @@ TARGET = "record"
 #: logged names: scalars, then arrays (theta_prev is theta before the estimator update of the tick)
 LOGGED = ("y", "v", "u_prev", "adapt", "x", "u_raw", "y_model", "w_y", "w_u", "xq_y", "xq_u", "m", "phi",
           "T", "C", "theta_prev", "theta")
+#: (log name, state attribute) of the signals copied after an accepted step
+_AFTER_STEP = (("x", "x"), ("u_raw", "u_raw"), ("y_model", "y_model"), ("w_y", "w_y"), ("w_u", "w_u"),
+               ("xq_y", "xq_y"), ("xq_u", "xq_u"), ("m", "m"), ("phi", "phi"), ("T", "t_used"), ("C", "c_used"),
+               ("theta", "theta"))
 
 
 def init(image, capacity: int = 200_000):
@@ -58,18 +62,8 @@ def step(state, y, v, adapt=True):
     lg["y"][k] = y
     lg["v"][k] = v
     lg["adapt"][k] = 1.0 if adapt else 0.0
-    lg["x"][k] = state.x
-    lg["u_raw"][k] = state.u_raw
-    lg["y_model"][k] = state.y_model
-    lg["w_y"][k] = state.w_y
-    lg["w_u"][k] = state.w_u
-    lg["xq_y"][k] = state.xq_y
-    lg["xq_u"][k] = state.xq_u
-    lg["m"][k] = state.m
-    lg["phi"][k] = state.phi
-    lg["T"][k] = state.t_used
-    lg["C"][k] = state.c_used
-    lg["theta"][k] = state.theta
+    for name, attr in _AFTER_STEP:
+        lg[name][k] = getattr(state, attr)
     state.log_n = k + 1
     return u
 

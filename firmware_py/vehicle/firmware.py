@@ -66,6 +66,7 @@ import numpy as np
 
 from .. import dac
 from ..targets import channel_module
+from ..targets.registry import TARGETS, get_target
 from ..guidance.path_follower import commands as pf_commands
 from ..guidance.path_follower import error_posture, wrap_pi
 from ..guidance.reference import reference_at
@@ -154,10 +155,9 @@ _REBUILD = np.array([p.rebuild for p in PARAMS])
 _CH_TELEM = (("crs", "course"), ("dep", "depth"), ("spd", "surge"))
 
 
-def _float_target(target: str) -> bool:
-    from ..design.target_image import parse_target
+def _float_target(target) -> bool:
     try:
-        return parse_target(target)[0] == "float"
+        return get_target(target).is_float
     except ValueError:
         return False
 
@@ -257,7 +257,7 @@ class VehicleState:
 
 
 #: targets whose whole vehicle step can run in C (firmware_py/c/vehicle.c)
-_C_SHELL_TARGETS = ("c-f32", "c-fx32")
+_C_SHELL_TARGETS = tuple(t.name for t in TARGETS.values() if t.c_shell)
 
 
 def init(image, params: ParamTable | None = None, shell: str = "auto") -> VehicleState:

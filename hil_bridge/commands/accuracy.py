@@ -49,12 +49,12 @@ def add_parser(p) -> None:
 
 def run(args) -> int:
     """Run the comparison; print a table or JSON."""
-    from firmware_py.design.target_image import parse_target
+    from firmware_py.targets.registry import get_target
     from hil_bridge.scenarios import accuracy
 
     targets = [t.strip() for t in args.targets.split(",") if t.strip()]
     for t in targets:
-        parse_target(t)
+        get_target(t)
         if t == "f64":
             raise ValueError("f64 is the reference; list the targets to compare (f32, fx32, fx16, analog)")
     ws = parse_word_lengths(args.word_lengths) if args.word_lengths else None

@@ -36,11 +36,11 @@ import numpy as np
 
 from firmware_py import vehicle
 from firmware_py.dac import first_order as fo
-from firmware_py.design import ChannelSpec, build_image, find_hk
-from firmware_py.design.target_image import build_target_image, parse_target
+from firmware_py.design import ChannelSpec, analog_design, build_image, find_hk
+from firmware_py.design.target_image import build_target_image
 from firmware_py.design.vehicle_image import build_vehicle_image
 from firmware_py.estimators import hopfield
-from firmware_py.targets import analog, channel_module, record
+from firmware_py.targets import analog, channel_module, get_target, record
 from hil_bridge.runner import make_plant, run_lockstep
 from hil_bridge.scenarios import studies
 from hil_bridge.scenarios.missions import build_mission, mission_metrics, mission_params
@@ -67,7 +67,7 @@ def fly(image, ticks: int, progress: bool = False):
 
 
 def _target_vehicle_image(ref_image, target, logs, **kw):
-    if parse_target(target)[0] == "analog":
+    if get_target(target).kind == "analog":
         kw.pop("integrator", None)
     chans = {ch: build_target_image(img, target, ranges=logs.get(ch), **kw) for ch, img in ref_image.channels.items()}
     name = next(iter(chans.values())).target
@@ -150,7 +150,8 @@ def mission_accuracy(kind="waypoints", targets=("f32", "fx32", "fx16"), word_len
                      analog_options=None, series=None):
     """Fly the reference and every target on one mission; returns {target: report, 'f64': reference metrics}.
 
-    ``analog_options``: circuit settings of the analog target (:func:`firmware_py.targets.analog.design_channel`);
+    ``analog_options``: circuit settings of the analog target
+    (:func:`firmware_py.design.analog_design.design_channel`);
     ``series``: a dict filled with {target: {'x', 'y', 'z'} ft arrays} (f64 included) for the plots.
     """
     p = mission_params()
@@ -170,7 +171,7 @@ def mission_accuracy(kind="waypoints", targets=("f32", "fx32", "fx16"), word_len
                    "theta_final": {ch: [float(v) for v in ref_fw.ch[ch].theta] for ch in ref_fw.ch},
                    "wall_time_s": ref_res.wall_s}}
     for tg in targets:
-        kind_t, _ = parse_target(tg)
+        kind_t = get_target(tg).kind
         if progress:
             progress(tg)
         if kind_t == "analog":
@@ -380,8 +381,8 @@ def first_order_study(options=None, margin=2.0, duration=100.0, h=5e-3, amp_v=FO
 
     The circuit is :data:`FO_CIRCUIT` (Appendix C constants) with a square-wave reference of ``amp_v`` V at
     1 V per unit and period :data:`FO_PERIOD_S`. The rails-free run (``v_rail`` 1e9, ideal parts) is the
-    f64 reference of the continuous equations and gives the node ranges; :func:`analog.loop_scale` turns them
-    into the loop scale k (volts per unit; T, C carry k**2). Reports the convergence time (relative theta
+    f64 reference of the continuous equations and gives the node ranges; :func:`analog_design.loop_scale` turns
+    them into the loop scale k (volts per unit; T, C carry k**2). Reports the convergence time (relative theta
     error below 1 % for good) of each and ``scaling_cost_s`` = scaled - rails-free.
     """
     o = options or analog.AnalogOptions()
@@ -400,7 +401,7 @@ def first_order_study(options=None, margin=2.0, duration=100.0, h=5e-3, amp_v=FO
         rep["failed"] = rep["converge_time_s"] is None
         return rep, t, th, nodes
     free, t0, th0, nodes = run(1.0, dataclasses.replace(o, v_rail=1e9), amp_v, True)
-    k = analog.loop_scale(nodes, v_rail=o.v_rail, margin=margin)
+    k = analog_design.loop_scale(nodes, v_rail=o.v_rail, margin=margin)
     free["node_max_v"] = {n2: float(np.max(np.abs(v2))) for n2, v2 in nodes.items()}
     unscaled, t1, th1, _ = run(1.0, o, amp_v)
     scaled, t2, th2, _ = run(k, o, amp_v)
