@@ -14,7 +14,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 #: file -> functions that run per tick (helpers they call included; Class.method for methods)
 STEP_CODE = {
     "firmware_py/dac/channel.py": ["step", "_filter", "_weight_filter_dw", "_control", "saturate_output", "reject_input",
-                                   "end_tick"],
+                                   "freeze_refuses", "end_tick"],
     "firmware_py/dac/first_order.py": ["step", "derivatives", "control"],
     "firmware_py/estimators/hopfield.py": ["update", "_rhs", "_g_into", "_implicit", "_rkf45", "apply_gp_bound"],
     "firmware_py/estimators/rls.py": ["update", "apply_gp_bound"],

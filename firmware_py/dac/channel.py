@@ -158,6 +158,17 @@ def saturate_output(state, u_raw: float, u_prev: float) -> float:
     return u_raw
 
 
+def freeze_refuses(state, sat: int, u_new: float, u_old: float) -> bool:
+    """Saturation freeze, output ``sat`` (+1 high, -1 low): True (counted in ``sat_freezes``; the caller restores
+    theta) when the update drives u further into the limit, else False (counted in ``adapt_ticks``). Shared by
+    every channel target."""
+    if (sat > 0 and u_new > u_old) or (sat < 0 and u_new < u_old):
+        state.sat_freezes += 1
+        return True
+    state.adapt_ticks += 1
+    return False
+
+
 def end_tick(state, y: float, v: float, u_raw: float, u_prev: float, u: float) -> float:
     """Close a float tick once ``y_model`` is set: tracking error, outputs, the samples the next tick starts
     from, tick count; returns u. A non-finite u_raw (counted by :func:`saturate_output`) is kept as u_prev, the
@@ -310,14 +321,10 @@ def step(state: ChannelState, y: float, v: float, adapt: bool = True) -> float:
         if state.gp_bound_on and state.est_mod.apply_gp_bound(state.est, state.gp_min_abs, state.gp_sign):
             state.gp_bound_hits += 1
         if state.sat_freeze and sat != 0:
-            u_new = _control(state, v)
-            if (sat > 0 and u_new > u_old) or (sat < 0 and u_new < u_old):
+            if freeze_refuses(state, sat, _control(state, v), u_old):
                 state.theta[...] = state.theta_prev
                 if state.est_mod is hopfield:
                     state.est.u[...] = state.u_est_prev
-                state.sat_freezes += 1
-            else:
-                state.adapt_ticks += 1
         else:
             state.adapt_ticks += 1
     # 5b. control law (eq. 4-3 with the p*(0) reference scaling) and saturation

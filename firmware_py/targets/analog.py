@@ -48,7 +48,8 @@ import numpy as np
 
 from fixedpoint import OverflowCounters
 
-from ..dac.channel import FAULT_INPUT, FAULT_OUTPUT, end_tick, reject_input, reset_outputs, saturate_output
+from ..dac.channel import (FAULT_INPUT, FAULT_OUTPUT, end_tick, freeze_refuses, reject_input, reset_outputs,
+                           saturate_output)
 
 __all__ = ["AnalogOptions", "rail", "multiply", "network_derivatives", "first_order_derivatives", "FO_NODES",
            "first_order_nodes", "init", "reset", "step", "FAULT_INPUT", "FAULT_OUTPUT"]
@@ -444,11 +445,8 @@ def step(state, y, v, adapt=True):
         if frozen:
             u_new = _control(st, v, st.theta)
             u_old = _control(st, v, st.theta_prev)
-            if (st.sat > 0 and u_new > u_old) or (st.sat < 0 and u_new < u_old):
+            if freeze_refuses(st, st.sat, u_new, u_old):
                 st.theta[...] = st.theta_prev
-                st.sat_freezes += 1
-            else:
-                st.adapt_ticks += 1
         else:
             st.adapt_ticks += 1
     u_raw = _control(st, v, st.theta)

@@ -24,7 +24,7 @@ import numpy as np
 
 from fixedpoint import OverflowCounters, QFormat, Quantizer
 
-from ..dac.channel import FAULT_INPUT, FAULT_OUTPUT, reject_input, reset_outputs
+from ..dac.channel import FAULT_INPUT, FAULT_OUTPUT, freeze_refuses, reject_input, reset_outputs
 
 from ._fxkern import MatVec, Terms
 from .float_channel import SIGNALS
@@ -405,12 +405,8 @@ def step(state: FixedChannelState, y: float, v: float, adapt: bool = True) -> fl
                 st.theta_raw[npar - 1] = st.gp_sign * st.gp_min
                 st.gp_bound_hits += 1
         if frozen:
-            u_new = _control(st)
-            if (sat > 0 and u_new > u_old) or (sat < 0 and u_new < u_old):
+            if freeze_refuses(st, sat, _control(st), u_old):
                 st.theta_raw[...] = st.theta_prev
-                st.sat_freezes += 1
-            else:
-                st.adapt_ticks += 1
         else:
             st.adapt_ticks += 1
     # 5b. control law and actuator saturation (integer compare)
