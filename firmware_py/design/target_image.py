@@ -27,7 +27,7 @@ import numpy as np
 
 from fixedpoint import propose_format
 
-from ..targets.registry import MAX_WORD, MIN_WORD, fixed_target, get_target
+from ..targets.registry import fixed_target, get_target
 from .analog_design import design_channel
 from .image import TargetImage
 
@@ -38,10 +38,8 @@ MAX_EXPLICIT_SUBSTEPS = 256
 
 
 def parse_target(target):
-    """Transitional alias of :func:`~firmware_py.targets.registry.get_target` for the hil_bridge callers.
-
-    ('float', dtype) | ('fixed', word_bits) | ('analog', None) | ('record', None); ValueError if unknown.
-    """
+    """Transitional, for the hil_bridge callers (use :func:`~firmware_py.targets.registry.get_target`):
+    ('float', dtype) | ('fixed', word_bits) | ('analog', None) | ('record', None); ValueError if unknown."""
     t = get_target(target)
     return t.kind, (t.word_bits if t.is_fixed else t.dtype if t.is_float else None)
 
@@ -150,9 +148,7 @@ def build_target_image(channel_image, target, ranges: dict | None = None, word_b
     if t.kind == "analog":
         return design_channel(channel_image, ranges, margin=margin, options=analog_options or {})
     w = int(word_bits) if word_bits is not None else t.word_bits
-    if not MIN_WORD <= w <= MAX_WORD:
-        raise ValueError(f"word length must be {MIN_WORD}..{MAX_WORD} bits, got {w}")
-    # a C build keeps its name at its own word length; any other word is the Python fxW
+    # a C build keeps its name at its own word length; any other word is the Python fxW (ValueError off 8..32)
     target = t.name if t.native and w == t.word_bits else fixed_target(w).name
     spec = channel_image.spec
     if spec.estimator != "hopfield":

@@ -11,10 +11,9 @@ channels' ``sat_freeze``.
 Channels and units: course: rudder (rad) -> psi_dot (rad/s); depth: planes (rad) -> z_dot (ft/s); surge:
 shaft (RPM, absolute) -> u (ft/s, absolute; the surge fit passes through the origin: u = 0.00458 n).
 
-Targets: the float targets of :mod:`firmware_py.targets.registry` (``f64``, ``f32``, ``c-f32``); the
-fixed-point and analog images are derived from these with ranges (:mod:`.target_image`). The network is
-the implicit (backward-Euler) one by default, A-stable for any lambda |eig T|; the exact (matrix-exponential)
-step is f64 only.
+Targets: the float ones (``f64``, ``f32``, ``c-f32``; fixed point and analog derive from f64 with ranges,
+:mod:`.target_image`). The network is implicit (backward Euler, A-stable for any lambda |eig T|) by
+default; the exact (matrix-exponential) step is f64 only.
 """
 from __future__ import annotations
 
