@@ -131,6 +131,16 @@ def reset_outputs(state) -> None:
     state.adapt_ticks = 0
 
 
+def reject_input(state, y: float, v: float) -> bool:
+    """True (FAULT_INPUT set, counted) when y or v is not finite: the caller skips the tick and holds u.
+    Shared by every channel target."""
+    if math.isfinite(y) and math.isfinite(v):
+        return False
+    state.faults |= FAULT_INPUT
+    state.input_rejects += 1
+    return True
+
+
 def saturate_output(state, u_raw: float, u_prev: float) -> float:
     """Actuator limits on a float control: a non-finite u_raw repeats u_prev (FAULT_OUTPUT, counted); sets
     ``state.sat`` and returns u within [u_min, u_max]. Shared by the float and analog targets."""
@@ -146,6 +156,31 @@ def saturate_output(state, u_raw: float, u_prev: float) -> float:
         return state.u_min
     state.sat = 0
     return u_raw
+
+
+def freeze_refuses(state, sat: int, u_new: float, u_old: float) -> bool:
+    """Saturation freeze, output ``sat`` (+1 high, -1 low): True (counted in ``sat_freezes``; the caller restores
+    theta) when the update drives u further into the limit, else False (counted in ``adapt_ticks``). Shared by
+    every channel target."""
+    if (sat > 0 and u_new > u_old) or (sat < 0 and u_new < u_old):
+        state.sat_freezes += 1
+        return True
+    state.adapt_ticks += 1
+    return False
+
+
+def end_tick(state, y: float, v: float, u_raw: float, u_prev: float, u: float) -> float:
+    """Close a float tick once ``y_model`` is set: tracking error, outputs, the samples the next tick starts
+    from, tick count; returns u. A non-finite u_raw (counted by :func:`saturate_output`) is kept as u_prev, the
+    value actually used. Shared by the float and analog targets."""
+    state.track_err = y - state.y_model
+    state.u_raw = u_raw if math.isfinite(u_raw) else u_prev
+    state.u = u
+    state.y_prev = y
+    state.v_prev = v
+    state.first = False
+    state.tick += 1
+    return u
 
 
 def _filter(phi, g_prev, g_now, x, tmp, w_prev, w_now) -> None:
@@ -242,9 +277,7 @@ def step(state: ChannelState, y: float, v: float, adapt: bool = True) -> float:
     float
         Control output, within [u_min, u_max]; on bad input the previous output.
     """
-    if not (math.isfinite(y) and math.isfinite(v)):
-        state.faults |= FAULT_INPUT
-        state.input_rejects += 1
+    if reject_input(state, y, v):
         return state.u
     n, nf = state.n, state.nf
     y_prev = y if state.first else state.y_prev
@@ -288,29 +321,16 @@ def step(state: ChannelState, y: float, v: float, adapt: bool = True) -> float:
         if state.gp_bound_on and state.est_mod.apply_gp_bound(state.est, state.gp_min_abs, state.gp_sign):
             state.gp_bound_hits += 1
         if state.sat_freeze and sat != 0:
-            u_new = _control(state, v)
-            if (sat > 0 and u_new > u_old) or (sat < 0 and u_new < u_old):
+            if freeze_refuses(state, sat, _control(state, v), u_old):
                 state.theta[...] = state.theta_prev
                 if state.est_mod is hopfield:
                     state.est.u[...] = state.u_est_prev
-                state.sat_freezes += 1
-            else:
-                state.adapt_ticks += 1
         else:
             state.adapt_ticks += 1
     # 5b. control law (eq. 4-3 with the p*(0) reference scaling) and saturation
     u_raw = _control(state, v)
     u = saturate_output(state, u_raw, u_prev)
-    if not math.isfinite(u_raw):
-        u_raw = u_prev          # counted by saturate_output; telemetry keeps the value actually used
     # 6. reference model p*(0)/p*(s), ZOH in v
     _filter(state.m_phi, state.m_g, state.m_g, state.m, state.tmp_m, state.v_prev, 0.0)
     state.y_model = float(state.pstar0) * float(state.m[-1])
-    state.track_err = y - state.y_model
-    state.u_raw = u_raw
-    state.u = u
-    state.y_prev = y
-    state.v_prev = v
-    state.first = False
-    state.tick += 1
-    return u
+    return end_tick(state, y, v, u_raw, u_prev, u)
