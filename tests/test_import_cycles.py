@@ -2,8 +2,7 @@
 
 Every import counts (module level and inside functions); a package's import of its own children does not.
 The same check from the command line: ``python tests/test_import_cycles.py`` prints the components.
-The test holds the vehicle rooms free of cycles; once no component is left anywhere it becomes
-``assert not cycles(import_graph())``.
+A lazy import inside a function that closes a loop is still a cycle: the rooms are layered instead.
 """
 import ast
 import pathlib
@@ -75,9 +74,27 @@ def cycles(graph) -> list:
     return sorted(out)
 
 
-def test_no_import_cycle_through_the_vehicle():
+def test_no_import_cycle():
     found = cycles(import_graph())
-    assert not [c for c in found if any(m.startswith("firmware_py.vehicle") for m in c)], found
+    assert found == [], f"import cycles (strongly connected components): {found}"
+
+
+def test_packages_are_layered():
+    """fixedpoint and sim_plant import no other project package, firmware_py only fixedpoint (CONTRIBUTING)."""
+    allowed = {"fixedpoint": set(), "sim_plant": set(), "firmware_py": {"fixedpoint"},
+               "hil_bridge": {"fixedpoint", "sim_plant", "firmware_py"}}
+    wrong = [(m, d) for m, deps in import_graph().items() for d in deps
+             if d.split(".")[0] not in allowed[m.split(".")[0]] | {m.split(".")[0]}]
+    assert wrong == []
+
+
+def test_the_checker_finds_cycles():
+    """The checker itself: a two-module loop and a three-module loop are found, a chain is not; and a lazy
+    import inside a function is an edge like any other."""
+    g = {"a": {"b"}, "b": {"a"}, "c": {"d"}, "d": set(), "e": {"f"}, "f": {"g"}, "g": {"e"}}
+    assert cycles(g) == [["a", "b"], ["e", "f", "g"]]
+    graph = import_graph()
+    assert "firmware_py.targets.c_vehicle" in graph["firmware_py.vehicle.firmware"]     # imported inside init()
 
 
 if __name__ == "__main__":

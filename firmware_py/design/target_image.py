@@ -31,17 +31,10 @@ from ..targets.registry import fixed_target, get_target
 from .analog_design import design_channel
 from .image import TargetImage
 
-__all__ = ["TargetImage", "build_target_image", "derived_signals", "implicit_signals", "parse_target"]
+__all__ = ["TargetImage", "build_target_image", "derived_signals", "implicit_signals"]
 
 #: explicit Euler/RK4 sub-steps per tick a fixed-point image may ask for (more: the channel is stiff)
 MAX_EXPLICIT_SUBSTEPS = 256
-
-
-def parse_target(target):
-    """Transitional, for the hil_bridge callers (use :func:`~firmware_py.targets.registry.get_target`):
-    ('float', dtype) | ('fixed', word_bits) | ('analog', None) | ('record', None); ValueError if unknown."""
-    t = get_target(target)
-    return t.kind, (t.word_bits if t.is_fixed else t.dtype if t.is_float else None)
 
 
 def derived_signals(image, sig: dict) -> dict:

@@ -24,7 +24,7 @@ import numpy as np
 
 from ..params import ParamTable
 from ..targets.registry import TARGETS, get_target, target_names
-from .image import ChannelImage, ChannelSpec, build_image
+from .image import ChannelSpec, build_image
 from .target_image import build_target_image
 
 __all__ = ["VehicleImage", "build_vehicle_image", "build_channel_image", "channel_spec", "THESIS_MODELS",

@@ -31,7 +31,7 @@ import time
 
 import can
 from can_remote.client import RemoteBus
-from can_remote.protocol import (BINARY_MESSAGE_TYPE, BINARY_MSG_STRUCT, IS_BRS, IS_ERROR_FRAME, IS_ESI,
+from can_remote.protocol import (BINARY_MESSAGE_TYPE, IS_BRS, IS_ERROR_FRAME, IS_ESI,
                                  IS_EXTENDED_ID, IS_FD, IS_REMOTE_FRAME, RemoteError)
 from can_remote.websocket import BINARY, CLOSE, PING, PONG, TEXT, WebsocketClosed
 

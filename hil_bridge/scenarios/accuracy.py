@@ -29,8 +29,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import sys
-import time
 
 import numpy as np
 
