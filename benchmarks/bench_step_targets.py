@@ -27,7 +27,7 @@ from hil_bridge.scenarios.missions import build_mission, mission_params
 #: the float and fixed-point targets of the registry (analog is a study, not a step-time figure), after the baseline
 TARGETS = ("f64-exact",) + tuple(n for n in target_names() if REGISTRY[n].kind in ("float", "fixed"))
 #: the fast targets: more repetitions
-_FAST = ("f64", "f32", "f64-exact")
+_FAST = target_names(kind="float", native=False) + ("f64-exact",)
 _NATIVE = target_names(native=True)
 
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Target", "TARGETS", "MIN_WORD", "MAX_WORD", "get_target", "target_names", "fixed_target"]
+__all__ = ["Target", "TARGETS", "REFERENCE", "MIN_WORD", "MAX_WORD", "get_target", "target_names", "fixed_target"]
 
 #: fixed-point word lengths a ``fxW`` target may have
 MIN_WORD, MAX_WORD = 8, 32
@@ -100,6 +100,9 @@ TARGETS: dict[str, Target] = {t.name: t for t in (
     Target("c-fx32", "fixed", word_bits=32, channel_module="c_channel", native=True, c_shell=True, needs_ranges=True,
            summary="the fx32 step code compiled from C, bit-exact integers"),
 )}
+
+#: the reference target every other one is compared with (and the default)
+REFERENCE = "f64"
 
 _FX = re.compile(r"fx(\d+)")
 

@@ -9,11 +9,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from firmware_py.targets.registry import REFERENCE, get_target, target_names  # noqa: E402
+
 __all__ = ["plot_mission_accuracy", "plot_study_accuracy"]
 
-_STYLE = {"f64": dict(c="k", lw=2.4, ls="-"), "f32": dict(c="tab:blue", lw=1.3, ls="--"),
-          "fx32": dict(c="tab:green", lw=1.3, ls="-."), "fx16": dict(c="tab:orange", lw=1.3, ls=":"),
-          "analog": dict(c="tab:red", lw=1.3, ls="-")}
+#: line styles in the registry's order of the Python targets: the reference (f64) bold black, then the others
+_STYLES = (dict(c="k", lw=2.4, ls="-"), dict(c="tab:blue", lw=1.3, ls="--"), dict(c="tab:green", lw=1.3, ls="-."),
+           dict(c="tab:orange", lw=1.3, ls=":"), dict(c="tab:red", lw=1.3, ls="-"))
+_STYLE = dict(zip(target_names(native=False), _STYLES))
 
 
 def _style(name, i):
@@ -81,7 +84,7 @@ def plot_mission_accuracy(report: dict, series: dict, path: str, tol_ft: float =
         best = sw.get("min_word_bits_within_tol")
         if best is not None:
             ax[2].axvline(best, c="tab:green", ls=":", lw=1.2, label=f"smallest within tolerance: {best} bits")
-        for name in ("f32", "analog"):
+        for name in (n for n in _STYLE if n != REFERENCE and not get_target(n).is_fixed):   # f32, analog
             r = report.get(name)
             if isinstance(r, dict) and r.get("position_div_ft") is not None:
                 ax[2].axhline(max(r["position_div_ft"], floor), **{**_style(name, 0), "ls": "-.", "lw": 1.0},

@@ -38,7 +38,8 @@ from firmware_py.design import ChannelSpec, analog_design, build_image, find_hk
 from firmware_py.design.target_image import build_target_image
 from firmware_py.design.vehicle_image import build_vehicle_image
 from firmware_py.estimators import hopfield
-from firmware_py.targets import analog, channel_module, get_target, record
+from firmware_py.targets import analog, channel_module, get_target, record, target_names
+from firmware_py.targets.registry import REFERENCE
 from hil_bridge.runner import make_plant, run_lockstep
 from hil_bridge.scenarios import studies
 from hil_bridge.scenarios.missions import build_mission, mission_metrics, mission_params
@@ -47,6 +48,10 @@ __all__ = ["mission_accuracy", "study_accuracy", "fly", "ACT_NAMES", "TOL_FT", "
 
 ACT_NAMES = ("stern_rudder", "bow_rudder", "stern_planes", "bow_planes", "shaft")
 TOL_FT = 2.0
+#: targets compared with f64 by default: the Python targets (the C builds are bit-identical to f32 and fx32)
+STUDY_TARGETS = tuple(n for n in target_names(native=False) if n != REFERENCE)
+#: a mission compares the digital ones (the analog circuit is a study of its own)
+MISSION_TARGETS = tuple(n for n in STUDY_TARGETS if get_target(n).kind != "analog")
 _SIGNAL_SUM = ("overflow",)
 
 
@@ -143,7 +148,7 @@ def _analog_mission(ref_img, logs, ticks, ref_res, ref_fw, p, r0, margin, analog
     return rep
 
 
-def mission_accuracy(kind="waypoints", targets=("f32", "fx32", "fx16"), word_lengths=None, duration=300.0,
+def mission_accuracy(kind="waypoints", targets=MISSION_TARGETS, word_lengths=None, duration=300.0,
                      ts=0.1, models="identified", margin=2.0, integrator=None, tol_ft=TOL_FT, progress=None,
                      analog_options=None, series=None):
     """Fly the reference and every target on one mission; returns {target: report, 'f64': reference metrics}.
@@ -408,7 +413,7 @@ def first_order_study(options=None, margin=2.0, duration=100.0, h=5e-3, amp_v=FO
         series.update({"f64 (rails-free circuit)": (t0, th0), "analog unscaled": (t1, th1),
                        f"analog scaled k={k:.3g} V/unit": (t2, th2)})
     ct0, cts = free["converge_time_s"], scaled["converge_time_s"]
-    return {"f64": {"theta_final": free["theta_final"], "converge_time_s": ct0, "theta_true": th_true.tolist(),
+    return {REFERENCE: {"theta_final": free["theta_final"], "converge_time_s": ct0, "theta_true": th_true.tolist(),
                     "note": "the circuit equations with ideal parts and no rails"},
             "analog": {"circuit": {"lam": FO_CIRCUIT.lam, "alpha_rad_s": FO_CIRCUIT.alpha_rad_s, "q_pole": FO_CIRCUIT.q_pole,
                                    "period_s": FO_PERIOD_S, "amp_v": amp_v, "h_s": h, "duration_s": duration,
@@ -418,7 +423,7 @@ def first_order_study(options=None, margin=2.0, duration=100.0, h=5e-3, amp_v=FO
                        "spice_source_5v_unscaled": spice}}
 
 
-def study_accuracy(name, targets=("f32", "fx32", "fx16", "analog"), word_lengths=None, margin=2.0, integrator="euler",
+def study_accuracy(name, targets=STUDY_TARGETS, word_lengths=None, margin=2.0, integrator="euler",
                    options=None, series=None, **kw):
     """Per-target report of one study against its f64 reference (see the module docstring).
 
