@@ -2,10 +2,10 @@
 DAC channel circuit (against the f64 step code, sub-step convergence, scaling, rails, options, allocation)."""
 import dataclasses
 import math
-import tracemalloc
 
 import numpy as np
 import pytest
+from step_helpers import step_code_growth
 
 from firmware_py.design import build_image
 from firmware_py.design.target_image import build_target_image
@@ -155,15 +155,9 @@ def test_analog_step_has_no_net_allocation():
     yl = [float(v) for v in ys]
     for k in range(200):
         mod.step(st, yl[k], 0.05)
-    tracemalloc.start(4)    # 4 frames: an allocation in numpy is attributed to the step code that called it
-    s0 = tracemalloc.take_snapshot()
-    for k in range(800):
-        mod.step(st, yl[k % 400], 0.05)
-    s1 = tracemalloc.take_snapshot()
-    tracemalloc.stop()
-    # only what the step code allocated (a frame of firmware_py/ or fixedpoint/ in the traceback): other
-    # threads left by earlier tests (hub clients, endpoints) and tracemalloc itself are not the step's
-    mine = (tracemalloc.Filter(True, "*/firmware_py/*", all_frames=True),)
-    s0, s1 = s0.filter_traces(mine), s1.filter_traces(mine)
-    growth = sum(s.size_diff for s in s1.compare_to(s0, "filename") if s.size_diff > 0)
+
+    def run():
+        for k in range(800):
+            mod.step(st, yl[k % 400], 0.05)
+    growth = step_code_growth(run)
     assert growth < 4096, growth

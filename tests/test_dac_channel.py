@@ -1,9 +1,9 @@
 """DAC channel step code: regression identity, closed loop, faults, allocation."""
 import math
-import tracemalloc
 
 import numpy as np
 import pytest
+from step_helpers import step_code_growth
 
 from firmware_py import dac
 from firmware_py.design import ChannelSpec, build_image, find_hk
@@ -119,15 +119,9 @@ def test_step_allocates_nothing_after_warm_up(estimator, integrator):
     ys = [math.sin(0.01 * k) for k in range(10_000)]
     for k in range(200):
         dac.step(st, ys[k], 1.0)
-    tracemalloc.start(4)    # 4 frames: an allocation in numpy is attributed to the step code that called it
-    snap0 = tracemalloc.take_snapshot()
-    for k in range(10_000):
-        dac.step(st, ys[k], 1.0 if k % 400 < 200 else -1.0)
-    snap1 = tracemalloc.take_snapshot()
-    tracemalloc.stop()
-    # only what the step code allocated (a frame of firmware_py/ or fixedpoint/ in the traceback): other
-    # threads left by earlier tests (hub clients, endpoints) and tracemalloc itself are not the step's
-    mine = (tracemalloc.Filter(True, "*/firmware_py/*", all_frames=True),)
-    snap0, snap1 = snap0.filter_traces(mine), snap1.filter_traces(mine)
-    growth = sum(s.size_diff for s in snap1.compare_to(snap0, "filename") if s.size_diff > 0)
+
+    def run():
+        for k in range(10_000):
+            dac.step(st, ys[k], 1.0 if k % 400 < 200 else -1.0)
+    growth = step_code_growth(run)
     assert growth < 4096, f"net growth {growth} bytes"

@@ -5,6 +5,7 @@ import tracemalloc
 
 import numpy as np
 import pytest
+from step_helpers import drive
 
 from firmware_py import dac
 from firmware_py.design import build_image
@@ -24,15 +25,6 @@ def _inputs(n):
     return 0.05 * np.sin(0.3 * t) + 0.02 * np.sin(1.7 * t), 0.04 * np.sign(np.sin(0.05 * t) + 1e-12)
 
 
-def _drive(mod, st, ys, vs):
-    th = np.zeros((len(ys), len(st.theta)))
-    us = np.zeros(len(ys))
-    for k, (y, v) in enumerate(zip(ys, vs)):
-        us[k] = mod.step(st, float(y), float(v), True)
-        th[k] = st.theta
-    return us, th
-
-
 def test_get_target():
     t = get_target("fx16")
     assert (t.kind, t.word_bits) == ("fixed", 16)
@@ -46,12 +38,12 @@ def test_f32_target_is_the_reference_code_in_float32():
     img = _course_image()
     ys, vs = _inputs(300)
     mod = channel_module("f32")
-    u1, th1 = _drive(mod, mod.init(build_target_image(img, "f32")), ys, vs)
+    u1, th1 = drive(mod, mod.init(build_target_image(img, "f32")), ys, vs)
     st = dac.init(img, dtype=np.float32, compensated_tc=True)
     u2 = np.array([dac.step(st, float(y), float(v)) for y, v in zip(ys, vs)])
     assert np.array_equal(u1, u2)
     assert st.tc_hi.dtype == np.float32 and st.tc_lo.dtype == np.float32 and np.any(st.tc_lo != 0)
-    u64, _ = _drive(channel_module("f64"), channel_module("f64").init(img), ys, vs)
+    u64, _ = drive(channel_module("f64"), channel_module("f64").init(img), ys, vs)
     assert np.max(np.abs(u1 - u64)) < 1e-4 * max(1.0, np.max(np.abs(u64)))
 
 
@@ -61,14 +53,14 @@ def test_fixed_matches_f64_euler_same_substeps(w, tol, utol):
     img = _course_image()
     ys, vs = _inputs(600)
     rst = record.init(build_target_image(img, "record", capacity=700))
-    _drive(record, rst, ys, vs)
+    drive(record, rst, ys, vs)
     timg = build_target_image(img, f"fx{w}", ranges=record.signals(rst))
     assert timg.integrator == "euler"
     ref = _course_image("euler", timg.substeps)
-    u0, th0 = _drive(dac, dac.init(ref), ys, vs)
+    u0, th0 = drive(dac, dac.init(ref), ys, vs)
     mod = channel_module(f"fx{w}")
     st = mod.init(timg)
-    u1, th1 = _drive(mod, st, ys, vs)
+    u1, th1 = drive(mod, st, ys, vs)
     rel = np.max(np.linalg.norm(th1 - th0, axis=1) / np.linalg.norm(th0, axis=1))
     assert rel < tol, rel
     assert np.max(np.abs(u1 - u0)) <= utol
@@ -79,10 +71,10 @@ def test_fixed_saturates_never_wraps():
     img = _course_image()
     ys, vs = _inputs(200)
     rst = record.init(build_target_image(img, "record", capacity=300))
-    _drive(record, rst, ys, vs)
+    drive(record, rst, ys, vs)
     mod = channel_module("fx16")
     st = mod.init(build_target_image(img, "fx16", ranges=record.signals(rst)))
-    u, _ = _drive(mod, st, 50 * ys, 50 * vs)           # 50x the design range
+    u, _ = drive(mod, st, 50 * ys, 50 * vs)           # 50x the design range
     assert st.overflow.total() > 0
     assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= 0.4 + 1e-12)
     hi = (1 << 15) - 1
@@ -95,7 +87,7 @@ def _depth_target(target):
     img = build_channel_image(ParamTable(), "depth", THESIS_MODELS["depth"], 0.1)
     ys, vs = _inputs(400)
     rst = record.init(build_target_image(img, "record", capacity=500))
-    _drive(record, rst, ys, vs)
+    drive(record, rst, ys, vs)
     mod = channel_module(target)
     st = mod.init(build_target_image(img, target, ranges=record.signals(rst)))
     yl, vl = [float(v) for v in ys], [float(v) for v in vs]

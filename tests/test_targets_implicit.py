@@ -1,10 +1,8 @@
 """Fixed-point implicit (backward-Euler, integer LDL') Hopfield step against the float64 implicit step."""
-import tracemalloc
-
 import numpy as np
 import pytest
+from step_helpers import drive, step_code_growth
 
-from firmware_py import dac
 from firmware_py.design.target_image import build_target_image
 from firmware_py.design.vehicle_image import THESIS_MODELS, build_channel_image
 from firmware_py.params import ParamTable
@@ -23,13 +21,11 @@ def _inputs(name, n):
     return 0.05 * np.sin(0.3 * t) + 0.02 * np.sin(1.7 * t), 0.04 * np.sign(np.sin(0.05 * t) + 1e-12)
 
 
-def _drive(mod, st, ys, vs):
-    th = np.zeros((len(ys), len(st.theta)))
-    us = np.zeros(len(ys))
-    for k, (y, v) in enumerate(zip(ys, vs)):
-        us[k] = mod.step(st, float(y), float(v), True)
-        th[k] = st.theta
-    return us, th
+def _fixed_point(img, target, ys, vs):
+    """(module, image) of a fixed-point target sized by a record run over the inputs, and that run's (u, theta)."""
+    rst = record.init(build_target_image(img, "record", capacity=len(ys) + 100))
+    u0, th0 = drive(record, rst, ys, vs)
+    return channel_module(target), build_target_image(img, target, ranges=record.signals(rst)), u0, th0
 
 
 @pytest.mark.parametrize("name", ["course", "depth", "surge"])
@@ -37,13 +33,10 @@ def test_fx32_implicit_tracks_the_f64_implicit_step(name):
     img = _channel(name)
     assert img.spec.integrator == "implicit"
     ys, vs = _inputs(name, 800)
-    rst = record.init(build_target_image(img, "record", capacity=900))
-    u0, th0 = _drive(record, rst, ys, vs)
-    timg = build_target_image(img, "fx32", ranges=record.signals(rst))
+    mod, timg, u0, th0 = _fixed_point(img, "fx32", ys, vs)
     assert timg.integrator == "implicit" and timg.substeps == 1
-    mod = channel_module("fx32")
     st = mod.init(timg)
-    u1, th1 = _drive(mod, st, ys, vs)
+    u1, th1 = drive(mod, st, ys, vs)
     rel = np.max(np.linalg.norm(th1 - th0, axis=1) / np.linalg.norm(th0, axis=1))
     span = float(img.spec.u_max - img.spec.u_min)
     assert rel < 5e-4, rel          # measured: course, depth < 1e-5; surge 1.2e-4
@@ -56,11 +49,9 @@ def test_fx32_implicit_tracks_the_f64_implicit_step(name):
 def test_fx16_implicit_saturates_and_counts_instead_of_wrapping():
     img = _channel("depth")
     ys, vs = _inputs("depth", 300)
-    rst = record.init(build_target_image(img, "record", capacity=400))
-    _drive(record, rst, ys, vs)
-    mod = channel_module("fx16")
-    st = mod.init(build_target_image(img, "fx16", ranges=record.signals(rst)))
-    u, th = _drive(mod, st, 30 * ys, 30 * vs)
+    mod, timg, _, _ = _fixed_point(img, "fx16", ys, vs)
+    st = mod.init(timg)
+    u, th = drive(mod, st, 30 * ys, 30 * vs)
     assert st.overflow.total() > 0
     assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= img.spec.u_max + 1e-12)
     assert np.all(np.abs(st.theta_raw) <= (1 << 15))
@@ -69,23 +60,15 @@ def test_fx16_implicit_saturates_and_counts_instead_of_wrapping():
 def test_fx_implicit_step_has_no_net_allocation():
     img = _channel("depth")
     ys, vs = _inputs("depth", 400)
-    rst = record.init(build_target_image(img, "record", capacity=500))
-    _drive(record, rst, ys, vs)
-    mod = channel_module("fx32")
-    st = mod.init(build_target_image(img, "fx32", ranges=record.signals(rst)))
+    mod, timg, _, _ = _fixed_point(img, "fx32", ys, vs)
+    st = mod.init(timg)
     for k in range(200):
         mod.step(st, float(ys[k % 400]), float(vs[k % 400]))
-    tracemalloc.start(4)    # 4 frames: an allocation in numpy is attributed to the step code that called it
-    s0 = tracemalloc.take_snapshot()
-    for k in range(5000):
-        mod.step(st, float(ys[k % 400]), float(vs[k % 400]))
-    s1 = tracemalloc.take_snapshot()
-    tracemalloc.stop()
-    # only what the step code allocated (a frame of firmware_py/ or fixedpoint/ in the traceback): other
-    # threads left by earlier tests (hub clients, endpoints) and tracemalloc itself are not the step's
-    mine = (tracemalloc.Filter(True, "*/firmware_py/*", all_frames=True),)
-    s0, s1 = s0.filter_traces(mine), s1.filter_traces(mine)
-    growth = sum(s.size_diff for s in s1.compare_to(s0, "filename") if s.size_diff > 0)
+
+    def run():
+        for k in range(5000):
+            mod.step(st, float(ys[k % 400]), float(vs[k % 400]))
+    growth = step_code_growth(run)
     assert growth < 4096, growth
 
 
