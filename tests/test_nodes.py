@@ -203,8 +203,10 @@ def test_kill_plant_by_pid(tmp_path):
     first_bad = int(fw["tick"][fw["fresh"] == 0][0])
     assert _assert_failsafe_within_3(out, first_bad) == 3
     _, P = read_csv(os.path.join(out, "plant_ticks.csv"))
-    # the plant CSV holds every tick the firmware answered with fresh sensors, at most one behind
-    assert first_bad - 2 <= P[-1, 0] <= first_bad - 1
+    # the plant CSV holds every tick the firmware answered with fresh sensors, at most one behind; the row of
+    # tick k - 1 is written just after tick k's sensors are sent (off the lockstep's critical path), so a kill
+    # landing between the two (seen on a loaded machine) leaves the last row two behind
+    assert first_bad - 3 <= P[-1, 0] <= first_bad - 1
     ticks = _log_ticks(os.path.join(out, "can.log"))
     assert max(ticks[_first_id("actuator")]) >= P[-1, 0]
 
