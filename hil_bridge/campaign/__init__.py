@@ -1,0 +1,1 @@
+"""Monte Carlo campaigns: a spec of dispersed parameters, one draw stream per run, the single case, results."""

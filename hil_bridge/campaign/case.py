@@ -1,0 +1,316 @@
+"""One campaign case: run i's draws -> a dispersed plant and a firmware build -> one mission -> one row.
+
+This is the reference path of a campaign (any batched or distributed runner must give the same rows):
+
+- plant (:func:`build_plant`): :func:`sim_plant.auv.nps_auv` with the coefficient groups scaled, mass,
+  buoyancy, zG, xB; actuators with the drawn lags and rate limits (the thesis limits, node mode); sensors
+  with the drawn noise (the run's own seed, :func:`hil_bridge.campaign.draws.sensor_seed`) and a constant
+  bias per field (:class:`BiasedSensorModel`); the water current; the vehicle at its own trim at 2 ft/s, at
+  the drawn initial position and heading. With every parameter nominal it is exactly
+  :func:`hil_bridge.runner.make_plant` (the nominal case equals ``run_mission`` tick for tick, a test);
+- firmware (:func:`build_firmware`): the :class:`~hil_bridge.scenarios.config.MissionConfig` of the run
+  (mission, duration, step, target, the drawn parameter-table values), the identified channel models with
+  the drawn gain and pole errors, built by :func:`hil_bridge.scenarios.missions.mission_setup`; estimator
+  ``rls`` swaps the channels' estimator, ``fixed`` turns adaptation off (``ADP_MIN_SPEED`` = 5 ft/s, see
+  :mod:`hil_bridge.campaign.spec`);
+- the mission in process: :func:`hil_bridge.runner.run_lockstep` with the thesis mission commands;
+- the row (:func:`case_row`): run id, every draw, the metrics of
+  :func:`hil_bridge.scenarios.missions.mission_metrics` flattened (units in the names), failsafe,
+  non-finite, the divergence from the nominal run (the same spec with nothing dispersed), failed and why.
+
+:func:`run_batch` is the executor's task (top level, picklable arguments, writes no file);
+:func:`replay` reruns one case and writes its full run directory.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+
+import numpy as np
+
+from hil_bridge.campaign.draws import case_values, draw_run, nominal_values, sensor_seed
+from hil_bridge.campaign.spec import COEF_GROUPS, FAILURE_BOUNDS, CampaignSpec
+
+__all__ = ["BiasedSensorModel", "build_plant", "build_firmware", "run_case", "run_batch", "case_row",
+           "failure_of", "nominal_run", "replay", "TRACK_STEP_S", "METRIC_COLUMNS"]
+
+#: decimation of the XY track a row carries (``_track_x_ft``, ``_track_y_ft``; for the spaghetti plot)
+TRACK_STEP_S = 2.0
+#: speed of the initial trim (the thesis missions start at 2 ft/s)
+SPEED_FPS = 2.0
+#: ``ADP_MIN_SPEED`` of the fixed controller: the table's maximum, above the top speed of the vehicle
+FIXED_ADP_MIN_SPEED_FPS = 5.0
+
+
+class BiasedSensorModel:
+    """:class:`sim_plant.sensors.SensorModel` plus a constant bias per field (added after the noise).
+
+    Parameters
+    ----------
+    bias : array_like (14,)
+        Bias per field of :data:`sim_plant.sensors.SENSOR_FIELDS`, in the field's units.
+    **kw
+        The SensorModel's arguments (noise_std, seed, zdot_mode, current_ned_fps).
+    """
+
+    def __init__(self, bias, **kw):
+        from sim_plant.sensors import SensorModel
+
+        self.model = SensorModel(**kw)
+        self.bias = np.asarray(bias, dtype=float).reshape(14)
+        self._biased = bool(np.any(self.bias != 0.0))
+
+    def reset(self):
+        """Restart the noise sequence (the bias is constant)."""
+        self.model.reset()
+
+    def measure(self, x, ts_s=None, out=None):
+        """The sensor model's vector plus the bias."""
+        out = self.model.measure(x, ts_s=ts_s, out=out)
+        if self._biased:
+            out += self.bias
+        return out
+
+
+def auv_params(values: dict):
+    """The dispersed :class:`sim_plant.auv.AuvParams` of a run's ``values`` (nominal when all are nominal)."""
+    from sim_plant.auv import nps_auv
+
+    p = nps_auv()
+    coef = dict(p.coef)
+    for g, names in COEF_GROUPS.items():
+        f = float(values[f"{g}_factor"])
+        if f != 1.0:
+            for n in names:
+                coef[n] = coef[n] * f
+    for n in list(coef):
+        f = float(values[f"coef_{n}_factor"])
+        if f != 1.0:
+            coef[n] = coef[n] * f
+    fx = float(values["crossflow_drag_factor"])
+    m = float(values["mass_slug"])
+    return dataclasses.replace(p, coef=coef, Cdy=p.Cdy * fx, Cdz=p.Cdz * fx, m_slug=m,
+                               W_lb=p.W_lb if m == p.m_slug else m * p.g_fps2, B_lb=float(values["buoyancy_lb"]),
+                               zG_ft=float(values["zG_ft"]), xB_ft=float(values["xB_ft"]))
+
+
+def current_of(values: dict):
+    """The run's earth-frame current (N, E, D) ft/s, or None for no current (as make_plant)."""
+    from sim_plant.sensors import current_ned
+
+    speed = float(values["current_speed_fps"])
+    if speed == 0.0:
+        return None
+    return current_ned(speed, math.radians(float(values["current_towards_deg"])))
+
+
+def build_plant(values: dict, noise_seed: int):
+    """(AuvPlant, BiasedSensorModel) of a run's ``values`` (see the module docstring)."""
+    from sim_plant.actuators import ActuatorLimits, ActuatorModel
+    from sim_plant.auv import AuvPlant
+    from sim_plant.sensors import SENSOR_FIELDS
+    from sim_plant.trim import trim_point
+
+    params = auv_params(values)
+    x0, u0 = trim_point(params, SPEED_FPS)
+    x0[6], x0[7], x0[8] = float(values["x0_ft"]), float(values["y0_ft"]), float(values["z0_ft"])
+    x0[11] = math.radians(float(values["psi0_deg"]))
+    lim = ActuatorLimits(surface_rate_rps=float(values["surface_rate_rps"]),
+                         rpm_rate_rpm_s=float(values["rpm_rate_rpm_s"]),
+                         surface_tau_s=float(values["surface_tau_s"]), rpm_tau_s=float(values["rpm_tau_s"]))
+    cur = current_of(values)
+    plant = AuvPlant(params, x0=x0, actuators=ActuatorModel(lim, initial=u0, strict=False), h_max_s=0.05,
+                     current_ned_fps=cur)
+    noise = [float(values[f"noise_{f}"]) for f in SENSOR_FIELDS]
+    bias = [float(values[f"bias_{f}"]) for f in SENSOR_FIELDS]
+    sensors = BiasedSensorModel(bias, noise_std=noise, seed=noise_seed, zdot_mode="analytic", current_ned_fps=cur)
+    return plant, sensors
+
+
+def channel_models(spec: CampaignSpec, values: dict) -> dict:
+    """The initial channel models of the run: the spec's (identified or thesis) with the drawn errors."""
+    from hil_bridge.scenarios.missions import _models
+
+    out = {}
+    for ch, (num, den) in _models(spec.models).items():
+        g, a = float(values[f"model_{ch}_gain_factor"]), float(values[f"model_{ch}_pole_factor"])
+        out[ch] = (tuple(float(b) * g for b in num), (float(den[0]), float(den[1]) * a))
+    return out
+
+
+def build_firmware(spec: CampaignSpec, values: dict):
+    """(MissionConfig, ParamTable, VehicleImage, VehicleState) of a run's ``values``."""
+    from firmware_py import vehicle
+    from firmware_py.design.image import build_image
+    from firmware_py.params import PARAMS
+    from hil_bridge.scenarios.config import MissionConfig
+    from hil_bridge.scenarios.missions import mission_setup
+
+    nominal = {d.name: d.default for d in PARAMS}
+    params = {d.name: float(values[f"param_{d.name}"]) for d in PARAMS
+              if float(values[f"param_{d.name}"]) != nominal[d.name]}
+    est = values["estimator"]
+    if est == "fixed":
+        params["ADP_MIN_SPEED"] = FIXED_ADP_MIN_SPEED_FPS
+    models = channel_models(spec, values)
+    cfg = MissionConfig(mission=spec.mission, duration=spec.duration_s, ts=spec.ts_s, target=values["target"],
+                        models=models, params=params)
+    p, image, fw = mission_setup(cfg.mission, cfg.ts, cfg.target, models, cfg.param_table(), cfg.ticks)
+    if est == "rls":
+        chans = {ch: build_image(dataclasses.replace(img.spec, estimator="rls")) for ch, img in image.channels.items()}
+        image = dataclasses.replace(image, channels=chans)
+        fw = vehicle.init(image)
+    return cfg, p, image, fw
+
+
+def _fly(spec: CampaignSpec, values: dict, noise_seed: int):
+    """Fly one mission; (RunResult, ParamTable, VehicleImage, MissionConfig)."""
+    from hil_bridge.runner import run_lockstep
+    from hil_bridge.scenarios.config import MISSION_COMMANDS
+
+    cfg, p, image, fw = build_firmware(spec, values)
+    plant, sensors = build_plant(values, noise_seed)
+    with np.errstate(all="ignore"):          # a diverging vehicle is a result (non-finite), not an error
+        res = run_lockstep(plant, sensors, fw, ticks=cfg.ticks, commands=list(MISSION_COMMANDS))
+    res.info["params"] = p.to_dict()
+    return res, p, image, cfg
+
+
+#: nominal runs of this process: (mission, duration, ts, target, estimator, models) -> XY (n, 2)
+_NOMINAL = {}
+
+
+def nominal_run(spec: CampaignSpec):
+    """The XY track (n, 2) ft of the spec's nominal run (nothing dispersed, no noise), once per process."""
+    key = (spec.mission, spec.duration_s, spec.ts_s, spec.target, spec.estimator, spec.models)
+    if key not in _NOMINAL:
+        res, *_ = _fly(spec, nominal_values(spec), 0)
+        _NOMINAL[key] = res.state[:, 6:8].copy()
+    return _NOMINAL[key]
+
+
+def _f(v) -> float:
+    return math.nan if v is None else float(v)
+
+
+#: metric columns of a row, in order (after run_id and the draws)
+METRIC_COLUMNS = (
+    "target", "estimator", "resolved", "resolve_time_s", "range_mean_ft", "range_max_ft", "range_p95_ft",
+    "range_mean_after_resolve_ft", "range_max_after_resolve_ft", "follow_err_mean_ft", "cross_track_mean_ft",
+    "cross_track_max_ft", "depth_err_mean_ft", "depth_err_max_after_60s_ft", "depth_err_max_after_60s_steady_ft",
+    "sat_stern_rudder_pct", "sat_stern_planes_pct", "sat_shaft_pct", "failsafe", "final_mode", "faults_latched",
+    "input_rejects", "watchdog_trips", "gp_bound_hits", "sat_freezes", "overflow_count",
+    "theta_course_h1", "theta_course_k1", "theta_course_gp", "theta_depth_h1", "theta_depth_k1", "theta_depth_gp",
+    "theta_surge_h1", "theta_surge_k1", "theta_surge_gp", "adapting_pct", "nonfinite", "divergence_mean_ft",
+    "divergence_max_ft", "failed", "failure_reason")
+
+
+def failure_of(failure: dict, row: dict) -> tuple:
+    """(failed, reason) of a row under the spec's failure definition; reason lists every criterion met."""
+    why = []
+    if failure.get("failsafe") and row["failsafe"]:
+        why.append("failsafe")
+    if failure.get("nonfinite") and row["nonfinite"]:
+        why.append("nonfinite")
+    if failure.get("unresolved") and not row["resolved"]:
+        why.append("unresolved")
+    for key, col in FAILURE_BOUNDS.items():
+        bound = failure.get(key)
+        v = row.get(col)
+        if bound is not None and v is not None and not math.isnan(float(v)) and float(v) > bound:
+            why.append(f"{col} > {bound:g}")
+    return bool(why), ";".join(why)
+
+
+def case_row(spec: CampaignSpec, draws: dict, values: dict, res, p, nominal_xy) -> dict:
+    """The row of one run from its RunResult (see :data:`METRIC_COLUMNS`)."""
+    from firmware_py import vehicle
+    from hil_bridge.scenarios.missions import mission_metrics
+
+    row = dict(draws)
+    row["target"], row["estimator"] = str(values["target"]), str(values["estimator"])
+    finite = all(bool(np.all(np.isfinite(a))) for a in (res.state, res.sensors, res.actuators, res.telemetry))
+    with np.errstate(all="ignore"):
+        m = mission_metrics(res, p.get("PF_R0"))
+    r, d = m["range_ft"], m["depth_err_ft"]
+    mode = res.telem("mode")
+    row.update({
+        "resolved": m["resolve_time_s"] is not None, "resolve_time_s": _f(m["resolve_time_s"]),
+        "range_mean_ft": r["mean"], "range_max_ft": r["max"], "range_p95_ft": r["p95"],
+        "range_mean_after_resolve_ft": _f(r["mean_after_resolve"]),
+        "range_max_after_resolve_ft": _f(r["max_after_resolve"]),
+        "follow_err_mean_ft": m["follow_err_ft"]["mean"],
+        "cross_track_mean_ft": m["cross_track_ft"]["mean"], "cross_track_max_ft": m["cross_track_ft"]["max"],
+        "depth_err_mean_ft": d["mean"], "depth_err_max_after_60s_ft": _f(d["max_after_60s"]),
+        "depth_err_max_after_60s_steady_ft": _f(d["max_after_60s_steady"]),
+    })
+    for k, v in m["saturation_fraction"].items():
+        row[f"sat_{k}_pct"] = 100.0 * v
+    f = m["faults"]
+    row.update({"failsafe": bool(np.any(mode == int(vehicle.Mode.FAILSAFE))),
+                "final_mode": vehicle.Mode(int(mode[-1])).name if math.isfinite(mode[-1]) else "?",
+                "faults_latched": "|".join(f["latched"]), "input_rejects": f["input_rejects"],
+                "watchdog_trips": f["watchdog_trips"], "gp_bound_hits": f["gp_bound_hits"],
+                "sat_freezes": f["sat_freezes"], "overflow_count": f["overflow_count"]})
+    for ch, th in m["theta_final"].items():
+        for name, v in zip(("h1", "k1", "gp"), th):
+            row[f"theta_{ch}_{name}"] = float(v)
+    row["adapting_pct"] = 100.0 * float(np.mean(res.telem("adapting") > 0.5))
+    row["nonfinite"] = not finite
+    n = min(len(nominal_xy), len(res.state))
+    with np.errstate(all="ignore"):
+        dev = np.hypot(*(res.state[:n, 6:8] - nominal_xy[:n]).T)
+    row["divergence_mean_ft"] = float(np.mean(dev))
+    row["divergence_max_ft"] = float(np.max(dev))
+    row["failed"], row["failure_reason"] = failure_of(spec.failure, row)
+    step = max(1, int(round(TRACK_STEP_S / res.ts_s)))
+    row["_track_x_ft"] = [float(v) for v in res.state[::step, 6]]
+    row["_track_y_ft"] = [float(v) for v in res.state[::step, 7]]
+    return row
+
+
+def run_case(spec: CampaignSpec, run_id: int):
+    """Run ``run_id`` of ``spec`` alone: (row, RunResult). The reference every executor must reproduce."""
+    draws = draw_run(spec, run_id)
+    values = case_values(spec, draws)
+    res, p, _image, _cfg = _fly(spec, values, sensor_seed(spec, run_id))
+    return case_row(spec, draws, values, res, p, nominal_run(spec)), res
+
+
+def run_batch(spec: CampaignSpec, run_ids) -> list:
+    """Rows of ``run_ids`` (one task of an executor: top level, picklable, writes no file)."""
+    return [run_case(spec, int(i))[0] for i in run_ids]
+
+
+def replay(spec: CampaignSpec, run_id: int, out_dir: str) -> tuple:
+    """Rerun case ``run_id`` alone and write its run directory (ticks.csv, the mission figures, summary.json).
+
+    Returns (row, files).
+    """
+    from hil_bridge.jsonsafe import dump
+    from hil_bridge.nodes.orchestrator import clear_run_files
+    from hil_bridge.plots.mission_plots import plot_mission, write_csv
+    from hil_bridge.scenarios.missions import mission_metrics
+
+    draws = draw_run(spec, run_id)
+    values = case_values(spec, draws)
+    res, p, image, cfg = _fly(spec, values, sensor_seed(spec, run_id))
+    row = case_row(spec, draws, values, res, p, nominal_run(spec))
+    os.makedirs(out_dir, exist_ok=True)
+    clear_run_files(out_dir)
+    summary = {"mission": spec.mission, "target": cfg.target.name, "link": "inproc", "ticks": res.ticks,
+               "ts_s": spec.ts_s, "duration_s": spec.duration_s, "run_id": int(run_id), "seed": spec.seed}
+    with np.errstate(all="ignore"):
+        summary.update(mission_metrics(res, p.get("PF_R0")))
+    summary["gains"] = {"kx": p.get("PF_KX"), "ky": p.get("PF_KY"), "kpsi": p.get("PF_KPSI"), "kz": p.get("PF_KZ"),
+                        "look_ahead_ft": p.get("PF_R0")}
+    summary["models"] = {ch: [list(map(float, n)), list(map(float, d))] for ch, (n, d) in image.models.items()}
+    summary["campaign_row"] = {k: v for k, v in row.items() if not k.startswith("_")}
+    files = [write_csv(res, os.path.join(out_dir, "ticks.csv"))]
+    files += plot_mission(res, summary, out_dir)
+    path = os.path.join(out_dir, "summary.json")
+    with open(path, "w", encoding="utf-8") as fh:
+        dump(summary, fh, indent=1)
+    files.append(path)
+    return row, files
