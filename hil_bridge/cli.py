@@ -30,6 +30,7 @@ COMMANDS = {
     "firmware": ("hil_bridge.commands.firmware", "run the vehicle firmware node (HIL)"),
     "gcs": ("hil_bridge.commands.gcs", "MAVLink ground-station monitor and command"),
     "image": ("hil_bridge.commands.image", "build a firmware image; write it as JSON or a C header"),
+    "campaign": ("hil_bridge.commands.campaign", "Monte Carlo campaign of missions on dispersed plants and sensors"),
 }
 
 

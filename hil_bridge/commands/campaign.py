@@ -1,0 +1,151 @@
+"""``hopfield-auv campaign [SPEC.toml]``: a Monte Carlo campaign of thesis missions on dispersed plants.
+
+The spec (:mod:`hil_bridge.campaign.spec`) says what is dispersed and what counts as a failure; without a
+file the default dispersion is used (coefficients +-20 %, sensor noise, a current). The quick flags
+override the spec's ``[campaign]`` table. Every run draws from its own random stream, so the rows do not
+depend on the executor; ``--replay I`` reruns case I alone and writes its full run directory.
+
+Files in ``--out``: ``runs.parquet`` and ``runs.csv`` (one row per run, sorted by run id),
+``summary.json`` (percentiles, failure rate with a 95 % Wilson interval, drivers), ``metrics.png``,
+``drivers.png``, ``tracks.png``.
+"""
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+from hil_bridge.commands import _args as A
+from hil_bridge.jsonsafe import dumps
+
+__all__ = ["add_parser", "run", "EXECUTE"]
+
+
+def _serial(spec, run_ids, batch_size, progress):
+    from hil_bridge.campaign.executor import execute_serial
+    return execute_serial(spec, run_ids, batch_size, progress)
+
+
+#: the executor hook ``execute(spec, run_ids, batch_size, progress) -> rows``: the one line to switch
+EXECUTE = _serial
+
+
+def add_parser(p) -> None:
+    """Arguments of ``campaign``."""
+    from hil_bridge.campaign.spec import ESTIMATORS, MAX_RUNS, MISSION_KINDS
+    from hil_bridge.scenarios.config import TARGET_HELP
+
+    p.add_argument("spec", nargs="?", default=None, metavar="SPEC.toml", type=A.existing_file("a spec file"),
+                   help="campaign spec (TOML: [campaign], [dispersion], [failure]); default: coefficients "
+                        "+-20 %%, sensor noise, current (campaigns/dispersed.toml)")
+    p.add_argument("--runs", type=A.integer(1, MAX_RUNS), default=None, metavar="N", help="number of runs")
+    p.add_argument("--seed", type=A.integer(0, 2 ** 63 - 1), default=None, metavar="S", help="campaign seed")
+    p.add_argument("--mission", choices=MISSION_KINDS, default=None, help="thesis mission (default waypoints)")
+    p.add_argument("--target", type=A.target, default=None, metavar="TARGET", help=TARGET_HELP)
+    p.add_argument("--estimator", choices=ESTIMATORS, default=None,
+                   help="hopfield (the thesis), rls (least squares) or fixed (the identified model's controller, "
+                        "adaptation off)")
+    p.add_argument("--duration", type=A.MISSION_S, default=None, metavar="S", help="mission length (s, default 300)")
+    p.add_argument("--ts", type=A.STEP_S, default=None, metavar="S", help="firmware and plant step (s, default 0.1)")
+    p.add_argument("--batch-size", type=A.integer(1, 10_000), default=None, metavar="B",
+                   help="runs per executor task (default 8)")
+    p.add_argument("--replay", type=A.integer(0, MAX_RUNS - 1), default=None, metavar="I",
+                   help="rerun case I alone and write its run directory (ticks.csv, figures, summary.json) in --out")
+    p.add_argument("--out", metavar="DIR", type=A.out_dir, default=None,
+                   help="output directory (created and checked first; default a new temporary directory)")
+    p.add_argument("--json", action="store_true", help="print the summary as one JSON line last")
+
+
+def load(args):
+    """The checked spec of the command line: the file (or the default) with the flags on top."""
+    from hil_bridge.campaign.spec import default_spec, load_spec
+
+    spec = load_spec(args.spec) if args.spec else default_spec()
+    kw = {k: v for k, v in (("runs", args.runs), ("seed", args.seed), ("mission", args.mission),
+                            ("estimator", args.estimator), ("duration_s", args.duration), ("ts_s", args.ts),
+                            ("batch_size", args.batch_size)) if v is not None}
+    if args.target is not None:
+        kw["target"] = args.target.name
+    return spec.replace(**kw) if kw else spec
+
+
+class _Bar:
+    """Progress bar on stderr (a failing stderr turns it off, never the campaign)."""
+
+    def __init__(self, enabled: bool):
+        self.on = enabled
+        self.t0 = time.perf_counter()
+
+    def __call__(self, done: int, total: int) -> None:
+        if not self.on:
+            return
+        el = time.perf_counter() - self.t0
+        width = 30
+        k = width * done // max(1, total)
+        eta = el / done * (total - done) if done else float("nan")
+        try:
+            sys.stderr.write(f"\r  [{'#' * k}{'.' * (width - k)}] {done}/{total} runs, {el:.0f} s, eta {eta:.0f} s")
+            if done >= total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+        except (OSError, ValueError):
+            self.on = False
+
+
+def run(args) -> int:
+    """Run the campaign (or replay one case); write the table, summary and figures."""
+    import tempfile
+
+    from hil_bridge.campaign.case import nominal_run, replay
+    from hil_bridge.campaign.results import HEADLINE_METRICS, rows_frame, summarize, write_summary, write_table
+
+    spec = load(args)                # every bad input ends here, before any run
+    if args.replay is not None:
+        if args.replay >= spec.runs:
+            raise ValueError(f"--replay: run id {args.replay} is not in the campaign (runs 0..{spec.runs - 1})")
+        if args.out is None:
+            raise ValueError("--replay needs --out DIR for the run directory")
+        row, files = replay(spec, args.replay, args.out)
+        out = {k: v for k, v in row.items() if not k.startswith("_")}
+        out["files"] = files
+        if args.json:
+            print(dumps(out))
+        else:
+            print(f"campaign case {args.replay} (seed {spec.seed}): failed {row['failed']}"
+                  f"{' (' + row['failure_reason'] + ')' if row['failed'] else ''}; range mean "
+                  f"{row['range_mean_ft']:.2f} ft")
+            for f in files:
+                print(f"  wrote        {f}")
+        return 0
+    out_dir = args.out or tempfile.mkdtemp(prefix="hopfield-auv-campaign-")
+    if not args.json:
+        print(f"campaign: {spec.runs} runs of the {spec.mission} mission ({spec.duration_s:g} s), target "
+              f"{spec.target}, estimator {spec.estimator}, seed {spec.seed}; {len(spec.dispersion)} dispersed "
+              f"parameters", file=sys.stderr)
+    t0 = time.perf_counter()
+    rows = EXECUTE(spec, range(spec.runs), spec.batch_size, _Bar(True))
+    wall = time.perf_counter() - t0
+    df = rows_frame(rows)
+    if len(df) != spec.runs:
+        raise RuntimeError(f"the executor returned {len(df)} rows for {spec.runs} runs")
+    draws = list(spec.dist_names())
+    summary = summarize(df, spec, draws, wall_s=wall)
+    files = write_table(df, out_dir)
+    from hil_bridge.plots.campaign_plots import plot_campaign
+    files += plot_campaign(df, rows, summary["drivers_spearman"], out_dir, HEADLINE_METRICS, nominal_run(spec))
+    summary["files"] = files + [os.path.join(out_dir, "summary.json")]
+    write_summary(summary, out_dir)
+    if args.json:
+        print(dumps(summary))
+        return 0
+    lo, hi = summary["failure_rate_ci95"]
+    print(f"campaign: {summary['runs']} runs in {wall:.1f} s ({summary['runs_per_s']:.2f} runs/s)")
+    print(f"  failed       {summary['failed']} ({100 * summary['failure_rate']:.1f} %, 95 % CI "
+          f"{100 * lo:.1f}..{100 * hi:.1f} %): {summary['counts']['failure_reasons'] or 'none'}")
+    for m in ("range_mean_ft", "range_max_after_resolve_ft", "cross_track_max_ft", "depth_err_mean_ft"):
+        s = summary["metrics"].get(m, {})
+        if s.get("count"):
+            print(f"  {m:28s} p50 {s['p50']:.2f}  p95 {s['p95']:.2f}  max {s['max']:.2f}")
+    for f in summary["files"]:
+        print(f"  wrote        {f}")
+    return 0
