@@ -53,7 +53,10 @@ def wilson_interval(failures: int, n: int, z: float = Z95) -> tuple:
     den = 1.0 + z * z / n
     centre = (p + z * z / (2 * n)) / den
     half = z * math.sqrt(p * (1.0 - p) / n + z * z / (4.0 * n * n)) / den
-    return max(0.0, centre - half), min(1.0, centre + half)
+    # at 0 or n failures the bound is exactly 0 or 1 (the rounded centre - half can miss it by an ulp)
+    lo = 0.0 if failures == 0 else max(0.0, centre - half)
+    hi = 1.0 if failures == n else min(1.0, centre + half)
+    return lo, hi
 
 
 def _numeric(df, cols):

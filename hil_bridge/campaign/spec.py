@@ -23,8 +23,8 @@ A spec is a TOML file (``tomllib``; ``tomli`` on Python 3.10) of three tables::
     failsafe = true                 # the vehicle entered FAILSAFE
     nonfinite = true                # a non-finite state, sensor, actuator or telemetry value
     unresolved = true               # the path never resolved (range < 5 ft, then < 10 ft for 20 s)
-    range_after_resolve_max_ft = 20.0
-    cross_track_max_ft = 50.0       # optional bounds on other metrics
+    range_after_resolve_max_ft = 50.0
+    cross_track_max_ft = 60.0       # optional bounds on other metrics
 
 Distributions (one key each, plus options): ``normal = SIGMA`` with ``unit = "%"`` (of the nominal) or
 ``unit = "abs"`` (the parameter's own unit, the default) and optional ``mean`` (default the nominal);
@@ -288,6 +288,10 @@ def parse_dist(name: str, raw) -> Dist:
 
 # --- the spec -----------------------------------------------------------------------------------------------
 
+#: default bound on the range after the path resolved: the nominal waypoint mission peaks at 21.7 ft after
+#: resolving (its corners), so 50 ft is "lost the path", not "took a corner wide"
+DEFAULT_RANGE_AFTER_RESOLVE_MAX_FT = 50.0
+
 #: failure criteria: key -> kind ("flag": bool, "bound": a metric column's upper bound)
 FAILURE_FLAGS = ("failsafe", "nonfinite", "unresolved")
 FAILURE_BOUNDS = {
@@ -384,7 +388,8 @@ def _build(c: dict, disp: dict, failure: dict) -> CampaignSpec:
     models = c.get("models", "identified")
     if models not in ("identified", "thesis"):
         raise CampaignSpecError(f"campaign.models: 'identified' or 'thesis', got {models!r}")
-    fail = {"failsafe": True, "nonfinite": True, "unresolved": True, "range_after_resolve_max_ft": 20.0}
+    fail = {"failsafe": True, "nonfinite": True, "unresolved": True,
+            "range_after_resolve_max_ft": DEFAULT_RANGE_AFTER_RESOLVE_MAX_FT}
     for k, v in failure.items():
         if k in FAILURE_FLAGS:
             if not isinstance(v, bool):

@@ -99,6 +99,11 @@ def run(args) -> int:
     from hil_bridge.campaign.case import nominal_run, replay
     from hil_bridge.campaign.results import HEADLINE_METRICS, rows_frame, summarize, write_summary, write_table
 
+    for mod in ("pandas", "pyarrow"):
+        try:
+            __import__(mod)
+        except ImportError:
+            raise ValueError(f"campaign needs {mod}: pip install 'hopfield-auv[campaign]'") from None
     spec = load(args)                # every bad input ends here, before any run
     if args.replay is not None:
         if args.replay >= spec.runs:

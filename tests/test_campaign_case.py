@@ -1,0 +1,105 @@
+"""The single campaign case: the nominal case is run_mission, dispersions reach the plant and firmware."""
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from hil_bridge.campaign.case import (BiasedSensorModel, auv_params, build_firmware, failure_of, run_case)
+from hil_bridge.campaign.draws import case_values, nominal_values
+from hil_bridge.campaign.results import wilson_interval
+from hil_bridge.campaign.spec import COEF_GROUPS, parse_spec
+
+DUR = {"duration_s": 30.0}
+
+
+def test_nominal_case_is_run_mission_tick_for_tick():
+    from hil_bridge.scenarios.missions import run_mission
+
+    spec = parse_spec({"campaign": {**DUR, "runs": 1}})
+    row, res = run_case(spec, 0)
+    _, ref = run_mission("waypoints", duration=30.0)
+    assert np.array_equal(res.state, ref.state) and np.array_equal(res.telemetry, ref.telemetry)
+    assert row["divergence_max_ft"] == 0.0 and row["nonfinite"] is False
+
+
+def test_group_factor_scales_its_group_only():
+    from sim_plant.auv import nps_auv
+
+    spec = parse_spec({"campaign": DUR})
+    v = case_values(spec, {"linear_damping_factor": 1.25, "coef_Zw_factor": 2.0, "crossflow_drag_factor": 0.5})
+    p, n = auv_params(v), nps_auv()
+    for c in n.coef:
+        want = n.coef[c] * (1.25 if c in COEF_GROUPS["linear_damping"] else 1.0) * (2.0 if c == "Zw" else 1.0)
+        assert p.coef[c] == pytest.approx(want, rel=1e-15, abs=0)
+    assert p.Cdy == 0.5 * n.Cdy and p.Cdz == 0.5 * n.Cdz and p.m_slug == n.m_slug and p.W_lb == n.W_lb
+
+
+def test_bias_is_added_to_the_sensor_model():
+    from sim_plant.sensors import SensorModel
+
+    x = np.linspace(0.1, 1.2, 12)
+    bias = np.arange(14) * 0.01
+    a = BiasedSensorModel(bias, noise_std=np.full(14, 0.1), seed=5).measure(x, ts_s=0.1)
+    b = SensorModel(noise_std=np.full(14, 0.1), seed=5).measure(x, ts_s=0.1)
+    assert np.array_equal(a, b + bias)
+
+
+def test_model_error_reaches_the_firmware_image():
+    spec = parse_spec({"campaign": DUR})
+    nom = build_firmware(spec, nominal_values(spec))[2].models
+    v = case_values(spec, {"model_depth_gain_factor": 1.5, "model_course_pole_factor": 0.5})
+    img = build_firmware(spec, v)[2].models
+    assert img["depth"][0][0] == pytest.approx(1.5 * nom["depth"][0][0], rel=1e-15)
+    assert img["course"][1][1] == pytest.approx(0.5 * nom["course"][1][1], rel=1e-15)
+    assert img["surge"] == nom["surge"]
+
+
+def _theta(res):
+    return np.column_stack([res.telem(f"{p}_{k}") for p in ("crs", "dep", "spd") for k in ("h1", "k1", "gp")])
+
+
+def test_fixed_estimator_never_adapts_and_rls_differs():
+    doc = {"campaign": {**DUR, "runs": 1}, "dispersion": {"linear_damping_factor": 1.2}}
+    rows = {}
+    for est in ("fixed", "hopfield", "rls"):
+        row, res = run_case(parse_spec({**doc, "campaign": {**doc["campaign"], "estimator": est}}), 0)
+        rows[est] = (row, _theta(res))
+    row, th = rows["fixed"]
+    assert row["adapting_pct"] == 0.0 and np.all(th == th[0])         # theta stays theta0
+    assert rows["hopfield"][0]["adapting_pct"] > 90.0 and not np.all(rows["hopfield"][1] == th[0])
+    assert not np.array_equal(rows["rls"][1], rows["hopfield"][1]) and rows["rls"][0]["estimator"] == "rls"
+
+
+def test_failure_definition():
+    base = {"failsafe": False, "nonfinite": False, "resolved": True, "range_max_after_resolve_ft": 5.0,
+            "cross_track_max_ft": 9.0}
+    f = {"failsafe": True, "nonfinite": True, "unresolved": True, "range_after_resolve_max_ft": 20.0}
+    assert failure_of(f, base) == (False, "")
+    assert failure_of(f, {**base, "range_max_after_resolve_ft": 21.0}) == (True, "range_max_after_resolve_ft > 20")
+    assert failure_of(f, {**base, "resolved": False, "range_max_after_resolve_ft": math.nan}) == (True, "unresolved")
+    assert failure_of({**f, "unresolved": False}, {**base, "resolved": False}) == (False, "")
+    assert failure_of({**f, "cross_track_max_ft": 8.0}, {**base, "failsafe": True})[1] == \
+        "failsafe;cross_track_max_ft > 8"
+
+
+@settings(max_examples=200, deadline=None)
+@given(n=st.integers(1, 5000), data=st.data())
+def test_wilson_interval_closed_form(n, data):
+    k = data.draw(st.integers(0, n))
+    z = 1.959963984540054
+    # the other closed form: (2 n p + z^2 -+ z sqrt(z^2 + 4 n p (1 - p))) / (2 (n + z^2))
+    p = k / n
+    r = z * math.sqrt(z * z + 4 * n * p * (1 - p))
+    lo, hi = (2 * n * p + z * z - r) / (2 * (n + z * z)), (2 * n * p + z * z + r) / (2 * (n + z * z))
+    a, b = wilson_interval(k, n)
+    assert a == pytest.approx(max(0.0, lo), abs=1e-12) and b == pytest.approx(min(1.0, hi), abs=1e-12)
+    assert a <= p <= b
+
+
+def test_wilson_interval_known_values():
+    # 0 of 10: upper z^2 / (n + z^2); 5 of 10: 0.2366..0.7634 (tabulated)
+    assert wilson_interval(0, 10) == (0.0, pytest.approx(3.841458820694124 / 13.841458820694124, abs=1e-12))
+    lo, hi = wilson_interval(5, 10)
+    assert lo == pytest.approx(0.2366, abs=1e-4) and hi == pytest.approx(0.7634, abs=1e-4)
