@@ -6,10 +6,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hil_bridge.campaign.case import (BiasedSensorModel, auv_params, build_firmware, failure_of, run_case)
+from hil_bridge.campaign.case import (METRIC_COLUMNS, BiasedSensorModel, auv_params, build_firmware, failure_of,
+                                      run_case)
 from hil_bridge.campaign.draws import case_values, nominal_values
 from hil_bridge.campaign.results import wilson_interval
-from hil_bridge.campaign.spec import COEF_GROUPS, parse_spec
+from hil_bridge.campaign.spec import COEF_GROUPS, default_spec, parse_spec
 
 DUR = {"duration_s": 30.0}
 
@@ -22,6 +23,14 @@ def test_nominal_case_is_run_mission_tick_for_tick():
     _, ref = run_mission("waypoints", duration=30.0)
     assert np.array_equal(res.state, ref.state) and np.array_equal(res.telemetry, ref.telemetry)
     assert row["divergence_max_ft"] == 0.0 and row["nonfinite"] is False
+    assert [k for k in row if not k.startswith("_")] == ["run_id", *METRIC_COLUMNS]
+    assert len(row["_track_x_ft"]) == 16 and row["_track_x_ft"][0] == res.state[0, 6]   # every 2 s of 30 s
+
+
+def test_row_columns_are_run_id_draws_metrics():
+    spec = default_spec(runs=2, duration_s=5.0)
+    row, _ = run_case(spec, 1)
+    assert [k for k in row if not k.startswith("_")] == ["run_id", *spec.dist_names(), *METRIC_COLUMNS]
 
 
 def test_group_factor_scales_its_group_only():
@@ -103,3 +112,29 @@ def test_wilson_interval_known_values():
     assert wilson_interval(0, 10) == (0.0, pytest.approx(3.841458820694124 / 13.841458820694124, abs=1e-12))
     lo, hi = wilson_interval(5, 10)
     assert lo == pytest.approx(0.2366, abs=1e-4) and hi == pytest.approx(0.7634, abs=1e-4)
+
+
+def _nan_eq_rows(a, b):
+    assert len(a) == len(b)
+    for ra, rb in zip(a, b):
+        assert ra.keys() == rb.keys()
+        for k in ra:
+            x, y = ra[k], rb[k]
+            assert x == y or (isinstance(x, float) and math.isnan(x) and math.isnan(y)), (ra["run_id"], k, x, y)
+
+
+def test_rows_do_not_depend_on_batching_order_or_process():
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    from hil_bridge.campaign.case import run_batch
+    from hil_bridge.campaign.executor import execute_serial
+
+    spec = default_spec(runs=4, seed=9, duration_s=8.0)
+    ref = run_batch(spec, [0, 1, 2, 3])
+    got = sorted(execute_serial(spec, [3, 0, 2, 1], batch_size=3), key=lambda r: r["run_id"])
+    _nan_eq_rows(ref, got)
+    # a fresh process (what a worker is): no state of this one (caches, generators) reaches the rows
+    with cf.ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as ex:
+        other = ex.submit(run_batch, spec, [2, 3]).result(timeout=120)
+    _nan_eq_rows(ref[2:], other)
