@@ -33,7 +33,7 @@ from hil_bridge.campaign.draws import case_values, draw_run, nominal_values, sen
 from hil_bridge.campaign.spec import COEF_GROUPS, FAILURE_BOUNDS, CampaignSpec
 
 __all__ = ["BiasedSensorModel", "build_plant", "build_firmware", "run_case", "run_batch", "case_row",
-           "failure_of", "nominal_run", "replay", "TRACK_STEP_S", "METRIC_COLUMNS"]
+           "failure_of", "nominal_run", "replay", "TRACK_STEP_S", "METRIC_COLUMNS", "DERIVED_COLUMNS"]
 
 #: decimation of the XY track a row carries (``_track_x_ft``, ``_track_y_ft``; for the spaghetti plot)
 TRACK_STEP_S = 2.0
@@ -194,8 +194,11 @@ def _f(v) -> float:
     return math.nan if v is None else float(v)
 
 
-#: metric columns of a row, in order (after run_id and the draws)
-METRIC_COLUMNS = (
+#: columns derived from the draws (after them in a row): the current's components, which a rank correlation can
+#: use (a direction in degrees wraps at 360)
+DERIVED_COLUMNS = ("current_north_fps", "current_east_fps")
+#: metric columns of a row, in order (after run_id, the draws and the derived columns)
+METRIC_COLUMNS = DERIVED_COLUMNS + (
     "target", "estimator", "resolved", "resolve_time_s", "range_mean_ft", "range_max_ft", "range_p95_ft",
     "range_mean_after_resolve_ft", "range_max_after_resolve_ft", "follow_err_mean_ft", "cross_track_mean_ft",
     "cross_track_max_ft", "depth_err_mean_ft", "depth_err_max_after_60s_ft", "depth_err_max_after_60s_steady_ft",
@@ -229,6 +232,8 @@ def case_row(spec: CampaignSpec, draws: dict, values: dict, res, p, nominal_xy) 
     from hil_bridge.scenarios.missions import mission_metrics
 
     row = dict(draws)
+    cur = current_of(values) or (0.0, 0.0, 0.0)
+    row["current_north_fps"], row["current_east_fps"] = float(cur[0]), float(cur[1])
     row["target"], row["estimator"] = str(values["target"]), str(values["estimator"])
     finite = all(bool(np.all(np.isfinite(a))) for a in (res.state, res.sensors, res.actuators, res.telemetry))
     with np.errstate(all="ignore"):

@@ -133,7 +133,8 @@ def run(args) -> int:
     df = rows_frame(rows)
     if len(df) != spec.runs:
         raise RuntimeError(f"the executor returned {len(df)} rows for {spec.runs} runs")
-    draws = list(spec.dist_names())
+    from hil_bridge.campaign.case import DERIVED_COLUMNS
+    draws = list(spec.dist_names()) + list(DERIVED_COLUMNS)
     summary = summarize(df, spec, draws, wall_s=wall)
     files = write_table(df, out_dir)
     from hil_bridge.plots.campaign_plots import plot_campaign
