@@ -29,6 +29,17 @@ def test_distributions_parse_to_their_numbers():
     assert c.values == ("hopfield", "fixed") and c.weights == (0.75, 0.25)
 
 
+def test_to_dict_parses_back_to_the_same_spec():
+    a = parse_spec({"campaign": {"runs": 3}, "dispersion": {
+        "zG_ft": {"normal": 0.01}, "added_mass_factor": {"normal": 5, "unit": "%"}, "x0_ft": {"uniform": [-5, 5]},
+        "estimator": {"choice": ["hopfield", "fixed"], "weights": [1, 3]}, "noise_x_ft": 0.0}})
+    d = a.to_dict()
+    b = parse_spec({"campaign": {k: d[k] for k in ("runs", "seed", "mission", "duration_s", "ts_s", "target",
+                                                   "estimator", "models", "batch_size")},
+                    "dispersion": d["dispersion"], "failure": d["failure"]})
+    assert b == a
+
+
 def test_groups_split_the_coefficients_without_overlap():
     names = [n for g in COEF_GROUPS.values() for n in g]
     assert len(names) == len(set(names))

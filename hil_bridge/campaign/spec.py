@@ -177,6 +177,19 @@ class Dist:
     weights: tuple | None = None
     value: object = None
 
+    def to_dict(self) -> dict:
+        """The distribution as written in a spec (a normal's sigma in the parameter's unit)."""
+        if self.kind == "normal":
+            return {"normal": self.sigma, "mean": self.mean}
+        if self.kind == "uniform":
+            return {"uniform": [self.low, self.high]}
+        if self.kind == "choice":
+            out = {"choice": list(self.values)}
+            if self.weights is not None:
+                out["weights"] = list(self.weights)
+            return out
+        return {"fixed": self.value}
+
     def stream_key(self) -> int:
         """This parameter's own sub-stream key (its draws do not depend on which other parameters exist)."""
         return zlib.crc32(self.name.encode())
@@ -360,8 +373,7 @@ class CampaignSpec:
         return {"runs": self.runs, "seed": self.seed, "mission": self.mission, "duration_s": self.duration_s,
                 "ts_s": self.ts_s, "target": self.target, "estimator": self.estimator, "models": self.models,
                 "batch_size": self.batch_size, "failure": dict(self.failure),
-                "dispersion": {d.name: {k: v for k, v in d.__dict__.items() if k != "name" and v not in (None, (), 0.0)
-                                        or k == "kind"} for d in self.dispersion}}
+                "dispersion": {d.name: d.to_dict() for d in self.dispersion}}
 
 
 def _int(key, v, lo, hi):
