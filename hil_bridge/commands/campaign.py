@@ -36,8 +36,8 @@ def add_parser(p) -> None:
     from hil_bridge.scenarios.config import TARGET_HELP
 
     p.add_argument("spec", nargs="?", default=None, metavar="SPEC.toml", type=A.existing_file("a spec file"),
-                   help="campaign spec (TOML: [campaign], [dispersion], [failure]); default: coefficients "
-                        "+-20 %%, sensor noise, current (campaigns/dispersed.toml)")
+                   help="campaign spec (TOML: [campaign], [dispersion], [failure]); default: the dispersion of "
+                        "campaigns/dispersed.toml (coefficients +-20 %%, sensor noise, current) with 100 runs, seed 0")
     p.add_argument("--runs", type=A.integer(1, MAX_RUNS), default=None, metavar="N", help="number of runs")
     p.add_argument("--seed", type=A.integer(0, 2 ** 63 - 1), default=None, metavar="S", help="campaign seed")
     p.add_argument("--mission", choices=MISSION_KINDS, default=None, help="thesis mission (default waypoints)")
