@@ -81,6 +81,13 @@ def test_fixed_estimator_never_adapts_and_rls_differs():
     assert not np.array_equal(rows["rls"][1], rows["hopfield"][1]) and rows["rls"][0]["estimator"] == "rls"
 
 
+def test_rls_p0_reaches_every_channel():
+    spec = parse_spec({"campaign": {**DUR, "estimator": "rls", "rls_p0": 2.5}})
+    fw = build_firmware(spec, nominal_values(spec))[3]
+    for ch in (fw.crs, fw.dep, fw.spd):
+        assert ch.image.spec.estimator == "rls" and ch.image.spec.rls_p0 == 2.5
+
+
 def test_failure_definition():
     base = {"failsafe": False, "nonfinite": False, "resolved": True, "range_max_after_resolve_ft": 5.0,
             "cross_track_max_ft": 9.0}

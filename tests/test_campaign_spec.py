@@ -35,7 +35,7 @@ def test_to_dict_parses_back_to_the_same_spec():
         "estimator": {"choice": ["hopfield", "fixed"], "weights": [1, 3]}, "noise_x_ft": 0.0}})
     d = a.to_dict()
     b = parse_spec({"campaign": {k: d[k] for k in ("runs", "seed", "mission", "duration_s", "ts_s", "target",
-                                                   "estimator", "models", "batch_size")},
+                                                   "estimator", "models", "batch_size", "rls_p0")},
                     "dispersion": d["dispersion"], "failure": d["failure"]})
     assert b == a
 
@@ -74,6 +74,7 @@ BAD = [
     ({"campaign": {"mission": "loiter"}}, "campaign.mission"),
     ({"campaign": {"ts_s": 2.0}}, "campaign.ts_s"),
     ({"campaign": {"walltime": 3}}, "campaign.walltime"),
+    ({"campaign": {"rls_p0": 0}}, "campaign.rls_p0"),
     ({"failure": {"range_after_resolve_max_ft": -1}}, "failure.range_after_resolve_max_ft"),
     ({"failure": {"wobble": True}}, "failure.wobble"),
     ({"failure": {"failsafe": "yes"}}, "failure.failsafe"),

@@ -158,7 +158,8 @@ def build_firmware(spec: CampaignSpec, values: dict):
                         models=models, params=params)
     p, image, fw = mission_setup(cfg.mission, cfg.ts, cfg.target, models, cfg.param_table(), cfg.ticks)
     if est == "rls":
-        chans = {ch: build_image(dataclasses.replace(img.spec, estimator="rls")) for ch, img in image.channels.items()}
+        chans = {ch: build_image(dataclasses.replace(img.spec, estimator="rls", rls_p0=spec.rls_p0))
+                 for ch, img in image.channels.items()}
         image = dataclasses.replace(image, channels=chans)
         fw = vehicle.init(image)
     return cfg, p, image, fw

@@ -10,6 +10,7 @@ A spec is a TOML file (``tomllib``; ``tomli`` on Python 3.10) of three tables::
     ts_s = 0.1
     target = "f64"                  # any registry target
     estimator = "hopfield"          # "hopfield", "rls" or "fixed"
+    rls_p0 = 1e4                    # rls: initial covariance P0 = rls_p0 I
     models = "identified"           # initial channel models: "identified" or "thesis"
 
     [dispersion]                    # parameter = distribution (see PARAMETERS for the names)
@@ -317,7 +318,10 @@ FAILURE_BOUNDS = {
     "overflow_count": "overflow_count",
 }
 
-_CAMPAIGN_KEYS = ("runs", "seed", "mission", "duration_s", "ts_s", "target", "estimator", "models", "batch_size")
+_CAMPAIGN_KEYS = ("runs", "seed", "mission", "duration_s", "ts_s", "target", "estimator", "models", "batch_size",
+                  "rls_p0")
+#: initial RLS covariance P0 = rls_p0 I of estimator rls: the channel image's default (ChannelSpec.rls_p0)
+DEFAULT_RLS_P0 = 1e4
 
 
 @dataclass(frozen=True)
@@ -338,6 +342,9 @@ class CampaignSpec:
         ...: float or None).
     batch_size : int
         Runs per task of a distributed executor.
+    rls_p0 : float
+        Initial covariance P0 = rls_p0 I of the ``rls`` estimator in every channel (default the channel
+        image's 1e4; the nominal waypoint mission goes to FAILSAFE with it at 20 s, it flies with 1).
     """
 
     runs: int = 100
@@ -351,6 +358,7 @@ class CampaignSpec:
     dispersion: tuple = ()
     failure: dict = field(default_factory=dict)
     batch_size: int = 8
+    rls_p0: float = DEFAULT_RLS_P0
 
     @property
     def ticks(self) -> int:
@@ -372,7 +380,7 @@ class CampaignSpec:
         """JSON-ready description (summary.json)."""
         return {"runs": self.runs, "seed": self.seed, "mission": self.mission, "duration_s": self.duration_s,
                 "ts_s": self.ts_s, "target": self.target, "estimator": self.estimator, "models": self.models,
-                "batch_size": self.batch_size, "failure": dict(self.failure),
+                "batch_size": self.batch_size, "rls_p0": self.rls_p0, "failure": dict(self.failure),
                 "dispersion": {d.name: d.to_dict() for d in self.dispersion}}
 
 
@@ -397,6 +405,9 @@ def _build(c: dict, disp: dict, failure: dict) -> CampaignSpec:
         raise CampaignSpecError(f"campaign.duration_s: positive and at most 2e6 ticks, got {dur:g}")
     target = _check_value("campaign.target", PARAMETERS["target"], c.get("target", "f64"))
     est = _check_value("campaign.estimator", PARAMETERS["estimator"], c.get("estimator", "hopfield"))
+    rls_p0 = _num("campaign.rls_p0", c.get("rls_p0", DEFAULT_RLS_P0))
+    if not rls_p0 > 0:
+        raise CampaignSpecError(f"campaign.rls_p0: a positive covariance, got {rls_p0:g}")
     models = c.get("models", "identified")
     if models not in ("identified", "thesis"):
         raise CampaignSpecError(f"campaign.models: 'identified' or 'thesis', got {models!r}")
@@ -417,7 +428,7 @@ def _build(c: dict, disp: dict, failure: dict) -> CampaignSpec:
         fail[k] = v
     spec = CampaignSpec(runs=runs, seed=seed, mission=mission, duration_s=dur, ts_s=ts, target=target,
                         estimator=est, models=models, dispersion=tuple(disp.values()), failure=fail,
-                        batch_size=batch)
+                        batch_size=batch, rls_p0=rls_p0)
     _check_combinations(spec)
     return spec
 

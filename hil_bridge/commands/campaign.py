@@ -45,6 +45,8 @@ def add_parser(p) -> None:
     p.add_argument("--estimator", choices=ESTIMATORS, default=None,
                    help="hopfield (the thesis), rls (least squares) or fixed (the identified model's controller, "
                         "adaptation off)")
+    p.add_argument("--rls-p0", type=A.number(0.0, 1e12, lo_open=True), default=None, metavar="P0",
+                   help="initial covariance P0 = P0 I of --estimator rls (default 1e4, the channel image's)")
     p.add_argument("--duration", type=A.MISSION_S, default=None, metavar="S", help="mission length (s, default 300)")
     p.add_argument("--ts", type=A.STEP_S, default=None, metavar="S", help="firmware and plant step (s, default 0.1)")
     p.add_argument("--batch-size", type=A.integer(1, 10_000), default=None, metavar="B",
@@ -63,7 +65,7 @@ def load(args):
     spec = load_spec(args.spec) if args.spec else default_spec()
     kw = {k: v for k, v in (("runs", args.runs), ("seed", args.seed), ("mission", args.mission),
                             ("estimator", args.estimator), ("duration_s", args.duration), ("ts_s", args.ts),
-                            ("batch_size", args.batch_size)) if v is not None}
+                            ("batch_size", args.batch_size), ("rls_p0", args.rls_p0)) if v is not None}
     if args.target is not None:
         kw["target"] = args.target.name
     return spec.replace(**kw) if kw else spec
