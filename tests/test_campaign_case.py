@@ -145,3 +145,13 @@ def test_rows_do_not_depend_on_batching_order_or_process():
     with cf.ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as ex:
         other = ex.submit(run_batch, spec, [2, 3]).result(timeout=120)
     _nan_eq_rows(ref[2:], other)
+
+
+def test_nominal_cache_key_covers_every_field_that_changes_a_run():
+    import dataclasses
+
+    from hil_bridge.campaign.case import NOMINAL_FIELDS
+    from hil_bridge.campaign.spec import CampaignSpec
+
+    book = {"runs", "seed", "dispersion", "failure", "batch_size"}
+    assert set(NOMINAL_FIELDS) == {f.name for f in dataclasses.fields(CampaignSpec)} - book

@@ -178,13 +178,16 @@ def _fly(spec: CampaignSpec, values: dict, noise_seed: int):
     return res, p, image, cfg
 
 
-#: nominal runs of this process: (mission, duration, ts, target, estimator, models, rls_p0) -> XY (n, 2)
+#: the spec fields the nominal run depends on (every field but the dispersion, the failure definition and the
+#: run bookkeeping)
+NOMINAL_FIELDS = ("mission", "duration_s", "ts_s", "target", "estimator", "models", "rls_p0")
+#: nominal runs of this process: the NOMINAL_FIELDS values -> XY (n, 2)
 _NOMINAL = {}
 
 
 def nominal_run(spec: CampaignSpec):
     """The XY track (n, 2) ft of the spec's nominal run (nothing dispersed, no noise), once per process."""
-    key = (spec.mission, spec.duration_s, spec.ts_s, spec.target, spec.estimator, spec.models, spec.rls_p0)
+    key = tuple(getattr(spec, f) for f in NOMINAL_FIELDS)
     if key not in _NOMINAL:
         res, *_ = _fly(spec, nominal_values(spec), 0)
         _NOMINAL[key] = res.state[:, 6:8].copy()
