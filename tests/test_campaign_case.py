@@ -155,3 +155,25 @@ def test_nominal_cache_key_covers_every_field_that_changes_a_run():
 
     book = {"runs", "seed", "dispersion", "failure", "batch_size"}
     assert set(NOMINAL_FIELDS) == {f.name for f in dataclasses.fields(CampaignSpec)} - book
+
+
+def test_plant_draws_reach_the_plant_and_sensors():
+    from hil_bridge.campaign.case import build_plant
+    from sim_plant.auv import nps_auv
+    from sim_plant.trim import trim_rpm
+
+    spec = parse_spec({"campaign": DUR})
+    v = case_values(spec, {"mass_slug": 25.0, "buoyancy_lb": 800.0, "zG_ft": 0.1, "xB_ft": 0.02,
+                           "surface_tau_s": 0.5, "rpm_rate_rpm_s": 50.0, "current_speed_fps": 0.2,
+                           "current_towards_deg": 90.0, "x0_ft": 3.0, "y0_ft": -4.0, "z0_ft": 5.0, "psi0_deg": 30.0,
+                           "noise_x_ft": 0.7, "bias_z_ft": 0.3})
+    plant, sensors = build_plant(v, 1)
+    p = plant.params
+    assert (p.m_slug, p.W_lb, p.B_lb, p.zG_ft, p.xB_ft) == (25.0, 25.0 * nps_auv().g_fps2, 800.0, 0.1, 0.02)
+    lim = plant.actuators.limits
+    assert (lim.surface_tau_s, lim.rpm_rate_rpm_s, lim.rpm_tau_s) == (0.5, 50.0, 0.0)
+    assert plant.actuators.actual[4] == pytest.approx(trim_rpm(p, 2.0), rel=1e-12)
+    assert plant.current_ned_fps == pytest.approx((0.0, 0.2, 0.0), abs=1e-15)
+    assert sensors.model.current_ned_fps == plant.current_ned_fps
+    assert list(plant.x[6:9]) == [3.0, -4.0, 5.0] and plant.x[11] == pytest.approx(math.radians(30.0), rel=1e-15)
+    assert sensors.model.noise_std[6] == 0.7 and sensors.bias[8] == 0.3
