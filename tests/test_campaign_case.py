@@ -145,6 +145,11 @@ def test_rows_do_not_depend_on_batching_order_or_process():
     with cf.ProcessPoolExecutor(1, mp_context=mp.get_context("spawn")) as ex:
         other = ex.submit(run_batch, spec, [2, 3]).result(timeout=120)
     _nan_eq_rows(ref[2:], other)
+    from hil_bridge.campaign.results import rows_equal
+    assert rows_equal(ref, got[::-1]) and rows_equal(ref[2:], other)
+    bad = [dict(r) for r in ref]
+    bad[1]["range_mean_ft"] += 1e-12
+    assert not rows_equal(ref, bad) and not rows_equal(ref, ref[:3])
 
 
 def test_nominal_cache_key_covers_every_field_that_changes_a_run():

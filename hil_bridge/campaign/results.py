@@ -13,7 +13,7 @@ import os
 
 import numpy as np
 
-__all__ = ["rows_frame", "write_table", "summarize", "wilson_interval", "drivers", "write_summary",
+__all__ = ["rows_equal", "rows_frame", "write_table", "summarize", "wilson_interval", "drivers", "write_summary",
            "PERCENTILES", "HEADLINE_METRICS", "Z95"]
 
 #: percentiles of every metric in summary.json
@@ -23,6 +23,20 @@ Z95 = 1.959963984540054
 #: the metrics whose drivers are ranked and plotted
 HEADLINE_METRICS = ("range_mean_ft", "range_max_after_resolve_ft", "cross_track_max_ft", "depth_err_mean_ft",
                     "resolve_time_s", "divergence_max_ft")
+
+
+def _same(x, y) -> bool:
+    if isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y):
+        return True
+    return type(x) is type(y) and x == y
+
+
+def rows_equal(a, b) -> bool:
+    """True when two lists of rows hold the same runs with identical values (NaN equals NaN, order by run id)."""
+    a = sorted(a, key=lambda r: r["run_id"])
+    b = sorted(b, key=lambda r: r["run_id"])
+    return len(a) == len(b) and all(ra.keys() == rb.keys() and all(_same(ra[k], rb[k]) for k in ra)
+                                    for ra, rb in zip(a, b))
 
 
 def rows_frame(rows):
