@@ -77,7 +77,7 @@ def test_replay_writes_the_run_directory_and_equals_the_row(campaign, tmp_path, 
         assert (out / f).exists(), f
     row = pd.read_parquet(campaign / "runs.parquet").iloc[2].to_dict()
     for k, v in row.items():
-        g = got[k]
-        assert (g is None and isinstance(v, float) and math.isnan(v)) or _same(g, v.item() if hasattr(v, "item") else v), k
+        g, v = got[k], v.item() if hasattr(v, "item") else v
+        assert (g is None and isinstance(v, float) and math.isnan(v)) or _same(g, v), k
     ticks = pd.read_csv(out / "ticks.csv")
     assert len(ticks) == 301 and os.path.getsize(out / "summary.json") > 0
