@@ -12,7 +12,8 @@ construction or ``reset()`` has no previous depth and uses the analytic value.
 Course rate psi_dot = (sin(phi) q + cos(phi) r) / cos(theta) (zyx kinematics).
 
 Noise: optional independent Gaussian noise per field, standard deviations in the field's units, from a
-seeded ``numpy.random.Generator``; it is added after the derived fields are computed.
+seeded ``numpy.random.Generator``; it is added after the derived fields are computed. Bias: an optional
+constant offset per field (a miscalibrated sensor), added after the noise; default none.
 
 Water current: a constant earth-frame (NED) current velocity; :class:`sim_plant.auv.AuvPlant` adds it to the
 position rates (pass the same vector there), and this model adds its vertical part to the analytic z_dot.
@@ -36,6 +37,24 @@ def current_ned(speed_fps: float, towards_rad: float, down_fps: float = 0.0) -> 
     return (speed_fps * math.cos(towards_rad), speed_fps * math.sin(towards_rad), float(down_fps))
 
 
+def _per_field(values, what: str) -> np.ndarray:
+    """Length-14 float vector from None (zeros), a dict ``{field name: value}`` or a length-14 array."""
+    vec = np.zeros(len(SENSOR_FIELDS))
+    if values is None:
+        return vec
+    if isinstance(values, dict):
+        for k, v in values.items():
+            if k not in SENSOR_INDEX:
+                raise ValueError(f"unknown sensor field {k!r}; fields are {SENSOR_FIELDS}")
+            vec[SENSOR_INDEX[k]] = float(v)
+        return vec
+    arr = np.asarray(values, dtype=float)
+    if arr.shape != vec.shape:
+        raise ValueError(f"{what} must have {len(SENSOR_FIELDS)} elements")
+    vec[:] = arr
+    return vec
+
+
 class SensorModel:
     """Measurements from the 12-state AUV state.
 
@@ -49,27 +68,21 @@ class SensorModel:
         Depth-rate estimate: eq. 4-10 (kinematics) or eq. 4-11 (finite difference of depth).
     current_ned_fps : sequence of 3 float, optional
         Constant earth-frame water current (only its down component enters the analytic z_dot).
+    bias : dict or array_like, optional
+        Per-field constant offsets in the field's units, as ``noise_std`` (default: none).
     """
 
-    def __init__(self, noise_std=None, seed=None, zdot_mode: str = "analytic", current_ned_fps=None):
+    def __init__(self, noise_std=None, seed=None, zdot_mode: str = "analytic", current_ned_fps=None, bias=None):
         if zdot_mode not in ("analytic", "difference"):
             raise ValueError(f"zdot_mode must be 'analytic' or 'difference', not {zdot_mode!r}")
         self.zdot_mode = zdot_mode
-        std = np.zeros(len(SENSOR_FIELDS))
-        if noise_std is not None:
-            if isinstance(noise_std, dict):
-                for k, v in noise_std.items():
-                    if k not in SENSOR_INDEX:
-                        raise ValueError(f"unknown sensor field {k!r}; fields are {SENSOR_FIELDS}")
-                    std[SENSOR_INDEX[k]] = float(v)
-            else:
-                arr = np.asarray(noise_std, dtype=float)
-                if arr.shape != std.shape:
-                    raise ValueError(f"noise_std must have {len(SENSOR_FIELDS)} elements")
-                std[:] = arr
+        std = _per_field(noise_std, "noise_std")
         if not np.all(np.isfinite(std)) or np.any(std < 0):
             raise ValueError("noise standard deviations must be finite and >= 0")
         self.noise_std = std
+        self.bias = None if bias is None else _per_field(bias, "bias")
+        if self.bias is not None and not np.all(np.isfinite(self.bias)):
+            raise ValueError("sensor biases must be finite")
         self._noisy = bool(np.any(std > 0))
         self._seed = seed
         self._rng = np.random.default_rng(seed)
@@ -114,4 +127,6 @@ class SensorModel:
             self._rng.standard_normal(out=self._noise)
             self._noise *= self.noise_std
             out += self._noise
+        if self.bias is not None:
+            out += self.bias
         return out

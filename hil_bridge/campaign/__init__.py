@@ -1,0 +1,1 @@
+"""Monte Carlo campaigns: dispersed missions run in batches (the batched runner), on Dask."""
