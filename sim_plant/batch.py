@@ -73,14 +73,16 @@ class BatchParams:
         self.prop_wash = np.array([d.prop_wash for d in ds])
         self.crossflow = np.array([d.crossflow for d in ds])
         self.any_propulsion = bool(self.propulsion.any())
+        self.all_propulsion = bool(self.propulsion.all())
         self.any_crossflow = bool(self.crossflow.any())
+        self.hr = np.where(self.crossflow, self.half_rho, 0.0)      # 0: that vehicle's cross-flow is off
         nst = max((len(d.xf) for d in ds if d.crossflow), default=0)
         xf = np.zeros((4, nst, self.B))           # xs, Cdy h, Cdz b, weight; padding has weight 0
         for j, d in enumerate(ds):
             if d.crossflow:
                 for s, row in enumerate(d.xf):
                     xf[:, s, j] = row
-        self.xf = [(xf[0, s], xf[1, s], xf[2, s], xf[3, s]) for s in range(nst)]
+        self.xf = (xf[0].copy(), xf[1].copy(), xf[2].copy(), xf[3].copy())       # each (n_stations, B)
 
 
 def batch_derivatives(bp: BatchParams, x, u_act, out, current_ned_fps):
@@ -124,31 +126,33 @@ def batch_derivatives(bp: BatchParams, x, u_act, out, current_ned_fps):
         Ct = d.Ct1 * np.abs(eta) * eta
         sgn = np.where(n >= 0.0, 1.0, -1.0) * np.where(u >= 0.0, 1.0, -1.0)
         eps = -1.0 + sgn * (np.sqrt(np.maximum(Ct + 1.0, 0.0)) - 1.0) / d.eps_den
-        eps = np.where(wash & d.propulsion, eps, 0.0)
-        Xprop = np.where(d.propulsion, Xprop, 0.0)
+        if d.all_propulsion:
+            eps = np.where(wash, eps, 0.0)
+        else:
+            eps = np.where(wash & d.propulsion, eps, 0.0)
+            Xprop = np.where(d.propulsion, Xprop, 0.0)
     else:
         Xprop = eps = np.zeros_like(u)
 
     if d.any_crossflow:
-        Ycf = np.zeros_like(u)
-        Zcf = np.zeros_like(u)
-        Mcf = np.zeros_like(u)
-        Ncf = np.zeros_like(u)
-        for xs, ch, cb, wt in d.xf:              # station by station, as the scalar sum runs
-            vx = v + xs * r
-            wx = w - xs * q
-            ucf = np.sqrt(vx * vx + wx * wx)
-            live = ucf > 1e-9
+        # all stations at once (n_stations, B); the sums over the stations then run station by station as the
+        # scalar loop does (a reduction over the outer axis is sequential; -sum equals the scalar's 0 - t0 - t1 ...)
+        xs, ch, cb, wt = d.xf
+        vx = v + xs * r
+        wx = w - xs * q
+        ucf = np.sqrt(vx * vx + wx * wx)
+        live = ucf > 1e-9
+        if live.all():
+            dd = (ch * vx * vx + cb * wx * wx) * wt / ucf
+        else:
             dd = np.where(live, (ch * vx * vx + cb * wx * wx) * wt / np.where(live, ucf, 1.0), 0.0)
-            Ycf -= dd * vx
-            Zcf -= dd * wx
-            Mcf += dd * wx * xs
-            Ncf -= dd * vx * xs
-        hr = np.where(d.crossflow, d.half_rho, 0.0)
-        Ycf *= hr
-        Zcf *= hr
-        Mcf *= hr
-        Ncf *= hr
+        ty = dd * vx
+        tz = dd * wx
+        hr = d.hr
+        Ycf = -np.add.reduce(ty, axis=0) * hr
+        Zcf = -np.add.reduce(tz, axis=0) * hr
+        Mcf = np.add.reduce(tz * xs, axis=0) * hr
+        Ncf = -np.add.reduce(ty * xs, axis=0) * hr
     else:
         Ycf = Zcf = Mcf = Ncf = 0.0
 
