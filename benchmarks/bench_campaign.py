@@ -64,19 +64,20 @@ def _image(target):
 
 def fly_batch(run_ids, seed, target, ticks):
     """One batch where it runs: set-up, the batched runner, each run's metrics. Returns (metrics, timing)."""
-    w0 = time.perf_counter()
+    w0, c0 = time.perf_counter(), time.process_time()
     image = _image(target)
     sets = [dispersed(i, seed) for i in run_ids]
     fws = [vehicle.init(image) for _ in run_ids]
-    w1 = time.perf_counter()
+    w1, c1 = time.perf_counter(), time.process_time()
     recs = run_batch(sets, fws, ticks, commands=MISSION_COMMANDS)
-    w2 = time.perf_counter()
+    w2, c2 = time.perf_counter(), time.process_time()
     out = []
     for rec in recs:
         m = mission_metrics(rec, rec.info["params"]["PF_R0"])
         out.append({"range_mean_ft": m["range_ft"]["mean"], "actuators_head": rec.actuators[:50].tolist()})
-    w3 = time.perf_counter()
-    return out, {"setup_s": w1 - w0, "run_s": w2 - w1, "metrics_s": w3 - w2}
+    w3, c3 = time.perf_counter(), time.process_time()
+    return out, {"setup_s": w1 - w0, "run_s": w2 - w1, "metrics_s": w3 - w2,
+                 "setup_cpu_s": c1 - c0, "run_cpu_s": c2 - c1, "metrics_cpu_s": c3 - c2}
 
 
 def main(argv=None):
@@ -95,13 +96,13 @@ def main(argv=None):
 
     # one at a time: run_lockstep per mission, its plant from scalar_plant (the single-mission path)
     image = _image(target)
-    w0 = time.perf_counter()
+    w0, c0 = time.perf_counter(), time.process_time()
     single = []
     for i in range(min(a.single, a.runs)):
         plant, sensors = scalar_plant(dispersed(i, a.seed))
         res = run_lockstep(plant, sensors, vehicle.init(image), ticks=ticks, commands=list(MISSION_COMMANDS))
         single.append(res.actuators[:50])
-    single_s = time.perf_counter() - w0
+    single_s, single_cpu_s = time.perf_counter() - w0, time.process_time() - c0
 
     # batched, on --procs processes
     ids = list(range(a.runs))
@@ -122,17 +123,26 @@ def main(argv=None):
         "target": target, "runs": a.runs, "batch": a.batch, "procs": a.procs, "ticks": ticks, "ts_s": TS_S,
         "one_at_a_time": {"missions": n1, "wall_s": round(single_s, 3),
                           "missions_per_s": round(n1 / single_s, 3) if n1 else None,
-                          "us_per_vehicle_tick": round(single_s / max(n1, 1) / ticks * 1e6, 2)},
+                          "us_per_vehicle_tick": round(single_s / max(n1, 1) / ticks * 1e6, 2),
+                          "cpu_us_per_vehicle_tick": round(single_cpu_s / max(n1, 1) / ticks * 1e6, 2)},
         "batched": {"missions": a.runs, "wall_s": round(batch_s, 3), "missions_per_s": round(a.runs / batch_s, 2),
                     "core_us_per_vehicle_tick": round(sum(t["run_s"] for t in timing) / a.runs / ticks * 1e6, 2),
                     "setup_s": round(sum(t["setup_s"] for t in timing), 3),
                     "run_s": round(sum(t["run_s"] for t in timing), 3),
-                    "metrics_s": round(sum(t["metrics_s"] for t in timing), 3)},
+                    "metrics_s": round(sum(t["metrics_s"] for t in timing), 3),
+                    "cpu_s": {k: round(sum(t[k + "_cpu_s"] for t in timing), 2) for k in ("setup", "run", "metrics")},
+                    "cpu_us_per_vehicle_tick": round(sum(t["run_cpu_s"] for t in timing) / a.runs / ticks * 1e6, 2)},
         "speedup_per_mission": round((single_s / max(n1, 1)) / (batch_s / a.runs), 2) if n1 else None,
         "first_runs_identical": same,
         "goal": {"runs": GOAL_RUNS, "max_s": GOAL_S,
                  "projected_s": round(batch_s / a.runs * GOAL_RUNS * (300.0 / a.duration), 1),
                  "met": batch_s / a.runs * GOAL_RUNS * (300.0 / a.duration) <= GOAL_S},
+        # what the same work takes on the machine's cores when nothing else runs (CPU seconds / cores)
+        "idle_machine_projection_s": {
+            "run_only": round(sum(t["run_cpu_s"] + t["setup_cpu_s"] for t in timing) / min(a.procs, os.cpu_count() or 1)
+                              * GOAL_RUNS / a.runs * (300.0 / a.duration), 1),
+            "with_metrics": round(sum(t["run_cpu_s"] + t["setup_cpu_s"] + t["metrics_cpu_s"] for t in timing)
+                                  / min(a.procs, os.cpu_count() or 1) * GOAL_RUNS / a.runs * (300.0 / a.duration), 1)},
         "loadavg_before": [round(v, 2) for v in load0], "loadavg_after": [round(v, 2) for v in os.getloadavg()],
         "cpus": os.cpu_count(),
     }

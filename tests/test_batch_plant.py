@@ -68,13 +68,14 @@ def _check(xs_s, xs_b, ap_s, ap_b, counts):
     np.testing.assert_array_equal(counts[1], counts[3])
 
 
+@pytest.mark.slow
 def test_batch_equals_scalar_over_a_mission():
     """Three dispersed vehicles (coefficients, mass, zG, xB, drag, lag, rate limits, current) over 300 s."""
     rng = np.random.default_rng(15)
     params = [nps_auv()] + [dispersed_params(rng) for _ in range(2)]
     limits = [dispersed_limits(rng) for _ in range(3)]
     currents = np.array([(0.0, 0.0, 0.0)] + [dispersed_current(rng) for _ in range(2)])
-    res = _fly_both(params, limits, currents, 3000, rng)
+    res = _fly_both(params, limits, currents, 3000, rng)      # about 15 s on one idle core
     _check(*res)
     xs_s = res[0]
     # the dispersions matter: the vehicles end far apart (the comparison is not of B equal vehicles)

@@ -237,6 +237,7 @@ def run_batch(settings, fw_states, ticks: int, commands=(), run_commands=None, r
     act_b = np.zeros((B, 5))
     tel_b = np.zeros((B, nt))
     step = vehicle.step
+    rows = list(zip(fws, sens_b, act_b, tel_b))      # row views made once
     X = plant.X
     every = max(1, n // 20)
     w0 = time.perf_counter()
@@ -255,10 +256,9 @@ def run_batch(settings, fw_states, ticks: int, commands=(), run_commands=None, r
                     for name, value in by_tick[i].get(k, ()):
                         ok, why = vehicle.command(fws[i], name, value)
                         logs[i].append((k, name, value, ok, why))
-            for i in range(B):
-                fw = fws[i]
-                step(fw, sens_b[i], True, act_b[i])
-                tel_b[i] = fw.telemetry
+            for fw, s_row, a_row, t_row in rows:       # the one per-run loop left: the firmware steps
+                step(fw, s_row, True, a_row)
+                t_row[:] = fw.telemetry
             rec_a[k] = act_b
             rec_tel[k] = tel_b if full else tel_b[:, cols]
             ap = plant.actuators.command(act_b.T)
