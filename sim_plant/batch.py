@@ -397,9 +397,13 @@ class BatchSensors:
         return self._block[:, k, :]
 
     def measure(self, x, ts_s: float | None = None, out=None) -> np.ndarray:
-        """Sensor vectors (14, B) from the true states ``x`` (12, B)."""
+        """Sensor vectors (14, B) from the true states ``x`` (12, B) (a non-finite state measures silently)."""
         if out is None:
             out = np.empty((len(SENSOR_FIELDS), self.B))
+        with np.errstate(all="ignore"):
+            return self._measure(x, ts_s, out)
+
+    def _measure(self, x, ts_s, out):
         u, v, w, q, r = x[0], x[1], x[2], x[4], x[5]
         z, phi, th = x[8], x[9], x[10]
         out[:12] = x[:12]
@@ -509,6 +513,11 @@ class BatchPlant:
         """Advance by ``dt`` s: actuators and RK4 sub-steps (actuators held over each), as AuvPlant.step."""
         nsub = max(1, int(math.ceil(dt / self.h_max_s - 1e-9)))
         h = dt / nsub
+        with np.errstate(all="ignore"):       # a diverged vehicle (inf, nan) stays in its column, silently
+            self._substeps(nsub, h)
+        return self.x
+
+    def _substeps(self, nsub: int, h: float):
         bp, cur, x = self.bp, self.current, self.X
         k1, k2, k3, k4, xt = self._k
         half = 0.5 * h
@@ -533,4 +542,3 @@ class BatchPlant:
             k2 *= sixth
             x += k2
             self.t += h
-        return self.x

@@ -161,3 +161,21 @@ def test_bad_batch_input():
         BatchPlant([nps_auv()] * 2, np.zeros(12), BatchActuators(B=3))
     with pytest.raises(ValueError, match="shape"):
         BatchActuators(B=2).command(np.zeros((2, 5)))
+
+
+def test_diverged_vehicle_stays_in_its_column():
+    """A vehicle whose state became non-finite does not touch the others (they still equal the scalar plant)."""
+    params = [nps_auv()] * 3
+    inits = [trim_point(p, 2.0) for p in params]
+    batch = BatchPlant(params, np.array([x for x, _ in inits]), BatchActuators(B=3, initial=inits[0][1]))
+    ref = AuvPlant(params[0], x0=inits[0][0], actuators=ActuatorModel(initial=inits[0][1], strict=False))
+    cmd = np.array([0.2, -0.2, 0.1, -0.05, 500.0])
+    batch.X[:, 1] = np.nan
+    batch.X[0, 2] = np.inf
+    for _ in range(20):
+        batch.command(np.tile(cmd, (3, 1)))
+        ref.command(cmd)
+        batch.step(TS_S)
+        ref.step(TS_S)
+    np.testing.assert_array_equal(batch.x[0], ref.x)
+    assert not np.all(np.isfinite(batch.x[1])) and not np.all(np.isfinite(batch.x[2]))
