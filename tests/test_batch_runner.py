@@ -69,3 +69,28 @@ def test_run_batch_bad_input(images):
         run_batch([PlantSettings(), PlantSettings(h_max_s=0.02)], [vehicle.init(image) for _ in range(2)], 10)
     with pytest.raises(ValueError, match="record must be"):
         run_batch([PlantSettings()], [vehicle.init(image)], 10, record="all")
+
+
+def test_per_run_parameter_tables(images):
+    """Runs of one batch may fly different gains: a copy of the image's table per run (no rebuild for the
+    path-follower gains) equals the single mission whose image was built with that gain."""
+    from hil_bridge.scenarios.missions import mission_params
+
+    image = images["c-f32"]
+    gains = [("PF_R0", 4.0), ("PF_KY", 0.2)]
+    fws = []
+    for name, val in gains:
+        table = mission_setup("waypoints", TS_S, "c-f32")[0].copy()
+        ok, why = table.set(name, val)
+        assert ok, why
+        fws.append(vehicle.init(image, params=table))
+        assert vehicle.rebuild_request(fws[-1]) == ()
+    sets = [PlantSettings(), PlantSettings()]
+    got = run_batch(sets, fws, TICKS, commands=MISSION_COMMANDS, record="full")
+    for (name, val), g in zip(gains, got):
+        _, _, fw = mission_setup("waypoints", TS_S, "c-f32", params=mission_params(**{name: val}))
+        plant, sensors = make_plant(2.0)
+        ref = run_lockstep(plant, sensors, fw, ticks=TICKS, commands=list(MISSION_COMMANDS))
+        np.testing.assert_array_equal(g.actuators, ref.actuators)
+        assert g.info["params"][name] == val
+    assert not np.array_equal(got[0].actuators, got[1].actuators)
