@@ -176,7 +176,10 @@ def run_batch(settings, fw_states, ticks: int, commands=(), run_commands=None, r
     ----------
     settings : sequence of B PlantSettings
     fw_states : sequence of B firmware_py.vehicle.VehicleState
-        Fresh states (``vehicle.init(image)``), one per run, all with the same step ``ts``.
+        Fresh states (``vehicle.init(image)``), one per run, all with the same step ``ts``; images, targets and
+        parameter tables may differ per run. States made from one image share its parameter table: a run
+        with its own gains gets its own copy, ``vehicle.init(image, params=table)`` (the path-follower gains
+        need no rebuild; :func:`firmware_py.vehicle.rebuild_request` says which do).
     ticks : int
     commands : iterable of (tick, name, value)
         Operator commands of every run (e.g. :data:`hil_bridge.scenarios.config.MISSION_COMMANDS`), applied just
@@ -218,7 +221,7 @@ def run_batch(settings, fw_states, ticks: int, commands=(), run_commands=None, r
     for i in range(B):
         for k, name, value in list(commands) + list(extra[i]):
             by_tick[i].setdefault(int(k), []).append((name, value))
-    cmd_ticks = sorted({k for d in by_tick for k in d})
+    cmd_ticks = {k for d in by_tick for k in d}
     logs = [[] for _ in range(B)]
 
     nt = len(vehicle.TELEMETRY_FIELDS)
