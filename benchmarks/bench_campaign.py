@@ -137,7 +137,8 @@ def main(argv=None):
         "goal": {"runs": GOAL_RUNS, "max_s": GOAL_S,
                  "projected_s": round(batch_s / a.runs * GOAL_RUNS * (300.0 / a.duration), 1),
                  "met": batch_s / a.runs * GOAL_RUNS * (300.0 / a.duration) <= GOAL_S},
-        # what the same work takes on the machine's cores when nothing else runs (CPU seconds / cores)
+        # what 1000 runs of 300 s take on --procs idle cores: the CPU seconds measured here / cores
+        "idle_projection_cores": min(a.procs, os.cpu_count() or 1),
         "idle_machine_projection_s": {
             "run_only": round(sum(t["run_cpu_s"] + t["setup_cpu_s"] for t in timing) / min(a.procs, os.cpu_count() or 1)
                               * GOAL_RUNS / a.runs * (300.0 / a.duration), 1),
