@@ -17,7 +17,11 @@ def _log(spec, what, batch):
 
 
 def mission_batch(spec, batch):
-    """Rows of the runs of ``batch``: draws and metrics of a ``spec["duration_s"]`` s waypoint mission."""
+    """Rows of the runs of ``batch``: draws and metrics of a ``spec["duration_s"]`` s waypoint mission.
+
+    ``spec["models"]``, the initial channel models (a dict), spares each worker process the identification
+    of its own (seconds per process); default ``"identified"``.
+    """
     from hil_bridge.scenarios.missions import run_mission
 
     _log(spec, "start", batch)
@@ -26,7 +30,8 @@ def mission_batch(spec, batch):
         rng = np.random.default_rng(np.random.SeedSequence(spec["seed"], spawn_key=(rid,)))
         ky = float(rng.uniform(0.3, 0.9))
         kpsi = float(rng.uniform(0.4, 0.9))
-        s, _ = run_mission("waypoints", ky=ky, kpsi=kpsi, duration=spec["duration_s"])
+        s, _ = run_mission("waypoints", ky=ky, kpsi=kpsi, duration=spec["duration_s"],
+                           models=spec.get("models", "identified"))
         rows.append({"run_id": rid, "ky": ky, "kpsi": kpsi, "range_mean_ft": s["range_ft"]["mean"],
                      "theta_course_h1": s["theta_final"]["course"][0],
                      "range_max_ft": s["range_ft"]["max"], "depth_err_mean_ft": s["depth_err_ft"]["mean"],

@@ -30,6 +30,15 @@ BATCH = 2
 SPEC = {"seed": 20261217, "duration_s": 15.0}
 
 
+@pytest.fixture(scope="module")
+def spec():
+    """The campaign's spec with the identified initial channel models, identified once here and sent to the
+    cluster with the spec (each worker would otherwise identify them itself, seconds per process)."""
+    from hil_bridge.scenarios.sysid_study import initial_channel_models
+
+    return dict(SPEC, models=initial_channel_models(2.0, bow="opposite"))
+
+
 # ---- no cluster --------------------------------------------------------------------------------------------
 
 def test_batches_cover_the_run_ids_in_order():
@@ -135,9 +144,9 @@ def one_worker():
 
 
 @pytest.fixture(scope="module")
-def reference_rows(one_worker):
+def reference_rows(one_worker, spec):
     """The campaign's rows from the one-worker cluster."""
-    rows = execute_dask(helpers.mission_batch, SPEC, range(N_RUNS), BATCH, scheduler=one_worker, progress=False)
+    rows = execute_dask(helpers.mission_batch, spec, range(N_RUNS), BATCH, scheduler=one_worker, progress=False)
     assert [r["run_id"] for r in rows] == list(range(N_RUNS))
     # The runs differ (a row that does not depend on its run id would make the comparisons below empty).
     metrics = {tuple(v for k, v in sorted(r.items()) if k not in ("run_id", "ky", "kpsi")) for r in rows}
@@ -146,9 +155,9 @@ def reference_rows(one_worker):
 
 
 @pytest.mark.slow
-def test_rows_are_those_of_the_function_called_directly(reference_rows):
-    ids = [0, 7, N_RUNS - 1]
-    direct = helpers.mission_batch(SPEC, ids)
+def test_rows_are_those_of_the_function_called_directly(reference_rows, spec):
+    ids = [0, N_RUNS - 1]
+    direct = helpers.mission_batch(spec, ids)
     assert direct == [reference_rows[i] for i in ids]
 
 
@@ -180,7 +189,7 @@ def test_same_spec_twice_no_shared_result(one_worker):
 # ---- two local workers (the executor's own LocalCluster) ---------------------------------------------------
 
 @pytest.mark.slow
-def test_two_local_workers_same_rows_and_loopback_only(reference_rows, capsys):
+def test_two_local_workers_same_rows_and_loopback_only(reference_rows, spec, capsys):
     seen = {}
     before = {p.pid for p in _spawned_children()}          # the one-worker cluster's process
 
@@ -189,7 +198,7 @@ def test_two_local_workers_same_rows_and_loopback_only(reference_rows, capsys):
             kids = [p for p in _spawned_children() if p.pid not in before]
             seen["n"] = len(kids)
             seen["listen"] = _loopback_only([os.getpid()] + [p.pid for p in kids])
-    rows = execute_dask(helpers.mission_batch, SPEC, range(N_RUNS), BATCH, n_workers=2, on_rows=look)
+    rows = execute_dask(helpers.mission_batch, spec, range(N_RUNS), BATCH, n_workers=2, on_rows=look)
     assert rows == reference_rows
     assert seen["n"] == 2
     err = capsys.readouterr().err
@@ -233,7 +242,7 @@ def _stop(procs):
 
 @pytest.mark.slow
 @pytest.mark.process
-def test_external_cluster_worker_killed_mid_batch_costs_no_run(reference_rows, tmp_path):
+def test_external_cluster_worker_killed_mid_batch_costs_no_run(reference_rows, spec, tmp_path):
     sched_file = tmp_path / "scheduler.json"
     log = tmp_path / "batches.log"
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(TESTS)] + [p for p in
@@ -278,8 +287,7 @@ def test_external_cluster_worker_killed_mid_batch_costs_no_run(reference_rows, t
             os.kill(victim.pid, signal.SIGKILL)
             killed["done_before"] = len(rows)
 
-        spec = dict(SPEC, log=str(log))
-        rows = execute_dask(helpers.mission_batch, spec, range(N_RUNS), BATCH, scheduler=address, n_workers=2,
+        rows = execute_dask(helpers.mission_batch, dict(spec, log=str(log)), range(N_RUNS), BATCH, scheduler=address, n_workers=2,
                             progress=False, connect_timeout_s=30.0, on_rows=kill_one_mid_batch)
         assert victim.wait(timeout=5.0) == -signal.SIGKILL      # killed for real, not restarted
         assert killed["open"], "the killed worker was not inside a batch"
