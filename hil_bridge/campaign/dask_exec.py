@@ -119,6 +119,9 @@ class _Progress:
 
     def update(self, done: int, final: bool = False):
         now = time.monotonic()
+        if final and done == self.done:         # the last line is already there: end it
+            self._write("\n")
+            return
         if not final and (now - self.last < self.every_s or done == self.done):
             return
         self.done, self.last = done, now
