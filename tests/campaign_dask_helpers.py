@@ -55,3 +55,12 @@ def foreign_batch(spec, batch):
 def twice_batch(spec, batch):
     """A campaign function that returns each row twice (the second copy must be dropped)."""
     return [{"run_id": r, "copy": c} for r in batch for c in (0, 1)]
+
+
+def nonce_batch(spec, batch):
+    """Rows with a fresh random nonce each time the batch runs: two campaigns that shared a task would
+    share the nonces."""
+    import uuid
+
+    time.sleep(spec.get("sleep_s", 0.0))
+    return [{"run_id": r, "nonce": uuid.uuid4().hex} for r in batch]

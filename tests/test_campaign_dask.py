@@ -178,12 +178,43 @@ def test_second_row_of_a_run_is_dropped(one_worker):
     assert rows == [{"run_id": r, "copy": 0} for r in range(4)]
 
 
-def test_same_spec_twice_no_shared_result(one_worker):
-    """Keys are unique per call: a second campaign with the same spec and run ids but another function
-    gets its own rows, not the first campaign's results."""
-    a = execute_dask(helpers.twice_batch, {}, range(4), 2, scheduler=one_worker, progress=False)
-    b = execute_dask(helpers.failing_batch, {"bad": -1}, range(4), 2, scheduler=one_worker, progress=False)
-    assert a != b and [r["run_id"] for r in b] == list(range(4)) and "copy" not in b[0]
+def test_concurrent_campaigns_with_the_same_spec_share_no_task(one_worker):
+    """Task keys are unique per call: two campaigns of the same function, spec and run ids on one scheduler
+    at the same time (both in flight when each has its first batch, by a barrier) get rows of their own."""
+    import threading
+
+    barrier = threading.Barrier(2, timeout=20.0)
+    out = {}
+
+    def campaign(name):
+        def first(rows, seen=[]):
+            if not seen:
+                seen.append(1)
+                barrier.wait()
+        out[name] = execute_dask(helpers.nonce_batch, {"sleep_s": 0.05}, range(4), 2, scheduler=one_worker,
+                                 progress=False, on_rows=first)
+    threads = [threading.Thread(target=campaign, args=(n,)) for n in "ab"]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=30.0)
+    assert [r["run_id"] for r in out["a"]] == [r["run_id"] for r in out["b"]] == list(range(4))
+    assert not {r["nonce"] for r in out["a"]} & {r["nonce"] for r in out["b"]}
+
+
+def test_cluster_without_workers_gives_up_in_bounded_time():
+    import logging
+
+    import distributed
+
+    with distributed.LocalCluster(host="127.0.0.1", scheduler_port=0, n_workers=0, processes=True,
+                                  dashboard_address=None, silence_logs=logging.ERROR,
+                                  scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"}) as c:
+        t0 = time.monotonic()
+        with pytest.raises(CampaignRunError, match=r"no Dask worker for 1.5 s with 4 runs left"):
+            execute_dask(helpers.twice_batch, {}, range(4), 2, scheduler=c.scheduler_address, progress=False,
+                         no_worker_timeout_s=1.5)
+        assert time.monotonic() - t0 < 10.0
 
 
 # ---- two local workers (the executor's own LocalCluster) ---------------------------------------------------
