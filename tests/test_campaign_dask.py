@@ -173,9 +173,12 @@ def test_foreign_row_is_an_error(one_worker):
         execute_dask(helpers.foreign_batch, {}, range(2), 2, scheduler=one_worker, progress=False)
 
 
-def test_second_row_of_a_run_is_dropped(one_worker):
-    rows = execute_dask(helpers.twice_batch, {}, [3, 1, 2, 0], 3, scheduler=one_worker, progress=False)
+def test_second_row_of_a_run_is_dropped_and_a_callable_progress_sees_each_batch(one_worker):
+    seen = []
+    rows = execute_dask(helpers.twice_batch, {}, [3, 1, 2, 0], 3, scheduler=one_worker,
+                        progress=lambda done, total: seen.append((done, total)))
     assert rows == [{"run_id": r, "copy": 0} for r in range(4)]
+    assert seen[0] == (0, 4) and seen[-1] == (4, 4) and sorted(seen) == seen and len(seen) == 3
 
 
 def test_concurrent_campaigns_with_the_same_spec_share_no_task(one_worker):

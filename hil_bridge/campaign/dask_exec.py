@@ -102,8 +102,10 @@ class _Progress:
     """``campaign: done/total runs, rate, ETA`` on stderr, at most every ``every_s`` seconds; silent from
     the first failed write on (a closed pipe must not stop the campaign)."""
 
-    def __init__(self, total: int, enabled: bool, every_s: float = 0.5):
-        self.total, self.enabled, self.every_s = total, enabled, every_s
+    def __init__(self, total: int, enabled, every_s: float = 0.5):
+        # A callable is the caller's own bar, ``progress(done, total)`` after each batch (the CLI's hook).
+        self.call = enabled if callable(enabled) else None
+        self.total, self.enabled, self.every_s = total, bool(enabled) and self.call is None, every_s
         self.t0 = time.monotonic()
         self.last = -math.inf
         self.done = -1
@@ -118,6 +120,11 @@ class _Progress:
             self.enabled = False
 
     def update(self, done: int, final: bool = False):
+        if self.call is not None:
+            if not final and done != self.done:
+                self.done = done
+                self.call(done, self.total)
+            return
         now = time.monotonic()
         if final and done == self.done:         # the last line is already there: end it
             self._write("\n")
@@ -182,7 +189,7 @@ def _connect(distributed, scheduler, n_workers, connect_timeout_s):
 
 
 def execute_dask(fn, spec, run_ids, batch_size: int, scheduler: str | None = None,
-                 n_workers: int | None = None, progress: bool = True, *, retries: int = 2,
+                 n_workers: int | None = None, progress=True, *, retries: int = 2,
                  connect_timeout_s: float = 10.0, no_worker_timeout_s: float = 60.0,
                  on_rows=None) -> list:
     """Run a campaign's batches on Dask and return its rows sorted by run id.
@@ -204,8 +211,9 @@ def execute_dask(fn, spec, run_ids, batch_size: int, scheduler: str | None = Non
     n_workers : int, optional
         Local cluster: its worker processes (default one per core). Existing scheduler: wait until it has
         at least this many workers (bounded by ``connect_timeout_s``); None: do not wait.
-    progress : bool
-        Progress line on stderr (runs done / total, rate, ETA).
+    progress : bool or callable
+        True: a progress line on stderr (runs done / total, rate, ETA); a callable: ``progress(done, total)``
+        after each completed batch instead (the CLI's own bar); False or None: silent.
     retries : int
         Reruns of a batch whose function raised (a worker's death is rerun by the scheduler anyway).
     connect_timeout_s : float
@@ -250,7 +258,7 @@ def execute_dask(fn, spec, run_ids, batch_size: int, scheduler: str | None = Non
             futures.append(client.submit(_run_batch, fn, spec_f, b, key=f"campaign-batch-{token}-{i}-r{b[0]}",
                                          retries=retries, pure=False))
         batch_of = {f.key: b for f, b in zip(futures, batches)}
-        bar.update(0, final=False)
+        bar.update(0)
         ac = distributed.as_completed(futures, loop=client.loop, with_results=True, raise_errors=False)
         idle_since = time.monotonic()
         last_check = idle_since
