@@ -64,3 +64,10 @@ def nonce_batch(spec, batch):
 
     time.sleep(spec.get("sleep_s", 0.0))
     return [{"run_id": r, "nonce": uuid.uuid4().hex} for r in batch]
+
+
+def crashing_batch(spec, batch):
+    """A campaign function whose batch kills the process that runs it (as a crash in a C build would)."""
+    if spec["bad"] in batch:
+        os._exit(70)
+    return [{"run_id": r} for r in batch]

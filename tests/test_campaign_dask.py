@@ -122,11 +122,14 @@ def _spawned_children():
     return out
 
 
-def _no_spawned_children_left(timeout_s=10.0):
+def _no_spawned_children_left(before=(), timeout_s=10.0):
+    """No worker process started since ``before`` (pids) is left, within ``timeout_s``."""
+    def new():
+        return {p.pid for p in _spawned_children()} - set(before)
     deadline = time.monotonic() + timeout_s
-    while _spawned_children() and time.monotonic() < deadline:
+    while new() and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert _spawned_children() == []
+    assert new() == set()
 
 
 @pytest.fixture(scope="module")
@@ -166,6 +169,20 @@ def test_failing_batch_is_an_error_naming_its_runs(one_worker):
         execute_dask(helpers.failing_batch, {"bad": 5}, range(8), 2, scheduler=one_worker, progress=False,
                      retries=1)
     assert isinstance(e.value.__cause__, ArithmeticError)
+
+
+@pytest.mark.slow
+def test_batch_that_kills_its_workers_is_an_error_naming_its_runs():
+    """Each death of the worker (the local cluster's nanny starts a new one) reruns the batch, up to the
+    scheduler's allowed failures (here 1): then an error naming that batch (not one queued beside it on the
+    dying worker), not a hang."""
+    import dask
+
+    before = {p.pid for p in _spawned_children()}
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1}):
+        with pytest.raises(CampaignRunError, match=r"runs 10\.\.11 killed every worker that ran it"):
+            execute_dask(helpers.crashing_batch, {"bad": 11}, range(16), 2, n_workers=1, progress=False)
+    _no_spawned_children_left(before)
 
 
 def test_foreign_row_is_an_error(one_worker):
@@ -237,10 +254,7 @@ def test_two_local_workers_same_rows_and_loopback_only(reference_rows, spec, cap
     assert seen["n"] == 2
     err = capsys.readouterr().err
     assert f"{N_RUNS}/{N_RUNS} runs" in err and "runs/s" in err and "ETA" in err
-    deadline = time.monotonic() + 10.0
-    while {p.pid for p in _spawned_children()} - before and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert {p.pid for p in _spawned_children()} - before == set()
+    _no_spawned_children_left(before)
 
 
 # ---- external scheduler, two worker processes, one killed mid-batch ----------------------------------------

@@ -169,15 +169,21 @@ def _connect(distributed, scheduler, n_workers, connect_timeout_s):
                                     f"{n_workers} asked, after {connect_timeout_s:g} s") from None
         return client, None
     n = n_workers or default_workers()
+    import dask
+
     try:
         # Every server on loopback: the host is given to the scheduler, the nannies and the workers. No
         # dashboard, but the scheduler's HTTP server (health, metrics) starts anyway, on port 8787 unless
         # told: a free loopback port instead. The workers' HTTP servers take their host and port 0.
-        cluster = distributed.LocalCluster(host="127.0.0.1", scheduler_port=0, processes=True,
-                                           n_workers=n, threads_per_worker=1, dashboard_address=None,
-                                           worker_dashboard_address=None, silence_logs=logging.ERROR,
-                                           scheduler_kwargs={"dashboard": False,
-                                                             "dashboard_address": "127.0.0.1:0"})
+        # Worker saturation 1.0: a single-threaded worker holds one batch, not one running and one queued,
+        # so a worker's death is charged to the batch that killed it only (the scheduler gives up on a task
+        # after allowed-failures deaths during it: with 1.1 an innocent queued batch could be given up too).
+        with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
+            cluster = distributed.LocalCluster(host="127.0.0.1", scheduler_port=0, processes=True,
+                                               n_workers=n, threads_per_worker=1, dashboard_address=None,
+                                               worker_dashboard_address=None, silence_logs=logging.ERROR,
+                                               scheduler_kwargs={"dashboard": False,
+                                                                 "dashboard_address": "127.0.0.1:0"})
     except OSError as exc:
         raise CampaignError(f"cannot start a local Dask cluster of {n} worker(s): {exc}") from None
     try:
@@ -186,6 +192,23 @@ def _connect(distributed, scheduler, n_workers, connect_timeout_s):
         cluster.close()
         raise
     return client, cluster
+
+
+def _batch_error(result, batch, retries) -> CampaignRunError:
+    """The error of a batch that did not finish, from what ``as_completed`` gave for it: ``(type, exception,
+    traceback)`` of an erred task, the ``CancelledError`` of a cancelled one; one line, the exception chained."""
+    runs = f"batch of runs {batch[0]}..{batch[-1]}"
+    if isinstance(result, BaseException):
+        return CampaignRunError(f"{runs} was cancelled (the scheduler restarted or closed?): {result}")
+    exc = result[1] if isinstance(result, tuple) and len(result) == 3 else result
+    name = type(exc).__name__
+    if name == "KilledWorker":          # the batch itself kills its workers (a crash in a C build, memory)
+        err = CampaignRunError(f"{runs} killed every worker that ran it: {exc}")
+    else:
+        err = CampaignRunError(f"{runs} failed after {retries} retries: {name}: {exc}")
+    if isinstance(exc, BaseException):
+        err.__cause__ = exc
+    return err
 
 
 def execute_dask(fn, spec, run_ids, batch_size: int, scheduler: str | None = None,
@@ -277,11 +300,10 @@ def execute_dask(fn, spec, run_ids, batch_size: int, scheduler: str | None = Non
                 continue
             for fut, result in ready:
                 batch = batch_of[fut.key]
-                if fut.status != "finished":
-                    exc = result[1] if isinstance(result, tuple) and len(result) == 3 else result
-                    raise CampaignRunError(f"batch of runs {batch[0]}..{batch[-1]} failed after "
-                                           f"{retries} retries: {type(exc).__name__}: {exc}") from (
-                        exc if isinstance(exc, BaseException) else None)
+                # The result tells success from failure: the future's status may have moved on since (a
+                # finished batch whose worker died after the rows came is "lost" now, and is not rerun).
+                if not isinstance(result, list):
+                    raise _batch_error(result, batch, retries)
                 new = []
                 for row in result:
                     rid = row["run_id"]
