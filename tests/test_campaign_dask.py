@@ -298,12 +298,14 @@ def test_external_cluster_worker_killed_mid_batch_costs_no_run(reference_rows, s
     # The CLI's HTTP servers (health, metrics) start even with --no-dashboard, and their default address
     # (":8787", ":0") means every interface: pinned to loopback.
     loop = ["--no-dashboard", "--dashboard-address", "127.0.0.1:0"]
+    # As the executor's own cluster and its docstring's advice: a worker holds one batch at a time.
+    sched_env = dict(env, DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION="1.0")
     procs = []
     try:
         procs.append(subprocess.Popen(
             [sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", "0",
              "--scheduler-file", str(sched_file), "--idle-timeout", "120", *loop],
-            env=env, stdout=subprocess.DEVNULL, stderr=open(tmp_path / "scheduler.err", "w")))
+            env=sched_env, stdout=subprocess.DEVNULL, stderr=open(tmp_path / "scheduler.err", "w")))
         deadline = time.monotonic() + 30.0
         while not sched_file.exists() or not sched_file.read_text().strip():
             assert procs[0].poll() is None, (tmp_path / "scheduler.err").read_text()
@@ -333,10 +335,10 @@ def test_external_cluster_worker_killed_mid_batch_costs_no_run(reference_rows, s
             killed["open"] = _open_batches(log, victim.pid)
             killed["listen"] = _loopback_only([p.pid for p in procs])
             os.kill(victim.pid, signal.SIGKILL)
-            killed["done_before"] = len(rows)
 
-        rows = execute_dask(helpers.mission_batch, dict(spec, log=str(log)), range(N_RUNS), BATCH, scheduler=address, n_workers=2,
-                            progress=False, connect_timeout_s=30.0, on_rows=kill_one_mid_batch)
+        rows = execute_dask(helpers.mission_batch, dict(spec, log=str(log)), range(N_RUNS), BATCH,
+                            scheduler=address, n_workers=2, progress=False, connect_timeout_s=30.0,
+                            on_rows=kill_one_mid_batch)
         assert victim.wait(timeout=5.0) == -signal.SIGKILL      # killed for real, not restarted
         assert killed["open"], "the killed worker was not inside a batch"
         assert rows == reference_rows                           # all runs, each once, as from one worker

@@ -11,7 +11,9 @@ error), so the result is the same list whatever the number of workers or machine
 Default cluster: a ``dask.distributed.LocalCluster`` on 127.0.0.1 (scheduler, nannies and workers; no
 dashboard), one single-threaded worker process per core. ``scheduler="tcp://HOST:PORT"`` connects to an
 existing cluster instead; its workers must be able to import ``fn`` (the project installed in their
-environment).
+environment), and its scheduler had better run at ``distributed.scheduler.worker-saturation: 1.0``
+(``DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION=1.0``), as the local cluster does, so that a worker's
+death is charged to its running batch only.
 
 Dask is imported when a campaign runs, so the rest of the CLI works without it.
 """
