@@ -19,8 +19,8 @@ import pytest
 pytest.importorskip("distributed")
 import psutil  # noqa: E402  (a dependency of distributed)
 
-from hil_bridge.campaign.dask_exec import (CampaignError, CampaignRunError, check_scheduler_address,  # noqa: E402
-                                           execute_dask, make_batches)
+from hil_bridge.campaign.dask_exec import (CampaignError, CampaignRunError, check_scheduler,  # noqa: E402
+                                           check_scheduler_address, execute_dask, make_batches)
 
 import campaign_dask_helpers as helpers  # noqa: E402
 
@@ -89,6 +89,18 @@ def test_unreachable_scheduler_one_line_naming_the_address():
     msg = str(e.value)
     assert address in msg and "\n" not in msg and "cannot reach" in msg
     assert time.monotonic() - t0 < 10.0          # bounded by the connect timeout, not dask's 30 s default
+
+
+def test_check_scheduler_up_front(one_worker):
+    """The command's early check: a live scheduler passes (and one worker is there), a closed port or too
+    many workers asked fail in one line naming the address."""
+    assert check_scheduler(one_worker, n_workers=1, timeout_s=5.0) == one_worker
+    with pytest.raises(CampaignError, match="has 1 worker.*not the 3 asked") as e:
+        check_scheduler(one_worker, n_workers=3, timeout_s=1.0)
+    assert one_worker in str(e.value) and "\n" not in str(e.value)
+    address = f"tcp://127.0.0.1:{_closed_port()}"
+    with pytest.raises(CampaignError, match=f"cannot reach the Dask scheduler at {address}"):
+        check_scheduler(address, timeout_s=1.0)
 
 
 @pytest.mark.parametrize("workers", [0, -2, 1.0, True])

@@ -27,7 +27,8 @@ import sys
 import time
 import uuid
 
-__all__ = ["CampaignError", "CampaignRunError", "execute_dask", "make_batches", "check_scheduler_address"]
+__all__ = ["CampaignError", "CampaignRunError", "execute_dask", "make_batches", "check_scheduler_address",
+           "check_scheduler", "default_workers"]
 
 
 class CampaignError(ValueError):
@@ -150,6 +151,20 @@ def _import_dask():
         raise CampaignError(f"the campaign needs dask[distributed] ({exc}): "
                             "pip install 'hopfield-auv[campaign]'") from None
     return distributed
+
+
+def check_scheduler(address: str, n_workers: int | None = None, timeout_s: float = 10.0) -> str:
+    """Check that a Dask scheduler answers at ``address`` (and has ``n_workers`` workers, if given), for a
+    command to call while it checks its input, before it starts anything; returns the normalized address.
+
+    Raises
+    ------
+    CampaignError
+        A malformed address, no scheduler there within ``timeout_s``, too few workers, no dask installed.
+    """
+    client, _ = _connect(_import_dask(), address, n_workers, timeout_s)
+    client.close()
+    return check_scheduler_address(address)
 
 
 def _connect(distributed, scheduler, n_workers, connect_timeout_s):
