@@ -109,6 +109,12 @@ def test_bad_worker_count_refused(workers):
         execute_dask(helpers.mission_batch, SPEC, range(4), 2, n_workers=workers, progress=False)
 
 
+@pytest.mark.parametrize("retries", [-1, 0.5, None])
+def test_bad_retries_refused(retries):
+    with pytest.raises(CampaignError, match="retries"):
+        execute_dask(helpers.mission_batch, SPEC, range(4), 2, retries=retries, progress=False)
+
+
 # ---- one local worker (a cluster shared by the tests below) ------------------------------------------------
 
 def _loopback_only(pids):

@@ -271,8 +271,8 @@ def execute_dask(fn, spec, run_ids, batch_size: int, scheduler: str | None = Non
     Raises
     ------
     CampaignError
-        Before any run: bad batch size or run ids, a malformed or unreachable scheduler address, too few
-        workers there, dask not installed. One line, naming the key or the address.
+        Before any run: bad batch size, run ids, workers or retries, a malformed or unreachable scheduler
+        address, too few workers there, dask not installed. One line, naming the key or the address.
     CampaignRunError
         After the start: a batch failed after its retries (the batch's exception chained), a row of a run
         not in its batch, a missing run, or no worker left for ``no_worker_timeout_s``.
@@ -281,6 +281,8 @@ def execute_dask(fn, spec, run_ids, batch_size: int, scheduler: str | None = Non
     if n_workers is not None and (isinstance(n_workers, bool) or not isinstance(n_workers, int)
                                   or n_workers < 1):
         raise CampaignError(f"workers {n_workers!r}: expected an integer >= 1")
+    if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
+        raise CampaignError(f"retries {retries!r}: expected an integer >= 0")
     if scheduler is not None:
         check_scheduler_address(scheduler)      # a malformed address fails before dask is imported
     distributed = _import_dask()
@@ -315,6 +317,7 @@ def execute_dask(fn, spec, run_ids, batch_size: int, scheduler: str | None = Non
                                                f"{len(wanted) - len(rows_by_id)} runs left")
                 time.sleep(0.05)
                 continue
+            idle_since = time.monotonic()       # rows came: the cluster had workers until now
             for fut, result in ready:
                 batch = batch_of[fut.key]
                 # The result tells success from failure: the future's status may have moved on since (a
@@ -323,7 +326,7 @@ def execute_dask(fn, spec, run_ids, batch_size: int, scheduler: str | None = Non
                     raise _batch_error(result, batch, retries)
                 new = []
                 for row in result:
-                    rid = row["run_id"]
+                    rid = row.get("run_id") if isinstance(row, dict) else None
                     if rid not in batch:
                         raise CampaignRunError(f"batch of runs {batch[0]}..{batch[-1]} returned a row of run "
                                                f"{rid!r}")
