@@ -6,7 +6,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hil_bridge.campaign.case import (METRIC_COLUMNS, BiasedSensorModel, auv_params, build_firmware, failure_of,
+from hil_bridge.campaign.case import (METRIC_COLUMNS, auv_params, build_firmware, failure_of,
                                       run_case)
 from hil_bridge.campaign.draws import case_values, nominal_values
 from hil_bridge.campaign.results import wilson_interval
@@ -43,16 +43,6 @@ def test_group_factor_scales_its_group_only():
         want = n.coef[c] * (1.25 if c in COEF_GROUPS["linear_damping"] else 1.0) * (2.0 if c == "Zw" else 1.0)
         assert p.coef[c] == pytest.approx(want, rel=1e-15, abs=0)
     assert p.Cdy == 0.5 * n.Cdy and p.Cdz == 0.5 * n.Cdz and p.m_slug == n.m_slug and p.W_lb == n.W_lb
-
-
-def test_bias_is_added_to_the_sensor_model():
-    from sim_plant.sensors import SensorModel
-
-    x = np.linspace(0.1, 1.2, 12)
-    bias = np.arange(14) * 0.01
-    a = BiasedSensorModel(bias, noise_std=np.full(14, 0.1), seed=5).measure(x, ts_s=0.1)
-    b = SensorModel(noise_std=np.full(14, 0.1), seed=5).measure(x, ts_s=0.1)
-    assert np.array_equal(a, b + bias)
 
 
 def test_model_error_reaches_the_firmware_image():
@@ -179,6 +169,6 @@ def test_plant_draws_reach_the_plant_and_sensors():
     assert (lim.surface_tau_s, lim.rpm_rate_rpm_s, lim.rpm_tau_s) == (0.5, 50.0, 0.0)
     assert plant.actuators.actual[4] == pytest.approx(trim_rpm(p, 2.0), rel=1e-12)
     assert plant.current_ned_fps == pytest.approx((0.0, 0.2, 0.0), abs=1e-15)
-    assert sensors.model.current_ned_fps == plant.current_ned_fps
+    assert tuple(sensors.current_ned_fps) == plant.current_ned_fps
     assert list(plant.x[6:9]) == [3.0, -4.0, 5.0] and plant.x[11] == pytest.approx(math.radians(30.0), rel=1e-15)
-    assert sensors.model.noise_std[6] == 0.7 and sensors.bias[8] == 0.3
+    assert sensors.noise_std[6] == 0.7 and sensors.bias[8] == 0.3

@@ -121,6 +121,9 @@ def test_cli_bad_spec_exits_2_with_one_line_before_any_run(tmp_path, capsys, tex
     (["--replay", "7", "--runs", "3"], "--replay"),
     (["--replay", "1", "--runs", "3"], "--replay needs --out"),
     (["--target", "c-f32", "--estimator", "rls"], "rls"),
+    (["--workers", "-1"], "--workers"),
+    (["--scheduler", "tcp://127.0.0.1:1"], "tcp://127.0.0.1:1"),
+    (["--scheduler", "no-port"], "--scheduler"),
 ])
 def test_cli_bad_flags_exit_2_one_line(tmp_path, capsys, argv, key):
     rc = main(["campaign", *argv, "--duration", "5"] + (["--out", str(tmp_path)] if "--out" not in key else []))

@@ -30,7 +30,7 @@ from sim_plant.trim import trim_point
 __all__ = ["PlantSettings", "RunRecord", "METRIC_TELEMETRY", "scalar_plant", "batch_plant", "run_batch"]
 
 #: telemetry columns kept per tick by ``record="metrics"`` (what mission_metrics reads, plus the ticks)
-METRIC_TELEMETRY = ("mode", "mission_t_s", "range_ft", "x_ft", "y_ft", "z_ft", "ref_x_ft", "ref_y_ft", "ref_z_ft",
+METRIC_TELEMETRY = ("mode", "adapting", "mission_t_s", "range_ft", "x_ft", "y_ft", "z_ft", "ref_x_ft", "ref_y_ft", "ref_z_ft",
                     "ref_psi_rad", "ref_zdot_fps", "crs_h1", "crs_k1", "crs_gp", "dep_h1", "dep_k1", "dep_gp",
                     "spd_h1", "spd_k1", "spd_gp")
 

@@ -5,7 +5,7 @@ This is the reference path of a campaign (any batched or distributed runner must
 - plant (:func:`build_plant`): :func:`sim_plant.auv.nps_auv` with the coefficient groups scaled, mass,
   buoyancy, zG, xB; actuators with the drawn lags and rate limits (the thesis limits, node mode); sensors
   with the drawn noise (the run's own seed, :func:`hil_bridge.campaign.draws.sensor_seed`) and a constant
-  bias per field (:class:`BiasedSensorModel`); the water current; the vehicle at its own trim at 2 ft/s, at
+  bias per field; the water current (all in one :func:`plant_settings`, which the batched runner shares); the vehicle at its own trim at 2 ft/s, at
   the drawn initial position and heading. With every parameter nominal it is exactly
   :func:`hil_bridge.runner.make_plant` (the nominal case equals ``run_mission`` tick for tick, a test);
 - firmware (:func:`build_firmware`): the :class:`~hil_bridge.scenarios.config.MissionConfig` of the run
@@ -13,7 +13,8 @@ This is the reference path of a campaign (any batched or distributed runner must
   the drawn gain and pole errors, built by :func:`hil_bridge.scenarios.missions.mission_setup`; estimator
   ``rls`` swaps the channels' estimator, ``fixed`` turns adaptation off (``ADP_MIN_SPEED`` = 5 ft/s, see
   :mod:`hil_bridge.campaign.spec`);
-- the mission in process: :func:`hil_bridge.runner.run_lockstep` with the thesis mission commands;
+- the mission in process: :func:`hil_bridge.runner.run_lockstep` with the thesis mission commands
+  (:func:`run_case`), or a batch of runs at once on the batched plant (:func:`run_batch`, the same rows);
 - the row (:func:`case_row`): run id, every draw, the metrics of
   :func:`hil_bridge.scenarios.missions.mission_metrics` flattened (units in the names), failsafe,
   non-finite, the divergence from the nominal run (the same spec with nothing dispersed), failed and why.
@@ -29,10 +30,13 @@ import os
 
 import numpy as np
 
+from hil_bridge.campaign.batch_runner import METRIC_TELEMETRY as METRIC_TELEMETRY_KEPT
+from hil_bridge.campaign.batch_runner import PlantSettings, scalar_plant
+from hil_bridge.campaign.batch_runner import run_batch as batch_run
 from hil_bridge.campaign.draws import case_values, draw_run, nominal_values, sensor_seed
 from hil_bridge.campaign.spec import COEF_GROUPS, FAILURE_BOUNDS, CampaignSpec
 
-__all__ = ["BiasedSensorModel", "build_plant", "build_firmware", "run_case", "run_batch", "case_row",
+__all__ = ["plant_settings", "build_plant", "build_firmware", "run_case", "run_batch", "run_serial", "case_row",
            "failure_of", "nominal_run", "replay", "TRACK_STEP_S", "METRIC_COLUMNS", "DERIVED_COLUMNS"]
 
 #: decimation of the XY track a row carries (``_track_x_ft``, ``_track_y_ft``; for the spaghetti plot)
@@ -41,36 +45,6 @@ TRACK_STEP_S = 2.0
 SPEED_FPS = 2.0
 #: ``ADP_MIN_SPEED`` of the fixed controller: the table's maximum, above the top speed of the vehicle
 FIXED_ADP_MIN_SPEED_FPS = 5.0
-
-
-class BiasedSensorModel:
-    """:class:`sim_plant.sensors.SensorModel` plus a constant bias per field (added after the noise).
-
-    Parameters
-    ----------
-    bias : array_like (14,)
-        Bias per field of :data:`sim_plant.sensors.SENSOR_FIELDS`, in the field's units.
-    **kw
-        The SensorModel's arguments (noise_std, seed, zdot_mode, current_ned_fps).
-    """
-
-    def __init__(self, bias, **kw):
-        from sim_plant.sensors import SensorModel
-
-        self.model = SensorModel(**kw)
-        self.bias = np.asarray(bias, dtype=float).reshape(14)
-        self._biased = bool(np.any(self.bias != 0.0))
-
-    def reset(self):
-        """Restart the noise sequence (the bias is constant)."""
-        self.model.reset()
-
-    def measure(self, x, ts_s=None, out=None):
-        """The sensor model's vector plus the bias."""
-        out = self.model.measure(x, ts_s=ts_s, out=out)
-        if self._biased:
-            out += self.bias
-        return out
 
 
 def auv_params(values: dict):
@@ -105,27 +79,28 @@ def current_of(values: dict):
     return current_ned(speed, math.radians(float(values["current_towards_deg"])))
 
 
-def build_plant(values: dict, noise_seed: int):
-    """(AuvPlant, BiasedSensorModel) of a run's ``values`` (see the module docstring)."""
-    from sim_plant.actuators import ActuatorLimits, ActuatorModel
-    from sim_plant.auv import AuvPlant
+def plant_settings(values: dict, noise_seed: int):
+    """The :class:`~hil_bridge.campaign.batch_runner.PlantSettings` of a run's ``values``: the dispersed vehicle
+    trimmed at 2 ft/s with its start position and heading, its actuator lags and rate limits, current, sensor
+    noise (own seed) and bias. The single case and the batched runner both build their plant from it."""
+    from sim_plant.actuators import ActuatorLimits
     from sim_plant.sensors import SENSOR_FIELDS
-    from sim_plant.trim import trim_point
 
-    params = auv_params(values)
-    x0, u0 = trim_point(params, SPEED_FPS)
-    x0[6], x0[7], x0[8] = float(values["x0_ft"]), float(values["y0_ft"]), float(values["z0_ft"])
-    x0[11] = math.radians(float(values["psi0_deg"]))
     lim = ActuatorLimits(surface_rate_rps=float(values["surface_rate_rps"]),
                          rpm_rate_rpm_s=float(values["rpm_rate_rpm_s"]),
                          surface_tau_s=float(values["surface_tau_s"]), rpm_tau_s=float(values["rpm_tau_s"]))
-    cur = current_of(values)
-    plant = AuvPlant(params, x0=x0, actuators=ActuatorModel(lim, initial=u0, strict=False), h_max_s=0.05,
-                     current_ned_fps=cur)
-    noise = [float(values[f"noise_{f}"]) for f in SENSOR_FIELDS]
     bias = [float(values[f"bias_{f}"]) for f in SENSOR_FIELDS]
-    sensors = BiasedSensorModel(bias, noise_std=noise, seed=noise_seed, zdot_mode="analytic", current_ned_fps=cur)
-    return plant, sensors
+    return PlantSettings(params=auv_params(values), speed_fps=SPEED_FPS,
+                         pos0_ft=(float(values["x0_ft"]), float(values["y0_ft"]), float(values["z0_ft"])),
+                         psi0_rad=math.radians(float(values["psi0_deg"])), limits=lim,
+                         current_ned_fps=current_of(values) or (0.0, 0.0, 0.0),
+                         noise_std=[float(values[f"noise_{f}"]) for f in SENSOR_FIELDS],
+                         bias=bias if any(b != 0.0 for b in bias) else None, seed=int(noise_seed), h_max_s=0.05)
+
+
+def build_plant(values: dict, noise_seed: int):
+    """(AuvPlant, SensorModel) of a run's ``values`` (the single case's plant)."""
+    return scalar_plant(plant_settings(values, noise_seed))
 
 
 def channel_models(spec: CampaignSpec, values: dict) -> dict:
@@ -156,13 +131,29 @@ def build_firmware(spec: CampaignSpec, values: dict):
     models = channel_models(spec, values)
     cfg = MissionConfig(mission=spec.mission, duration=spec.duration_s, ts=spec.ts_s, target=values["target"],
                         models=models, params=params)
-    p, image, fw = mission_setup(cfg.mission, cfg.ts, cfg.target, models, cfg.param_table(), cfg.ticks)
-    if est == "rls":
-        chans = {ch: build_image(dataclasses.replace(img.spec, estimator="rls", rls_p0=spec.rls_p0))
-                 for ch, img in image.channels.items()}
-        image = dataclasses.replace(image, channels=chans)
-        fw = vehicle.init(image)
-    return cfg, p, image, fw
+    p = cfg.param_table()
+    # the image depends on the models, the target, the estimator and the rebuild parameters only (the others,
+    # gains among them, are picked up from the run's own table): one image per such key and process
+    key = (spec.mission, spec.ts_s, cfg.ticks, cfg.target.name, est, spec.rls_p0,
+           tuple(sorted((ch, tuple(n), tuple(d)) for ch, (n, d) in models.items())),
+           tuple(float(p.values[i]) for i, d in enumerate(PARAMS) if d.rebuild))
+    image = _IMAGES.get(key)
+    if image is None:
+        _p, image, _fw = mission_setup(cfg.mission, cfg.ts, cfg.target, models, p.copy(), cfg.ticks)
+        if est == "rls":
+            chans = {ch: build_image(dataclasses.replace(img.spec, estimator="rls", rls_p0=spec.rls_p0))
+                     for ch, img in image.channels.items()}
+            image = dataclasses.replace(image, channels=chans)
+        if len(_IMAGES) >= _IMAGES_MAX:
+            _IMAGES.clear()
+        _IMAGES[key] = image
+    return cfg, p, image, vehicle.init(image, params=p)
+
+
+#: vehicle images of this process (see build_firmware), at most _IMAGES_MAX (a campaign that disperses the
+#: models builds one per run)
+_IMAGES = {}
+_IMAGES_MAX = 64
 
 
 def _fly(spec: CampaignSpec, values: dict, noise_seed: int):
@@ -239,7 +230,9 @@ def case_row(spec: CampaignSpec, draws: dict, values: dict, res, p, nominal_xy) 
     cur = current_of(values) or (0.0, 0.0, 0.0)
     row["current_north_fps"], row["current_east_fps"] = float(cur[0]), float(cur[1])
     row["target"], row["estimator"] = str(values["target"]), str(values["estimator"])
-    finite = all(bool(np.all(np.isfinite(a))) for a in (res.state, res.sensors, res.actuators, res.telemetry))
+    xyz = res.track_ft if hasattr(res, "track_ft") else res.state[:, 6:9]
+    kept = [res.telem(c) for c in METRIC_TELEMETRY_KEPT]
+    finite = all(bool(np.all(np.isfinite(a))) for a in [xyz, res.actuators] + kept)
     with np.errstate(all="ignore"):
         m = mission_metrics(res, p.get("PF_R0"))
     r, d = m["range_ft"], m["depth_err_ft"]
@@ -267,15 +260,15 @@ def case_row(spec: CampaignSpec, draws: dict, values: dict, res, p, nominal_xy) 
             row[f"theta_{ch}_{name}"] = float(v)
     row["adapting_pct"] = 100.0 * float(np.mean(res.telem("adapting") > 0.5))
     row["nonfinite"] = not finite
-    n = min(len(nominal_xy), len(res.state))
+    n = min(len(nominal_xy), len(xyz))
     with np.errstate(all="ignore"):
-        dev = np.hypot(*(res.state[:n, 6:8] - nominal_xy[:n]).T)
+        dev = np.hypot(*(xyz[:n, :2] - nominal_xy[:n]).T)
     row["divergence_mean_ft"] = float(np.mean(dev))
     row["divergence_max_ft"] = float(np.max(dev))
     row["failed"], row["failure_reason"] = failure_of(spec.failure, row)
     step = max(1, int(round(TRACK_STEP_S / res.ts_s)))
-    row["_track_x_ft"] = [float(v) for v in res.state[::step, 6]]
-    row["_track_y_ft"] = [float(v) for v in res.state[::step, 7]]
+    row["_track_x_ft"] = [float(v) for v in xyz[::step, 0]]
+    row["_track_y_ft"] = [float(v) for v in xyz[::step, 1]]
     return row
 
 
@@ -288,7 +281,36 @@ def run_case(spec: CampaignSpec, run_id: int):
 
 
 def run_batch(spec: CampaignSpec, run_ids) -> list:
-    """Rows of ``run_ids`` (one task of an executor: top level, picklable, writes no file)."""
+    """Rows of ``run_ids`` (one task of an executor: top level, picklable, writes no file).
+
+    The runs fly at once on the batched plant (:func:`hil_bridge.campaign.batch_runner.run_batch`), each with
+    its own firmware state; a row equals the row of :func:`run_case` (``tests/test_campaign_batched.py``).
+    """
+    from hil_bridge.scenarios.config import MISSION_COMMANDS
+
+    ids = [int(i) for i in run_ids]
+    if not ids:
+        return []
+    nominal_xy = nominal_run(spec)
+    cases, settings, fws = [], [], []
+    for i in ids:
+        draws = draw_run(spec, i)
+        values = case_values(spec, draws)
+        cfg, p, _image, fw = build_firmware(spec, values)
+        cases.append((draws, values, p))
+        settings.append(plant_settings(values, sensor_seed(spec, i)))
+        fws.append(fw)
+    with np.errstate(all="ignore"):          # a diverging vehicle is a result (non-finite), not an error
+        recs = batch_run(settings, fws, spec.ticks, commands=list(MISSION_COMMANDS))
+    rows = []
+    for (draws, values, p), rec in zip(cases, recs):
+        rec.info["params"] = p.to_dict()
+        rows.append(case_row(spec, draws, values, rec, p, nominal_xy))
+    return rows
+
+
+def run_serial(spec: CampaignSpec, run_ids) -> list:
+    """Rows of ``run_ids``, one :func:`run_case` after the other (the reference path of :func:`run_batch`)."""
     return [run_case(spec, int(i))[0] for i in run_ids]
 
 

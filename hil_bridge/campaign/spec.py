@@ -341,7 +341,7 @@ class CampaignSpec:
         Flags (``failsafe``, ``nonfinite``, ``unresolved``: bool) and bounds (``range_after_resolve_max_ft``,
         ...: float or None).
     batch_size : int
-        Runs per task of a distributed executor.
+        Runs per executor task, flown at once on the batched plant; 0 (default): :func:`auto_batch_size`.
     rls_p0 : float
         Initial covariance P0 = rls_p0 I of the ``rls`` estimator in every channel (default the channel
         image's 1e4; the nominal waypoint mission goes to FAILSAFE with it at 20 s, it flies with 1).
@@ -357,7 +357,7 @@ class CampaignSpec:
     models: str = "identified"
     dispersion: tuple = ()
     failure: dict = field(default_factory=dict)
-    batch_size: int = 8
+    batch_size: int = 0
     rls_p0: float = DEFAULT_RLS_P0
 
     @property
@@ -393,7 +393,7 @@ def _int(key, v, lo, hi):
 def _build(c: dict, disp: dict, failure: dict) -> CampaignSpec:
     runs = _int("campaign.runs", c.get("runs", 100), 1, MAX_RUNS)
     seed = _int("campaign.seed", c.get("seed", 0), 0, 2 ** 63 - 1)
-    batch = _int("campaign.batch_size", c.get("batch_size", 8), 1, 10_000)
+    batch = _int("campaign.batch_size", c.get("batch_size", 0), 0, 10_000)
     mission = c.get("mission", "waypoints")
     if mission not in MISSION_KINDS:
         raise CampaignSpecError(f"campaign.mission: one of {', '.join(MISSION_KINDS)}, got {mission!r}")
@@ -504,6 +504,13 @@ DEFAULT_DISPERSION = {
     "current_speed_fps": {"uniform": [0.0, 0.3]},
     "current_towards_deg": {"uniform": [0.0, 360.0]},
 }
+
+
+def auto_batch_size(runs: int, workers: int) -> int:
+    """Runs per task when the spec leaves it open: two tasks per worker (a lost worker costs half its share),
+    at most 250 runs (the batched plant's cost per vehicle-tick is near its floor there, and a 300 s batch of
+    250 holds about 150 MB of records)."""
+    return max(1, min(250, -(-int(runs) // (2 * max(1, int(workers))))))
 
 
 def default_spec(**campaign) -> CampaignSpec:

@@ -21,13 +21,21 @@ from hil_bridge.jsonsafe import dumps
 __all__ = ["add_parser", "run", "EXECUTE"]
 
 
-def _serial(spec, run_ids, batch_size, progress):
-    from hil_bridge.campaign.executor import execute_serial
-    return execute_serial(spec, run_ids, batch_size, progress)
+def execute(spec, run_ids, batch_size, progress, scheduler=None, workers=None):
+    """The campaign's rows: on Dask (a local cluster on 127.0.0.1 of ``workers`` processes, or the cluster at
+    ``scheduler``), or in this process when ``workers`` is 0."""
+    from hil_bridge.campaign.case import run_batch
+
+    if workers == 0 and scheduler is None:
+        from hil_bridge.campaign.executor import execute_serial
+        return execute_serial(spec, run_ids, batch_size, progress)
+    from hil_bridge.campaign.dask_exec import execute_dask
+    return execute_dask(run_batch, spec, run_ids, batch_size, scheduler=scheduler, n_workers=workers,
+                        progress=progress)
 
 
-#: the executor hook ``execute(spec, run_ids, batch_size, progress) -> rows``: the one line to switch
-EXECUTE = _serial
+#: the executor hook ``execute(spec, run_ids, batch_size, progress, scheduler, workers) -> rows``
+EXECUTE = execute
 
 
 def add_parser(p) -> None:
@@ -50,7 +58,13 @@ def add_parser(p) -> None:
     p.add_argument("--duration", type=A.MISSION_S, default=None, metavar="S", help="mission length (s, default 300)")
     p.add_argument("--ts", type=A.STEP_S, default=None, metavar="S", help="firmware and plant step (s, default 0.1)")
     p.add_argument("--batch-size", type=A.integer(1, 10_000), default=None, metavar="B",
-                   help="runs per executor task (default 8)")
+                   help="runs per executor task, flown at once on the batched plant (default: two tasks per "
+                        "worker, at most 250 runs)")
+    p.add_argument("--workers", type=A.integer(0, 256), default=None, metavar="N",
+                   help="worker processes of the local Dask cluster (127.0.0.1; default one per core); 0: run in "
+                        "this process without Dask; with --scheduler: wait for N workers there")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT", type=A.text("a scheduler address"), default=None,
+                   help="an existing Dask scheduler to run on instead of a local cluster")
     p.add_argument("--replay", type=A.integer(0, MAX_RUNS - 1), default=None, metavar="I",
                    help="rerun case I alone and write its run directory (ticks.csv, figures, summary.json) in --out")
     p.add_argument("--out", metavar="DIR", type=A.out_dir, default=None,
@@ -124,13 +138,26 @@ def run(args) -> int:
             for f in files:
                 print(f"  wrote        {f}")
         return 0
+    from hil_bridge.campaign.dask_exec import CampaignRunError, check_scheduler, default_workers
+    from hil_bridge.campaign.spec import auto_batch_size
+
+    if args.scheduler is not None:
+        check_scheduler(args.scheduler, args.workers)       # unreachable: one line naming it, exit 2, no run
+        workers = args.workers
+    else:
+        workers = default_workers() if args.workers is None else args.workers
+    batch = spec.batch_size or auto_batch_size(spec.runs, workers or 1)
     out_dir = args.out or tempfile.mkdtemp(prefix="hopfield-auv-campaign-")
     if not args.json:
         print(f"campaign: {spec.runs} runs of the {spec.mission} mission ({spec.duration_s:g} s), target "
               f"{spec.target}, estimator {spec.estimator}, seed {spec.seed}; {len(spec.dispersion)} dispersed "
               f"parameters", file=sys.stderr)
     t0 = time.perf_counter()
-    rows = EXECUTE(spec, range(spec.runs), spec.batch_size, _Bar(True))
+    try:
+        rows = EXECUTE(spec, range(spec.runs), batch, _Bar(True), scheduler=args.scheduler, workers=workers)
+    except CampaignRunError as exc:
+        print(f"hopfield-auv: campaign failed: {exc}", file=sys.stderr)
+        return 1
     wall = time.perf_counter() - t0
     df = rows_frame(rows)
     if len(df) != spec.runs:
