@@ -1,10 +1,9 @@
-"""A small real campaign function for the Dask executor's tests: each run a short in-process waypoint mission
-with path-follower gains drawn from the run's own random stream (``SeedSequence(seed)`` child ``run_id``), so
-its row depends only on (spec, run_id). Module level, so that Dask workers import it by name."""
+"""Campaign functions for the Dask executor's tests: the real campaign task with a batch log (which worker
+started and ended which batch), and small ones that fail, crash or misbehave. Module level, so that Dask workers
+import them by name."""
 import os
 import time
 
-import numpy as np
 
 
 def _log(spec, what, batch):
@@ -17,25 +16,12 @@ def _log(spec, what, batch):
 
 
 def mission_batch(spec, batch):
-    """Rows of the runs of ``batch``: draws and metrics of a ``spec["duration_s"]`` s waypoint mission.
-
-    ``spec["models"]``, the initial channel models (a dict), spares each worker process the identification
-    of its own (seconds per process); default ``"identified"``.
-    """
-    from hil_bridge.scenarios.missions import run_mission
+    """Rows of the runs of ``batch``: the real campaign task (:func:`hil_bridge.campaign.case.run_batch`) of
+    ``spec["campaign"]``, between two lines of the batch log."""
+    from hil_bridge.campaign.case import run_batch
 
     _log(spec, "start", batch)
-    rows = []
-    for rid in batch:
-        rng = np.random.default_rng(np.random.SeedSequence(spec["seed"], spawn_key=(rid,)))
-        ky = float(rng.uniform(0.3, 0.9))
-        kpsi = float(rng.uniform(0.4, 0.9))
-        s, _ = run_mission("waypoints", ky=ky, kpsi=kpsi, duration=spec["duration_s"],
-                           models=spec.get("models", "identified"))
-        rows.append({"run_id": rid, "ky": ky, "kpsi": kpsi, "range_mean_ft": s["range_ft"]["mean"],
-                     "theta_course_h1": s["theta_final"]["course"][0],
-                     "range_max_ft": s["range_ft"]["max"], "depth_err_mean_ft": s["depth_err_ft"]["mean"],
-                     "cross_track_mean_ft": s["cross_track_ft"]["mean"]})
+    rows = run_batch(spec["campaign"], list(batch))
     _log(spec, "end", batch)
     return rows
 

@@ -23,6 +23,7 @@ from hil_bridge.campaign.dask_exec import (CampaignError, CampaignRunError, chec
                                            check_scheduler_address, execute_dask, make_batches)
 
 import campaign_dask_helpers as helpers  # noqa: E402
+from hil_bridge.campaign.results import rows_equal  # noqa: E402
 
 TESTS = pathlib.Path(__file__).resolve().parent
 N_RUNS = 16
@@ -32,11 +33,12 @@ SPEC = {"seed": 20261217, "duration_s": 15.0}
 
 @pytest.fixture(scope="module")
 def spec():
-    """The campaign's spec with the identified initial channel models, identified once here and sent to the
-    cluster with the spec (each worker would otherwise identify them itself, seconds per process)."""
-    from hil_bridge.scenarios.sysid_study import initial_channel_models
+    """A real campaign (the default dispersion, 15 s missions) for the real campaign task; the thesis channel
+    models, so that no worker spends seconds identifying the plant's."""
+    from hil_bridge.campaign.spec import default_spec
 
-    return dict(SPEC, models=initial_channel_models(2.0, bow="opposite"))
+    return {"campaign": default_spec(runs=N_RUNS, seed=SPEC["seed"], duration_s=SPEC["duration_s"],
+                                     models="thesis")}
 
 
 # ---- no cluster --------------------------------------------------------------------------------------------
@@ -170,8 +172,7 @@ def reference_rows(one_worker, spec):
     rows = execute_dask(helpers.mission_batch, spec, range(N_RUNS), BATCH, scheduler=one_worker, progress=False)
     assert [r["run_id"] for r in rows] == list(range(N_RUNS))
     # The runs differ (a row that does not depend on its run id would make the comparisons below empty).
-    metrics = {tuple(v for k, v in sorted(r.items()) if k not in ("run_id", "ky", "kpsi")) for r in rows}
-    assert len(metrics) == N_RUNS
+    assert len({r["range_mean_ft"] for r in rows}) == N_RUNS
     return rows
 
 
@@ -179,7 +180,10 @@ def reference_rows(one_worker, spec):
 def test_rows_are_those_of_the_function_called_directly(reference_rows, spec):
     ids = [0, N_RUNS - 1]
     direct = helpers.mission_batch(spec, ids)
-    assert direct == [reference_rows[i] for i in ids]
+    assert rows_equal(direct, [reference_rows[i] for i in ids])
+    # and the rows of the single cases, one at a time (the campaign's reference path)
+    from hil_bridge.campaign.case import run_serial
+    assert rows_equal(direct, run_serial(spec["campaign"], ids))
 
 
 def test_failing_batch_is_an_error_naming_its_runs(one_worker):
@@ -268,7 +272,7 @@ def test_two_local_workers_same_rows_and_loopback_only(reference_rows, spec, cap
             seen["n"] = len(kids)
             seen["listen"] = _loopback_only([os.getpid()] + [p.pid for p in kids])
     rows = execute_dask(helpers.mission_batch, spec, range(N_RUNS), BATCH, n_workers=2, on_rows=look)
-    assert rows == reference_rows
+    assert rows_equal(rows, reference_rows)
     assert seen["n"] == 2
     err = capsys.readouterr().err
     assert f"{N_RUNS}/{N_RUNS} runs" in err and "runs/s" in err and "ETA" in err
@@ -359,7 +363,7 @@ def test_external_cluster_worker_killed_mid_batch_costs_no_run(reference_rows, s
                             on_rows=kill_one_mid_batch)
         assert victim.wait(timeout=5.0) == -signal.SIGKILL      # killed for real, not restarted
         assert killed["open"], "the killed worker was not inside a batch"
-        assert rows == reference_rows                           # all runs, each once, as from one worker
+        assert rows_equal(rows, reference_rows)                           # all runs, each once, as from one worker
         # The batch the victim was running was rerun to completion by the other worker.
         for first in killed["open"]:
             assert ["end", str(survivor.pid), str(first)] in [ln[:3] for ln in _log_lines(log)]
