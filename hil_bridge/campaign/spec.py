@@ -507,10 +507,11 @@ DEFAULT_DISPERSION = {
 
 
 def auto_batch_size(runs: int, workers: int) -> int:
-    """Runs per task when the spec leaves it open: two tasks per worker (a lost worker costs half its share),
-    at most 250 runs (the batched plant's cost per vehicle-tick is near its floor there, and a 300 s batch of
-    250 holds about 150 MB of records)."""
-    return max(1, min(250, -(-int(runs) // (2 * max(1, int(workers))))))
+    """Runs per task when the spec leaves it open: the runs shared evenly over the workers, at most 500 per
+    task (the batched plant's per-operation overhead is spread over the batch: 0.7 ms per derivative call at
+    100 vehicles, about 22 us per vehicle-tick at 500; a 300 s batch of 500 holds about 300 MB of records).
+    A worker lost mid-campaign costs its batch, which another worker reruns."""
+    return max(1, min(500, -(-int(runs) // max(1, int(workers)))))
 
 
 def default_spec(**campaign) -> CampaignSpec:

@@ -139,10 +139,12 @@ def _polyline_distance(px, py, path_x, path_y):
     dx, dy = bx - ax, by - ay
     l2 = dx * dx + dy * dy
     l2[l2 == 0] = 1e-12
+    px, py = np.asarray(px, dtype=float), np.asarray(py, dtype=float)
     out = np.empty(len(px))
-    for i in range(len(px)):
-        s = np.clip(((px[i] - ax) * dx + (py[i] - ay) * dy) / l2, 0.0, 1.0)
-        out[i] = np.sqrt(np.min((ax + s * dx - px[i]) ** 2 + (ay + s * dy - py[i]) ** 2))
+    for i in range(0, len(px), 64):              # 64 points x the segments at a time (bounded memory)
+        qx, qy = px[i:i + 64, None], py[i:i + 64, None]
+        s = np.clip(((qx - ax) * dx + (qy - ay) * dy) / l2, 0.0, 1.0)
+        out[i:i + 64] = np.sqrt(np.min((ax + s * dx - qx) ** 2 + (ay + s * dy - qy) ** 2, axis=1))
     return out
 
 
