@@ -15,6 +15,10 @@ environment), and its scheduler had better run at ``distributed.scheduler.worker
 (``DASK_DISTRIBUTED__SCHEDULER__WORKER_SATURATION=1.0``), as the local cluster does, so that a worker's
 death is charged to its running batch only.
 
+The local cluster's workers run with larger glibc malloc trim/mmap thresholds than Dask's default
+(:data:`WORKER_MALLOC_THRESHOLD`); for an external cluster start its workers with
+``MALLOC_TRIM_THRESHOLD_=268435456 MALLOC_MMAP_THRESHOLD_=268435456`` for the same speed.
+
 Dask is imported when a campaign runs, so the rest of the CLI works without it.
 """
 from __future__ import annotations
@@ -29,6 +33,10 @@ import uuid
 
 __all__ = ["CampaignError", "CampaignRunError", "execute_dask", "make_batches", "check_scheduler_address",
            "check_scheduler", "default_workers"]
+
+
+#: glibc malloc trim and mmap thresholds (bytes) of the local cluster's workers (see :func:`_connect`)
+WORKER_MALLOC_THRESHOLD = 256 * 1024 * 1024
 
 
 class CampaignError(ValueError):
@@ -195,7 +203,13 @@ def _connect(distributed, scheduler, n_workers, connect_timeout_s):
         # Worker saturation 1.0: a single-threaded worker holds one batch, not one running and one queued,
         # so a worker's death is charged to the batch that killed it only (the scheduler gives up on a task
         # after allowed-failures deaths during it: with 1.1 an innocent queued batch could be given up too).
-        with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
+        # The nannies start their workers with MALLOC_TRIM_THRESHOLD_=65536 (Dask's default, to hand memory
+        # back early): the batched plant's per-tick arrays are then returned to the OS and faulted in again
+        # every tick (measured: 11 M minor page faults, 36 s of system time in a 1 000-run campaign, 89 s
+        # instead of 62 s); the glibc defaults' thresholds are raised instead.
+        with dask.config.set({"distributed.scheduler.worker-saturation": 1.0,
+                              "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": WORKER_MALLOC_THRESHOLD,
+                              "distributed.nanny.pre-spawn-environ.MALLOC_MMAP_THRESHOLD_": WORKER_MALLOC_THRESHOLD}):
             cluster = distributed.LocalCluster(host="127.0.0.1", scheduler_port=0, processes=True,
                                                n_workers=n, threads_per_worker=1, dashboard_address=None,
                                                worker_dashboard_address=None, silence_logs=logging.ERROR,
