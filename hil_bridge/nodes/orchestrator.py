@@ -335,15 +335,17 @@ def run_mission_nodes(mission="waypoints", *, out_dir: str, link: str = "can", i
             shown, t_shown = -1, 0.0
             while True:
                 done = {k: p.poll() for k, p in procs.items()}
-                if all(v is not None for v in done.values()):
-                    break
                 now = time.perf_counter()
+                # checked before the all-done exit: both nodes failing at start-up (the same bad bus) may both
+                # have ended by the first poll that sees either
                 if first_done_at is None and any(v is not None for v in done.values()):
                     first_done_at = now
                     if any(v not in (None, 0) for v in done.values()) and _count_lines(
                             os.path.join(cfg.out_dir, "plant_ticks.csv"), [0, 0]) <= 1:
                         startup_failed = True
                         break    # a node failed at start-up (bad bus, port taken): its peer would only wait
+                if all(v is not None for v in done.values()):
+                    break
                 if first_done_at is not None and now - first_done_at > survivor_s:
                     break
                 if now > deadline:
