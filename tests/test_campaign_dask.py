@@ -350,13 +350,16 @@ def test_external_cluster_worker_killed_mid_batch_costs_no_run(reference_rows, s
         def kill_one_mid_batch(rows):
             if killed:
                 return
-            # Some batches are done; wait (bounded) until the victim is inside one, then kill it.
+            killed["listen"] = _loopback_only([p.pid for p in procs])
+            # Some batches are done; wait (bounded) until the victim is inside one, then kill it at once.
             deadline = time.monotonic() + 10.0
             while not _open_batches(log, victim.pid) and time.monotonic() < deadline:
                 time.sleep(0.02)
-            killed["open"] = _open_batches(log, victim.pid)
-            killed["listen"] = _loopback_only([p.pid for p in procs])
             os.kill(victim.pid, signal.SIGKILL)
+            victim.wait(timeout=5.0)
+            # what it had started and not ended when it died (read after the kill: a batch that ended between
+            # the look and the kill is not counted as lost)
+            killed["open"] = _open_batches(log, victim.pid)
 
         rows = execute_dask(helpers.mission_batch, dict(spec, log=str(log)), range(N_RUNS), BATCH,
                             scheduler=address, n_workers=2, progress=False, connect_timeout_s=30.0,
