@@ -20,6 +20,7 @@ import numpy as np
 
 from .actuators import ActuatorLimits
 from .auv import AuvParams, nps_auv
+from .integrators import Rk4
 from .sensors import SENSOR_FIELDS, SENSOR_INDEX
 
 __all__ = ["BatchParams", "batch_derivatives", "BatchActuators", "BatchSensors", "BatchPlant"]
@@ -455,7 +456,9 @@ class BatchPlant:
         self.h_max_s = float(h_max_s)
         self.current = np.ascontiguousarray(_stack_rows(current_ned_fps, 3, "current_ned_fps", self.B).T)
         self.t = 0.0
-        self._k = [np.empty((12, self.B)) for _ in range(5)]
+        self._ua = np.zeros((5, self.B))      # actual actuator positions, held over one RK4 sub-step
+        bp, cur, ua = self.bp, self.current, self._ua
+        self._rk4 = Rk4(lambda _t, x, out: batch_derivatives(bp, x, ua, out, cur), (12, self.B))
 
     @classmethod
     def from_settings(cls, params=None, x0=None, u0=None, limits=None, currents=None, h_max_s: float = 0.05,
@@ -518,27 +521,7 @@ class BatchPlant:
         return self.x
 
     def _substeps(self, nsub: int, h: float):
-        bp, cur, x = self.bp, self.current, self.X
-        k1, k2, k3, k4, xt = self._k
-        half = 0.5 * h
-        sixth = h / 6.0
         for _ in range(nsub):
-            ua = self.actuators.update(h).copy()
-            # the operations of sim_plant.integrators.Rk4.step, elementwise
-            batch_derivatives(bp, x, ua, k1, cur)
-            np.multiply(k1, half, out=xt)
-            xt += x
-            batch_derivatives(bp, xt, ua, k2, cur)
-            np.multiply(k2, half, out=xt)
-            xt += x
-            batch_derivatives(bp, xt, ua, k3, cur)
-            np.multiply(k3, h, out=xt)
-            xt += x
-            batch_derivatives(bp, xt, ua, k4, cur)
-            k2 += k3
-            k2 *= 2.0
-            k2 += k1
-            k2 += k4
-            k2 *= sixth
-            x += k2
+            self._ua[...] = self.actuators.update(h)
+            self._rk4.step(self.t, self.X, h)       # the scalar plant's integrator, over the batch
             self.t += h

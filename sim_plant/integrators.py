@@ -13,8 +13,8 @@ class Rk4:
     ----------
     f : callable
         ``f(t, x, out) -> out``: writes dx/dt into ``out`` (shape (n,)) and returns it.
-    n : int
-        State dimension.
+    n : int or tuple of int
+        State dimension, or the shape of the state array (e.g. (12, B) for B vehicles at once).
 
     Notes
     -----
@@ -23,7 +23,7 @@ class Rk4:
 
     def __init__(self, f, n: int):
         self.f = f
-        self.n = int(n)
+        self.n = int(n) if np.ndim(n) == 0 else tuple(int(d) for d in n)
         self.k1 = np.empty(self.n)
         self.k2 = np.empty(self.n)
         self.k3 = np.empty(self.n)
