@@ -23,7 +23,7 @@ import math
 import numpy as np
 
 from fixedpoint import OverflowCounters, QFormat, Quantizer
-from fixedpoint.kernels import MatVec, Terms
+from fixedpoint.kernels import GUARD_FRAC, MatVec, Terms
 
 from ..dac.channel import FAULT_INPUT, FAULT_OUTPUT, freeze_refuses, reject_input, reset_outputs
 
@@ -209,7 +209,7 @@ def _control(st) -> int:
     return int(st.ur[0])
 
 
-_GUARD = 16   # accumulator fraction bits below the output LSB (implicit solve)
+_GUARD = GUARD_FRAC   # accumulator fraction bits below the output LSB (implicit solve), as the kernels
 
 
 def _filter_y(mv, a, z, w, counter, k: int, y_prev: int, y: int) -> None:
