@@ -122,7 +122,8 @@ def test_reset_repeats_the_run(vehicle_image):
     u1, th1, _ = _drive(cm, st, ys, vs)
     cm.reset(st)
     assert st.tick == 0 and st.gp_bound_hits == 0 and st.first == 1
-    assert st.u == st.u_raw == (0.0 if ci.spec.u_min <= 0.0 <= ci.spec.u_max else ci.spec.u_min)
+    u_min32 = float(np.float32(ci.spec.u_min))             # the C limits are float members
+    assert st.u == st.u_raw == (0.0 if ci.spec.u_min <= 0.0 <= ci.spec.u_max else u_min32)
     assert np.array_equal(st.theta, np.asarray(ci.theta0, np.float32))
     u2, th2, _ = _drive(cm, st, ys, vs)
     assert np.array_equal(u1, u2) and np.array_equal(th1, th2)

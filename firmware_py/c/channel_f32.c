@@ -1,5 +1,8 @@
-/* c-f32 target: one DAC channel step in float32 (see channel_f32.h for the arithmetic contract).
- * Build: gcc -O2 -std=c99 -ffp-contract=off -fPIC -shared (IEEE binary32/binary64 on SSE, no FMA). */
+/* c-f32 target: one DAC channel step in float32 only (see channel_f32.h for the arithmetic contract).
+ * Build: gcc -O2 -std=c99 -ffp-contract=off -fPIC -shared (IEEE binary32 on SSE, no FMA); on a Cortex-M4F
+ * -mfloat-abi=hard -mfpu=fpv4-sp-d16: no double anywhere (-Wdouble-promotion -Wfloat-conversion -Werror
+ * compile it, and the object calls no __aeabi_d* helper). */
+#include <float.h>
 #include <math.h>
 #include <string.h>
 
@@ -45,15 +48,15 @@ void cf32_reset(cf32_state *s)
         s->theta[i] = s->theta0[i];
         s->uh[i] = s->theta0[i];
     }
-    s->y_prev = 0.0;
-    s->v_prev = 0.0;
+    s->y_prev = 0.0f;
+    s->v_prev = 0.0f;
     s->tick = 0;
     s->first = 1;
-    s->u = (s->u_min <= 0.0 && 0.0 <= s->u_max) ? 0.0 : s->u_min;
+    s->u = (s->u_min <= 0.0f && 0.0f <= s->u_max) ? 0.0f : s->u_min;
     s->u_raw = s->u;
-    s->x = 0.0;
-    s->y_model = 0.0;
-    s->track_err = 0.0;
+    s->x = 0.0f;
+    s->y_model = 0.0f;
+    s->track_err = 0.0f;
     s->sat = 0;
     s->faults = 0;
     s->input_rejects = s->output_rejects = s->gp_bound_hits = s->sat_freezes = s->adapt_ticks = 0;
@@ -68,25 +71,20 @@ static float dotf(const float *a, const float *b, int len)
     return acc;
 }
 
-/* x <- Phi x + g_prev w_prev + g_now w_now (a zero input term is skipped, as in the Python code);
- * the inputs are doubles rounded to float first. */
+/* x <- Phi x + g_prev w_prev + g_now w_now (a zero input term is skipped, as in the Python code) */
 static void filter(int len, const float *phi, const float *g_prev, const float *g_now, float *x, float *tmp,
-                   double w_prev, double w_now)
+                   float w_prev, float w_now)
 {
     for (int i = 0; i < len; i++)
         tmp[i] = dotf(phi + (size_t)i * len, x, len);
     for (int i = 0; i < len; i++)
         x[i] = tmp[i];
-    if (w_prev != 0.0) {
-        float w = (float)w_prev;
+    if (w_prev != 0.0f)
         for (int i = 0; i < len; i++)
-            x[i] = x[i] + g_prev[i] * w;
-    }
-    if (w_now != 0.0) {
-        float w = (float)w_now;
+            x[i] = x[i] + g_prev[i] * w_prev;
+    if (w_now != 0.0f)
         for (int i = 0; i < len; i++)
-            x[i] = x[i] + g_now[i] * w;
-    }
+            x[i] = x[i] + g_now[i] * w_now;
 }
 
 /* eq. 3-11 on double-word T and C: (hi, lo) <- decay (hi + lo) + increment, float only.  Dekker's
@@ -130,58 +128,60 @@ static void weight_filter_dw(cf32_state *s, float xf)
     }
 }
 
-/* u = h' xq_y + k' xq_u + g_p p*(0) v (eq. 4-3), the dot products in float, the sum in double */
-static double control(const cf32_state *s, double v)
+/* u = h' xq_y + k' xq_u + g_p p*(0) v (eq. 4-3): (dot + dot) + (g_p p*(0)) v, each operation rounded to float */
+static float control(const cf32_state *s, float v)
 {
     const int n = s->n;
     const float *th = s->theta;
-    return (double)dotf(th, s->xq_y, n) + (double)dotf(th + n, s->xq_u, n)
-           + (double)th[s->npar - 1] * (double)s->pstar0 * v;
+    const float dy = dotf(th, s->xq_y, n), du = dotf(th + n, s->xq_u, n);
+    const float pv = th[s->npar - 1] * s->pstar0;
+    return (dy + du) + pv * v;
 }
 
-/* backward-Euler Hopfield step (I - h lam T) U+ = U + h lam C with T, C held; in-place Cholesky in
- * double with float storage, as hopfield._implicit does; linear neuron: theta = U */
+/* backward-Euler Hopfield step (I - h lam T) U+ = U + h lam C with T, C held; in-place Cholesky and the two
+ * triangular solves in float (hopfield._implicit_single: the same operations in the same order); linear
+ * neuron: theta = U.  A pivot <= 0 (never for the SPD matrix; a guard against a non-finite T) becomes
+ * FLT_MIN, whose quotients overflow and end as an output fault. */
 static void implicit_step(cf32_state *s)
 {
     const int n = s->npar;
-    const double hl = (double)s->h * (double)s->lam;
-    const float nhl = (float)(-hl), hlf = (float)hl;
+    const float hl = s->h * s->lam, nhl = -hl;
     float *a = s->chol, *b = s->tmp, *u = s->uh;
     for (int k = 0; k < n * n; k++)
         a[k] = s->t_used[k] * nhl;
     for (int i = 0; i < n; i++)
         a[i * n + i] = a[i * n + i] + 1.0f;
     for (int j = 0; j < n; j++) {
-        double d = (double)a[j * n + j];
+        float d = a[j * n + j];
         for (int kk = 0; kk < j; kk++) {
-            double q = (double)a[j * n + kk];
-            d -= q * q;
+            const float q = a[j * n + kk];
+            d = d - q * q;
         }
-        d = d > 0.0 ? sqrt(d) : 1e-300;
-        a[j * n + j] = (float)d;
+        d = d > 0.0f ? sqrtf(d) : FLT_MIN;
+        a[j * n + j] = d;
         for (int i = j + 1; i < n; i++) {
-            double sum = (double)a[i * n + j];
+            float sum = a[i * n + j];
             for (int kk = 0; kk < j; kk++)
-                sum -= (double)a[i * n + kk] * (double)a[j * n + kk];
-            a[i * n + j] = (float)(sum / d);
+                sum = sum - a[i * n + kk] * a[j * n + kk];
+            a[i * n + j] = sum / d;
         }
     }
     for (int i = 0; i < n; i++)
-        s->ystage[i] = s->c_used[i] * hlf;
+        s->ystage[i] = s->c_used[i] * hl;
     for (int st = 0; st < s->substeps; st++) {
         for (int i = 0; i < n; i++)
             b[i] = u[i] + s->ystage[i];
         for (int i = 0; i < n; i++) {             /* forward: L z = b */
-            double sum = (double)b[i];
+            float sum = b[i];
             for (int kk = 0; kk < i; kk++)
-                sum -= (double)a[i * n + kk] * (double)b[kk];
-            b[i] = (float)(sum / (double)a[i * n + i]);
+                sum = sum - a[i * n + kk] * b[kk];
+            b[i] = sum / a[i * n + i];
         }
         for (int i = n - 1; i >= 0; i--) {        /* backward: L' u = z */
-            double sum = (double)b[i];
+            float sum = b[i];
             for (int kk = i + 1; kk < n; kk++)
-                sum -= (double)a[kk * n + i] * (double)b[kk];
-            b[i] = (float)(sum / (double)a[i * n + i]);
+                sum = sum - a[kk * n + i] * b[kk];
+            b[i] = sum / a[i * n + i];
         }
         for (int i = 0; i < n; i++)
             u[i] = b[i];
@@ -194,17 +194,16 @@ static void implicit_step(cf32_state *s)
 static int gp_bound(cf32_state *s)
 {
     const int last = s->npar - 1;
-    double gp = (double)s->theta[last];
-    if (s->gp_sign * gp < s->gp_min_abs) {
-        double v = s->gp_sign * s->gp_min_abs;
-        s->theta[last] = (float)v;
-        s->uh[last] = (float)v;
+    if (s->gp_sign * s->theta[last] < s->gp_min_abs) {
+        const float v = s->gp_sign * s->gp_min_abs;
+        s->theta[last] = v;
+        s->uh[last] = v;
         return 1;
     }
     return 0;
 }
 
-double cf32_step(cf32_state *s, double y, double v, int adapt)
+float cf32_step(cf32_state *s, float y, float v, int adapt)
 {
     if (!(isfinite(y) && isfinite(v))) {
         s->faults |= DAC_FAULT_INPUT;
@@ -212,19 +211,19 @@ double cf32_step(cf32_state *s, double y, double v, int adapt)
         return s->u;
     }
     const int n = s->n, nf = s->nf, np_ = s->npar;
-    const double y_prev = s->first ? y : s->y_prev;
-    const double u_prev = s->u;
+    const float y_prev = s->first ? y : s->y_prev;
+    const float u_prev = s->u;
     /* 1. regressor filters 1/(p* q)  (eq. 4-2) */
     filter(nf, s->f_phi, s->f_gy_prev, s->f_gy_now, s->w_y, s->tmp_f, y_prev, y);
-    filter(nf, s->f_phi, s->f_gu, s->f_gu, s->w_u, s->tmp_f, u_prev, 0.0);
+    filter(nf, s->f_phi, s->f_gu, s->f_gu, s->w_u, s->tmp_f, u_prev, 0.0f);
     /* 2. regressor phi and target x  (eq. 3-12) */
     for (int i = 0; i < n; i++) {
         s->phi[i] = s->w_y[nf - n + i];
         s->phi[n + i] = s->w_u[nf - n + i];
     }
-    s->phi[2 * n] = (float)y;
+    s->phi[2 * n] = y;
     const float xf = dotf(s->q_coef, s->w_u + (nf - n - 1), n + 1);
-    s->x = (double)xf;
+    s->x = xf;
     /* 3. weight filter for T and C  (eq. 3-11), double-word */
     weight_filter_dw(s, xf);
     if (s->tick % s->tc_hold == 0) {
@@ -233,12 +232,12 @@ double cf32_step(cf32_state *s, double y, double v, int adapt)
     }
     /* 5a. control-law filters 1/q  (eq. 4-3) */
     filter(n, s->q_phi, s->q_gy_prev, s->q_gy_now, s->xq_y, s->tmp_f, y_prev, y);
-    filter(n, s->q_phi, s->q_gu, s->q_gu, s->xq_u, s->tmp_f, u_prev, 0.0);
+    filter(n, s->q_phi, s->q_gu, s->q_gu, s->xq_u, s->tmp_f, u_prev, 0.0f);
     /* 4. estimator */
     if (adapt) {
         const int sat = s->sat;
         const int freeze = s->sat_freeze && sat != 0;
-        double u_old = 0.0;
+        float u_old = 0.0f;
         if (freeze) {
             memcpy(s->theta_prev, s->theta, sizeof(float) * (size_t)np_);
             memcpy(s->u_est_prev, s->uh, sizeof(float) * (size_t)np_);
@@ -248,7 +247,7 @@ double cf32_step(cf32_state *s, double y, double v, int adapt)
         if (s->gp_bound_on && gp_bound(s))
             s->gp_bound_hits += 1;
         if (freeze) {
-            double u_new = control(s, v);
+            const float u_new = control(s, v);
             if ((sat > 0 && u_new > u_old) || (sat < 0 && u_new < u_old)) {
                 memcpy(s->theta, s->theta_prev, sizeof(float) * (size_t)np_);
                 memcpy(s->uh, s->u_est_prev, sizeof(float) * (size_t)np_);
@@ -261,8 +260,8 @@ double cf32_step(cf32_state *s, double y, double v, int adapt)
         }
     }
     /* 5b. control law and saturation */
-    double u_raw = control(s, v);
-    double uu;
+    float u_raw = control(s, v);
+    float uu;
     if (!isfinite(u_raw)) {
         s->faults |= DAC_FAULT_OUTPUT;
         s->output_rejects += 1;
@@ -279,8 +278,8 @@ double cf32_step(cf32_state *s, double y, double v, int adapt)
         uu = u_raw;
     }
     /* 6. reference model p*(0)/p*(s), ZOH in v */
-    filter(s->nm, s->m_phi, s->m_g, s->m_g, s->m, s->tmp_f, s->v_prev, 0.0);
-    s->y_model = (double)s->pstar0 * (double)s->m[s->nm - 1];
+    filter(s->nm, s->m_phi, s->m_g, s->m_g, s->m, s->tmp_f, s->v_prev, 0.0f);
+    s->y_model = s->pstar0 * s->m[s->nm - 1];
     s->track_err = y - s->y_model;
     s->u_raw = u_raw;
     s->u = uu;

@@ -3,10 +3,10 @@
  * The same per-tick algorithm as firmware_py/dac/channel.py with dtype float32 and compensated_tc
  * (double-word T and C), the implicit (backward-Euler) Hopfield network with a linear neuron and the
  * g_p bound of firmware_py/estimators/hopfield.py.  The arithmetic mirrors the Python f32 target
- * operation by operation: array operations in float (one rounding per operation, dot products left
- * to right, no fused multiply-add: build with -ffp-contract=off, never -ffast-math), the scalar parts
- * the Python code does on Python floats (Cholesky and triangular solves, control law, saturation,
- * reference-model output) in double.
+ * operation by operation, in single precision only: every operation in float (one rounding per
+ * operation, dot products left to right, no fused multiply-add: build with -ffp-contract=off, never
+ * -ffast-math), the Cholesky factorization and triangular solves, the control law, saturation and the
+ * reference-model output included; no double anywhere (an M4F's single-precision FPU does all of it).
  *
  * The state is one struct; its arrays are pointers into one float buffer the caller allocates once
  * (cf32_layout gives its size and sets the pointers).  cf32_step allocates nothing.
@@ -20,6 +20,6 @@
 int64_t cf32_sizeof(void);
 int64_t cf32_layout(cf32_state *s, float *base);
 void cf32_reset(cf32_state *s);
-double cf32_step(cf32_state *s, double y, double v, int adapt);
+float cf32_step(cf32_state *s, float y, float v, int adapt);
 
 #endif

@@ -85,13 +85,13 @@ enum {
 
 /* c-f32 channel state (channel_f32.h); its arrays point into one float buffer (cf32_layout) */
 typedef struct {
-    /* outputs and per-tick scalars (doubles: the Python code keeps them as Python floats) */
-    double u, u_raw, x, y_model, track_err, y_prev, v_prev;
-    double u_min, u_max, gp_min_abs, gp_sign;               /* limits and g_p bound */
     int64_t tick, input_rejects, output_rejects, gp_bound_hits, sat_freezes, adapt_ticks;
     int32_t sat, faults, first, abi;
     int32_t n, nf, npar, nm, tc_hold, sat_freeze, gp_bound_on, substeps; /* dimensions and switches */
-    float pstar0, tc_decay, tc_gain, decay_hi, decay_lo, h, lam, pad0; /* float32 scalar constants */
+    /* single precision only (an M4F's FPU): outputs and per-tick scalars, limits, constants */
+    float u, u_raw, x, y_model, track_err, y_prev, v_prev;
+    float u_min, u_max, gp_min_abs, gp_sign;                /* limits and g_p bound */
+    float pstar0, tc_decay, tc_gain, decay_hi, decay_lo, h, lam; /* scalar constants (18 floats: pointers stay aligned) */
     /* constants (filled by the loader from the image), then the signals; in cf32_layout's order */
     float *f_phi, *f_gy_prev, *f_gy_now, *f_gu;             /* regressor filter 1/(p* q): nf x nf, nf, nf, nf */
     float *q_phi, *q_gy_prev, *q_gy_now, *q_gu;             /* control-law filter 1/q: n x n, n, n, n */

@@ -15,6 +15,11 @@ the last tick:
 5. Control-law filters 1/q (eq. 4-3) and u_k = h' xq_y + k' xq_u + g_p p*(0) v_k, saturated.
 6. Reference model y_m = p*(0)/p*(s) v (ZOH in v) for the tracking error y - y_m.
 
+In float32 (the ``f32`` target, :class:`SingleChannelState`) the whole step is single precision, the
+scalar parts too (control law, saturation, reference-model output, the implicit solve of
+:mod:`~firmware_py.estimators.hopfield`): numpy float32 scalars and arrays, the operations and their order of
+``firmware_py/c/channel_f32.c``, so that the two give the same bits (:func:`_step_single`).
+
 ``adapt=False`` keeps theta (filters still run). Non-finite y or v: nothing is updated, the last
 (saturated) output is repeated and ``faults`` gets FAULT_INPUT. A non-finite control (never expected)
 gives FAULT_OUTPUT and the last output. The step allocates no arrays.
@@ -27,18 +32,29 @@ import numpy as np
 
 from ..estimators import hopfield, rls
 
-__all__ = ["ChannelState", "init", "reset", "step", "FAULT_INPUT", "FAULT_OUTPUT"]
+__all__ = ["ChannelState", "SingleChannelState", "init", "reset", "step", "FAULT_INPUT", "FAULT_OUTPUT"]
 
 FAULT_INPUT = 1
 FAULT_OUTPUT = 2
+#: |value| from which a double rounds to a float32 infinity (2^128 - 2^103, exact in double): the single-
+#: precision channel rejects such an input, as the C channel does after its caller's float conversion
+F32_INF_AT = 2.0 ** 128 - 2.0 ** 103
+_F32 = np.float32
+_F32_ZERO = np.float32(0.0)
 
 
 class ChannelState:
     """Preallocated state of one DAC channel for one image, in ``dtype`` arithmetic."""
 
+    #: True for the single-precision channel (:class:`SingleChannelState`), where :func:`step` runs
+    #: :func:`_step_single`
+    single = False
+
     def __init__(self, image, dtype=np.float64, compensated_tc=False):
         self.image = image
         self.dtype = dtype
+        # limits: Python floats in float64; float32 scalars in single precision (the C float members)
+        lim = float if not self.single else _F32
         n, nf, npar = image.n_order, image.n_filter, image.n_params
         self.n, self.nf, self.npar = n, nf, npar
         c = lambda a: np.array(a, dtype=dtype)  # noqa: E731 - local constant copier
@@ -50,11 +66,11 @@ class ChannelState:
         self.tc_decay = dtype(image.tc_decay)
         self.tc_gain = dtype(image.tc_gain)
         self.tc_hold = int(image.spec.tc_hold_ticks)
-        self.u_min = float(image.spec.u_min)
-        self.u_max = float(image.spec.u_max)
+        self.u_min = lim(image.spec.u_min)
+        self.u_max = lim(image.spec.u_max)
         self.gp_bound_on = bool(image.gp_bound_on)
-        self.gp_min_abs = float(image.gp_min_abs)
-        self.gp_sign = float(image.gp_sign)
+        self.gp_min_abs = lim(image.gp_min_abs)
+        self.gp_sign = lim(image.gp_sign)
         self.sat_freeze = bool(image.spec.sat_freeze)
         self.est_mod = rls if image.spec.estimator == "rls" else hopfield
         self.est = self.est_mod.init(image, dtype)
@@ -90,12 +106,45 @@ class ChannelState:
         reset(self)
 
 
+def _f32_member(name: str) -> property:
+    key = "_" + name
+
+    def get(self):
+        return float(self.__dict__[key])
+
+    def put(self, value):
+        self.__dict__[key] = _F32(value)
+
+    return property(get, put, doc=f"``{name}``: a float32 value (read as a Python float; a write rounds).")
+
+
+class SingleChannelState(ChannelState):
+    """The channel in single precision only (float32 arrays and scalars), the ``f32`` target and its C twin.
+
+    The per-tick scalars ``u``, ``u_raw``, ``x``, ``y_model``, ``track_err``, ``y_prev``, ``v_prev`` are held as
+    float32 (``_u``, ... for the step code); read, they are Python floats of exactly those values (what C's
+    float-to-double promotion gives the vehicle shell); written (the shell's bumpless transfer sets ``u``), they
+    are rounded to float32 as a store into the C struct's float member is.
+    """
+
+    single = True
+    u = _f32_member("u")
+    u_raw = _f32_member("u_raw")
+    x = _f32_member("x")
+    y_model = _f32_member("y_model")
+    track_err = _f32_member("track_err")
+    y_prev = _f32_member("y_prev")
+    v_prev = _f32_member("v_prev")
+
+
 def init(image, dtype=np.float64, compensated_tc: bool = False) -> ChannelState:
     """Allocate every buffer of a channel for ``image`` once (firmware ``init``).
 
     ``compensated_tc``: accumulate T and C in double-word arithmetic of ``dtype`` (see :func:`_weight_filter_dw`).
+    ``dtype`` float32 gives the single-precision channel (:class:`SingleChannelState`).
     """
-    return ChannelState(image, dtype, compensated_tc)
+    cls = SingleChannelState if np.dtype(dtype) == np.float32 else ChannelState
+    return cls(image, dtype, compensated_tc)
 
 
 def reset(state: ChannelState) -> None:
@@ -259,6 +308,102 @@ def _control(state: ChannelState, v) -> float:
     return float(th[:n] @ state.xq_y) + float(th[n:2 * n] @ state.xq_u) + float(th[-1]) * float(state.pstar0) * v
 
 
+def _control_single(state: ChannelState, v):
+    # (h' xq_y + k' xq_u) + (g_p p*(0)) v, every operation float32 (channel_f32.c: control)
+    n = state.n
+    th = state.theta
+    return (th[:n] @ state.xq_y + th[n:2 * n] @ state.xq_u) + th[-1] * state.pstar0 * v
+
+
+def _step_single(state: SingleChannelState, y: float, v: float, adapt: bool) -> float:
+    """:func:`step` in single precision only: firmware_py/c/channel_f32.c's cf32_step operation by operation.
+
+    y and v are rounded to float32 first (what the C caller's conversion does); one that is NaN or rounds to
+    +-inf is rejected. Every scalar is a numpy float32, every array float32: one rounding per operation.
+    """
+    if not (abs(y) < F32_INF_AT and abs(v) < F32_INF_AT):     # NaN fails both comparisons
+        state.faults |= FAULT_INPUT
+        state.input_rejects += 1
+        return float(state._u)
+    yf, vf = _F32(y), _F32(v)
+    n, nf = state.n, state.nf
+    y_prev = yf if state.first else state._y_prev
+    u_prev = state._u
+    # 1. regressor filters 1/(p* q)  (eq. 4-2)
+    _filter(state.f_phi, state.f_gy_prev, state.f_gy_now, state.w_y, state.tmp_f, y_prev, yf)
+    _filter(state.f_phi, state.f_gu, state.f_gu, state.w_u, state.tmp_f, u_prev, _F32_ZERO)
+    # 2. regressor phi and target x  (eq. 3-12)
+    phi = state.phi
+    phi[:n] = state.w_y[nf - n:]
+    phi[n:2 * n] = state.w_u[nf - n:]
+    phi[2 * n] = yf
+    x = state.q_coef @ state.w_u[nf - n - 1:]
+    state._x = x
+    # 3. weight filter for T and C  (eq. 3-11)
+    if state.compensated_tc:
+        _weight_filter_dw(state, phi, x)
+    else:
+        np.outer(phi, phi, out=state.outer)
+        state.outer *= state.tc_gain
+        state.t_mat *= state.tc_decay
+        state.t_mat -= state.outer
+        np.multiply(phi, state.tc_gain * x, out=state.tmp_p)
+        state.c_vec *= state.tc_decay
+        state.c_vec += state.tmp_p
+    if state.tick % state.tc_hold == 0:
+        state.t_used[...] = state.t_mat
+        state.c_used[...] = state.c_vec
+    # 5a. control-law filters 1/q  (eq. 4-3)
+    _filter(state.q_phi, state.q_gy_prev, state.q_gy_now, state.xq_y, state.tmp_q, y_prev, yf)
+    _filter(state.q_phi, state.q_gu, state.q_gu, state.xq_u, state.tmp_q, u_prev, _F32_ZERO)
+    # 4. estimator (hopfield: float32 implicit solve; the g_p bound compares and sets float32 values)
+    if adapt:
+        sat = state.sat
+        freeze = state.sat_freeze and sat != 0
+        if freeze:
+            state.theta_prev[...] = state.theta
+            if state.est_mod is hopfield:
+                state.u_est_prev[...] = state.est.u
+            u_old = _control_single(state, vf)
+        state.est_mod.update(state.est, state.t_used, state.c_used, phi, x)
+        if state.gp_bound_on and state.est_mod.apply_gp_bound(state.est, state.gp_min_abs, state.gp_sign):
+            state.gp_bound_hits += 1
+        if freeze:
+            if freeze_refuses(state, sat, _control_single(state, vf), u_old):
+                state.theta[...] = state.theta_prev
+                if state.est_mod is hopfield:
+                    state.est.u[...] = state.u_est_prev
+        else:
+            state.adapt_ticks += 1
+    # 5b. control law and saturation
+    u_raw = _control_single(state, vf)
+    if not math.isfinite(u_raw):
+        state.faults |= FAULT_OUTPUT
+        state.output_rejects += 1
+        u_raw = u_prev                      # telemetry keeps the value actually used
+    if u_raw > state.u_max:
+        state.sat = 1
+        u = state.u_max
+    elif u_raw < state.u_min:
+        state.sat = -1
+        u = state.u_min
+    else:
+        state.sat = 0
+        u = u_raw
+    # 6. reference model p*(0)/p*(s), ZOH in v
+    _filter(state.m_phi, state.m_g, state.m_g, state.m, state.tmp_m, state._v_prev, _F32_ZERO)
+    ym = state.pstar0 * state.m[-1]
+    state._y_model = ym
+    state._track_err = yf - ym
+    state._u_raw = u_raw
+    state._u = u
+    state._y_prev = yf
+    state._v_prev = vf
+    state.first = False
+    state.tick += 1
+    return float(u)
+
+
 def step(state: ChannelState, y: float, v: float, adapt: bool = True) -> float:
     """Run one fixed step of the channel; returns the saturated control u_k.
 
@@ -277,6 +422,8 @@ def step(state: ChannelState, y: float, v: float, adapt: bool = True) -> float:
     float
         Control output, within [u_min, u_max]; on bad input the previous output.
     """
+    if state.single:
+        return _step_single(state, y, v, adapt)
     if reject_input(state, y, v):
         return state.u
     n, nf = state.n, state.nf

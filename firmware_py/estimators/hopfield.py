@@ -60,6 +60,7 @@ class HopfieldState:
         n = image.n_params
         self.n = n
         self.dtype = dtype
+        self.single = np.dtype(dtype) == np.float32    # the implicit solve in float32 only (_implicit_single)
         self.neuron = NEURON_CODES[spec.neuron]
         self.integrator = INTEGRATOR_CODES[spec.integrator]
         self.lam = dtype(spec.lam)
@@ -211,6 +212,9 @@ def update(state: HopfieldState, t_mat: np.ndarray, c_vec: np.ndarray, phi=None,
 
 def _implicit(state: HopfieldState, t_mat, c_vec) -> None:
     # backward Euler: (I - h lam T) U+ = U + h lam C; the matrix is SPD for negative semi-definite T
+    if state.single:
+        _implicit_single(state, t_mat, c_vec)
+        return
     n = state.n
     hl = float(state.h) * float(state.lam)
     a = state.chol
@@ -248,6 +252,52 @@ def _implicit(state: HopfieldState, t_mat, c_vec) -> None:
             np.clip(b, -state.maxval, state.maxval, out=b)
         u[...] = b
     _g_into(state, u, state.theta)
+
+
+def _implicit_single(state: HopfieldState, t_mat, c_vec) -> None:
+    """:func:`_implicit` in single precision only (float32 scalars, one rounding per operation, sqrt in float32):
+    the operations and order of implicit_step in firmware_py/c/channel_f32.c. A pivot <= 0 (never for the SPD
+    matrix; a guard against a non-finite T) becomes the smallest normal float32, whose quotients overflow."""
+    n = state.n
+    hl = state.h * state.lam
+    a = state.chol
+    np.multiply(t_mat, -hl, out=a)
+    for i in range(n):
+        a[i, i] += _ONE32
+    for j in range(n):                          # in-place Cholesky a = L L' (lower triangle holds L)
+        d = a[j, j]
+        for kk in range(j):
+            q = a[j, kk]
+            d = d - q * q
+        d = np.sqrt(d) if d > _ZERO32 else _TINY32
+        a[j, j] = d
+        for i in range(j + 1, n):
+            s = a[i, j]
+            for kk in range(j):
+                s = s - a[i, kk] * a[j, kk]
+            a[i, j] = s / d
+    u = state.u
+    b = state.tmp
+    np.multiply(c_vec, hl, out=state.y_stage)
+    for _ in range(state.substeps):
+        np.add(u, state.y_stage, out=b)
+        for i in range(n):                      # forward: L z = b
+            s = b[i]
+            for kk in range(i):
+                s = s - a[i, kk] * b[kk]
+            b[i] = s / a[i, i]
+        for i in range(n - 1, -1, -1):          # backward: L' u = z
+            s = b[i]
+            for kk in range(i + 1, n):
+                s = s - a[kk, i] * b[kk]
+            b[i] = s / a[i, i]
+        if state.neuron == 1:
+            np.clip(b, -state.maxval, state.maxval, out=b)
+        u[...] = b
+    _g_into(state, u, state.theta)
+
+
+_ONE32, _ZERO32, _TINY32 = np.float32(1.0), np.float32(0.0), np.finfo(np.float32).tiny
 
 
 def _rkf45(state: HopfieldState, t_mat, c_vec) -> None:

@@ -111,13 +111,15 @@ def lib() -> ctypes.CDLL:
             raise NativeBuildError(f"firmware_py/c/layout.h is stale (the Python layout tables changed): "
                                    f"regenerate it with `{c_layout.REGENERATE}`")
         cdll = ctypes.CDLL(str(library_path()))
-        for prefix, struct in (("cf32", F32ChannelState), ("cfx", FxChannelState)):
+        # cf32_step is float in and out (single precision only), cfx_step double
+        for prefix, struct, real in (("cf32", F32ChannelState, ctypes.c_float),
+                                     ("cfx", FxChannelState, ctypes.c_double)):
             ptr = ctypes.POINTER(struct)
             fn = lambda name: getattr(cdll, f"{prefix}_{name}")  # noqa: E731 - init only
             fn("sizeof").argtypes, fn("sizeof").restype = [], ctypes.c_int64
             fn("reset").argtypes, fn("reset").restype = [ptr], None
-            fn("step").argtypes = [ptr, ctypes.c_double, ctypes.c_double, ctypes.c_int]
-            fn("step").restype = ctypes.c_double
+            fn("step").argtypes = [ptr, real, real, ctypes.c_int]
+            fn("step").restype = real
             _check_size(f"{prefix}_state", fn("sizeof")(), struct)
         cdll.cf32_layout.argtypes = [ctypes.POINTER(F32ChannelState), ctypes.c_void_p]
         cdll.cf32_layout.restype = ctypes.c_int64

@@ -84,9 +84,9 @@ def init_f32(image) -> F32ChannelState:
     st.sat_freeze = 1 if spec.sat_freeze else 0
     st.gp_bound_on = 1 if im.gp_bound_on else 0
     st.substeps = int(spec.substeps)
-    st.u_min, st.u_max = float(spec.u_min), float(spec.u_max)
-    st.gp_min_abs, st.gp_sign = float(im.gp_min_abs), float(im.gp_sign)
-    f32 = np.float32
+    f32 = np.float32               # every scalar member is a float: rounded as the Python f32 channel rounds it
+    st.u_min, st.u_max = float(f32(spec.u_min)), float(f32(spec.u_max))
+    st.gp_min_abs, st.gp_sign = float(f32(im.gp_min_abs)), float(f32(im.gp_sign))
     st.pstar0 = float(f32(im.pstar0))
     decay = f32(im.tc_decay)
     st.tc_decay = float(decay)
@@ -131,7 +131,8 @@ def reset_f32(state: F32ChannelState) -> None:
 
 
 def step_f32(state: F32ChannelState, y: float, v: float, adapt: bool = True) -> float:
-    """One channel step in C (see :func:`firmware_py.dac.channel.step`); returns the saturated control."""
+    """One channel step in C (see :func:`firmware_py.dac.channel.step`); y and v go in as C floats (rounded; one
+    that rounds to +-inf is rejected like a NaN), the saturated control comes back as a float32 value."""
     return _STEP_F32(state, y, v, adapt)      # a Structure for a POINTER argtype: passed by reference, fastest
 
 
