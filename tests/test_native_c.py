@@ -153,7 +153,7 @@ def test_waypoint_mission_c_f32_vs_f64():
     from hil_bridge.scenarios.accuracy import mission_accuracy
     r = mission_accuracy("waypoints", targets=("c-f32", "f32"))
     c, p = r["c-f32"], r["f32"]
-    assert c["position_div_ft"] < 0.05, c["position_div_ft"]       # measured 0.0173 ft (Python f32: same)
+    assert c["position_div_ft"] < 0.05, c["position_div_ft"]       # measured 0.0163 ft, single precision only (Python f32: same)
     assert c["overflow_total"] == 0
     assert abs(c["position_div_ft"] - p["position_div_ft"]) < 0.01
     for ch in ("course", "depth", "surge"):

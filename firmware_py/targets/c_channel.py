@@ -1,7 +1,8 @@
 """The c-f32 and c-fx32 channel step code: C (``firmware_py/c/channel_f32.c``, ``channel_fx32.c``) through ctypes.
 
-``c-f32`` is the ``f32`` target's algorithm and arithmetic (float32 arrays, double-word T and C, implicit
-Hopfield network with a linear neuron, g_p bound, sat-freeze) operation by operation, for the per-tick cost of
+``c-f32`` is the ``f32`` target's algorithm and arithmetic (single precision only: float32 arrays and scalars,
+double-word T and C, implicit Hopfield network with a linear neuron solved in float, g_p bound, sat-freeze;
+``cf32_step`` takes and returns C floats) operation by operation, for the per-tick cost of
 an MCU instead of ~80 numpy calls; other configurations (RLS, the exact/Euler/RK4/RKF45 networks, non-linear
 neurons) are a ValueError at init. ``c-fx32`` runs the integer kernels of the Python fixed-point channel built
 for the same image (:func:`firmware_py.targets.fixed.init`), bit for bit.

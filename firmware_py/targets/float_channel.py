@@ -1,4 +1,5 @@
-"""Float targets ``f64`` and ``f32``: the reference channel step code (:mod:`firmware_py.dac.channel`) in a dtype.
+"""Float targets ``f64`` and ``f32``: the reference channel step code (:mod:`firmware_py.dac.channel`) in a dtype
+(float32: single precision only, scalars included, :class:`~firmware_py.dac.channel.SingleChannelState`).
 
 The state is the reference :class:`~firmware_py.dac.channel.ChannelState` (all arrays of the target dtype)
 plus ``overflow``: an :class:`fixedpoint.OverflowCounters` over the channel's signals, always zero (IEEE
