@@ -56,7 +56,10 @@ def test_host_build_has_no_double_either(tmp_path):
                         "-o", str(tmp_path / "c.o")], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     code = re.sub(r"/\*.*?\*/", "", SRC.read_text(), flags=re.S)
-    assert not re.search(r"\bdouble\b|\d\.\d*(e-?\d+)?(?![\w.])", code), "a double type or literal"   # 1.0f only
+    assert not re.search(r"\bdouble\b", code)
+    literals = re.finditer(r"(?<![\w.])(?:\d+\.\d*|\.\d+|\d+(?=[eE]))(?:[eE][+-]?\d+)?([fF]?)", code)
+    doubles = [m[0] for m in literals if not m[1]]
+    assert not doubles, doubles                           # every floating literal is a float (1.0f)
 
 
 #: inputs: bounded values, plus the bad ones (NaN, inf, what rounds to a float32 inf, the largest that does not)
