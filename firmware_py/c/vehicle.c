@@ -110,7 +110,7 @@ static double clampd(double v, double lo, double hi) { return v < lo ? lo : (v >
 /* ---- the three instances: channel build x array dtype ---- */
 #define VEH_BODY 1
 #define VCH cf32_state
-#define VCH_STEP cf32_step
+#define VCH_STEP(c, y, v, adapt) cf32_step((c), (float)(y), (float)(v), (adapt))   /* single precision in, out */
 #define VCH_OVF(c) 0                /* float targets: IEEE floats do not saturate */
 #define VR float                    /* c-f32 on the f32 vehicle image (float32 arrays) */
 #define VNAME(x) vf32f_##x
