@@ -3,10 +3,14 @@
  * Same algorithm and integer arithmetic as fixed.py with fixedpoint/kernels.py (per-element Q formats, W-bit words):
  * exact int64 products, nearest rounding (ties toward +inf: add half an LSB, arithmetic shift right),
  * saturation at the output word, never a wrap, every saturated element counted under its signal's name;
- * the implicit Hopfield step's LDL' solve in __int128 (Python's unbounded ints there: exact, floor shifts
- * and floor division).  All shifts, half-LSBs, accumulator bounds and formats are computed at init by the
+ * the implicit Hopfield step's LDL' solve in int64 with every left shift, sum and division numerator
+ * saturated at the int64 rails (counted: ovf64), as fixed.py.  Integer-only: int64 products of 32-bit
+ * words (SMULL/SMLAL), 64-bit adds, shifts and one 64-bit division per pivot and element (__aeabi_ldivmod
+ * on a Cortex-M3); no __int128.  All shifts, half-LSBs, accumulator bounds and formats are computed at init by the
  * Python kernels (fixedpoint/kernels.py) and copied into one int64 buffer; this file only runs
- * them.  Build: gcc -O2 -std=c99 -ffp-contract=off (gcc's __int128 and arithmetic >> on signed values).
+ * them.  Build: gcc -O2 -std=c99 -ffp-contract=off (arithmetic >> on signed values, as gcc defines it);
+ * cross: arm-none-eabi-gcc -mcpu=cortex-m3 -mthumb -mfloat-abi=soft.  Doubles only at the shell interface:
+ * the quantizer of y, v, u and the telemetry views.
  * cfx_step allocates nothing.
  */
 #include <math.h>
@@ -14,8 +18,6 @@
 #include <string.h>
 
 #include "channel_fx.h"
-
-typedef __int128 i128;
 
 int64_t cfx_sizeof(void) { return (int64_t)sizeof(cfx_state); }
 
@@ -109,27 +111,54 @@ static int64_t quantize(cfx_state *st, int q, double x, int sig)
     return r;
 }
 
-/* Python-int helpers of the implicit solve (exact in __int128) */
-#define BIG128 ((i128)1 << 100)
-static inline i128 rnd(i128 a, int64_t s)
+/* int64 helpers of the implicit solve (fixed.py's _c64, _r64, _div): each is the exact value clamped to
+ * int64, a clamp counted under the quantity's signal and in ovf64 (never a wrap).  Only int64 adds,
+ * compares and shifts: what a Cortex-M3 does with ADDS/ADC and two-word shifts. */
+static inline int64_t clamp_ev(cfx_state *st, int sig, int up)
+{
+    st->ovf[sig] += 1;
+    st->ovf64 += 1;
+    return up ? INT64_MAX : INT64_MIN;
+}
+static inline int64_t add64(cfx_state *st, int64_t a, int64_t b, int sig)
+{
+    if (b > 0 && a > INT64_MAX - b) return clamp_ev(st, sig, 1);
+    if (b < 0 && a < INT64_MIN - b) return clamp_ev(st, sig, 0);
+    return a + b;
+}
+static inline int64_t sub64(cfx_state *st, int64_t a, int64_t b, int sig)
+{
+    if (b < 0 && a > INT64_MAX + b) return clamp_ev(st, sig, 1);
+    if (b > 0 && a < INT64_MIN + b) return clamp_ev(st, sig, 0);
+    return a - b;
+}
+/* a * 2^-s: nearest (ties toward +inf) for s > 0, as (a >> s) + bit s-1 of a (no a + half that could leave
+ * int64); an exact left shift for s <= 0, saturated at the int64 rails */
+static inline int64_t r64(cfx_state *st, int64_t a, int64_t s, int sig)
 {
     if (s > 0) {
-        if (s > 120) return 0;               /* |a| < 2^120 here */
-        return (a + ((i128)1 << (s - 1))) >> s;
+        if (s >= 64) return 0;                     /* |a| <= 2^63 <= 2^(s-1): rounds to 0 */
+        return (a >> s) + ((a >> (s - 1)) & 1);
     }
-    if (-s > 60) return a == 0 ? 0 : (a > 0 ? BIG128 : -BIG128);   /* saturates downstream */
-    return a * ((i128)1 << (-s));
+    s = -s;
+    if (a == 0 || s == 0) return a;
+    if (s >= 64) return clamp_ev(st, sig, a > 0);
+    if (a > (INT64_MAX >> s)) return clamp_ev(st, sig, 1);
+    if (a < (INT64_MIN >> s)) return clamp_ev(st, sig, 0);
+    return (int64_t)((uint64_t)a << s);
 }
-static inline int64_t sat(cfx_state *st, i128 v, int sig)
+static inline int64_t sat(cfx_state *st, int64_t v, int sig)
 {
     if (v > st->hi_w) { st->ovf[sig] += 1; return st->hi_w; }
     if (v < st->lo_w) { st->ovf[sig] += 1; return st->lo_w; }
-    return (int64_t)v;
+    return v;
 }
-static inline i128 floordiv(i128 a, i128 d)   /* d > 0 */
+/* round(num / d), d > 0 (fits 32 bits): floor((2 num + d) / (2 d)), numerator saturated in int64 */
+static inline int64_t div64(cfx_state *st, int64_t num, int64_t d, int sig)
 {
-    i128 q = a / d;
-    if ((a % d != 0) && (a < 0)) q -= 1;
+    int64_t a = add64(st, add64(st, num, num, sig), d, sig), d2 = d + d;
+    int64_t q = a / d2;
+    if (a % d2 != 0 && a < 0) q -= 1;
     return q;
 }
 
@@ -145,58 +174,63 @@ static void implicit_step(cfx_state *st)
     const int64_t *fyd = B + st->off[CFX_FYD];
     int64_t *M = B + st->off[CFX_MI], *E = B + st->off[CFX_EI], *L = B + st->off[CFX_LI];
     int64_t *D = B + st->off[CFX_DI], *x = B + st->off[CFX_XI], *th = B + st->off[CFX_THETA];
-    const i128 hl = st->hl_raw;
-    const int64_t fhl = st->hl_frac;
+    const int64_t hl = st->hl_raw, fhl = st->hl_frac;     /* a word: hl * (a word) is exact in int64 */
     const int np1 = n + 1;
+    enum { kM = CFX_SIG_M, kD = CFX_SIG_D, kE = CFX_SIG_E, kL = CFX_SIG_L, kb = CFX_SIG_B, kz = CFX_SIG_Z,
+           kyd = CFX_SIG_YD, kth = CFX_SIG_THETA };
+    /* M = I - hl T */
     for (int i = 0; i < n; i++)
         for (int j = 0; j <= i; j++) {
             int64_t fo = fM[i * n + j];
-            i128 prod = -hl * (i128)ta[i * np1 + j];
-            i128 acc = rnd(prod, fhl + fT[i * n + j] - fo - G);
-            if (i == j) acc += (i128)1 << (fo + G);
-            M[i * n + j] = sat(st, rnd(acc, G), CFX_SIG_M);
+            int64_t acc = r64(st, -hl * ta[i * np1 + j], fhl + fT[i * n + j] - fo - G, kM);
+            if (i == j) acc = add64(st, acc, r64(st, 1, -(fo + G), kM), kM);
+            M[i * n + j] = sat(st, r64(st, acc, G, kM), kM);
         }
+    /* LDL' */
     for (int j = 0; j < n; j++) {
         int64_t fo = fD[j];
-        i128 acc = rnd(M[j * n + j], fM[j * n + j] - fo - G);
+        int64_t acc = r64(st, M[j * n + j], fM[j * n + j] - fo - G, kD);
         for (int k = 0; k < j; k++)
-            acc -= rnd((i128)L[j * n + k] * E[j * n + k], fL[j * n + k] + fE[j * n + k] - fo - G);
-        int64_t dj = sat(st, rnd(acc, G), CFX_SIG_D);
-        if (dj <= 0) { st->ovf[CFX_SIG_D] += 1; dj = 1; }
+            acc = sub64(st, acc, r64(st, L[j * n + k] * E[j * n + k], fL[j * n + k] + fE[j * n + k] - fo - G, kD), kD);
+        int64_t dj = sat(st, r64(st, acc, G, kD), kD);
+        if (dj <= 0) { st->ovf[kD] += 1; dj = 1; }
         D[j] = dj;
         for (int i = j + 1; i < n; i++) {
             fo = fE[i * n + j];
-            i128 a2 = rnd(M[i * n + j], fM[i * n + j] - fo - G);
+            int64_t a2 = r64(st, M[i * n + j], fM[i * n + j] - fo - G, kE);
             for (int k = 0; k < j; k++)
-                a2 -= rnd((i128)L[i * n + k] * E[j * n + k], fL[i * n + k] + fE[j * n + k] - fo - G);
-            int64_t eij = sat(st, rnd(a2, G), CFX_SIG_E);
+                a2 = sub64(st, a2, r64(st, L[i * n + k] * E[j * n + k], fL[i * n + k] + fE[j * n + k] - fo - G, kE),
+                           kE);
+            int64_t eij = sat(st, r64(st, a2, G, kE), kE);
             E[i * n + j] = eij;
-            int64_t s = fL[i * n + j] - fE[i * n + j] + fD[j];
-            i128 num = s >= 0 ? rnd(eij, -s) : rnd(eij, -s);
-            L[i * n + j] = sat(st, floordiv(2 * num + dj, 2 * (i128)dj), CFX_SIG_L);
+            int64_t num = r64(st, eij, fE[i * n + j] - fD[j] - fL[i * n + j], kL);
+            L[i * n + j] = sat(st, div64(st, num, dj, kL), kL);
         }
     }
     for (int sub = 0; sub < st->substeps; sub++) {
+        /* b = theta + hl C ; forward L z = b */
         for (int i = 0; i < n; i++) {
             int64_t fo = fz[i];
-            i128 bi = rnd(th[i], fth[i] - fb[i] - G) + rnd(hl * (i128)ta[i * np1 + n], fhl + fC[i] - fb[i] - G);
-            int64_t bs = sat(st, rnd(bi, G), CFX_SIG_B);
-            i128 acc = rnd(bs, fb[i] - fo - G);
+            int64_t bi = add64(st, r64(st, th[i], fth[i] - fb[i] - G, kb),
+                               r64(st, hl * ta[i * np1 + n], fhl + fC[i] - fb[i] - G, kb), kb);
+            int64_t bs = sat(st, r64(st, bi, G, kb), kb);
+            int64_t acc = r64(st, bs, fb[i] - fo - G, kz);
             for (int k = 0; k < i; k++)
-                acc -= rnd((i128)L[i * n + k] * x[k], fL[i * n + k] + fz[k] - fo - G);
-            x[i] = sat(st, rnd(acc, G), CFX_SIG_Z);
+                acc = sub64(st, acc, r64(st, L[i * n + k] * x[k], fL[i * n + k] + fz[k] - fo - G, kz), kz);
+            x[i] = sat(st, r64(st, acc, G, kz), kz);
         }
+        /* yd = z / D */
         for (int i = 0; i < n; i++) {
-            int64_t s = fyd[i] - fz[i] + fD[i];
-            i128 num = rnd(x[i], -s);
-            x[i] = sat(st, floordiv(2 * num + D[i], 2 * (i128)D[i]), CFX_SIG_YD);
+            int64_t num = r64(st, x[i], fz[i] - fD[i] - fyd[i], kyd);
+            x[i] = sat(st, div64(st, num, D[i], kyd), kyd);
         }
+        /* backward L' theta = yd */
         for (int i = n - 1; i >= 0; i--) {
             int64_t fo = fth[i];
-            i128 acc = rnd(x[i], fyd[i] - fo - G);
+            int64_t acc = r64(st, x[i], fyd[i] - fo - G, kth);
             for (int k = i + 1; k < n; k++)
-                acc -= rnd((i128)L[k * n + i] * x[k], fL[k * n + i] + fth[k] - fo - G);
-            x[i] = sat(st, rnd(acc, G), CFX_SIG_THETA);
+                acc = sub64(st, acc, r64(st, L[k * n + i] * x[k], fL[k * n + i] + fth[k] - fo - G, kth), kth);
+            x[i] = sat(st, r64(st, acc, G, kth), kth);
         }
         for (int i = 0; i < n; i++)
             th[i] = x[i];
@@ -243,6 +277,7 @@ void cfx_reset(cfx_state *st)
     st->faults = 0;
     st->input_rejects = st->output_rejects = st->gp_bound_hits = st->sat_freezes = st->adapt_ticks = 0;
     st->ovf_total = 0;
+    st->ovf64 = 0;
 }
 
 double cfx_step(cfx_state *st, double y, double v, int adapt)

@@ -195,6 +195,7 @@ def reset(state: FixedChannelState) -> None:
     state.theta_raw[...] = state.theta0_raw
     np.multiply(state.theta_raw, state.theta_scale, out=state.theta)
     state.overflow.reset()
+    state.ovf64 = 0
     reset_outputs(state)
 
 
@@ -219,9 +220,29 @@ def _filter_y(mv, a, z, w, counter, k: int, y_prev: int, y: int) -> None:
     mv(a, z, w, counter)
 
 
-def _rnd(a: int, s: int) -> int:
-    """a * 2**-s with nearest rounding (ties toward +inf) for s > 0; exact left shift for s <= 0."""
-    return (a + (1 << (s - 1))) >> s if s > 0 else a << -s
+#: the implicit solve's accumulators are int64 (what a 32-bit MCU's SMULL/SMLAL and a 64-bit add give)
+I64_LO, I64_HI = -(1 << 63), (1 << 63) - 1
+
+
+def _c64(st, v: int, k: int) -> int:
+    """Clamp an exact intermediate ``v`` to int64; a clamp counts under signal index ``k`` and in ``ovf64``."""
+    if v > I64_HI:
+        st.overflow.counts[k] += 1
+        st.ovf64 += 1
+        return I64_HI
+    if v < I64_LO:
+        st.overflow.counts[k] += 1
+        st.ovf64 += 1
+        return I64_LO
+    return v
+
+
+def _r64(st, a: int, s: int, k: int) -> int:
+    """a * 2**-s in int64: nearest rounding (ties toward +inf) for s > 0 (never leaves int64 for an int64
+    ``a``); an exact left shift for s <= 0, saturated at the int64 rails (counted under signal index ``k``)."""
+    if s > 0:
+        return (a + (1 << (s - 1))) >> s
+    return _c64(st, a << -s, k)
 
 
 def _sat(st, v: int, name: str) -> int:
@@ -234,20 +255,31 @@ def _sat(st, v: int, name: str) -> int:
     return v
 
 
+def _div(st, num: int, d: int, k: int) -> int:
+    """round(num / d) for d > 0 (nearest, ties toward +inf) as floor((2 num + d) / (2 d)), the numerator
+    formed in int64 with saturation (counted under signal index ``k``); floor division of int64 values."""
+    return _c64(st, _c64(st, num + num, k) + d, k) // (d + d)
+
+
 def _implicit(st) -> None:
     """Backward-Euler sub-steps (I - hl T) theta+ = theta + hl C, hl = lam h, by an integer LDL' solve.
 
     Formats: every quantity has its per-element fraction from range analysis (M = I - hl T, E = L D below
     the diagonal, unit-lower L, pivots D, right side b, forward result z, scaled yd = z / D, theta); words
-    of W bits. Each sum is formed in an accumulator with ``_GUARD`` fraction bits below the output LSB
-    (products rounded to it, nearest ties-up), then rounded once (nearest, ties toward +inf) and saturated
-    at the word, every saturation counted under the quantity's name. Divisions (one per pivot for L, one per
-    element for yd) round to nearest: floor((2 a 2^s + d) / (2 d)), d > 0. A pivot that quantizes to <= 0
-    (impossible in exact arithmetic, where D >= 1) is replaced by 1 LSB and counted under 'D'.
-    On a 32-bit MCU the products fit 64 bits; the guarded accumulators need 64 bits for W + 16 + log2(n) <= 63.
+    of W bits. Each sum is formed in an int64 accumulator with ``_GUARD`` fraction bits below the output LSB
+    (the W x W-bit products are exact in int64; each is rounded to the accumulator, nearest ties-up, or
+    shifted left), then rounded once (nearest, ties toward +inf) and saturated at the word, every
+    saturation counted under the quantity's name. Divisions (one per pivot for L, one per element for yd)
+    round to nearest: floor((2 a 2^s + d) / (2 d)), d > 0. A pivot that quantizes to <= 0 (impossible in
+    exact arithmetic, where D >= 1) is replaced by 1 LSB and counted under 'D'.
+    int64 bounds: every left shift, every accumulation and the ``2 num + d`` of a division is the exact
+    value clamped to int64 (:func:`_c64`), the clamp counted under the quantity's name and in
+    ``state.ovf64`` (never a wrap); channel_fx32.c does the same operations in int64_t, bit for bit.
     """
     n = st.npar
     ta = st.tc_aug
+    ci = st._ci
+    kM, kD, kE, kL, kb, kz, kyd, kth = (ci[k] for k in ("M", "D", "E", "L", "b", "z", "yd", "theta"))
     fM, fE, fL, fD, fT, fC = st.fM, st.fE, st.fL, st.fD, st.fT, st.fC
     hl, fhl = st.hl_raw, st.hl_frac
     M, E, L, D = st.Mi, st.Ei, st.Li, st.Di
@@ -256,32 +288,31 @@ def _implicit(st) -> None:
         for j in range(i + 1):
             fo = fM[i][j]
             prod = -hl * int(ta[i, j])
-            acc = _rnd(prod, fhl + fT[i][j] - fo - _GUARD)
+            acc = _r64(st, prod, fhl + fT[i][j] - fo - _GUARD, kM)
             if i == j:
-                acc += 1 << (fo + _GUARD)
-            M[i][j] = _sat(st, _rnd(acc, _GUARD), "M")
+                acc = _c64(st, acc + _r64(st, 1, -(fo + _GUARD), kM), kM)
+            M[i][j] = _sat(st, _r64(st, acc, _GUARD, kM), "M")
     # LDL': D_j = M_jj - sum_k L_jk E_jk ; E_ij = M_ij - sum_k L_ik E_jk ; L_ij = E_ij / D_j
     for j in range(n):
         fo = fD[j]
-        acc = _rnd(M[j][j], fM[j][j] - fo - _GUARD)
+        acc = _r64(st, M[j][j], fM[j][j] - fo - _GUARD, kD)
         for k in range(j):
-            acc -= _rnd(L[j][k] * E[j][k], fL[j][k] + fE[j][k] - fo - _GUARD)
-        dj = _sat(st, _rnd(acc, _GUARD), "D")
+            acc = _c64(st, acc - _r64(st, L[j][k] * E[j][k], fL[j][k] + fE[j][k] - fo - _GUARD, kD), kD)
+        dj = _sat(st, _r64(st, acc, _GUARD, kD), "D")
         if dj <= 0:
-            st.overflow.counts[st._ci["D"]] += 1
+            st.overflow.counts[kD] += 1
             dj = 1
         D[j] = dj
         for i in range(j + 1, n):
             fo = fE[i][j]
-            acc = _rnd(M[i][j], fM[i][j] - fo - _GUARD)
+            acc = _r64(st, M[i][j], fM[i][j] - fo - _GUARD, kE)
             for k in range(j):
-                acc -= _rnd(L[i][k] * E[j][k], fL[i][k] + fE[j][k] - fo - _GUARD)
-            eij = _sat(st, _rnd(acc, _GUARD), "E")
+                acc = _c64(st, acc - _r64(st, L[i][k] * E[j][k], fL[i][k] + fE[j][k] - fo - _GUARD, kE), kE)
+            eij = _sat(st, _r64(st, acc, _GUARD, kE), "E")
             E[i][j] = eij
             # L_ij = E_ij / D_j: value frac fE - fD, wanted fL -> numerator shifted by s = fL - fE + fD
-            s = fL[i][j] - fE[i][j] + fD[j]
-            num = eij << s if s >= 0 else _rnd(eij, -s)
-            L[i][j] = _sat(st, (2 * num + dj) // (2 * dj), "L")
+            num = _r64(st, eij, fE[i][j] - fD[j] - fL[i][j], kL)
+            L[i][j] = _sat(st, _div(st, num, dj, kL), "L")
     th = st.theta_raw
     fth, fb, fz, fyd = st.fth, st.fb, st.fz, st.fyd
     x = st.xi
@@ -289,24 +320,24 @@ def _implicit(st) -> None:
         # b = theta + hl C ; forward L z = b (z stored in x)
         for i in range(n):
             fo = fz[i]
-            bi = _rnd(int(th[i]), fth[i] - fb[i] - _GUARD) + _rnd(hl * int(ta[i, n]), fhl + fC[i] - fb[i] - _GUARD)
-            bi = _sat(st, _rnd(bi, _GUARD), "b")
-            acc = _rnd(bi, fb[i] - fo - _GUARD)
+            bi = _c64(st, _r64(st, int(th[i]), fth[i] - fb[i] - _GUARD, kb)
+                      + _r64(st, hl * int(ta[i, n]), fhl + fC[i] - fb[i] - _GUARD, kb), kb)
+            bi = _sat(st, _r64(st, bi, _GUARD, kb), "b")
+            acc = _r64(st, bi, fb[i] - fo - _GUARD, kz)
             for k in range(i):
-                acc -= _rnd(L[i][k] * x[k], fL[i][k] + fz[k] - fo - _GUARD)
-            x[i] = _sat(st, _rnd(acc, _GUARD), "z")
+                acc = _c64(st, acc - _r64(st, L[i][k] * x[k], fL[i][k] + fz[k] - fo - _GUARD, kz), kz)
+            x[i] = _sat(st, _r64(st, acc, _GUARD, kz), "z")
         # yd = z / D
         for i in range(n):
-            s = fyd[i] - fz[i] + fD[i]
-            num = x[i] << s if s >= 0 else _rnd(x[i], -s)
-            x[i] = _sat(st, (2 * num + D[i]) // (2 * D[i]), "yd")
+            num = _r64(st, x[i], fz[i] - fD[i] - fyd[i], kyd)
+            x[i] = _sat(st, _div(st, num, D[i], kyd), "yd")
         # backward L' theta = yd
         for i in range(n - 1, -1, -1):
             fo = fth[i]
-            acc = _rnd(x[i], fyd[i] - fo - _GUARD)
+            acc = _r64(st, x[i], fyd[i] - fo - _GUARD, kth)
             for k in range(i + 1, n):
-                acc -= _rnd(L[k][i] * x[k], fL[k][i] + fth[k] - fo - _GUARD)
-            x[i] = _sat(st, _rnd(acc, _GUARD), "theta")
+                acc = _c64(st, acc - _r64(st, L[k][i] * x[k], fL[k][i] + fth[k] - fo - _GUARD, kth), kth)
+            x[i] = _sat(st, _r64(st, acc, _GUARD, kth), "theta")
         for i in range(n):
             th[i] = x[i]
         if st.saturating:
