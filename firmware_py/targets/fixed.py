@@ -29,7 +29,7 @@ from ..dac.channel import FAULT_INPUT, FAULT_OUTPUT, freeze_refuses, reject_inpu
 
 from .float_channel import SIGNALS
 
-__all__ = ["FixedChannelState", "init", "reset", "step", "FAULT_INPUT", "FAULT_OUTPUT"]
+__all__ = ["FixedChannelState", "init", "reset", "step", "implicit_int64_worst", "FAULT_INPUT", "FAULT_OUTPUT"]
 
 TARGET = "fx"
 
@@ -148,6 +148,9 @@ class FixedChannelState:
             self.Li = [[0] * npar for _ in range(npar)]
             self.Di = [0] * npar
             self.xi = [0] * npar
+            # design-time bound of the int64 intermediates: below 2**63 the solve's int64 clamps cannot act
+            self.int64_worst, self.int64_worst_at = implicit_int64_worst(self)
+            self.int64_proved = self.int64_worst <= I64_HI
         self.substeps = int(timg.substeps)
         self.saturating = spec.neuron == "saturation" and math.isfinite(spec.maxval)
         self.maxval = cr("maxval")
@@ -259,6 +262,65 @@ def _div(st, num: int, d: int, k: int) -> int:
     """round(num / d) for d > 0 (nearest, ties toward +inf) as floor((2 num + d) / (2 d)), the numerator
     formed in int64 with saturation (counted under signal index ``k``); floor division of int64 values."""
     return _c64(st, _c64(st, num + num, k) + d, k) // (d + d)
+
+
+def implicit_int64_worst(st) -> tuple[int, str]:
+    """Worst-case magnitude of every int64 intermediate of :func:`_implicit` for this plan (design time).
+
+    Every operand of the solve is a W-bit word (T, C, M, E, L, D, b, z, yd, theta saturate at the word) or a
+    constant (hl), and every shift is fixed by the formats, so the largest exact value each left shift, sum and
+    division numerator could reach is a function of the plan alone: operands at the word rails
+    ``2**(W-1)``, every term of a sum with the same sign.
+
+    Parameters
+    ----------
+    st : FixedChannelState
+        A channel with the implicit integrator.
+
+    Returns
+    -------
+    tuple of (int, str)
+        The largest bound (an exact Python int) and the operation it belongs to. Below ``2**63`` the int64
+        clamps of :func:`_implicit` can never act (proved for this image); at or above, they may, and each
+        one is counted (``ovf64`` and the quantity's overflow counter), never a wrap.
+    """
+    n, g = st.npar, _GUARD
+    wb = 1 << (st.w - 1)
+    hl = abs(st.hl_raw)
+    fM, fE, fL, fD, fT, fC = st.fM, st.fE, st.fL, st.fD, st.fT, st.fC
+    fth, fb, fz, fyd, fhl = st.fth, st.fb, st.fz, st.fyd, st.hl_frac
+    worst = [0, ""]
+
+    def r(a: int, s: int, what: str) -> int:
+        v = ((a >> s) + 1) if s > 0 else a << -s
+        if v > worst[0]:
+            worst[:] = [v, what]
+        return v
+
+    def tot(v: int, what: str) -> int:
+        if v > worst[0]:
+            worst[:] = [v, what]
+        return v
+
+    for i in range(n):
+        for j in range(i + 1):
+            a = r(hl * wb, fhl + fT[i][j] - fM[i][j] - g, "M")
+            if i == j:
+                a = tot(a + r(1, -(fM[i][j] + g), "M"), "M")
+    for j in range(n):
+        tot(r(wb, fM[j][j] - fD[j] - g, "D")
+            + sum(r(wb * wb, fL[j][k] + fE[j][k] - fD[j] - g, "D") for k in range(j)), "D")
+        for i in range(j + 1, n):
+            tot(r(wb, fM[i][j] - fE[i][j] - g, "E")
+                + sum(r(wb * wb, fL[i][k] + fE[j][k] - fE[i][j] - g, "E") for k in range(j)), "E")
+            tot(2 * r(wb, fE[i][j] - fD[j] - fL[i][j], "L") + wb, "L")
+    for i in range(n):
+        tot(r(wb, fth[i] - fb[i] - g, "b") + r(hl * wb, fhl + fC[i] - fb[i] - g, "b"), "b")
+        tot(r(wb, fb[i] - fz[i] - g, "z") + sum(r(wb * wb, fL[i][k] + fz[k] - fz[i] - g, "z") for k in range(i)), "z")
+        tot(2 * r(wb, fz[i] - fD[i] - fyd[i], "yd") + wb, "yd")
+        tot(r(wb, fyd[i] - fth[i] - g, "theta")
+            + sum(r(wb * wb, fL[k][i] + fth[k] - fth[i] - g, "theta") for k in range(i + 1, n)), "theta")
+    return worst[0], worst[1]
 
 
 def _implicit(st) -> None:

@@ -106,6 +106,8 @@ def _compare(ref_res, ref_fw, res, fw, params, r0):
                     "resolve_time_s": m["resolve_time_s"]},
         "theta_final": {ch: [float(v) for v in fw.ch[ch].theta] for ch in ("course", "depth", "surge")},
         "overflow": ovf, "overflow_total": int(sum(ovf.values())), "wraps": 0,
+        # fx targets: clamps of the implicit solve's int64 intermediates (also inside "overflow")
+        "int64_clamps": int(sum(getattr(fw.ch[ch], "ovf64", 0) for ch in fw.ch)),
         "gp_bound_hits": int(sum(fw.ch[ch].gp_bound_hits for ch in fw.ch)),
         "sat_freezes": int(sum(fw.ch[ch].sat_freezes for ch in fw.ch)),
         "substeps": {ch: int(getattr(fw.ch[ch].image, "substeps", 0) or 0) for ch in fw.ch},
