@@ -6,7 +6,7 @@
  * the implicit Hopfield step's LDL' solve in int64 with every left shift, sum and division numerator
  * saturated at the int64 rails (counted: ovf64), as fixed.py.  Integer-only: int64 products of 32-bit
  * words (SMULL/SMLAL), 64-bit adds, shifts and one 64-bit division per pivot and element (__aeabi_ldivmod
- * on a Cortex-M3); no __int128.  All shifts, half-LSBs, accumulator bounds and formats are computed at init by the
+ * on a Cortex-M3); no 128-bit integer.  All shifts, half-LSBs, accumulator bounds and formats are computed at init by the
  * Python kernels (fixedpoint/kernels.py) and copied into one int64 buffer; this file only runs
  * them.  Build: gcc -O2 -std=c99 -ffp-contract=off (arithmetic >> on signed values, as gcc defines it);
  * cross: arm-none-eabi-gcc -mcpu=cortex-m3 -mthumb -mfloat-abi=soft.  Doubles only at the shell interface:
