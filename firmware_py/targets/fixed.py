@@ -149,6 +149,7 @@ class FixedChannelState:
             self.Di = [0] * npar
             self.xi = [0] * npar
             # design-time bound of the int64 intermediates: below 2**63 the solve's int64 clamps cannot act
+            self.k_solve = tuple(self._ci[k] for k in ("M", "D", "E", "L", "b", "z", "yd", "theta"))
             self.int64_worst, self.int64_worst_at = implicit_int64_worst(self)
             self.int64_proved = self.int64_worst <= I64_HI
         self.substeps = int(timg.substeps)
@@ -340,8 +341,7 @@ def _implicit(st) -> None:
     """
     n = st.npar
     ta = st.tc_aug
-    ci = st._ci
-    kM, kD, kE, kL, kb, kz, kyd, kth = (ci[k] for k in ("M", "D", "E", "L", "b", "z", "yd", "theta"))
+    kM, kD, kE, kL, kb, kz, kyd, kth = st.k_solve
     fM, fE, fL, fD, fT, fC = st.fM, st.fE, st.fL, st.fD, st.fT, st.fC
     hl, fhl = st.hl_raw, st.hl_frac
     M, E, L, D = st.Mi, st.Ei, st.Li, st.Di
