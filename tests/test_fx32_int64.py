@@ -22,7 +22,6 @@ from firmware_py.design.target_image import build_target_image
 from firmware_py.design.vehicle_image import THESIS_MODELS, build_channel_image
 from firmware_py.params import ParamTable
 from firmware_py.targets import c_build, channel_module, fixed, record
-from firmware_py.targets.c_layout import FX_OFF
 from fixedpoint import Overflow, QFormat, Rounding
 from fixedpoint.kernels import GUARD_FRAC
 from test_fixedpoint_oracle import apy_cast, to_apy
@@ -250,17 +249,15 @@ def test_c_fx32_equals_python_fx32_at_the_int64_rails(depth_images, plan, y, v, 
     sc.raw["c_vec"][...] = tc[:, npar]
     sp.theta_raw[...] = th
     sc.raw["theta_raw"][...] = th
-    region = {k: sc.buf[sc.off[i]:sc.off[i + 1]] for i, k in enumerate(FX_OFF[:-1])}
     for k in range(ticks):
         assert fixed.step(sp, y, v, True) == cm.step(sc, y, v, True), k
         assert np.array_equal(sp.theta_raw, sc.raw["theta_raw"]) and np.array_equal(sp.tc_aug, sc.raw["tc_aug"])
         assert np.array_equal(sp.overflow.counts, sc.overflow.counts), k
         assert sp.ovf64 == sc.ovf64 and sc.ovf_total == int(sp.overflow.counts.sum())
-        n = npar
-        assert list(region["DI"]) == sp.Di
-        for name, mat in (("MI", sp.Mi), ("EI", sp.Ei), ("LI", sp.Li)):
-            c = region[name].reshape(n, n)
-            assert all(int(c[i, j]) == mat[i][j] for i in range(n) for j in range(i + 1)), name
+        assert list(sc.raw["Di"]) == sp.Di
+        for name in ("Mi", "Ei", "Li"):
+            c, mat = sc.raw[name], getattr(sp, name)
+            assert all(int(c[i, j]) == mat[i][j] for i in range(npar) for j in range(i + 1)), name
 
 
 @needs_gcc

@@ -7,7 +7,9 @@
  * saturated at the int64 rails (counted: ovf64), as fixed.py.  Integer-only: int64 products of 32-bit
  * words (SMULL/SMLAL), 64-bit adds, shifts and one 64-bit division per pivot and element (__aeabi_ldivmod
  * on a Cortex-M3); no 128-bit integer.  All shifts, half-LSBs, accumulator bounds and formats are computed at init by the
- * Python kernels (fixedpoint/kernels.py) and copied into one int64 buffer; this file only runs
+ * Python kernels (fixedpoint/kernels.py) and copied into two buffers: W (int32_t: the signals, their
+ * coefficients and formats, the LDL' factors: every value a 32-bit word) and B (int64_t: the accumulator
+ * scratch, then the kernel plans, whose half-LSBs and clamp bounds need 64 bits); this file only runs
  * them.  Build: gcc -O2 -std=c99 -ffp-contract=off (arithmetic >> on signed values, as gcc defines it);
  * cross: arm-none-eabi-gcc -mcpu=cortex-m3 -mthumb -mfloat-abi=soft.  Doubles only at the shell interface:
  * the quantizer of y, v, u and the telemetry views.
@@ -26,7 +28,7 @@ static inline int64_t shl64(int64_t a, int64_t s) { return s >= 64 ? 0 : (int64_
 static inline int64_t shr64(int64_t a, int64_t s) { return s >= 64 ? (a < 0 ? -1 : 0) : (a >> s); }
 
 /* RoundSaturate: acc -> out (round, shift, saturate; optional pre-clip and left shift) */
-static void fin(const cfx_state *st, const int64_t *acc, int64_t *out, int len, const int64_t *K, int any_l,
+static void fin(const cfx_state *st, const int64_t *acc, int32_t *out, int len, const int64_t *K, int any_l,
                 int64_t *cnt)
 {
     const int64_t *r = K, *l = K + len, *hf = K + 2 * len, *plo = K + 3 * len, *phi = K + 4 * len;
@@ -40,21 +42,21 @@ static void fin(const cfx_state *st, const int64_t *acc, int64_t *out, int len, 
         a = shr64(a + hf[i], r[i]);
         if (a > st->hi_w) { *cnt += 1; a = st->hi_w; }
         else if (a < st->lo_w) { *cnt += 1; a = st->lo_w; }
-        out[i] = a;
+        out[i] = (int32_t)a;                        /* inside the 32-bit word here */
     }
 }
 
 /* MatVec: out = sat(round(A x)), A m x n; K = [sh (m n), half (m n), final (5 m)]; out may alias x */
-static void matvec(const cfx_state *st, int k, const int64_t *a, const int64_t *x, int64_t *out, int m, int n,
+static void matvec(const cfx_state *st, int k, const int32_t *a, const int32_t *x, int32_t *out, int m, int n,
                    int sig)
 {
     const int64_t *K = st->B + st->koff[k];
     const int64_t *sh = K, *hf = K + m * n;
-    int64_t *acc = st->B + st->off[CFX_ACC];
+    int64_t *acc = st->B;                      /* B starts with the accumulator scratch */
     for (int i = 0; i < m; i++) {
         int64_t s = 0;
         for (int j = 0; j < n; j++) {
-            int64_t p = a[i * n + j] * x[j];
+            int64_t p = (int64_t)a[i * n + j] * x[j];     /* SMULL */
             s += shr64(p + hf[i * n + j], sh[i * n + j]);
         }
         acc[i] = s;
@@ -64,20 +66,20 @@ static void matvec(const cfx_state *st, int k, const int64_t *a, const int64_t *
 
 /* Terms over a rows x cols shape, 1 or 2 terms a_t[i ra + j ca] * b_t[i rb + j cb];
  * K = [sh0, half0, (sh1, half1), final (5 len)] */
-typedef struct { const int64_t *a, *b; int ra, ca, rb, cb; } term;
+typedef struct { const int32_t *a, *b; int ra, ca, rb, cb; } term;
 
-static void terms(const cfx_state *st, int k, int rows, int cols, int nt, const term *t, int64_t *out, int sig)
+static void terms(const cfx_state *st, int k, int rows, int cols, int nt, const term *t, int32_t *out, int sig)
 {
     const int len = rows * cols;
     const int64_t *K = st->B + st->koff[k];
-    int64_t *acc = st->B + st->off[CFX_ACC];
+    int64_t *acc = st->B;                      /* B starts with the accumulator scratch */
     for (int i = 0; i < rows; i++)
         for (int j = 0; j < cols; j++) {
             int e = i * cols + j;
             int64_t s = 0;
             for (int q = 0; q < nt; q++) {
                 const int64_t *sh = K + 2 * q * len, *hf = sh + len;
-                int64_t p = t[q].a[i * t[q].ra + j * t[q].ca] * t[q].b[i * t[q].rb + j * t[q].cb];
+                int64_t p = (int64_t)t[q].a[i * t[q].ra + j * t[q].ca] * t[q].b[i * t[q].rb + j * t[q].cb];
                 s += shr64(p + hf[e], sh[e]);
             }
             acc[e] = s;
@@ -166,14 +168,14 @@ static inline int64_t div64(cfx_state *st, int64_t num, int64_t d, int sig)
 static void implicit_step(cfx_state *st)
 {
     const int n = st->npar;
-    int64_t *B = st->B;
-    const int64_t *ta = B + st->off[CFX_TC_AUG];            /* n x (n + 1) */
-    const int64_t *fM = B + st->off[CFX_FM], *fE = B + st->off[CFX_FE], *fL = B + st->off[CFX_FL];
-    const int64_t *fD = B + st->off[CFX_FD], *fT = B + st->off[CFX_FT], *fC = B + st->off[CFX_FC];
-    const int64_t *fth = B + st->off[CFX_FTH], *fb = B + st->off[CFX_FB], *fz = B + st->off[CFX_FZ];
-    const int64_t *fyd = B + st->off[CFX_FYD];
-    int64_t *M = B + st->off[CFX_MI], *E = B + st->off[CFX_EI], *L = B + st->off[CFX_LI];
-    int64_t *D = B + st->off[CFX_DI], *x = B + st->off[CFX_XI], *th = B + st->off[CFX_THETA];
+    int32_t *W = st->W;
+    const int32_t *ta = W + st->off[CFX_TC_AUG];            /* n x (n + 1) */
+    const int32_t *fM = W + st->off[CFX_FM], *fE = W + st->off[CFX_FE], *fL = W + st->off[CFX_FL];
+    const int32_t *fD = W + st->off[CFX_FD], *fT = W + st->off[CFX_FT], *fC = W + st->off[CFX_FC];
+    const int32_t *fth = W + st->off[CFX_FTH], *fb = W + st->off[CFX_FB], *fz = W + st->off[CFX_FZ];
+    const int32_t *fyd = W + st->off[CFX_FYD];
+    int32_t *M = W + st->off[CFX_MI], *E = W + st->off[CFX_EI], *L = W + st->off[CFX_LI];
+    int32_t *D = W + st->off[CFX_DI], *x = W + st->off[CFX_XI], *th = W + st->off[CFX_THETA];
     const int64_t hl = st->hl_raw, fhl = st->hl_frac;     /* a word: hl * (a word) is exact in int64 */
     const int np1 = n + 1;
     enum { kM = CFX_SIG_M, kD = CFX_SIG_D, kE = CFX_SIG_E, kL = CFX_SIG_L, kb = CFX_SIG_B, kz = CFX_SIG_Z,
@@ -182,29 +184,29 @@ static void implicit_step(cfx_state *st)
     for (int i = 0; i < n; i++)
         for (int j = 0; j <= i; j++) {
             int64_t fo = fM[i * n + j];
-            int64_t acc = r64(st, -hl * ta[i * np1 + j], fhl + fT[i * n + j] - fo - G, kM);
+            int64_t acc = r64(st, -hl * (int64_t)ta[i * np1 + j], fhl + fT[i * n + j] - fo - G, kM);
             if (i == j) acc = add64(st, acc, r64(st, 1, -(fo + G), kM), kM);
-            M[i * n + j] = sat(st, r64(st, acc, G, kM), kM);
+            M[i * n + j] = (int32_t)sat(st, r64(st, acc, G, kM), kM);
         }
     /* LDL' */
     for (int j = 0; j < n; j++) {
         int64_t fo = fD[j];
         int64_t acc = r64(st, M[j * n + j], fM[j * n + j] - fo - G, kD);
         for (int k = 0; k < j; k++)
-            acc = sub64(st, acc, r64(st, L[j * n + k] * E[j * n + k], fL[j * n + k] + fE[j * n + k] - fo - G, kD), kD);
+            acc = sub64(st, acc, r64(st, (int64_t)L[j * n + k] * E[j * n + k], fL[j * n + k] + fE[j * n + k] - fo - G, kD), kD);
         int64_t dj = sat(st, r64(st, acc, G, kD), kD);
         if (dj <= 0) { st->ovf[kD] += 1; dj = 1; }
-        D[j] = dj;
+        D[j] = (int32_t)dj;
         for (int i = j + 1; i < n; i++) {
             fo = fE[i * n + j];
             int64_t a2 = r64(st, M[i * n + j], fM[i * n + j] - fo - G, kE);
             for (int k = 0; k < j; k++)
-                a2 = sub64(st, a2, r64(st, L[i * n + k] * E[j * n + k], fL[i * n + k] + fE[j * n + k] - fo - G, kE),
+                a2 = sub64(st, a2, r64(st, (int64_t)L[i * n + k] * E[j * n + k], fL[i * n + k] + fE[j * n + k] - fo - G, kE),
                            kE);
             int64_t eij = sat(st, r64(st, a2, G, kE), kE);
-            E[i * n + j] = eij;
+            E[i * n + j] = (int32_t)eij;
             int64_t num = r64(st, eij, fE[i * n + j] - fD[j] - fL[i * n + j], kL);
-            L[i * n + j] = sat(st, div64(st, num, dj, kL), kL);
+            L[i * n + j] = (int32_t)sat(st, div64(st, num, dj, kL), kL);
         }
     }
     for (int sub = 0; sub < st->substeps; sub++) {
@@ -212,25 +214,25 @@ static void implicit_step(cfx_state *st)
         for (int i = 0; i < n; i++) {
             int64_t fo = fz[i];
             int64_t bi = add64(st, r64(st, th[i], fth[i] - fb[i] - G, kb),
-                               r64(st, hl * ta[i * np1 + n], fhl + fC[i] - fb[i] - G, kb), kb);
+                               r64(st, hl * (int64_t)ta[i * np1 + n], fhl + fC[i] - fb[i] - G, kb), kb);
             int64_t bs = sat(st, r64(st, bi, G, kb), kb);
             int64_t acc = r64(st, bs, fb[i] - fo - G, kz);
             for (int k = 0; k < i; k++)
-                acc = sub64(st, acc, r64(st, L[i * n + k] * x[k], fL[i * n + k] + fz[k] - fo - G, kz), kz);
-            x[i] = sat(st, r64(st, acc, G, kz), kz);
+                acc = sub64(st, acc, r64(st, (int64_t)L[i * n + k] * x[k], fL[i * n + k] + fz[k] - fo - G, kz), kz);
+            x[i] = (int32_t)sat(st, r64(st, acc, G, kz), kz);
         }
         /* yd = z / D */
         for (int i = 0; i < n; i++) {
             int64_t num = r64(st, x[i], fz[i] - fD[i] - fyd[i], kyd);
-            x[i] = sat(st, div64(st, num, D[i], kyd), kyd);
+            x[i] = (int32_t)sat(st, div64(st, num, D[i], kyd), kyd);
         }
         /* backward L' theta = yd */
         for (int i = n - 1; i >= 0; i--) {
             int64_t fo = fth[i];
             int64_t acc = r64(st, x[i], fyd[i] - fo - G, kth);
             for (int k = i + 1; k < n; k++)
-                acc = sub64(st, acc, r64(st, L[k * n + i] * x[k], fL[k * n + i] + fth[k] - fo - G, kth), kth);
-            x[i] = sat(st, r64(st, acc, G, kth), kth);
+                acc = sub64(st, acc, r64(st, (int64_t)L[k * n + i] * x[k], fL[k * n + i] + fth[k] - fo - G, kth), kth);
+            x[i] = (int32_t)sat(st, r64(st, acc, G, kth), kth);
         }
         for (int i = 0; i < n; i++)
             th[i] = x[i];
@@ -239,33 +241,33 @@ static void implicit_step(cfx_state *st)
 
 static int64_t control(cfx_state *st)
 {
-    int64_t *B = st->B;
-    int64_t *ur = B + st->off[CFX_UR];
-    matvec(st, CFX_K_CTL, B + st->off[CFX_THETA], B + st->off[CFX_ZC], ur, 1, st->npar, CFX_SIG_U_RAW);
+    int32_t *W = st->W;
+    int32_t *ur = W + st->off[CFX_UR];
+    matvec(st, CFX_K_CTL, W + st->off[CFX_THETA], W + st->off[CFX_ZC], ur, 1, st->npar, CFX_SIG_U_RAW);
     return ur[0];
 }
 
 /* One pair of filters, in place (kernel, matrix region, state, overflow signal for each): the y filter's
  * state zy[0..len) extended by the previous and the current output, the u filter's zu[0..len) by the
  * previous control. */
-static void filter_pair(cfx_state *st, int k_y, int a_y, int64_t *zy, int sig_y, int k_u, int a_u, int64_t *zu,
-                        int sig_u, int len, int64_t y_prev, int64_t y, int64_t u_prev)
+static void filter_pair(cfx_state *st, int k_y, int a_y, int32_t *zy, int sig_y, int k_u, int a_u, int32_t *zu,
+                        int sig_u, int len, int32_t y_prev, int32_t y, int32_t u_prev)
 {
-    int64_t *B = st->B;
+    int32_t *W = st->W;
     zy[len] = y_prev;
     zy[len + 1] = y;
-    matvec(st, k_y, B + st->off[a_y], zy, zy, len, len + 2, sig_y);
+    matvec(st, k_y, W + st->off[a_y], zy, zy, len, len + 2, sig_y);
     zu[len] = u_prev;
-    matvec(st, k_u, B + st->off[a_u], zu, zu, len, len + 1, sig_u);
+    matvec(st, k_u, W + st->off[a_u], zu, zu, len, len + 1, sig_u);
 }
 
 void cfx_reset(cfx_state *st)
 {
-    int64_t *B = st->B;
-    memset(B + st->off[CFX_STATE0], 0, sizeof(int64_t) * (size_t)(st->off[CFX_STATE1] - st->off[CFX_STATE0]));
-    memcpy(B + st->off[CFX_THETA], B + st->off[CFX_THETA0], sizeof(int64_t) * (size_t)st->npar);
+    int32_t *W = st->W;
+    memset(W + st->off[CFX_STATE0], 0, sizeof(int32_t) * (size_t)(st->off[CFX_STATE1] - st->off[CFX_STATE0]));
+    memcpy(W + st->off[CFX_THETA], W + st->off[CFX_THETA0], sizeof(int32_t) * (size_t)st->npar);
     for (int i = 0; i < st->npar; i++)
-        st->theta[i] = (double)B[st->off[CFX_THETA] + i] * st->theta_scale[i];
+        st->theta[i] = (double)W[st->off[CFX_THETA] + i] * st->theta_scale[i];
     st->tick = 0;
     st->first = 1;
     st->u = (st->u_min <= 0.0 && 0.0 <= st->u_max) ? 0.0 : st->u_min;
@@ -287,20 +289,21 @@ double cfx_step(cfx_state *st, double y, double v, int adapt)
         st->input_rejects += 1;
         return st->u;
     }
-    int64_t *B = st->B;
+    int32_t *W = st->W;
     const int n = st->n, nf = st->nf, np_ = st->npar, nm = st->nm;
-    int64_t yr = quantize(st, 0, y, CFX_SIG_Y);
-    int64_t vr = quantize(st, 1, v, CFX_SIG_V);
-    int64_t upr = quantize(st, 2, st->u, CFX_SIG_U);
-    int64_t *yprev = B + st->off[CFX_YPREV], *vprev = B + st->off[CFX_VPREV];
+    /* quantize saturates at the 32-bit word */
+    int32_t yr = (int32_t)quantize(st, 0, y, CFX_SIG_Y);
+    int32_t vr = (int32_t)quantize(st, 1, v, CFX_SIG_V);
+    int32_t upr = (int32_t)quantize(st, 2, st->u, CFX_SIG_U);
+    int32_t *yprev = W + st->off[CFX_YPREV], *vprev = W + st->off[CFX_VPREV];
     if (st->first) yprev[0] = yr;
-    int64_t ypr = yprev[0];
-    int64_t *zy = B + st->off[CFX_ZY], *zu = B + st->off[CFX_ZU], *zqy = B + st->off[CFX_ZQY];
-    int64_t *zqu = B + st->off[CFX_ZQU], *zm = B + st->off[CFX_ZM], *phi = B + st->off[CFX_PHI];
-    int64_t *xr = B + st->off[CFX_XR], *gphi = B + st->off[CFX_GPHI], *gx = B + st->off[CFX_GX];
-    int64_t *tm = B + st->off[CFX_TMAT], *cv = B + st->off[CFX_CVEC], *ta = B + st->off[CFX_TC_AUG];
-    int64_t *zc = B + st->off[CFX_ZC], *th = B + st->off[CFX_THETA], *thp = B + st->off[CFX_THETA_PREV];
-    const int64_t *cst = B + st->off[CFX_CONSTS];  /* decay, gain, ngain, pstar0 */
+    int32_t ypr = yprev[0];
+    int32_t *zy = W + st->off[CFX_ZY], *zu = W + st->off[CFX_ZU], *zqy = W + st->off[CFX_ZQY];
+    int32_t *zqu = W + st->off[CFX_ZQU], *zm = W + st->off[CFX_ZM], *phi = W + st->off[CFX_PHI];
+    int32_t *xr = W + st->off[CFX_XR], *gphi = W + st->off[CFX_GPHI], *gx = W + st->off[CFX_GX];
+    int32_t *tm = W + st->off[CFX_TMAT], *cv = W + st->off[CFX_CVEC], *ta = W + st->off[CFX_TC_AUG];
+    int32_t *zc = W + st->off[CFX_ZC], *th = W + st->off[CFX_THETA], *thp = W + st->off[CFX_THETA_PREV];
+    const int32_t *cst = W + st->off[CFX_CONSTS];  /* decay, gain, ngain, pstar0 */
     /* 1. regressor filters 1/(p* q), eq. 4-2 */
     filter_pair(st, CFX_K_Y, CFX_AY, zy, CFX_SIG_W_Y, CFX_K_U, CFX_AU, zu, CFX_SIG_W_U, nf, ypr, yr, upr);
     /* 2. regressor and target, eq. 3-12 */
@@ -309,7 +312,7 @@ double cfx_step(cfx_state *st, double y, double v, int adapt)
         phi[n + i] = zu[nf - n + i];
     }
     phi[2 * n] = yr;
-    matvec(st, CFX_K_X, B + st->off[CFX_QC], zu + (nf - n - 1), xr, 1, n + 1, CFX_SIG_X);
+    matvec(st, CFX_K_X, W + st->off[CFX_QC], zu + (nf - n - 1), xr, 1, n + 1, CFX_SIG_X);
     /* 3. weight filter, eq. 3-11 */
     {
         term t1[1] = {{cst + 2, phi, 0, 0, 0, 1}};
@@ -343,21 +346,21 @@ double cfx_step(cfx_state *st, double y, double v, int adapt)
         const int frozen = st->sat_freeze && sat_ != 0;
         int64_t u_old = 0;
         if (frozen) {
-            memcpy(thp, th, sizeof(int64_t) * (size_t)np_);
+            memcpy(thp, th, sizeof(int32_t) * (size_t)np_);
             u_old = control(st);
         }
         implicit_step(st);
         if (st->gp_bound_on) {
             int64_t g = th[np_ - 1];
             if (st->gp_sign * g < st->gp_min) {
-                th[np_ - 1] = st->gp_sign * st->gp_min;
+                th[np_ - 1] = (int32_t)(st->gp_sign * st->gp_min);
                 st->gp_bound_hits += 1;
             }
         }
         if (frozen) {
             int64_t u_new = control(st);
             if ((sat_ > 0 && u_new > u_old) || (sat_ < 0 && u_new < u_old)) {
-                memcpy(th, thp, sizeof(int64_t) * (size_t)np_);
+                memcpy(th, thp, sizeof(int32_t) * (size_t)np_);
                 st->sat_freezes += 1;
             } else {
                 st->adapt_ticks += 1;
@@ -373,9 +376,9 @@ double cfx_step(cfx_state *st, double y, double v, int adapt)
     else { u_int = ur; st->sat = 0; }
     /* 6. reference model, ZOH in v */
     zm[nm] = vprev[0];
-    matvec(st, CFX_K_M, B + st->off[CFX_AM], zm, zm, nm, nm + 1, CFX_SIG_M_);
+    matvec(st, CFX_K_M, W + st->off[CFX_AM], zm, zm, nm, nm + 1, CFX_SIG_M_);
     {
-        int64_t *ymr = B + st->off[CFX_YMR];
+        int32_t *ymr = W + st->off[CFX_YMR];
         term t6[1] = {{cst + 3, zm + (nm - 1), 0, 0, 0, 0}};
         terms(st, CFX_K_YM, 1, 1, 1, t6, ymr, CFX_SIG_Y_MODEL);
         st->y_model = (double)ymr[0] * st->ym_scale;

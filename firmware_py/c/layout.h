@@ -74,7 +74,7 @@ enum {
     CFX_FZ = 16, CFX_FYD = 17, CFX_STATE0 = 18, CFX_ZY = 19, CFX_ZU = 20, CFX_ZQY = 21, CFX_ZQU = 22, CFX_ZM = 23,
     CFX_PHI = 24, CFX_XR = 25, CFX_GPHI = 26, CFX_GX = 27, CFX_TMAT = 28, CFX_CVEC = 29, CFX_TC_AUG = 30,
     CFX_ZC = 31, CFX_THETA = 32, CFX_THETA_PREV = 33, CFX_UR = 34, CFX_YMR = 35, CFX_YPREV = 36, CFX_VPREV = 37,
-    CFX_MI = 38, CFX_EI = 39, CFX_LI = 40, CFX_DI = 41, CFX_XI = 42, CFX_ACC = 43, CFX_STATE1 = 44, CFX_NOFF = 45
+    CFX_MI = 38, CFX_EI = 39, CFX_LI = 40, CFX_DI = 41, CFX_XI = 42, CFX_STATE1 = 43, CFX_NOFF = 44
 };
 
 /* c-fx32 kernels (c_layout.FX_KERNELS) */
@@ -104,7 +104,7 @@ typedef struct {
     float *chol, *tmp, *ystage, *theta_prev, *u_est_prev, *tmp_f;
 } cf32_state;
 
-/* c-fx32 channel state (channel_fx.h); every array lives in B at the offsets off[] and koff[] */
+/* c-fx32 channel state (channel_fx.h); the words live in W at the offsets off[], the kernel plans in B at koff[] */
 typedef struct {
     double u, u_raw, x, y_model, track_err, u_min, u_max, u_scale, x_scale, ym_scale, q_big;
     double q_xbig[3], q_hi_f[3], q_lo_f[3];                 /* quantizers of y, v, u */
@@ -114,8 +114,9 @@ typedef struct {
     int64_t hi_w, lo_w, u_lo, u_hi, gp_min, gp_sign, hl_raw, hl_frac;
     int64_t q_hi[3], q_frac[3], q_hi_exact[3];
     int32_t sat, faults, first, abi, n, nf, npar, nm, tc_hold, sat_freeze, gp_bound_on, substeps;
-    int64_t off[CFX_NOFF], koff[CFX_NK], kanyl[CFX_NK];     /* regions and kernels in B */
-    int64_t *B;                                             /* the int64 buffer */
+    int64_t off[CFX_NOFF], koff[CFX_NK], kanyl[CFX_NK];     /* regions in W, kernels in B */
+    int32_t *W;                                             /* 32-bit words: signals, coefficients, formats, LDL' factors */
+    int64_t *B;                                             /* accumulator scratch, then the kernel plans (64-bit) */
     int64_t *ovf;                                           /* OverflowCounters.counts (CFX_NSIG) */
     double *theta;                                          /* float view of theta for telemetry (npar) */
     const double *theta_scale;

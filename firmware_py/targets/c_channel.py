@@ -199,38 +199,45 @@ def init_fx32(image) -> FxChannelState:
     sizes = {"STATE0": 0, "ZY": nf + 2, "ZU": nf + 1, "ZQY": n + 2, "ZQU": n + 1, "ZM": nm + 1, "PHI": npar, "XR": 1,
              "GPHI": npar, "GX": 1, "TMAT": npar * npar, "CVEC": npar, "TC_AUG": npar * (npar + 1), "ZC": npar,
              "THETA": npar, "THETA_PREV": npar, "UR": 1, "YMR": 1, "YPREV": 1, "VPREV": 1, "MI": npar * npar,
-             "EI": npar * npar, "LI": npar * npar, "DI": npar, "XI": npar, "ACC": max(nf, npar * npar, nm, n, 1),
-             "STATE1": 0}
+             "EI": npar * npar, "LI": npar * npar, "DI": npar, "XI": npar, "STATE1": 0}
+    n_acc = max(nf, npar * npar, nm, n, 1)      # accumulator scratch of the widest kernel, at B[0]
     kdata = [_kernel_data(k) for k in (ref.mv_y, ref.mv_u, ref.mv_qy, ref.mv_qu, ref.mv_m, ref.mv_x, ref.mv_ctl,
                                        ref.k_gphi, ref.k_gx, ref.k_T, ref.k_C, ref.k_pv, ref.k_ym)]
     flat = {k: np.ravel(np.asarray(v, np.int64)) for k, v in blocks.items()}
-    total = sum(a.size for a in flat.values()) + sum(sizes.values()) + sum(d.size for d, _ in kdata)
-    buf = np.zeros(total, np.int64)
+    for k, v in flat.items():
+        if v.size and (v.min() < -(1 << 31) or v.max() >= (1 << 31)):
+            raise ValueError(f"c-fx32 stores 32-bit words: the image's {k} does not fit int32")
+    words = np.zeros(sum(a.size for a in flat.values()) + sum(sizes.values()), np.int32)
     off = 0
     views = {}
     for i, name in enumerate(FX_OFF):
         cnt = flat[name].size if name in flat else sizes[name]
         st.off[i] = off
-        views[name] = buf[off:off + cnt]
+        views[name] = words[off:off + cnt]
         if name in flat:
             views[name][...] = flat[name]
         off += cnt
+    assert off == words.size
+    buf = np.zeros(n_acc + sum(d.size for d, _ in kdata), np.int64)
+    off = n_acc
     for i, (d, any_l) in enumerate(kdata):
         st.koff[i] = off
         st.kanyl[i] = int(any_l)
         buf[off:off + d.size] = d
         off += d.size
-    assert off == total
+    assert off == buf.size
     theta = np.zeros(npar)
     theta_scale = np.array(ref.theta_scale, np.float64)
     overflow = OverflowCounters(SIGNALS)
-    st.p_B, st.p_ovf = buf.ctypes.data, overflow.counts.ctypes.data
+    st.p_W, st.p_B, st.p_ovf = words.ctypes.data, buf.ctypes.data, overflow.counts.ctypes.data
     st.p_theta, st.p_theta_scale = theta.ctypes.data, theta_scale.ctypes.data
-    st.buf, st.theta, st.theta_scale, st.overflow = buf, theta, theta_scale, overflow
+    st.words, st.buf, st.theta, st.theta_scale, st.overflow = words, buf, theta, theta_scale, overflow
     st.raw = {"zy": views["ZY"], "zu": views["ZU"], "zqy": views["ZQY"], "zqu": views["ZQU"], "zm": views["ZM"],
               "phi": views["PHI"], "t_mat": views["TMAT"].reshape(npar, npar), "c_vec": views["CVEC"],
               "tc_aug": views["TC_AUG"].reshape(npar, npar + 1), "theta_raw": views["THETA"], "xr": views["XR"],
-              "y_prev": views["YPREV"], "v_prev": views["VPREV"], "ur": views["UR"], "ymr": views["YMR"]}
+              "y_prev": views["YPREV"], "v_prev": views["VPREV"], "ur": views["UR"], "ymr": views["YMR"],
+              "Mi": views["MI"].reshape(npar, npar), "Ei": views["EI"].reshape(npar, npar),
+              "Li": views["LI"].reshape(npar, npar), "Di": views["DI"]}
     st.image = image
     st.target = "c-fx32"
     reset_fx32(st)
