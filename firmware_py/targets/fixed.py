@@ -127,7 +127,7 @@ class FixedChannelState:
         self.ops_s3 = (self.theta_raw, self.one, self.c1, k[2])
         self.ops_rk4 = (self.theta_raw, self.one, self.c6, k[0], self.c3, k[1], self.c3, k[2], self.c6, k[3])
         self.rk4 = timg.integrator == "rk4"
-        # 'implicit': backward Euler with an integer LDL' solve (Python ints: exact products, see _implicit)
+        # 'implicit': backward Euler with an integer LDL' solve (int64 intermediates, clamped and counted: _implicit)
         self.implicit = timg.integrator == "implicit"
         if self.implicit:
             self.fM = [[int(v) for v in row] for row in F["M"]]
