@@ -291,3 +291,20 @@ def test_an_int64_clamp_is_counted_not_wrapped(depth_images):
         assert fixed.step(sp, 0.01, 0.02) == cm.step(sc, 0.01, 0.02)
     assert sc.ovf64 == sp.ovf64 > 0 and np.array_equal(sp.overflow.counts, sc.overflow.counts)
     assert np.array_equal(sp.theta_raw, sc.raw["theta_raw"])
+
+
+@needs_gcc
+def test_c_fx32_stores_32_bit_words(depth_images):
+    """The words live in an int32 buffer (the views the tests read are int32), the plans in int64; an image
+    whose coefficient does not fit 32 bits is refused at init with a clear error, never truncated."""
+    _, tc_img = depth_images
+    cm = channel_module("c-fx32")
+    sc = cm.init(tc_img)
+    assert sc.words.dtype == np.int32 and sc.buf.dtype == np.int64
+    assert all(v.dtype == np.int32 for v in sc.raw.values())
+    raw, frac = tc_img.consts["Ay"]
+    big = np.array(raw, np.int64).copy()
+    big.flat[0] = 1 << 40
+    bad = dataclasses.replace(tc_img, consts={**tc_img.consts, "Ay": (big, frac)})
+    with pytest.raises(ValueError, match="32-bit words.*AY"):
+        cm.init(bad)
