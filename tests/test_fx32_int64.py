@@ -308,3 +308,30 @@ def test_c_fx32_stores_32_bit_words(depth_images):
     bad = dataclasses.replace(tc_img, consts={**tc_img.consts, "Ay": (big, frac)})
     with pytest.raises(ValueError, match="32-bit words.*AY"):
         cm.init(bad)
+
+
+_ANY_DOUBLE = hst.one_of(hst.floats(allow_nan=False, allow_infinity=False), hst.floats(-1e3, 1e3),
+                         hst.integers(-(1 << 40), 1 << 40).map(lambda k: ("tie", k)))
+
+
+def _value(x, frac):
+    """A drawn double, or ("tie", k): (k + 1/2) 2**-frac, exactly half an LSB of the format (a rounding tie)."""
+    return float(np.ldexp(x[1] + 0.5, -int(frac))) if isinstance(x, tuple) else x
+
+
+@needs_gcc
+@settings(max_examples=150, deadline=None, derandomize=True)
+@given(y=_ANY_DOUBLE, v=_ANY_DOUBLE, u=hst.one_of(_ANY_DOUBLE, hst.sampled_from([np.nan, np.inf, -np.inf, -0.0])))
+def test_c_integer_quantizer_equals_fixedpoint_quantizer(depth_images, y, v, u):
+    """The C quantizer works on the IEEE bits with integer operations: for every finite y, v (subnormals, ties,
+    beyond the word) and any applied u (NaN, inf included) the raws and counters equal fixedpoint.Quantizer's."""
+    F = depth_images[0].frac
+    y, v, u = _value(y, F["y"][0]), _value(v, F["v"][0]), _value(u, F["u"][0])
+    tp, tc_img = depth_images
+    sp, sc = fixed.init(tp), channel_module("c-fx32").init(tc_img)
+    sp.u = sc.u = u
+    assert fixed.step(sp, y, v) == channel_module("c-fx32").step(sc, y, v)
+    assert sp.y_prev[0] == sc.raw["y_prev"][0] and sp.v_prev[0] == sc.raw["v_prev"][0]
+    assert sp.zu[sp.nf] == sc.raw["zu"][sp.nf]                      # the quantized applied u
+    assert np.array_equal(sp.overflow.counts, sc.overflow.counts)
+    assert np.array_equal(sp.theta_raw, sc.raw["theta_raw"])

@@ -11,11 +11,11 @@
  * coefficients and formats, the LDL' factors: every value a 32-bit word) and B (int64_t: the accumulator
  * scratch, then the kernel plans, whose half-LSBs and clamp bounds need 64 bits); this file only runs
  * them.  Build: gcc -O2 -std=c99 -ffp-contract=off (arithmetic >> on signed values, as gcc defines it);
- * cross: arm-none-eabi-gcc -mcpu=cortex-m3 -mthumb -mfloat-abi=soft.  Doubles only at the shell interface:
- * the quantizer of y, v, u and the telemetry views.
+ * cross: arm-none-eabi-gcc -mcpu=cortex-m3 -mthumb -mfloat-abi=soft.  Doubles only at the shell interface
+ * (the double inputs are quantized on their IEEE bits with integer operations; the float outputs and
+ * telemetry views are int -> double conversions and one multiply each).
  * cfx_step allocates nothing.
  */
-#include <math.h>
 #include <stdint.h>
 #include <string.h>
 
@@ -87,29 +87,48 @@ static void terms(const cfx_state *st, int k, int rows, int cols, int nt, const 
     fin(st, acc, out, len, K + 2 * nt * len, (int)st->kanyl[k], st->ovf + sig);
 }
 
-/* Quantizer nearest/saturate: double -> raw (fixedpoint.Quantizer with rounding 'nearest') */
+/* isfinite on the IEEE-754 bits (an exponent field of all ones is inf or NaN): no soft-float compare */
+static inline int finite_bits(double x)
+{
+    uint64_t bits;
+    memcpy(&bits, &x, sizeof bits);
+    return ((bits >> 52) & 0x7ff) != 0x7ff;
+}
+
+/* Quantizer nearest/saturate: double -> raw (fixedpoint.Quantizer with rounding 'nearest', saturate), on the
+ * IEEE-754 bits with integer operations only: |x| = m 2^(e - 1075), so |x| 2^f = m 2^t; the raw value is
+ * floor(x 2^f + 1/2) (ties toward +inf) saturated at the word, exact for every finite double (y, v finite:
+ * cfx_step checked y, v).  A normal double with t >= 0 is >= 2^52 in magnitude: beyond every word (W <= 32). */
 static int64_t quantize(cfx_state *st, int q, double x, int sig)
 {
-    double y;
-    int f = (int)st->q_frac[q];
-    if (f > 0) {
-        y = x < -st->q_xbig[q] ? -st->q_xbig[q] : x;
-        y = y > st->q_xbig[q] ? st->q_xbig[q] : y;
-        y = ldexp(y, f);
-    } else {
-        y = ldexp(x, f);
+    uint64_t bits;
+    memcpy(&bits, &x, sizeof bits);
+    const int neg = (int)(bits >> 63);
+    int64_t e = (int64_t)((bits >> 52) & 0x7ff);
+    uint64_t m = bits & ((UINT64_C(1) << 52) - 1);
+    if (e == 0x7ff && m != 0) {                       /* NaN (only a caller-written u): 0, counted */
+        st->ovf[sig] += 1;
+        return 0;
     }
-    y = y < -st->q_big ? -st->q_big : y;
-    y = y > st->q_big ? st->q_big : y;
-    double fl = floor(y);
-    y = fl + ((y - fl) >= 0.5 ? 1.0 : 0.0);
-    if (isnan(y)) { st->ovf[sig] += 1; y = 0.0; }
-    int over = y > st->q_hi_f[q], under = y < st->q_lo_f[q];
-    st->ovf[sig] += over + under;
-    if (y < st->q_lo_f[q]) y = st->q_lo_f[q];
-    if (y > st->q_hi_f[q]) y = st->q_hi_f[q];
-    int64_t r = (int64_t)y;
-    if (!st->q_hi_exact[q] && over) r = st->q_hi[q];
+    if (e) m |= UINT64_C(1) << 52;                     /* +-inf: t >= 0 below, saturates */
+    else e = 1;                                        /* subnormal */
+    const int64_t t = e - 1075 + st->q_frac[q];
+    int64_t r;
+    if (m == 0) {
+        r = 0;
+    } else if (t >= 0) {
+        st->ovf[sig] += 1;
+        return neg ? st->lo_w : st->q_hi[q];
+    } else if (t <= -64) {
+        r = 0;                                         /* |x 2^f| < 2^-11: rounds to 0 either sign */
+    } else {
+        const int s = (int)-t;
+        const uint64_t half = UINT64_C(1) << (s - 1);
+        /* x >= 0: floor(v + 1/2); x < 0: floor(-v + 1/2) = -ceil(v - 1/2) */
+        r = neg ? -(int64_t)((m + half - 1) >> s) : (int64_t)((m + half) >> s);
+    }
+    if (r > st->q_hi[q]) { st->ovf[sig] += 1; return st->q_hi[q]; }
+    if (r < st->lo_w) { st->ovf[sig] += 1; return st->lo_w; }
     return r;
 }
 
@@ -284,7 +303,7 @@ void cfx_reset(cfx_state *st)
 
 double cfx_step(cfx_state *st, double y, double v, int adapt)
 {
-    if (!(isfinite(y) && isfinite(v))) {
+    if (!(finite_bits(y) && finite_bits(v))) {
         st->faults |= DAC_FAULT_INPUT;
         st->input_rejects += 1;
         return st->u;
