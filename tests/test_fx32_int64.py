@@ -335,3 +335,65 @@ def test_c_integer_quantizer_equals_fixedpoint_quantizer(depth_images, y, v, u):
     assert sp.zu[sp.nf] == sc.raw["zu"][sp.nf]                      # the quantized applied u
     assert np.array_equal(sp.overflow.counts, sc.overflow.counts)
     assert np.array_equal(sp.theta_raw, sc.raw["theta_raw"])
+
+
+# ------------------------------------------------------------------- the C helpers themselves, via a harness
+_HARNESS = r"""
+#include "channel_fx32.c"
+int64_t h_r64(cfx_state *st, int64_t a, int64_t s) { return r64(st, a, s, 0); }
+int64_t h_add(cfx_state *st, int64_t a, int64_t b) { return add64(st, a, b, 0); }
+int64_t h_sub(cfx_state *st, int64_t a, int64_t b) { return sub64(st, a, b, 0); }
+int64_t h_div(cfx_state *st, int64_t a, int64_t d) { return div64(st, a, d, 0); }
+"""
+
+
+@pytest.fixture(scope="module")
+def c_helpers(tmp_path_factory):
+    """channel_fx32.c's static int64 helpers compiled into a harness library (the product's flags)."""
+    import ctypes
+    from firmware_py.targets.c_layout import FxChannelState
+    d = tmp_path_factory.mktemp("fxh")
+    (d / "h.c").write_text(_HARNESS)
+    so = d / "h.so"
+    r = subprocess.run([shutil.which("gcc"), *c_build.CFLAGS, "-Wall", "-Werror", "-I", str(C_DIR), str(d / "h.c"),
+                        "-o", str(so)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    lib = ctypes.CDLL(str(so))
+    for f in ("h_r64", "h_add", "h_sub", "h_div"):
+        getattr(lib, f).restype = ctypes.c_int64
+        getattr(lib, f).argtypes = [ctypes.POINTER(FxChannelState), ctypes.c_int64, ctypes.c_int64]
+    st = FxChannelState()
+    counts = np.zeros(1, np.int64)
+    st.p_ovf = counts.ctypes.data
+    return lib, st, counts
+
+
+@needs_gcc
+@settings(max_examples=400, deadline=None, derandomize=True)
+@given(a=hst.one_of(hst.integers(I64_LO, I64_HI), hst.sampled_from([I64_LO, I64_HI, -1, 0, 1])),
+       b=hst.one_of(hst.integers(I64_LO, I64_HI), hst.sampled_from([I64_LO, I64_HI, -1, 0, 1])),
+       s=hst.integers(-70, 70), d=hst.integers(1, (1 << 31) - 1))
+def test_c_int64_helpers_equal_the_python_helpers(c_helpers, a, b, s, d):
+    """r64, add64, sub64, div64 of channel_fx32.c against fixed.py's _r64, _c64, _div (which apytypes checks
+    above): the same values and the same clamp counts, at and beyond the int64 rails."""
+    from types import SimpleNamespace
+    lib, cst, counts = c_helpers
+    py = SimpleNamespace(overflow=SimpleNamespace(counts=np.zeros(1, np.int64)), ovf64=0)
+    counts[0] = 0
+    cst.ovf64 = 0
+    assert lib.h_r64(cst, a, s) == fixed._r64(py, a, s, 0)
+    assert lib.h_add(cst, a, b) == fixed._c64(py, a + b, 0)
+    assert lib.h_sub(cst, a, b) == fixed._c64(py, a - b, 0)
+    assert lib.h_div(cst, a, d) == fixed._div(py, a, d, 0)
+    assert cst.ovf64 == py.ovf64 == counts[0] == py.overflow.counts[0]
+
+
+@needs_gcc
+def test_c_int64_helpers_at_every_pair_of_rails(c_helpers):
+    """Every pair of values at or next to the rails (where an off-by-one in a bound shows)."""
+    rails = [I64_LO, I64_LO + 1, -(1 << 62), -2, -1, 0, 1, 2, 1 << 62, I64_HI - 1, I64_HI]
+    for a in rails:
+        for b in rails:
+            for s in (-64, -63, -62, -1, 0, 1, 62, 63, 64):
+                test_c_int64_helpers_equal_the_python_helpers.hypothesis.inner_test(c_helpers, a, b, s, (1 << 31) - 1)
+                test_c_int64_helpers_equal_the_python_helpers.hypothesis.inner_test(c_helpers, a, b, s, 1)

@@ -240,6 +240,9 @@ def init_fx32(image) -> FxChannelState:
               "Li": views["LI"].reshape(npar, npar), "Di": views["DI"]}
     st.image = image
     st.target = "c-fx32"
+    # design-time bound of the implicit solve's int64 intermediates (fixed.implicit_int64_worst): proved safe
+    # when below 2**63; otherwise the C clamps (ovf64) may act, counted
+    st.int64_worst, st.int64_worst_at, st.int64_proved = ref.int64_worst, ref.int64_worst_at, ref.int64_proved
     reset_fx32(st)
     return st
 
