@@ -65,7 +65,7 @@ CFX_STATE = (
     ("int64_t", "hi_w lo_w u_lo u_hi gp_min gp_sign hl_raw hl_frac"),
     ("int64_t", "q_hi[3] q_frac[3] q_hi_exact[3]"),
     ("int32_t", "sat faults first abi n nf npar nm tc_hold sat_freeze gp_bound_on substeps"),
-    ("int64_t", "off[CFX_NOFF] koff[CFX_NK] kanyl[CFX_NK]", "regions in W, kernels in B"),
+    ("int32_t", "off[CFX_NOFF] koff[CFX_NK] kanyl[CFX_NK]", "regions in W, kernels in B"),
     ("int32_t *", "W", "32-bit words: signals, coefficients, formats, LDL' factors"),
     ("int64_t *", "B", "accumulator scratch, then the kernel plans (64-bit)"),
     ("int64_t *", "ovf", "OverflowCounters.counts (CFX_NSIG)"),
