@@ -118,7 +118,7 @@ static int64_t quantize(cfx_state *st, int q, double x, int sig)
         r = 0;
     } else if (t >= 0) {
         st->ovf[sig] += 1;
-        return neg ? st->lo_w : st->q_hi[q];
+        return neg ? st->lo_w : st->hi_w;
     } else if (t <= -64) {
         r = 0;                                         /* |x 2^f| < 2^-11: rounds to 0 either sign */
     } else {
@@ -127,7 +127,7 @@ static int64_t quantize(cfx_state *st, int q, double x, int sig)
         /* x >= 0: floor(v + 1/2); x < 0: floor(-v + 1/2) = -ceil(v - 1/2) */
         r = neg ? -(int64_t)((m + half - 1) >> s) : (int64_t)((m + half) >> s);
     }
-    if (r > st->q_hi[q]) { st->ovf[sig] += 1; return st->q_hi[q]; }
+    if (r > st->hi_w) { st->ovf[sig] += 1; return st->hi_w; }
     if (r < st->lo_w) { st->ovf[sig] += 1; return st->lo_w; }
     return r;
 }

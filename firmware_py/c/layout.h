@@ -106,13 +106,12 @@ typedef struct {
 
 /* c-fx32 channel state (channel_fx.h); the words live in W at the offsets off[], the kernel plans in B at koff[] */
 typedef struct {
-    double u, u_raw, x, y_model, track_err, u_min, u_max, u_scale, x_scale, ym_scale, q_big;
-    double q_xbig[3], q_hi_f[3], q_lo_f[3];                 /* quantizers of y, v, u */
+    double u, u_raw, x, y_model, track_err, u_min, u_max, u_scale, x_scale, ym_scale;
     int64_t tick, input_rejects, output_rejects, gp_bound_hits, sat_freezes, adapt_ticks;
     int64_t ovf_total;                                      /* sum of ovf[], refreshed every step (telemetry) */
     int64_t ovf64;                                          /* implicit solve: int64 clamps (each also counted in ovf[]) */
     int64_t hi_w, lo_w, u_lo, u_hi, gp_min, gp_sign, hl_raw, hl_frac;
-    int64_t q_hi[3], q_frac[3], q_hi_exact[3];
+    int64_t q_frac[3];                                      /* quantizers of y, v, u: fraction bits (nearest, saturate at the word) */
     int32_t sat, faults, first, abi, n, nf, npar, nm, tc_hold, sat_freeze, gp_bound_on, substeps;
     int32_t off[CFX_NOFF], koff[CFX_NK], kanyl[CFX_NK];     /* regions in W, kernels in B */
     int32_t *W;                                             /* 32-bit words: signals, coefficients, formats, LDL' factors */

@@ -185,12 +185,10 @@ def init_fx32(image) -> FxChannelState:
     st.u_lo, st.u_hi, st.gp_min, st.gp_sign = ref.u_lo, ref.u_hi, ref.gp_min, ref.gp_sign
     st.hl_raw, st.hl_frac = ref.hl_raw, ref.hl_frac
     qs = (ref.q_y, ref.q_v, ref.q_u)
-    st.q_big = float(qs[0].c_big)
-    for i, q in enumerate(qs):
-        if q.rounding.name != "NEAREST" or q.overflow.name != "SATURATE" or float(q.c_big) != st.q_big:
-            raise ValueError("c-fx32 quantizes inputs with nearest rounding and saturation only")
-        st.q_xbig[i], st.q_hi_f[i], st.q_lo_f[i] = q.x_big, q.hi_f, q.lo_f
-        st.q_hi[i], st.q_frac[i], st.q_hi_exact[i] = q.hi, q.fmt.frac_bits, int(q.hi_exact)
+    for i, q in enumerate(qs):      # the C quantizer: integer, on the IEEE bits, exact (as fixedpoint.Quantizer)
+        if q.rounding.name != "NEAREST" or q.overflow.name != "SATURATE" or (q.lo, q.hi) != (ref.lo_w, ref.hi_w):
+            raise ValueError("c-fx32 quantizes inputs with nearest rounding and saturation at the word only")
+        st.q_frac[i] = q.fmt.frac_bits
     blocks = {
         "AY": ref.Ay, "AU": ref.Au, "AQY": ref.Aqy, "AQU": ref.Aqu, "AM": ref.Am, "QC": ref.qc,
         "CONSTS": np.concatenate([ref.decay, ref.gain, ref.ngain, ref.pstar0]), "THETA0": ref.theta0_raw,

@@ -57,13 +57,12 @@ CF32_STATE = (
     ("float *", "chol tmp ystage theta_prev u_est_prev tmp_f"),
 )
 CFX_STATE = (
-    ("double", "u u_raw x y_model track_err u_min u_max u_scale x_scale ym_scale q_big"),
-    ("double", "q_xbig[3] q_hi_f[3] q_lo_f[3]", "quantizers of y, v, u"),
+    ("double", "u u_raw x y_model track_err u_min u_max u_scale x_scale ym_scale"),
     ("int64_t", "tick input_rejects output_rejects gp_bound_hits sat_freezes adapt_ticks"),
     ("int64_t", "ovf_total", "sum of ovf[], refreshed every step (telemetry)"),
     ("int64_t", "ovf64", "implicit solve: int64 clamps (each also counted in ovf[])"),
     ("int64_t", "hi_w lo_w u_lo u_hi gp_min gp_sign hl_raw hl_frac"),
-    ("int64_t", "q_hi[3] q_frac[3] q_hi_exact[3]"),
+    ("int64_t", "q_frac[3]", "quantizers of y, v, u: fraction bits (nearest, saturate at the word)"),
     ("int32_t", "sat faults first abi n nf npar nm tc_hold sat_freeze gp_bound_on substeps"),
     ("int32_t", "off[CFX_NOFF] koff[CFX_NK] kanyl[CFX_NK]", "regions in W, kernels in B"),
     ("int32_t *", "W", "32-bit words: signals, coefficients, formats, LDL' factors"),
