@@ -1,20 +1,19 @@
 /* c-fxW target (c-fx32): the fixed-point DAC channel of firmware_py/targets/fixed.py in C, bit-exact.
  *
- * Same algorithm and integer arithmetic as fixed.py with fixedpoint/kernels.py (per-element Q formats, W-bit words):
- * exact int64 products, nearest rounding (ties toward +inf: add half an LSB, arithmetic shift right),
- * saturation at the output word, never a wrap, every saturated element counted under its signal's name;
- * the implicit Hopfield step's LDL' solve in int64 with every left shift, sum and division numerator
- * saturated at the int64 rails (counted: ovf64), as fixed.py.  Integer-only: int64 products of 32-bit
- * words (SMULL/SMLAL), 64-bit adds, shifts and one 64-bit division per pivot and element (__aeabi_ldivmod
- * on a Cortex-M3); no 128-bit integer.  All shifts, half-LSBs, accumulator bounds and formats are computed at init by the
- * Python kernels (fixedpoint/kernels.py) and copied into two buffers: W (int32_t: the signals, their
- * coefficients and formats, the LDL' factors: every value a 32-bit word) and B (int64_t: the accumulator
- * scratch, then the kernel plans, whose half-LSBs and clamp bounds need 64 bits); this file only runs
- * them.  Build: gcc -O2 -std=c99 -ffp-contract=off (arithmetic >> on signed values, as gcc defines it);
- * cross: arm-none-eabi-gcc -mcpu=cortex-m3 -mthumb -mfloat-abi=soft.  Doubles only at the shell interface
- * (the double inputs are quantized on their IEEE bits with integer operations; the float outputs and
- * telemetry views are int -> double conversions and one multiply each).
- * cfx_step allocates nothing.
+ * Same algorithm and integer arithmetic as fixed.py with fixedpoint/kernels.py (per-element Q formats, W-bit
+ * words): exact int64 products, nearest rounding (ties toward +inf: add half an LSB, arithmetic shift right),
+ * saturation at the output word, never a wrap, every saturated element counted under its signal's name; the
+ * implicit Hopfield step's LDL' solve in int64 with every left shift, sum and division numerator saturated at
+ * the int64 rails (counted: ovf64), as fixed.py.  Integer-only: int64 products of 32-bit words (SMULL/SMLAL),
+ * 64-bit adds, shifts and one 64-bit division per pivot and element (__aeabi_ldivmod on a Cortex-M3); no
+ * 128-bit integer.  All shifts, half-LSBs, accumulator bounds and formats are computed at init by the Python
+ * kernels (fixedpoint/kernels.py) and copied into two buffers: W (int32_t: the signals, their coefficients and
+ * formats, the LDL' factors: every value a 32-bit word) and B (int64_t: the accumulator scratch, then the
+ * kernel plans, whose half-LSBs and clamp bounds need 64 bits); this file only runs them.
+ * Build: gcc -O2 -std=c99 -ffp-contract=off (arithmetic >> on signed values, as gcc defines it); cross:
+ * arm-none-eabi-gcc -mcpu=cortex-m3 -mthumb -mfloat-abi=soft.  Doubles only at the shell interface: the double
+ * inputs are quantized on their IEEE bits with integer operations; the float outputs and telemetry views are
+ * int -> double conversions and one multiply each.  cfx_step allocates nothing.
  */
 #include <stdint.h>
 #include <string.h>
@@ -212,7 +211,8 @@ static void implicit_step(cfx_state *st)
         int64_t fo = fD[j];
         int64_t acc = r64(st, M[j * n + j], fM[j * n + j] - fo - G, kD);
         for (int k = 0; k < j; k++)
-            acc = sub64(st, acc, r64(st, (int64_t)L[j * n + k] * E[j * n + k], fL[j * n + k] + fE[j * n + k] - fo - G, kD), kD);
+            acc = sub64(st, acc,
+                        r64(st, (int64_t)L[j * n + k] * E[j * n + k], fL[j * n + k] + fE[j * n + k] - fo - G, kD), kD);
         int64_t dj = sat(st, r64(st, acc, G, kD), kD);
         if (dj <= 0) { st->ovf[kD] += 1; dj = 1; }
         D[j] = (int32_t)dj;
@@ -220,8 +220,8 @@ static void implicit_step(cfx_state *st)
             fo = fE[i * n + j];
             int64_t a2 = r64(st, M[i * n + j], fM[i * n + j] - fo - G, kE);
             for (int k = 0; k < j; k++)
-                a2 = sub64(st, a2, r64(st, (int64_t)L[i * n + k] * E[j * n + k], fL[i * n + k] + fE[j * n + k] - fo - G, kE),
-                           kE);
+                a2 = sub64(st, a2,
+                           r64(st, (int64_t)L[i * n + k] * E[j * n + k], fL[i * n + k] + fE[j * n + k] - fo - G, kE), kE);
             int64_t eij = sat(st, r64(st, a2, G, kE), kE);
             E[i * n + j] = (int32_t)eij;
             int64_t num = r64(st, eij, fE[i * n + j] - fD[j] - fL[i * n + j], kL);
