@@ -161,7 +161,8 @@ def test_channel_fx32_source_is_integer_only_c():
 
 @pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None, reason=INSTALL)
 def test_channel_fx32_cross_compiles_for_cortex_m3(tmp_path):
-    """arm-none-eabi-gcc for a Cortex-M3 (no FPU), -Werror: builds; the object needs no 128-bit helper."""
+    """arm-none-eabi-gcc for a Cortex-M3 (no FPU), -Werror: builds; the object needs no 128-bit helper and
+    no libm (doubles remain only in the float outputs of cfx_step, the shell interface)."""
     obj = tmp_path / "channel_fx32.o"
     r = subprocess.run(["arm-none-eabi-gcc", *M3_FLAGS, "-c", str(C_DIR / "channel_fx32.c"), "-o", str(obj)],
                        capture_output=True, text=True, timeout=120)
@@ -170,6 +171,8 @@ def test_channel_fx32_cross_compiles_for_cortex_m3(tmp_path):
     undef = set(nm.stdout.split()) - {"U"}
     assert not any("ti3" in s or "int128" in s for s in undef), undef      # __multi3, __divti3 ...: none
     assert "__aeabi_ldivmod" in undef                                      # the 64-bit division (pivots)
+    # the input quantizer is integer (IEEE bits): no libm, no double -> integer conversion or NaN compare
+    assert not {"floor", "ldexp", "__aeabi_d2lz", "__aeabi_dcmpun"} & undef, undef
 
 
 @settings(max_examples=300, deadline=None, derandomize=True)
