@@ -321,6 +321,7 @@ def test_waypoint_mission_c_fx32_equals_python_fx32():
     c, p = r["c-fx32"], r["fx32"]
     assert c["position_div_ft"] == p["position_div_ft"] and c["position_div_ft"] < 0.5
     assert c["theta_final"] == p["theta_final"] and c["overflow"] == p["overflow"]
+    assert c["int64_clamps"] == p["int64_clamps"] == 0          # the implicit solve's int64 rails never reached
     assert c["theta_rel_err_max"] < 0.01
 
 

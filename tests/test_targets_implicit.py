@@ -79,7 +79,7 @@ def test_waypoint_mission_f32_fx32_and_schedule_f32_within_tolerance():
     r = wp["fx32"]
     assert r["position_div_ft"] < 0.5                       # issue 5: fx32 within 0.5 ft (measured 0.0011)
     assert r["theta_rel_err_max"] < 0.01                    # and theta within 1 % (measured 1.3e-4)
-    assert r["overflow_total"] == 0 and r["wraps"] == 0
+    assert r["overflow_total"] == 0 and r["wraps"] == 0 and r["int64_clamps"] == 0
     assert wp["f32"]["position_div_ft"] < 0.05              # issue 5: f32 within 0.05 ft (measured 0.017)
     sc = mission_accuracy("schedule", targets=("f32",))
     assert sc["f32"]["position_div_ft"] < 0.05              # measured 0.0069
