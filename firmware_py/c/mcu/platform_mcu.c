@@ -1,0 +1,205 @@
+/* Board hooks (platform.h) of QEMU's mps2-an385 (Cortex-M3) and mps2-an386 (Cortex-M4F).
+ *
+ * The link is the CMSDK APB UART0 at 0x40004000, polled (no interrupt: the firmware's loop polls it every
+ * tick; QEMU's model holds one received byte and back-pressures the socket behind it, so no byte is lost).
+ * Bench output and the exit status go through semihosting (BKPT 0xAB: SYS_WRITE0, SYS_EXIT_EXTENDED), which
+ * QEMU serves with -semihosting-config enable=on,target=native.
+ *
+ * Instruction counter: SysTick on the processor clock (25 MHz on mps2) counts down from 0xFFFFFF; its
+ * interrupt counts the wraps, extending it to 32 bits. Under QEMU -icount shift=0 virtual time advances
+ * 1 ns per instruction, so one SysTick tick is 1e9 / 25e6 = 40 instructions (the resolution). These are
+ * instructions, not cycles; without -icount SysTick follows the host's clock and the count means nothing.
+ *
+ * Faults: every fault vector lands in mcu_fault (startup.S passes the stacked frame), which reports
+ * `fw-fault hardfault cfsr=0x........ hfsr=0x........ pc=0x........` and exits 3.
+ */
+#include <stdint.h>
+
+#include "platform.h"
+
+#define REG32(addr) (*(volatile uint32_t *)(addr))
+
+/* CMSDK APB UART0 */
+#define UART0_BASE 0x40004000u
+#define UART_DATA REG32(UART0_BASE + 0x00u)
+#define UART_STATE REG32(UART0_BASE + 0x04u)
+#define UART_CTRL REG32(UART0_BASE + 0x08u)
+#define UART_BAUDDIV REG32(UART0_BASE + 0x10u)
+#define UART_STATE_TXFULL 0x1u
+#define UART_STATE_RXFULL 0x2u
+#define UART_CTRL_TXEN 0x1u
+#define UART_CTRL_RXEN 0x2u
+/* the smallest divider the CMSDK UART accepts (QEMU logs a guest error below 16); QEMU does not pace bytes */
+#define UART_BAUDDIV_MIN 16u
+
+/* SysTick and the System Control Block */
+#define SYST_CSR REG32(0xE000E010u)
+#define SYST_RVR REG32(0xE000E014u)
+#define SYST_CVR REG32(0xE000E018u)
+#define SYST_CSR_ENABLE 0x1u
+#define SYST_CSR_TICKINT 0x2u
+#define SYST_CSR_CLKSOURCE 0x4u /* processor clock */
+#define SYST_RELOAD 0x00FFFFFFu /* 24-bit counter */
+#define SCB_CFSR REG32(0xE000ED28u)
+#define SCB_HFSR REG32(0xE000ED2Cu)
+
+/* mps2 SYSCLK (QEMU hw/arm/mps2.c) and -icount shift=0 (1 ns per instruction) */
+#define MCU_SYSCLK_HZ 25000000u
+#define MCU_INSTR_PER_S 1000000000u
+#define MCU_INSTR_PER_TICK (MCU_INSTR_PER_S / MCU_SYSCLK_HZ)
+
+/* the stack paint of startup.S */
+#define STACK_PAINT 0xC5C5C5C5u
+
+/* semihosting operations (Arm semihosting v2) */
+#define SYS_WRITE0 0x04
+#define SYS_EXIT 0x18
+#define SYS_EXIT_EXTENDED 0x20
+#define ADP_STOPPED_APPLICATION_EXIT 0x20026u
+#define ADP_STOPPED_RUNTIME_ERROR_UNKNOWN 0x20023u
+
+#define REPORT_MAX 256
+
+extern uint32_t __stack_bottom[];
+extern uint32_t __stack_top[];
+
+void SysTick_Handler(void);
+void mcu_fault(const uint32_t *frame, uint32_t ipsr);
+
+static volatile uint32_t systick_wraps;
+static char report_buf[REPORT_MAX + 2];
+
+static int semihost(int op, const void *arg)
+{
+    register int r0 __asm__("r0") = op;
+    register const void *r1 __asm__("r1") = arg;
+    __asm__ volatile("bkpt 0xAB" : "+r"(r0) : "r"(r1) : "memory");
+    return r0;
+}
+
+void plat_init(void)
+{
+    UART_BAUDDIV = UART_BAUDDIV_MIN;
+    UART_CTRL = UART_CTRL_TXEN | UART_CTRL_RXEN;
+    systick_wraps = 0u;
+    SYST_RVR = SYST_RELOAD;
+    SYST_CVR = 0u; /* any write clears it: the count starts at the reload value */
+    SYST_CSR = SYST_CSR_ENABLE | SYST_CSR_TICKINT | SYST_CSR_CLKSOURCE;
+}
+
+int plat_getc(void)
+{
+    if (UART_STATE & UART_STATE_RXFULL)
+        return (int)(UART_DATA & 0xFFu);
+    return -1;
+}
+
+void plat_write(const uint8_t *buf, int len)
+{
+    for (int i = 0; i < len; i++) {
+        while (UART_STATE & UART_STATE_TXFULL) {
+        }
+        UART_DATA = buf[i];
+    }
+}
+
+void SysTick_Handler(void)
+{
+    systick_wraps = systick_wraps + 1u;
+}
+
+uint32_t plat_instr(void)
+{
+    uint32_t hi, cvr;
+    do { /* a wrap between the two reads re-reads (the interrupt is taken at once: interrupts are on) */
+        hi = systick_wraps;
+        cvr = SYST_CVR;
+    } while (hi != systick_wraps);
+    /* ticks modulo 2^32, times 40: instructions modulo 2^32 (differences of two reads stay exact) */
+    uint32_t ticks = (hi << 24) + (SYST_RELOAD - cvr);
+    return ticks * MCU_INSTR_PER_TICK;
+}
+
+uint32_t plat_instr_res(void)
+{
+    return MCU_INSTR_PER_TICK;
+}
+
+uint32_t plat_stack_unused(void)
+{
+    const volatile uint32_t *p = __stack_bottom;
+    while (p < __stack_top && *p == STACK_PAINT)
+        p++;
+    return (uint32_t)((uintptr_t)p - (uintptr_t)__stack_bottom);
+}
+
+uint32_t plat_stack_size(void)
+{
+    return (uint32_t)((uintptr_t)__stack_top - (uintptr_t)__stack_bottom);
+}
+
+void plat_report(const char *line)
+{
+    int n = 0;
+    while (n < REPORT_MAX && line[n] != '\0') {
+        report_buf[n] = line[n];
+        n++;
+    }
+    report_buf[n] = '\n';
+    report_buf[n + 1] = '\0';
+    (void)semihost(SYS_WRITE0, report_buf);
+}
+
+void plat_exit(int status)
+{
+    uint32_t block[2] = {ADP_STOPPED_APPLICATION_EXIT, (uint32_t)status};
+    (void)semihost(SYS_EXIT_EXTENDED, block);
+    /* a host without SYS_EXIT_EXTENDED: SYS_EXIT can say only success or failure */
+    (void)semihost(SYS_EXIT, (const void *)(uintptr_t)(status == 0 ? ADP_STOPPED_APPLICATION_EXIT
+                                                                    : ADP_STOPPED_RUNTIME_ERROR_UNKNOWN));
+    for (;;) {
+    }
+}
+
+static char *put_str(char *p, const char *s)
+{
+    while (*s != '\0')
+        *p++ = *s++;
+    return p;
+}
+
+static char *put_hex32(char *p, uint32_t v)
+{
+    static const char digits[] = "0123456789abcdef";
+    *p++ = '0';
+    *p++ = 'x';
+    for (int shift = 28; shift >= 0; shift -= 4)
+        *p++ = digits[(v >> shift) & 0xFu];
+    return p;
+}
+
+/* The fault line of every fault vector (exception number in IPSR); CFSR/HFSR say which fault and why,
+ * the stacked PC where. */
+void mcu_fault(const uint32_t *frame, uint32_t ipsr)
+{
+    static const char *const kinds[] = {"thread", "reset", "nmi", "hardfault", "memmanage", "busfault",
+                                        "usagefault"};
+    char line[96];
+    char *p = put_str(line, "fw-fault ");
+    uint32_t exc = ipsr & 0x1FFu;
+    if (exc < sizeof kinds / sizeof kinds[0]) {
+        p = put_str(p, kinds[exc]);
+    } else {
+        p = put_str(p, "exception");
+        p = put_hex32(p, exc);
+    }
+    p = put_str(p, " cfsr=");
+    p = put_hex32(p, SCB_CFSR);
+    p = put_str(p, " hfsr=");
+    p = put_hex32(p, SCB_HFSR);
+    p = put_str(p, " pc=");
+    p = put_hex32(p, frame[6]); /* stacked frame: r0 r1 r2 r3 r12 lr pc xpsr */
+    *p = '\0';
+    plat_report(line);
+    plat_exit(3);
+}
