@@ -39,7 +39,11 @@
 #define SYST_CSR_ENABLE 0x1u
 #define SYST_CSR_TICKINT 0x2u
 #define SYST_CSR_CLKSOURCE 0x4u /* processor clock */
-#define SYST_RELOAD 0x00FFFFFFu /* 24-bit counter */
+/* the 24-bit counter's full period; a test build sets a short one to exercise the 32-bit extension */
+#ifndef MCU_SYSTICK_RELOAD
+#define MCU_SYSTICK_RELOAD 0x00FFFFFFu
+#endif
+#define SYST_RELOAD ((uint32_t)(MCU_SYSTICK_RELOAD))
 #define SCB_CFSR REG32(0xE000ED28u)
 #define SCB_HFSR REG32(0xE000ED2Cu)
 
@@ -116,7 +120,7 @@ uint32_t plat_instr(void)
         cvr = SYST_CVR;
     } while (hi != systick_wraps);
     /* ticks modulo 2^32, times 40: instructions modulo 2^32 (differences of two reads stay exact) */
-    uint32_t ticks = (hi << 24) + (SYST_RELOAD - cvr);
+    uint32_t ticks = hi * (SYST_RELOAD + 1u) + (SYST_RELOAD - cvr);
     return ticks * MCU_INSTR_PER_TICK;
 }
 
