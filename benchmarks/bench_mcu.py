@@ -11,6 +11,8 @@ Per board (``mps2-an386`` Cortex-M4F, ``mps2-an385`` Cortex-M3) with the self-te
   serial framing, 9 plant frames of 8 data bytes + 7 framing bytes = 135, the firmware's 156), and the time
   per byte that implies; ``pil_waypoints_s``: what 300 s of the waypoint mission at Ts = 0.1 s (3 000
   ticks, one round trip each) would take on the link alone at the 150-byte rate;
+* ``--no-icount``: the round trips without ``-icount`` (what instruction counting costs the link; no
+  instruction figures then);
 * ``budgets``: the self-test's budget line (its known loop as the "step") and sizes through
   :func:`hil_bridge.pil.budgets.budgets` (instructions, not cycles).
 
@@ -45,7 +47,7 @@ def _echo_rate(sock, rx, size: int, n: int) -> float:
     return n / (time.perf_counter() - t0)
 
 
-def measure_board(board: str, sizes, n_rt: int, cache_dir) -> dict:
+def measure_board(board: str, sizes, n_rt: int, cache_dir, icount: bool = True) -> dict:
     t0 = time.perf_counter()
     res = build.build([build.MCU_DIR / "selftest.c"], board=board, name="selftest", cache_dir=cache_dir)
     out = {"build_s": round(time.perf_counter() - t0, 3)}
@@ -69,7 +71,7 @@ def measure_board(board: str, sizes, n_rt: int, cache_dir) -> dict:
         out["startup"] = {"listen_s": round(t_listen, 4), "boot_s": round(t_boot, 4), "whole_s": round(t_whole, 4),
                           "exit_status": rc}
         # round trips and the budget of the known loop (50 "steps" of 2 000..4 000 instructions)
-        fw = qemu.start_qemu(res.elf, board, pathlib.Path(d) / "rt")
+        fw = qemu.start_qemu(res.elf, board, pathlib.Path(d) / "rt", icount=icount)
         try:
             sock = qemu.connect_uart(fw.port)
             sock.settimeout(30)
@@ -83,6 +85,7 @@ def measure_board(board: str, sizes, n_rt: int, cache_dir) -> dict:
             budget = budgets.find_budget(fw.report_lines())
         finally:
             fw.stop()
+    out["icount"] = icount
     out["roundtrips_per_s"] = rates
     if len(sizes) >= 2:
         (s0, r0), (s1, r1) = sorted((int(k), v) for k, v in rates.items())[::len(rates) - 1]
@@ -90,7 +93,8 @@ def measure_board(board: str, sizes, n_rt: int, cache_dir) -> dict:
     if str(TICK_BYTES) in rates:
         out["pil_waypoints_s"] = {"ticks": MISSION_TICKS, "ts_s": 0.1, "bytes_each_way": TICK_BYTES,
                                   "link_only_wall_s": round(MISSION_TICKS / rates[str(TICK_BYTES)], 1)}
-    out["budgets"] = budgets.budgets(budget, res, instr_goal=False)
+    # without -icount SysTick follows the host's clock: the instruction figures would mean nothing
+    out["budgets"] = budgets.budgets(budget if icount else None, res, instr_goal=False)
     return out
 
 
@@ -109,6 +113,8 @@ def main(argv=None) -> int:
     ap.add_argument("--boards", default=",".join(build.BOARDS), help="comma-separated boards")
     ap.add_argument("--roundtrips", type=int, default=300, help="round trips per size")
     ap.add_argument("--sizes", default=f"16,{TICK_BYTES}", help="line sizes in bytes, comma-separated")
+    ap.add_argument("--no-icount", action="store_true",
+                    help="round trips without -icount (what instruction counting costs the link)")
     ap.add_argument("--elf", help="budgets of this ELF instead of the self-test")
     ap.add_argument("--board", default="mps2-an386", help="the board of --elf")
     ap.add_argument("--report", help="a run's semihost.txt with the budget line (with --elf)")
@@ -124,7 +130,7 @@ def main(argv=None) -> int:
             boards = [build.get_board(b).name for b in args.boards.split(",")]
             load0 = os.getloadavg()
             with tempfile.TemporaryDirectory(prefix="bench-mcu-cache-") as cache:
-                per = {b: measure_board(b, sizes, args.roundtrips, cache) for b in boards}
+                per = {b: measure_board(b, sizes, args.roundtrips, cache, not args.no_icount) for b in boards}
             rt = [v["roundtrips_per_s"] for v in per.values()]
             result = {"boards": per, "loadavg_before": [round(v, 2) for v in load0],
                       "loadavg_after": [round(v, 2) for v in os.getloadavg()],

@@ -197,6 +197,16 @@ def test_missing_tools_cli_line_and_exit_2(tmp_path):
     assert toolchain.INSTALL_LINE in r.stderr
 
 
+def test_platform_and_library_bring_no_double_code(elfs):
+    # the startup, the board hooks, libc_nano's memcpy/memset and libgcc add no soft-double helper to an ELF
+    for board, res in elfs.items():
+        assert build.soft_double_helpers(res.elf) == [], board
+        names = {n for _, n in build.symbols(res.elf)}
+        assert {"Reset_Handler", "HardFault_Handler", "SysTick_Handler", "__vectors", "main"} <= names
+        assert ("__aeabi_fmul" in names) is (not build.BOARDS[board].fpu), board   # the M3 multiplies in libgcc
+        assert res.flash_bytes <= budgets.FLASH_GOAL_BYTES and res.ram_bytes <= budgets.RAM_GOAL_BYTES
+
+
 def test_soft_double_helpers_found_by_nm(tmp_path):
     src = tmp_path / "d.c"
     src.write_text("float f(float x) { return x * 3.0f; }\ndouble g(double x) { return x * 3.0; }\n")

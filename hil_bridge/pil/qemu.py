@@ -39,6 +39,18 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def _listening(port: int) -> bool:
+    """Whether a socket listens on 127.0.0.1:``port`` (Linux ``/proc/net/tcp``; False elsewhere): the fallback
+    when a QEMU version words its "waiting for connection" line differently (probing with a connect would take
+    the plant's place)."""
+    try:
+        rows = pathlib.Path("/proc/net/tcp").read_text().splitlines()[1:]
+    except OSError:
+        return False
+    want = f"0100007F:{port:04X}"
+    return any(r.split()[1] == want and r.split()[3] == "0A" for r in rows if len(r.split()) > 3)
+
+
 def qemu_argv(qemu: str, elf, board, port: int, run_dir, *, icount: bool = True) -> list:
     """The QEMU command line of :func:`start_qemu` (loopback only: ``host=127.0.0.1``)."""
     b = get_board(board)
@@ -167,7 +179,7 @@ def start_qemu(elf, board, run_dir, *, port: int = 0, icount: bool = True,
         fw = QemuFirmware(proc, p, run_dir, argv, log)
         deadline = time.monotonic() + listen_timeout_s
         while time.monotonic() < deadline:
-            if _LISTENING in fw.log_text():
+            if _LISTENING in fw.log_text() or _listening(p):
                 return fw
             if proc.poll() is not None:
                 break
