@@ -223,3 +223,21 @@ def test_build_errors_are_warnings_as_errors(tmp_path):
     src.write_text("int main(void) { int unused; return 0; }\n")
     with pytest.raises(RuntimeError, match="unused"):
         build.build([src], cache_dir=tmp_path / "c")
+
+
+def test_a_taken_port_and_a_non_elf_are_clear_errors(elfs, tmp_path):
+    res = elfs["mps2-an385"]
+    fw = qemu.start_qemu(res.elf, "mps2-an385", tmp_path / "a")
+    try:
+        with pytest.raises(RuntimeError, match="Address already in use"):
+            qemu.start_qemu(res.elf, "mps2-an385", tmp_path / "b", port=fw.port)
+        assert fw.poll() is None                 # the first one is untouched
+    finally:
+        fw.stop()
+    assert fw.poll() is not None
+    not_elf = tmp_path / "fw.bin"
+    not_elf.write_bytes(b"\0" * 64)
+    with pytest.raises(ValueError, match="not an ELF"):
+        qemu.start_qemu(not_elf, "mps2-an385", tmp_path / "c")
+    with pytest.raises(ValueError, match="unknown board"):
+        qemu.start_qemu(res.elf, "mps2-an999", tmp_path / "d")

@@ -39,16 +39,21 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def _listening(port: int) -> bool:
-    """Whether a socket listens on 127.0.0.1:``port`` (Linux ``/proc/net/tcp``; False elsewhere): the fallback
+def _listening(port: int, pid: int) -> bool:
+    """Whether process ``pid`` listens on 127.0.0.1:``port`` (Linux ``/proc``; False elsewhere): the fallback
     when a QEMU version words its "waiting for connection" line differently (probing with a connect would take
-    the plant's place)."""
+    the plant's place; the socket must be QEMU's own, not another process's on a port given to us)."""
+    want = f"0100007F:{port:04X}"
     try:
-        rows = pathlib.Path("/proc/net/tcp").read_text().splitlines()[1:]
+        rows = [r.split() for r in pathlib.Path("/proc/net/tcp").read_text().splitlines()[1:]]
+        inodes = {r[9] for r in rows if len(r) > 9 and r[1] == want and r[3] == "0A"}
+        if not inodes:
+            return False
+        fd_dir = pathlib.Path(f"/proc/{pid}/fd")
+        links = {os.readlink(fd_dir / fd) for fd in os.listdir(fd_dir)}
     except OSError:
         return False
-    want = f"0100007F:{port:04X}"
-    return any(r.split()[1] == want and r.split()[3] == "0A" for r in rows if len(r.split()) > 3)
+    return any(f"socket:[{i}]" in links for i in inodes)
 
 
 def qemu_argv(qemu: str, elf, board, port: int, run_dir, *, icount: bool = True) -> list:
@@ -169,6 +174,9 @@ def start_qemu(elf, board, run_dir, *, port: int = 0, icount: bool = True,
     elf = pathlib.Path(elf)
     if not elf.is_file():
         raise ValueError(f"firmware ELF {elf} not found")
+    with open(elf, "rb") as f:
+        if f.read(4) != b"\x7fELF":        # QEMU would load any other file as a raw image and run it
+            raise ValueError(f"firmware {elf} is not an ELF file")
     run_dir = pathlib.Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     for _attempt in range(5 if port == 0 else 1):
@@ -179,7 +187,7 @@ def start_qemu(elf, board, run_dir, *, port: int = 0, icount: bool = True,
         fw = QemuFirmware(proc, p, run_dir, argv, log)
         deadline = time.monotonic() + listen_timeout_s
         while time.monotonic() < deadline:
-            if _LISTENING in fw.log_text() or _listening(p):
+            if _LISTENING in fw.log_text() or _listening(p, proc.pid):
                 return fw
             if proc.poll() is not None:
                 break
