@@ -241,3 +241,15 @@ def test_a_taken_port_and_a_non_elf_are_clear_errors(elfs, tmp_path):
         qemu.start_qemu(not_elf, "mps2-an385", tmp_path / "c")
     with pytest.raises(ValueError, match="unknown board"):
         qemu.start_qemu(res.elf, "mps2-an999", tmp_path / "d")
+
+
+def test_qemu_does_not_outlive_a_caller_that_forgets_it(elfs, tmp_path):
+    code = ("import sys; from hil_bridge.pil import qemu; "
+            "fw = qemu.start_qemu(sys.argv[1], 'mps2-an385', sys.argv[2]); print(fw.pid, flush=True)")
+    r = subprocess.run([sys.executable, "-c", code, str(elfs["mps2-an385"].elf), str(tmp_path)],
+                       capture_output=True, text=True, timeout=60, check=True)
+    pid = int(r.stdout.split()[0])
+    deadline = time.monotonic() + 5
+    while pathlib.Path(f"/proc/{pid}").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not pathlib.Path(f"/proc/{pid}").exists() or b"qemu" not in pathlib.Path(f"/proc/{pid}/cmdline").read_bytes()

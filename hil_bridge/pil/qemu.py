@@ -13,12 +13,14 @@ hangs is the caller's to bound: it waits with a timeout and calls ``stop``, whic
 """
 from __future__ import annotations
 
+import atexit
 import os
 import pathlib
 import signal
 import socket
 import subprocess
 import time
+import weakref
 
 from . import toolchain
 from .build import get_board
@@ -30,6 +32,14 @@ LOG_FILE = "qemu.log"
 #: the line QEMU prints (to its log) once it listens and waits for the plant
 _LISTENING = "waiting for connection"
 _PORT_TAKEN = ("Address already in use", "Failed to bind")
+#: the QEMUs this interpreter started and has not stopped: stopped at exit, so none outlives a failed caller
+_LIVE = weakref.WeakSet()
+
+
+@atexit.register
+def _stop_all() -> None:
+    for fw in list(_LIVE):
+        fw.stop()
 
 
 def free_port() -> int:
@@ -93,6 +103,7 @@ class QemuFirmware:
         self.port = port
         self.run_dir = run_dir
         self.argv = argv
+        _LIVE.add(self)
 
     def poll(self) -> int | None:
         """QEMU's exit status (the guest's ``plat_exit`` status) if it ended, else ``None``."""
@@ -120,6 +131,7 @@ class QemuFirmware:
                     continue
         if not self._log.closed:
             self._log.close()
+        _LIVE.discard(self)
 
     def report_lines(self) -> list:
         """The lines the firmware reported so far (semihosting, ``semihost.txt``); a partial last line is left out."""
