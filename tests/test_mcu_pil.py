@@ -24,6 +24,11 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 BOARDS = tuple(build.BOARDS)
 #: what the self-test's own call frames take beyond the bytes it touches (measured 96 at depth 0; bound)
 FRAME_BYTES_MAX = 256
+#: instructions between the two SysTick reads outside the loop itself (disassembly of known_loop and
+#: plat_instr, gcc 12.2 -O2: 9 after the first read, 2 before the loop, the call, 3 up to the second read)
+LOOP_OVERHEAD = 15
+#: instructions of one SysTick interrupt's handler (ldr, ldr, adds, str, bx)
+WRAP_HANDLER = 5
 
 
 @pytest.fixture(scope="module")
@@ -89,14 +94,14 @@ def test_instruction_count_of_a_known_loop(session, n):
     kv = _kv(session.ask(b"l%d" % n))
     res = kv["res"]
     assert res == 40 and kv["n"] == n
-    # the loop is 2 instructions per iteration; the two counter reads add a few, each read is quantized to res
-    assert -res <= kv["instr"] - 2 * n <= 2 * res, kv
+    # the loop is 2 instructions per iteration; the difference of two reads quantized to res is within res
+    assert abs(kv["instr"] - (2 * n + LOOP_OVERHEAD)) <= res, kv
     assert kv["instr"] % res == 0
 
 
 def test_instruction_count_differences_are_exact_to_the_resolution(session):
     a, b = (_kv(session.ask(b"l%d" % n))["instr"] for n in (10_000, 310_000))
-    assert abs((b - a) - 2 * 300_000) <= 2 * 40, (a, b)
+    assert abs((b - a) - 2 * 300_000) <= 2 * 40, (a, b)     # each of the two within res
 
 
 def test_counter_extension_across_systick_wraps(elfs, tmp_path):
@@ -109,7 +114,7 @@ def test_counter_extension_across_systick_wraps(elfs, tmp_path):
         n = 1_000_000
         wraps = 2 * n // (1024 * 40)
         kv = _kv(s.ask(b"l%d" % n))
-        assert -40 <= kv["instr"] - 2 * n <= 2 * 40 + wraps * 16, kv
+        assert abs(kv["instr"] - (2 * n + LOOP_OVERHEAD + wraps * WRAP_HANDLER)) <= 40, kv
     finally:
         s.close()
 
