@@ -11,6 +11,7 @@ Per board (``mps2-an386`` Cortex-M4F, ``mps2-an385`` Cortex-M3) with the self-te
   serial framing, 9 plant frames of 8 data bytes + 7 framing bytes = 135, the firmware's 156), and the time
   per byte that implies; ``pil_waypoints_s``: what 300 s of the waypoint mission at Ts = 0.1 s (3 000
   ticks, one round trip each) would take on the link alone at the 150-byte rate;
+* ``idle_host_cpu_core``: QEMU's host CPU over 1 s with the guest waiting for the link (WFI: about 0);
 * ``--no-icount``: the round trips without ``-icount`` (what instruction counting costs the link; no
   instruction figures then);
 * ``budgets``: the self-test's budget line (its known loop as the "step") and sizes through
@@ -47,6 +48,12 @@ def _echo_rate(sock, rx, size: int, n: int) -> float:
     return n / (time.perf_counter() - t0)
 
 
+def _cpu_s(pid: int) -> float:
+    """QEMU's CPU time so far (utime + stime, s)."""
+    fields = pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def measure_board(board: str, sizes, n_rt: int, cache_dir, icount: bool = True) -> dict:
     t0 = time.perf_counter()
     res = build.build([build.MCU_DIR / "selftest.c"], board=board, name="selftest", cache_dir=cache_dir)
@@ -77,6 +84,9 @@ def measure_board(board: str, sizes, n_rt: int, cache_dir, icount: bool = True) 
             sock.settimeout(30)
             rx = sock.makefile("rb")
             rates = {str(s): round(_echo_rate(sock, rx, s, n_rt), 1) for s in sizes}
+            c0 = _cpu_s(fw.pid)
+            time.sleep(1.0)
+            idle_core = _cpu_s(fw.pid) - c0
             for i in range(50):
                 sock.sendall(b"l%d\n" % (1000 + 20 * i))
                 rx.readline()
@@ -86,6 +96,7 @@ def measure_board(board: str, sizes, n_rt: int, cache_dir, icount: bool = True) 
         finally:
             fw.stop()
     out["icount"] = icount
+    out["idle_host_cpu_core"] = round(idle_core, 3)
     out["roundtrips_per_s"] = rates
     if len(sizes) >= 2:
         (s0, r0), (s1, r1) = sorted((int(k), v) for k, v in rates.items())[::len(rates) - 1]

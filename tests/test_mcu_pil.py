@@ -258,3 +258,25 @@ def test_qemu_does_not_outlive_a_caller_that_forgets_it(elfs, tmp_path):
     while pathlib.Path(f"/proc/{pid}").exists() and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not pathlib.Path(f"/proc/{pid}").exists() or b"qemu" not in pathlib.Path(f"/proc/{pid}/cmdline").read_bytes()
+
+
+def _cpu_s(pid: int) -> float:
+    fields = pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")     # utime + stime
+
+
+def test_an_idle_guest_costs_no_host_cpu_and_polling_still_works(elfs, tmp_path):
+    # the default build waits for the link in WFI: QEMU sleeps; the polling build (MCU_WFI_IDLE=0) spins
+    polling = build.build([build.MCU_DIR / "selftest.c"], board="mps2-an386", name="selftest-poll",
+                          defines=("MCU_WFI_IDLE=0",), cache_dir=tmp_path / "c")
+    for res, idle in ((elfs["mps2-an386"], True), (polling, False)):
+        s = Session(res.elf, "mps2-an386", tmp_path / ("wfi" if idle else "poll"))
+        try:
+            assert s.ask(b"ehi") == b"ehi\n"
+            c0 = _cpu_s(s.fw.pid)
+            time.sleep(1.0)
+            used = _cpu_s(s.fw.pid) - c0
+            assert (used < 0.05) if idle else (used > 0.05), used
+            assert abs(_kv(s.ask(b"l1000"))["instr"] - (2000 + LOOP_OVERHEAD)) <= 40
+        finally:
+            s.close()

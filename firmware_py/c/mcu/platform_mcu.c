@@ -1,7 +1,10 @@
 /* Board hooks (platform.h) of QEMU's mps2-an385 (Cortex-M3) and mps2-an386 (Cortex-M4F).
  *
- * The link is the CMSDK APB UART0 at 0x40004000, polled (no interrupt: the firmware's loop polls it every
- * tick; QEMU's model holds one received byte and back-pressures the socket behind it, so no byte is lost).
+ * The link is the CMSDK APB UART0 at 0x40004000, polled (QEMU's model holds one received byte and
+ * back-pressures the socket behind it, so no byte is lost). Its RX interrupt (IRQ 0) only wakes the core:
+ * plat_getc with no byte waits in WFI until a byte or a SysTick wrap (2^24 ticks: 0.67 s of virtual time,
+ * which runs at the host's pace while the core sleeps) is pending, then returns the byte or -1; see
+ * MCU_WFI_IDLE.
  * Bench output and the exit status go through semihosting (BKPT 0xAB: SYS_WRITE0, SYS_EXIT_EXTENDED), which
  * QEMU serves with -semihosting-config enable=on,target=native.
  *
@@ -31,6 +34,22 @@
 #define UART_CTRL_RXEN 0x2u
 /* the smallest divider the CMSDK UART accepts (QEMU logs a guest error below 16); QEMU does not pace bytes */
 #define UART_BAUDDIV_MIN 16u
+
+/* UART0's RX interrupt, used only to wake the core from WFI in plat_getc */
+#define UART_INTSTATUS REG32(UART0_BASE + 0x0Cu)
+#define UART_CTRL_RXINTEN 0x8u
+#define UART_INT_RX 0x2u
+#define NVIC_ISER0 REG32(0xE000E100u)
+#define NVIC_ICPR0 REG32(0xE000E280u)
+#define UART0_RX_IRQ 0u
+
+/* plat_getc with nothing received sleeps (WFI) until the next byte or SysTick wrap instead of returning at
+ * once: an idle guest then costs QEMU no host CPU (a polling one kept a host core busy: 0.4 of a core measured
+ * on this loaded machine, all of one on an idle one), which a lockstep PIL run on 2 cores takes from the
+ * plant. -DMCU_WFI_IDLE=0: pure polling. */
+#ifndef MCU_WFI_IDLE
+#define MCU_WFI_IDLE 1
+#endif
 
 /* SysTick and the System Control Block */
 #define SYST_CSR REG32(0xE000E010u)
@@ -81,10 +100,21 @@ static int semihost(int op, const void *arg)
     return r0;
 }
 
+void UART0RX_Handler(void);
+/* not expected to run (plat_getc acknowledges the interrupt before unmasking); acknowledges it if it does */
+void UART0RX_Handler(void)
+{
+    UART_INTSTATUS = UART_INT_RX;
+    NVIC_ICPR0 = 1u << UART0_RX_IRQ;
+}
+
 void plat_init(void)
 {
     UART_BAUDDIV = UART_BAUDDIV_MIN;
     UART_CTRL = UART_CTRL_TXEN | UART_CTRL_RXEN;
+#if MCU_WFI_IDLE
+    NVIC_ISER0 = 1u << UART0_RX_IRQ; /* enabled, so its pending state wakes WFI; never taken (below) */
+#endif
     systick_wraps = 0u;
     SYST_RVR = SYST_RELOAD;
     SYST_CVR = 0u; /* any write clears it: the count starts at the reload value */
@@ -95,6 +125,21 @@ int plat_getc(void)
 {
     if (UART_STATE & UART_STATE_RXFULL)
         return (int)(UART_DATA & 0xFFu);
+#if MCU_WFI_IDLE
+    /* interrupts masked: a byte arriving between the check and WFI leaves the interrupt pending, which ends
+     * WFI at once. The RX interrupt is enabled only while waiting, and acknowledged before unmasking, so no
+     * handler runs for it and a byte arriving during a step adds no instruction to the step's count. */
+    __asm__ volatile("cpsid i" ::: "memory");
+    UART_CTRL = UART_CTRL_TXEN | UART_CTRL_RXEN | UART_CTRL_RXINTEN;
+    if (!(UART_STATE & UART_STATE_RXFULL))
+        __asm__ volatile("wfi" ::: "memory");
+    UART_CTRL = UART_CTRL_TXEN | UART_CTRL_RXEN;
+    UART_INTSTATUS = UART_INT_RX;
+    NVIC_ICPR0 = 1u << UART0_RX_IRQ;
+    __asm__ volatile("cpsie i" ::: "memory"); /* a SysTick wrap that ended WFI is counted here */
+    if (UART_STATE & UART_STATE_RXFULL)
+        return (int)(UART_DATA & 0xFFu);
+#endif
     return -1;
 }
 

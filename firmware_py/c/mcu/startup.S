@@ -30,7 +30,8 @@ __vectors:
     .word 0                      /* 13: reserved */
     .word Default_Handler        /* 14: PendSV */
     .word SysTick_Handler        /* 15: SysTick */
-    .rept 32                     /* 16..47: the 32 external IRQs of the AN385 family: none enabled */
+    .word UART0RX_Handler        /* 16: IRQ 0, UART0 RX (used only to wake the core from WFI) */
+    .rept 31                     /* 17..47: the other external IRQs of the AN385 family: none enabled */
     .word Default_Handler
     .endr
 
@@ -110,5 +111,8 @@ Default_Handler:
     mrs r1, ipsr
     b mcu_fault
     .size HardFault_Handler, . - HardFault_Handler
+
+    .weak UART0RX_Handler
+    .thumb_set UART0RX_Handler, Default_Handler
 
     .pool
