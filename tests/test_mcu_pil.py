@@ -13,13 +13,13 @@ import sys
 import time
 
 import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
 
 from hil_bridge.pil import budgets, build, qemu, toolchain
 
 _MISSING = toolchain.missing()
-pytestmark = [pytest.mark.process,
-              pytest.mark.skipif(_MISSING is not None, reason=toolchain.INSTALL_LINE if _MISSING is None
-                                 else f"{_MISSING}")]
+# absent tools: skip, the reason naming the package and the install line
+pytestmark = [pytest.mark.process, pytest.mark.skipif(_MISSING is not None, reason=_MISSING or "")]
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 BOARDS = tuple(build.BOARDS)
 #: what the self-test's own call frames take beyond the bytes it touches (measured 96 at depth 0; bound)
@@ -77,11 +77,33 @@ def test_boots_and_echoes_over_loopback(session):
     assert session.ask(b"zzz") == b"? unknown\n"
     lines = session.fw.report_lines()
     assert lines[0] == f"fw-selftest ready fpu={int(build.BOARDS[session.board].fpu)}", lines
-    # the UART listens on 127.0.0.1 only: QEMU's listening socket in /proc/net/tcp (state 0A = LISTEN)
-    port_hex = f"{session.fw.port:04X}"
-    listen = [ln.split()[1] for ln in pathlib.Path("/proc/net/tcp").read_text().splitlines()[1:]
-              if ln.split()[1].endswith(":" + port_hex) and ln.split()[3] == "0A"]
-    assert all(a == "0100007F:" + port_hex for a in listen), listen
+    # every TCP socket QEMU holds (the listener, the plant's connection) is on 127.0.0.1
+    local = _tcp_local_addresses(session.fw.pid)
+    assert f"127.0.0.1:{session.fw.port}" in local and all(a.startswith("127.0.0.1:") for a in local), local
+
+
+def _tcp_local_addresses(pid: int) -> set:
+    """Local addresses of the TCP sockets (IPv4 and IPv6) process ``pid`` holds, as ``host:port``."""
+    fd_dir = pathlib.Path(f"/proc/{pid}/fd")
+    inodes = {os.readlink(fd_dir / fd)[len("socket:["):-1] for fd in os.listdir(fd_dir)
+              if os.readlink(fd_dir / fd).startswith("socket:[")}
+    out = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        for row in pathlib.Path(table).read_text().splitlines()[1:]:
+            f = row.split()
+            if f[9] in inodes:
+                addr, port = f[1].split(":")
+                host = (".".join(str(int(addr[i:i + 2], 16)) for i in (6, 4, 2, 0)) if len(addr) == 8
+                        else f"[{addr}]")
+                out.add(f"{host}:{int(port, 16)}")
+    return out
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(payload=st.binary(max_size=250).map(lambda b: b.replace(b"\n", b"")))
+def test_the_link_is_8_bit_clean(session, payload):
+    # every byte value but the line end comes back unchanged (the DBC framing is binary)
+    assert session.ask(b"e" + payload) == b"e" + payload + b"\n"
 
 
 def test_single_precision_multiply_on_each_board(session):
