@@ -234,6 +234,13 @@ def test_platform_and_library_bring_no_double_code(elfs):
         assert res.flash_bytes <= budgets.FLASH_GOAL_BYTES and res.ram_bytes <= budgets.RAM_GOAL_BYTES
 
 
+def test_build_artifacts_copy_into_a_run_dir(elfs, tmp_path):
+    res = elfs["mps2-an386"]
+    elf, mapf = res.copy_into(tmp_path / "run")
+    assert elf.read_bytes() == res.elf.read_bytes() and elf.read_bytes()[:4] == b"\x7fELF"
+    assert "Memory Configuration" in mapf.read_text() and "Reset_Handler" in mapf.read_text()
+
+
 def test_soft_double_helpers_found_by_nm(tmp_path):
     src = tmp_path / "d.c"
     src.write_text("float f(float x) { return x * 3.0f; }\ndouble g(double x) { return x * 3.0; }\n")

@@ -99,6 +99,12 @@ class BuildResult:
         """RAM: .data + .bss + the reserved stack."""
         return self.data_bytes + self.bss_bytes + self.stack_bytes
 
+    def copy_into(self, run_dir) -> tuple:
+        """Copy the ELF and the map file into a run directory (as they are named here); their new paths."""
+        run_dir = pathlib.Path(run_dir)
+        run_dir.mkdir(parents=True, exist_ok=True)
+        return tuple(pathlib.Path(shutil.copy2(f, run_dir / f.name)) for f in (self.elf, self.map))
+
 
 def _headers(dirs) -> list:
     out = []
