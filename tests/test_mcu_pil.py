@@ -106,6 +106,16 @@ def test_the_link_is_8_bit_clean(session, payload):
     assert session.ask(b"e" + payload) == b"e" + payload + b"\n"
 
 
+def test_the_reset_handler_copies_data(session):
+    # the .data image sits at its load address in flash (the ELF's physical address, where QEMU puts it);
+    # its run address in RAM holds the value only after the reset handler's copy
+    phdrs = subprocess.run([toolchain.tool("objdump"), "-p", str(session.elf.elf)], capture_output=True,
+                           text=True, check=True).stdout
+    loads = re.findall(r"LOAD off\s+\S+ vaddr (0x[0-9a-f]+) paddr (0x[0-9a-f]+)", phdrs)
+    assert any(int(v, 16) >= 0x2000_0000 and int(pa, 16) < 0x0040_0000 for v, pa in loads), phdrs
+    assert session.ask(b"d") == b"d data=0xc0ffee42 bss=0x00000000\n"
+
+
 def test_single_precision_multiply_on_each_board(session):
     # 1.5f * 2.25f = 3.375f = 0x40580000: the FPU (enabled by the reset handler) on the M4F, libgcc on the M3
     assert session.ask(b"m") == b"m bits=0x40580000\n"

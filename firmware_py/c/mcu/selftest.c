@@ -6,6 +6,8 @@
  *   l<N>     run the known loop of N >= 1 iterations (2 instructions each: subs, bne) between two reads of
  *            plat_instr: "l n=<N> instr=<counted> res=<resolution>"
  *   s<N>     touch N bytes of stack (clamped below the reserved size): "s n=<N> unused=<U> size=<S>"
+ *   d        the initialized .data word and a .bss word: "d data=0xc0ffee42 bss=0x00000000" (QEMU loads
+ *            .data at its flash load address only, so the value shows the reset handler's copy)
  *   m        one single-precision multiply 1.5f * 2.25f (the FPU on the M4F, libgcc on the M3):
  *            "m bits=0x40580000"
  *   r<text>  plat_report(text) (semihosting, not the link), then "r ok"
@@ -26,6 +28,8 @@ static char out[LINE_MAX + 64];
 static uint32_t steps, instr_max;
 static uint64_t instr_sum;
 static volatile uint8_t sink; /* keeps the touched stack array alive */
+static volatile uint32_t data_word = 0xC0FFEE42u;
+static volatile uint32_t bss_word;
 
 static char *put_str(char *p, const char *s)
 {
@@ -133,6 +137,12 @@ static void command(int len)
         p = put_u64(p, size);
         break;
     }
+    case 'd':
+        p = put_str(p, "d data=");
+        p = put_hex32(p, data_word);
+        p = put_str(p, " bss=");
+        p = put_hex32(p, bss_word);
+        break;
     case 'm': {
         volatile float a = 1.5f, b = 2.25f;
         float c = a * b;
