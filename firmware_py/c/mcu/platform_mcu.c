@@ -46,7 +46,9 @@
 /* plat_getc with nothing received sleeps (WFI) until the next byte or SysTick wrap instead of returning at
  * once: an idle guest then costs QEMU no host CPU (a polling one kept a host core busy: 0.4 of a core measured
  * on this loaded machine, all of one on an idle one), which a lockstep PIL run on 2 cores takes from the
- * plant. -DMCU_WFI_IDLE=0: pure polling. */
+ * plant. It is also faster: QEMU's CMSDK UART model does not tell its chardev when the guest has taken a byte,
+ * so the next byte waits until QEMU's main loop wakes for another reason, and a halted core is one (measured:
+ * 59 against 33 round trips/s of 150 bytes each way, medians of 4, load ~6). -DMCU_WFI_IDLE=0: pure polling. */
 #ifndef MCU_WFI_IDLE
 #define MCU_WFI_IDLE 1
 #endif
