@@ -93,6 +93,7 @@ def measure_board(board: str, sizes, n_rt: int, cache_dir, icount: bool = True) 
             sock.sendall(b"q0\n")
             fw.wait(10)
             budget = budgets.find_budget(fw.report_lines())
+            guest_log = fw.guest_log_lines()
         finally:
             fw.stop()
     out["icount"] = icount
@@ -105,7 +106,7 @@ def measure_board(board: str, sizes, n_rt: int, cache_dir, icount: bool = True) 
         out["pil_waypoints_s"] = {"ticks": MISSION_TICKS, "ts_s": 0.1, "bytes_each_way": TICK_BYTES,
                                   "link_only_wall_s": round(MISSION_TICKS / rates[str(TICK_BYTES)], 1)}
     # without -icount SysTick follows the host's clock: the instruction figures would mean nothing
-    out["budgets"] = budgets.budgets(budget if icount else None, res, instr_goal=False)
+    out["budgets"] = budgets.budgets(budget if icount else None, res, instr_goal=False, guest_log_lines=guest_log)
     return out
 
 

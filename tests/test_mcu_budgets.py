@@ -54,6 +54,10 @@ def test_cpu_share_and_goals_by_hand():
     assert out["flash_bytes"] == 66_000 and out["ram_bytes"] == 6000 + 1000 + 4096
     assert out["within_goals"] == {"instructions_per_step": True, "flash": False, "ram": True}
     assert "instructions_per_step" not in budgets.budgets(b, size, instr_goal=False)["within_goals"]
+    over = budgets.budgets(b, size, guest_log_lines=["RESERVED 2: unimplemented device write (size 1, offset "
+                                                     "0x1efefea8, value 0x00)"])
+    assert over["stack"]["overflow_accesses"] == 1 and over["within_goals"]["stack"] is False
+    assert budgets.budgets(b, size, guest_log_lines=[])["within_goals"]["stack"] is True
     worse = dataclasses.replace(b, instr_max=10_001, instr_sum=40_000)
     assert budgets.budgets(worse)["within_goals"] == {"instructions_per_step": False}
 
@@ -63,3 +67,12 @@ def test_fault_line():
     assert f == budgets.Fault("hardfault", 0x10000, 0x40000000, 0x95A)
     assert budgets.parse_fault_line("fw-fault hardfault cfsr=0x1 hfsr=0x40000000 pc=0x0000095a") is None
     assert budgets.find_fault(["a", "fw-budget x"]) is None
+
+
+def test_stack_overflow_accesses_counts_only_just_below_ram():
+    lines = ["RESERVED 2: unimplemented device write (size 1, offset 0x1efefea8, value 0x00)",    # 0x1ffffea8
+             "RESERVED 2: unimplemented device read (size 4, offset 0x1efefffc)",                # 0x1ffffffc
+             "RESERVED 2: unimplemented device write (size 4, offset 0x00000010, value 0x1)",   # 0x01010010: wild
+             "CMSDK APB UART write: bad offset 0x44"]
+    assert budgets.stack_overflow_accesses(lines) == 2
+    assert budgets.stack_overflow_accesses([]) == 0

@@ -164,6 +164,15 @@ def test_stack_high_water_moves_with_the_touched_depth(session):
         prev_unused = kv["unused"]
     # the high-water mark stays: a shallower touch afterwards does not give stack back
     assert _kv(session.ask(b"s100"))["unused"] == prev_unused
+    assert budgets.stack_overflow_accesses(session.fw.guest_log_lines()) == 0
+
+
+def test_a_stack_overflow_shows_in_the_paint_and_the_guest_log(session):
+    assert session.fw.guest_log_lines() == []
+    assert session.ask(b"o") == b"o unused=0\n"
+    assert session.ask(b"ehi") == b"ehi\n"              # it ran off the bottom of RAM, not into the data
+    # at least the 256 bytes beyond the stack were written below 0x20000000, one logged write each
+    assert budgets.stack_overflow_accesses(session.fw.guest_log_lines()) >= 256
 
 
 def test_budget_line_agrees_with_the_link_and_exit_status(session):

@@ -14,6 +14,7 @@ import dataclasses
 import re
 
 __all__ = ["Budget", "Fault", "parse_budget_line", "find_budget", "parse_fault_line", "find_fault", "budgets",
+           "stack_overflow_accesses",
            "INSTR_PER_STEP_GOAL", "FLASH_GOAL_BYTES", "RAM_GOAL_BYTES", "STEP_RATE_HZ", "CPU_CLOCK_HZ",
            "UNIT"]
 
@@ -98,11 +99,34 @@ def find_fault(lines) -> Fault | None:
     return None
 
 
+#: QEMU's unimplemented-device line for the region just below RAM on mps2 ("RESERVED 2" at 0x01010000)
+_BELOW_RAM = re.compile(r"RESERVED 2: unimplemented device (?:write|read) \(size (\d+), offset 0x([0-9a-fA-F]+)")
+_RESERVED2_BASE = 0x0101_0000
+_RAM_BASE = 0x2000_0000
+#: how far below RAM an access still counts as the stack's (the bottom 64 KiB; farther is a wild pointer)
+_STACK_REACH_BYTES = 0x1_0000
+
+
+def stack_overflow_accesses(guest_log_lines) -> int:
+    """Accesses just below RAM in QEMU's guest-error log (``qemu-guest.log``): a stack that ran off its bottom.
+
+    mps2.ld puts the stack at the bottom of RAM, so an overflow runs into QEMU's unimplemented "RESERVED 2"
+    region below 0x20000000 (writes ignored, reads 0) instead of into the firmware's data; each access there is
+    logged. 0 for a stack that fit.
+    """
+    n = 0
+    for line in guest_log_lines:
+        m = _BELOW_RAM.search(line)
+        if m and _RAM_BASE - _STACK_REACH_BYTES <= _RESERVED2_BASE + int(m.group(2), 16) < _RAM_BASE:
+            n += 1
+    return n
+
+
 def _share(instr):
     return None if instr is None else instr * STEP_RATE_HZ / CPU_CLOCK_HZ
 
 
-def budgets(budget: Budget | None, build=None, *, instr_goal: bool = True) -> dict:
+def budgets(budget: Budget | None, build=None, *, instr_goal: bool = True, guest_log_lines=None) -> dict:
     """The budgets as one JSON-ready dict.
 
     Parameters
@@ -113,6 +137,9 @@ def budgets(budget: Budget | None, build=None, *, instr_goal: bool = True) -> di
         The ELF's sizes (:func:`hil_bridge.pil.build.build`).
     instr_goal : bool
         Whether the 10 000 instructions per step goal applies (the M4F f32 build).
+    guest_log_lines : list of str, optional
+        QEMU's guest-error log of the run (``QemuFirmware.guest_log_lines()``): adds the stack's
+        ``overflow_accesses`` (:func:`stack_overflow_accesses`).
 
     Returns
     -------
@@ -133,6 +160,9 @@ def budgets(budget: Budget | None, build=None, *, instr_goal: bool = True) -> di
                                     "one instruction per cycle"}
         out["stack"] = {"size_bytes": budget.stack_size, "high_water_bytes": budget.stack_high_water,
                         "unused_bytes": budget.stack_unused}
+        if guest_log_lines is not None:
+            out["stack"]["overflow_accesses"] = stack_overflow_accesses(guest_log_lines)
+            within["stack"] = out["stack"]["overflow_accesses"] == 0 and budget.stack_unused > 0
         if instr_goal:
             within["instructions_per_step"] = budget.instr_max <= INSTR_PER_STEP_GOAL
     if build is not None:

@@ -5,7 +5,9 @@ port unless one is given; ``wait=on``: the guest starts only when the plant conn
 writes the UART byte by byte, and with Nagle's algorithm each reply would wait for the peer's delayed ACK,
 about 40 ms), ``-icount shift=0`` (1 ns of virtual time per instruction, so SysTick counts instructions:
 ``plat_instr``), ``-nographic -monitor none``, semihosting on, its output (``plat_report``: the budget and
-fault lines) into ``semihost.txt`` of the run directory and QEMU's own messages into ``qemu.log``.
+fault lines) into ``semihost.txt`` of the run directory, QEMU's own messages into ``qemu.log`` and its
+guest errors (an access to an unimplemented region, such as a stack run off the bottom of RAM) into
+``qemu-guest.log``.
 
 The returned :class:`QemuFirmware` is the ``FirmwareProcess`` of the PIL link: ``pid``, ``port``, ``poll``,
 ``wait``, ``stop`` (SIGTERM, then SIGKILL, by PID, bounded, idempotent) and ``report_lines``. A guest that
@@ -25,10 +27,14 @@ import weakref
 from . import toolchain
 from .build import get_board
 
-__all__ = ["QemuFirmware", "start_qemu", "connect_uart", "free_port", "qemu_argv", "SEMIHOST_FILE", "LOG_FILE"]
+__all__ = ["QemuFirmware", "start_qemu", "connect_uart", "free_port", "qemu_argv", "SEMIHOST_FILE", "LOG_FILE",
+           "GUEST_LOG_FILE"]
 
 SEMIHOST_FILE = "semihost.txt"
 LOG_FILE = "qemu.log"
+#: QEMU's guest-error log (-d guest_errors,unimp): accesses to unimplemented regions, such as a stack that ran
+#: off the bottom of RAM (mps2.ld puts the stack there), and bad register accesses
+GUEST_LOG_FILE = "qemu-guest.log"
 #: the line QEMU prints (to its log) once it listens and waits for the plant
 _LISTENING = "waiting for connection"
 _PORT_TAKEN = ("Address already in use", "Failed to bind")
@@ -75,6 +81,7 @@ def qemu_argv(qemu: str, elf, board, port: int, run_dir, *, icount: bool = True)
             "-serial", "chardev:uart0",
             "-chardev", f"file,id=semihost,path={run_dir / SEMIHOST_FILE}",
             "-semihosting-config", "enable=on,target=native,chardev=semihost",
+            "-d", "guest_errors,unimp", "-D", str(run_dir / GUEST_LOG_FILE),
             "-kernel", str(elf)]
     if icount:
         argv[3:3] = ["-icount", "shift=0"]
@@ -141,6 +148,13 @@ class QemuFirmware:
             return []
         lines = text.split("\n")
         return lines[:-1]
+
+    def guest_log_lines(self) -> list:
+        """QEMU's guest-error lines (``qemu-guest.log``): empty for a well-behaved firmware."""
+        try:
+            return (self.run_dir / GUEST_LOG_FILE).read_text(errors="replace").splitlines()
+        except FileNotFoundError:
+            return []
 
     def log_text(self) -> str:
         """QEMU's own messages (``qemu.log``)."""

@@ -8,6 +8,8 @@
  *   s<N>     touch N bytes of stack (clamped below the reserved size): "s n=<N> unused=<U> size=<S>"
  *   d        the initialized .data word and a .bss word: "d data=0xc0ffee42 bss=0x00000000" (QEMU loads
  *            .data at its flash load address only, so the value shows the reset handler's copy)
+ *   o        overflow the stack: touch 256 bytes more than it has (below RAM, where QEMU ignores the
+ *            writes): "o unused=0"
  *   m        one single-precision multiply 1.5f * 2.25f (the FPU on the M4F, libgcc on the M3):
  *            "m bits=0x40580000"
  *   r<text>  plat_report(text) (semihosting, not the link), then "r ok"
@@ -137,6 +139,11 @@ static void command(int len)
         p = put_u64(p, size);
         break;
     }
+    case 'o':
+        sink = touch_stack(plat_stack_size() + 256u);
+        p = put_str(p, "o unused=");
+        p = put_u64(p, plat_stack_unused());
+        break;
     case 'd':
         p = put_str(p, "d data=");
         p = put_hex32(p, data_word);
