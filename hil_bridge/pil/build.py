@@ -6,8 +6,9 @@ Boards (QEMU 7.2): ``mps2-an386``, a Cortex-M4F (``-mcpu=cortex-m4 -mthumb -mflo
 the x86 host and the ARM give the same bits), ``-fno-math-errno`` (no errno on the board: sqrtf is the VSQRT
 instruction on the M4F), ``-Wall -Wextra -Werror``, sections per function and data with ``--gc-sections``,
 ``-nostartfiles -nostdlib`` with the repo's startup (``firmware_py/c/mcu/startup.S``), linker script
-(``mps2.ld``) and board hooks (``platform_mcu.c``); newlib's ``libc_nano`` only for memcpy/memset, libgcc for
-the helpers the core lacks (there is no printf, so no double code comes from the library).
+(``mps2.ld``) and board hooks (``platform_mcu.c``); newlib's ``libc_nano`` and ``libm`` only for what the code
+calls (memcpy/memset, sqrtf on the M3), libgcc for the helpers the core lacks (there is no printf, so no double
+code comes from the library).
 
 Sizes from ``arm-none-eabi-size -A``: flash = text (code, constants, the vector table) + data (its load
 image), RAM = data + bss + the reserved stack. The cache is ``$HOPFIELD_AUV_CACHE/mcu`` (see
@@ -38,7 +39,7 @@ MCU_DIR = C_DIR / "mcu"
 CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-fno-math-errno", "-Wall", "-Wextra", "-Werror",
           "-ffunction-sections", "-fdata-sections")
 _LINK = ("-nostartfiles", "-nostdlib", "-Wl,--gc-sections")
-_LIBS = ("-Wl,--start-group", "-lc_nano", "-lgcc", "-Wl,--end-group")
+_LIBS = ("-Wl,--start-group", "-lc_nano", "-lm", "-lgcc", "-Wl,--end-group")
 _PLATFORM_SOURCES = (MCU_DIR / "startup.S", MCU_DIR / "platform_mcu.c")
 _LINKER_SCRIPT = MCU_DIR / "mps2.ld"
 #: bytes of stack the linker script reserves unless told otherwise
