@@ -67,6 +67,12 @@ def test_fault_line():
     assert f == budgets.Fault("hardfault", 0x10000, 0x40000000, 0x95A)
     assert budgets.parse_fault_line("fw-fault hardfault cfsr=0x1 hfsr=0x40000000 pc=0x0000095a") is None
     assert budgets.find_fault(["a", "fw-budget x"]) is None
+    assert budgets.describe_fault(f) == ("firmware hardfault at pc=0x0000095a: CFSR=0x00010000 (UNDEFINSTR), "
+                                         "HFSR=0x40000000 (FORCED)")
+    both = budgets.Fault("hardfault", (1 << 9) | (1 << 15) | (1 << 2), 0, 0)
+    assert "PRECISERR|BFARVALID" in budgets.describe_fault(both).replace("bit2|", "")
+    assert "(bit2|PRECISERR|BFARVALID)" in budgets.describe_fault(both) and "HFSR=0x00000000 (none)" in \
+        budgets.describe_fault(both)
 
 
 def test_stack_overflow_accesses_counts_only_just_below_ram():

@@ -196,6 +196,7 @@ def test_hardfault_gives_the_fault_line_exit_3_and_qemu_ends(session):
     assert f is not None and f.kind == "hardfault", lines
     assert f.cfsr == 0x0001_0000, hex(f.cfsr)      # UFSR.UNDEFINSTR: the undefined instruction
     assert f.hfsr == 0x4000_0000, hex(f.hfsr)      # HFSR.FORCED: the usage fault escalated
+    assert "(UNDEFINSTR)" in budgets.describe_fault(f) and "(FORCED)" in budgets.describe_fault(f)
     # the stacked PC is the udf instruction in the ELF
     dis = subprocess.run([toolchain.tool("objdump"), "-d", f"--start-address={f.pc:#x}",
                           f"--stop-address={f.pc + 2:#x}", str(session.elf.elf)], capture_output=True,

@@ -14,7 +14,7 @@ import dataclasses
 import re
 
 __all__ = ["Budget", "Fault", "parse_budget_line", "find_budget", "parse_fault_line", "find_fault", "budgets",
-           "stack_overflow_accesses",
+           "stack_overflow_accesses", "describe_fault", "CFSR_BITS", "HFSR_BITS",
            "INSTR_PER_STEP_GOAL", "FLASH_GOAL_BYTES", "RAM_GOAL_BYTES", "STEP_RATE_HZ", "CPU_CLOCK_HZ",
            "UNIT"]
 
@@ -88,6 +88,27 @@ def parse_fault_line(line: str) -> Fault | None:
     if m is None:
         return None
     return Fault(m.group(1), int(m.group(2), 16), int(m.group(3), 16), int(m.group(4), 16))
+
+
+#: the Configurable Fault Status Register's bits (ARMv7-M ARM B3.2.15): MemManage, BusFault, UsageFault
+CFSR_BITS = {0: "IACCVIOL", 1: "DACCVIOL", 3: "MUNSTKERR", 4: "MSTKERR", 5: "MLSPERR", 7: "MMARVALID",
+             8: "IBUSERR", 9: "PRECISERR", 10: "IMPRECISERR", 11: "UNSTKERR", 12: "STKERR", 13: "LSPERR",
+             15: "BFARVALID", 16: "UNDEFINSTR", 17: "INVSTATE", 18: "INVPC", 19: "NOCP", 24: "UNALIGNED",
+             25: "DIVBYZERO"}
+#: the HardFault Status Register's bits (B3.2.16)
+HFSR_BITS = {1: "VECTTBL", 30: "FORCED", 31: "DEBUGEVT"}
+
+
+def _bit_names(value: int, names: dict) -> str:
+    set_bits = [names.get(b, f"bit{b}") for b in range(32) if value >> b & 1]
+    return "|".join(set_bits) if set_bits else "none"
+
+
+def describe_fault(f: Fault) -> str:
+    """One line for the user: the fault, its status bits by name and the PC, e.g. ``firmware hardfault at
+    pc=0x00000950: CFSR=0x00010000 (UNDEFINSTR), HFSR=0x40000000 (FORCED)``."""
+    return (f"firmware {f.kind} at pc=0x{f.pc:08x}: CFSR=0x{f.cfsr:08x} ({_bit_names(f.cfsr, CFSR_BITS)}), "
+            f"HFSR=0x{f.hfsr:08x} ({_bit_names(f.hfsr, HFSR_BITS)})")
 
 
 def find_fault(lines) -> Fault | None:
