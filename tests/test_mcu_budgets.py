@@ -70,7 +70,6 @@ def test_fault_line():
     assert budgets.describe_fault(f) == ("firmware hardfault at pc=0x0000095a: CFSR=0x00010000 (UNDEFINSTR), "
                                          "HFSR=0x40000000 (FORCED)")
     both = budgets.Fault("hardfault", (1 << 9) | (1 << 15) | (1 << 2), 0, 0)
-    assert "PRECISERR|BFARVALID" in budgets.describe_fault(both).replace("bit2|", "")
     assert "(bit2|PRECISERR|BFARVALID)" in budgets.describe_fault(both) and "HFSR=0x00000000 (none)" in \
         budgets.describe_fault(both)
 
