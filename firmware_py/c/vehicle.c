@@ -232,8 +232,8 @@ static void VNAME(safe_outputs)(veh_state *st)
     o[4] = (VR)st->rpm_min;
 }
 
-/* firmware.py::_telemetry (with the actuator outputs of this step) */
-static void VNAME(telemetry)(veh_state *st)
+/* firmware.py::_telemetry (with the actuator outputs of this step); exported for fw.c's reset */
+void VNAME(telemetry)(veh_state *st)
 {
     double *t = st->telemetry;
     const VR *s = (const VR *)st->sens, *r = (const VR *)st->ref, *e = (const VR *)st->err;

@@ -22,6 +22,10 @@ int64_t veh_sizeof(void);
 void vf32f_step(veh_state *st, int fresh);
 void vf32d_step(veh_state *st, int fresh);
 void vfxd_step(veh_state *st, int fresh);
+/* the telemetry vector from the state and st->act (fw.c's reset: control.py::_telemetry with act = out) */
+void vf32f_telemetry(veh_state *st);
+void vf32d_telemetry(veh_state *st);
+void vfxd_telemetry(veh_state *st);
 /* the scalar helpers, exported for the tests */
 double veh_wrap_pi(double a);
 double veh_py_hypot(double x, double y);

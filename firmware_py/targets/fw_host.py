@@ -1,0 +1,115 @@
+"""Host test harness of the standalone C firmware (``firmware_py/c/fw.h``): one generated image built into a
+shared object with the host gcc, driven through ctypes.
+
+The shared object holds the firmware exactly as a board links it (``fw.c``, ``vehicle.c``, the channel
+sources, the generated ``fw_image.c``) plus a four-line harness: the board's one ``static fw_state`` and its
+size. Nothing here runs on a board; it is how the tests compare the standalone firmware with the Python-driven
+C shell (:class:`firmware_py.targets.c_vehicle.NativeVehicleState`). Same cache and flags as :mod:`.c_build`.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import pathlib
+import shutil
+import subprocess
+import tempfile
+
+from .c_build import CFLAGS, SRC_DIR, NativeBuildError, _cache_dir
+
+__all__ = ["FW_SOURCES", "FW_HEADERS", "HARNESS", "build_host_library", "FwHost"]
+
+#: the firmware's C sources (besides the generated fw_image.c) and headers, as a board builds them
+FW_SOURCES = ("fw.c", "vehicle.c", "channel_f32.c", "channel_fx32.c")
+FW_HEADERS = ("fw.h", "vehicle.h", "channel_f32.h", "channel_fx.h", "layout.h")
+#: the host harness: the board's static state, and sizes for the tests
+HARNESS = """#include "fw.h"
+static fw_state FWH_STATE;
+fw_state *fwh_state(void) { return &FWH_STATE; }
+uint32_t fwh_state_size(void) { return (uint32_t)sizeof(fw_state); }
+"""
+
+
+def build_host_library(image_dir) -> pathlib.Path:
+    """Compile the firmware with the image in ``image_dir`` (fw_image.h, fw_image.c) into a cached .so.
+
+    Raises
+    ------
+    NativeBuildError
+        No compiler, or the compilation failed (its stderr in the message).
+    """
+    image_dir = pathlib.Path(image_dir)
+    cc = os.environ.get("CC", "gcc")
+    h = hashlib.sha256()
+    files = [SRC_DIR / n for n in FW_SOURCES + FW_HEADERS] + [image_dir / "fw_image.h", image_dir / "fw_image.c"]
+    for p in files:
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    h.update((HARNESS + " ".join(CFLAGS) + cc).encode())
+    out_dir = _cache_dir() / "fw"
+    path = out_dir / f"fw_{h.hexdigest()[:20]}.so"
+    if path.exists():
+        return path
+    exe = shutil.which(cc)
+    if exe is None:
+        raise NativeBuildError(f"the firmware harness needs a C compiler: {cc!r} not found on PATH")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
+        harness = pathlib.Path(tmp) / "fw_harness.c"
+        harness.write_text(HARNESS)
+        so = pathlib.Path(tmp) / "fw.so"
+        cmd = [exe, *CFLAGS, "-Wall", "-Werror", "-I", str(image_dir), "-I", str(SRC_DIR), "-o", str(so),
+               str(harness), str(image_dir / "fw_image.c"), *[str(SRC_DIR / s) for s in FW_SOURCES], "-lm"]
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        if r.returncode != 0:
+            raise NativeBuildError(f"{cc} failed ({r.returncode}) building the firmware: {r.stderr.strip()}")
+        os.replace(so, path)
+    return path
+
+
+class FwHost:
+    """The standalone firmware in-process: ``init`` / ``reset`` / ``step`` / ``command`` / ``telemetry`` on
+    the library's one static ``fw_state`` (``real`` is the ctypes type of FW_REAL)."""
+
+    def __init__(self, image_dir, real=ctypes.c_double):
+        self.lib = lib = ctypes.CDLL(str(build_host_library(image_dir)))
+        self.real = real
+        lib.fwh_state.restype = ctypes.c_void_p
+        lib.fwh_state_size.restype = ctypes.c_uint32
+        lib.fw_init.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        lib.fw_init.restype = ctypes.c_int
+        lib.fw_reset.argtypes = [ctypes.c_void_p]
+        lib.fw_reset.restype = None
+        lib.fw_step.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p]
+        lib.fw_step.restype = None
+        lib.fw_command.argtypes = [ctypes.c_void_p, ctypes.c_int, real]
+        lib.fw_command.restype = ctypes.c_int
+        lib.fw_telemetry.argtypes = [ctypes.c_void_p]
+        lib.fw_telemetry.restype = ctypes.POINTER(real)
+        self.state = lib.fwh_state()
+        self.image = ctypes.addressof(ctypes.c_uint8.in_dll(lib, "FW_IMAGE"))
+        self.image_size = ctypes.c_uint32.from_address(self.image + 8).value     # fw_image.size
+        self.state_size = lib.fwh_state_size()
+
+    def init(self, image_address=None) -> int:
+        """fw_init with the library's FW_IMAGE (or the image at ``image_address``); 0 or FW_E_*."""
+        return self.lib.fw_init(self.state, self.image if image_address is None else image_address)
+
+    def image_bytes(self) -> bytes:
+        """The bytes of the const FW_IMAGE."""
+        return ctypes.string_at(self.image, self.image_size)
+
+    def reset(self) -> None:
+        self.lib.fw_reset(self.state)
+
+    def step(self, sensors, fresh: bool, actuators) -> None:
+        """fw_step on numpy arrays of FW_REAL (14 sensors in, 5 actuators out)."""
+        self.lib.fw_step(self.state, sensors.ctypes.data, 1 if fresh else 0, actuators.ctypes.data)
+
+    def command(self, code: int, value: float = 0.0) -> int:
+        return self.lib.fw_command(self.state, code, value)
+
+    def telemetry(self, n: int):
+        """The first ``n`` telemetry values (a list)."""
+        return self.lib.fw_telemetry(self.state)[:n]
