@@ -18,10 +18,14 @@ import tempfile
 
 from .c_build import CFLAGS, SRC_DIR, NativeBuildError, _cache_dir
 
-__all__ = ["FW_SOURCES", "FW_HEADERS", "HARNESS", "build_host_library", "FwHost"]
+__all__ = ["FW_SOURCES", "BUILD_SOURCES", "FW_HEADERS", "HARNESS", "build_host_library", "FwHost"]
 
-#: the firmware's C sources (besides the generated fw_image.c) and headers, as a board builds them
+#: the firmware's C sources (besides the generated fw_image.c): the host library links them all (vehicle.c's
+#: three instances reference both channel steps)
 FW_SOURCES = ("fw.c", "vehicle.c", "channel_f32.c", "channel_fx32.c")
+#: what a board of each build (fw_image.h's FW_BUILD_*) compiles; linked with -ffunction-sections
+#: -Wl,--gc-sections, which drops vehicle.c's instances of the other build
+BUILD_SOURCES = {"F32": ("fw.c", "vehicle.c", "channel_f32.c"), "FX32": ("fw.c", "vehicle.c", "channel_fx32.c")}
 FW_HEADERS = ("fw.h", "vehicle.h", "channel_f32.h", "channel_fx.h", "layout.h")
 #: the host harness: the board's static state, and sizes for the tests
 HARNESS = """#include "fw.h"

@@ -1,4 +1,5 @@
-"""``hopfield-auv image``: build a firmware image and write it as JSON and/or a C header."""
+"""``hopfield-auv image``: build a firmware image and write it as JSON, a C header, and/or the standalone C
+firmware image (``--firmware DIR``: fw_image.h + fw_image.c for ``firmware_py/c/fw.h``)."""
 from __future__ import annotations
 
 import json
@@ -23,6 +24,11 @@ def add_parser(p) -> None:
                    help="write the image as JSON (channel images round-trip exactly)")
     p.add_argument("--header", metavar="FILE.h", type=A.out_file(),
                    help="write a C99 header (exact hex-float constants)")
+    p.add_argument("--firmware", metavar="DIR", type=A.out_dir,
+                   help="write the standalone C firmware image fw_image.h + fw_image.c into DIR (missions; needs "
+                        "--target of a C-shell build)")
+    p.add_argument("--target", type=A.target, default=None,
+                   help="the C build of --firmware: a target whose whole vehicle step is C (c_shell in the registry)")
 
 
 def _study_image(name, ts):
@@ -39,11 +45,38 @@ def _study_image(name, ts):
     return build_image(spec)
 
 
+def _firmware(args) -> int:
+    """``--firmware DIR --target T``: the standalone C image of the mission's C-shell vehicle state."""
+    from firmware_py.targets.registry import TARGETS
+    shells = ", ".join(t.name for t in TARGETS.values() if t.c_shell)
+    if not args.firmware:
+        raise ValueError("--target: only with --firmware DIR")
+    if args.json or args.header:
+        raise ValueError("--firmware: write --json/--header and --firmware in separate calls")
+    if args.name not in ("waypoints", "schedule"):
+        raise ValueError(f"--firmware: a firmware image is a vehicle's (waypoints or schedule), not {args.name!r}")
+    if args.target is None or not args.target.c_shell:
+        got = "none" if args.target is None else args.target.name
+        raise ValueError(f"--target: --firmware needs a C-shell build ({shells}), got {got!r}")
+    from firmware_py.design.fw_image import write_firmware_image
+    from hil_bridge.scenarios.missions import mission_setup
+    _, _, fw = mission_setup(args.name, args.ts or 0.1, args.target.name, args.models)
+    try:
+        paths = write_firmware_image(fw, args.firmware)
+    except OSError as exc:
+        raise ValueError(f"cannot write {args.firmware}: {exc.strerror}") from None
+    for p in paths:
+        sys.stdout.write(f"wrote {p}\n")
+    return 0
+
+
 def run(args) -> int:
     """Build the image; write the requested files."""
     from firmware_py.design.export_c import channel_header, vehicle_header
-    if not (args.json or args.header):
-        raise ValueError("give --json FILE and/or --header FILE.h")
+    if not (args.json or args.header or args.firmware):
+        raise ValueError("give --json FILE, --header FILE.h and/or --firmware DIR")
+    if args.firmware or args.target is not None:
+        return _firmware(args)
     if args.name in ("linear", "pendulum"):
         image = _study_image(args.name, args.ts)
         text_json = image.to_json()

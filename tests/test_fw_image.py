@@ -1,0 +1,258 @@
+"""The standalone C firmware (firmware_py/c/fw.h) from its generated image against the Python-driven C shell.
+
+Independent paths: ``vehicle.init(image)`` gives a :class:`NativeVehicleState` whose arrays and structs Python
+allocated and filled, whose commands and reset are Python (firmware.py, control.py); the standalone firmware
+is fw.c + the generated fw_image.c + the same C step code in one shared object, with no Python in it but the
+ctypes calls of the harness: fw_init copies the image, fw_reset / fw_command are C. Both fly the same
+waypoint mission (commands at tick 1 as the mission runner gives them); every tick's actuators and telemetry
+must be equal bit for bit. Then: the image is byte-identical across generations, fw_init refuses a corrupted
+image with the right FW_E_*, the C compiles for the host with no Python headers and for Cortex-M.
+"""
+import ctypes
+import re
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from firmware_py import vehicle
+from firmware_py.design import fw_image
+from firmware_py.targets import c_build
+from firmware_py.targets.fw_host import BUILD_SOURCES, FW_SOURCES, FwHost
+from firmware_py.vehicle import Mode
+from hil_bridge.runner import InProcessLink, make_plant, run_lockstep
+from hil_bridge.scenarios.missions import MISSION_COMMANDS, mission_setup
+
+pytestmark = pytest.mark.skipif(c_build.shutil.which("gcc") is None, reason="the standalone firmware needs gcc")
+
+TARGETS = ("c-f32", "c-fx32")
+TICKS = 601                                   # 60 s at 0.1 s after the boot tick
+N_TEL = len(vehicle.TELEMETRY_FIELDS)
+ARM_LINE = "apt-get install -y gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm"
+CMD = {c: i for i, c in enumerate(fw_image.FW_COMMANDS)}
+REFUSAL = {r: i + 1 for i, r in enumerate(fw_image.FW_REFUSALS)}
+ERR = {e: i + 1 for i, e in enumerate(fw_image.FW_ERRORS)}
+#: firmware.command's refusal texts -> FW_R_* (the reason's beginning)
+REASONS = (("arm refused in", "not_standby"), ("arm refused: active faults", "faults_active"),
+           ("MISSION refused in", "not_standby"), ("MISSION refused: not armed", "not_armed"),
+           ("MISSION refused: active faults", "faults_active"), ("cannot command STANDBY", "bad_mode"))
+
+
+def _fw_command(name, value):
+    """firmware.command (name, value) -> the fw_command code."""
+    if name == "mode":
+        return CMD[str(value).lower()]
+    return CMD[name]
+
+
+@pytest.fixture(scope="module")
+def setups(tmp_path_factory):
+    """(image dir, fresh NativeVehicleState) per target: the image written before the state runs a tick."""
+    out = {}
+    for tg in TARGETS:
+        _, _, fw = mission_setup("waypoints", 0.1, target=tg)
+        d = tmp_path_factory.mktemp(tg)
+        fw_image.write_firmware_image(fw, d)
+        out[tg] = (d, fw)
+    return out
+
+
+def _run_standalone(host, ticks, commands):
+    plant, sm = make_plant(2.0)
+    link = InProcessLink()
+    by_tick = {}
+    for k, name, value in commands:
+        by_tick.setdefault(k, []).append(_fw_command(name, value))
+    sens, act = np.zeros(14), np.zeros(5)
+    rec_a, rec_t, results = np.zeros((ticks, 5)), np.zeros((ticks, N_TEL)), []
+    for k in range(ticks):
+        sm.measure(plant.x, ts_s=0.1, out=sens)
+        link.send_sensors(k, sens)
+        fresh, s_in = link.recv_sensors(k)
+        for code in by_tick.get(k, ()):
+            results.append(host.command(code))
+        host.step(np.ascontiguousarray(s_in, dtype=np.float64), bool(fresh), act)
+        rec_a[k] = act
+        rec_t[k] = host.telemetry(N_TEL)
+        link.send_actuators(k, act)
+        plant.command(link.recv_actuators(k))
+        plant.step(0.1)
+    return rec_a, rec_t, results
+
+
+@pytest.mark.parametrize("target", TARGETS)
+def test_mission_bit_identical_to_native_shell(setups, target):
+    """60 s waypoint mission: fw_init/fw_command/fw_step == NativeVehicleState, actuators and telemetry every tick."""
+    d, fw = setups[target]
+    host = FwHost(d)
+    assert host.init() == 0
+    assert host.telemetry(N_TEL) == fw.telemetry.tolist()        # fw_init ends with fw_reset == vehicle.init's
+    plant, sens = make_plant(2.0)
+    ref = run_lockstep(plant, sens, fw, ticks=TICKS, commands=list(MISSION_COMMANDS))
+    rec_a, rec_t, results = _run_standalone(host, TICKS, MISSION_COMMANDS)
+    assert results == [0, 0] and all(ok for *_, ok, _ in ref.info["commands"])
+    assert np.array_equal(rec_a, ref.actuators)
+    assert np.array_equal(rec_t, ref.telemetry)
+    mode = rec_t[:, vehicle.TELEMETRY_FIELDS.index("mode")]
+    assert np.count_nonzero(mode == Mode.MISSION) == TICKS - 1      # the mission really flew
+
+
+@pytest.mark.parametrize("target", TARGETS)
+def test_commands_and_reset_mirror_firmware_py(target):
+    """Every command in every mode: fw_command accepts what firmware.command accepts, refuses with the code of its
+    reason, and every step's actuators and telemetry stay identical (failsafe, reset, re-arm, link conflict)."""
+    _, _, fw = mission_setup("waypoints", 0.1, target=target)
+    import tempfile
+    with tempfile.TemporaryDirectory() as d:
+        fw_image.write_firmware_image(fw, d)
+        host = FwHost(d)
+        assert host.init() == 0
+        script = {0: ["arm", "mission", "standby", "disarm"], 2: ["mission", "arm", "arm", "mission", "mission"],
+                  5: ["standby", "standby", "mission", "disarm", "mission", "arm", "mission"],
+                  9: ["failsafe_test", "arm", "mission", "standby", "failsafe_test", "disarm"],
+                  14: ["reset", "standby", "arm"], 17: ["arm", "mission"], 25: ["link_conflict", "arm", "mission"],
+                  28: ["reset"], 30: ["arm", "mission"]}
+        plant, sm = make_plant(2.0)
+        sens, act_c, act_p = np.zeros(14), np.zeros(5), np.zeros(5)
+        seen = set()
+        for k in range(40):
+            sm.measure(plant.x, ts_s=0.1, out=sens)
+            for name in script.get(k, ()):
+                pname, value = ("mode", name.upper()) if name in ("mission", "standby") else (name, None)
+                ok, why = vehicle.command(fw, pname, value)
+                code = host.command(CMD[name])
+                want = 0 if ok else REFUSAL[next(r for pre, r in REASONS if why.startswith(pre))]
+                assert code == want, (k, name, why, code)
+                seen.add((name, code))
+            vehicle.step(fw, sens, True, act_p)
+            host.step(sens, True, act_c)
+            assert np.array_equal(act_c, act_p), k
+            assert host.telemetry(N_TEL) == fw.telemetry.tolist(), k
+            plant.command(act_p)
+            plant.step(0.1)
+        refused = {c for _, c in seen if c}
+        # (faults_active: an active fault means FAILSAFE, so arm / MISSION refuse with not_standby first; the
+        # check stays in both as a guard)
+        assert refused == {REFUSAL[r] for r in ("not_standby", "not_armed", "bad_mode")}
+        assert host.command(99) == REFUSAL["unknown"]
+
+
+@pytest.mark.parametrize("target", TARGETS)
+def test_image_deterministic_across_generations(setups, target, tmp_path):
+    """Two independent setups of the same mission and target: the same fw_image.h / fw_image.c bytes."""
+    d0, _ = setups[target]
+    _, _, fw1 = mission_setup("waypoints", 0.1, target=target)
+    fw_image.write_firmware_image(fw1, tmp_path)
+    for name in ("fw_image.h", "fw_image.c"):
+        assert (tmp_path / name).read_bytes() == (d0 / name).read_bytes(), name
+    with pytest.raises(ValueError, match="freshly initialized"):
+        vehicle.step(fw1, np.zeros(14), False, np.zeros(5))
+        fw_image.firmware_image(fw1)
+
+
+def test_floats_are_exact(setups):
+    """Every float in the image is a hex literal (float32 ones with 'f'), and a decimal float never appears."""
+    d, _ = setups["c-f32"]
+    src = (d / "fw_image.c").read_text()
+    assert re.search(r"-?0x[0-9a-f.]+p[+-]\d+f", src)
+    assert not re.search(r"(?<![\w.])\d+\.\d+(?:e[+-]?\d+)?(?![\w.])", src.split("const fw_image FW_IMAGE", 1)[1])
+
+
+@pytest.mark.parametrize("target", TARGETS)
+def test_init_refuses_a_corrupted_image(setups, target):
+    """magic, version, size, ABI, build, one data byte: each corruption its FW_E_*; a refused state is inert."""
+    d, _ = setups[target]
+    host = FwHost(d)
+    good = host.image_bytes()
+    assert fw_image.FW_MAGIC == int.from_bytes(good[:4], "little")
+    buf = ctypes.create_string_buffer(len(good) + 8)
+    base = (ctypes.addressof(buf) + 7) & ~7                       # 8-aligned, as the const image is
+
+    def init_with(data):
+        ctypes.memmove(base, data, len(data))
+        return host.init(base)
+
+    assert init_with(good) == 0
+    for word, err in ((0, "magic"), (1, "version"), (2, "size"), (4, "abi"), (5, "build")):
+        bad = bytearray(good)
+        bad[4 * word] ^= 0x04
+        assert init_with(bytes(bad)) == ERR[err], err
+    for pos in (24, 24 + 8 * 7 + 3, len(good) // 2, len(good) - 1):      # scalars, arrays, the parameter table
+        bad = bytearray(good)
+        bad[pos] ^= 0x10
+        assert init_with(bytes(bad)) == ERR["crc"], pos
+    assert host.lib.fw_init(None, host.image) == ERR["null"]
+    act = np.full(5, 7.0)
+    host.step(np.zeros(14), True, act)
+    assert np.all(act == 0.0)                                     # not ready: zeros, no step
+    assert host.command(CMD["arm"]) == REFUSAL["not_ready"]
+    assert host.init() == 0 and host.command(CMD["reset"]) == 0
+
+
+def _compile(cc, flags, image_dir, sources, tmp_path):
+    objs = []
+    for s in sources:
+        o = tmp_path / (s.name + ".o")
+        r = subprocess.run([cc, *flags, "-I", str(image_dir), "-I", str(c_build.SRC_DIR), "-c", str(s), "-o", str(o)],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, (s.name, r.stderr)
+        objs.append(o)
+    return objs
+
+
+def _sources(image_dir, names=FW_SOURCES):
+    return [c_build.SRC_DIR / n for n in names] + [image_dir / "fw_image.c"]
+
+
+@pytest.mark.parametrize("target", TARGETS)
+def test_standalone_compiles_without_python(setups, target, tmp_path):
+    """gcc -std=c99 -Wall -Werror -c of every firmware source: no Python header reached (none on the path)."""
+    d, _ = setups[target]
+    srcs = _sources(d)
+    for s in srcs + [c_build.SRC_DIR / "fw.h", d / "fw_image.h"]:
+        assert "Python.h" not in s.read_text()
+    _compile("gcc", ["-std=c99", "-Wall", "-Werror", "-ffp-contract=off", "-O2"], d, srcs, tmp_path)
+
+
+def _need_arm():
+    if shutil.which("arm-none-eabi-gcc") is None:
+        pytest.skip(ARM_LINE)
+
+
+M4F = ["-std=c99", "-Wall", "-Werror", "-O2", "-ffp-contract=off", "-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard",
+       "-mfpu=fpv4-sp-d16"]
+M3 = ["-std=c99", "-Wall", "-Werror", "-O2", "-ffp-contract=off", "-mcpu=cortex-m3", "-mthumb", "-mfloat-abi=soft"]
+
+
+def test_cross_compiles_f32_cortex_m4f(setups, tmp_path):
+    """The f32 firmware (fw.c, the image, vehicle.c, channel_f32.c) compiles for the Cortex-M4F."""
+    _need_arm()
+    d, _ = setups["c-f32"]
+    _compile("arm-none-eabi-gcc", M4F, d, _sources(d, BUILD_SOURCES["F32"]), tmp_path)
+
+
+def test_cross_compiles_fx32_image_and_api_cortex_m3(setups, tmp_path):
+    """fw.c and the fx32 image compile for the Cortex-M3 (no FPU) today."""
+    _need_arm()
+    d, _ = setups["c-fx32"]
+    _compile("arm-none-eabi-gcc", M3, d, _sources(d, ("fw.c",)), tmp_path)
+
+
+@pytest.mark.xfail(strict=False, reason="channel_fx32.c uses __int128 until slice B (fx32) removes it")
+def test_cross_compiles_fx32_cortex_m3(setups, tmp_path):
+    """The whole fx32 firmware compiles for the Cortex-M3."""
+    _need_arm()
+    d, _ = setups["c-fx32"]
+    _compile("arm-none-eabi-gcc", M3, d, _sources(d, BUILD_SOURCES["FX32"]), tmp_path)
+
+
+@pytest.mark.xfail(strict=False, reason="veh_state keeps doubles (rpm_min, sens_in, act) until slice C makes the "
+                                        "f32 shell float-only")
+def test_fw_f32_object_calls_no_soft_double(setups, tmp_path):
+    """arm-none-eabi-nm of the M4F fw.o and fw_image.o: no __aeabi_d* helper."""
+    _need_arm()
+    d, _ = setups["c-f32"]
+    objs = _compile("arm-none-eabi-gcc", M4F + ["-Wdouble-promotion"], d, _sources(d, ("fw.c",)), tmp_path)
+    nm = subprocess.run(["arm-none-eabi-nm", *map(str, objs)], capture_output=True, text=True, timeout=60).stdout
+    assert "__aeabi_d" not in nm, nm
