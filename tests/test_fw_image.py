@@ -256,3 +256,21 @@ def test_fw_f32_object_calls_no_soft_double(setups, tmp_path):
     objs = _compile("arm-none-eabi-gcc", M4F + ["-Wdouble-promotion"], d, _sources(d, ("fw.c",)), tmp_path)
     nm = subprocess.run(["arm-none-eabi-nm", *map(str, objs)], capture_output=True, text=True, timeout=60).stdout
     assert "__aeabi_d" not in nm, nm
+
+
+@pytest.mark.parametrize("target", TARGETS)
+def test_mcu_ram_within_goal(setups, target, tmp_path):
+    """sizeof(fw_state) on the Cortex-M (nm -S of `fw_state FWS;`): the whole firmware's RAM but the stack,
+    within the 16 KiB goal; the host's sizeof agrees with the harness's."""
+    _need_arm()
+    d, _ = setups[target]
+    flags = M4F if target == "c-f32" else M3
+    probe = tmp_path / "probe.c"
+    probe.write_text('#include "fw.h"\nfw_state FWS;\n')
+    sizes = {}
+    for cc, fl in (("gcc", ["-std=c99", "-O2"]), ("arm-none-eabi-gcc", flags)):
+        obj = _compile(cc, fl, d, [probe], tmp_path)[0]
+        nm = subprocess.run([cc.replace("gcc", "nm"), "-S", str(obj)], capture_output=True, text=True, timeout=60)
+        sizes[cc] = next(int(p[1], 16) for p in (ln.split() for ln in nm.stdout.splitlines()) if p[-1] == "FWS")
+    assert sizes["gcc"] == FwHost(d).state_size
+    assert 0 < sizes["arm-none-eabi-gcc"] <= 16 * 1024, sizes

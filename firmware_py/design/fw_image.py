@@ -117,6 +117,7 @@ class _Region:
         self.name, self.array = name, array
         self.const = True                      # until a non-const pointer reaches it
         self.ctype = _CTYPE_OF_DTYPE[array.dtype]
+        self.data = np.ascontiguousarray(array).ravel()   # what the image stores (all of the array, or a head)
 
     @property
     def c(self):
@@ -127,7 +128,7 @@ class FirmwareImage:
     """The generated image of one C-shell vehicle state: :attr:`header` (fw_image.h), :attr:`source`
     (fw_image.c), :attr:`ram_bytes` / :attr:`rom_bytes` (storage arrays), :attr:`build` ('F32' | 'FX32')."""
 
-    def __init__(self, fw):
+    def __init__(self, fw, flash_segments=True):
         self._fw = fw
         ch = [v for v in vars(fw).values() if isinstance(v, ctypes.Structure) and v is not fw._c]
         chans, seen = [], set()
@@ -179,6 +180,14 @@ class FirmwareImage:
                 assert rem == 0, (owner, member)
                 reg.const &= ctype.startswith("const ")
                 self.binds.append((owner, member, ctype, reg, off))
+        if flash_segments:
+            # the mission table: no mission upload in the standalone firmware (it flies its image's mission), so
+            # its n_seg rows stay in flash (C only reads seg) instead of MAX_ITEMS + 1 rows in RAM
+            reg, off = next((b[3], b[4]) for b in self.binds if b[0] == "veh" and b[1] == "seg")
+            if off or sum(b[3] is reg for b in self.binds) != 1:
+                raise ValueError("veh.seg shares its array: it cannot move to flash alone")
+            reg.const = True
+            reg.data = np.ascontiguousarray(reg.array[:int(fw._c.n_seg)]).ravel()
         veh_types = _member_types(c_layout.VEH_STATE)
         self.real = veh_types["sens_in"].rstrip(" *")           # the API's sensor/actuator/telemetry type
         out_reg = next(b[3] for b in self.binds if b[0] == "veh" and b[1] == "out")
@@ -195,8 +204,8 @@ class FirmwareImage:
         ram = [self.regions[i] for i in order if not self.regions[i].const]
         rom = [self.regions[i] for i in order if self.regions[i].const]
         self.ram, self.rom = ram, rom
-        self.Ram = _padded("fw_ram", [(r.name, r.ctype * max(r.array.size, 1)) for r in ram])
-        self.Rom = _padded("fw_rom", [(r.name, r.ctype * max(r.array.size, 1)) for r in rom]) if rom else None
+        self.Ram = _padded("fw_ram", [(r.name, r.ctype * max(r.data.size, 1)) for r in ram])
+        self.Rom = _padded("fw_rom", [(r.name, r.ctype * max(r.data.size, 1)) for r in rom]) if rom else None
         n_p = len(PARAMS)
         data = [("veh", self.VehScalars), ("ch", self.ChScalars * len(self.chans)), ("ram", self.Ram)]
         data += [("rom", self.Rom)] if rom else []
@@ -216,7 +225,7 @@ class FirmwareImage:
         for part, regs in (("ram", self.ram), ("rom", self.rom)):
             for r in regs:
                 dst = getattr(getattr(d, part), r.name)
-                flat = np.ascontiguousarray(r.array).ravel().astype(np.dtype(r.ctype), copy=False)
+                flat = np.ascontiguousarray(r.data.astype(np.dtype(r.ctype), copy=False))
                 ctypes.memmove(dst, flat.ctypes.data, flat.nbytes)
         d.param_values[:] = [float(v) for v in fw.params.values]
         d.param_defaults[:] = [float(p.default) for p in PARAMS]
@@ -239,7 +248,7 @@ class FirmwareImage:
 
     def region_bytes(self) -> dict:
         """{region name: bytes} of every storage array (RAM and flash), for the budget report."""
-        return {r.name: r.array.size * ctypes.sizeof(r.ctype) for r in self.regions}
+        return {r.name: r.data.size * ctypes.sizeof(r.ctype) for r in self.regions}
 
     # ---------------------------------------------------------------------------------------------- the C text
     @property
@@ -299,7 +308,7 @@ class FirmwareImage:
             L.append(f"    veh->{name} = {_c_value(value, _veh_ctype(name))};")
         by = {b[1]: b[3] for b in self.binds if b[0] == "veh"}
         for name in _RESET_ARRAYS:           # through the vehicle's own pointers (bound by fw_image_load)
-            L.append(f"    memset(veh->{name}, 0, sizeof({by[name].c}) * {by[name].array.size});")
+            L.append(f"    memset(veh->{name}, 0, sizeof({by[name].c}) * {by[name].data.size});")
         L += ["}", ""]
         return "\n".join(L)
 
@@ -407,8 +416,11 @@ def build_of(fw) -> str:
     return FirmwareImage(fw).build
 
 
-def firmware_image(fw) -> FirmwareImage:
+def firmware_image(fw, flash_segments: bool = True) -> FirmwareImage:
     """The C image of a C-shell vehicle state freshly made by :func:`firmware_py.vehicle.init` (no step run).
+
+    ``flash_segments``: the mission table's n_seg rows stay in the const image (the standalone firmware has no
+    mission upload); False copies the whole preallocated table (MAX_ITEMS + 1 rows) into RAM.
 
     Raises
     ------
@@ -418,12 +430,12 @@ def firmware_image(fw) -> FirmwareImage:
     """
     if getattr(fw, "tick", 0) != 0:
         raise ValueError("a firmware image is taken from a freshly initialized state (tick 0)")
-    return FirmwareImage(fw)
+    return FirmwareImage(fw, flash_segments)
 
 
-def write_firmware_image(fw, out_dir) -> list:
+def write_firmware_image(fw, out_dir, flash_segments: bool = True) -> list:
     """Write ``fw_image.h`` and ``fw_image.c`` of ``fw`` into ``out_dir`` (created); returns the two paths."""
-    im = firmware_image(fw)
+    im = firmware_image(fw, flash_segments)
     d = pathlib.Path(out_dir)
     d.mkdir(parents=True, exist_ok=True)
     paths = []
