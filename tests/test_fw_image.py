@@ -9,12 +9,15 @@ must be equal bit for bit. Then: the image is byte-identical across generations,
 image with the right FW_E_*, the C compiles for the host with no Python headers and for Cortex-M.
 """
 import ctypes
+import math
 import re
 import shutil
 import subprocess
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as hs
 
 from firmware_py import vehicle
 from firmware_py.design import fw_image
@@ -274,3 +277,78 @@ def test_mcu_ram_within_goal(setups, target, tmp_path):
         sizes[cc] = next(int(p[1], 16) for p in (ln.split() for ln in nm.stdout.splitlines()) if p[-1] == "FWS")
     assert sizes["gcc"] == FwHost(d).state_size
     assert 0 < sizes["arm-none-eabi-gcc"] <= 16 * 1024, sizes
+
+
+# --------------------------------------------------------------------------------- random commands and frames
+_BASE = np.array([2.0, 0.0, 0.0, 0.0, 0.0, 0.0, 20.0, 20.0, 20.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+_EVENT = hs.one_of(hs.sampled_from(fw_image.FW_COMMANDS),
+                   hs.tuples(hs.sampled_from(("good", "stale", "bad", "jump")), hs.integers(0, 13),
+                             hs.sampled_from((math.nan, math.inf, -math.inf, 1e6, -1e6))))
+
+
+@pytest.fixture(scope="module")
+def fresh_pair(tmp_path_factory):
+    """A fresh c-f32 NativeVehicleState and the standalone firmware of its image (never stepped before)."""
+    _, _, fw = mission_setup("waypoints", 0.1, target="c-f32")
+    d = tmp_path_factory.mktemp("pair")
+    fw_image.write_firmware_image(fw, d)
+    host = FwHost(d)
+    assert host.init() == 0
+    return fw, host
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+@given(events=hs.lists(_EVENT, min_size=20, max_size=80))
+def test_random_commands_and_frames(fresh_pair, events):
+    """Any sequence of commands and frames (usable, stale, non-finite or out of range, jumps): fw_command's
+    accept/refuse equals firmware.command's and every step's actuators and telemetry are identical."""
+    fw, host = fresh_pair
+    act_c, act_p = np.zeros(5), np.zeros(5)
+    t = 0.0
+    good = ("good", 0, 0.0)
+    # every example starts flying a mission (from wherever the last one left the state), then anything
+    for ev in [good, "reset", good, good, "arm", "mission", good, good] + events:
+        if isinstance(ev, str):
+            pname, value = ("mode", ev.upper()) if ev in ("mission", "standby") else (ev, None)
+            ok, _ = vehicle.command(fw, pname, value)
+            assert (host.command(CMD[ev]) == 0) == ok, ev
+            continue
+        kind, i, v = ev
+        t += 0.1
+        frame = _BASE.copy()
+        frame[6] += 2.0 * t                                 # moving on at 2 ft/s: consecutive frames plausible
+        if kind == "bad":
+            frame[i] = v
+        elif kind == "jump":
+            frame[i] += 3.0
+        fresh = kind != "stale"
+        vehicle.step(fw, frame, fresh, act_p)
+        host.step(frame, fresh, act_c)
+        assert np.array_equal(act_c, act_p)
+        assert host.telemetry(N_TEL) == fw.telemetry.tolist() or \
+            np.array_equal(np.array(host.telemetry(N_TEL)), fw.telemetry, equal_nan=True)
+
+
+# ---------------------------------------------------------------------------------------------- the command line
+@pytest.mark.parametrize("argv, flag", [
+    (["image", "waypoints", "--firmware", "{d}", "--target", "f64"], "--target"),
+    (["image", "linear", "--firmware", "{d}", "--target", "c-f32"], "--firmware"),
+    (["image", "waypoints", "--firmware", "{d}"], "--target"),
+    (["image", "waypoints", "--target", "c-f32", "--json", "{d}/x.json"], "--target"),
+    (["image", "waypoints", "--firmware", "{d}", "--target", "c-f99"], "--target")])
+def test_cli_bad_input_one_line_exit_2(argv, flag, tmp_path, capsys):
+    from hil_bridge.cli import main
+    rc = main([a.format(d=tmp_path) for a in argv])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and err[0].startswith("hopfield-auv: error: " + flag), err
+    assert not (tmp_path / "fw_image.c").exists()
+
+
+def test_cli_writes_the_image(setups, tmp_path, capsys):
+    """`hopfield-auv image waypoints --firmware DIR --target c-f32` writes the generator's bytes."""
+    from hil_bridge.cli import main
+    assert main(["image", "waypoints", "--firmware", str(tmp_path), "--target", "c-f32"]) == 0
+    d, _ = setups["c-f32"]
+    for name in ("fw_image.h", "fw_image.c"):
+        assert (tmp_path / name).read_bytes() == (d / name).read_bytes()
+    assert capsys.readouterr().out.count("wrote ") == 2
