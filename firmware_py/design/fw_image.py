@@ -46,8 +46,6 @@ FW_REFUSALS = ("not_standby", "faults_active", "not_armed", "bad_mode", "not_rea
 FW_ERRORS = ("null", "magic", "version", "size", "abi", "build", "crc")
 #: fw_image builds (FW_BUILD_*): the channel struct of each
 _BUILDS = {"cf32_state": "F32", "cfx_state": "FX32"}
-#: the vehicle step and telemetry instance of vehicle.c for (channel struct, vehicle array C type)
-_VEH_FN = {("cf32_state", "float"): "vf32f", ("cf32_state", "double"): "vf32d", ("cfx_state", "double"): "vfxd"}
 #: arrays control.reset zeroes (besides the scalars of control._RESET_VALUES)
 _RESET_ARRAYS = ("ref", "err", "cmd")
 
@@ -192,7 +190,8 @@ class FirmwareImage:
         self.real = veh_types["sens_in"].rstrip(" *")           # the API's sensor/actuator/telemetry type
         out_reg = next(b[3] for b in self.binds if b[0] == "veh" and b[1] == "out")
         self.vreal = out_reg.c                                   # the vehicle arrays' type (the image's dtype)
-        self.fn = _VEH_FN[(self.ch_c, self.vreal)]
+        # the vehicle.c instance the native shell calls (vf32f_step, ...): its step and telemetry
+        self.fn = fw._cstep.__name__[:-len("_step")]
         self._types()
         self._fill()
 
