@@ -352,3 +352,56 @@ def test_cli_writes_the_image(setups, tmp_path, capsys):
     for name in ("fw_image.h", "fw_image.c"):
         assert (tmp_path / name).read_bytes() == (d / name).read_bytes()
     assert capsys.readouterr().out.count("wrote ") == 2
+
+
+_MAIN = r"""#include <stdio.h>
+#include "fw.h"
+static fw_state st;                      /* the board's one static state */
+int main(void)
+{
+    FW_REAL s[VEH_N_SENS] = {0}, a[VEH_N_ACT];
+    int rc = fw_init(&st, &FW_IMAGE);
+    printf("%d\n", rc);
+    for (int k = 0; k < 40; k++) {
+        s[VEH_S_U_FPS] = 2; s[VEH_S_X_FT] = 20 + 0.2 * k; s[VEH_S_Y_FT] = 20; s[VEH_S_Z_FT] = 20;
+        if (k == 1) {
+            int arm = fw_command(&st, FW_CMD_ARM, 0);
+            printf("%d %d\n", arm, fw_command(&st, FW_CMD_MISSION, 0));
+        }
+        fw_step(&st, s, k != 7, a);
+        for (int i = 0; i < VEH_N_ACT; i++)
+            printf("%a\n", (double)a[i]);
+    }
+    return 0;
+}
+"""
+
+
+@pytest.mark.parametrize("target", TARGETS)
+def test_standalone_executable_matches_the_harness(setups, target, tmp_path):
+    """A plain C program (one static fw_state, the build's sources only, --gc-sections): the same actuators as
+    the harness library given the same frames and commands."""
+    d, _ = setups[target]
+    main = tmp_path / "main.c"
+    main.write_text(_MAIN)
+    exe = tmp_path / "fw"
+    build = "F32" if target == "c-f32" else "FX32"
+    cmd = ["gcc", "-std=c99", "-Wall", "-Werror", "-O2", "-ffp-contract=off", "-ffunction-sections",
+           "-Wl,--gc-sections", "-I", str(d), "-I", str(c_build.SRC_DIR), "-o", str(exe), str(main),
+           *map(str, _sources(d, BUILD_SOURCES[build])), "-lm"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    out = subprocess.run([str(exe)], capture_output=True, text=True, timeout=30).stdout.split("\n")
+    host = FwHost(d)
+    assert out[0] == "0" and host.init() == 0
+    got = [float.fromhex(x) for x in out[1:] if x and " " not in x]
+    assert out[6] == "0 0"                                    # arm, MISSION accepted at tick 1
+    want, s, a = [], np.zeros(14), np.zeros(5)
+    for k in range(40):
+        s[0], s[6], s[7], s[8] = 2.0, 20 + 0.2 * k, 20.0, 20.0
+        if k == 1:
+            assert (host.command(CMD["arm"]), host.command(CMD["mission"])) == (0, 0)
+        host.step(s, k != 7, a)
+        want += a.tolist()
+    assert len(got) == 200 and got == want
+    assert len(set(got[5 * 2 + 4::5])) > 1                     # the shaft command moves: the mission flies
