@@ -405,3 +405,49 @@ def test_standalone_executable_matches_the_harness(setups, target, tmp_path):
         want += a.tolist()
     assert len(got) == 200 and got == want
     assert len(set(got[5 * 2 + 4::5])) > 1                     # the shaft command moves: the mission flies
+
+
+@pytest.mark.parametrize("target, flash_segments", [("c-f32", True), ("c-f32", False), ("c-fx32", True)])
+def test_state_after_init_is_the_python_state(target, flash_segments, tmp_path):
+    """fw_init's state read back through the ctypes mirrors: every scalar member of the vehicle and channel
+    structs equals the Python init's, and every pointer reaches an array with the Python array's contents."""
+    from firmware_py.targets.c_layout import VehicleCState
+    _, _, fw = mission_setup("waypoints", 0.1, target=target)
+    fw_image.write_firmware_image(fw, tmp_path, flash_segments=flash_segments)
+    host = FwHost(tmp_path)
+    assert host.init() == 0
+    veh = VehicleCState.from_address(host.state)                  # fw_state starts with its veh_state
+    chans = [fw.crs, fw.dep, fw.spd]
+    ch_type = type(chans[0])
+    off = -(-ctypes.sizeof(VehicleCState) // ctypes.alignment(ch_type)) * ctypes.alignment(ch_type)
+    c_chans = [ch_type.from_address(host.state + off + k * ctypes.sizeof(ch_type)) for k in range(3)]
+    arrays = {"seg": fw.seg, "sens": fw.sens, "ref": fw.ref, "err": fw.err, "cmd": fw.cmd, "out": fw.out,
+              "telemetry": fw.telemetry, "sns_lim": fw.sns_lim}
+    n_seg = fw.n_seg if flash_segments else fw.seg.shape[0]
+    for (name, _), want in ((f, getattr(fw._c, f[0])) for f in VehicleCState._fields_):
+        got = getattr(veh, name)
+        if name.startswith("p_"):
+            key = name[2:]
+            if key in arrays:
+                a = arrays[key][:n_seg] if key == "seg" else arrays[key]
+                view = np.ctypeslib.as_array(ctypes.cast(got, ctypes.POINTER(np.ctypeslib.as_ctypes_type(a.dtype))),
+                                             (a.size,))
+                assert np.array_equal(view, a.ravel()), key
+            continue
+        assert (got[:] if isinstance(got, ctypes.Array) else got) == \
+            (want[:] if isinstance(want, ctypes.Array) else want), name
+    for cc, pc in zip(c_chans, chans):
+        for name, _ in ch_type._fields_:
+            got, want = getattr(cc, name), getattr(pc, name)
+            if not name.startswith("p_"):
+                assert (got[:] if isinstance(got, ctypes.Array) else got) == \
+                    (want[:] if isinstance(want, ctypes.Array) else want), name
+        n = int(pc.npar)
+        theta = np.ctypeslib.as_array(ctypes.cast(cc.p_theta, ctypes.POINTER(
+            np.ctypeslib.as_ctypes_type(pc.theta.dtype))), (n,))
+        assert np.array_equal(theta, pc.theta)
+        first = next(f for f, _ in ch_type._fields_ if f.startswith("p_"))    # f_phi / B: the buffer's start
+        buf = np.ctypeslib.as_array(ctypes.cast(getattr(cc, first), ctypes.POINTER(
+            np.ctypeslib.as_ctypes_type(pc.buf.dtype))), (pc.buf.size,))
+        assert np.array_equal(buf, pc.buf)                       # the whole channel buffer, constants and state
+    assert ctypes.addressof(c_chans[0]) == veh.p_crs and ctypes.addressof(c_chans[2]) == veh.p_spd
