@@ -12,9 +12,12 @@ import ctypes
 import hashlib
 import os
 import pathlib
+import re
 import shutil
 import subprocess
 import tempfile
+
+import numpy as np
 
 from .c_build import CFLAGS, SRC_DIR, NativeBuildError, _cache_dir
 
@@ -72,13 +75,22 @@ def build_host_library(image_dir) -> pathlib.Path:
     return path
 
 
+_REALS = {"double": (ctypes.c_double, np.float64), "float": (ctypes.c_float, np.float32)}
+
+
 class FwHost:
     """The standalone firmware in-process: ``init`` / ``reset`` / ``step`` / ``command`` / ``telemetry`` on
-    the library's one static ``fw_state`` (``real`` is the ctypes type of FW_REAL)."""
+    the library's one static ``fw_state`` (``real`` / ``dtype``: FW_REAL of the image's fw_image.h).
 
-    def __init__(self, image_dir, real=ctypes.c_double):
-        self.lib = lib = ctypes.CDLL(str(build_host_library(image_dir)))
+    Several FwHost of one image share the library and so its one state (``init`` starts it over)."""
+
+    def __init__(self, image_dir):
+        header = (pathlib.Path(image_dir) / "fw_image.h").read_text()
+        real, self.dtype = _REALS[re.search(r"^#define FW_REAL (\w+)", header, re.M)[1]]
         self.real = real
+        self.lib = lib = ctypes.CDLL(str(build_host_library(image_dir)))
+        self._s = np.zeros(14, self.dtype)
+        self._a = np.zeros(5, self.dtype)
         lib.fwh_state.restype = ctypes.c_void_p
         lib.fwh_state_size.restype = ctypes.c_uint32
         lib.fw_init.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
@@ -108,8 +120,10 @@ class FwHost:
         self.lib.fw_reset(self.state)
 
     def step(self, sensors, fresh: bool, actuators) -> None:
-        """fw_step on numpy arrays of FW_REAL (14 sensors in, 5 actuators out)."""
-        self.lib.fw_step(self.state, sensors.ctypes.data, 1 if fresh else 0, actuators.ctypes.data)
+        """fw_step: 14 sensors in, 5 actuators out (numpy arrays; converted to and from FW_REAL)."""
+        self._s[...] = sensors
+        self.lib.fw_step(self.state, self._s.ctypes.data, 1 if fresh else 0, self._a.ctypes.data)
+        actuators[...] = self._a
 
     def command(self, code: int, value: float = 0.0) -> int:
         return self.lib.fw_command(self.state, code, value)
