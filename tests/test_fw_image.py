@@ -13,6 +13,7 @@ import math
 import re
 import shutil
 import subprocess
+import zlib
 
 import numpy as np
 import pytest
@@ -58,7 +59,17 @@ def setups(tmp_path_factory):
         d = tmp_path_factory.mktemp(tg)
         fw_image.write_firmware_image(fw, d)
         out[tg] = (d, fw)
+        _IMAGES[tg] = fw_image.firmware_image(fw)
     return out
+
+
+_IMAGES = {}
+
+
+@pytest.fixture(scope="module")
+def images(setups):
+    """The FirmwareImage (ctypes description and bytes) of each setup, taken before any step."""
+    return _IMAGES
 
 
 def _run_standalone(host, ticks, commands):
@@ -451,3 +462,19 @@ def test_state_after_init_is_the_python_state(target, flash_segments, tmp_path):
             np.ctypeslib.as_ctypes_type(pc.buf.dtype))), (pc.buf.size,))
         assert np.array_equal(buf, pc.buf)                       # the whole channel buffer, constants and state
     assert ctypes.addressof(c_chans[0]) == veh.p_crs and ctypes.addressof(c_chans[2]) == veh.p_spd
+
+
+def test_parameter_table_in_the_image(setups, images):
+    """FW_P_* indices of fw_image.h and the image's param_values / param_defaults, read back from the compiled
+    FW_IMAGE's bytes: the Python parameter table's order, live values and defaults; the CRC is zlib's."""
+    from firmware_py.params import PARAMS
+    d, fw = setups["c-f32"]
+    header = (d / "fw_image.h").read_text()
+    idx = {m[1]: int(m[2]) for m in re.finditer(r"FW_P_(\w+) = (\d+)", header)}
+    assert int(re.search(r"FW_N_PARAMS = (\d+)", header)[1]) == len(PARAMS) == len(idx)
+    img = images["c-f32"].Image.from_buffer_copy(FwHost(d).image_bytes())
+    for p in PARAMS:
+        i = idx[re.sub(r"\W", "_", p.name).upper()]
+        assert img.data.param_defaults[i] == p.default and img.data.param_values[i] == fw.params.get(p.name), p.name
+    assert img.crc32 == zlib.crc32(bytes(img.data)) and bytes(img) == bytes(images["c-f32"].image)
+
