@@ -227,6 +227,9 @@ def test_standalone_compiles_without_python(setups, target, tmp_path):
     for s in srcs + [c_build.SRC_DIR / "fw.h", d / "fw_image.h"]:
         assert "Python.h" not in s.read_text()
     _compile("gcc", ["-std=c99", "-Wall", "-Werror", "-ffp-contract=off", "-O2"], d, srcs, tmp_path)
+    # the API and the generated image also under the stricter warnings a board's build may use
+    strict = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Wcast-qual", "-Wshadow", "-Werror", "-O2"]
+    _compile("gcc", strict, d, [c_build.SRC_DIR / "fw.c", d / "fw_image.c"], tmp_path)
 
 
 def _need_arm():

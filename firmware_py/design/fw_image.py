@@ -301,6 +301,10 @@ class FirmwareImage:
                 src = f"&ch[{reg[1]}]"
             else:
                 src = f"{'d->rom.' if reg.const else 'ram->'}{reg.name} + {off}"
+                if reg.const and not ctype.startswith("const "):
+                    # a flash table behind a non-const member (seg: C only reads it); through uintptr_t, so
+                    # -Wcast-qual builds stay clean
+                    src = f"(uintptr_t)({src})"
             L.append(f"    {dst} = ({ctype})({src});")
         L += ["}", "", "void fw_image_reset_scalars(veh_state *veh)", "{"]
         for name, value in control._RESET_VALUES:
