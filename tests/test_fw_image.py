@@ -481,3 +481,14 @@ def test_parameter_table_in_the_image(setups, images):
         assert img.data.param_defaults[i] == p.default and img.data.param_values[i] == fw.params.get(p.name), p.name
     assert img.crc32 == zlib.crc32(bytes(img.data)) and bytes(img) == bytes(images["c-f32"].image)
 
+
+
+def test_a_stale_image_is_refused(setups, tmp_path):
+    """An image generated for another layout.h (FW_LAYOUT_SHA differs) is not built: regenerate it."""
+    from firmware_py.targets.fw_host import build_host_library
+    d, _ = setups["c-f32"]
+    for name in ("fw_image.h", "fw_image.c"):
+        text = (d / name).read_text()
+        (tmp_path / name).write_text(re.sub(r'FW_LAYOUT_SHA "\w+"', 'FW_LAYOUT_SHA "0000000000000000"', text))
+    with pytest.raises(c_build.NativeBuildError, match="regenerate"):
+        build_host_library(tmp_path)

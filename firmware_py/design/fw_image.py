@@ -28,11 +28,12 @@ import numpy as np
 from ..params import PARAMS
 from ..targets import c_layout
 from ..targets.c_layout import ABI_VERSION, VehicleCState
+from ..targets.fw_host import image_layout_sha, layout_sha
 from ..vehicle import control
 from .export_c import c_float
 
 __all__ = ["FW_MAGIC", "FW_IMAGE_VERSION", "FW_COMMANDS", "FW_REFUSALS", "FW_ERRORS", "FirmwareImage",
-           "firmware_image", "write_firmware_image", "build_of"]
+           "firmware_image", "write_firmware_image", "build_of", "layout_sha", "image_layout_sha"]
 
 #: "FWI1" little-endian: the first word of every image
 FW_MAGIC = 0x31495746
@@ -263,7 +264,9 @@ class FirmwareImage:
              f"#define FW_CH_STATE {self.ch_c}", f"#define FW_CH_RESET {self.ch_c[:-6]}_reset",
              f"#define FW_VEH_STEP {self.fn}_step", f"#define FW_VEH_TELEMETRY {self.fn}_telemetry",
              f"#define FW_N_CH {len(self.chans)}", f"#define FW_MAGIC 0x{FW_MAGIC:08X}u",
-             f"#define FW_IMAGE_VERSION {FW_IMAGE_VERSION}", "",
+             f"#define FW_IMAGE_VERSION {FW_IMAGE_VERSION}",
+             f'#define FW_LAYOUT_SHA "{layout_sha()}"    /* of the layout.h it was generated for (image_layout_sha) */',
+             "",
              _enum("fw_image.build", [f"FW_BUILD_ID_{b}" for b in _BUILDS.values()], start=1),
              _enum("fw_command codes", ["FW_CMD_" + c.upper() for c in FW_COMMANDS]),
              _enum("fw_command refusals (0 = accepted)", ["FW_R_" + r.upper() for r in FW_REFUSALS], start=1),

@@ -19,9 +19,11 @@ import tempfile
 
 import numpy as np
 
+from . import c_layout
 from .c_build import CFLAGS, SRC_DIR, NativeBuildError, _cache_dir
 
-__all__ = ["FW_SOURCES", "BUILD_SOURCES", "FW_HEADERS", "HARNESS", "build_host_library", "FwHost"]
+__all__ = ["FW_SOURCES", "BUILD_SOURCES", "FW_HEADERS", "HARNESS", "layout_sha", "image_layout_sha",
+           "build_host_library", "FwHost"]
 
 #: the firmware's C sources (besides the generated fw_image.c): the host library links them all (vehicle.c's
 #: three instances reference both channel steps)
@@ -38,15 +40,30 @@ uint32_t fwh_state_size(void) { return (uint32_t)sizeof(fw_state); }
 """
 
 
+def layout_sha() -> str:
+    """Short SHA-256 of the current tables' layout.h text (fw_image.h records it as FW_LAYOUT_SHA)."""
+    return hashlib.sha256(c_layout.header_text().encode()).hexdigest()[:16]
+
+
+def image_layout_sha(image_dir) -> str | None:
+    """The FW_LAYOUT_SHA an image directory's fw_image.h was generated with (None if it has none): a build
+    of an image whose value differs from :func:`layout_sha` is refused (stale image)."""
+    m = re.search(r'^#define FW_LAYOUT_SHA "(\w+)"', (pathlib.Path(image_dir) / "fw_image.h").read_text(), re.M)
+    return m[1] if m else None
+
+
 def build_host_library(image_dir) -> pathlib.Path:
     """Compile the firmware with the image in ``image_dir`` (fw_image.h, fw_image.c) into a cached .so.
 
     Raises
     ------
     NativeBuildError
-        No compiler, or the compilation failed (its stderr in the message).
+        The image is stale (generated for another layout.h), no compiler, or the compilation failed.
     """
     image_dir = pathlib.Path(image_dir)
+    if image_layout_sha(image_dir) != layout_sha():
+        raise NativeBuildError(f"{image_dir}/fw_image.h was generated for another layout.h (the c_layout tables "
+                               "changed): regenerate it with `hopfield-auv image ... --firmware DIR`")
     cc = os.environ.get("CC", "gcc")
     h = hashlib.sha256()
     files = [SRC_DIR / n for n in FW_SOURCES + FW_HEADERS] + [image_dir / "fw_image.h", image_dir / "fw_image.c"]
