@@ -492,3 +492,21 @@ def test_a_stale_image_is_refused(setups, tmp_path):
         (tmp_path / name).write_text(re.sub(r'FW_LAYOUT_SHA "\w+"', 'FW_LAYOUT_SHA "0000000000000000"', text))
     with pytest.raises(c_build.NativeBuildError, match="regenerate"):
         build_host_library(tmp_path)
+
+
+@pytest.mark.parametrize("target", TARGETS)
+def test_mcu_image_bytes_are_the_hosts(setups, images, target, tmp_path):
+    """FW_IMAGE as arm-none-eabi-gcc lays it out (its .rodata section, 8-aligned) is byte for byte the host's
+    and the generator's: the size and CRC fw_init checks hold on the MCU too."""
+    _need_arm()
+    if shutil.which("arm-none-eabi-objcopy") is None:
+        pytest.skip(ARM_LINE)
+    d, _ = setups[target]
+    obj = _compile("arm-none-eabi-gcc", (M4F if target == "c-f32" else M3) + ["-fdata-sections"], d,
+                   [d / "fw_image.c"], tmp_path)[0]
+    out = tmp_path / "image.bin"
+    subprocess.run(["arm-none-eabi-objcopy", "-O", "binary", "--only-section=.rodata.FW_IMAGE", str(obj), str(out)],
+                   check=True, timeout=60)
+    heads = subprocess.run(["arm-none-eabi-objdump", "-h", str(obj)], capture_output=True, text=True).stdout
+    assert re.search(r"\.rodata\.FW_IMAGE\s+\w+\s+\w+\s+\w+\s+\w+\s+2\*\*3", heads)      # 8-byte aligned
+    assert out.read_bytes() == FwHost(d).image_bytes() == bytes(images[target].image)
