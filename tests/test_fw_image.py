@@ -256,7 +256,6 @@ def test_cross_compiles_fx32_image_and_api_cortex_m3(setups, tmp_path):
     _compile("arm-none-eabi-gcc", M3, d, _sources(d, ("fw.c",)), tmp_path)
 
 
-@pytest.mark.xfail(strict=False, reason="channel_fx32.c uses __int128 until slice B (fx32) removes it")
 def test_cross_compiles_fx32_cortex_m3(setups, tmp_path):
     """The whole fx32 firmware compiles for the Cortex-M3."""
     _need_arm()
@@ -460,10 +459,15 @@ def test_state_after_init_is_the_python_state(target, flash_segments, tmp_path):
         theta = np.ctypeslib.as_array(ctypes.cast(cc.p_theta, ctypes.POINTER(
             np.ctypeslib.as_ctypes_type(pc.theta.dtype))), (n,))
         assert np.array_equal(theta, pc.theta)
-        first = next(f for f, _ in ch_type._fields_ if f.startswith("p_"))    # f_phi / B: the buffer's start
-        buf = np.ctypeslib.as_array(ctypes.cast(getattr(cc, first), ctypes.POINTER(
-            np.ctypeslib.as_ctypes_type(pc.buf.dtype))), (pc.buf.size,))
-        assert np.array_equal(buf, pc.buf)                       # the whole channel buffer, constants and state
+        # the whole channel buffers, constants and state: f32 one float buffer from f_phi; fx32 the int32 words W
+        # and the int64 kernel plans B
+        bufs = (("p_W", "words"), ("p_B", "buf")) if hasattr(pc, "words") else \
+            ((next(f for f, _ in ch_type._fields_ if f.startswith("p_")), "buf"),)
+        for field, attr in bufs:
+            want_buf = getattr(pc, attr)
+            buf = np.ctypeslib.as_array(ctypes.cast(getattr(cc, field), ctypes.POINTER(
+                np.ctypeslib.as_ctypes_type(want_buf.dtype))), (want_buf.size,))
+            assert np.array_equal(buf, want_buf), attr
     assert ctypes.addressof(c_chans[0]) == veh.p_crs and ctypes.addressof(c_chans[2]) == veh.p_spd
 
 
