@@ -204,8 +204,11 @@ static int gp_bound(cf32_state *s)
     return 0;
 }
 
-double cf32_step(cf32_state *s, double y, double v, int adapt)
+/* The vehicle shell's interface is float (slice A makes the whole channel float; until then the inputs are
+ * widened exactly and the four members the shell shares, u u_raw y_model track_err, are float). */
+float cf32_step(cf32_state *s, float y_in, float v_in, int adapt)
 {
+    const double y = (double)y_in, v = (double)v_in;
     if (!(isfinite(y) && isfinite(v))) {
         s->faults |= DAC_FAULT_INPUT;
         s->input_rejects += 1;
@@ -280,13 +283,14 @@ double cf32_step(cf32_state *s, double y, double v, int adapt)
     }
     /* 6. reference model p*(0)/p*(s), ZOH in v */
     filter(s->nm, s->m_phi, s->m_g, s->m_g, s->m, s->tmp_f, s->v_prev, 0.0);
-    s->y_model = (double)s->pstar0 * (double)s->m[s->nm - 1];
-    s->track_err = y - s->y_model;
-    s->u_raw = u_raw;
-    s->u = uu;
+    const double y_model = (double)s->pstar0 * (double)s->m[s->nm - 1];
+    s->y_model = (float)y_model;
+    s->track_err = (float)(y - y_model);
+    s->u_raw = (float)u_raw;
+    s->u = (float)uu;
     s->y_prev = y;
     s->v_prev = v;
     s->first = 0;
     s->tick += 1;
-    return uu;
+    return s->u;
 }

@@ -20,6 +20,6 @@
 int64_t cf32_sizeof(void);
 int64_t cf32_layout(cf32_state *s, float *base);
 void cf32_reset(cf32_state *s);
-double cf32_step(cf32_state *s, double y, double v, int adapt);
+float cf32_step(cf32_state *s, float y, float v, int adapt);
 
 #endif

@@ -1,29 +1,32 @@
 /* The whole vehicle firmware step (firmware_py/vehicle/control.py::step) in C, for the native targets.
  *
- * One struct holds the scalar state and the pulled parameters (every field 8 bytes: no padding) and
- * pointers to the arrays Python preallocated: the segment table, last usable frame, reference point,
- * error posture, commands and last outputs in the image's dtype (REAL: float for c-f32, double for
- * c-fx32), the float64 telemetry vector, the |sensor| limits, the sensor input and actuator output
- * buffers, and the three channel states (cf32_state or cfx_state).
+ * One struct per build holds the scalar state and the pulled parameters and pointers to the arrays the
+ * caller allocated: the segment table, last usable frame, reference point, error posture, commands, last
+ * outputs, telemetry, |sensor| limits, sensor input and actuator output, all in the build's real type, and
+ * the three channel states.  veh_state_f32 (the f32 build, cf32_state channels): every scalar and array
+ * float, the step in single precision only.  veh_state (the fx32 build, cfx_state channels): double, as the
+ * Python code on Python floats.  The structs and their ctypes mirrors (VehicleCStateF32, VehicleCState) are
+ * generated from one Python table (layout.h).
  *
- * vehicle.c is compiled as three instances (cf32 channels on float or double arrays, cfx channels on double
- * arrays).  The step allocates nothing and does no I/O.  Scalar arithmetic is in double
- * as the Python code does it on Python floats, operation by operation; sin/cos are glibc's (what
- * Python's math module calls), float % and math.hypot follow CPython's algorithms.
- * The struct and its ctypes mirror (VehicleCState) are generated from one Python table (layout.h).
+ * The step allocates nothing and does no I/O.  sin/cos are the firmware's own (fw_math.h: the same bits on
+ * glibc, newlib and Python); the double build's float % and hypot follow CPython's algorithms.
+ * FW_BUILD_F32 / FW_BUILD_FX32 declare (and vehicle.c compiles) one build only.
  */
 #ifndef HOPFIELD_AUV_VEHICLE_H
 #define HOPFIELD_AUV_VEHICLE_H
 
-#include "layout.h"   /* veh_state, VEH_S_*, VEH_A_*, VEH_T_*, Mode and Fault enums */
+#include "layout.h"   /* veh_state, veh_state_f32, VEH_S_*, VEH_A_*, VEH_T_*, Mode and Fault enums */
 
+#ifndef FW_BUILD_FX32
+int64_t veh_sizeof_f32(void);
+void vf32f_step(veh_state_f32 *st, int fresh);    /* the f32 build: one step */
+float veh_wrap_pif(float a);                       /* exported for the tests */
+#endif
+#ifndef FW_BUILD_F32
 int64_t veh_sizeof(void);
-/* one step (after Python's parameter-version check); channel build x dtype of the image's arrays */
-void vf32f_step(veh_state *st, int fresh);
-void vf32d_step(veh_state *st, int fresh);
-void vfxd_step(veh_state *st, int fresh);
-/* the scalar helpers, exported for the tests */
-double veh_wrap_pi(double a);
+void vfxd_step(veh_state *st, int fresh);         /* the fx32 build: one step */
+double veh_wrap_pi(double a);                      /* exported for the tests */
 double veh_py_hypot(double x, double y);
+#endif
 
 #endif

@@ -20,7 +20,11 @@ import math
 
 import numpy as np
 
-__all__ = ["build_segments", "reference_at", "SEG_COLS"]
+from ..fw_math import f32, sincos_f32
+
+__all__ = ["build_segments", "reference_at", "reference_at_f32", "SEG_COLS"]
+
+_F_1E9 = f32(1e-9)
 
 SEG_COLS = ("t_s", "x_ft", "y_ft", "z_ft", "psi_rad", "u_fps", "r_rps", "zdot_fps")
 
@@ -70,7 +74,7 @@ def build_segments(kind: int, items, start=(0.0, 0.0, 0.0, 0.0)) -> np.ndarray:
     return np.array(rows, dtype=np.float64).reshape(-1, 8)
 
 
-def reference_at(seg, n_seg: int, t_s: float, out) -> int:
+def reference_at(seg, n_seg: int, t_s: float, out, sin=math.sin, cos=math.cos) -> int:
     """Reference posture and rates at mission time ``t_s`` (step code).
 
     Parameters
@@ -83,6 +87,8 @@ def reference_at(seg, n_seg: int, t_s: float, out) -> int:
         Mission time (s).
     out : numpy.ndarray
         (7,) receives [x, y, z, psi, u_ref, r_ref, zdot_ref].
+    sin, cos : callable
+        The sine and cosine (default :mod:`math`'s; the fx32 build: :mod:`firmware_py.fw_math`'s).
 
     Returns
     -------
@@ -100,14 +106,54 @@ def reference_at(seg, n_seg: int, t_s: float, out) -> int:
         dt, u, r, zd = 0.0, 0.0, 0.0, 0.0
     if abs(r) * dt > 1e-9:
         p1 = psi + r * dt
-        out[0] = x + u / r * (math.sin(p1) - math.sin(psi))
-        out[1] = y - u / r * (math.cos(p1) - math.cos(psi))
+        out[0] = x + u / r * (sin(p1) - sin(psi))
+        out[1] = y - u / r * (cos(p1) - cos(psi))
         out[3] = p1
     else:
-        out[0] = x + u * dt * math.cos(psi)
-        out[1] = y + u * dt * math.sin(psi)
+        out[0] = x + u * dt * cos(psi)
+        out[1] = y + u * dt * sin(psi)
         out[3] = psi
     out[2] = z + zd * dt
+    out[4] = u
+    out[5] = r
+    out[6] = zd
+    return i
+
+
+def reference_at_f32(seg, n_seg: int, t_s: float, out, cache) -> int:
+    """:func:`reference_at` in float32 (``seg`` and ``out`` float32, ``t_s`` a float32 value), as vehicle.c's f32
+    instance; ``cache`` a list [segment index, sin psi_i, cos psi_i, sin psi_ref, cos psi_ref] the caller keeps
+    (index -1: empty; reset it when the table changes): the segment heading's sine and cosine are computed once
+    per segment (the same bits as every tick: the kernel is deterministic), those of the returned heading
+    ``out[3]`` are left in it for the error posture."""
+    i = 0
+    while i + 1 < n_seg and t_s >= float(seg[i + 1, 0]):
+        i += 1
+    t0 = float(seg[i, 0])
+    x, y, z, psi = float(seg[i, 1]), float(seg[i, 2]), float(seg[i, 3]), float(seg[i, 4])
+    u, r, zd = float(seg[i, 5]), float(seg[i, 6]), float(seg[i, 7])
+    dt = f32(t_s - t0)
+    if dt < 0.0:            # before the mission's first time: wait at the start
+        dt, u, r, zd = 0.0, 0.0, 0.0, 0.0
+    if cache[0] != i:
+        cache[0] = i
+        cache[1], cache[2] = sincos_f32(psi)
+    s0, c0 = cache[1], cache[2]
+    if f32(abs(r) * dt) > _F_1E9:
+        p1 = f32(psi + f32(r * dt))
+        s1, c1 = sincos_f32(p1)
+        q = f32(u / r)
+        out[0] = x + f32(q * f32(s1 - s0))      # the store into float32 rounds the last operation
+        out[1] = y - f32(q * f32(c1 - c0))
+        out[3] = p1
+        cache[3], cache[4] = s1, c1
+    else:
+        ud = f32(u * dt)
+        out[0] = x + f32(ud * c0)
+        out[1] = y + f32(ud * s0)
+        out[3] = psi
+        cache[3], cache[4] = s0, c0
+    out[2] = z + f32(zd * dt)
     out[4] = u
     out[5] = r
     out[6] = zd

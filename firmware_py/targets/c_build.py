@@ -18,17 +18,17 @@ import subprocess
 import tempfile
 
 from . import c_layout
-from .c_layout import F32ChannelState, FxChannelState, VehicleCState
+from .c_layout import F32ChannelState, FxChannelState, VehicleCState, VehicleCStateF32
 
 __all__ = ["CFLAGS", "NativeBuildError", "library_path", "lib", "VEHICLE_STEPS"]
 
 #: compiler flags (part of the cache key)
 CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared")
 SRC_DIR = pathlib.Path(__file__).resolve().parents[1] / "c"
-_SOURCES = ("channel_f32.c", "channel_fx32.c", "vehicle.c")
-_HEADERS = ("layout.h", "channel_f32.h", "channel_fx.h", "vehicle.h")
-#: the vehicle step entry points of vehicle.c: channel build x array dtype
-VEHICLE_STEPS = ("vf32f_step", "vf32d_step", "vfxd_step")
+_SOURCES = ("channel_f32.c", "channel_fx32.c", "fw_math.c", "vehicle.c")
+_HEADERS = ("layout.h", "channel_f32.h", "channel_fx.h", "fw_math.h", "vehicle.h")
+#: the vehicle step entry points of vehicle.c: the f32 build (veh_state_f32) and the fx32 build (veh_state)
+VEHICLE_STEPS = ("vf32f_step", "vfxd_step")
 
 
 class NativeBuildError(RuntimeError):
@@ -116,18 +116,23 @@ def lib() -> ctypes.CDLL:
             fn = lambda name: getattr(cdll, f"{prefix}_{name}")  # noqa: E731 - init only
             fn("sizeof").argtypes, fn("sizeof").restype = [], ctypes.c_int64
             fn("reset").argtypes, fn("reset").restype = [ptr], None
-            fn("step").argtypes = [ptr, ctypes.c_double, ctypes.c_double, ctypes.c_int]
-            fn("step").restype = ctypes.c_double
+            real = ctypes.c_float if prefix == "cf32" else ctypes.c_double   # the f32 channel's interface is float
+            fn("step").argtypes = [ptr, real, real, ctypes.c_int]
+            fn("step").restype = real
             _check_size(f"{prefix}_state", fn("sizeof")(), struct)
         cdll.cf32_layout.argtypes = [ctypes.POINTER(F32ChannelState), ctypes.c_void_p]
         cdll.cf32_layout.restype = ctypes.c_int64
-        cdll.veh_sizeof.argtypes, cdll.veh_sizeof.restype = [], ctypes.c_int64
-        _check_size("veh_state", cdll.veh_sizeof(), VehicleCState)
-        for name in VEHICLE_STEPS:
-            getattr(cdll, name).argtypes = [ctypes.POINTER(VehicleCState), ctypes.c_int]
-            getattr(cdll, name).restype = None
-        for name, nargs in (("veh_wrap_pi", 1), ("veh_py_hypot", 2)):
-            getattr(cdll, name).argtypes = [ctypes.c_double] * nargs
-            getattr(cdll, name).restype = ctypes.c_double
+        for (sz, step), struct in zip((("veh_sizeof_f32", "vf32f_step"), ("veh_sizeof", "vfxd_step")),
+                                      (VehicleCStateF32, VehicleCState)):
+            getattr(cdll, sz).argtypes, getattr(cdll, sz).restype = [], ctypes.c_int64
+            _check_size(sz[len("veh_sizeof"):] and "veh_state_f32" or "veh_state", getattr(cdll, sz)(), struct)
+            getattr(cdll, step).argtypes = [ctypes.POINTER(struct), ctypes.c_int]
+            getattr(cdll, step).restype = None
+        for name, nargs, real in (("veh_wrap_pi", 1, ctypes.c_double), ("veh_py_hypot", 2, ctypes.c_double),
+                                  ("veh_wrap_pif", 1, ctypes.c_float), ("fw_sin", 1, ctypes.c_double),
+                                  ("fw_cos", 1, ctypes.c_double), ("fw_sinf", 1, ctypes.c_float),
+                                  ("fw_cosf", 1, ctypes.c_float)):
+            getattr(cdll, name).argtypes = [real] * nargs
+            getattr(cdll, name).restype = real
         _LIB = cdll
     return _LIB

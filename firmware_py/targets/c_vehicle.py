@@ -1,9 +1,10 @@
 """The C vehicle shell: a vehicle firmware state whose whole step is :file:`firmware_py/c/vehicle.c`.
 
 For a c-f32 / c-fx32 image ``vehicle.init`` returns a :class:`NativeVehicleState`: its step
-(:func:`step_vehicle`) is all of :func:`firmware_py.vehicle.control.step` in one ctypes call (2.3 us c-f32,
-3.3 us c-fx32 against 20-22 us for the Python shell around the same channels; bit-identical actuators and
-telemetry, tests/test_native_vehicle.py). The parameter-version check stays in Python before the call;
+(:func:`step_vehicle`) is all of :func:`firmware_py.vehicle.control.step` in one ctypes call (bit-identical
+actuators and telemetry, tests/test_native_vehicle.py). c-f32 runs the f32 build (``vf32f_step`` on a
+``veh_state_f32``: float scalars and float32 arrays, telemetry and sensor/actuator buffers included), c-fx32 the
+fx32 build (``vfxd_step`` on a ``veh_state``: double, float64 arrays). The parameter-version check stays in Python before the call;
 commands, reset, parameter pull and mission upload are the Python code working on the C struct's properties.
 """
 from __future__ import annotations
@@ -15,20 +16,19 @@ import numpy as np
 from ..vehicle.control import VehicleState
 from ..vehicle.layout import ACTUATOR_FIELDS, SENSOR_FIELDS, Mode
 from . import c_build
-from .c_layout import ABI_VERSION, VEH_SEG_COLS, F32ChannelState, FxChannelState, VehicleCState
+from .c_layout import ABI_VERSION, VEH_SEG_COLS, F32ChannelState, FxChannelState, VehicleCState, VehicleCStateF32
 
-__all__ = ["VehicleCState", "NativeVehicleState", "step_vehicle", "vehicle_helpers"]
+__all__ = ["VehicleCState", "VehicleCStateF32", "NativeVehicleState", "step_vehicle", "vehicle_helpers", "math_helpers"]
 
 #: the VehicleState attributes that are booleans in the Python shell
 _VEH_BOOL = ("wd_resume", "rebuild_pending", "armed", "mission_clock", "failsafe_from_mission", "adapting", "have_z")
-#: arrays the C step reads or writes: attribute -> (pointer field, dtype: None = the image's)
-_VEH_ARRAYS = {**{k: ("p_" + k, None) for k in ("seg", "sens", "ref", "err", "cmd", "out")},
-               **{k: ("p_" + k, np.float64) for k in ("telemetry", "sns_lim")},
-               "_sin": ("p_sens_in", np.float64), "_act": ("p_act", np.float64)}
+#: arrays the C step reads or writes, all in the image's dtype (the build's real type): attribute -> pointer field
+_VEH_ARRAYS = {**{k: ("p_" + k, None) for k in ("seg", "sens", "ref", "err", "cmd", "out", "telemetry", "sns_lim")},
+               "_sin": ("p_sens_in", None), "_act": ("p_act", None)}
 _VEH_CHANNELS = {k: "p_" + k for k in ("crs", "dep", "spd")}
-#: C entry point per (channel build, array dtype): c_build.VEHICLE_STEPS
-_VEH_STEPS = dict(zip((("c-f32", np.float32), ("c-f32", np.float64), ("c-fx32", np.float64)),
-                      c_build.VEHICLE_STEPS))
+#: (C entry point, struct) per (target, array dtype): the f32 build and the fx32 build (c_build.VEHICLE_STEPS)
+_VEH_STEPS = dict(zip((("c-f32", np.float32), ("c-fx32", np.float64)),
+                      zip(c_build.VEHICLE_STEPS, (VehicleCStateF32, VehicleCState))))
 
 
 def _scalar_property(name, conv):
@@ -89,15 +89,17 @@ class NativeVehicleState(VehicleState):
         target = image.target
         dt = np.dtype(image.dtype).type
         if (target, dt) not in _VEH_STEPS:
-            raise ValueError(f"the C vehicle shell runs c-f32 images (float32 or float64 arrays) and c-fx32 images "
-                             f"(float64 arrays), not {target!r} with {np.dtype(image.dtype)}")
+            raise ValueError(f"the C vehicle shell runs c-f32 images (float32 arrays: the f32 build) and c-fx32 "
+                             f"images (float64 arrays), not {target!r} with {np.dtype(image.dtype)}")
         lib = c_build.lib()
-        self.__dict__["_c"] = VehicleCState()
+        name, struct = _VEH_STEPS[(target, dt)]
+        self.__dict__["_c"] = struct()
         self._c.abi = ABI_VERSION
         self.__dict__["_chan_type"] = F32ChannelState if target == "c-f32" else FxChannelState
-        self._sin = np.zeros(len(SENSOR_FIELDS))
-        self._act = np.zeros(len(ACTUATOR_FIELDS))
-        self._cstep = getattr(lib, _VEH_STEPS[(target, dt)])
+        self.__dict__["dtype"] = image.dtype            # (the array properties check against it)
+        self._sin = np.zeros(len(SENSOR_FIELDS), dtype=dt)
+        self._act = np.zeros(len(ACTUATOR_FIELDS), dtype=dt)
+        self._cstep = getattr(lib, name)
         super().__init__(image, params)
         if self.seg.shape[1] != VEH_SEG_COLS:
             raise ValueError(f"the C vehicle shell reads {VEH_SEG_COLS}-column segment rows, not {self.seg.shape[1]}")
@@ -108,7 +110,7 @@ class NativeVehicleState(VehicleState):
 
 
 for _n, _ in VehicleCState._fields_:
-    if _n == "abi" or _n.startswith("p_"):      # abi: the loader's; p_*: the arrays and channels below
+    if _n in ("abi", "ts", "pad_r") or _n.startswith("p_"):   # abi: the loader's; ts: below; p_*: arrays, channels
         continue
     setattr(NativeVehicleState, _n, _scalar_property(_n, bool if _n in _VEH_BOOL else None))
 
@@ -125,6 +127,20 @@ def _mode_property():
 
 
 NativeVehicleState.mode = _mode_property()
+
+
+def _ts_property():
+    def fget(self):
+        return self.__dict__["_ts_exact"]
+
+    def fset(self, value):
+        self.__dict__["_ts_exact"] = float(value)
+        self._c.ts = value                  # the f32 build's struct rounds it to float
+    return property(fget, fset, doc="``ts`` (s): the exact tick (the runners step the plant by it); the C state "
+                                    "holds it in the build's real type")
+
+
+NativeVehicleState.ts = _ts_property()
 for _n, (_f, _dt) in _VEH_ARRAYS.items():
     setattr(NativeVehicleState, _n, _array_property(_n, _f, _dt))
 for _n, _f in _VEH_CHANNELS.items():
@@ -146,6 +162,13 @@ def step_vehicle(state: NativeVehicleState, sensors, fresh: bool, actuators_out)
 
 
 def vehicle_helpers():
-    """(wrap_pi, hypot) of :file:`vehicle.c` as Python callables (for the tests)."""
+    """(wrap_pi, hypot) of :file:`vehicle.c`'s double build as Python callables (for the tests)."""
     lib = c_build.lib()
     return lib.veh_wrap_pi, lib.veh_py_hypot
+
+
+def math_helpers():
+    """The C kernels as Python callables (for the tests): {'sin', 'cos', 'sinf', 'cosf', 'wrap_pif'}."""
+    lib = c_build.lib()
+    return {"sin": lib.fw_sin, "cos": lib.fw_cos, "sinf": lib.fw_sinf, "cosf": lib.fw_cosf,
+            "wrap_pif": lib.veh_wrap_pif}

@@ -51,22 +51,36 @@ depth-difference memory below, which is exactly this reference).
 Depth rate: ``DEP_ZDOT_MODE`` 0 uses the sensor's z_dot (eq. 4-10); 1 (default, as AUVPATH1.M) the
 difference of the depths of the last two usable frames divided by the time between them (eq. 4-11).
 
-Telemetry: ``state.telemetry`` (float64, :data:`~.layout.TELEMETRY_FIELDS` order) is written at the end of
-every step. Step is allocation-free (checked with tracemalloc in the tests): preallocated arrays, Python floats.
-The C vehicle shell (``firmware_py/c/vehicle.c``) is this step, operation by operation.
+Telemetry: ``state.telemetry`` (the image's dtype, :data:`~.layout.TELEMETRY_FIELDS` order) is written at the
+end of every step. Step is allocation-free (checked with tracemalloc in the tests): preallocated arrays, Python
+floats. The C vehicle shell (``firmware_py/c/vehicle.c``) is this step, operation by operation.
+
+Arithmetic of the shell (``state.shell_math``), chosen from the image:
+
+- ``"f32"`` (a float32 image: f32, c-f32): the C f32 build, single precision only. The sensor frame is rounded to
+  float32 on entry, every scalar operation is a float32 operation (a double operation rounded with
+  :func:`~firmware_py.fw_math.f32`), the arrays, parameters and telemetry are float32, sine and cosine are the
+  firmware's float32 kernels (:func:`~firmware_py.fw_math.sincos_f32`).
+- ``"fw"`` (the fixed-point word lengths that have a C build: fx32, c-fx32): double on Python floats as the C
+  fx32 build's shell, with the firmware's own double sine and cosine (:func:`~firmware_py.fw_math.sincos`), so
+  no libm is involved and an MCU gives the same bits.
+- ``"libm"`` (f64, the other fixed-point word lengths, analog, record): double on Python floats with
+  :mod:`math`'s sine and cosine.
 """
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 
-from .. import dac
+from .. import dac, fw_math
+from ..fw_math import f32
 from ..guidance.path_follower import commands as pf_commands
-from ..guidance.path_follower import error_posture, wrap_pi
-from ..guidance.reference import reference_at
+from ..guidance.path_follower import commands_f32, error_posture, error_posture_f32, hypot_f32, wrap_pi, wrap_pi_f32
+from ..guidance.reference import reference_at, reference_at_f32
 from ..targets import channel_module
-from ..targets.registry import get_target
+from ..targets.registry import TARGETS, get_target
 from .layout import ACTUATOR_FIELDS, SENSOR_FIELDS, TELEMETRY_FIELDS, Fault, Mode
 from .mission import KIND_WAYPOINTS, MAX_ITEMS
 
@@ -79,6 +93,16 @@ _F_LOSS, _F_STALE, _F_NONFINITE, _F_RANGE, _F_CHANNEL = (int(Fault.SENSOR_LOSS),
 _F_JUMP = int(Fault.SENSOR_JUMP)
 _N_SENS = len(SENSOR_FIELDS)
 _NOT_LOSS = ~_F_LOSS
+#: word lengths of the fixed-point targets with a C build (registry): their shell is the C fx32 build's ("fw")
+_FW_WORDS = frozenset(t.word_bits for t in TARGETS.values() if t.native and t.is_fixed)
+
+
+def shell_math(image) -> str:
+    """The vehicle shell's arithmetic for ``image``: "f32", "fw" or "libm" (module docstring)."""
+    if np.dtype(image.dtype) == np.float32:
+        return "f32"
+    t = get_target(image.target)
+    return "fw" if t.is_fixed and t.word_bits in _FW_WORDS else "libm"
 
 
 class VehicleState:
@@ -92,7 +116,10 @@ class VehicleState:
         self.image = image
         self.dtype = image.dtype
         dt = self.dtype
+        self.shell_math = shell_math(image)
+        self._setup_math()
         self.ts = float(image.ts_s)
+        self._ts = self._r(self.ts)      # the step's tick in its arithmetic (float32 in the f32 shell); ts: exact
         self.params = image.params if params is None else params   # the live table (read by the pick-up)
         self.models = dict(image.models)
         self.ch_images = dict(image.channels)
@@ -108,15 +135,17 @@ class VehicleState:
         self.err = np.zeros(4, dtype=dt)                        # x_e y_e psi_e z_e
         self.cmd = np.zeros(3, dtype=dt)                        # u r zdot commands
         self.out = np.zeros(len(ACTUATOR_FIELDS), dtype=dt)     # last actuator outputs
-        self.telemetry = np.zeros(len(TELEMETRY_FIELDS), dtype=np.float64)
+        self.telemetry = np.zeros(len(TELEMETRY_FIELDS), dtype=dt)
         self._img_vals = np.array(image.param_values, dtype=np.float64)   # parameters the channel images hold
-        self.sns_lim = np.zeros(len(SENSOR_FIELDS))
-        self.sns_abs = np.zeros(len(SENSOR_FIELDS))
+        self.sns_lim = np.zeros(len(SENSOR_FIELDS), dtype=dt)
+        self.sns_abs = np.zeros(len(SENSOR_FIELDS), dtype=dt)
         self.sns_ok = np.zeros(len(SENSOR_FIELDS), dtype=bool)
         # per-tick bounds, SENSOR_FIELDS order: bound = sns_jrate * dt + sns_jtol (set by the parameter pick-up)
-        self.sns_jrate = np.zeros(len(SENSOR_FIELDS))
-        self.sns_jtol = np.zeros(len(SENSOR_FIELDS))
-        self.sns_jlim = np.zeros(len(SENSOR_FIELDS))
+        self.sns_jrate = np.zeros(len(SENSOR_FIELDS), dtype=dt)
+        self.sns_jtol = np.zeros(len(SENSOR_FIELDS), dtype=dt)
+        self.sns_jlim = np.zeros(len(SENSOR_FIELDS), dtype=dt)
+        # the f32 shell's sensor frame, rounded to float32 on entry (the C build's ``const float *sens_in``)
+        self._sin32 = np.zeros(len(SENSOR_FIELDS), dtype=np.float32) if self.shell_math == "f32" else None
         # overflow counters that can count: the float targets' are structurally zero (IEEE floats do not
         # saturate), so the telemetry sums only the fixed-point and analog ones; a channel state that keeps
         # its own total (``ovf_total``, the C fixed-point build) is read instead of summed
@@ -125,11 +154,31 @@ class VehicleState:
         self._ovf_totals = tuple(c for c in counting if hasattr(c, "ovf_total"))
         self._ovf_counts = tuple(c.overflow.counts for c in counting if not hasattr(c, "ovf_total"))
 
+    def _setup_math(self) -> None:
+        """The shell's arithmetic hooks (init only): rounding, wrap, hypot, the guidance functions."""
+        m = self.shell_math
+        # [segment index, sin psi_i, cos psi_i, sin psi_ref, cos psi_ref] of the f32 reference (reference_at_f32)
+        self._sc = [-1, 0.0, 0.0, 0.0, 0.0]
+        if m == "f32":
+            self._r, self._wrap, self._hypot = f32, wrap_pi_f32, hypot_f32
+            self._ref_at = functools.partial(reference_at_f32, cache=self._sc)
+            self._posture, self._commands = error_posture_f32, commands_f32
+            self._check = _check_sensors_f32
+        else:
+            self._r, self._wrap, self._hypot, self._check = float, wrap_pi, math.hypot, _check_sensors
+            if m == "fw":
+                self._ref_at = functools.partial(reference_at, sin=fw_math.sin, cos=fw_math.cos)
+                self._posture = functools.partial(error_posture, sin=fw_math.sin, cos=fw_math.cos)
+                self._commands = functools.partial(pf_commands, sin=fw_math.sin, cos=fw_math.cos)
+            else:
+                self._ref_at, self._posture, self._commands = reference_at, error_posture, pf_commands
+
     def load_segments(self, segments, kind) -> None:
         """Copy a mission's reference segments into the preallocated table; ValueError if they do not fit."""
         n = segments.shape[0]
         if not 1 <= n <= self.seg.shape[0]:
             raise ValueError(f"mission has {n} segments; the firmware holds 1..{self.seg.shape[0]}")
+        self._sc[0] = -1                      # the f32 reference's cached segment heading is stale
         self.seg[...] = 0
         self.seg[:n] = segments
         self.n_seg = n
@@ -202,6 +251,34 @@ def _check_sensors(st, s) -> int:
     return 0 if np.count_nonzero(st.sns_ok) == _N_SENS else _F_JUMP
 
 
+def _check_sensors_f32(st, s) -> int:
+    """:func:`_check_sensors` of the f32 shell: ``s`` the float32 frame, limits and bounds float32, the scalar
+    operations in float32 (vehicle.c's f32 instance)."""
+    np.abs(s, out=st.sns_abs)
+    np.less_equal(st.sns_abs, st.sns_lim, out=st.sns_ok)
+    z = float(s[8])
+    if not (np.count_nonzero(st.sns_ok) == _N_SENS and st.sns_zmin <= z <= st.sns_zmax):
+        for i in range(14):
+            if not math.isfinite(float(s[i])):
+                return _F_NONFINITE
+        return _F_RANGE
+    if not st.have_z:
+        return 0
+    n = st.z_age + 1
+    dt = f32(st._ts * n)
+    if abs(f32(f32(z - st.z_prev) / dt)) > st.sns_zdot:   # depth rate by difference (eq. 4-11)
+        return _F_JUMP
+    if n != st.sns_jlim_n:
+        np.multiply(st.sns_jrate, dt, out=st.sns_jlim)    # float32 arrays, dt a float32 value: float32 operations
+        np.add(st.sns_jlim, st.sns_jtol, out=st.sns_jlim)
+        st.sns_jlim_n = n
+    np.subtract(s, st.sens, out=st.sns_abs)
+    np.abs(st.sns_abs, out=st.sns_abs)
+    st.sns_abs[11] = abs(wrap_pi_f32(f32(float(s[11]) - float(st.sens[11]))))
+    np.less_equal(st.sns_abs, st.sns_jlim, out=st.sns_ok)
+    return 0 if np.count_nonzero(st.sns_ok) == _N_SENS else _F_JUMP
+
+
 def _track(c, y, u_applied, chm=dac) -> None:
     # channel follows the plant with frozen theta while its output is not applied (bumpless transfer)
     chm.step(c, y, y, adapt=False)
@@ -226,10 +303,14 @@ def step(state: VehicleState, sensors, fresh: bool, actuators_out) -> None:
         finite and within the actuator limits.
     """
     st = state
+    rnd = st._r               # float32 rounding in the f32 shell, float() (the identity) in the double ones
     # --- sensor check and watchdog ---
     usable = False
     if fresh:
-        bad = _check_sensors(st, sensors)
+        if st._sin32 is not None:            # the f32 build reads a float frame
+            st._sin32[...] = sensors
+            sensors = st._sin32
+        bad = st._check(st, sensors)
         if bad:
             st.input_rejects += 1
             st.faults_latched |= bad
@@ -257,7 +338,7 @@ def step(state: VehicleState, sensors, fresh: bool, actuators_out) -> None:
     if usable:
         z = float(st.sens[8])
         st.z_age += 1
-        zdot_diff = (z - st.z_prev) / (st.ts * st.z_age) if st.have_z else float(st.sens[12])
+        zdot_diff = rnd(rnd(z - st.z_prev) / rnd(st._ts * st.z_age)) if st.have_z else float(st.sens[12])
         st.have_z = True
         st.z_prev = z
         st.z_age = 0
@@ -286,20 +367,25 @@ def step(state: VehicleState, sensors, fresh: bool, actuators_out) -> None:
     y_dep = zdot_diff if st.zdot_mode == 1 else float(s[12])
     y_spd = float(s[0])
     if st.mission_clock:
-        st.mission_index = reference_at(st.seg, st.n_seg, st.mission_t, st.ref)
+        st.mission_index = st._ref_at(st.seg, st.n_seg, st.mission_t, st.ref)
     st.adapting = False
     if mode == Mode.MISSION:
         if usable:
             ref = st.ref
-            error_posture(float(s[6]), float(s[7]), float(s[8]), float(s[11]), float(ref[0]), float(ref[1]),
-                          float(ref[2]), float(ref[3]), st.r0, st.err)
-            pf_commands(st.err, float(ref[4]), float(ref[5]), float(ref[6]), st.kx, st.ky, st.kpsi, st.kz,
-                        st.u_cmd_min, st.u_cmd_max, st.r_cmd_max, st.zdot_cmd_max, st.cmd)
+            if st._sin32 is None:
+                st._posture(float(s[6]), float(s[7]), float(s[8]), float(s[11]), float(ref[0]), float(ref[1]),
+                            float(ref[2]), float(ref[3]), st.r0, st.err)
+            else:           # (MISSION runs the mission clock: the reference left sin, cos of ref[3] in _sc)
+                error_posture_f32(float(s[6]), float(s[7]), float(s[8]), float(s[11]), float(ref[0]),
+                                  float(ref[1]), float(ref[2]), float(ref[3]), st.r0, st.err,
+                                  (st._sc[3], st._sc[4]) if st.mission_clock else None)
+            st._commands(st.err, float(ref[4]), float(ref[5]), float(ref[6]), st.kx, st.ky, st.kpsi, st.kz,
+                         st.u_cmd_min, st.u_cmd_max, st.r_cmd_max, st.zdot_cmd_max, st.cmd)
             adapt = y_spd >= st.adp_min_speed
             st.adapting = adapt
-            uc = st.chm.step(st.crs, y_crs, float(st.cmd[1]), adapt)
-            ud = st.chm.step(st.dep, y_dep, float(st.cmd[2]), adapt)
-            us = st.chm.step(st.spd, y_spd, float(st.cmd[0]), adapt) * st.spd_unit   # channel units -> RPM
+            uc = rnd(st.chm.step(st.crs, y_crs, float(st.cmd[1]), adapt))
+            ud = rnd(st.chm.step(st.dep, y_dep, float(st.cmd[2]), adapt))
+            us = rnd(rnd(st.chm.step(st.spd, y_spd, float(st.cmd[0]), adapt)) * st.spd_unit)   # channel units -> RPM
             if (st.crs.faults | st.dep.faults | st.spd.faults) & dac.FAULT_OUTPUT:
                 st.faults_active |= _F_CHANNEL
                 st.faults_latched |= _F_CHANNEL
@@ -315,7 +401,7 @@ def step(state: VehicleState, sensors, fresh: bool, actuators_out) -> None:
         if usable:
             _track(st.crs, y_crs, 0.0, st.chm)
             _track(st.dep, y_dep, 0.0, st.chm)
-            _track(st.spd, y_spd, float(st.out[4]) / st.spd_unit, st.chm)
+            _track(st.spd, y_spd, rnd(float(st.out[4]) / st.spd_unit), st.chm)
     # final output guard: finite and within limits, whatever happened above
     o = st.out
     lim = st.surf_max
@@ -332,7 +418,7 @@ def step(state: VehicleState, sensors, fresh: bool, actuators_out) -> None:
     _telemetry(st, actuators_out)
     if st.mission_clock:
         st.mission_ticks += 1
-        st.mission_t = st.mission_ticks * st.ts
+        st.mission_t = rnd(rnd(st.mission_ticks) * st._ts)
     st.tick += 1
 
 
@@ -340,7 +426,7 @@ def _telemetry(st, act=None) -> None:
     t = st.telemetry
     s = st.sens
     t[0] = st.tick
-    t[1] = st.tick * st.ts
+    t[1] = st._r(st.tick) * st._ts              # (the store rounds: one float32 operation in the f32 shell)
     t[2] = st.mission_t
     t[3] = int(st.mode)
     t[4] = 1.0 if st.armed else 0.0
@@ -353,9 +439,10 @@ def _telemetry(st, act=None) -> None:
     t[11] = s[0]
     r = st.ref
     t[12:19] = r                  # block copies: one numpy call instead of one per element
-    t[15] = wrap_pi(float(r[3]))
+    t[15] = st._wrap(float(r[3]))
     t[19:23] = st.err
-    t[23] = math.hypot(float(r[0]) - float(s[6]), float(r[1]) - float(s[7]))
+    rnd = st._r
+    t[23] = st._hypot(rnd(float(r[0]) - float(s[6])), rnd(float(r[1]) - float(s[7])))
     t[24:27] = st.cmd
     i = 27
     for c, y in ((st.crs, st.y_crs), (st.dep, st.y_dep), (st.spd, st.y_spd)):

@@ -31,7 +31,8 @@ _REBUILD = np.array([p.rebuild for p in PARAMS])
 def pull_params(st: VehicleState) -> None:
     """Copy the live table's scalar parameters into the state; changed rebuild parameters set ``rebuild_pending``."""
     v = st.params.values
-    g = lambda name: float(v[_P[name]])  # noqa: E731
+    rnd = st._r                          # the f32 shell holds its parameters in float32
+    g = lambda name: rnd(float(v[_P[name]]))  # noqa: E731
     st.kx, st.ky, st.kpsi, st.kz = g("PF_KX"), g("PF_KY"), g("PF_KPSI"), g("PF_KZ")
     st.r0 = g("PF_R0")
     st.u_cmd_min, st.u_cmd_max = g("PF_U_MIN"), g("PF_U_MAX")
@@ -39,7 +40,7 @@ def pull_params(st: VehicleState) -> None:
     st.zdot_mode = int(g("DEP_ZDOT_MODE"))
     st.surf_max = g("ACT_SURF_MAX")
     st.rpm_min, st.rpm_max = g("ACT_RPM_MIN"), g("ACT_RPM_MAX")
-    st.spd_unit = float(st._img_vals[_P["SPD_U_UNIT"]])    # the surge image's scaling (set at build)
+    st.spd_unit = rnd(float(st._img_vals[_P["SPD_U_UNIT"]]))    # the surge image's scaling (set at build)
     st.adp_min_speed = g("ADP_MIN_SPEED")
     st.wd_stale = int(g("WD_STALE_TICKS"))
     st.wd_recov = int(g("WD_RECOV_TICKS"))
@@ -48,8 +49,9 @@ def pull_params(st: VehicleState) -> None:
     st.sns_zmin, st.sns_zmax = g("SNS_DEPTH_MIN"), g("SNS_DEPTH_MAX")
     st.sns_tilt, st.sns_zdot = g("SNS_TILT_MAX"), g("SNS_ZDOT_MAX")
     # |sensor| limits in SENSOR_FIELDS order for the sensor check's fast path (depth: its own window;
-    # psi: 1e4 rad, a wrapped-angle sanity bound); clipped to the largest double so inf never passes
-    big = float(np.finfo(np.float64).max)
+    # psi: 1e4 rad, a wrapped-angle sanity bound); clipped to the largest double (float32: float) so inf never
+    # passes
+    big = float(np.finfo(st.sns_lim.dtype).max)
     lims = (st.sns_speed,) * 3 + (st.sns_rate,) * 3 + (st.sns_pos,) * 2 + (big,) + \
            (st.sns_tilt,) * 2 + (1e4, st.sns_zdot, st.sns_rate)
     st.sns_lim[...] = [min(float(x), big) for x in lims]
@@ -180,7 +182,7 @@ def command(state: VehicleState, name: str, value=None) -> tuple:
         if i is None:
             return False, why
         st.mission_ticks = int(round(float(st.seg[i, 0]) / st.ts))
-        st.mission_t = st.mission_ticks * st.ts
+        st.mission_t = st._r(st._r(st.mission_ticks) * st._ts)
         st.mission_index = i
         return True, ""
     return False, f"unknown command {name!r} (known: {', '.join(COMMANDS)})"

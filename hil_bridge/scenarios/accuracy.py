@@ -74,7 +74,11 @@ def _target_vehicle_image(ref_image, target, logs, **kw):
         kw.pop("integrator", None)
     chans = {ch: build_target_image(img, target, ranges=logs.get(ch), **kw) for ch, img in ref_image.channels.items()}
     name = next(iter(chans.values())).target
-    return dataclasses.replace(ref_image, target=name, channels=chans, dtype=np.float64)
+    # a float target flies its own precision end to end (f32, c-f32: the float32 vehicle image, the single-
+    # precision shell of the MCU build); fixed point and analog: a float64 image around the channels
+    t = get_target(name)
+    dtype = t.dtype if t.is_float and t.dtype is not None else np.float64
+    return dataclasses.replace(ref_image, target=name, channels=chans, dtype=dtype)
 
 
 def _compare(ref_res, ref_fw, res, fw, params, r0):
