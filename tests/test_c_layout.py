@@ -50,6 +50,7 @@ def test_c_structs_have_the_mirror_sizes():
     assert lib.cf32_sizeof() == ctypes.sizeof(c_layout.F32ChannelState)
     assert lib.cfx_sizeof() == ctypes.sizeof(c_layout.FxChannelState)
     assert lib.veh_sizeof() == ctypes.sizeof(c_layout.VehicleCState)
+    assert lib.veh_sizeof_f32() == ctypes.sizeof(c_layout.VehicleCStateF32)
 
 
 def test_stale_header_refuses_to_load(monkeypatch):

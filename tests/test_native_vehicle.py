@@ -22,7 +22,7 @@ from firmware_py.targets import c_build, c_vehicle
 from firmware_py.vehicle import Fault, Mode
 from hil_bridge.runner import make_plant, run_lockstep
 from hil_bridge.scenarios.missions import MISSION_COMMANDS, build_mission, mission_setup
-from test_sensor_plausibility import STEPS as PLAUS_STEPS, _jump_oracle, _step_frame
+from test_sensor_plausibility import STEPS as PLAUS_STEPS, TS as PLAUS_TS, _groups, _jump_oracle, _step_frame
 
 pytestmark = pytest.mark.skipif(c_build.shutil.which("gcc") is None, reason="the native targets need gcc")
 
@@ -284,6 +284,27 @@ def test_random_frames_identical(pairs, target, frames, mission, zdot_mode):
         _assert_same(c, p, k)
 
 
+def _jump_oracle_f32(p, ref, s, n_ticks, ts=PLAUS_TS) -> bool:
+    """_jump_oracle as the f32 build decides it: the frame rounded to float32 on entry, the bounds and differences
+    in float32 (numpy float32 scalars: an arithmetic of its own, not the firmware's rounding helper)."""
+    f = np.float32
+    s, ref = np.asarray(s, np.float64).astype(np.float32), np.asarray(ref, np.float32)
+    dt = f(ts) * f(n_ticks)
+    if abs((s[8] - ref[8]) / dt) > f(p.get("SNS_ZDOT_MAX")):
+        return True
+    pi = f(math.pi)
+    for i, gr in enumerate(_groups(p)):
+        if gr is None:
+            continue
+        d = s[i] - ref[i]
+        if i == 11:                          # Python's % sign rule on float32: fmod, then + 2 pi if negative
+            m = np.fmod(d + pi, f(2) * pi)
+            d = (m + f(2) * pi if m < 0 else m) - pi
+        if abs(d) > f(gr[0]) * dt + f(gr[1]):
+            return True
+    return False
+
+
 @pytest.mark.parametrize("target", TARGETS)
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(steps=hs.lists(PLAUS_STEPS, min_size=1, max_size=40), mission=hs.booleans(), zdot_mode=hs.sampled_from((0, 1)),
@@ -291,8 +312,9 @@ def test_random_frames_identical(pairs, target, frames, mission, zdot_mode):
 def test_random_walk_frames_identical_and_as_the_bounds_say(pairs, target, steps, mission, zdot_mode, psi0):
     """Per-tick plausibility: frames whose fields move by up to 2x their per-tick bound from the last accepted frame
     (as stored: float32 on c-f32), with lost ticks between, so about half are jumps: the C shell accepts and rejects
-    exactly the frames the Python shell does and the written-out bounds say (test_sensor_plausibility's oracle),
-    with SENSOR_JUMP, and stays identical in every attribute."""
+    exactly the frames the Python shell does and the written-out bounds say (test_sensor_plausibility's oracle; on
+    c-f32 that oracle in float32, as the single-precision build decides), with SENSOR_JUMP, and stays identical in
+    every attribute."""
     c, p = pairs[target]
     for fw in (c, p):
         if fw.params.get("DEP_ZDOT_MODE") != zdot_mode:
@@ -317,7 +339,8 @@ def test_random_walk_frames_identical_and_as_the_bounds_say(pairs, target, steps
         assert np.array_equal(act_c, act_p), k
         _assert_same(c, p, k)
         if fresh:
-            jump = _jump_oracle(p.params, ref, frame, n_ticks)
+            oracle = _jump_oracle_f32 if p.sens.dtype == np.float32 else _jump_oracle
+            jump = oracle(p.params, ref, frame, n_ticks)
             assert (p.input_rejects == rejects + 1) is jump, (k, n_ticks)
             if jump:
                 assert p.faults_latched & Fault.SENSOR_JUMP
@@ -380,22 +403,18 @@ def test_shell_selection_and_attribute_types(images):
     assert type(vehicle.init(f64)) is vehicle.VehicleState
     with pytest.raises(ValueError, match="C vehicle shell"):
         vehicle.init(f64, shell="c")
-    # a c-f32 image with float64 arrays (the f64 design, c-f32 channels) runs the double-array C instance
+    # a c-f32 image with float64 arrays (the f64 design, c-f32 channels): the f32 build has no double shell; the
+    # accuracy runs fly float targets on their own dtype (scenarios.accuracy._target_vehicle_image)
     import dataclasses
 
     from firmware_py.design.target_image import build_target_image
     img64 = dataclasses.replace(f64, target="c-f32", channels={
         ch: build_target_image(i, "c-f32") for ch, i in f64.channels.items()})
-    c, p = _pair(img64)
-    assert c.sens.dtype == np.float64
-    runs = []
-    for fw in (c, p):
-        plant, sm = make_plant(2.0)
-        runs.append(run_lockstep(plant, sm, fw, ticks=300, commands=list(MISSION_COMMANDS)))
-    assert np.array_equal(runs[0].telemetry, runs[1].telemetry) and np.array_equal(runs[0].actuators, runs[1].actuators)
-    _assert_same(c, p)
+    with pytest.raises(ValueError, match="float32 arrays"):
+        vehicle.init(img64)
+    c, p = _pair(img)
     # assigning a channel of the wrong build, or an array of the wrong dtype, is refused
     with pytest.raises(TypeError):
         c.crs = p.ch["course"].image
     with pytest.raises(TypeError):
-        c.ref = np.zeros(7, np.float32)
+        c.ref = np.zeros(7, np.float64)

@@ -27,10 +27,14 @@ STEP_CODE = {
     "fixedpoint/kernels.py": ["Terms.__call__", "MatVec.__call__", "RoundSaturate.__call__"],
     "firmware_py/targets/c_channel.py": ["step_f32", "step_fx32"],
     "firmware_py/targets/c_vehicle.py": ["step_vehicle"],
-    "firmware_py/vehicle/control.py": ["step", "_check_sensors", "_track", "_safe_outputs", "_telemetry"],
+    "firmware_py/targets/f32.py": ["step", "_round_outputs"],
+    "firmware_py/vehicle/control.py": ["step", "_check_sensors", "_check_sensors_f32", "_track", "_safe_outputs",
+                                       "_telemetry"],
     "firmware_py/vehicle/firmware.py": ["step"],
-    "firmware_py/guidance/path_follower.py": ["wrap_pi", "error_posture", "commands"],
-    "firmware_py/guidance/reference.py": ["reference_at", "_arc"],
+    "firmware_py/guidance/path_follower.py": ["wrap_pi", "error_posture", "commands", "wrap_pi_f32", "hypot_f32",
+                                              "error_posture_f32", "commands_f32"],
+    "firmware_py/guidance/reference.py": ["reference_at", "_arc", "reference_at_f32"],
+    "firmware_py/fw_math.py": ["f32", "sincos_f32", "sin_f32", "cos_f32", "sincos", "sin", "cos"],
 }
 #: files whose ``step`` is not per-tick step code of the vehicle (none today)
 NOT_STEP = set()

@@ -1,0 +1,150 @@
+"""The firmware's own sine and cosine (firmware_py/c/fw_math.c, firmware_py/fw_math.py) and the MCU builds of the
+vehicle shell: C and Python bit for bit, accuracy against math.sin/cos with stated bounds, the f32 build single
+precision only (host -Werror and the Cortex-M4F object's symbols), the fx32 build compiles for a Cortex-M3."""
+import math
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as hs
+
+from firmware_py import fw_math
+from firmware_py.guidance.path_follower import wrap_pi_f32
+from firmware_py.targets import c_build
+
+INSTALL = "apt-get install -y gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm"
+SRC = c_build.SRC_DIR
+M4F = ("-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16")
+M3 = ("-mcpu=cortex-m3", "-mthumb", "-mfloat-abi=soft")
+FLAGS = ("-O2", "-std=c99", "-ffp-contract=off")
+F32_WARN = ("-Wdouble-promotion", "-Wfloat-conversion", "-Werror")
+
+needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+needs_arm = pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None or shutil.which("arm-none-eabi-nm") is None,
+                               reason=INSTALL)
+
+F32 = hs.floats(width=32, allow_nan=False, allow_infinity=False)
+ANGLE = hs.floats(-1e4, 1e4, allow_nan=False)
+
+
+@pytest.fixture(scope="module")
+def ck():
+    from firmware_py.targets.c_vehicle import math_helpers
+    return math_helpers()
+
+
+def _ulp32(v: float) -> float:
+    v = abs(np.float32(v))
+    return float(np.spacing(v)) if v != 0 else float(np.finfo(np.float32).smallest_subnormal)
+
+
+# ---------------------------------------------------------------------------------------- C == Python
+@needs_gcc
+@settings(max_examples=2000, deadline=None)
+@given(x=hs.one_of(ANGLE, hs.floats(allow_nan=False, allow_infinity=False), hs.sampled_from(
+    [0.0, -0.0, math.pi / 4, -math.pi / 4, math.pi / 2, 3 * math.pi / 4, 1e6, 1e6 + 1, -1e6 - 1, 1e300, 5e-324])))
+def test_double_kernel_is_c_bit_for_bit(ck, x):
+    s, c = fw_math.sincos(x)
+    assert (ck["sin"](x), ck["cos"](x)) == (s, c) and math.copysign(1, s) == math.copysign(1, ck["sin"](x))
+
+
+@needs_gcc
+@settings(max_examples=2000, deadline=None)
+@given(x=hs.one_of(F32, hs.floats(-1e4, 1e4, width=32), hs.sampled_from(
+    [0.0, -0.0, 1e5, -1e5, 100000.0078125, 3.4028234663852886e38, 1e-45])))
+def test_float_kernel_is_c_bit_for_bit(ck, x):
+    s, c = fw_math.sincos_f32(x)
+    assert (ck["sinf"](x), ck["cosf"](x)) == (s, c) and math.copysign(1, s) == math.copysign(1, ck["sinf"](x))
+    assert fw_math.f32(s) == s and fw_math.f32(c) == c          # float32 values
+
+
+@needs_gcc
+@settings(max_examples=1000, deadline=None)
+@given(x=hs.one_of(F32, hs.floats(-50, 50, width=32)))
+def test_wrap_pi_f32_is_c_bit_for_bit(ck, x):
+    w = wrap_pi_f32(x)
+    assert ck["wrap_pif"](x) == w and fw_math.f32(w) == w
+    if abs(x) < 1e4:
+        assert -fw_math.f32(math.pi) <= w <= fw_math.f32(math.pi)
+
+
+def test_non_finite_gives_nan_never_an_exception():
+    for x in (math.inf, -math.inf, math.nan):
+        assert all(math.isnan(v) for v in fw_math.sincos(x) + fw_math.sincos_f32(x))
+        assert math.isnan(wrap_pi_f32(x))
+
+
+# ------------------------------------------------------------------------------------------- accuracy
+def test_double_kernel_within_2_ulp_of_math():
+    """|x| <= 1e4 (headings and reference angles), uniform and next to the multiples of pi/2 (where the range
+    reduction cancels): <= 2 ulp of math.sin/cos (measured 2.0), <= 2^-53 absolute."""
+    rng = np.random.default_rng(1)
+    xs = np.concatenate([rng.uniform(-1e4, 1e4, 20_000), rng.uniform(-4, 4, 20_000),
+                         [k * math.pi / 2 + d for k in range(-6000, 6001, 13) for d in (0.0, 1e-9, -1e-9)]])
+    worst_ulp = worst_abs = 0.0
+    for x in xs.tolist():
+        for a, b in zip(fw_math.sincos(x), (math.sin(x), math.cos(x))):
+            worst_ulp = max(worst_ulp, abs(a - b) / math.ulp(b))
+            worst_abs = max(worst_abs, abs(a - b))
+    assert worst_ulp <= 2.0 and worst_abs <= 2.0 ** -53, (worst_ulp, worst_abs)
+
+
+def test_float_kernel_within_stated_ulp_of_math():
+    """Against math.sin/cos of the float32 argument rounded to float32: <= 1 ulp for |x| <= 4 (wrapped angles,
+    measured 1.0), <= 2 ulp for |x| <= 1e4 where |result| >= 0.01 (measured 2.0), and <= 2^-23 absolute for
+    |x| <= 1e4 (near the zeros the float32 pi/2 in three parts dominates: measured 7.6e-8)."""
+    rng = np.random.default_rng(2)
+    for lo, floor, bound in ((4.0, 0.0, 1.0), (1e4, 0.01, 2.0)):
+        worst = 0.0
+        for x in rng.uniform(-lo, lo, 20_000).tolist():
+            x = fw_math.f32(x)
+            for a, b in zip(fw_math.sincos_f32(x), (math.sin(x), math.cos(x))):
+                if abs(b) >= floor:
+                    worst = max(worst, abs(a - fw_math.f32(b)) / _ulp32(fw_math.f32(b)))
+        assert worst <= bound, (lo, worst)
+    worst_abs = 0.0
+    for x in rng.uniform(-1e4, 1e4, 20_000).tolist() + [k * math.pi for k in range(-3000, 3001, 7)]:
+        x = fw_math.f32(x)
+        worst_abs = max(worst_abs, *(abs(a - b) for a, b in zip(fw_math.sincos_f32(x), (math.sin(x), math.cos(x)))))
+    assert worst_abs <= 2.0 ** -23, worst_abs
+
+
+# ------------------------------------------------------------------------------------------ the builds
+def _compile(cc, args, src, out):
+    r = subprocess.run([cc, *args, "-I", str(SRC), "-c", str(SRC / src), "-o", str(out)], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+@needs_gcc
+@pytest.mark.parametrize("src", ("vehicle.c", "fw_math.c"))
+def test_f32_build_is_single_precision_on_the_host(tmp_path, src):
+    """The f32 instance alone (FW_BUILD_F32) compiles with -Wdouble-promotion -Wfloat-conversion -Werror."""
+    _compile("gcc", (*FLAGS, *F32_WARN, "-Wall", "-DFW_BUILD_F32"), src, tmp_path / "o.o")
+
+
+@needs_arm
+@pytest.mark.parametrize("src", ("vehicle.c", "fw_math.c"))
+def test_m4f_f32_objects_call_no_soft_double(tmp_path, src):
+    """Cortex-M4F (single-precision FPU) objects of the f32 build: no __aeabi_d* helper, no double libm call."""
+    o = _compile("arm-none-eabi-gcc", (*M4F, *FLAGS, *F32_WARN, "-DFW_BUILD_F32"), src, tmp_path / "o.o")
+    nm = subprocess.run(["arm-none-eabi-nm", str(o)], capture_output=True, text=True, timeout=60, check=True).stdout
+    undefined = {line.split()[-1] for line in nm.splitlines() if " U " in line}
+    assert not [s for s in undefined if s.startswith("__aeabi_d")], undefined
+    assert not undefined & {"sin", "cos", "fmod", "floor", "sqrt", "atan2", "hypot", "sinf", "cosf"}, undefined
+    if src == "vehicle.c":
+        assert "vf32f_step" in nm and "vfxd_step" not in nm
+
+
+@needs_arm
+def test_m3_fx32_shell_compiles_with_the_own_math(tmp_path):
+    """The fx32 build's shell (FW_BUILD_FX32: double, soft-float on a Cortex-M3) calls no libm sine or cosine."""
+    o = _compile("arm-none-eabi-gcc", (*M3, *FLAGS, "-Wall", "-Werror", "-DFW_BUILD_FX32"), "vehicle.c",
+                 tmp_path / "o.o")
+    nm = subprocess.run(["arm-none-eabi-nm", str(o)], capture_output=True, text=True, timeout=60, check=True).stdout
+    assert "vfxd_step" in nm and "vf32f_step" not in nm
+    undefined = {line.split()[-1] for line in nm.splitlines() if " U " in line}
+    assert "fw_sincos" in undefined and not undefined & {"sin", "cos", "sinf", "cosf"}, undefined
