@@ -122,7 +122,8 @@ def test_reset_repeats_the_run(vehicle_image):
     u1, th1, _ = _drive(cm, st, ys, vs)
     cm.reset(st)
     assert st.tick == 0 and st.gp_bound_hits == 0 and st.first == 1
-    assert st.u == st.u_raw == (0.0 if ci.spec.u_min <= 0.0 <= ci.spec.u_max else ci.spec.u_min)
+    # (u, u_raw: float members, the f32 channel's interface to the single-precision vehicle shell)
+    assert st.u == st.u_raw == np.float32(0.0 if ci.spec.u_min <= 0.0 <= ci.spec.u_max else ci.spec.u_min)
     assert np.array_equal(st.theta, np.asarray(ci.theta0, np.float32))
     u2, th2, _ = _drive(cm, st, ys, vs)
     assert np.array_equal(u1, u2) and np.array_equal(th1, th2)
@@ -161,7 +162,7 @@ def test_waypoint_mission_c_f32_vs_f64():
 
 
 def test_vehicle_on_c_f32_runs_its_telemetry(vehicle_image):
-    img = dataclasses.replace(vehicle_image, target="c-f32", channels={
+    img = dataclasses.replace(vehicle_image, target="c-f32", dtype=np.float32, channels={
         c: build_target_image(i, "c-f32") for c, i in vehicle_image.channels.items()})
     fw = vehicle.init(img)
     assert fw.chm is channel_module("c-f32")

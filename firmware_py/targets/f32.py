@@ -37,7 +37,8 @@ def reset(state) -> None:
 
 
 def step(state, y: float, v: float, adapt: bool = True) -> float:
-    """One step of the float32 channel (:func:`firmware_py.dac.channel.step`); returns u as a float32 value."""
-    _step(state, y, v, adapt)
+    """One step of the float32 channel (:func:`firmware_py.dac.channel.step`) on y, v rounded to float32 (the C
+    channel's float arguments); returns u as a float32 value."""
+    _step(state, f32(y), f32(v), adapt)
     _round_outputs(state)
     return state.u
