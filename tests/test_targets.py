@@ -40,7 +40,13 @@ def test_f32_target_is_the_reference_code_in_float32():
     mod = channel_module("f32")
     u1, th1 = drive(mod, mod.init(build_target_image(img, "f32")), ys, vs)
     st = dac.init(img, dtype=np.float32, compensated_tc=True)
-    u2 = np.array([dac.step(st, float(y), float(v)) for y, v in zip(ys, vs)])
+    u2 = np.zeros(len(ys))
+    f = np.float32
+    for k, (y, v) in enumerate(zip(ys, vs)):
+        # the f32 interface (cf32_step's): float arguments, and the outputs the shell shares held in float32
+        dac.step(st, float(f(y)), float(f(v)))
+        st.u, st.u_raw, st.y_model, st.track_err = (float(f(x)) for x in (st.u, st.u_raw, st.y_model, st.track_err))
+        u2[k] = st.u
     assert np.array_equal(u1, u2)
     assert st.tc_hi.dtype == np.float32 and st.tc_lo.dtype == np.float32 and np.any(st.tc_lo != 0)
     u64, _ = drive(channel_module("f64"), channel_module("f64").init(img), ys, vs)

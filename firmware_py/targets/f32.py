@@ -20,7 +20,9 @@ TARGET = "f32"
 
 def init(image):
     """Allocate a float32 channel for ``image`` (TargetImage or ChannelImage)."""
-    return init_dtype(image, np.float32, compensated_tc=True)
+    st = init_dtype(image, np.float32, compensated_tc=True)
+    _round_outputs(st)
+    return st
 
 
 def _round_outputs(state) -> None:
