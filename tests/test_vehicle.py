@@ -245,8 +245,23 @@ def test_telemetry_layout():
     assert fw.telemetry.dtype == np.float64 and fw.telemetry.shape == (len(V.TELEMETRY_FIELDS),)
 
 
-def test_step_allocates_nothing_after_warm_up():
-    fw, _ = _fw()
+def _shell_fw(shell_math):
+    """A firmware state in BOOT whose Python shell computes in ``shell_math`` (control.shell_math); the f32 and fw
+    shells around the C channels (fast under tracemalloc)."""
+    if shell_math == "fw":              # the fx32 build's double shell with the own sine/cosine
+        from hil_bridge.scenarios.missions import mission_setup
+        fw = V.init(mission_setup("waypoints", TS, target="c-fx32", ticks=301)[1], shell="python")
+    elif shell_math == "f32":           # the f32 build's single-precision shell
+        fw = V.init(_fw("c-f32")[0].image, shell="python")
+    else:
+        fw, _ = _fw()
+    assert fw.shell_math == shell_math
+    return fw
+
+
+@pytest.mark.parametrize("shell_math", ("libm", "f32", "fw"))
+def test_step_allocates_nothing_after_warm_up(shell_math):
+    fw = _shell_fw(shell_math)
     out = _mission(fw)
     s = _good()
     for k in range(1000):                      # warm up (caches, first-call paths)
