@@ -148,3 +148,110 @@ def test_m3_fx32_shell_compiles_with_the_own_math(tmp_path):
     assert "vfxd_step" in nm and "vf32f_step" not in nm
     undefined = {line.split()[-1] for line in nm.splitlines() if " U " in line}
     assert "fw_sincos" in undefined and not undefined & {"sin", "cos", "sinf", "cosf"}, undefined
+
+
+# ------------------------------------------------------------------ on the emulated microcontrollers
+_START = r"""
+#include <stdint.h>
+#include <stdlib.h>
+extern int main(void);
+extern uint32_t _estack, _sidata, _sdata, _edata, _sbss, _ebss;
+extern void initialise_monitor_handles(void);
+void Reset_Handler(void) {
+#ifdef __ARM_FP
+    *(volatile uint32_t *)0xE000ED88 |= (0xFu << 20);      /* CPACR: the FPU on before any float instruction */
+    __asm volatile("dsb; isb");
+#endif
+    uint32_t *s = &_sidata, *d = &_sdata;
+    while (d < &_edata) *d++ = *s++;
+    for (d = &_sbss; d < &_ebss;) *d++ = 0;
+    initialise_monitor_handles();
+    exit(main());
+}
+void Default_Handler(void) { for (;;) {} }
+void _init(void) {}
+void _fini(void) {}
+__attribute__((section(".isr_vector"))) const void *vectors[8] = {
+    &_estack, Reset_Handler, Default_Handler, Default_Handler, Default_Handler, Default_Handler, Default_Handler,
+    Default_Handler};
+#include "channel_f32.h"
+#include "channel_fx.h"
+/* the channels are not under test here: stubs, so vehicle.c (wrap_pi, hypot) links alone */
+#ifdef FW_BUILD_F32
+float cf32_step(cf32_state *st, float y, float v, int adapt) { (void)st; (void)v; (void)adapt; return y; }
+#else
+double cfx_step(cfx_state *st, double y, double v, int adapt) { (void)st; (void)v; (void)adapt; return y; }
+#endif
+"""
+_LINK = """MEMORY { FLASH (rx) : ORIGIN = 0x00000000, LENGTH = 4M  RAM (rwx) : ORIGIN = 0x20000000, LENGTH = 4M }
+_estack = ORIGIN(RAM) + LENGTH(RAM);
+SECTIONS {
+  .isr_vector : { KEEP(*(.isr_vector)) } > FLASH
+  .text : { *(.text*) *(.rodata*) } > FLASH
+  .ARM.exidx : { *(.ARM.exidx*) } > FLASH
+  _sidata = LOADADDR(.data);
+  .data : { _sdata = .; *(.data*) _edata = .; } > RAM AT > FLASH
+  .bss : { _sbss = .; *(.bss*) *(COMMON) _ebss = .; } > RAM
+  end = .; _end = .;
+}
+"""
+_MAIN = r"""
+#include <stdio.h>
+#include <stdint.h>
+#include <string.h>
+#include "fw_math.h"
+#include "vehicle.h"
+static unsigned long long bits(REAL f) { unsigned long long u = 0; memcpy(&u, &f, sizeof f); return u; }
+int main(void) {
+    uint32_t x = 12345;
+    for (int i = 0; i < 1000; i++) {             /* half over +-1e4 (headings), half over +-4 (wrapped angles) */
+        x = x * 1103515245u + 12345u;
+        REAL a = ((REAL)(x >> 8) / (REAL)16777216 - (REAL)0.5) * (i < 500 ? (REAL)20000 : (REAL)8), s, c;
+        SINCOS(a, &s, &c);
+        printf("%llx %llx %llx %llx %llx\n", bits(a), bits(s), bits(c), bits(WRAP(a)), bits(HYPOT(a, s)));
+    }
+    return 0;
+}
+"""
+QEMU_BUILDS = {   # board: (cpu flags, build macro, the REAL type and its kernels)
+    "mps2-an386": (M4F, "-DFW_BUILD_F32", "-DREAL=float -DSINCOS=fw_sincosf -DWRAP=veh_wrap_pif -DHYPOT=hypot32"),
+    "mps2-an385": (M3, "-DFW_BUILD_FX32", "-DREAL=double -DSINCOS=fw_sincos -DWRAP=veh_wrap_pi -DHYPOT=veh_py_hypot"),
+}
+
+
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None or shutil.which("qemu-system-arm") is None,
+                    reason=INSTALL)
+@pytest.mark.parametrize("board", sorted(QEMU_BUILDS))
+def test_kernels_on_the_emulated_mcu_are_python_bit_for_bit(tmp_path, board):
+    """The kernels cross-built with newlib and run on the QEMU board (M4F: fw_sincosf, wrap_pi in float, the f32
+    range's sqrtf; M3, soft double: fw_sincos, wrap_pi, CPython's hypot) give the Python mirror's bits."""
+    import struct
+
+    from firmware_py.guidance.path_follower import hypot_f32, wrap_pi
+    cpu, build, real = QEMU_BUILDS[board]
+    (tmp_path / "start.c").write_text(_START)
+    (tmp_path / "link.ld").write_text(_LINK)
+    # hypot32: the f32 build's range (vehicle.c's static hypotf_plain), written out for the test
+    (tmp_path / "main.c").write_text("#include <math.h>\nstatic float hypot32(float x, float y) "
+                                     "{ return sqrtf(x * x + y * y); }\n" + _MAIN)
+    elf = tmp_path / "fw.elf"
+    cmd = ["arm-none-eabi-gcc", *cpu, *FLAGS, build, *real.split(), "-I", str(SRC), "--specs=rdimon.specs",
+           "-nostartfiles", "-T", str(tmp_path / "link.ld"), str(tmp_path / "start.c"), str(tmp_path / "main.c"),
+           str(SRC / "vehicle.c"), str(SRC / "fw_math.c"), "-lm", "-o", str(elf)]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    r = subprocess.run(["qemu-system-arm", "-M", board, "-nographic", "-semihosting-config", "enable=on,target=native",
+                        "-kernel", str(elf)], capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.split()
+    assert len(lines) == 5000
+    f32 = board == "mps2-an386"
+    fmt = "<f" if f32 else "<d"
+    val = (lambda h: struct.unpack(fmt, struct.pack("<I" if f32 else "<Q", int(h, 16)))[0])
+    for k in range(0, 5000, 5):
+        a, s, c, w, h = (val(v) for v in lines[k:k + 5])
+        if f32:
+            want = (*fw_math.sincos_f32(a), wrap_pi_f32(a), hypot_f32(a, s))
+        else:
+            want = (*fw_math.sincos(a), wrap_pi(a), math.hypot(a, s))
+        assert (s, c, w, h) == want, (k // 5, a)
