@@ -47,7 +47,8 @@ float fw_cosf(float x) { float s, c; fw_sincosf(x, &s, &c); return c; }
 #endif
 
 #ifndef FW_BUILD_F32
-/* pi/2 = P1 + P2 + P3 (fdlibm's pio2_1, pio2_2: 33 bits each, so k P1, k P2 exact for |k| < 2^20; pio2_2t); |x| <= 1e6 */
+/* pi/2 = P1 + P2 + P3 (fdlibm's pio2_1, pio2_2: 33 bits each, so k P1, k P2 exact for |k| < 2^20, i.e.
+ * |x| <= 1e6; pio2_2t) */
 #define D_P1 1.57079632673412561417e+00
 #define D_P2 6.07710050630396597660e-11
 #define D_P3 2.02226624879595063154e-21
