@@ -162,7 +162,7 @@ def test_waypoint_mission_c_f32_vs_f64():
 
 
 def test_vehicle_on_c_f32_runs_its_telemetry(vehicle_image):
-    img = dataclasses.replace(vehicle_image, target="c-f32", channels={
+    img = dataclasses.replace(vehicle_image, target="c-f32", dtype=np.float32, channels={
         c: build_target_image(i, "c-f32") for c, i in vehicle_image.channels.items()})
     fw = vehicle.init(img)
     assert fw.chm is channel_module("c-f32")
