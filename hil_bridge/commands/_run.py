@@ -14,7 +14,7 @@ from hil_bridge.commands import _args as A
 from hil_bridge.jsonsafe import dumps
 from hil_bridge.nodes.common import DEFAULT_HIL_PORT, config_from_args, parse_injections
 from hil_bridge.nodes.gcs_host import DEFAULT_GCS_URL
-from hil_bridge.scenarios.config import MISSIONS, NODE_LINKS, SYNC_MODES, TARGET_HELP
+from hil_bridge.scenarios.config import MISSIONS, NODE_LINKS, PIL_LINK, SYNC_MODES, TARGET_HELP
 
 __all__ = ["add_run_arguments", "add_target_argument", "add_gcs_arguments", "node_command"]
 
@@ -71,10 +71,13 @@ def _add_node_arguments(p, node: str) -> None:
     """Arguments of ``hopfield-auv plant`` and ``hopfield-auv firmware``."""
     p.add_argument("mission", nargs="?", default="waypoints", choices=MISSIONS,
                    help="thesis mission (Table 4-4 schedule or Table 4-5 waypoints; default waypoints)")
-    p.add_argument("--link", choices=NODE_LINKS, default="can",
-                   help="plant <-> firmware link: CAN bus (default) or MAVLink HIL messages on UDP 127.0.0.1")
+    links = NODE_LINKS + ((PIL_LINK,) if node == "plant" else ())
+    p.add_argument("--link", choices=links, default="can",
+                   help="plant <-> firmware link: CAN bus (default) or MAVLink HIL messages on UDP 127.0.0.1"
+                        + ("; pil: the C firmware's serial line (TCP 127.0.0.1:--hil-port)" if node == "plant" else ""))
     p.add_argument("--hil-port", type=A.port, default=DEFAULT_HIL_PORT, metavar="PORT",
-                   help=f"UDP port of --link mavlink on 127.0.0.1 (default {DEFAULT_HIL_PORT})")
+                   help=f"UDP port of --link mavlink on 127.0.0.1 (default {DEFAULT_HIL_PORT})"
+                        + ("; TCP port of the firmware's serial line with --link pil" if node == "plant" else ""))
     add_run_arguments(p)
     p.add_argument("--out", metavar="DIR", default=".", type=A.out_dir,
                    help="run directory for the node's files (default .)")

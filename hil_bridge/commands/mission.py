@@ -43,7 +43,7 @@ def add_parser(p) -> None:
 
 
 def _run_nodes(args, cfg: MissionConfig) -> int:
-    """Plant and firmware as two processes on a CAN bus or MAVLink HIL (the HIL main job)."""
+    """Plant and firmware as two processes on a CAN bus, MAVLink HIL or the C firmware's serial line (pil)."""
     import tempfile
 
     from hil_bridge.nodes.orchestrator import run_mission_nodes
@@ -66,7 +66,7 @@ def _run_nodes(args, cfg: MissionConfig) -> int:
         lat = lk.get("latency_ms") or {}
         nan = float("nan")
         rejected = sum(sum(v.values()) for v in (lk.get("rejected") or {}).values())
-        if cfg.link == "can":
+        if cfg.link in ("can", "pil"):
             traffic = (f"{load.get('frames_per_s', nan):.0f} frames/s of bus time, "
                        f"{100 * load.get('load_fraction_1mbit', nan):.1f} % of 1 Mbit/s")
         else:
@@ -144,7 +144,7 @@ def run(args) -> int:
     cfg = MissionConfig.from_args(args)
     if args.sweep_look_ahead is not None:
         return _run_sweep(args, cfg)
-    if cfg.link in ("can", "mavlink"):
+    if cfg.link != "inproc":
         return _run_nodes(args, cfg)
     if args.out and os.path.isdir(args.out):
         from hil_bridge.nodes.orchestrator import clear_run_files

@@ -24,7 +24,7 @@ import numpy as np
 
 from hil_bridge.log_errors import LogErrors
 from hil_bridge.nodes.gcs_host import DEFAULT_GCS_URL
-from hil_bridge.scenarios.config import MISSION_COMMANDS, NODE_LINKS, SYNC_MODES, MissionConfig, ticks_for
+from hil_bridge.scenarios.config import MISSION_COMMANDS, NODE_LINKS, PIL_LINK, SYNC_MODES, MissionConfig, ticks_for
 
 __all__ = ["NodeConfig", "config_from_args", "open_node_bus", "ticks_for", "SYNC_MODES",
            "parse_injections", "write_json", "read_csv", "percentiles", "MISSION_COMMANDS", "build_firmware",
@@ -74,7 +74,10 @@ class NodeConfig:
 
     @property
     def can_frames(self) -> str:
-        """The CAN frame set (the nodes' default fd unless ``--can-frames`` says otherwise)."""
+        """The CAN frame set (the nodes' default fd unless ``--can-frames`` says otherwise; ``--link pil``: the
+        serial line carries the classic frames, :data:`hil_bridge.can.c_frames.FRAME_SET`)."""
+        if self.run.link == PIL_LINK:
+            return "classic"
         return self.run.can_frames or DEFAULT_CAN_FRAMES
 
     @property
@@ -120,8 +123,8 @@ class NodeConfig:
 
     def validate(self):
         """Raise ValueError (one line) for a bad node setting (the mission's were checked when it was built)."""
-        if self.link not in NODE_LINKS:
-            raise ValueError(f"--link must be one of {', '.join(NODE_LINKS)}, not {self.link!r}")
+        if self.link not in NODE_LINKS + (PIL_LINK,):
+            raise ValueError(f"--link must be one of {', '.join(NODE_LINKS + (PIL_LINK,))}, not {self.link!r}")
         if not (isinstance(self.start_timeout_s, (int, float)) and math.isfinite(self.start_timeout_s)
                 and self.start_timeout_s > 0):
             raise ValueError(f"--start-timeout must be a positive number, got {self.start_timeout_s!r}")

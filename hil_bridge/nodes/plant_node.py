@@ -7,6 +7,9 @@ every frame so far (while the firmware computes tick k), wait for the actuator f
 hand the actuators to the actuator model and integrate over [t_k, t_k+1]. So after a crash in tick k the
 files are complete up to tick k-1 (every exit path, ``die:N`` included, also writes tick k-1's row). The plant logs every frame on the bus, so ``can.log`` is the whole bus traffic.
 
+``--link pil``: the same loop and CAN endpoint over :class:`hil_bridge.links.serial_bus.SerialFrameBus` (the C
+firmware's serial line, TCP 127.0.0.1 ``--hil-port``; the classic frames, ``can.log`` as on CAN).
+
 ``--link mavlink``: the same loop over :class:`hil_bridge.links.mavlink_link.PlantMavlinkEndpoint` (listens on
 UDP 127.0.0.1 ``--hil-port``); ``hil.tlog`` instead of ``can.log``. The loop talks only to
 :class:`hil_bridge.links.endpoint.PlantEndpoint`; what differs between the links is in the endpoint.
@@ -92,6 +95,17 @@ class _Injector:
 def _open_endpoint(cfg: NodeConfig):
     """The plant's end of ``cfg.link`` (:class:`~hil_bridge.links.endpoint.PlantEndpoint`), logging every message
     into ``can.log`` (candump) or ``hil.tlog``."""
+    if cfg.link == "pil":
+        # the C firmware's serial line (host build or the MCU's UART): the DBC's classic frames, framed
+        from hil_bridge.can.log import CandumpLog
+        from hil_bridge.links.can_link import PlantCanEndpoint
+        from hil_bridge.links.serial_bus import SerialFrameBus
+        try:
+            bus = SerialFrameBus(cfg.hil_port, connect_timeout_s=cfg.start_timeout_s)
+        except ConnectionError as exc:
+            raise ValueError(str(exc)) from None
+        log = CandumpLog(os.path.join(cfg.out_dir, "can.log"))
+        return PlantCanEndpoint(bus, log, frames=cfg.can_frames)
     if cfg.link == "can":
         from hil_bridge.can.log import CandumpLog
         from hil_bridge.links.can_link import PlantCanEndpoint
@@ -218,7 +232,12 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
             status, reason = 0, f"run complete: {n} ticks"
         # collect the last status/theta frames still on their way: until the bus is quiet for 50 ms (under
         # load the firmware's last frames can trail its actuators by more than one short wait)
-        ep.drain(timeout=0.05 if status == 0 else 0.0, quiet_s=0.05 if status == 0 else 0.0)
+        try:
+            ep.drain(timeout=0.05 if status == 0 else 0.0, quiet_s=0.05 if status == 0 else 0.0)
+        except BusLost:
+            if status != 0:
+                raise
+            # after the stop a firmware on a point-to-point line (pil) ends and closes it: not a lost bus
         ep.flush_log()
     except BusLost as exc:
         reason = f"{exc} (after tick {k_done - 1})" if k_done else str(exc)

@@ -19,14 +19,16 @@ from firmware_py.params import PARAMS, ParamTable
 from firmware_py.targets.registry import MAX_WORD, MIN_WORD, Target, get_target, target_names
 from hil_bridge.nodes.gcs_host import gcs_options
 
-__all__ = ["MissionConfig", "MISSIONS", "LINKS", "NODE_LINKS", "SYNC_MODES", "MISSION_COMMANDS", "MAX_TICKS",
+__all__ = ["MissionConfig", "MISSIONS", "LINKS", "NODE_LINKS", "PIL_LINK", "SYNC_MODES", "MISSION_COMMANDS", "MAX_TICKS",
            "check_ticks", "ticks_for", "flag_params", "flag_dest", "TARGET_HELP"]
 
 MISSIONS = ("schedule", "waypoints")
 #: plant <-> firmware links of the two-process bench
 NODE_LINKS = ("can", "mavlink")
-#: every plant <-> firmware link: one process, or the two-process bench
-LINKS = ("inproc",) + NODE_LINKS
+#: processor in the loop: the C firmware as its own process (host build, or an emulated MCU) on a serial line
+PIL_LINK = "pil"
+#: every plant <-> firmware link: one process, the two-process bench, or the C firmware in the loop
+LINKS = ("inproc",) + NODE_LINKS + (PIL_LINK,)
 SYNC_MODES = ("lockstep", "realtime")
 #: operator commands every thesis mission starts with (tick 0 is the boot)
 MISSION_COMMANDS = ((1, "arm", None), (1, "mode", "MISSION"))
@@ -123,6 +125,8 @@ class MissionConfig:
             raise ValueError(f"--sync must be one of {', '.join(SYNC_MODES)}, not {self.sync!r}")
         if self.link == "inproc" and self.sync != "lockstep":
             raise ValueError("--sync realtime needs --link can or --link mavlink")
+        if self.link == PIL_LINK:
+            self._check_pil()
         if self.link != "can" and (self.can_interface or self.can_channel or self.can_frames):
             raise ValueError("--can-interface, --can-channel and --can-frames need --link can")
         if self.can_frames is not None:
@@ -134,6 +138,18 @@ class MissionConfig:
         object.__setattr__(self, "params", dict(self.params))
         self.param_table(load_file=False)                  # every override in range
         object.__setattr__(self, "gcs", gcs_options(self.mavlink, self.signing_key, self.home, self.param_file))
+
+    def _check_pil(self) -> None:
+        """``--link pil``: lockstep, no ground-station endpoint (the C firmware has none); the target's C build is
+        checked where the firmware is built (:func:`hil_bridge.pil.run.check_target`: the plant node has no target)."""
+        from hil_bridge.nodes.gcs_host import DEFAULT_GCS_URL
+
+        if self.sync != "lockstep":
+            raise ValueError("--link pil runs in lockstep only (the firmware's clock is its own)")
+        if (self.mavlink not in ("none", DEFAULT_GCS_URL) or self.signing_key or self.home or self.param_file):
+            raise ValueError("--mavlink, --signing-key, --home and --param-file are not supported with --link pil "
+                             "(the C firmware has no ground-station endpoint)")
+        object.__setattr__(self, "mavlink", "none")
 
     @property
     def ticks(self) -> int:

@@ -1,0 +1,322 @@
+"""``--link pil``: the mission with the C firmware as its own process on a serial line, and the plant node.
+
+:func:`run_mission_pil` builds the C firmware of the run (:func:`start_firmware`: the host executable of
+:mod:`hil_bridge.pil.host` for a target without a board; a board's QEMU launcher, slice F, is the other branch of
+the same call), starts it (it listens on 127.0.0.1, a free port), starts the plant node
+(``hopfield-auv plant --link pil --hil-port P``: the CAN endpoint over
+:class:`~hil_bridge.links.serial_bus.SerialFrameBus`), bounds every wait, stops both by PID at the end and writes
+the run directory:
+
+- the plant node's files: ``plant_ticks.csv``, ``plant_result.json``, ``can.log`` (every frame on the line);
+- ``firmware_ticks.csv``: the firmware's log as the plant received it (:func:`firmware_log`): per tick the
+  actuator frames of the tick, the status and theta last received (mode, faults, overflow count, estimates); the
+  other telemetry columns are NaN (the C firmware reports them in no frame);
+- ``firmware_report.txt``: the firmware's bench lines (``fw-budget``, ``fw-rx``, ``fw-end``; stderr of the host
+  build), parsed into ``firmware_result.json``;
+- ``summary.json``, ``ticks.csv`` and, when the metrics can be computed, the figures, as a CAN run.
+
+A firmware that never answers (killed, hung, faulted): the plant times out with its one-line reason, the files are
+kept to the last good tick and the run exits non-zero.
+"""
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+__all__ = ["check_target", "start_firmware", "firmware_log", "run_mission_pil", "PIL_FILES"]
+
+#: the files a PIL run adds to a CAN run's
+PIL_FILES = ("firmware_report.txt",)
+
+
+def check_target(target) -> None:
+    """ValueError (one line) unless ``target`` has a C build (the C-shell targets; a registry ``board``)."""
+    if not (target.c_shell or target.board):
+        from firmware_py.targets.registry import TARGETS
+        names = ", ".join(t.name for t in TARGETS.values() if t.c_shell or t.board)
+        raise ValueError(f"--link pil runs the C firmware: --target {target} has no C build (use {names})")
+
+
+def start_firmware(cfg, run_dir, *, runner: str | None = None):
+    """Build and start the firmware of ``cfg`` (a NodeConfig); returns a
+    :class:`~hil_bridge.pil.host.FirmwareProcess` listening on 127.0.0.1.
+
+    ``runner``: ``"host"`` (the host executable) or ``"qemu"`` (the board of the target registry, slice F); default
+    the target's: ``qemu`` when the target names a ``board``, else ``host``.
+    """
+    runner = runner or ("qemu" if cfg.target.board else "host")
+    if runner == "qemu":
+        from hil_bridge.pil import qemu            # slice F: cross build + QEMU launcher
+        elf = qemu.build_elf(cfg)
+        return qemu.start_qemu(elf, cfg.target.board, run_dir)
+    from hil_bridge.pil.host import build_host, start_host
+    return start_host(build_host(cfg), run_dir)
+
+
+def firmware_log(can_log_path, n_ticks: int):
+    """(columns, rows) of the firmware's per-tick log as the plant received it, from the run's ``can.log``.
+
+    Row k: tick k, ``fresh`` 1 when every actuator frame of tick k arrived, the actuators of tick k (NaN if
+    missing), and the telemetry columns the frames carry (mode, fault bits, overflow count, the 12 estimates,
+    the actuators) as last received by tick k; NaN for the others.
+    """
+    import can
+
+    from firmware_py.vehicle import TELEMETRY_FIELDS
+    from hil_bridge.can.codec import GROUP_FIELDS, group_layouts
+    from hil_bridge.nodes.firmware_node import firmware_columns
+
+    cols = firmware_columns()
+    nt = len(TELEMETRY_FIELDS)
+    ti = {n: i for i, n in enumerate(TELEMETRY_FIELDS)}
+    rows = np.full((n_ticks, len(cols)), np.nan)
+    rows[:, 0] = np.arange(n_ticks)
+    rows[:, 1] = 0.0
+    lay_by_id = {}
+    for g in ("actuator", "status", "theta"):
+        for lay in group_layouts(g, frames="classic"):
+            lay_by_id[lay.frame_id] = (g, lay)
+    from hil_bridge.can.codec import GROUP_FIELDS
+    from hil_bridge.can.codec import _F32, _U32
+    from hil_bridge.can.e2e import tick_delta
+
+    rx = {g: {} for g in ("actuator", "status", "theta")}     # full tick -> {field: value}
+    ref = dict.fromkeys(rx, 0)                                # 12-bit ticks unwrapped in arrival order
+    if not os.path.exists(can_log_path):
+        return cols, rows[:0]
+    for msg in can.LogReader(str(can_log_path)):
+        if not msg.is_rx or msg.arbitration_id not in lay_by_id:
+            continue
+        g, lay = lay_by_id[msg.arbitration_id]
+        data = bytes(msg.data)
+        if len(data) != lay.length:
+            continue
+        raw = int.from_bytes(data, "little")
+        tick = ref[g] + tick_delta((raw >> 12) & 0xFFF, ref[g])
+        ref[g] = max(ref[g], tick)
+        vals = {}
+        for s in lay.signals:
+            r = (raw >> s.start) & s.mask
+            if s.name == "fw_tick_hi":
+                continue
+            name = GROUP_FIELDS[g][s.field_index]
+            if s.is_float:
+                vals[name] = _F32.unpack(_U32.pack(r))[0]
+                continue
+            if s.signed and r >> (s.length - 1):
+                r -= 1 << s.length
+            vals[name] = r * s.scale + s.offset
+        rx[g].setdefault(tick, {}).update(vals)
+    act_fields = GROUP_FIELDS["actuator"]
+    status, theta = {}, {}
+    for k in range(n_ticks):
+        a = rx["actuator"].get(k)
+        if a is not None and len(a) == len(act_fields):
+            for j, f in enumerate(act_fields):
+                rows[k, 2 + j] = a[f]
+                rows[k, 7 + ti[f"act_{f}"]] = a[f]
+            rows[k, 1] = 1.0
+        status.update(rx["status"].get(k, {}))
+        theta.update(rx["theta"].get(k, {}))
+        rows[k, 7 + ti["tick"]] = k
+        for f, tf in (("mode", "mode"), ("fault_bits", "faults_active"), ("overflow_count", "overflow_count")):
+            if f in status:
+                rows[k, 7 + ti[tf]] = status[f]
+        for f, v in theta.items():
+            ch, _, p = f.partition("_")
+            rows[k, 7 + ti[f"{dict(course='crs', depth='dep', surge='spd')[ch]}_{p}"]] = v
+    return cols, rows
+
+
+def _write_csv(path, cols, rows):
+    with open(path, "w", encoding="utf-8") as fh:
+        fh.write(",".join(cols) + "\n")
+        for r in rows:
+            fh.write(",".join(map(repr, r.tolist())) + "\n")
+
+
+def run_mission_pil(mc, *, out_dir: str, progress: bool = True, plots: bool = True, timeout_s: float | None = None,
+                    node_options: dict | None = None, runner: str | None = None) -> dict:
+    """Fly the mission ``mc`` (a MissionConfig with ``link="pil"``) with the C firmware process and the plant node.
+
+    Parameters
+    ----------
+    mc : MissionConfig
+    out_dir : str
+        Run directory (created; an earlier run's files removed).
+    progress, plots : bool
+        Progress on stderr; the mission figures.
+    timeout_s : float, optional
+        Bound on the whole run (default 60 s + 20 ms per tick).
+    node_options : dict, optional
+        Further NodeConfig settings of the plant (``actuator_timeout_s``, ``start_timeout_s``, ``inject``).
+    runner : {"host", "qemu"}, optional
+        Where the firmware runs (default from the target, :func:`start_firmware`).
+
+    Returns
+    -------
+    dict
+        The summary (``summary.json``), ``exit_status`` 0 when the mission was flown as asked.
+    """
+    from hil_bridge.can.hub import stop_process
+    from hil_bridge.links.can_link import bus_load
+    from hil_bridge.nodes.common import NodeConfig, write_json
+    from hil_bridge.nodes.orchestrator import (RUN_FILES, clear_run_files, load_run, mission_completion,
+                                               node_command, node_error_reason)
+    from hil_bridge.pil.host import REPORT_FILE, parse_report
+    from hil_bridge.scenarios.missions import mission_metrics
+
+    check_target(mc.target)
+    opts = dict(node_options or {})
+    inject = list(opts.pop("inject", ()))
+    cfg = NodeConfig(mc, out_dir=os.path.abspath(out_dir), inject=inject, **opts).validate()
+    os.makedirs(cfg.out_dir, exist_ok=True)
+    clear_run_files(cfg.out_dir)
+    for name in PIL_FILES:
+        if os.path.isfile(os.path.join(cfg.out_dir, name)) and name not in RUN_FILES:
+            os.remove(os.path.join(cfg.out_dir, name))
+    n = cfg.ticks
+    if timeout_s is None:
+        timeout_s = 60.0 + 0.02 * n
+    t_start = time.perf_counter()
+    try:
+        fp = start_firmware(cfg, cfg.out_dir, runner=runner)
+    except RuntimeError as exc:
+        raise ValueError(str(exc)) from None
+    plant = None
+    plant_status = fw_status = None
+    timed_out = False
+    try:
+        cfg.hil_port = fp.port
+        env = dict(os.environ)
+        env.setdefault("MPLBACKEND", "Agg")
+        with open(os.path.join(cfg.out_dir, "plant.err"), "wb") as fh:
+            plant = subprocess.Popen(node_command("plant", cfg), env=env, stdin=subprocess.DEVNULL,
+                                     stdout=subprocess.DEVNULL, stderr=fh, close_fds=True)
+            write_json(os.path.join(cfg.out_dir, "pids.json"), {"plant": plant.pid, "firmware": fp.pid})
+            deadline = t_start + timeout_s
+            shown = -1
+            plant_done_at = None
+            while True:
+                plant_status, fw_status = plant.poll(), fp.poll()
+                now = time.perf_counter()
+                if plant_status is not None and fw_status is not None:
+                    break
+                if plant_status is not None:
+                    # the plant has ended: the firmware gets its plant-lost bound plus a margin, then it is stopped
+                    plant_done_at = plant_done_at or now
+                    if now - plant_done_at > cfg.plant_lost_s + 5.0:
+                        break
+                if now > deadline:
+                    timed_out = True
+                    break
+                if progress:
+                    k = _ticks_written(os.path.join(cfg.out_dir, "plant_ticks.csv"))
+                    if k != shown:
+                        sys.stderr.write(f"\r  PIL lockstep: tick {k}/{n} ({100 * k // max(1, n)} %)")
+                        sys.stderr.flush()
+                        shown = k
+                time.sleep(0.1)
+    finally:
+        stopped = {"plant": plant is not None and plant.poll() is None, "firmware": fp.poll() is None}
+        plant_status = stop_process(plant)
+        fp.stop()
+        fw_status = fp.poll()
+        if progress:
+            sys.stderr.write("\n")
+    wall = time.perf_counter() - t_start
+    report = parse_report(fp.report_lines())
+    end = report.get("fw-end", {})
+    cols, rows = firmware_log(os.path.join(cfg.out_dir, "can.log"), n)
+    import json
+    try:
+        with open(os.path.join(cfg.out_dir, "plant_result.json"), encoding="utf-8") as fh:
+            pres = json.load(fh)
+    except (OSError, ValueError):
+        pres = {}
+    k_done = int(pres.get("ticks_done") or 0)
+    _write_csv(os.path.join(cfg.out_dir, "firmware_ticks.csv"), cols, rows[:k_done])
+    from firmware_py.vehicle import Mode
+    last_mode = rows[k_done - 1, 7 + 3] if k_done else float("nan")
+    rx = report.get("fw-rx", {})
+    fres = {"node": "firmware", "link": "pil", "target": str(cfg.target), "ts_s": cfg.ts, "ticks_planned": n,
+            "pid": fp.pid, "exit_status": fw_status, "reason": end.get("reason") or (
+                f"killed by signal {-fw_status}" if isinstance(fw_status, int) and fw_status < 0 else ""),
+            "ticks_done": k_done, "final_mode": Mode(int(last_mode)).name if last_mode == last_mode else None,
+            "rx_counts": {k: v for k, v in rx.items() if not k.startswith("link_")},
+            "serial_line": {k[5:]: v for k, v in rx.items() if k.startswith("link_")},
+            "budget": report.get("fw-budget"), "report": fp.report_lines()[-20:],
+            "params": cfg.run.param_table().to_dict(), "commands": []}
+    write_json(os.path.join(cfg.out_dir, "firmware_result.json"), fres)
+    res, pres, fres = load_run(cfg.out_dir)
+    p = fres.get("params", {})
+    summary = {"mission": mc.mission, "target": mc.target.name, "link": "pil", "ticks": res.ticks, "ts_s": cfg.ts,
+               "duration_s": cfg.duration}
+    try:
+        if not res.ticks:
+            raise ValueError("no tick ran")
+        with np.errstate(all="ignore"):
+            m = mission_metrics(res, p.get("PF_R0", 0.0))
+        summary.update(m)
+    except (ValueError, IndexError, KeyError) as exc:
+        summary["metrics_error"] = f"{type(exc).__name__}: {exc}"
+    summary["wall_time_s"] = wall
+    summary["ticks_per_s"] = pres.get("ticks_per_s")
+    budget = report.get("fw-budget") or {}
+    steps = budget.get("steps") or 0
+    summary["budget"] = dict(budget, instr_mean=(budget.get("instr_sum", 0) / steps if steps else None))
+    traffic = pres.get("traffic", {"frames": 0, "classic_frames": 0, "fd_frames": 0, "bits_worst": 0})
+    bus_s = max(res.ticks, 1) * cfg.ts
+    statuses = {"plant": plant_status, "firmware": fw_status}
+    reasons = {"plant": node_error_reason(cfg.out_dir, "plant", pres), "firmware": fres.get("reason", "")}
+    summary["link"] = {"name": "pil", "sync": "lockstep", "runner": "qemu" if cfg.target.board else "host",
+                       "bus": {"interface": "serial-frames", "channel": f"127.0.0.1:{fp.port}"},
+                       "frame_set": "classic", "frames": traffic, "bus_time_s": bus_s,
+                       "bus_load": bus_load(traffic, bus_s), "latency_ms": pres.get("latency"),
+                       "rx_counts": {"firmware": fres.get("rx_counts"), "plant": pres.get("rx_counts")},
+                       "serial_line": fres.get("serial_line"), "final_mode": fres.get("final_mode"),
+                       "nodes": {k: {"exit_status": statuses[k], "reason": reasons[k],
+                                     "stopped_by_bench": stopped[k]} for k in statuses},
+                       "timed_out": timed_out}
+    failing = [k for k in ("plant", "firmware") if statuses[k] != 0]
+    node_reasons = [f"{k} node: {reasons[k] or f'exit status {statuses[k]}'}" for k in failing]
+    if timed_out:
+        completed, why = False, f"run timed out after {timeout_s:g} s (processes stopped by PID)"
+    else:
+        completed, why = mission_completion(nodes_ok=not failing, final_mode=fres.get("final_mode"),
+                                            resolve_time_s=summary.get("resolve_time_s"), ticks=res.ticks,
+                                            ticks_planned=n, node_reasons=node_reasons)
+        if not failing and "metrics_error" in summary:
+            # the path metrics need telemetry the C firmware sends in no frame (range, reference, counters): the
+            # verdict is the nodes' (both ended normally, every tick ran, the firmware ended in MISSION)
+            completed = fres.get("final_mode") == "MISSION" and res.ticks >= n
+            why = (f"mission flown over PIL: {res.ticks} ticks, ended in {fres.get('final_mode')} (path metrics: "
+                   f"the firmware's telemetry is not on the serial line)")
+    summary.update({"completed": completed, "reason": why, "startup_failed": res.ticks == 0 and not completed})
+    summary["exit_status"] = 0 if completed else 1
+    out_files = [os.path.join(cfg.out_dir, f) for f in ("can.log", REPORT_FILE)]
+    if res.ticks:
+        from hil_bridge.plots.mission_plots import write_csv
+        out_files.append(write_csv(res, os.path.join(cfg.out_dir, "ticks.csv")))
+        if plots and "metrics_error" not in summary and all(
+                isinstance(v, float) and math.isfinite(v) for v in (summary.get("range_ft") or {}).values()
+                if v is not None):
+            from hil_bridge.plots.mission_plots import plot_mission
+            out_files += plot_mission(res, summary, cfg.out_dir)
+    out_files.append(os.path.join(cfg.out_dir, "summary.json"))
+    summary["files"] = out_files
+    write_json(os.path.join(cfg.out_dir, "summary.json"), summary)
+    return summary
+
+
+def _ticks_written(path) -> int:
+    try:
+        with open(path, "rb") as fh:
+            return max(0, fh.read().count(b"\n") - 1)
+    except OSError:
+        return 0
