@@ -20,15 +20,15 @@
  * build the same in double; hil_bridge.can.codec mirrors both (wire_real).  No malloc, no printf, no libm.
  * At the end: one budget line (instructions around fw_step), the receiver counts and the end reason. */
 #include "fw_node.h"
+#ifndef FWN_CODEC_ONLY
+#include "fw.h"         /* first: fw_image.h says which build (FW_BUILD_F32: dbc_real is float) */
+#include "platform.h"
+#endif
 #include "dbc_frames.h"
 
 #ifndef FWN_CODEC_ONLY
-#include "fw.h"
-#include "platform.h"
-#endif
-
-#ifndef FWN_CODEC_ONLY
 typedef FW_REAL fwn_real;
+typedef char fwn_real_check[sizeof(FW_REAL) == sizeof(dbc_real) ? 1 : -1];   /* one conversion per build */
 #else
 typedef dbc_real fwn_real;
 #endif

@@ -106,6 +106,8 @@ __all__ = [
     "plant_receiver",
     "monitor_receiver",
     "quantize",
+    "WIRE_REALS",
+    "wire_real",
 ]
 
 DBC_PATH = Path(__file__).with_name("auv_hil.dbc")
@@ -210,6 +212,45 @@ def _f32(x):
     return _F32.unpack(_F32.pack(x))[0]
 
 
+#: the firmware-side conversions of the physical values: ``f64`` (double: the f64, fx and analog targets, and the
+#: fx32 C build) and ``f32`` (float32 operations only, as the f32 C build: ``value = (float)raw * scale + offset``,
+#: ``raw = round_half_even((float)value - offset) / scale)`` in float32, every operation rounded to float32)
+WIRE_REALS = ("f64", "f32")
+
+
+def wire_real(target) -> str:
+    """The firmware-side conversion of a registry target: ``f32`` for a float32 float target (its C build computes
+    in single precision only: ``firmware_py/c/fw_node.c`` with FW_BUILD_F32), else ``f64``."""
+    return "f32" if target.kind == "float" and target.dtype is np.float32 else "f64"
+
+
+def _f32r(x):
+    """float32 rounding of a double as C's ``(float)x`` (beyond the float32 range: +-inf, not an error)."""
+    try:
+        return _F32.unpack(_F32.pack(x))[0]
+    except OverflowError:
+        return math.copysign(math.inf, x)
+
+
+def _raw_f32(v, s):
+    """The f32 build's raw value of a finite float32 ``v``: (v - offset) / scale in float32, saturated to the
+    raw limits, then rounded half to even (``fw_node.c`` ``encode_int``)."""
+    t = _f32r(_f32r(v - s.offset_f) / s.scale_f)
+    if t <= s.raw_min:
+        return s.raw_min
+    if t >= s.raw_max:
+        return s.raw_max
+    return round(t)
+
+
+def _decode_f32(r, s):
+    """(float)r * scale + offset in float32 (each operation rounded to float32; exact emulation in double: a
+    float32 product is exact in double, and double rounding of +, * is innocuous at 53 >= 2 * 24 + 2 bits)."""
+    return _f32(_f32(_f32(float(r)) * s.scale_f) + s.offset_f)
+
+
+
+
 class SignalLayout:
     """Bit position, scaling and raw limits of one payload signal, read from the DBC.
 
@@ -220,7 +261,7 @@ class SignalLayout:
 
     __slots__ = ("name", "start", "length", "signed", "is_float", "scale", "offset", "minimum",
                  "maximum", "raw_min", "raw_max", "invalid_raw", "mask", "kind", "field_index",
-                 "unit", "wrap")
+                 "unit", "wrap", "scale_f", "offset_f")
 
     def __init__(self, sig):
         if sig.byte_order != "little_endian":
@@ -232,6 +273,8 @@ class SignalLayout:
         self.is_float = bool(sig.is_float)
         self.scale = sig.scale
         self.offset = sig.offset
+        self.scale_f = _f32(sig.scale)       # the f32 build's constants (dbc_frames.h: DBC_R)
+        self.offset_f = _f32(sig.offset)
         self.minimum = sig.minimum
         self.maximum = sig.maximum
         self.unit = sig.unit or ""
@@ -369,14 +412,17 @@ def group_layouts(group, path=DBC_PATH, frames="classic"):
     return tuple(frames)
 
 
-def _pack_frame(lay, values, tick, alive, tx):
-    """Raw frame bytes of one layout; ``tx`` collects saturation / non-finite counts (or None)."""
+def _pack_frame(lay, values, tick, alive, tx, f32=False):
+    """Raw frame bytes of one layout; ``tx`` collects saturation / non-finite counts (or None); ``f32``: the f32
+    build's conversion (:data:`WIRE_REALS`)."""
     raw = ((tick & (TICK_MOD - 1)) << 12) | ((alive & 15) << 8)
     saturated = non_finite = 0
     for s in lay.signals:
         kind = s.kind
         if kind == _KIND_INT:
             v = float(values[s.field_index])
+            if f32:
+                v = _f32r(v)      # the f32 build's actuators are float32
             if v - v != 0.0:  # nan or inf
                 non_finite += 1
                 if s.invalid_raw is not None:
@@ -386,10 +432,15 @@ def _pack_frame(lay, values, tick, alive, tx):
             else:
                 if s.wrap:
                     v = math.remainder(v, _TAU)
-                r = round((v - s.offset) / s.scale)
-                if r < s.raw_min or r > s.raw_max:
-                    r = s.raw_min if r < s.raw_min else s.raw_max
-                    saturated += 1
+                if f32:
+                    r = _raw_f32(v, s)
+                    if not (s.raw_min - 0.5 <= _f32r(_f32r(v - s.offset_f) / s.scale_f) <= s.raw_max + 0.5):
+                        saturated += 1
+                else:
+                    r = round((v - s.offset) / s.scale)
+                    if r < s.raw_min or r > s.raw_max:
+                        r = s.raw_min if r < s.raw_min else s.raw_max
+                        saturated += 1
         elif kind == _KIND_FLOAT:
             v = float(values[s.field_index])
             if v - v != 0.0:
@@ -439,6 +490,8 @@ class Transmitter:
         random one (``os.urandom``).
     auth : hil_bridge.can.secoc.SecocContext, optional
         Key, S, N and freshness counters for the ``secoc`` frames.
+    real : {"f64", "f32"}, optional
+        Conversion of the physical values (:data:`WIRE_REALS`; a firmware's: :func:`wire_real` of its target).
 
     Notes
     -----
@@ -446,7 +499,10 @@ class Transmitter:
     (python-can's interfaces copy or serialise on ``send``); copy them if you keep them.
     """
 
-    def __init__(self, group, dbc_path=DBC_PATH, frames="classic", session=None, auth=None):
+    def __init__(self, group, dbc_path=DBC_PATH, frames="classic", session=None, auth=None, real="f64"):
+        if real not in WIRE_REALS:
+            raise ValueError(f"real must be one of {', '.join(WIRE_REALS)}, not {real!r}")
+        self._f32 = real == "f32"
         self.group = group
         self.frames = check_frames(frames)
         self.fields = GROUP_FIELDS[group]
@@ -494,7 +550,7 @@ class Transmitter:
         msgs = self.messages
         for i, lay in enumerate(self.layouts):
             msg = msgs[i]
-            msg.data[:] = _pack_frame(lay, values, tick, self.alive[i], self)
+            msg.data[:] = _pack_frame(lay, values, tick, self.alive[i], self, self._f32)
             msg.timestamp = 0.0
             self.alive[i] = (self.alive[i] + 1) & 15
         self.frames_sent += len(msgs)
@@ -530,7 +586,7 @@ class Transmitter:
         self.saturated = self.non_finite = self.frames_sent = 0
 
 
-def quantize(group, values, out=None, dbc_path=DBC_PATH, frames="classic"):
+def quantize(group, values, out=None, dbc_path=DBC_PATH, frames="classic", tx_real="f64", rx_real="f64"):
     """Values as a receiver would decode them after one trip over CAN (for in-process links).
 
     Parameters
@@ -545,6 +601,8 @@ def quantize(group, values, out=None, dbc_path=DBC_PATH, frames="classic"):
         DBC file.
     frames : {"classic", "fd"}, optional
         Frame set (both scale every signal alike, so the result is the same).
+    tx_real, rx_real : {"f64", "f32"}, optional
+        Conversions of the sender and the receiver (:data:`WIRE_REALS`).
 
     Returns
     -------
@@ -568,8 +626,14 @@ def quantize(group, values, out=None, dbc_path=DBC_PATH, frames="classic"):
             else:
                 if s.wrap:
                     v = math.remainder(v, _TAU)
-                r = min(max(round((v - s.offset) / s.scale), s.raw_min), s.raw_max)
-                out[i] = r * s.scale + s.offset
+                if tx_real == "f32":
+                    v = _f32r(v)
+                if v - v != 0.0:
+                    out[i] = math.nan
+                    continue
+                r = _raw_f32(v, s) if tx_real == "f32" else min(max(round((v - s.offset) / s.scale), s.raw_min),
+                                                                s.raw_max)
+                out[i] = _decode_f32(r, s) if rx_real == "f32" else r * s.scale + s.offset
     return out
 
 
@@ -590,6 +654,8 @@ class Receiver:
         Frame set; frames of the other sets are ``unknown_id``.
     auth : hil_bridge.can.secoc.SecocContext, optional
         Key, S, N and freshness state for the ``secoc`` frames (required there).
+    real : {"f64", "f32"}, optional
+        Conversion of the physical values (:data:`WIRE_REALS`; a firmware's: :func:`wire_real` of its target).
 
     Attributes
     ----------
@@ -612,7 +678,11 @@ class Receiver:
         (frame ID, full tick) of the latest conflict; per group in ``last_conflicts``.
     """
 
-    def __init__(self, groups, out=None, max_counter_step=1, dbc_path=DBC_PATH, frames="classic", auth=None):
+    def __init__(self, groups, out=None, max_counter_step=1, dbc_path=DBC_PATH, frames="classic", auth=None,
+                 real="f64"):
+        if real not in WIRE_REALS:
+            raise ValueError(f"real must be one of {', '.join(WIRE_REALS)}, not {real!r}")
+        self._f32 = real == "f32"
         self.groups = tuple(groups)
         self.frames = check_frames(frames)
         self.auth = auth
@@ -824,7 +894,7 @@ class Receiver:
                 if kind == _KIND_INT:
                     if r < s.raw_min or r > s.raw_max:
                         ok = False
-                    scratch[j] = r * s.scale + s.offset
+                    scratch[j] = _decode_f32(r, s) if self._f32 else r * s.scale + s.offset
                     if s.name == "sync_reset" and r == 1:
                         reset = True
                 elif kind == _KIND_TICK_FULL:  # HIL_SYNC: the frame names its full tick

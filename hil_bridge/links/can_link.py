@@ -193,22 +193,25 @@ class _CanEndpoint:
     log_name = "the CAN log"
     role = ""
 
-    def __init__(self, bus, log=None, frames: str = "classic", auth_key=None, realtime: bool = False):
+    def __init__(self, bus, log=None, frames: str = "classic", auth_key=None, realtime: bool = False,
+                 real: str = "f64"):
         import can
 
         super().__init__(log)
+        self.real = real
         self.bus = bus
         self._send_many = getattr(bus, "send_many", None)
         self.clock = time.time
         self.traffic = _Traffic()
         self._scratch = can.Message(is_extended_id=False, check=False)
         self.frames, self.auth = _auth(auth_key, self.role, frames)
-        self.rx = (plant_receiver if self.role == "plant" else firmware_receiver)(frames=self.frames, auth=self.auth)
+        self.rx = (plant_receiver if self.role == "plant" else firmware_receiver)(frames=self.frames, auth=self.auth,
+                                                                                  real=real)
         if realtime:
             self.rx.max_counter_step = REALTIME_MAX_COUNTER_STEP   # a late frame costs one tick, not two
 
     def _tx(self, group):
-        return Transmitter(group, frames=self.frames, auth=self.auth)
+        return Transmitter(group, frames=self.frames, auth=self.auth, real=self.real)
 
     def _sent(self, m):
         self.traffic.add(m)
@@ -334,7 +337,9 @@ class FirmwareCanEndpoint(_CanEndpoint, FirmwareEndpoint):
     """Firmware end: receives HIL_SYNC + sensor frames, sends actuator, status and theta frames.
 
     Parameters: bus, log, frames, auth_key, realtime as :class:`_CanEndpoint`; ``ts_s`` (tick, s), when given,
-    sets the status and theta cadence to the DBC's cycle times (:func:`cycle_ticks`).
+    sets the status and theta cadence to the DBC's cycle times (:func:`cycle_ticks`); ``real`` the firmware's
+    conversion of the physical values (:func:`hil_bridge.can.codec.wire_real` of its target: ``f32`` decodes the
+    sensors and encodes the actuators in float32 operations, as the f32 C build).
 
     Attributes
     ----------
@@ -348,8 +353,9 @@ class FirmwareCanEndpoint(_CanEndpoint, FirmwareEndpoint):
     role = "firmware"
     stop_needs_silence = True       # a stop forged ahead of the plant is followed by the plant's own HIL_SYNC
 
-    def __init__(self, bus, log=None, frames: str = "classic", auth_key=None, realtime: bool = False, ts_s=None):
-        super().__init__(bus, log, frames, auth_key, realtime)
+    def __init__(self, bus, log=None, frames: str = "classic", auth_key=None, realtime: bool = False, ts_s=None,
+                 real: str = "f64"):
+        super().__init__(bus, log, frames, auth_key, realtime, real)
         if ts_s is not None:
             self.status_every = cycle_ticks("status", ts_s, self.frames)   # GenMsgCycleTime in ticks (>= 1)
             self.theta_every = cycle_ticks("theta", ts_s, self.frames)

@@ -15,7 +15,8 @@ import math
 
 import numpy as np
 
-from hil_bridge.can.codec import quantize
+from firmware_py.targets.registry import get_target
+from hil_bridge.can.codec import quantize, wire_real
 from hil_bridge.runner import InProcessLink
 
 __all__ = ["QuantizedInprocLink"]
@@ -28,18 +29,22 @@ class QuantizedInprocLink(InProcessLink):
     ----------
     drop_sensor_ticks : iterable of int, optional
         Ticks whose sensor frame is lost (fault injection, as :class:`hil_bridge.runner.InProcessLink`).
+    target : Target, optional
+        The firmware's target: its conversions of the physical values (:func:`~hil_bridge.can.codec.wire_real`:
+        the f32 targets decode sensors and encode actuators in float32, as their C build); default double.
     """
 
     name = "inproc-quantized"
 
-    def __init__(self, drop_sensor_ticks=()):
+    def __init__(self, drop_sensor_ticks=(), target=None):
         super().__init__(drop_sensor_ticks)
+        self.real = "f64" if target is None else wire_real(get_target(target))
         self._sq = np.zeros(14)
         self._aq = np.zeros(5)
         self._s_ok = False
 
     def send_sensors(self, tick, sensors):
-        quantize("sensor", sensors, out=self._sq)
+        quantize("sensor", sensors, out=self._sq, rx_real=self.real)
         ok = True
         for i in range(14):
             if math.isnan(self._sq[i]):
@@ -55,7 +60,7 @@ class QuantizedInprocLink(InProcessLink):
         return fresh and self._s_ok, s
 
     def send_actuators(self, tick, act):
-        quantize("actuator", act, out=self._aq)
+        quantize("actuator", act, out=self._aq, tx_real=self.real)
         for i in range(5):
             if not math.isnan(self._aq[i]):
                 self._a[i] = self._aq[i]

@@ -68,9 +68,12 @@ def firmware_columns():
 def _open_endpoint(cfg: NodeConfig):
     """The firmware's end of ``cfg.link`` (:class:`~hil_bridge.links.endpoint.FirmwareEndpoint`)."""
     if cfg.link == "can":
+        from hil_bridge.can.codec import wire_real
         from hil_bridge.links.can_link import FirmwareCanEndpoint
+        # the target's conversions of the physical values: the same as its C build on a serial line (pil)
         return FirmwareCanEndpoint(open_node_bus(cfg.can_interface, cfg.can_channel), frames=cfg.can_frames,
-                                   auth_key=cfg.can_auth_key(), realtime=cfg.sync == "realtime", ts_s=cfg.ts)
+                                   auth_key=cfg.can_auth_key(), realtime=cfg.sync == "realtime", ts_s=cfg.ts,
+                                   real=wire_real(cfg.target))
     from hil_bridge.links.mavlink_link import FirmwareMavlinkEndpoint
     return FirmwareMavlinkEndpoint(cfg.hil_port, cfg.ts)
 
