@@ -480,6 +480,32 @@ int fwn_test_rx_feed(uint16_t id, const uint8_t *data, int len, double *sensors,
     return r;
 }
 
+/* push a byte stream through the deframer and the receiver; counts: [frames, bad_crc, bad_length, skipped_bytes,
+ * then the RX_N_REASONS receiver counts]; ids: the IDs of the good frames (at most max_ids) */
+int fwn_test_stream(const uint8_t *bytes, int n, int64_t *counts, uint16_t *ids, int max_ids)
+{
+    static fr_rx f;
+    fwn_real sens[VEH_N_SENS];
+    int i, nid = 0;
+    fr_init(&f);
+    rx_init(&test_rx);
+    for (i = 0; i < VEH_N_SENS; i++)
+        sens[i] = (fwn_real)0;
+    for (i = 0; i < n; i++)
+        if (fr_push(&f, bytes[i])) {
+            if (nid < max_ids)
+                ids[nid] = f.id;
+            nid++;
+            rx_feed(&test_rx, f.id, f.data, f.len, sens);
+        }
+    counts[0] = f.frames;
+    counts[1] = f.bad_crc;
+    counts[2] = f.bad_length;
+    counts[3] = f.skipped_bytes;
+    for (i = 0; i < RX_N_REASONS; i++)
+        counts[4 + i] = test_rx.counts[i];
+    return nid;
+}
 #endif /* FWN_TEST_HARNESS */
 
 #ifndef FWN_CODEC_ONLY

@@ -39,6 +39,8 @@ int fwn_test_pack_tx(int frame, const double *values, uint32_t tick, int alive, 
 int fwn_test_rx_reset(void);
 int fwn_test_rx_feed(uint16_t id, const uint8_t *data, int len, double *sensors, int64_t *sync_out, int64_t *counts);
 
+int fwn_test_stream(const uint8_t *bytes, int n, int64_t *counts, uint16_t *ids, int max_ids);
+
 int fw_node_run(void);
 
 #endif

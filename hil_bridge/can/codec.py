@@ -437,10 +437,14 @@ def _pack_frame(lay, values, tick, alive, tx, f32=False):
                     if not (s.raw_min - 0.5 <= _f32r(_f32r(v - s.offset_f) / s.scale_f) <= s.raw_max + 0.5):
                         saturated += 1
                 else:
-                    r = round((v - s.offset) / s.scale)
-                    if r < s.raw_min or r > s.raw_max:
-                        r = s.raw_min if r < s.raw_min else s.raw_max
+                    # saturated before rounding: the same raw value as round-then-saturate, and no error for a
+                    # finite value whose raw value overflows to inf (fw_node.c encode_int does the same)
+                    t = (v - s.offset) / s.scale
+                    if t <= s.raw_min - 0.5 or t >= s.raw_max + 0.5:
+                        r = s.raw_min if t < 0 else s.raw_max
                         saturated += 1
+                    else:
+                        r = min(max(round(t), s.raw_min), s.raw_max)
         elif kind == _KIND_FLOAT:
             v = float(values[s.field_index])
             if v - v != 0.0:
@@ -631,8 +635,9 @@ def quantize(group, values, out=None, dbc_path=DBC_PATH, frames="classic", tx_re
                 if v - v != 0.0:
                     out[i] = math.nan
                     continue
-                r = _raw_f32(v, s) if tx_real == "f32" else min(max(round((v - s.offset) / s.scale), s.raw_min),
-                                                                s.raw_max)
+                t = (v - s.offset) / s.scale
+                r = _raw_f32(v, s) if tx_real == "f32" else (
+                    s.raw_min if t <= s.raw_min else s.raw_max if t >= s.raw_max else round(t))
                 out[i] = _decode_f32(r, s) if rx_real == "f32" else r * s.scale + s.offset
     return out
 

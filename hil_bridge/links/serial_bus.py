@@ -120,7 +120,7 @@ class Deframer:
             crc = buf[5 + n] | (buf[6 + n] << 8)
             if crc16_ccitt(body) != crc:
                 self.bad_crc += 1
-                del buf[:2]          # resync at the next sync after this one
+                del buf[:n + _OVERHEAD]   # drop the frame, scan on after it (as fw_node.c)
                 continue
             wid = body[1] | (body[2] << 8)
             out.append((wid & 0x7FF, bool(wid & FD_FLAG), body[3:]))
