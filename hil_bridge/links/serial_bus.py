@@ -195,6 +195,8 @@ class SerialFrameBus(can.BusABC):
                 if time.monotonic() > t_end:
                     raise can.CanOperationError("serial line send timed out") from None
                 select.select([], [self._sock], [], 0.05)
+            except OSError as exc:
+                raise can.CanOperationError(f"the firmware closed the serial line ({type(exc).__name__})") from None
 
     def _fill(self, timeout):
         r, _, _ = select.select([self._sock], [], [], max(0.0, timeout))
@@ -204,6 +206,8 @@ class SerialFrameBus(can.BusABC):
             chunk = self._sock.recv(65536)
         except BlockingIOError:
             return False
+        except OSError as exc:        # reset: the firmware process died with bytes unread
+            raise can.CanOperationError(f"the firmware closed the serial line ({type(exc).__name__})") from None
         if not chunk:
             raise can.CanOperationError("the firmware closed the serial line")
         for fid, fd, payload in self.deframer.feed(chunk):

@@ -1,0 +1,127 @@
+"""``--link pil`` on the host build: the C firmware executable on its serial line, the plant node over SerialFrameBus.
+
+- a short waypoint mission is bit-identical (plant state, sensors, applied actuators, every actuator / status /
+  theta frame the firmware sent) to the same mission over CAN with the Python firmware node of the same target,
+  and to the in-process run through QuantizedInprocLink of that target;
+- a firmware killed or hung mid-run: one error line, a non-zero exit, the files kept, no process left;
+- bad input: --mavlink with --link pil, or a target without a C build: one line, exit 2.
+"""
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from hil_bridge.nodes.common import read_csv
+
+pytestmark = pytest.mark.skipif(__import__("shutil").which("gcc") is None, reason="the host build needs gcc")
+
+
+def _fw_frames(path):
+    """(ID, payload without CRC byte and alive counter) of every frame the firmware sent from its first actuators on
+    (the announcements before tick 0 depend on timing: how many went out before the plant's first HIL_SYNC)."""
+    import can
+    out, started = [], False
+    for m in can.LogReader(str(path)):
+        if m.is_rx and m.arbitration_id == 0x200:
+            started = True
+        if m.is_rx and started:
+            d = bytearray(m.data)
+            d[1] &= 0xF0
+            out.append((m.arbitration_id, bytes(d[1:])))
+    return out
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("target", ["c-f32", "c-fx32"])
+def test_pil_host_mission_bit_identical_to_can_and_inproc(tmp_path, target):
+    from hil_bridge.links.quantized import QuantizedInprocLink
+    from hil_bridge.nodes.orchestrator import run_mission_nodes
+    from hil_bridge.scenarios.missions import run_mission
+
+    d = 10.0
+    pil = run_mission_nodes("waypoints", out_dir=str(tmp_path / "pil"), link="pil", target=target, duration=d,
+                            progress=False, plots=False)
+    assert pil["completed"], pil["reason"]
+    assert pil["link"]["nodes"]["firmware"]["exit_status"] == 0
+    can_run = run_mission_nodes("waypoints", out_dir=str(tmp_path / "can"), link="can", target=target, duration=d,
+                                can_frames="classic", progress=False, plots=False)
+    assert can_run["link"]["nodes"]["firmware"]["exit_status"] == 0, can_run["reason"]
+    _, p_pil = read_csv(tmp_path / "pil" / "plant_ticks.csv")
+    _, p_can = read_csv(tmp_path / "can" / "plant_ticks.csv")
+    assert p_pil.shape == p_can.shape == (101, p_can.shape[1])
+    # tick, t, plant state, sensors, applied actuators, act_ok: bit for bit
+    assert np.array_equal(p_pil[:, :34], p_can[:, :34])
+    a, b = _fw_frames(tmp_path / "pil" / "can.log"), _fw_frames(tmp_path / "can" / "can.log")
+    assert len(a) > 3 * 101 and a == b
+    _, ref = run_mission("waypoints", duration=d, ts=0.1, target=target, link_obj=QuantizedInprocLink(target=target))
+    assert np.array_equal(ref.state, p_pil[:, 2:14])
+    # the C firmware's own accounting: every frame accepted, every step counted
+    fres = json.loads((tmp_path / "pil" / "firmware_result.json").read_text())
+    assert fres["rx_counts"]["accepted"] == 101 * 9 + 1 and sum(
+        v for k, v in fres["rx_counts"].items() if k != "accepted") == 0
+    assert fres["budget"]["steps"] == 101
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-P", "-m", "hil_bridge.cli", *args], capture_output=True, text=True,
+                          timeout=120)
+
+
+def test_pil_refuses_gcs_and_targets_without_c(tmp_path):
+    r = _cli("mission", "waypoints", "--link", "pil", "--target", "c-f32", "--mavlink", "udpout:127.0.0.1:14999",
+             "--duration", "1")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "not supported with --link pil" in r.stderr
+    r = _cli("mission", "waypoints", "--link", "pil", "--target", "f64", "--duration", "1", "--out", str(tmp_path))
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "has no C build" in r.stderr, r.stderr
+
+
+def _alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:       # a zombie of a child that was reaped elsewhere is gone for us too
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().split()[2] != "Z"
+    except OSError:
+        return False
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("how", ["kill", "hang"])
+def test_firmware_killed_or_hung_mid_run(tmp_path, how):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-P", "-m", "hil_bridge.cli", "mission", "waypoints", "--link", "pil",
+                             "--target", "c-f32", "--duration", "60", "--out", str(out), "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        t_end = time.monotonic() + 90
+        while time.monotonic() < t_end:
+            try:
+                pids = json.loads((out / "pids.json").read_text())
+                if read_csv(out / "plant_ticks.csv")[1].shape[0] > 20:
+                    break
+            except (OSError, ValueError):
+                pass
+            time.sleep(0.1)
+        else:
+            pytest.fail("the PIL run did not reach tick 20")
+        os.kill(pids["firmware"], signal.SIGKILL if how == "kill" else signal.SIGSTOP)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1
+    errors = [ln for ln in stderr.splitlines() if ln.startswith("hopfield-auv: error:")]
+    assert len(errors) == 1 and "plant node:" in errors[0], stderr
+    assert ("closed the serial line" if how == "kill" else "no complete actuator frames") in errors[0]
+    summary = json.loads(stdout.strip().splitlines()[-1])
+    assert not summary["completed"] and 20 <= summary["ticks"] < 601
+    rows = read_csv(out / "plant_ticks.csv")[1]
+    assert rows.shape[0] == summary["ticks"]           # the files are kept to the last good tick
+    assert not _alive(pids["firmware"]) and not _alive(pids["plant"])
