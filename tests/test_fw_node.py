@@ -34,7 +34,7 @@ def _harness(real):
         pytest.skip("gcc not found")
     import tempfile
     out = pathlib.Path(tempfile.mkdtemp(prefix="fwn_")) / f"fwn_{real}.so"
-    flags = ["-DFW_BUILD_F32", "-Wdouble-promotion"] if real == "f32" else []
+    flags = ["-DFW_BUILD_F32", "-Wdouble-promotion"] if real == "single" else []
     subprocess.run(["gcc", "-O2", "-std=c99", "-ffp-contract=off", "-fPIC", "-shared", "-Wall", "-Werror",
                     "-DFWN_CODEC_ONLY", "-DFWN_TEST_HARNESS", *flags, "-I", str(C_DIR), "-o", str(out),
                     str(C_DIR / "fw_node.c")], check=True, capture_output=True)
@@ -59,7 +59,7 @@ def test_dbc_frames_header_is_current():
 
 def test_crc16_check_value_both_ends():
     assert crc16_ccitt(b"123456789") == 0x29B1
-    assert _harness("f64").fr_crc16(b"123456789", 9, 0xFFFF) == 0x29B1
+    assert _harness("double").fr_crc16(b"123456789", 9, 0xFFFF) == 0x29B1
 
 
 _TX_GROUPS = ("actuator", "status", "theta")
@@ -74,7 +74,7 @@ def _c_pack(lib, frame, vec, tick, alive, rejected):
     return bytes(out[:n])
 
 
-@pytest.mark.parametrize("real", ["f64", "f32"])
+@pytest.mark.parametrize("real", ["double", "single"])
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(act=st.lists(_act, min_size=5, max_size=5), theta=st.lists(_real, min_size=12, max_size=12),
        mode=st.integers(0, 15), faults=st.integers(0, 1 << 20), ovf=st.integers(0, 1 << 22),
@@ -86,7 +86,7 @@ def test_c_packs_every_tx_frame_like_codec(real, act, theta, mode, faults, ovf, 
     tel = np.zeros(N_TELEM)
     tel[ti["mode"]], tel[ti["faults_active"]], tel[ti["overflow_count"]] = mode, faults, ovf
     idx = [ti[f"{c}_{p}"] for c in ("crs", "dep", "spd") for p in ("h1", "k1", "gp", "track_err")]
-    if real == "f32":   # the f32 build's vectors are float32 (FW_REAL): beyond its range, +-inf
+    if real == "single":   # the f32 build's vectors are float32 (FW_REAL): beyond its range, +-inf
         act, theta = [_f32r(a) for a in act], [_f32r(a) for a in theta]
     tel[idx] = theta
     fi = 0
@@ -116,7 +116,7 @@ def _c_feed(lib, fid, data, sens):
 _sens = st.one_of(st.floats(-60, 60), st.floats(-5.5, 5.5), st.floats(-4, 4), st.floats(-60000, 60000), _real)
 
 
-@pytest.mark.parametrize("real", ["f64", "f32"])
+@pytest.mark.parametrize("real", ["double", "single"])
 @settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(ticks=st.lists(st.lists(_sens, min_size=14, max_size=14), min_size=1, max_size=4),
        session=st.integers(0, (1 << 18) - 1), drop=st.sets(st.integers(0, 40), max_size=3),
@@ -166,7 +166,7 @@ _chunk = st.one_of(_frame, st.binary(max_size=20), st.sampled_from([b"\xa5", b"\
 
 
 def _c_stream(data):
-    lib = _harness("f64")
+    lib = _harness("double")
     counts = np.zeros(16, np.int64)
     ids = np.zeros(4096, np.uint16)
     n = lib.fwn_test_stream(data, len(data), counts.ctypes.data, ids.ctypes.data, len(ids))
@@ -214,7 +214,7 @@ def _arm_build(args, build_real, tmp_path):
         pytest.skip(ARM_MISSING)
     (tmp_path / "fw_image.h").write_text(
         "#define FW_BUILD_%s 1\ntypedef %s FW_REAL;\ntypedef %s FW_VREAL;\n#define FW_VEH_STEP vfxd_step\n"
-        % (("F32", "float", "float") if build_real == "f32" else ("FX32", "double", "double")))
+        % (("F32", "float", "float") if build_real == "single" else ("FX32", "double", "double")))
     obj = tmp_path / "fw_node.o"
     r = subprocess.run(["arm-none-eabi-gcc", *args, "-O2", "-std=c99", "-ffp-contract=off", "-Wall", "-Werror",
                         "-DFW_TICKS_PLANNED=3001", "-DFW_STATUS_EVERY=1", "-DFW_THETA_EVERY=10",
@@ -227,12 +227,12 @@ def _arm_build(args, build_real, tmp_path):
 def test_node_cross_builds_single_precision_only_for_m4f(tmp_path):
     """The f32 node compiles for the M4F with -Wdouble-promotion -Werror and calls no soft-double helper."""
     nm = _arm_build(["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16", "-Wdouble-promotion"],
-                    "f32", tmp_path)
+                    "single", tmp_path)
     assert "fw_node_run" in nm
     assert "__aeabi_d" not in nm, [ln for ln in nm.splitlines() if "__aeabi_d" in ln]
 
 
 def test_node_cross_builds_for_m3(tmp_path):
     """The fx32 node (double conversions, soft float) compiles for the Cortex-M3."""
-    nm = _arm_build(["-mcpu=cortex-m3", "-mthumb", "-mfloat-abi=soft"], "fx32", tmp_path)
+    nm = _arm_build(["-mcpu=cortex-m3", "-mthumb", "-mfloat-abi=soft"], "double", tmp_path)
     assert "fw_node_run" in nm and "malloc" not in nm and "printf" not in nm

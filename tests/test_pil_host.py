@@ -41,11 +41,13 @@ def _fw_frames(path):
 def test_pil_host_mission_bit_identical_to_can_and_inproc(tmp_path, target):
     from hil_bridge.links.quantized import QuantizedInprocLink
     from hil_bridge.nodes.orchestrator import run_mission_nodes
+    from hil_bridge.pil.run import run_mission_pil
+    from hil_bridge.scenarios.config import MissionConfig
     from hil_bridge.scenarios.missions import run_mission
 
     d = 10.0
-    pil = run_mission_nodes("waypoints", out_dir=str(tmp_path / "pil"), link="pil", target=target, duration=d,
-                            progress=False, plots=False)
+    pil = run_mission_pil(MissionConfig("waypoints", duration=d, target=target, link="pil"),
+                          out_dir=str(tmp_path / "pil"), progress=False, plots=False)
     assert pil["completed"], pil["reason"]
     assert pil["link"]["nodes"]["firmware"]["exit_status"] == 0
     can_run = run_mission_nodes("waypoints", out_dir=str(tmp_path / "can"), link="can", target=target, duration=d,

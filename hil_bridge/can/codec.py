@@ -212,16 +212,16 @@ def _f32(x):
     return _F32.unpack(_F32.pack(x))[0]
 
 
-#: the firmware-side conversions of the physical values: ``f64`` (double: the f64, fx and analog targets, and the
-#: fx32 C build) and ``f32`` (float32 operations only, as the f32 C build: ``value = (float)raw * scale + offset``,
+#: the firmware-side conversions of the physical values: ``double`` (the f64, fx and analog targets, and the
+#: fx32 C build) and ``single`` (float32 operations only, as the f32 C build: ``value = (float)raw * scale + offset``,
 #: ``raw = round_half_even((float)value - offset) / scale)`` in float32, every operation rounded to float32)
-WIRE_REALS = ("f64", "f32")
+WIRE_REALS = ("double", "single")
 
 
 def wire_real(target) -> str:
-    """The firmware-side conversion of a registry target: ``f32`` for a float32 float target (its C build computes
-    in single precision only: ``firmware_py/c/fw_node.c`` with FW_BUILD_F32), else ``f64``."""
-    return "f32" if target.kind == "float" and target.dtype is np.float32 else "f64"
+    """The firmware-side conversion of a registry target: ``single`` for a float32 float target (its C build computes
+    in single precision only: ``firmware_py/c/fw_node.c`` with FW_BUILD_F32), else ``double``."""
+    return "single" if target.kind == "float" and target.dtype is np.float32 else "double"
 
 
 def _f32r(x):
@@ -413,8 +413,8 @@ def group_layouts(group, path=DBC_PATH, frames="classic"):
 
 
 def _pack_frame(lay, values, tick, alive, tx, f32=False):
-    """Raw frame bytes of one layout; ``tx`` collects saturation / non-finite counts (or None); ``f32``: the f32
-    build's conversion (:data:`WIRE_REALS`)."""
+    """Raw frame bytes of one layout; ``tx`` collects saturation / non-finite counts (or None); ``f32``: the
+    single-precision conversion (:data:`WIRE_REALS`)."""
     raw = ((tick & (TICK_MOD - 1)) << 12) | ((alive & 15) << 8)
     saturated = non_finite = 0
     for s in lay.signals:
@@ -494,7 +494,7 @@ class Transmitter:
         random one (``os.urandom``).
     auth : hil_bridge.can.secoc.SecocContext, optional
         Key, S, N and freshness counters for the ``secoc`` frames.
-    real : {"f64", "f32"}, optional
+    real : {"double", "single"}, optional
         Conversion of the physical values (:data:`WIRE_REALS`; a firmware's: :func:`wire_real` of its target).
 
     Notes
@@ -503,10 +503,10 @@ class Transmitter:
     (python-can's interfaces copy or serialise on ``send``); copy them if you keep them.
     """
 
-    def __init__(self, group, dbc_path=DBC_PATH, frames="classic", session=None, auth=None, real="f64"):
+    def __init__(self, group, dbc_path=DBC_PATH, frames="classic", session=None, auth=None, real="double"):
         if real not in WIRE_REALS:
             raise ValueError(f"real must be one of {', '.join(WIRE_REALS)}, not {real!r}")
-        self._f32 = real == "f32"
+        self._f32 = real == "single"
         self.group = group
         self.frames = check_frames(frames)
         self.fields = GROUP_FIELDS[group]
@@ -590,7 +590,7 @@ class Transmitter:
         self.saturated = self.non_finite = self.frames_sent = 0
 
 
-def quantize(group, values, out=None, dbc_path=DBC_PATH, frames="classic", tx_real="f64", rx_real="f64"):
+def quantize(group, values, out=None, dbc_path=DBC_PATH, frames="classic", tx_real="double", rx_real="double"):
     """Values as a receiver would decode them after one trip over CAN (for in-process links).
 
     Parameters
@@ -605,7 +605,7 @@ def quantize(group, values, out=None, dbc_path=DBC_PATH, frames="classic", tx_re
         DBC file.
     frames : {"classic", "fd"}, optional
         Frame set (both scale every signal alike, so the result is the same).
-    tx_real, rx_real : {"f64", "f32"}, optional
+    tx_real, rx_real : {"double", "single"}, optional
         Conversions of the sender and the receiver (:data:`WIRE_REALS`).
 
     Returns
@@ -630,15 +630,15 @@ def quantize(group, values, out=None, dbc_path=DBC_PATH, frames="classic", tx_re
             else:
                 if s.wrap:
                     v = math.remainder(v, _TAU)
-                if tx_real == "f32":
+                if tx_real == "single":
                     v = _f32r(v)
                 if v - v != 0.0:
                     out[i] = math.nan
                     continue
                 t = (v - s.offset) / s.scale
-                r = _raw_f32(v, s) if tx_real == "f32" else (
+                r = _raw_f32(v, s) if tx_real == "single" else (
                     s.raw_min if t <= s.raw_min else s.raw_max if t >= s.raw_max else round(t))
-                out[i] = _decode_f32(r, s) if rx_real == "f32" else r * s.scale + s.offset
+                out[i] = _decode_f32(r, s) if rx_real == "single" else r * s.scale + s.offset
     return out
 
 
@@ -659,7 +659,7 @@ class Receiver:
         Frame set; frames of the other sets are ``unknown_id``.
     auth : hil_bridge.can.secoc.SecocContext, optional
         Key, S, N and freshness state for the ``secoc`` frames (required there).
-    real : {"f64", "f32"}, optional
+    real : {"double", "single"}, optional
         Conversion of the physical values (:data:`WIRE_REALS`; a firmware's: :func:`wire_real` of its target).
 
     Attributes
@@ -684,10 +684,10 @@ class Receiver:
     """
 
     def __init__(self, groups, out=None, max_counter_step=1, dbc_path=DBC_PATH, frames="classic", auth=None,
-                 real="f64"):
+                 real="double"):
         if real not in WIRE_REALS:
             raise ValueError(f"real must be one of {', '.join(WIRE_REALS)}, not {real!r}")
-        self._f32 = real == "f32"
+        self._f32 = real == "single"
         self.groups = tuple(groups)
         self.frames = check_frames(frames)
         self.auth = auth

@@ -49,7 +49,11 @@ def _run_nodes(args, cfg: MissionConfig) -> int:
     from hil_bridge.nodes.orchestrator import run_mission_nodes
 
     out_dir = args.out or tempfile.mkdtemp(prefix=f"hopfield-auv-{cfg.mission}-")
-    summary = run_mission_nodes(cfg, out_dir=out_dir, progress=not args.json)
+    if cfg.link == "pil":            # the C firmware process and the plant node on its serial line
+        from hil_bridge.pil.run import run_mission_pil
+        summary = run_mission_pil(cfg, out_dir=out_dir, progress=not args.json)
+    else:
+        summary = run_mission_nodes(cfg, out_dir=out_dir, progress=not args.json)
     if args.plot:
         import shutil
         src = os.path.join(out_dir, "mission.png")

@@ -194,7 +194,7 @@ class _CanEndpoint:
     role = ""
 
     def __init__(self, bus, log=None, frames: str = "classic", auth_key=None, realtime: bool = False,
-                 real: str = "f64"):
+                 real: str = "double"):
         import can
 
         super().__init__(log)
@@ -338,7 +338,7 @@ class FirmwareCanEndpoint(_CanEndpoint, FirmwareEndpoint):
 
     Parameters: bus, log, frames, auth_key, realtime as :class:`_CanEndpoint`; ``ts_s`` (tick, s), when given,
     sets the status and theta cadence to the DBC's cycle times (:func:`cycle_ticks`); ``real`` the firmware's
-    conversion of the physical values (:func:`hil_bridge.can.codec.wire_real` of its target: ``f32`` decodes the
+    conversion of the physical values (:func:`hil_bridge.can.codec.wire_real` of its target: ``single`` decodes the
     sensors and encodes the actuators in float32 operations, as the f32 C build).
 
     Attributes
@@ -354,7 +354,7 @@ class FirmwareCanEndpoint(_CanEndpoint, FirmwareEndpoint):
     stop_needs_silence = True       # a stop forged ahead of the plant is followed by the plant's own HIL_SYNC
 
     def __init__(self, bus, log=None, frames: str = "classic", auth_key=None, realtime: bool = False, ts_s=None,
-                 real: str = "f64"):
+                 real: str = "double"):
         super().__init__(bus, log, frames, auth_key, realtime, real)
         if ts_s is not None:
             self.status_every = cycle_ticks("status", ts_s, self.frames)   # GenMsgCycleTime in ticks (>= 1)

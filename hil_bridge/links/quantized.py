@@ -38,7 +38,7 @@ class QuantizedInprocLink(InProcessLink):
 
     def __init__(self, drop_sensor_ticks=(), target=None):
         super().__init__(drop_sensor_ticks)
-        self.real = "f64" if target is None else wire_real(get_target(target))
+        self.real = "double" if target is None else wire_real(get_target(target))
         self._sq = np.zeros(14)
         self._aq = np.zeros(5)
         self._s_ok = False

@@ -273,10 +273,6 @@ def run_mission_nodes(mission="waypoints", *, out_dir: str, link: str = "can", i
     from hil_bridge.scenarios.missions import _models, mission_metrics
 
     mc = mission if isinstance(mission, MissionConfig) else MissionConfig(mission=mission, link=link, **mission_kw)
-    if mc.link == "pil":                 # the C firmware process and the plant node on its serial line
-        from hil_bridge.pil.run import run_mission_pil
-        return run_mission_pil(mc, out_dir=out_dir, progress=progress, plots=plots, timeout_s=timeout_s,
-                               node_options=dict(node_options or {}, inject=list(inject)))
     mission, link, sync, ts, duration, models = mc.mission, mc.link, mc.sync, mc.ts, mc.duration, mc.models
     opts = dict(node_options or {})
     if link == "mavlink":
