@@ -26,7 +26,8 @@ def add_parser(p) -> None:
                             f"parameter {d.name})")
     p.add_argument("--link", choices=LINKS, default="inproc",
                    help="plant <-> firmware link: in one process, or two processes on a CAN bus or over MAVLink "
-                        "HIL messages (UDP 127.0.0.1, a free port)")
+                        "HIL messages (UDP 127.0.0.1, a free port); pil: the C firmware as its own process (host "
+                        "build, or the target's emulated MCU) on a serial line, --target c-f32 or c-fx32")
     add_run_arguments(p)
     add_target_argument(p)
     p.add_argument("--models", choices=("identified", "thesis"), default="identified",
@@ -61,6 +62,13 @@ def _run_nodes(args, cfg: MissionConfig) -> int:
             shutil.copyfile(src, args.plot)
     if args.json:
         print(dumps(summary))
+    elif cfg.link == "pil":
+        b = summary.get("budget") or {}
+        print(f"mission {summary['mission']} ({summary['target']}, link pil on the {summary['link'].get('runner')} "
+              f"build, {summary['ticks']} ticks): {summary['reason']}")
+        print(f"  firmware     {b.get('steps')} steps, instructions per step mean {b.get('instr_mean')} max "
+              f"{b.get('instr_max')} (resolution {b.get('instr_res')}; 0: not counted on this runner)")
+        print(f"  run dir      {out_dir}")
     elif "range_ft" not in summary:
         pass             # no tick flown (a node failed at start-up): only the one-line reason below
     else:

@@ -11,7 +11,11 @@ file                   writer    content
 ``plant_result.json``  plant     exit reason and status, latency, missed deadlines, counters, traffic
 ``firmware_ticks.csv``  firmware  tick, fresh, actuator outputs, telemetry, task times
 ``firmware_result.json``  firmware  exit reason and status, rejected frames by reason, task table
+``firmware_report.txt``  C firmware  ``--link pil``: its bench lines (fw-budget, fw-rx, fw-end; plat_report)
 =====================  ========  ===============================================================
+
+With ``--link pil`` the firmware is the C program (:mod:`hil_bridge.pil`): ``firmware_ticks.csv`` and
+``firmware_result.json`` are written by the bench from what the plant received and the firmware's report lines.
 
 Numbers in the CSV files are Python ``repr`` floats (shortest round trip), so they read back bit for bit.
 """

@@ -245,7 +245,7 @@ def run_mission_pil(mc, *, out_dir: str, progress: bool = True, plots: bool = Tr
     last_mode = rows[k_done - 1, 7 + 3] if k_done else float("nan")
     rx = report.get("fw-rx", {})
     fres = {"node": "firmware", "link": "pil", "target": str(cfg.target), "ts_s": cfg.ts, "ticks_planned": n,
-            "pid": fp.pid, "exit_status": fw_status, "reason": end.get("reason") or (
+            "pid": fp.pid, "exit_status": fw_status, "reason": _fault_reason(report) or end.get("reason") or (
                 f"killed by signal {-fw_status}" if isinstance(fw_status, int) and fw_status < 0 else ""),
             "ticks_done": k_done, "final_mode": Mode(int(last_mode)).name if last_mode == last_mode else None,
             "rx_counts": {k: v for k, v in rx.items() if not k.startswith("link_")},
@@ -312,6 +312,15 @@ def run_mission_pil(mc, *, out_dir: str, progress: bool = True, plots: bool = Tr
     summary["files"] = out_files
     write_json(os.path.join(cfg.out_dir, "summary.json"), summary)
     return summary
+
+
+def _fault_reason(report) -> str:
+    """The board's fault line (``fw-fault hardfault cfsr=... hfsr=... pc=...``) as a reason, or ''."""
+    f = report.get("fw-fault")
+    if not f:
+        return ""
+    regs = " ".join(f"{k}={v:#010x}" if isinstance(v, int) else (f"{k}={v}" if v else k) for k, v in f.items())
+    return f"the MCU faulted: {regs}"
 
 
 def _ticks_written(path) -> int:
