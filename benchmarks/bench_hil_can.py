@@ -83,7 +83,9 @@ def main(argv=None):
             with open(auth, "w") as fh:
                 fh.write(os.urandom(32).hex())
         d = args.lockstep_duration
-        _, ref = run_mission("waypoints", duration=d, link_obj=QuantizedInprocLink(), target=args.target)
+        # the reference with the target's wire conversions (the f32 targets decode and encode in single precision)
+        _, ref = run_mission("waypoints", duration=d, link_obj=QuantizedInprocLink(target=args.target),
+                             target=args.target)
         _, plain = run_mission("waypoints", duration=d, target=args.target)
         for frames in frame_sets:
             sfx = ("" if frames == "classic" else "_" + frames) + ("_auth" if auth else "")
