@@ -60,6 +60,13 @@ def test_pil_host_mission_bit_identical_to_can_and_inproc(tmp_path, target):
     assert np.array_equal(p_pil[:, :34], p_can[:, :34])
     a, b = _fw_frames(tmp_path / "pil" / "can.log"), _fw_frames(tmp_path / "can" / "can.log")
     assert len(a) > 3 * 101 and a == b
+    # the firmware's log as the plant received it: the CAN node's actuators after one trip over the wire
+    from hil_bridge.can.codec import quantize, wire_real
+    from firmware_py.targets.registry import get_target
+    _, f_pil = read_csv(tmp_path / "pil" / "firmware_ticks.csv")
+    _, f_can = read_csv(tmp_path / "can" / "firmware_ticks.csv")
+    sent = np.array([quantize("actuator", a, tx_real=wire_real(get_target(target))) for a in f_can[:, 2:7]])
+    assert np.array_equal(f_pil[:, 2:7], sent) and np.all(f_pil[:, 1] == 1.0)
     _, ref = run_mission("waypoints", duration=d, ts=0.1, target=target, link_obj=QuantizedInprocLink(target=target))
     assert np.array_equal(ref.state, p_pil[:, 2:14])
     # the C firmware's own accounting: every frame accepted, every step counted

@@ -44,6 +44,7 @@ typedef struct {
     uint8_t first_signal, n_signals;
 } dbc_frame;
 
+#define DBC_RX_MAX_SIGNALS 4
 /* frames the firmware received (plant -> firmware), grouped: sync [0, 1), sensor [1, 9) */
 #define DBC_RX_SYNC_FIRST 0
 #define DBC_RX_SYNC_N 1

@@ -328,8 +328,8 @@ static int rx_feed(rx_state *rx, uint16_t wid, const uint8_t *data, int len, fwn
     uint32_t tick12, r, session = 0;
     int64_t full = 0, ref, d;
     uint64_t raw = 0, content;
-    dbc_real scratch[4];
-    int64_t iscratch[4];
+    dbc_real scratch[DBC_RX_MAX_SIGNALS];
+    int64_t iscratch[DBC_RX_MAX_SIGNALS];
     uint16_t id = (uint16_t)(wid & 0x7FFu);
 
     for (fi = 0; fi < DBC_N_RX_FRAMES; fi++)

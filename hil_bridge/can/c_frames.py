@@ -99,7 +99,8 @@ def _group_rows(group):
                 inv = 0 if s.invalid_raw is None else s.invalid_raw
                 mn, mx = s.minimum, s.maximum
             signals.append(
-                f"    {{{s.start:3d}, {s.length:2d}, {int(s.signed)}, {kind}, {idx}, {_int_literal(lo)}, {hi}, {has_inv}, "
+                f"    {{{s.start:3d}, {s.length:2d}, {int(s.signed)}, {kind}, {idx}, {_int_literal(lo)}, {hi}, "
+                f"{has_inv}, "
                 f"{_int_literal(inv)}, "
                 f"DBC_R({f32_literal(s.scale)}, {_f64_literal(s.scale)}), "
                 f"DBC_R({f32_literal(s.offset)}, {_f64_literal(s.offset)}), "
@@ -174,6 +175,13 @@ typedef struct {{
                 frames.append(head + "{" + ", ".join(parts))
             signals += sg
             bounds.append((g, f0, len(frames) - f0))
+        if direction == "RX":
+            # fw_node.c keeps a received frame in one 64-bit word and at most DBC_RX_MAX_SIGNALS decoded values
+            lays = [lay for g in groups for lay in group_layouts(g, DBC_PATH, FRAME_SET)]
+            if max(lay.length for lay in lays) > 8:
+                raise ValueError("fw_node.c receives frames of at most 8 bytes")
+            n_max = max(len(lay.signals) + (lay.session_sig is not None) for lay in lays)
+            out.append(f"#define DBC_RX_MAX_SIGNALS {n_max}")
         which = "received (plant -> firmware)" if direction == "RX" else "sent (firmware -> plant)"
         out.append(f"/* frames the firmware {which}, grouped: " + ", ".join(f"{g} [{a}, {a + n})" for g, a, n in bounds)
                    + " */")

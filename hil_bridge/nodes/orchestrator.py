@@ -273,6 +273,9 @@ def run_mission_nodes(mission="waypoints", *, out_dir: str, link: str = "can", i
     from hil_bridge.scenarios.missions import _models, mission_metrics
 
     mc = mission if isinstance(mission, MissionConfig) else MissionConfig(mission=mission, link=link, **mission_kw)
+    if mc.link not in ("can", "mavlink"):
+        raise ValueError(f"run_mission_nodes runs --link can or mavlink, not {mc.link!r} (pil: "
+                         f"hil_bridge.pil.run.run_mission_pil)")
     mission, link, sync, ts, duration, models = mc.mission, mc.link, mc.sync, mc.ts, mc.duration, mc.models
     opts = dict(node_options or {})
     if link == "mavlink":

@@ -68,11 +68,11 @@ def firmware_log(can_log_path, n_ticks: int):
     import can
 
     from firmware_py.vehicle import TELEMETRY_FIELDS
-    from hil_bridge.can.codec import GROUP_FIELDS, group_layouts
+    from hil_bridge.can.codec import _F32, _U32, GROUP_FIELDS, group_layouts
+    from hil_bridge.can.e2e import tick_delta
     from hil_bridge.nodes.firmware_node import firmware_columns
 
     cols = firmware_columns()
-    nt = len(TELEMETRY_FIELDS)
     ti = {n: i for i, n in enumerate(TELEMETRY_FIELDS)}
     rows = np.full((n_ticks, len(cols)), np.nan)
     rows[:, 0] = np.arange(n_ticks)
@@ -81,10 +81,6 @@ def firmware_log(can_log_path, n_ticks: int):
     for g in ("actuator", "status", "theta"):
         for lay in group_layouts(g, frames="classic"):
             lay_by_id[lay.frame_id] = (g, lay)
-    from hil_bridge.can.codec import GROUP_FIELDS
-    from hil_bridge.can.codec import _F32, _U32
-    from hil_bridge.can.e2e import tick_delta
-
     rx = {g: {} for g in ("actuator", "status", "theta")}     # full tick -> {field: value}
     ref = dict.fromkeys(rx, 0)                                # 12-bit ticks unwrapped in arrival order
     if not os.path.exists(can_log_path):
