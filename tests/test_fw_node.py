@@ -212,14 +212,25 @@ def test_every_corrupted_frame_is_counted_and_the_line_resyncs(n, bad, garbage):
 def _arm_build(args, build_real, tmp_path):
     if shutil.which("arm-none-eabi-gcc") is None:
         pytest.skip(ARM_MISSING)
-    (tmp_path / "fw_image.h").write_text(
-        "#define FW_BUILD_%s 1\ntypedef %s FW_REAL;\ntypedef %s FW_VREAL;\n#define FW_VEH_STEP vfxd_step\n"
-        % (("F32", "float", "float") if build_real == "single" else ("FX32", "double", "double")))
+    # the node alone: the firmware API of fw.h as declarations (the standalone firmware's own cross build is
+    # tested with its image); FW_REAL as the build's
+    (tmp_path / "fw.h").write_text(
+        "#include <stdint.h>\n#include \"layout.h\"\n#define FW_BUILD_%s 1\n#define FW_REAL %s\n"
+        "enum { FW_CMD_ARM = 1, FW_CMD_DISARM, FW_CMD_MISSION, FW_CMD_STANDBY, FW_CMD_FAILSAFE_TEST, "
+        "FW_CMD_LINK_CONFLICT, FW_CMD_RESET };\n"
+        "typedef struct { int32_t opaque; } fw_state;\ntypedef struct { int32_t opaque; } fw_image;\n"
+        "int fw_init(fw_state *st, const fw_image *img);\n"
+        "void fw_step(fw_state *st, const FW_REAL *sensors, int fresh, FW_REAL *actuators);\n"
+        "int fw_command(fw_state *st, int command, FW_REAL value);\n"
+        "const FW_REAL *fw_telemetry(const fw_state *st);\nextern const fw_image FW_IMAGE;\n"
+        % (("F32", "float") if build_real == "single" else ("FX32", "double")))
+    for name in ("fw_node.c", "fw_node.h", "dbc_frames.h", "platform.h", "layout.h"):   # beside the stub fw.h
+        shutil.copy(C_DIR / name, tmp_path / name)
     obj = tmp_path / "fw_node.o"
     r = subprocess.run(["arm-none-eabi-gcc", *args, "-O2", "-std=c99", "-ffp-contract=off", "-Wall", "-Werror",
                         "-DFW_TICKS_PLANNED=3001", "-DFW_STATUS_EVERY=1", "-DFW_THETA_EVERY=10",
-                        "-I", str(tmp_path), "-I", str(C_DIR / "tmp_adapter"), "-I", str(C_DIR), "-c",
-                        str(C_DIR / "fw_node.c"), "-o", str(obj)], capture_output=True, text=True)
+                        "-I", str(tmp_path), "-c", str(tmp_path / "fw_node.c"), "-o", str(obj)],
+                       capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     return subprocess.run(["arm-none-eabi-nm", str(obj)], capture_output=True, text=True, check=True).stdout
 

@@ -27,8 +27,9 @@
 #include "dbc_frames.h"
 
 #ifndef FWN_CODEC_ONLY
+/* the API's type (FW_REAL) and the conversions' (dbc_real: float in the f32 build) are separate: a value is
+ * decoded in dbc_real and stored as FW_REAL, an actuator converted to dbc_real before it is encoded */
 typedef FW_REAL fwn_real;
-typedef char fwn_real_check[sizeof(FW_REAL) == sizeof(dbc_real) ? 1 : -1];   /* one conversion per build */
 #else
 typedef dbc_real fwn_real;
 #endif

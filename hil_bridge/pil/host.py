@@ -8,8 +8,9 @@ waits for the plant's :class:`~hil_bridge.links.serial_bus.SerialFrameBus`, like
 ``-chardev socket``. :class:`FirmwareProcess` (pid, port, poll, wait, stop, report lines) is what the orchestrator
 holds, for the host build here and for QEMU (:mod:`hil_bridge.pil.qemu`, slice F).
 
-Until the standalone image of slice D lands, the image is a snapshot of the C state the Python loader builds
-(:mod:`firmware_py.targets.c_snapshot`) and the API is :file:`firmware_py/c/tmp_adapter/`.
+The image is the run's standalone C image (:func:`firmware_py.design.fw_image.firmware_image` of the firmware
+state :func:`hil_bridge.nodes.common.build_firmware` makes, as the Python firmware node of the run starts from);
+the API is :file:`firmware_py/c/fw.h`.
 """
 from __future__ import annotations
 
@@ -31,9 +32,10 @@ REPORT_FILE = "firmware_report.txt"
 #: gcc flags of the host build (no FMA: the same bits as the MCU; never -ffast-math)
 HOST_CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math", "-Wall")
 _NODE_SOURCES = ("main.c", "fw_node.c", "host/platform_host.c")
-_ADAPTER = ("tmp_adapter/fw_adapter.c", "vehicle.c", "channel_f32.c", "channel_fx32.c")
-_HEADERS = ("platform.h", "fw_node.h", "dbc_frames.h", "layout.h", "vehicle.h", "channel_f32.h", "channel_fx.h",
-            "tmp_adapter/fw.h")
+#: the standalone firmware (vehicle.c's instances reference both channel steps: the host links both)
+_FW_SOURCES = ("fw.c", "vehicle.c", "channel_f32.c", "channel_fx32.c")
+_HEADERS = ("platform.h", "fw_node.h", "dbc_frames.h", "layout.h", "fw.h", "vehicle.h", "channel_f32.h",
+            "channel_fx.h")
 
 
 class HostBuildError(ValueError):
@@ -64,7 +66,7 @@ def build_host(cfg, *, image_sources=None) -> pathlib.Path:
     cfg : hil_bridge.nodes.common.NodeConfig
         The run: target (a C-shell target), mission, Ts, ticks, parameters.
     image_sources : (str, str), optional
-        ``(fw_image.h, fw_image.c)``; default: the snapshot of the firmware :func:`build_firmware` builds.
+        ``(fw_image.h, fw_image.c)``; default: the image of the firmware :func:`build_firmware` builds.
 
     Returns
     -------
@@ -77,13 +79,14 @@ def build_host(cfg, *, image_sources=None) -> pathlib.Path:
         No gcc, or the build failed.
     """
     if image_sources is None:
-        from firmware_py.targets.c_snapshot import snapshot_sources
+        from firmware_py.design.fw_image import firmware_image
         from hil_bridge.nodes.common import NodeConfig, build_firmware
         ncfg = cfg if isinstance(cfg, NodeConfig) else NodeConfig(cfg)
         if not ncfg.target.c_shell:
             raise HostBuildError(f"--link pil runs the C firmware: --target {ncfg.target} has no C build")
         _, _, fw = build_firmware(ncfg)
-        image_sources = snapshot_sources(fw)
+        im = firmware_image(fw)
+        image_sources = (im.header, im.source)
     cc = os.environ.get("CC", "gcc")
     exe = shutil.which(cc)
     if exe is None:
@@ -91,7 +94,7 @@ def build_host(cfg, *, image_sources=None) -> pathlib.Path:
                              "(install gcc, or set CC)")
     defines = [f"-D{k}={v}" for k, v in sorted(node_defines(cfg).items())]
     h = hashlib.sha256()
-    for name in _NODE_SOURCES + _ADAPTER + _HEADERS:
+    for name in _NODE_SOURCES + _FW_SOURCES + _HEADERS:
         h.update(name.encode())
         h.update((C_DIR / name).read_bytes())
     for text in image_sources:
@@ -109,8 +112,8 @@ def build_host(cfg, *, image_sources=None) -> pathlib.Path:
         (tmpd / "fw_image.h").write_text(image_sources[0])
         (tmpd / "fw_image.c").write_text(image_sources[1])
         out = tmpd / "fw_host"
-        cmd = [exe, *HOST_CFLAGS, *defines, "-I", str(tmpd), "-I", str(C_DIR / "tmp_adapter"), "-I", str(C_DIR),
-               "-o", str(out), *[str(C_DIR / s) for s in _NODE_SOURCES + _ADAPTER], str(tmpd / "fw_image.c"), "-lm"]
+        cmd = [exe, *HOST_CFLAGS, *defines, "-I", str(tmpd), "-I", str(C_DIR), "-o", str(out),
+               *[str(C_DIR / s) for s in _NODE_SOURCES + _FW_SOURCES], str(tmpd / "fw_image.c"), "-lm"]
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
         if r.returncode != 0:
             first = next((ln for ln in r.stderr.splitlines() if "error" in ln), r.stderr.strip()[:300])
