@@ -518,7 +518,10 @@ int fwn_test_stream(const uint8_t *bytes, int n, int64_t *counts, uint16_t *ids,
 #ifndef FW_IDLE_POLLS_PER_S
 #define FW_IDLE_POLLS_PER_S 1000     /* plat_getc waits about 1 ms when no byte is there (host: poll()) */
 #endif
-#define FW_POLLS(s_milli) ((int64_t)(s_milli) * FW_IDLE_POLLS_PER_S / 1000)
+/* a bound in idle polls, at least one: a wait always lets one idle poll pass (the bytes of a frame group that
+ * are still on their way are not missed when a board's idle poll is long: mps2 sleeps up to a SysTick wrap) */
+#define FW_POLLS(s_milli) ((int64_t)(s_milli) * FW_IDLE_POLLS_PER_S >= 1000 \
+                           ? (int64_t)(s_milli) * FW_IDLE_POLLS_PER_S / 1000 : (int64_t)1)
 #define FW_HELLO_MS 50               /* announcement period before the first HIL_SYNC */
 #define FW_START_TIMEOUT_MS 30000    /* the node's --start-timeout */
 #define FW_SENSOR_WAIT_MS 250        /* lockstep: after the tick's HIL_SYNC */

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import os
+import pathlib
 import subprocess
 import sys
 import time
@@ -51,11 +52,40 @@ def start_firmware(cfg, run_dir, *, runner: str | None = None):
     """
     runner = runner or ("qemu" if cfg.target.board else "host")
     if runner == "qemu":
-        from hil_bridge.pil import qemu            # slice F: cross build + QEMU launcher
-        elf = qemu.build_elf(cfg)
-        return qemu.start_qemu(elf, cfg.target.board, run_dir)
+        return _start_mcu(cfg, run_dir)
     from hil_bridge.pil.host import build_host, start_host
     return start_host(build_host(cfg), run_dir)
+
+
+#: idle polls per second of the mps2 boards' plat_getc (it sleeps up to one SysTick wrap, 0.67 s, for a byte)
+MCU_IDLE_POLLS_PER_S = 2
+
+
+def _start_mcu(cfg, run_dir):
+    """The cross-built firmware in QEMU on the target's board (slice F: :mod:`hil_bridge.pil.build`,
+    :mod:`hil_bridge.pil.qemu`); the ELF and map file are copied into the run directory."""
+    import importlib
+    import tempfile
+
+    from firmware_py.design.fw_image import write_firmware_image
+    from firmware_py.targets.fw_host import BUILD_SOURCES
+    from hil_bridge.nodes.common import build_firmware
+    from hil_bridge.pil.host import C_DIR, node_defines
+    try:
+        mcu_build, qemu = (importlib.import_module(f"hil_bridge.pil.{m}") for m in ("build", "qemu"))
+    except ImportError:
+        raise ValueError("--link pil on a board needs the cross build and the QEMU launcher "
+                         "(hil_bridge.pil.build, hil_bridge.pil.qemu)") from None
+    _, _, fw = build_firmware(cfg)
+    with tempfile.TemporaryDirectory(prefix="fw_image_") as tmp:
+        write_firmware_image(fw, tmp)
+        build = "F32" if "#define FW_BUILD_F32" in (pathlib.Path(tmp) / "fw_image.h").read_text() else "FX32"
+        defines = [f"{k}={v}" for k, v in node_defines(cfg).items()] + [f"FW_IDLE_POLLS_PER_S={MCU_IDLE_POLLS_PER_S}"]
+        sources = [C_DIR / "main.c", C_DIR / "fw_node.c", *(C_DIR / s for s in BUILD_SOURCES[build]),
+                   pathlib.Path(tmp) / "fw_image.c"]
+        res = mcu_build.build(sources, [tmp], cfg.target.board, defines=defines)
+    elf, _ = res.copy_into(run_dir)
+    return qemu.start_qemu(elf, cfg.target.board, run_dir)
 
 
 def firmware_log(can_log_path, n_ticks: int):
