@@ -48,8 +48,11 @@ def test_pil_host_mission_bit_identical_to_can_and_inproc(tmp_path, target):
     d = 10.0
     pil = run_mission_pil(MissionConfig("waypoints", duration=d, target=target, link="pil"),
                           out_dir=str(tmp_path / "pil"), progress=False, plots=False)
-    assert pil["completed"], pil["reason"]
-    assert pil["link"]["nodes"]["firmware"]["exit_status"] == 0
+    # (10 s is too short for the path to resolve: the verdict is the CAN run's, not completed, for that reason)
+    assert pil["link"]["nodes"]["firmware"]["exit_status"] == 0 == pil["link"]["nodes"]["plant"]["exit_status"]
+    assert pil["link"]["final_mode"] == "MISSION" and "path never resolved" in pil["reason"]
+    # the path metrics come from the replay of the Python firmware, checked against the C firmware's actuators
+    assert pil["replay"]["actuators_identical"] and "range_ft" in pil and "metrics_error" not in pil
     can_run = run_mission_nodes("waypoints", out_dir=str(tmp_path / "can"), link="can", target=target, duration=d,
                                 can_frames="classic", progress=False, plots=False)
     assert can_run["link"]["nodes"]["firmware"]["exit_status"] == 0, can_run["reason"]
@@ -68,6 +71,13 @@ def test_pil_host_mission_bit_identical_to_can_and_inproc(tmp_path, target):
     sent = np.array([quantize("actuator", a, tx_real=wire_real(get_target(target))) for a in f_can[:, 2:7]])
     assert np.array_equal(f_pil[:, 2:7], sent) and np.all(f_pil[:, 1] == 1.0)
     _, ref = run_mission("waypoints", duration=d, ts=0.1, target=target, link_obj=QuantizedInprocLink(target=target))
+    # the replay check can fail: the other C target on the same sensors flies other actuators
+    from hil_bridge.nodes.common import NodeConfig
+    from hil_bridge.pil.run import replay
+    other = "c-fx32" if target == "c-f32" else "c-f32"
+    act_other, _ = replay(NodeConfig(MissionConfig("waypoints", duration=d, target=other, link="pil")),
+                          p_pil[:, 14:28], np.ones(len(p_pil), bool))
+    assert not np.array_equal(act_other, f_pil[:, 2:7])
     assert np.array_equal(ref.state, p_pil[:, 2:14])
     # the C firmware's own accounting: every frame accepted, every step counted
     fres = json.loads((tmp_path / "pil" / "firmware_result.json").read_text())

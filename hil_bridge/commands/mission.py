@@ -64,8 +64,9 @@ def _run_nodes(args, cfg: MissionConfig) -> int:
         print(dumps(summary))
     elif cfg.link == "pil":
         b = summary.get("budget") or {}
-        print(f"mission {summary['mission']} ({summary['target']}, link pil on the {summary['link'].get('runner')} "
-              f"build, {summary['ticks']} ticks): {summary['reason']}")
+        if "range_ft" in summary:      # path metrics from the checked replay (hil_bridge.pil.run.replay)
+            _print_summary(summary, summary.get("files", []))
+        print(f"  pil          {summary['link'].get('runner')} build: {summary['reason']}")
         print(f"  firmware     {b.get('steps')} steps, instructions per step mean {b.get('instr_mean')} max "
               f"{b.get('instr_max')} (resolution {b.get('instr_res')}; 0: not counted on this runner)")
         print(f"  run dir      {out_dir}")

@@ -13,7 +13,11 @@ the run directory:
   other telemetry columns are NaN (the C firmware reports them in no frame);
 - ``firmware_report.txt``: the firmware's bench lines (``fw-budget``, ``fw-rx``, ``fw-end``; stderr of the host
   build), parsed into ``firmware_result.json``;
-- ``summary.json``, ``ticks.csv`` and, when the metrics can be computed, the figures, as a CAN run.
+- ``summary.json``, ``ticks.csv`` (with the replayed telemetry) and the figures, as a CAN run. The frames carry only part of the firmware's
+  telemetry; the path metrics and figures come from a replay (:func:`replay`): the Python firmware of the same
+  target stepped on the sensors the plant sent. They are used only when the replay's actuators, after the trip
+  over the wire, equal the actuators the C firmware sent, bit for bit (``summary["replay"]`` says so); otherwise
+  the summary has ``metrics_error`` and no figures.
 
 A firmware that never answers (killed, hung, faulted): the plant times out with its one-line reason, the files are
 kept to the last good tick and the run exits non-zero.
@@ -29,7 +33,7 @@ import time
 
 import numpy as np
 
-__all__ = ["check_target", "start_firmware", "firmware_log", "run_mission_pil", "PIL_FILES"]
+__all__ = ["check_target", "start_firmware", "firmware_log", "replay", "run_mission_pil", "PIL_FILES"]
 
 #: the files a PIL run adds to a CAN run's
 PIL_FILES = ("firmware_report.txt",)
@@ -159,6 +163,47 @@ def firmware_log(can_log_path, n_ticks: int):
     return cols, rows
 
 
+def replay(cfg, sensors, fresh):
+    """(actuators as sent on the wire, telemetry) of the Python firmware of ``cfg``'s target stepped on ``sensors``.
+
+    Parameters
+    ----------
+    cfg : NodeConfig
+        The run (target, mission, parameters): the firmware is built as the nodes build it.
+    sensors : numpy.ndarray
+        (n, 14) sensors as the plant measured them (``plant_ticks.csv``); each goes through one trip over the wire
+        (:func:`hil_bridge.can.codec.quantize`, the target's conversions) before the step.
+    fresh : numpy.ndarray
+        (n,) bool: the tick's sensors reached the firmware.
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray)
+        (n, 5) actuators after the trip back, (n, len(TELEMETRY_FIELDS)) telemetry.
+    """
+    from firmware_py import vehicle
+    from hil_bridge.can.codec import quantize, wire_real
+    from hil_bridge.nodes.common import MISSION_COMMANDS, build_firmware
+
+    real = wire_real(cfg.target)
+    _, _, fw = build_firmware(cfg)
+    n = len(sensors)
+    act_out = np.zeros((n, 5))
+    tel = np.zeros((n, len(vehicle.TELEMETRY_FIELDS)))
+    s = np.zeros(14)
+    act = np.zeros(5)
+    for k in range(n):
+        quantize("sensor", sensors[k], out=s, rx_real=real)
+        ok = bool(fresh[k]) and not np.isnan(s).any()
+        for tick, name, value in MISSION_COMMANDS:
+            if tick == k:
+                vehicle.command(fw, name, value)
+        vehicle.step(fw, s, ok, act)
+        quantize("actuator", act, out=act_out[k], tx_real=real)
+        tel[k] = fw.telemetry
+    return act_out, tel
+
+
 def _write_csv(path, cols, rows):
     with open(path, "w", encoding="utf-8") as fh:
         fh.write(",".join(cols) + "\n")
@@ -283,14 +328,30 @@ def run_mission_pil(mc, *, out_dir: str, progress: bool = True, plots: bool = Tr
     p = fres.get("params", {})
     summary = {"mission": mc.mission, "target": mc.target.name, "link": "pil", "ticks": res.ticks, "ts_s": cfg.ts,
                "duration_s": cfg.duration}
+    rx_clean = fres["rx_counts"].get("accepted") == 9 * res.ticks + 1 and not any(
+        v for k, v in fres["rx_counts"].items() if k != "accepted")
     try:
         if not res.ticks:
             raise ValueError("no tick ran")
+        # the firmware's telemetry from the replay of the Python firmware, when it flew exactly as the C one
+        act_rp, tel_rp = replay(cfg, res.sensors, np.full(res.ticks, rx_clean))
+        same = bool(np.array_equal(act_rp, res.actuators))
+        summary["replay"] = {"target": mc.target.name, "actuators_identical": same, "sensors_all_fresh": rx_clean,
+                             "what": "the path metrics and figures use the telemetry of the Python firmware of the "
+                                     "target replayed on the plant's sensors, valid because its actuators equal "
+                                     "the C firmware's bit for bit"}
+        if not same:
+            bad = int(np.argmax(np.any(act_rp != res.actuators, axis=1)))
+            raise ValueError(f"the replayed firmware's actuators differ from the C firmware's from tick {bad}: "
+                             f"only the frames' telemetry is known")
+        res.telemetry = tel_rp
         with np.errstate(all="ignore"):
             m = mission_metrics(res, p.get("PF_R0", 0.0))
         summary.update(m)
     except (ValueError, IndexError, KeyError) as exc:
         summary["metrics_error"] = f"{type(exc).__name__}: {exc}"
+    summary["gains"] = {"kx": p.get("PF_KX"), "ky": p.get("PF_KY"), "kpsi": p.get("PF_KPSI"), "kz": p.get("PF_KZ"),
+                        "look_ahead_ft": p.get("PF_R0")}
     summary["wall_time_s"] = wall
     summary["ticks_per_s"] = pres.get("ticks_per_s")
     budget = report.get("fw-budget") or {}
