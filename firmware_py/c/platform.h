@@ -1,8 +1,12 @@
-/* Board hooks: the only way the firmware reaches the outside (the link, counters, bench output, exit).
- * One header for every board: the host build (platform_host.c) and the emulated Cortex-M (mcu/platform_mcu.c).
- * Interface fixed in issue 14; see firmware_py/c/mcu/README or the module docstring of hil_bridge/pil/qemu.py. */
-#ifndef HOPFIELD_PLATFORM_H
-#define HOPFIELD_PLATFORM_H
+/* platform.h: the board hooks the firmware node (fw_node.c) uses, and nothing else of the board.
+ *
+ * One header for every board: the host build (host/platform_host.c: a TCP socket on 127.0.0.1 stands in for
+ * the UART, stderr for the bench lines) and the MCU builds (the board's UART, semihosting, SysTick).
+ * The node's waits count idle polls: plat_getc returns -1 after waiting about FW_POLL_MS for a byte (the host
+ * waits in poll(); a board without a timer may return at once and define FW_IDLE_POLLS_PER_S to its rate). */
+#ifndef HOPFIELD_AUV_PLATFORM_H
+#define HOPFIELD_AUV_PLATFORM_H
+
 #include <stdint.h>
 
 void     plat_init(void);                          /* clocks, UART, counters */

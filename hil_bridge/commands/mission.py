@@ -26,7 +26,8 @@ def add_parser(p) -> None:
                             f"parameter {d.name})")
     p.add_argument("--link", choices=LINKS, default="inproc",
                    help="plant <-> firmware link: in one process, or two processes on a CAN bus or over MAVLink "
-                        "HIL messages (UDP 127.0.0.1, a free port)")
+                        "HIL messages (UDP 127.0.0.1, a free port); pil: the C firmware as its own process (host "
+                        "build, or the target's emulated MCU) on a serial line, --target c-f32 or c-fx32")
     add_run_arguments(p)
     add_target_argument(p)
     p.add_argument("--models", choices=("identified", "thesis"), default="identified",
@@ -43,13 +44,17 @@ def add_parser(p) -> None:
 
 
 def _run_nodes(args, cfg: MissionConfig) -> int:
-    """Plant and firmware as two processes on a CAN bus or MAVLink HIL (the HIL main job)."""
+    """Plant and firmware as two processes on a CAN bus, MAVLink HIL or the C firmware's serial line (pil)."""
     import tempfile
 
     from hil_bridge.nodes.orchestrator import run_mission_nodes
 
     out_dir = args.out or tempfile.mkdtemp(prefix=f"hopfield-auv-{cfg.mission}-")
-    summary = run_mission_nodes(cfg, out_dir=out_dir, progress=not args.json)
+    if cfg.link == "pil":            # the C firmware process and the plant node on its serial line
+        from hil_bridge.pil.run import run_mission_pil
+        summary = run_mission_pil(cfg, out_dir=out_dir, progress=not args.json)
+    else:
+        summary = run_mission_nodes(cfg, out_dir=out_dir, progress=not args.json)
     if args.plot:
         import shutil
         src = os.path.join(out_dir, "mission.png")
@@ -57,6 +62,14 @@ def _run_nodes(args, cfg: MissionConfig) -> int:
             shutil.copyfile(src, args.plot)
     if args.json:
         print(dumps(summary))
+    elif cfg.link == "pil":
+        b = summary.get("budget") or {}
+        if "range_ft" in summary:      # path metrics from the checked replay (hil_bridge.pil.run.replay)
+            _print_summary(summary, summary.get("files", []))
+        print(f"  pil          {summary['link'].get('runner')} build: {summary['reason']}")
+        print(f"  firmware     {b.get('steps')} steps, instructions per step mean {b.get('instr_mean')} max "
+              f"{b.get('instr_max')} (resolution {b.get('instr_res')}; 0: not counted on this runner)")
+        print(f"  run dir      {out_dir}")
     elif "range_ft" not in summary:
         pass             # no tick flown (a node failed at start-up): only the one-line reason below
     else:
@@ -66,7 +79,7 @@ def _run_nodes(args, cfg: MissionConfig) -> int:
         lat = lk.get("latency_ms") or {}
         nan = float("nan")
         rejected = sum(sum(v.values()) for v in (lk.get("rejected") or {}).values())
-        if cfg.link == "can":
+        if cfg.link in ("can", "pil"):
             traffic = (f"{load.get('frames_per_s', nan):.0f} frames/s of bus time, "
                        f"{100 * load.get('load_fraction_1mbit', nan):.1f} % of 1 Mbit/s")
         else:
@@ -144,7 +157,7 @@ def run(args) -> int:
     cfg = MissionConfig.from_args(args)
     if args.sweep_look_ahead is not None:
         return _run_sweep(args, cfg)
-    if cfg.link in ("can", "mavlink"):
+    if cfg.link != "inproc":
         return _run_nodes(args, cfg)
     if args.out and os.path.isdir(args.out):
         from hil_bridge.nodes.orchestrator import clear_run_files

@@ -11,7 +11,11 @@ file                   writer    content
 ``plant_result.json``  plant     exit reason and status, latency, missed deadlines, counters, traffic
 ``firmware_ticks.csv``  firmware  tick, fresh, actuator outputs, telemetry, task times
 ``firmware_result.json``  firmware  exit reason and status, rejected frames by reason, task table
+``firmware_report.txt``  C firmware  ``--link pil``: its bench lines (fw-budget, fw-rx, fw-end; plat_report)
 =====================  ========  ===============================================================
+
+With ``--link pil`` the firmware is the C program (:mod:`hil_bridge.pil`): ``firmware_ticks.csv`` and
+``firmware_result.json`` are written by the bench from what the plant received and the firmware's report lines.
 
 Numbers in the CSV files are Python ``repr`` floats (shortest round trip), so they read back bit for bit.
 """
@@ -24,7 +28,7 @@ import numpy as np
 
 from hil_bridge.log_errors import LogErrors
 from hil_bridge.nodes.gcs_host import DEFAULT_GCS_URL
-from hil_bridge.scenarios.config import MISSION_COMMANDS, NODE_LINKS, SYNC_MODES, MissionConfig, ticks_for
+from hil_bridge.scenarios.config import MISSION_COMMANDS, NODE_LINKS, PIL_LINK, SYNC_MODES, MissionConfig, ticks_for
 
 __all__ = ["NodeConfig", "config_from_args", "open_node_bus", "ticks_for", "SYNC_MODES",
            "parse_injections", "write_json", "read_csv", "percentiles", "MISSION_COMMANDS", "build_firmware",
@@ -74,7 +78,10 @@ class NodeConfig:
 
     @property
     def can_frames(self) -> str:
-        """The CAN frame set (the nodes' default fd unless ``--can-frames`` says otherwise)."""
+        """The CAN frame set (the nodes' default fd unless ``--can-frames`` says otherwise; ``--link pil``: the
+        serial line carries the classic frames, :data:`hil_bridge.can.c_frames.FRAME_SET`)."""
+        if self.run.link == PIL_LINK:
+            return "classic"
         return self.run.can_frames or DEFAULT_CAN_FRAMES
 
     @property
@@ -120,8 +127,8 @@ class NodeConfig:
 
     def validate(self):
         """Raise ValueError (one line) for a bad node setting (the mission's were checked when it was built)."""
-        if self.link not in NODE_LINKS:
-            raise ValueError(f"--link must be one of {', '.join(NODE_LINKS)}, not {self.link!r}")
+        if self.link not in NODE_LINKS + (PIL_LINK,):
+            raise ValueError(f"--link must be one of {', '.join(NODE_LINKS + (PIL_LINK,))}, not {self.link!r}")
         if not (isinstance(self.start_timeout_s, (int, float)) and math.isfinite(self.start_timeout_s)
                 and self.start_timeout_s > 0):
             raise ValueError(f"--start-timeout must be a positive number, got {self.start_timeout_s!r}")

@@ -123,7 +123,7 @@ def _read_or_empty(path, node):
 #: every file a run writes into its directory (cleared at the start of the next run; nothing else is touched)
 RUN_FILES = ("plant_ticks.csv", "firmware_ticks.csv", "plant_result.json", "firmware_result.json", "can.log",
              "hil.tlog", "summary.json", "ticks.csv", "models.json", "pids.json", "hub.txt", "plant.err",
-             "firmware.err", "xy.png", "depth.png", "range.png", "theta.png", "mission.png")
+             "firmware.err", "firmware_report.txt", "xy.png", "depth.png", "range.png", "theta.png", "mission.png")
 
 
 def clear_run_files(out_dir) -> list:
@@ -273,6 +273,9 @@ def run_mission_nodes(mission="waypoints", *, out_dir: str, link: str = "can", i
     from hil_bridge.scenarios.missions import _models, mission_metrics
 
     mc = mission if isinstance(mission, MissionConfig) else MissionConfig(mission=mission, link=link, **mission_kw)
+    if mc.link not in ("can", "mavlink"):
+        raise ValueError(f"run_mission_nodes runs --link can or mavlink, not {mc.link!r} (pil: "
+                         f"hil_bridge.pil.run.run_mission_pil)")
     mission, link, sync, ts, duration, models = mc.mission, mc.link, mc.sync, mc.ts, mc.duration, mc.models
     opts = dict(node_options or {})
     if link == "mavlink":
