@@ -23,7 +23,7 @@ from hypothesis import strategies as hs
 from firmware_py import vehicle
 from firmware_py.design import fw_image
 from firmware_py.targets import c_build
-from firmware_py.targets.fw_host import BUILD_SOURCES, FW_SOURCES, FwHost
+from firmware_py.targets.fw_host import BUILD_DEFINES, BUILD_SOURCES, FW_SOURCES, FwHost
 from firmware_py.vehicle import Mode
 from hil_bridge.runner import InProcessLink, make_plant, run_lockstep
 from hil_bridge.scenarios.missions import MISSION_COMMANDS, mission_setup
@@ -243,33 +243,41 @@ M3 = ["-std=c99", "-Wall", "-Werror", "-O2", "-ffp-contract=off", "-mcpu=cortex-
 
 
 def test_cross_compiles_f32_cortex_m4f(setups, tmp_path):
-    """The f32 firmware (fw.c, the image, vehicle.c, channel_f32.c) compiles for the Cortex-M4F."""
+    """The f32 firmware (fw.c, the image, vehicle.c, fw_math.c, channel_f32.c) compiles for the Cortex-M4F."""
     _need_arm()
     d, _ = setups["c-f32"]
-    _compile("arm-none-eabi-gcc", M4F, d, _sources(d, BUILD_SOURCES["F32"]), tmp_path)
+    _compile("arm-none-eabi-gcc", M4F + [BUILD_DEFINES["F32"]], d, _sources(d, BUILD_SOURCES["F32"]), tmp_path)
 
 
 def test_cross_compiles_fx32_image_and_api_cortex_m3(setups, tmp_path):
     """fw.c and the fx32 image compile for the Cortex-M3 (no FPU) today."""
     _need_arm()
     d, _ = setups["c-fx32"]
-    _compile("arm-none-eabi-gcc", M3, d, _sources(d, ("fw.c",)), tmp_path)
+    _compile("arm-none-eabi-gcc", M3 + [BUILD_DEFINES["FX32"]], d, _sources(d, ("fw.c",)), tmp_path)
 
 
 def test_cross_compiles_fx32_cortex_m3(setups, tmp_path):
     """The whole fx32 firmware compiles for the Cortex-M3."""
     _need_arm()
     d, _ = setups["c-fx32"]
-    _compile("arm-none-eabi-gcc", M3, d, _sources(d, BUILD_SOURCES["FX32"]), tmp_path)
+    objs = _compile("arm-none-eabi-gcc", M3 + [BUILD_DEFINES["FX32"]], d, _sources(d, BUILD_SOURCES["FX32"]),
+                    tmp_path)
+    nm = subprocess.run(["arm-none-eabi-nm", *map(str, objs)], capture_output=True, text=True, timeout=60).stdout
+    assert "vf32f_step" not in nm and "cf32_step" not in nm and "vfxd_step" in nm      # the fx32 build only
 
 
-@pytest.mark.xfail(strict=False, reason="veh_state keeps doubles (rpm_min, sens_in, act) until slice C makes the "
-                                        "f32 shell float-only")
 def test_fw_f32_object_calls_no_soft_double(setups, tmp_path):
-    """arm-none-eabi-nm of the M4F fw.o and fw_image.o: no __aeabi_d* helper."""
+    """arm-none-eabi-nm of the M4F objects of the whole f32 firmware (fw.c, vehicle.c, channel_f32.c, fw_math.c,
+    the image), built with -DFW_BUILD_F32 -Wdouble-promotion -Werror: no soft-double helper referenced, and
+    the f32 step is there (so the check looked at the real code)."""
     _need_arm()
+    from hil_bridge.pil.build import soft_double_helpers, symbols
     d, _ = setups["c-f32"]
-    objs = _compile("arm-none-eabi-gcc", M4F + ["-Wdouble-promotion"], d, _sources(d, ("fw.c",)), tmp_path)
+    objs = _compile("arm-none-eabi-gcc", M4F + [BUILD_DEFINES["F32"], "-Wdouble-promotion"], d,
+                    _sources(d, BUILD_SOURCES["F32"]), tmp_path)
+    assert {"fw_step", "vf32f_step", "cf32_step", "fw_sincosf"} <= {n for o in objs for t, n in symbols(o) if t == "T"}
+    helpers = {o.name: soft_double_helpers(o) for o in objs}
+    assert not any(helpers.values()), helpers
     nm = subprocess.run(["arm-none-eabi-nm", *map(str, objs)], capture_output=True, text=True, timeout=60).stdout
     assert "__aeabi_d" not in nm, nm
 
@@ -424,20 +432,22 @@ def test_standalone_executable_matches_the_harness(setups, target, tmp_path):
 def test_state_after_init_is_the_python_state(target, flash_segments, tmp_path):
     """fw_init's state read back through the ctypes mirrors: every scalar member of the vehicle and channel
     structs equals the Python init's, and every pointer reaches an array with the Python array's contents."""
-    from firmware_py.targets.c_layout import VehicleCState
+    from firmware_py.targets.c_layout import VehicleCState, VehicleCStateF32
     _, _, fw = mission_setup("waypoints", 0.1, target=target)
     fw_image.write_firmware_image(fw, tmp_path, flash_segments=flash_segments)
     host = FwHost(tmp_path)
     assert host.init() == 0
-    veh = VehicleCState.from_address(host.state)                  # fw_state starts with its veh_state
+    veh_type = VehicleCStateF32 if target == "c-f32" else VehicleCState
+    assert type(fw._c) is veh_type
+    veh = veh_type.from_address(host.state)            # fw_state starts with its veh_state_f32 | veh_state
     chans = [fw.crs, fw.dep, fw.spd]
     ch_type = type(chans[0])
-    off = -(-ctypes.sizeof(VehicleCState) // ctypes.alignment(ch_type)) * ctypes.alignment(ch_type)
+    off = -(-ctypes.sizeof(veh_type) // ctypes.alignment(ch_type)) * ctypes.alignment(ch_type)
     c_chans = [ch_type.from_address(host.state + off + k * ctypes.sizeof(ch_type)) for k in range(3)]
     arrays = {"seg": fw.seg, "sens": fw.sens, "ref": fw.ref, "err": fw.err, "cmd": fw.cmd, "out": fw.out,
               "telemetry": fw.telemetry, "sns_lim": fw.sns_lim}
     n_seg = fw.n_seg if flash_segments else fw.seg.shape[0]
-    for (name, _), want in ((f, getattr(fw._c, f[0])) for f in VehicleCState._fields_):
+    for (name, _), want in ((f, getattr(fw._c, f[0])) for f in veh_type._fields_):
         got = getattr(veh, name)
         if name.startswith("p_"):
             key = name[2:]

@@ -53,7 +53,7 @@ int fw_init(fw_state *st, const fw_image *img)
 }
 
 /* control.py::_safe_outputs: surfaces 0 rad, shaft ACT_RPM_MIN */
-static void fw_safe_outputs(veh_state *v)
+static void fw_safe_outputs(FW_VEH_STATE *v)
 {
     FW_VREAL *o = (FW_VREAL *)v->out;
     o[0] = 0;
@@ -67,7 +67,7 @@ void fw_reset(fw_state *st)
 {
     if (st == 0 || !st->ready)
         return;
-    veh_state *v = &st->veh;
+    FW_VEH_STATE *v = &st->veh;
     for (int k = 0; k < FW_N_CH; k++) {
         FW_CH_RESET(&st->ch[k]);
 #if defined(FW_BUILD_FX32)
@@ -93,7 +93,7 @@ void fw_step(fw_state *st, const FW_REAL sensors[VEH_N_SENS], int fresh, FW_REAL
                 actuators[i] = 0;
         return;
     }
-    veh_state *v = &st->veh;
+    FW_VEH_STATE *v = &st->veh;
     fresh = fresh && sensors != 0;
     if (fresh)
         for (int i = 0; i < VEH_N_SENS; i++)
@@ -111,7 +111,7 @@ int fw_command(fw_state *st, int command, FW_REAL value)
     (void)value;
     if (st == 0 || !st->ready)
         return FW_R_NOT_READY;
-    veh_state *v = &st->veh;
+    FW_VEH_STATE *v = &st->veh;
     switch (command) {
     case FW_CMD_ARM:
         if (v->mode != VEH_STANDBY)

@@ -27,7 +27,7 @@ import numpy as np
 
 from ..params import PARAMS
 from ..targets import c_layout
-from ..targets.c_layout import ABI_VERSION, VehicleCState
+from ..targets.c_layout import ABI_VERSION, VehicleCState, VehicleCStateF32
 from ..targets.fw_host import image_layout_sha, layout_sha
 from ..vehicle import control
 
@@ -54,7 +54,10 @@ _C_OF_CTYPE = {ctypes.c_double: "double", ctypes.c_float: "float", ctypes.c_int6
 _CTYPE_OF_DTYPE = {np.dtype(np.float64): ctypes.c_double, np.dtype(np.float32): ctypes.c_float,
                    np.dtype(np.int64): ctypes.c_int64, np.dtype(np.int32): ctypes.c_int32,
                    np.dtype(np.uint8): ctypes.c_uint8, np.dtype(np.bool_): ctypes.c_uint8}
-_TABLES = {"veh_state": c_layout.VEH_STATE, "cf32_state": c_layout.CF32_STATE, "cfx_state": c_layout.CFX_STATE}
+#: the vehicle struct of each build: (C name, ctypes mirror, the real type put into c_layout.VEH_STATE)
+_VEH_STRUCTS = ((VehicleCStateF32, "veh_state_f32", "float"), (VehicleCState, "veh_state", "double"))
+_TABLES = {"cf32_state": c_layout.CF32_STATE, "cfx_state": c_layout.CFX_STATE,
+           **{name: c_layout._real(c_layout.VEH_STATE, real) for _, name, real in _VEH_STRUCTS}}
 
 
 def _member_types(table) -> dict:
@@ -129,8 +132,12 @@ class FirmwareImage:
     def __init__(self, fw, flash_segments=True):
         self._fw = fw
         ch = [v for v in vars(fw).values() if isinstance(v, ctypes.Structure) and v is not fw._c]
+        veh = next(((cls, name) for cls, name, _ in _VEH_STRUCTS if type(getattr(fw, "_c", None)) is cls), None)
+        if veh is None:
+            raise ValueError("a firmware image needs a C-shell vehicle state (c-f32 or c-fx32 target)")
+        self.veh_type, self.veh_c = veh          # veh_state_f32 (the f32 build) or veh_state (the fx32 build)
         chans, seen = [], set()
-        for n, _ in VehicleCState._fields_:          # channel structs in the order the vehicle points to them
+        for n, _ in self.veh_type._fields_:          # channel structs in the order the vehicle points to them
             if not n.startswith("p_"):
                 continue
             addr = getattr(fw._c, n)
@@ -151,7 +158,7 @@ class FirmwareImage:
         self.regions = []
         self.binds = []                   # (owner expr, member, C type, region or ('ch', k), element offset)
         roots = {}
-        objs = [("veh", fw._c, _arrays_of(fw), "veh_state")] + \
+        objs = [("veh", fw._c, _arrays_of(fw), self.veh_c)] + \
                [(name, c, _arrays_of(c), self.ch_c) for name, c in chans]
         for owner, st, arrays, cname in objs:
             types = _member_types(_TABLES[cname])
@@ -186,7 +193,7 @@ class FirmwareImage:
                 raise ValueError("veh.seg shares its array: it cannot move to flash alone")
             reg.const = True
             reg.data = np.ascontiguousarray(reg.array[:int(fw._c.n_seg)]).ravel()
-        veh_types = _member_types(c_layout.VEH_STATE)
+        veh_types = _member_types(_TABLES[self.veh_c])
         self.real = veh_types["sens_in"].rstrip(" *")           # the API's sensor/actuator/telemetry type
         out_reg = next(b[3] for b in self.binds if b[0] == "veh" and b[1] == "out")
         self.vreal = out_reg.c                                   # the vehicle arrays' type (the image's dtype)
@@ -197,7 +204,7 @@ class FirmwareImage:
 
     # -------------------------------------------------------------------------------- the ctypes description
     def _types(self):
-        self.VehScalars = _padded("fw_veh_scalars", _scalar_fields(VehicleCState))
+        self.VehScalars = _padded("fw_veh_scalars", _scalar_fields(self.veh_type))
         self.ChScalars = _padded("fw_ch_scalars", _scalar_fields(self.ch_type))
         order = sorted(range(len(self.regions)), key=lambda i: (-ctypes.sizeof(self.regions[i].ctype), i))
         ram = [self.regions[i] for i in order if not self.regions[i].const]
@@ -216,7 +223,7 @@ class FirmwareImage:
     def _fill(self):
         fw = self._fw
         d = self.Data()
-        for n, _ in _scalar_fields(VehicleCState):
+        for n, _ in _scalar_fields(self.veh_type):
             _set(d.veh, n, getattr(fw._c, n))
         for k, (_, c) in enumerate(self.chans):
             for n, _ in _scalar_fields(self.ch_type):
@@ -260,7 +267,7 @@ class FirmwareImage:
              f"#define FW_BUILD_{self.build} 1", f"#define FW_REAL {self.real}"
              "                /* sensors, actuators, telemetry (veh_state sens_in, act, telemetry) */",
              f"#define FW_VREAL {self.vreal}               /* the vehicle's arrays (seg, sens, ref, err, cmd, out) */",
-             f"#define FW_CH_STATE {self.ch_c}", f"#define FW_CH_RESET {self.ch_c[:-6]}_reset",
+             f"#define FW_VEH_STATE {self.veh_c}", f"#define FW_CH_STATE {self.ch_c}", f"#define FW_CH_RESET {self.ch_c[:-6]}_reset",
              f"#define FW_VEH_STEP {self.fn}_step", f"#define FW_VEH_TELEMETRY {self.fn}_telemetry",
              f"#define FW_N_CH {len(self.chans)}", f"#define FW_MAGIC 0x{FW_MAGIC:08X}u",
              f"#define FW_IMAGE_VERSION {FW_IMAGE_VERSION}",
@@ -276,8 +283,8 @@ class FirmwareImage:
             if cls is not None:
                 L += [_typedef(cls), ""]
         L += ["/* the image's scalars, arrays and pointers into the state (fw_init); the reset scalars (fw_reset) */",
-              "void fw_image_load(veh_state *veh, FW_CH_STATE *ch, fw_ram *ram, const fw_image *img);",
-              "void fw_image_reset_scalars(veh_state *veh);", "",
+              "void fw_image_load(FW_VEH_STATE *veh, FW_CH_STATE *ch, fw_ram *ram, const fw_image *img);",
+              "void fw_image_reset_scalars(FW_VEH_STATE *veh);", "",
               "extern const fw_image FW_IMAGE;", "", "#endif", ""]
         return "\n".join(L)
 
@@ -287,9 +294,9 @@ class FirmwareImage:
         L = [_BANNER.format(what="fw_image.c", doc="the image data and its loader"),
              "#include <string.h>", "", '#include "fw_image.h"', "",
              "const fw_image FW_IMAGE = " + _init(self.image, 0) + ";", "",
-             "void fw_image_load(veh_state *veh, FW_CH_STATE *ch, fw_ram *ram, const fw_image *img)", "{",
+             "void fw_image_load(FW_VEH_STATE *veh, FW_CH_STATE *ch, fw_ram *ram, const fw_image *img)", "{",
              "    const fw_image_data *d = &img->data;", "    int k;"]
-        for n, t in _scalar_fields(VehicleCState):
+        for n, t in _scalar_fields(self.veh_type):
             L.append(_copy("veh->" + n, "d->veh." + n, t))
         L.append("    for (k = 0; k < FW_N_CH; k++) {")
         for n, t in _scalar_fields(self.ch_type):
@@ -308,18 +315,15 @@ class FirmwareImage:
                     # -Wcast-qual builds stay clean
                     src = f"(uintptr_t)({src})"
             L.append(f"    {dst} = ({ctype})({src});")
-        L += ["}", "", "void fw_image_reset_scalars(veh_state *veh)", "{"]
+        L += ["}", "", "void fw_image_reset_scalars(FW_VEH_STATE *veh)", "{"]
+        veh_ctypes = dict(self.veh_type._fields_)
         for name, value in control._RESET_VALUES:
-            L.append(f"    veh->{name} = {_c_value(value, _veh_ctype(name))};")
+            L.append(f"    veh->{name} = {_c_value(value, veh_ctypes[name])};")
         by = {b[1]: b[3] for b in self.binds if b[0] == "veh"}
         for name in _RESET_ARRAYS:           # through the vehicle's own pointers (bound by fw_image_load)
             L.append(f"    memset(veh->{name}, 0, sizeof({by[name].c}) * {by[name].data.size});")
         L += ["}", ""]
         return "\n".join(L)
-
-
-def _veh_ctype(name):
-    return dict(VehicleCState._fields_)[name]
 
 
 def _set(dst, name, value):

@@ -1,9 +1,9 @@
 """Host test harness of the standalone C firmware (``firmware_py/c/fw.h``): one generated image built into a
 shared object with the host gcc, driven through ctypes.
 
-The shared object holds the firmware exactly as a board links it (``fw.c``, ``vehicle.c``, the channel
-sources, the generated ``fw_image.c``) plus a four-line harness: the board's one ``static fw_state`` and its
-size. Nothing here runs on a board; it is how the tests compare the standalone firmware with the Python-driven
+The shared object holds the firmware exactly as a board links it (``fw.c``, ``vehicle.c``, ``fw_math.c``, the
+image's channel source, the generated ``fw_image.c``, compiled with the image's ``-DFW_BUILD_*``) plus a
+four-line harness: the board's one ``static fw_state`` and its size. Nothing here runs on a board; it is how the tests compare the standalone firmware with the Python-driven
 C shell (:class:`firmware_py.targets.c_vehicle.NativeVehicleState`). Same cache and flags as :mod:`.c_build`.
 """
 from __future__ import annotations
@@ -22,16 +22,17 @@ import numpy as np
 from . import c_layout
 from .c_build import CFLAGS, SRC_DIR, NativeBuildError, _cache_dir
 
-__all__ = ["FW_SOURCES", "BUILD_SOURCES", "FW_HEADERS", "HARNESS", "layout_sha", "image_layout_sha",
+__all__ = ["FW_SOURCES", "BUILD_SOURCES", "BUILD_DEFINES", "FW_HEADERS", "image_build", "HARNESS", "layout_sha", "image_layout_sha",
            "build_host_library", "FwHost"]
 
-#: the firmware's C sources (besides the generated fw_image.c): the host library links them all (vehicle.c's
-#: three instances reference both channel steps)
-FW_SOURCES = ("fw.c", "vehicle.c", "channel_f32.c", "channel_fx32.c")
-#: what a board of each build (fw_image.h's FW_BUILD_*) compiles; linked with -ffunction-sections
-#: -Wl,--gc-sections, which drops vehicle.c's instances of the other build
-BUILD_SOURCES = {"F32": ("fw.c", "vehicle.c", "channel_f32.c"), "FX32": ("fw.c", "vehicle.c", "channel_fx32.c")}
-FW_HEADERS = ("fw.h", "vehicle.h", "channel_f32.h", "channel_fx.h", "layout.h")
+#: the firmware's C sources (besides the generated fw_image.c), both builds
+FW_SOURCES = ("fw.c", "vehicle.c", "fw_math.c", "channel_f32.c", "channel_fx32.c")
+#: what a board of each build (fw_image.h's FW_BUILD_*) compiles, with ``BUILD_DEFINES[build]``: vehicle.c and
+#: fw_math.c then hold that build's code only (the f32 build has no double in it)
+BUILD_SOURCES = {"F32": ("fw.c", "vehicle.c", "fw_math.c", "channel_f32.c"),
+                 "FX32": ("fw.c", "vehicle.c", "fw_math.c", "channel_fx32.c")}
+BUILD_DEFINES = {"F32": "-DFW_BUILD_F32", "FX32": "-DFW_BUILD_FX32"}
+FW_HEADERS = ("fw.h", "vehicle.h", "fw_math.h", "channel_f32.h", "channel_fx.h", "layout.h")
 #: the host harness: the board's static state, and sizes for the tests
 HARNESS = """#include "fw.h"
 static fw_state FWH_STATE;
@@ -52,6 +53,15 @@ def image_layout_sha(image_dir) -> str | None:
     return m[1] if m else None
 
 
+def image_build(image_dir) -> str:
+    """The build of an image directory (its fw_image.h's FW_BUILD_*): 'F32' or 'FX32'."""
+    text = (pathlib.Path(image_dir) / "fw_image.h").read_text()
+    m = re.search(r"^#define FW_BUILD_(F32|FX32) 1", text, re.M)
+    if m is None:
+        raise NativeBuildError(f"{image_dir}/fw_image.h names no build (FW_BUILD_F32 | FW_BUILD_FX32)")
+    return m[1]
+
+
 def build_host_library(image_dir) -> pathlib.Path:
     """Compile the firmware with the image in ``image_dir`` (fw_image.h, fw_image.c) into a cached .so.
 
@@ -65,12 +75,14 @@ def build_host_library(image_dir) -> pathlib.Path:
         raise NativeBuildError(f"{image_dir}/fw_image.h was generated for another layout.h (the c_layout tables "
                                "changed): regenerate it with `hopfield-auv image ... --firmware DIR`")
     cc = os.environ.get("CC", "gcc")
+    build = image_build(image_dir)
+    sources = BUILD_SOURCES[build]
     h = hashlib.sha256()
-    files = [SRC_DIR / n for n in FW_SOURCES + FW_HEADERS] + [image_dir / "fw_image.h", image_dir / "fw_image.c"]
+    files = [SRC_DIR / n for n in sources + FW_HEADERS] + [image_dir / "fw_image.h", image_dir / "fw_image.c"]
     for p in files:
         h.update(p.name.encode())
         h.update(p.read_bytes())
-    h.update((HARNESS + " ".join(CFLAGS) + cc).encode())
+    h.update((HARNESS + " ".join(CFLAGS) + BUILD_DEFINES[build] + cc).encode())
     out_dir = _cache_dir() / "fw"
     path = out_dir / f"fw_{h.hexdigest()[:20]}.so"
     if path.exists():
@@ -83,8 +95,9 @@ def build_host_library(image_dir) -> pathlib.Path:
         harness = pathlib.Path(tmp) / "fw_harness.c"
         harness.write_text(HARNESS)
         so = pathlib.Path(tmp) / "fw.so"
-        cmd = [exe, *CFLAGS, "-Wall", "-Werror", "-I", str(image_dir), "-I", str(SRC_DIR), "-o", str(so),
-               str(harness), str(image_dir / "fw_image.c"), *[str(SRC_DIR / s) for s in FW_SOURCES], "-lm"]
+        cmd = [exe, *CFLAGS, BUILD_DEFINES[build], "-Wall", "-Werror", "-I", str(image_dir), "-I", str(SRC_DIR),
+               "-o", str(so), str(harness), str(image_dir / "fw_image.c"), *[str(SRC_DIR / s) for s in sources],
+               "-lm"]
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
         if r.returncode != 0:
             raise NativeBuildError(f"{cc} failed ({r.returncode}) building the firmware: {r.stderr.strip()}")
