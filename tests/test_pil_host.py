@@ -46,7 +46,7 @@ def test_pil_host_mission_bit_identical_to_can_and_inproc(tmp_path, target):
     from hil_bridge.scenarios.missions import run_mission
 
     d = 10.0
-    pil = run_mission_pil(MissionConfig("waypoints", duration=d, target=target, link="pil"),
+    pil = run_mission_pil(MissionConfig("waypoints", duration=d, target=target, link="pil", board="host"),
                           out_dir=str(tmp_path / "pil"), progress=False, plots=False)
     # (10 s is too short for the path to resolve: the verdict is the CAN run's, not completed, for that reason)
     assert pil["link"]["nodes"]["firmware"]["exit_status"] == 0 == pil["link"]["nodes"]["plant"]["exit_status"]
@@ -75,7 +75,7 @@ def test_pil_host_mission_bit_identical_to_can_and_inproc(tmp_path, target):
     from hil_bridge.nodes.common import NodeConfig
     from hil_bridge.pil.run import replay
     other = "c-fx32" if target == "c-f32" else "c-f32"
-    act_other, _ = replay(NodeConfig(MissionConfig("waypoints", duration=d, target=other, link="pil")),
+    act_other, _ = replay(NodeConfig(MissionConfig("waypoints", duration=d, target=other, link="pil", board="host")),
                           p_pil[:, 14:28], np.ones(len(p_pil), bool))
     assert not np.array_equal(act_other, f_pil[:, 2:7])
     assert np.array_equal(ref.state, p_pil[:, 2:14])
@@ -116,7 +116,8 @@ def _alive(pid):
 def test_firmware_killed_or_hung_mid_run(tmp_path, how):
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-P", "-m", "hil_bridge.cli", "mission", "waypoints", "--link", "pil",
-                             "--target", "c-f32", "--duration", "60", "--out", str(out), "--json"],
+                             "--target", "c-f32", "--board", "host", "--duration", "60", "--out", str(out),
+                             "--json"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         t_end = time.monotonic() + 90

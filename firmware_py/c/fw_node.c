@@ -744,6 +744,25 @@ static void report_end(int status, int64_t ticks, const char *why, int64_t why_t
     plat_report(line);
 }
 
+#if defined(FW_TEST_FAULT_AT_TICK) || defined(FW_TEST_HANG_AT_TICK)
+/* The PIL tests' firmware that misbehaves on purpose at one tick: an undefined instruction (a HardFault on the
+ * board: its fault line and exit 3) or a spin that never returns (the MCU hangs). */
+static void test_hooks(int64_t k)
+{
+#ifdef FW_TEST_FAULT_AT_TICK
+    if (k == FW_TEST_FAULT_AT_TICK)
+        __builtin_trap();               /* udf on ARM */
+#endif
+#ifdef FW_TEST_HANG_AT_TICK
+    if (k == FW_TEST_HANG_AT_TICK) {
+        volatile int spin = 1;
+        while (spin) {
+        }
+    }
+#endif
+}
+#endif
+
 int fw_node_run(void)
 {
     int64_t k, t_prev, t_heard, t_end_wait = -1, conflicts_seen = 0;
@@ -816,6 +835,9 @@ int fw_node_run(void)
         for (i = 0; i < FW_N_MISSION_COMMANDS; i++)
             if (g_cmds[i].cmd_tick == k)
                 fw_command(&g_fw, g_cmds[i].cmd, (FW_REAL)0);
+#if defined(FW_TEST_FAULT_AT_TICK) || defined(FW_TEST_HANG_AT_TICK)
+        test_hooks(k);                  /* test builds only (tests/test_pil_mcu.py): never defined in a run */
+#endif
         t0 = plat_instr();
         fw_step(&g_fw, g_sens, fresh, g_act);
         dt = plat_instr() - t0;

@@ -14,7 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Target", "TARGETS", "REFERENCE", "MIN_WORD", "MAX_WORD", "get_target", "target_names", "fixed_target"]
+__all__ = ["Target", "TARGETS", "REFERENCE", "MIN_WORD", "MAX_WORD", "HOST_BOARD", "get_target", "target_names",
+           "fixed_target", "board_names", "check_board"]
 
 #: fixed-point word lengths a ``fxW`` target may have
 MIN_WORD, MAX_WORD = 8, 32
@@ -44,8 +45,9 @@ class Target:
         Its image needs the signal ranges of a float64 reference run (fixed point, analog).
     listed : bool
         Offered as a choice in the CLI and the mission runners.
-    board : str or None
-        Emulated MCU board the C build is cross-built for (processor in the loop), if any.
+    boards : tuple of str
+        Emulated MCU boards (QEMU machines, :data:`hil_bridge.pil.build.BOARDS`) the C build is cross-built for
+        and runs on in the processor-in-the-loop link, the default first; empty: no board.
     summary : str
         One line for help texts.
     """
@@ -59,11 +61,16 @@ class Target:
     c_shell: bool = False
     needs_ranges: bool = False
     listed: bool = True
-    board: str | None = None
+    boards: tuple = ()
     summary: str = ""
 
     def __str__(self) -> str:
         return self.name
+
+    @property
+    def board(self) -> str | None:
+        """The default emulated board of the C build (the first of :attr:`boards`), or None."""
+        return self.boards[0] if self.boards else None
 
     @property
     def is_float(self) -> bool:
@@ -95,14 +102,17 @@ TARGETS: dict[str, Target] = {t.name: t for t in (
            summary="the thesis's circuit: integrators, AD534 multipliers, +-10 V rails"),
     Target("record", "record", dtype=np.float64, channel_module="record", listed=False,
            summary="f64 reference logging every signal for range analysis"),
+    # the single-precision build needs the M4F's FPU; the integer-only build runs on the M3 and on the M4F
     Target("c-f32", "float", dtype=np.float32, channel_module="c_channel", native=True, c_shell=True,
-           summary="the f32 step code compiled from C"),
+           boards=("mps2-an386",), summary="the f32 step code compiled from C"),
     Target("c-fx32", "fixed", word_bits=32, channel_module="c_channel", native=True, c_shell=True, needs_ranges=True,
-           summary="the fx32 step code compiled from C, bit-exact integers"),
+           boards=("mps2-an385", "mps2-an386"), summary="the fx32 step code compiled from C, bit-exact integers"),
 )}
 
 #: the reference target every other one is compared with (and the default)
 REFERENCE = "f64"
+#: the "board" of the host build of the C firmware (an executable on this machine, the same C as the MCU's)
+HOST_BOARD = "host"
 
 _FX = re.compile(r"fx(\d+)")
 
@@ -131,3 +141,34 @@ def target_names(*, kind: str | None = None, native: bool | None = None, listed:
     return tuple(t.name for t in TARGETS.values()
                  if (not listed or t.listed) and (kind is None or t.kind == kind)
                  and (native is None or t.native == native))
+
+
+def board_names() -> tuple[str, ...]:
+    """Every board a registered target runs on (emulated MCUs in registry order), then :data:`HOST_BOARD`."""
+    out = []
+    for t in TARGETS.values():
+        out += [b for b in t.boards if b not in out]
+    return (*out, HOST_BOARD)
+
+
+def check_board(target, board: str | None) -> str:
+    """The board ``target``'s C firmware runs on: ``board``, or the target's default (:attr:`Target.board`).
+
+    Raises
+    ------
+    ValueError
+        One line: the target has no C build on a board, or ``board`` does not fit it (e.g. the f32 build on the
+        Cortex-M3, which has no FPU).
+    """
+    t = get_target(target)
+    if not t.c_shell and not t.boards:
+        raise ValueError(f"--target {t} has no C build to run on a board")
+    if board is None:
+        return t.board or HOST_BOARD
+    board = str(board)
+    if board == HOST_BOARD or board in t.boards:
+        return board
+    if board not in board_names():
+        raise ValueError(f"--board must be one of {', '.join(board_names())}, not {board!r}")
+    fits = " or ".join((*t.boards, HOST_BOARD))
+    raise ValueError(f"--board {board} does not fit --target {t}: its C build runs on {fits}")

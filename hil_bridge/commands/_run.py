@@ -9,6 +9,7 @@ from __future__ import annotations
 import importlib
 import sys
 
+from firmware_py.targets.registry import TARGETS, board_names
 from hil_bridge.can.codec import FRAME_SETS
 from hil_bridge.commands import _args as A
 from hil_bridge.jsonsafe import dumps
@@ -16,7 +17,7 @@ from hil_bridge.nodes.common import DEFAULT_HIL_PORT, config_from_args, parse_in
 from hil_bridge.nodes.gcs_host import DEFAULT_GCS_URL
 from hil_bridge.scenarios.config import MISSIONS, NODE_LINKS, PIL_LINK, SYNC_MODES, TARGET_HELP
 
-__all__ = ["add_run_arguments", "add_target_argument", "add_gcs_arguments", "node_command"]
+__all__ = ["add_run_arguments", "add_target_argument", "add_board_argument", "add_gcs_arguments", "node_command"]
 
 #: wall-clock bounds of the node waits (s)
 _NODE_WAIT_S = A.number(0.0, 3600.0, lo_open=True, unit="s")
@@ -52,6 +53,15 @@ def add_run_arguments(p) -> None:
 def add_target_argument(p) -> None:
     """``--target`` (the mission command, the firmware node): a registry target, parsed here once."""
     p.add_argument("--target", default="f64", metavar="TARGET", type=A.target, help=TARGET_HELP)
+
+
+def add_board_argument(p) -> None:
+    """``--board`` (the mission command, ``--link pil``): where the C firmware runs; checked against the target by
+    :class:`~hil_bridge.scenarios.config.MissionConfig` (:func:`firmware_py.targets.registry.check_board`)."""
+    p.add_argument("--board", choices=board_names(), default=None,
+                   help="--link pil: the emulated board (QEMU) the C firmware runs on, or host (the host build of the "
+                        "same C); default the target's first board: "
+                        + ", ".join(f"{t.name} {' | '.join(t.boards)}" for t in TARGETS.values() if t.boards))
 
 
 def add_gcs_arguments(p) -> None:

@@ -11,7 +11,7 @@ import sys
 
 from hil_bridge.commands import _args as A
 from hil_bridge.jsonsafe import dump, dumps
-from hil_bridge.commands._run import add_gcs_arguments, add_run_arguments, add_target_argument
+from hil_bridge.commands._run import add_board_argument, add_gcs_arguments, add_run_arguments, add_target_argument
 from hil_bridge.scenarios.config import LINKS, MISSIONS, MissionConfig, flag_params
 
 __all__ = ["add_parser", "run"]
@@ -30,6 +30,7 @@ def add_parser(p) -> None:
                         "build, or the target's emulated MCU) on a serial line, --target c-f32 or c-fx32")
     add_run_arguments(p)
     add_target_argument(p)
+    add_board_argument(p)
     p.add_argument("--models", choices=("identified", "thesis"), default="identified",
                    help="initial channel models: identified on the plant (bow = -stern) or the thesis's fits")
     add_gcs_arguments(p)

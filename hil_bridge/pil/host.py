@@ -17,6 +17,7 @@ from __future__ import annotations
 import hashlib
 import os
 import pathlib
+import re
 import shutil
 import signal
 import subprocess
@@ -32,9 +33,7 @@ REPORT_FILE = "firmware_report.txt"
 #: gcc flags of the host build (no FMA: the same bits as the MCU; never -ffast-math)
 HOST_CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math", "-Wall")
 _NODE_SOURCES = ("main.c", "fw_node.c", "host/platform_host.c")
-#: the standalone firmware (vehicle.c's instances reference both channel steps: the host links both)
-_FW_SOURCES = ("fw.c", "vehicle.c", "channel_f32.c", "channel_fx32.c")
-_HEADERS = ("platform.h", "fw_node.h", "dbc_frames.h", "layout.h", "fw.h", "vehicle.h", "channel_f32.h",
+_HEADERS = ("platform.h", "fw_node.h", "dbc_frames.h", "layout.h", "fw.h", "vehicle.h", "fw_math.h", "channel_f32.h",
             "channel_fx.h")
 
 
@@ -92,9 +91,15 @@ def build_host(cfg, *, image_sources=None) -> pathlib.Path:
     if exe is None:
         raise HostBuildError(f"the host build of the firmware needs a C compiler: {cc!r} not found on PATH "
                              "(install gcc, or set CC)")
-    defines = [f"-D{k}={v}" for k, v in sorted(node_defines(cfg).items())]
+    from firmware_py.targets.fw_host import BUILD_DEFINES, BUILD_SOURCES
+    m = re.search(r"^#define FW_BUILD_(F32|FX32) 1", image_sources[0], re.M)
+    if m is None:
+        raise HostBuildError("the firmware image names no build (FW_BUILD_F32 | FW_BUILD_FX32)")
+    # the standalone firmware of the image's build only (the f32 build then holds no double code)
+    fw_sources = BUILD_SOURCES[m[1]]
+    defines = [BUILD_DEFINES[m[1]]] + [f"-D{k}={v}" for k, v in sorted(node_defines(cfg).items())]
     h = hashlib.sha256()
-    for name in _NODE_SOURCES + _FW_SOURCES + _HEADERS:
+    for name in _NODE_SOURCES + fw_sources + _HEADERS:
         h.update(name.encode())
         h.update((C_DIR / name).read_bytes())
     for text in image_sources:
@@ -113,7 +118,7 @@ def build_host(cfg, *, image_sources=None) -> pathlib.Path:
         (tmpd / "fw_image.c").write_text(image_sources[1])
         out = tmpd / "fw_host"
         cmd = [exe, *HOST_CFLAGS, *defines, "-I", str(tmpd), "-I", str(C_DIR), "-o", str(out),
-               *[str(C_DIR / s) for s in _NODE_SOURCES + _FW_SOURCES], str(tmpd / "fw_image.c"), "-lm"]
+               *[str(C_DIR / s) for s in _NODE_SOURCES + fw_sources], str(tmpd / "fw_image.c"), "-lm"]
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
         if r.returncode != 0:
             first = next((ln for ln in r.stderr.splitlines() if "error" in ln), r.stderr.strip()[:300])

@@ -33,10 +33,13 @@ import time
 
 import numpy as np
 
-__all__ = ["check_target", "start_firmware", "firmware_log", "replay", "run_mission_pil", "PIL_FILES"]
+__all__ = ["check_target", "start_firmware", "firmware_log", "replay", "run_mission_pil", "run_budgets", "PIL_FILES",
+           "BUDGETS_FILE"]
 
-#: the files a PIL run adds to a CAN run's
-PIL_FILES = ("firmware_report.txt",)
+#: the budgets of a board run (:func:`run_budgets`)
+BUDGETS_FILE = "budgets.json"
+#: the files a PIL run adds to a CAN run's (a board run: also QEMU's logs and the firmware's ELF and map)
+PIL_FILES = ("firmware_report.txt", BUDGETS_FILE, "fw.elf", "fw.map", "semihost.txt", "qemu.log", "qemu-guest.log")
 
 
 def check_target(target) -> None:
@@ -47,49 +50,56 @@ def check_target(target) -> None:
         raise ValueError(f"--link pil runs the C firmware: --target {target} has no C build (use {names})")
 
 
-def start_firmware(cfg, run_dir, *, runner: str | None = None):
-    """Build and start the firmware of ``cfg`` (a NodeConfig); returns a
+def start_firmware(cfg, run_dir, *, test_defines=()):
+    """Build and start the firmware of ``cfg`` (a NodeConfig) on its board (``cfg.board``, resolved by the
+    MissionConfig: an emulated board of the target registry, or ``host``); returns a
     :class:`~hil_bridge.pil.host.FirmwareProcess` listening on 127.0.0.1.
 
-    ``runner``: ``"host"`` (the host executable) or ``"qemu"`` (the board of the target registry, slice F); default
-    the target's: ``qemu`` when the target names a ``board``, else ``host``.
+    On a board the process also has ``build`` (the :class:`~hil_bridge.pil.build.BuildResult`: sizes, ELF, map);
+    the ELF and map file are copied into ``run_dir``. ``test_defines``: extra ``NAME=VALUE`` defines of the
+    board build (the tests' fault and hang hooks of ``fw_node.c``, never in a normal run).
     """
-    runner = runner or ("qemu" if cfg.target.board else "host")
-    if runner == "qemu":
-        return _start_mcu(cfg, run_dir)
+    from firmware_py.targets.registry import HOST_BOARD
+    if (cfg.board or HOST_BOARD) != HOST_BOARD:
+        return _start_mcu(cfg, run_dir, test_defines=test_defines)
     from hil_bridge.pil.host import build_host, start_host
-    return start_host(build_host(cfg), run_dir)
+    fp = start_host(build_host(cfg), run_dir)
+    fp.build = None
+    return fp
 
 
 #: idle polls per second of the mps2 boards' plat_getc (it sleeps up to one SysTick wrap, 0.67 s, for a byte)
 MCU_IDLE_POLLS_PER_S = 2
+#: the f32 build's extra flag on the board: a float promoted to double is a compile error (single precision only)
+F32_CFLAGS = ("-Wdouble-promotion",)
 
 
-def _start_mcu(cfg, run_dir):
-    """The cross-built firmware in QEMU on the target's board (slice F: :mod:`hil_bridge.pil.build`,
-    :mod:`hil_bridge.pil.qemu`); the ELF and map file are copied into the run directory."""
-    import importlib
+def _start_mcu(cfg, run_dir, *, test_defines=()):
+    """The cross-built firmware in QEMU on ``cfg.board`` (:mod:`hil_bridge.pil.build`, :mod:`hil_bridge.pil.qemu`);
+    the ELF and map file are copied into the run directory; ``.build`` is the build's sizes."""
     import tempfile
 
     from firmware_py.design.fw_image import write_firmware_image
-    from firmware_py.targets.fw_host import BUILD_SOURCES
+    from firmware_py.targets.fw_host import BUILD_DEFINES, BUILD_SOURCES, image_build
     from hil_bridge.nodes.common import build_firmware
+    from hil_bridge.pil import build as mcu_build
+    from hil_bridge.pil import qemu
     from hil_bridge.pil.host import C_DIR, node_defines
-    try:
-        mcu_build, qemu = (importlib.import_module(f"hil_bridge.pil.{m}") for m in ("build", "qemu"))
-    except ImportError:
-        raise ValueError("--link pil on a board needs the cross build and the QEMU launcher "
-                         "(hil_bridge.pil.build, hil_bridge.pil.qemu)") from None
+
+    board = mcu_build.get_board(cfg.board)
     _, _, fw = build_firmware(cfg)
     with tempfile.TemporaryDirectory(prefix="fw_image_") as tmp:
         write_firmware_image(fw, tmp)
-        build = "F32" if "#define FW_BUILD_F32" in (pathlib.Path(tmp) / "fw_image.h").read_text() else "FX32"
+        build = image_build(tmp)
         defines = [f"{k}={v}" for k, v in node_defines(cfg).items()] + [f"FW_IDLE_POLLS_PER_S={MCU_IDLE_POLLS_PER_S}"]
         sources = [C_DIR / "main.c", C_DIR / "fw_node.c", *(C_DIR / s for s in BUILD_SOURCES[build]),
                    pathlib.Path(tmp) / "fw_image.c"]
-        res = mcu_build.build(sources, [tmp], cfg.target.board, defines=defines)
-    elf, _ = res.copy_into(run_dir)
-    return qemu.start_qemu(elf, cfg.target.board, run_dir)
+        res = mcu_build.build(sources, [tmp], board, defines=[*defines, *test_defines],
+                              extra_cflags=(BUILD_DEFINES[build], *(F32_CFLAGS if build == "F32" else ())))
+    res.copy_into(run_dir)
+    fp = qemu.start_qemu(res.elf, board, run_dir)
+    fp.build = res
+    return fp
 
 
 def firmware_log(can_log_path, n_ticks: int):
@@ -212,7 +222,7 @@ def _write_csv(path, cols, rows):
 
 
 def run_mission_pil(mc, *, out_dir: str, progress: bool = True, plots: bool = True, timeout_s: float | None = None,
-                    node_options: dict | None = None, runner: str | None = None) -> dict:
+                    node_options: dict | None = None, test_defines=()) -> dict:
     """Fly the mission ``mc`` (a MissionConfig with ``link="pil"``) with the C firmware process and the plant node.
 
     Parameters
@@ -226,8 +236,8 @@ def run_mission_pil(mc, *, out_dir: str, progress: bool = True, plots: bool = Tr
         Bound on the whole run (default 60 s + 20 ms per tick).
     node_options : dict, optional
         Further NodeConfig settings of the plant (``actuator_timeout_s``, ``start_timeout_s``, ``inject``).
-    runner : {"host", "qemu"}, optional
-        Where the firmware runs (default from the target, :func:`start_firmware`).
+    test_defines : sequence of str, optional
+        Extra defines of the board build (the tests' fault / hang hooks, :func:`start_firmware`).
 
     Returns
     -------
@@ -252,11 +262,13 @@ def run_mission_pil(mc, *, out_dir: str, progress: bool = True, plots: bool = Tr
         if os.path.isfile(os.path.join(cfg.out_dir, name)) and name not in RUN_FILES:
             os.remove(os.path.join(cfg.out_dir, name))
     n = cfg.ticks
+    on_board = cfg.board not in (None, "host")
     if timeout_s is None:
-        timeout_s = 60.0 + 0.02 * n
+        # QEMU runs 30..100 ticks/s on a loaded 2-core machine, the host build several hundred
+        timeout_s = 60.0 + (0.05 if on_board else 0.02) * n
     t_start = time.perf_counter()
     try:
-        fp = start_firmware(cfg, cfg.out_dir, runner=runner)
+        fp = start_firmware(cfg, cfg.out_dir, test_defines=test_defines)
     except RuntimeError as exc:
         raise ValueError(str(exc)) from None
     plant = None
@@ -301,7 +313,10 @@ def run_mission_pil(mc, *, out_dir: str, progress: bool = True, plots: bool = Tr
         if progress:
             sys.stderr.write("\n")
     wall = time.perf_counter() - t_start
-    report = parse_report(fp.report_lines())
+    lines = fp.report_lines()
+    if on_board:        # the board's bench lines came over semihosting: the same file as the host build's
+        pathlib.Path(cfg.out_dir, REPORT_FILE).write_text("".join(ln + "\n" for ln in lines), encoding="utf-8")
+    report = parse_report(lines)
     end = report.get("fw-end", {})
     cols, rows = firmware_log(os.path.join(cfg.out_dir, "can.log"), n)
     import json
@@ -316,7 +331,7 @@ def run_mission_pil(mc, *, out_dir: str, progress: bool = True, plots: bool = Tr
     last_mode = rows[k_done - 1, 7 + 3] if k_done else float("nan")
     rx = report.get("fw-rx", {})
     fres = {"node": "firmware", "link": "pil", "target": str(cfg.target), "ts_s": cfg.ts, "ticks_planned": n,
-            "pid": fp.pid, "exit_status": fw_status, "reason": _fault_reason(report) or end.get("reason") or (
+            "pid": fp.pid, "exit_status": fw_status, "reason": _fault_reason(lines) or end.get("reason") or (
                 f"killed by signal {-fw_status}" if isinstance(fw_status, int) and fw_status < 0 else ""),
             "ticks_done": k_done, "final_mode": Mode(int(last_mode)).name if last_mode == last_mode else None,
             "rx_counts": {k: v for k, v in rx.items() if not k.startswith("link_")},
@@ -357,11 +372,15 @@ def run_mission_pil(mc, *, out_dir: str, progress: bool = True, plots: bool = Tr
     budget = report.get("fw-budget") or {}
     steps = budget.get("steps") or 0
     summary["budget"] = dict(budget, instr_mean=(budget.get("instr_sum", 0) / steps if steps else None))
+    if on_board:
+        summary["budgets"] = run_budgets(cfg, lines, fp)
+        write_json(os.path.join(cfg.out_dir, BUDGETS_FILE), summary["budgets"])
     traffic = pres.get("traffic", {"frames": 0, "classic_frames": 0, "fd_frames": 0, "bits_worst": 0})
     bus_s = max(res.ticks, 1) * cfg.ts
     statuses = {"plant": plant_status, "firmware": fw_status}
     reasons = {"plant": node_error_reason(cfg.out_dir, "plant", pres), "firmware": fres.get("reason", "")}
-    summary["link"] = {"name": "pil", "sync": "lockstep", "runner": "qemu" if cfg.target.board else "host",
+    summary["link"] = {"name": "pil", "sync": "lockstep", "runner": "qemu" if on_board else "host",
+                       "board": cfg.board,
                        "bus": {"interface": "serial-frames", "channel": f"127.0.0.1:{fp.port}"},
                        "frame_set": "classic", "frames": traffic, "bus_time_s": bus_s,
                        "bus_load": bus_load(traffic, bus_s), "latency_ms": pres.get("latency"),
@@ -387,6 +406,8 @@ def run_mission_pil(mc, *, out_dir: str, progress: bool = True, plots: bool = Tr
     summary.update({"completed": completed, "reason": why, "startup_failed": res.ticks == 0 and not completed})
     summary["exit_status"] = 0 if completed else 1
     out_files = [os.path.join(cfg.out_dir, f) for f in ("can.log", REPORT_FILE)]
+    if on_board:
+        out_files += [os.path.join(cfg.out_dir, f) for f in (BUDGETS_FILE, fp.build.elf.name, fp.build.map.name)]
     if res.ticks:
         from hil_bridge.plots.mission_plots import write_csv
         out_files.append(write_csv(res, os.path.join(cfg.out_dir, "ticks.csv")))
@@ -401,13 +422,32 @@ def run_mission_pil(mc, *, out_dir: str, progress: bool = True, plots: bool = Tr
     return summary
 
 
-def _fault_reason(report) -> str:
+def _fault_reason(lines) -> str:
     """The board's fault line (``fw-fault hardfault cfsr=... hfsr=... pc=...``) as a reason, or ''."""
-    f = report.get("fw-fault")
-    if not f:
-        return ""
-    regs = " ".join(f"{k}={v:#010x}" if isinstance(v, int) else (f"{k}={v}" if v else k) for k, v in f.items())
-    return f"the MCU faulted: {regs}"
+    from hil_bridge.pil.budgets import describe_fault, find_fault
+    f = find_fault(lines)
+    return f"the MCU faulted: {describe_fault(f)}" if f is not None else ""
+
+
+def run_budgets(cfg, lines, fp) -> dict:
+    """The budgets of a board run (``budgets.json``, ``summary["budgets"]``): the firmware's budget line and the
+    ELF's sizes against the goals (:func:`hil_bridge.pil.budgets.budgets`), with the board, target and build.
+
+    The 10 000 instructions per step goal is the f32 build's on the Cortex-M4F (issue 14); the others report
+    their instruction counts with no goal. A malformed budget line leaves only the sizes, with ``budget_error``.
+    """
+    from hil_bridge.pil.budgets import budgets, find_budget
+    err = None
+    try:
+        b = find_budget(lines)
+    except ValueError as exc:
+        b, err = None, str(exc)
+    goal = cfg.target.is_float and fp.build.board.fpu
+    out = {"board": fp.build.board.name, "cpu": fp.build.board.cpu, "target": cfg.target.name,
+           **budgets(b, fp.build, instr_goal=goal, guest_log_lines=fp.guest_log_lines())}
+    if b is None:
+        out["budget_error"] = err or "the firmware reported no budget line (it did not reach its end)"
+    return out
 
 
 def _ticks_written(path) -> int:

@@ -16,7 +16,7 @@ import math
 from dataclasses import dataclass, field, fields, replace
 
 from firmware_py.params import PARAMS, ParamTable
-from firmware_py.targets.registry import MAX_WORD, MIN_WORD, Target, get_target, target_names
+from firmware_py.targets.registry import MAX_WORD, MIN_WORD, Target, check_board, get_target, target_names
 from hil_bridge.nodes.gcs_host import gcs_options
 
 __all__ = ["MissionConfig", "MISSIONS", "LINKS", "NODE_LINKS", "PIL_LINK", "SYNC_MODES", "MISSION_COMMANDS", "MAX_TICKS",
@@ -88,6 +88,10 @@ class MissionConfig:
         CAN bus, frame set (None: the nodes' default, fd) and ``--can-auth`` key file; ``--link can`` only.
     mavlink, signing_key, home, param_file : str or None
         Ground-station endpoint (URL, ``"none"``: off) and its options, checked into ``gcs`` (a dict or None).
+    board : str or None
+        ``--link pil``: where the C firmware runs, an emulated board of the target
+        (:attr:`~firmware_py.targets.registry.Target.boards`) or ``host`` (the host build); None: the target's
+        default board. Resolved and checked here (:func:`~firmware_py.targets.registry.check_board`).
     """
 
     mission: str = "waypoints"
@@ -107,6 +111,7 @@ class MissionConfig:
     signing_key: str | None = None
     home: str | None = None
     param_file: str | None = None
+    board: str | None = None
     gcs: dict | None = field(default=None, init=False, repr=False, compare=False)
 
     def __post_init__(self):
@@ -127,6 +132,8 @@ class MissionConfig:
             raise ValueError("--sync realtime needs --link can or --link mavlink")
         if self.link == PIL_LINK:
             self._check_pil()
+        elif self.board is not None:
+            raise ValueError("--board needs --link pil (the C firmware on an emulated board or the host build)")
         if self.link != "can" and (self.can_interface or self.can_channel or self.can_frames):
             raise ValueError("--can-interface, --can-channel and --can-frames need --link can")
         if self.can_frames is not None:
@@ -146,6 +153,9 @@ class MissionConfig:
 
         if self.sync != "lockstep":
             raise ValueError("--link pil runs in lockstep only (the firmware's clock is its own)")
+        if self.target.c_shell or self.target.boards or self.board is not None:
+            # a target without a C build is refused where the firmware is built (hil_bridge.pil.run.check_target)
+            object.__setattr__(self, "board", check_board(self.target, self.board))
         if (self.mavlink not in ("none", DEFAULT_GCS_URL) or self.signing_key or self.home or self.param_file):
             raise ValueError("--mavlink, --signing-key, --home and --param-file are not supported with --link pil "
                              "(the C firmware has no ground-station endpoint)")
