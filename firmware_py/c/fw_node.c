@@ -524,8 +524,15 @@ int fwn_test_stream(const uint8_t *bytes, int n, int64_t *counts, uint16_t *ids,
                            ? (int64_t)(s_milli) * FW_IDLE_POLLS_PER_S / 1000 : (int64_t)1)
 #define FW_HELLO_MS 50               /* announcement period before the first HIL_SYNC */
 #define FW_START_TIMEOUT_MS 30000    /* the node's --start-timeout */
+/* The lockstep waits. A board's build sets longer ones (hil_bridge/pil/run.py): its idle poll ends at the next
+ * SysTick wrap, whose phase is arbitrary, so a bound of one poll can end a moment after it began, before the
+ * rest of a frame group arrived (measured: 16 of 3001 ticks stepped without sensors on mps2-an386). */
+#ifndef FW_SENSOR_WAIT_MS
 #define FW_SENSOR_WAIT_MS 250        /* lockstep: after the tick's HIL_SYNC */
+#endif
+#ifndef FW_TICK_TIMEOUT_MS
 #define FW_TICK_TIMEOUT_MS 500       /* lockstep: after the previous step without a HIL_SYNC of the tick */
+#endif
 #ifndef FW_PLANT_LOST_MS
 #define FW_PLANT_LOST_MS 3000        /* --plant-lost */
 #endif

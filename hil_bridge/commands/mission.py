@@ -67,9 +67,13 @@ def _run_nodes(args, cfg: MissionConfig) -> int:
         b = summary.get("budget") or {}
         if "range_ft" in summary:      # path metrics from the checked replay (hil_bridge.pil.run.replay)
             _print_summary(summary, summary.get("files", []))
-        print(f"  pil          {summary['link'].get('runner')} build: {summary['reason']}")
-        print(f"  firmware     {b.get('steps')} steps, instructions per step mean {b.get('instr_mean')} max "
-              f"{b.get('instr_max')} (resolution {b.get('instr_res')}; 0: not counted on this runner)")
+        lk = summary["link"]
+        print(f"  pil          {lk.get('board')} ({lk.get('runner')}): {summary['reason']}")
+        if summary.get("budgets"):
+            for line in _budget_lines(summary["budgets"]):
+                print(f"  budget       {line}")
+        else:
+            print(f"  firmware     {b.get('steps')} steps (instructions not counted on the host build)")
         print(f"  run dir      {out_dir}")
     elif "range_ft" not in summary:
         pass             # no tick flown (a node failed at start-up): only the one-line reason below
@@ -101,6 +105,31 @@ def _run_nodes(args, cfg: MissionConfig) -> int:
         sys.stderr.write(f"hopfield-auv: error: mission over {cfg.link} not completed: {why} (run dir {out_dir})\n")
         return 2 if summary.get("startup_failed") else 1
     return 0
+
+
+def _budget_lines(bud) -> list:
+    """The budgets of a board run (:func:`hil_bridge.pil.run.run_budgets`) as short lines, each with its goal."""
+    ok = bud.get("within_goals", {})
+    goals = bud.get("goals", {})
+    mark = lambda key: "" if key not in ok else (" ok" if ok[key] else " OVER")  # noqa: E731
+    out = [f"{bud.get('board')} ({bud.get('cpu')}), {bud.get('target')}"]
+    if "flash_bytes" in bud:
+        out.append(f"flash {bud['flash_bytes']} B (goal <= {goals.get('flash_bytes_max')}){mark('flash')}, RAM "
+                   f"{bud['ram_bytes']} B (goal <= {goals.get('ram_bytes_max')}){mark('ram')}")
+    st = bud.get("stack")
+    if st:
+        out.append(f"stack high water {st['high_water_bytes']} of {st['size_bytes']} B{mark('stack')}")
+    ins = bud.get("instructions_per_step")
+    if ins and ins.get("mean") is not None:
+        g = goals.get("instructions_per_step_max")
+        cpu = bud.get("cpu_share", {})
+        out.append(f"instructions per step mean {ins['mean']:.0f} worst {ins['worst']} (resolution {ins['resolution']}"
+                   f"; goal {'<= ' + str(g) if g else 'none for this build'}){mark('instructions_per_step')}; "
+                   f"CPU share at {cpu.get('rate_hz', 0):g} Hz on {cpu.get('clock_hz', 0) / 1e6:g} MHz: mean "
+                   f"{100 * cpu['mean']:.2f} %, worst {100 * cpu['worst']:.2f} % ({bud.get('unit')})")
+    if bud.get("budget_error"):
+        out.append(bud["budget_error"])
+    return out
 
 
 #: argparse type of --sweep-look-ahead: checked now, kept as text (``_run_sweep`` expands it)

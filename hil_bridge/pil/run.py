@@ -70,6 +70,10 @@ def start_firmware(cfg, run_dir, *, test_defines=()):
 
 #: idle polls per second of the mps2 boards' plat_getc (it sleeps up to one SysTick wrap, 0.67 s, for a byte)
 MCU_IDLE_POLLS_PER_S = 2
+#: the board build's lockstep waits (ms): at least 2 idle polls after the tick's HIL_SYNC and 4 without one, so
+#: that at least one whole SysTick period (0.67 s) passes before the firmware steps without sensors (the first
+#: poll may end at once); a plant that is alive answers far sooner, so lockstep stays deterministic
+MCU_WAITS_MS = {"FW_SENSOR_WAIT_MS": 1000, "FW_TICK_TIMEOUT_MS": 2000}
 #: the f32 build's extra flag on the board: a float promoted to double is a compile error (single precision only)
 F32_CFLAGS = ("-Wdouble-promotion",)
 
@@ -86,12 +90,19 @@ def _start_mcu(cfg, run_dir, *, test_defines=()):
     from hil_bridge.pil import qemu
     from hil_bridge.pil.host import C_DIR, node_defines
 
+    from hil_bridge.pil import toolchain
+
     board = mcu_build.get_board(cfg.board)
+    # every tool first (one line naming the package, exit 2), before the run builds anything
+    why = toolchain.missing()
+    if why:
+        raise toolchain.ToolchainError(why)
     _, _, fw = build_firmware(cfg)
     with tempfile.TemporaryDirectory(prefix="fw_image_") as tmp:
         write_firmware_image(fw, tmp)
         build = image_build(tmp)
-        defines = [f"{k}={v}" for k, v in node_defines(cfg).items()] + [f"FW_IDLE_POLLS_PER_S={MCU_IDLE_POLLS_PER_S}"]
+        defines = [f"{k}={v}" for k, v in {**node_defines(cfg), **MCU_WAITS_MS}.items()] + [
+            f"FW_IDLE_POLLS_PER_S={MCU_IDLE_POLLS_PER_S}"]
         sources = [C_DIR / "main.c", C_DIR / "fw_node.c", *(C_DIR / s for s in BUILD_SOURCES[build]),
                    pathlib.Path(tmp) / "fw_image.c"]
         res = mcu_build.build(sources, [tmp], board, defines=[*defines, *test_defines],
