@@ -219,7 +219,7 @@ def test_a_hang_times_out_the_plant_and_qemu_is_stopped_by_pid(tmp_path):
     assert not s["completed"] and "\n" not in s["reason"]
     assert "plant node:" in s["reason"] and "no complete actuator frames" in s["reason"], s["reason"]
     fw = s["link"]["nodes"]["firmware"]
-    assert fw["stopped_by_bench"] and fw["exit_status"] != 0
+    assert fw["stopped_by_bench"] and "stopped by the bench by PID" in fw["reason"]   # (QEMU exits 0 on SIGTERM)
     pids = json.loads((tmp_path / "pids.json").read_text())
     assert not _alive(pids["firmware"]) and not _alive(pids["plant"])
     assert read_csv(tmp_path / "plant_ticks.csv")[1].shape[0] == s["ticks"] == n_hang

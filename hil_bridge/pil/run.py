@@ -343,7 +343,9 @@ def run_mission_pil(mc, *, out_dir: str, progress: bool = True, plots: bool = Tr
     rx = report.get("fw-rx", {})
     fres = {"node": "firmware", "link": "pil", "target": str(cfg.target), "ts_s": cfg.ts, "ticks_planned": n,
             "pid": fp.pid, "exit_status": fw_status, "reason": _fault_reason(lines) or end.get("reason") or (
-                f"killed by signal {-fw_status}" if isinstance(fw_status, int) and fw_status < 0 else ""),
+                f"killed by signal {-fw_status}" if isinstance(fw_status, int) and fw_status < 0 else "") or (
+                "did not end by itself (hung or still waiting): stopped by the bench by PID" if stopped["firmware"]
+                else ""),
             "ticks_done": k_done, "final_mode": Mode(int(last_mode)).name if last_mode == last_mode else None,
             "rx_counts": {k: v for k, v in rx.items() if not k.startswith("link_")},
             "serial_line": {k[5:]: v for k, v in rx.items() if k.startswith("link_")},
@@ -400,7 +402,8 @@ def run_mission_pil(mc, *, out_dir: str, progress: bool = True, plots: bool = Tr
                        "nodes": {k: {"exit_status": statuses[k], "reason": reasons[k],
                                      "stopped_by_bench": stopped[k]} for k in statuses},
                        "timed_out": timed_out}
-    failing = [k for k in ("plant", "firmware") if statuses[k] != 0]
+    # a process the bench had to stop failed, whatever its exit status (QEMU exits 0 on SIGTERM)
+    failing = [k for k in ("plant", "firmware") if statuses[k] != 0 or stopped[k]]
     node_reasons = [f"{k} node: {reasons[k] or f'exit status {statuses[k]}'}" for k in failing]
     if timed_out:
         completed, why = False, f"run timed out after {timeout_s:g} s (processes stopped by PID)"
