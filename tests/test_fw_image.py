@@ -471,7 +471,7 @@ def test_state_after_init_is_the_python_state(target, flash_segments, tmp_path):
         assert np.array_equal(theta, pc.theta)
         # the whole channel buffers, constants and state: f32 one float buffer from f_phi; fx32 the int32 words W
         # and the int64 kernel plans B
-        bufs = (("p_W", "words"), ("p_B", "buf")) if hasattr(pc, "words") else \
+        bufs = (("p_W", "words"), ("p_B", "buf"), ("p_K", "plans")) if hasattr(pc, "words") else \
             ((next(f for f, _ in ch_type._fields_ if f.startswith("p_")), "buf"),)
         for field, attr in bufs:
             want_buf = getattr(pc, attr)

@@ -7,9 +7,10 @@
  * the int64 rails (counted: ovf64), as fixed.py.  Integer-only: int64 products of 32-bit words (SMULL/SMLAL),
  * 64-bit adds, shifts and one 64-bit division per pivot and element (__aeabi_ldivmod on a Cortex-M3); no
  * 128-bit integer.  All shifts, half-LSBs, accumulator bounds and formats are computed at init by the Python
- * kernels (fixedpoint/kernels.py) and copied into two buffers: W (int32_t: the signals, their coefficients and
- * formats, the LDL' factors: every value a 32-bit word) and B (int64_t: the accumulator scratch, then the
- * kernel plans, whose half-LSBs and clamp bounds need 64 bits); this file only runs them.
+ * kernels (fixedpoint/kernels.py) and copied into three buffers: W (int32_t: the signals, their coefficients and
+ * formats, the LDL' factors: every value a 32-bit word), B (int64_t: the accumulator scratch) and K (const
+ * int64_t: the kernel plans, whose half-LSBs and clamp bounds need 64 bits; constants, so a board keeps them in
+ * flash); this file only runs them.
  * Build: gcc -O2 -std=c99 -ffp-contract=off (arithmetic >> on signed values, as gcc defines it); cross:
  * arm-none-eabi-gcc -mcpu=cortex-m3 -mthumb -mfloat-abi=soft.  Doubles only at the shell interface: the double
  * inputs are quantized on their IEEE bits with integer operations; the float outputs and telemetry views are
@@ -49,7 +50,7 @@ static void fin(const cfx_state *st, const int64_t *acc, int32_t *out, int len, 
 static void matvec(const cfx_state *st, int k, const int32_t *a, const int32_t *x, int32_t *out, int m, int n,
                    int sig)
 {
-    const int64_t *K = st->B + st->koff[k];
+    const int64_t *K = st->K + st->koff[k];
     const int64_t *sh = K, *hf = K + m * n;
     int64_t *acc = st->B;                      /* B starts with the accumulator scratch */
     for (int i = 0; i < m; i++) {
@@ -70,7 +71,7 @@ typedef struct { const int32_t *a, *b; int ra, ca, rb, cb; } term;
 static void terms(const cfx_state *st, int k, int rows, int cols, int nt, const term *t, int32_t *out, int sig)
 {
     const int len = rows * cols;
-    const int64_t *K = st->B + st->koff[k];
+    const int64_t *K = st->K + st->koff[k];
     int64_t *acc = st->B;                      /* B starts with the accumulator scratch */
     for (int i = 0; i < rows; i++)
         for (int j = 0; j < cols; j++) {

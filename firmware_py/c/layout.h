@@ -105,7 +105,7 @@ typedef struct {
     float *chol, *tmp, *ystage, *theta_prev, *u_est_prev, *tmp_f;
 } cf32_state;
 
-/* c-fx32 channel state (channel_fx.h); the words live in W at the offsets off[], the kernel plans in B at koff[] */
+/* c-fx32 channel state (channel_fx.h); the words live in W at the offsets off[], the kernel plans in K at koff[] */
 typedef struct {
     double u, u_raw, x, y_model, track_err, u_min, u_max, u_scale, x_scale, ym_scale;
     int64_t tick, input_rejects, output_rejects, gp_bound_hits, sat_freezes, adapt_ticks;
@@ -114,9 +114,10 @@ typedef struct {
     int64_t hi_w, lo_w, u_lo, u_hi, gp_min, gp_sign, hl_raw, hl_frac;
     int64_t q_frac[3];                                      /* quantizers of y, v, u: fraction bits (nearest, saturate at the word) */
     int32_t sat, faults, first, abi, n, nf, npar, nm, tc_hold, sat_freeze, gp_bound_on, substeps;
-    int32_t off[CFX_NOFF], koff[CFX_NK], kanyl[CFX_NK];     /* regions in W, kernels in B */
+    int32_t off[CFX_NOFF], koff[CFX_NK], kanyl[CFX_NK];     /* regions in W, kernels in K */
     int32_t *W;                                             /* 32-bit words: signals, coefficients, formats, LDL' factors */
-    int64_t *B;                                             /* accumulator scratch, then the kernel plans (64-bit) */
+    int64_t *B;                                             /* accumulator scratch (64-bit) */
+    const int64_t *K;                                       /* kernel plans (64-bit shifts, half-LSBs, bounds): flash on a board */
     int64_t *ovf;                                           /* OverflowCounters.counts (CFX_NSIG) */
     double *theta;                                          /* float view of theta for telemetry (npar) */
     const double *theta_scale;

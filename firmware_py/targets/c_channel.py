@@ -218,20 +218,23 @@ def init_fx32(image) -> FxChannelState:
             views[name][...] = flat[name]
         off += cnt
     assert off == words.size
-    buf = np.zeros(n_acc + sum(d.size for d, _ in kdata), np.int64)
-    off = n_acc
+    buf = np.zeros(n_acc, np.int64)             # the scratch: written every step (RAM)
+    plans = np.zeros(sum(d.size for d, _ in kdata), np.int64)     # constants (K: flash in the firmware image)
+    off = 0
     for i, (d, any_l) in enumerate(kdata):
         st.koff[i] = off
         st.kanyl[i] = int(any_l)
-        buf[off:off + d.size] = d
+        plans[off:off + d.size] = d
         off += d.size
-    assert off == buf.size
+    assert off == plans.size
     theta = np.zeros(npar)
     theta_scale = np.array(ref.theta_scale, np.float64)
     overflow = OverflowCounters(SIGNALS)
-    st.p_W, st.p_B, st.p_ovf = words.ctypes.data, buf.ctypes.data, overflow.counts.ctypes.data
+    st.p_W, st.p_B, st.p_K = words.ctypes.data, buf.ctypes.data, plans.ctypes.data
+    st.p_ovf = overflow.counts.ctypes.data
     st.p_theta, st.p_theta_scale = theta.ctypes.data, theta_scale.ctypes.data
-    st.words, st.buf, st.theta, st.theta_scale, st.overflow = words, buf, theta, theta_scale, overflow
+    st.words, st.buf, st.plans, st.theta, st.theta_scale = words, buf, plans, theta, theta_scale
+    st.overflow = overflow
     st.raw = {"zy": views["ZY"], "zu": views["ZU"], "zqy": views["ZQY"], "zqu": views["ZQU"], "zm": views["ZM"],
               "phi": views["PHI"], "t_mat": views["TMAT"].reshape(npar, npar), "c_vec": views["CVEC"],
               "tc_aug": views["TC_AUG"].reshape(npar, npar + 1), "theta_raw": views["THETA"], "xr": views["XR"],

@@ -29,7 +29,7 @@ REGENERATE = "python -m firmware_py.targets.c_layout"
 #: columns of a mission segment row (t0, x, y, z, psi, u, r, zdot: :mod:`firmware_py.guidance.reference`)
 VEH_SEG_COLS = 8
 #: c-fx32 regions of the int32 buffer W in order: constants, then the state [STATE0, STATE1) that reset zeroes
-#: (the int64 buffer B holds the accumulator scratch from offset 0, then the kernel plans at koff[])
+#: (the int64 buffer B is the accumulator scratch; the kernel plans, constants, are the int64 array K, at koff[])
 FX_OFF = ("AY", "AU", "AQY", "AQU", "AM", "QC", "CONSTS", "THETA0", "FM", "FE", "FL", "FD", "FT", "FC", "FTH", "FB",
           "FZ", "FYD", "STATE0", "ZY", "ZU", "ZQY", "ZQU", "ZM", "PHI", "XR", "GPHI", "GX", "TMAT", "CVEC", "TC_AUG",
           "ZC", "THETA", "THETA_PREV", "UR", "YMR", "YPREV", "VPREV", "MI", "EI", "LI", "DI", "XI", "STATE1")
@@ -64,9 +64,10 @@ CFX_STATE = (
     ("int64_t", "hi_w lo_w u_lo u_hi gp_min gp_sign hl_raw hl_frac"),
     ("int64_t", "q_frac[3]", "quantizers of y, v, u: fraction bits (nearest, saturate at the word)"),
     ("int32_t", "sat faults first abi n nf npar nm tc_hold sat_freeze gp_bound_on substeps"),
-    ("int32_t", "off[CFX_NOFF] koff[CFX_NK] kanyl[CFX_NK]", "regions in W, kernels in B"),
+    ("int32_t", "off[CFX_NOFF] koff[CFX_NK] kanyl[CFX_NK]", "regions in W, kernels in K"),
     ("int32_t *", "W", "32-bit words: signals, coefficients, formats, LDL' factors"),
-    ("int64_t *", "B", "accumulator scratch, then the kernel plans (64-bit)"),
+    ("int64_t *", "B", "accumulator scratch (64-bit)"),
+    ("const int64_t *", "K", "kernel plans (64-bit shifts, half-LSBs, bounds): flash on a board"),
     ("int64_t *", "ovf", "OverflowCounters.counts (CFX_NSIG)"),
     ("double *", "theta", "float view of theta for telemetry (npar)"),
     ("const double *", "theta_scale"),
@@ -138,9 +139,8 @@ class F32ChannelState(ctypes.Structure):
 
 class FxChannelState(ctypes.Structure):
     """``cfx_state``; :func:`.c_channel.init_fx32` adds ``theta`` (float64 view), ``overflow`` (counts written
-    by C), ``image``, ``target``, ``words`` (the int32 buffer W), ``buf`` (the int64 buffer B) and ``raw``
-    ({name: int32 view of W}: 'zy', 'zu',
-    'zqy', 'zqu', 'zm', 'phi', 't_mat', 'c_vec', 'tc_aug', 'theta_raw', ...)."""
+    by C), ``image``, ``target``, ``words`` (the int32 buffer W), ``buf`` (the int64 scratch B), ``plans`` (the
+    int64 kernel plans K) and ``raw`` ({name: int32 view of W}: 'zy', 'zu', 'zqy', 'zqu', 'zm', 'phi', 't_mat', 'c_vec', 'tc_aug', 'theta_raw', ...)."""
 
     _fields_ = _fields(CFX_STATE)
 
@@ -218,7 +218,7 @@ def header_text() -> str:
 /* c-f32 channel state (channel_f32.h); its arrays point into one float buffer (cf32_layout) */
 {_struct("cf32_state", CF32_STATE)}
 
-/* c-fx32 channel state (channel_fx.h); the words live in W at the offsets off[], the kernel plans in B at koff[] */
+/* c-fx32 channel state (channel_fx.h); the words live in W at the offsets off[], the kernel plans in K at koff[] */
 {_struct("cfx_state", CFX_STATE)}
 
 /* vehicle state of the fx32 build (vehicle.h): the shell in double */
