@@ -6,7 +6,9 @@ is fw.c + the generated fw_image.c + the same C step code in one shared object, 
 ctypes calls of the harness: fw_init copies the image, fw_reset / fw_command are C. Both fly the same
 waypoint mission (commands at tick 1 as the mission runner gives them); every tick's actuators and telemetry
 must be equal bit for bit. Then: the image is byte-identical across generations, fw_init refuses a corrupted
-image with the right FW_E_*, the C compiles for the host with no Python headers and for Cortex-M.
+image with the right FW_E_*, the C compiles for the host with no Python headers and for Cortex-M (the f32 build
+with no soft-double helper), and the cross-built firmware replays the mission in QEMU bit for bit within the
+budgets (f32 on the M4F, fx32 on the M3 and the M4F).
 """
 import ctypes
 import math
@@ -527,109 +529,53 @@ def test_mcu_image_bytes_are_the_hosts(setups, images, target, tmp_path):
 
 
 # ------------------------------------------------------------------- the same firmware on an emulated Cortex-M
-#: a test-only bring-up (the board support of the PIL slice replaces it): vector table, FPU on, .bss zeroed,
-#: semihosting (newlib rdimon) for the output, exit status through semihosting
-_STARTUP = r"""#include <stdint.h>
-extern int main(void);
-extern void initialise_monitor_handles(void);
-extern void exit(int);
-extern uint32_t __bss_start__, __bss_end__, __stack;
-void _init(void) {}
-void _fini(void) {}
-void Reset_Handler(void)
-{
-#if defined(__ARM_FP)
-    *(volatile uint32_t *)0xE000ED88 |= 0xFu << 20;      /* CPACR: CP10, CP11 full access */
-    __asm volatile ("dsb\n isb");
-#endif
-    for (uint32_t *p = &__bss_start__; p < &__bss_end__; p++)
-        *p = 0;
-    initialise_monitor_handles();
-    exit(main());
-}
-void Default_Handler(void) { for (;;) {} }
-__attribute__((section(".vectors"), used)) void (*const vectors[16])(void) = {
-    (void (*)(void))&__stack, Reset_Handler, Default_Handler, Default_Handler, Default_Handler, Default_Handler,
-    Default_Handler, 0, 0, 0, 0, Default_Handler, Default_Handler, 0, Default_Handler, Default_Handler};
-"""
-_LINK = """MEMORY { FLASH (rx) : ORIGIN = 0x00000000, LENGTH = 4M
-         RAM (rwx) : ORIGIN = 0x20000000, LENGTH = 1M }
-ENTRY(Reset_Handler)
-SECTIONS {
-  .vectors : { KEEP(*(.vectors)) } > FLASH
-  .text : { *(.text*) *(.rodata*) } > FLASH
-  .ARM.exidx : { *(.ARM.exidx*) } > FLASH
-  .init_array : { KEEP(*(.init_array*)) } > FLASH
-  .fini_array : { KEEP(*(.fini_array*)) } > FLASH
-  .data : { *(.data*) } > RAM
-  .bss (NOLOAD) : { __bss_start__ = .; *(.bss*) *(COMMON) . = ALIGN(4); __bss_end__ = .; } > RAM
-  end = .; _end = .;
-  __stack = ORIGIN(RAM) + LENGTH(RAM);
-}
-"""
-#: replays recorded frames and the tick-1 commands; prints fw_init's result, then every tick's actuators and
-#: telemetry as the bits of the doubles (newlib's printf has no %a)
-_REPLAY = r"""#include <stdio.h>
-#include <string.h>
-#include "fw.h"
-#include "frames.h"
-static fw_state st;
-static void put(double x)
-{
-    uint64_t b;
-    memcpy(&b, &x, 8);
-    printf("%08lx%08lx\n", (unsigned long)(b >> 32), (unsigned long)(b & 0xffffffffu));
-}
-int main(void)
-{
-    FW_REAL a[VEH_N_ACT];
-    printf("%d\n", fw_init(&st, &FW_IMAGE));
-    for (int k = 0; k < N_TICKS; k++) {
-        if (k == 1) {
-            int arm = fw_command(&st, FW_CMD_ARM, 0);
-            printf("%d %d\n", arm, fw_command(&st, FW_CMD_MISSION, 0));
-        }
-        fw_step(&st, FRAMES[k], FRESH[k], a);
-        for (int i = 0; i < VEH_N_ACT; i++)
-            put((double)a[i]);
-        for (int i = 0; i < VEH_N_TELEM; i++)
-            put((double)fw_telemetry(&st)[i]);
-    }
-    return 0;
-}
-"""
+#: (target, board) of the QEMU replays: the f32 build on the M4F, the fx32 build on the M3 and on the M4F
+QEMU_RUNS = (("c-f32", "mps2-an386"), ("c-fx32", "mps2-an385"), ("c-fx32", "mps2-an386"))
 
 
-def test_f32_firmware_on_qemu_cortex_m4f_reproduces_the_host(tmp_path):
-    """The f32 standalone firmware cross-built for the Cortex-M4F and run in QEMU (mps2-an386) on the frames the
-    native shell saw in a 60 s waypoint mission: fw_init accepts the image there, and every tick's actuators and
-    telemetry equal the Python-driven host C shell's bit for bit."""
-    _need_arm()
-    if shutil.which("qemu-system-arm") is None:
+def _need_qemu():
+    from hil_bridge.pil import toolchain
+    if toolchain.missing() is not None:
         pytest.skip(ARM_LINE)
-    _, _, fw = mission_setup("waypoints", 0.1, target="c-f32")
+
+
+@pytest.mark.parametrize("target, board", QEMU_RUNS)
+def test_firmware_on_qemu_reproduces_the_host(target, board, tmp_path):
+    """The standalone firmware cross-built with the board support of firmware_py/c/mcu (startup.S, mps2.ld,
+    platform_mcu.c: hil_bridge.pil.build) and run in QEMU (-icount shift=0) on the frames the native shell saw
+    in a 60 s waypoint mission: fw_init accepts the image there, arm and MISSION are accepted, and every tick's
+    actuators and telemetry (streamed out of the UART) equal the Python-driven host C shell's bit for bit.
+    The budgets of that run: instructions per fw_step (the f32 build within 10 000 on the M4F), flash of the
+    firmware (the ELF less the recorded frames) within 64 KiB, RAM (data + bss + stack) within 16 KiB, and the
+    painted stack never exhausted."""
+    _need_qemu()
+    from hil_bridge.pil import budgets, replay
+    _, _, fw = mission_setup("waypoints", 0.1, target=target)
     fw_image.write_firmware_image(fw, tmp_path)
     plant, sm = make_plant(2.0)
     ref = run_lockstep(plant, sm, fw, ticks=TICKS, commands=list(MISSION_COMMANDS))
-    rows = ",\n".join("{" + ", ".join(float(x).hex() for x in r) + "}" for r in ref.sensors)
-    (tmp_path / "frames.h").write_text(f"#define N_TICKS {TICKS}\nstatic const double FRAMES[{TICKS}][14] = {{\n"
-                                       f"{rows}}};\nstatic const int FRESH[{TICKS}] = {{"
-                                       + ",".join(str(int(f)) for f in ref.fresh) + "};\n")
-    for name, text in (("startup.c", _STARTUP), ("link.ld", _LINK), ("replay.c", _REPLAY)):
-        (tmp_path / name).write_text(text)
-    elf = tmp_path / "replay.elf"
-    cmd = ["arm-none-eabi-gcc", *M4F, "-ffunction-sections", "-fdata-sections", "-Wl,--gc-sections",
-           "--specs=rdimon.specs", "-nostartfiles", "-T", str(tmp_path / "link.ld"), "-I", str(tmp_path), "-I",
-           str(c_build.SRC_DIR), "-o", str(elf), str(tmp_path / "startup.c"), str(tmp_path / "replay.c"),
-           *map(str, _sources(tmp_path, BUILD_SOURCES["F32"])), "-lm"]
-    r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
-    run = subprocess.run(["qemu-system-arm", "-M", "mps2-an386", "-nographic", "-semihosting-config",
-                          "enable=on,target=native", "-kernel", str(elf)], capture_output=True, text=True, timeout=60)
-    assert run.returncode == 0, run.stderr
-    lines = [ln for ln in run.stdout.splitlines() if ln]
-    assert lines[0] == "0" and [ln for ln in lines if " " in ln] == ["0 0"]   # fw_init ok; arm, MISSION accepted
-    bits = np.array([int(x, 16) for x in lines[1:] if " " not in x], dtype=np.uint64).view(np.float64)
-    got = bits.reshape(TICKS, 5 + N_TEL)
+    cmds = [(k, _fw_command(name, value)) for k, name, value in MISSION_COMMANDS]
+    rb = replay.build_replay(tmp_path, ref.sensors, ref.fresh, cmds, board, cache_dir=tmp_path / "mcu")
+    run = replay.run_replay(rb, tmp_path / "run", 5 + N_TEL, timeout_s=60)
+    assert run.status == 0, run.lines
+    assert run.init == 0 and run.command_results == [0, 0], run.lines   # fw_init ok; arm, MISSION accepted
+    assert run.outputs.shape == (TICKS, 5 + N_TEL)
+    got = run.outputs.astype(np.float64)                  # float32 -> float64 exact
     assert np.array_equal(got[:, :5], ref.actuators)
     assert np.array_equal(got[:, 5:], ref.telemetry)
+    b = run.budget
+    assert b is not None and b.steps == TICKS and b.instr_res == 40
+    assert 0 < b.instr_mean <= b.instr_max
+    if target == "c-f32":
+        assert b.instr_max <= budgets.INSTR_PER_STEP_GOAL, b
+    assert 0 < rb.firmware_flash_bytes <= budgets.FLASH_GOAL_BYTES, rb
+    assert rb.result.ram_bytes <= budgets.RAM_GOAL_BYTES, rb
+    assert 0 < b.stack_unused < b.stack_size == rb.result.stack_bytes
+
+
+def test_f32_replay_refuses_a_board_without_fpu(setups):
+    """The f32 firmware on the Cortex-M3 board (no FPU): refused before any build, with the reason."""
+    from hil_bridge.pil import replay
+    d, _ = setups["c-f32"]
+    with pytest.raises(ValueError, match="has none"):
+        replay.build_replay(d, np.zeros((1, 14)), [True], [], "mps2-an385")

@@ -8,7 +8,9 @@ Python init filled (filter coefficients, theta0, the c-fx32 kernel plans and fix
 parameter values and defaults with their indices.
 
 Written generically: the scalar members come from the ctypes mirrors of :mod:`firmware_py.targets.c_layout`
-(each emitted by its ctypes type), the arrays are found by following every pointer member of the C structs
+(each emitted by its ctypes type; the vehicle struct is the build's: ``veh_state_f32``, all float, for c-f32,
+``veh_state``, double, for c-fx32, whose channels hold the int32 words W, the int64 scratch B and the const int64
+kernel plans K), the arrays are found by following every pointer member of the C structs
 to the numpy array the Python init allocated for it (one storage region per array; a region only ``const``
 pointers reach stays in the image, in flash). The same ctypes description gives the C typedefs, the C
 initializer and the bytes the CRC-32 is taken over, so the three agree by construction; ``fw_init`` checks
@@ -265,9 +267,10 @@ class FirmwareImage:
              "#ifndef HOPFIELD_AUV_FW_IMAGE_H", "#define HOPFIELD_AUV_FW_IMAGE_H", "",
              "#include <stdint.h>", "", '#include "layout.h"', "",
              f"#define FW_BUILD_{self.build} 1", f"#define FW_REAL {self.real}"
-             "                /* sensors, actuators, telemetry (veh_state sens_in, act, telemetry) */",
+             "                /* sensors, actuators, telemetry (the vehicle struct's sens_in, act, telemetry) */",
              f"#define FW_VREAL {self.vreal}               /* the vehicle's arrays (seg, sens, ref, err, cmd, out) */",
-             f"#define FW_VEH_STATE {self.veh_c}", f"#define FW_CH_STATE {self.ch_c}", f"#define FW_CH_RESET {self.ch_c[:-6]}_reset",
+             f"#define FW_VEH_STATE {self.veh_c}", f"#define FW_CH_STATE {self.ch_c}",
+             f"#define FW_CH_RESET {self.ch_c[:-6]}_reset",
              f"#define FW_VEH_STEP {self.fn}_step", f"#define FW_VEH_TELEMETRY {self.fn}_telemetry",
              f"#define FW_N_CH {len(self.chans)}", f"#define FW_MAGIC 0x{FW_MAGIC:08X}u",
              f"#define FW_IMAGE_VERSION {FW_IMAGE_VERSION}",

@@ -140,7 +140,8 @@ class F32ChannelState(ctypes.Structure):
 class FxChannelState(ctypes.Structure):
     """``cfx_state``; :func:`.c_channel.init_fx32` adds ``theta`` (float64 view), ``overflow`` (counts written
     by C), ``image``, ``target``, ``words`` (the int32 buffer W), ``buf`` (the int64 scratch B), ``plans`` (the
-    int64 kernel plans K) and ``raw`` ({name: int32 view of W}: 'zy', 'zu', 'zqy', 'zqu', 'zm', 'phi', 't_mat', 'c_vec', 'tc_aug', 'theta_raw', ...)."""
+    int64 kernel plans K) and ``raw`` ({name: int32 view of W}: 'zy', 'zu', 'zqy', 'zqu', 'zm', 'phi', 't_mat',
+    'c_vec', 'tc_aug', 'theta_raw', ...)."""
 
     _fields_ = _fields(CFX_STATE)
 

@@ -3,8 +3,9 @@ shared object with the host gcc, driven through ctypes.
 
 The shared object holds the firmware exactly as a board links it (``fw.c``, ``vehicle.c``, ``fw_math.c``, the
 image's channel source, the generated ``fw_image.c``, compiled with the image's ``-DFW_BUILD_*``) plus a
-four-line harness: the board's one ``static fw_state`` and its size. Nothing here runs on a board; it is how the tests compare the standalone firmware with the Python-driven
-C shell (:class:`firmware_py.targets.c_vehicle.NativeVehicleState`). Same cache and flags as :mod:`.c_build`.
+four-line harness: the board's one ``static fw_state`` and its size. Nothing here runs on a board; it is how
+the tests compare the standalone firmware with the Python-driven C shell
+(:class:`firmware_py.targets.c_vehicle.NativeVehicleState`). Same cache and flags as :mod:`.c_build`.
 """
 from __future__ import annotations
 
@@ -22,7 +23,8 @@ import numpy as np
 from . import c_layout
 from .c_build import CFLAGS, SRC_DIR, NativeBuildError, _cache_dir
 
-__all__ = ["FW_SOURCES", "BUILD_SOURCES", "BUILD_DEFINES", "FW_HEADERS", "image_build", "HARNESS", "layout_sha", "image_layout_sha",
+__all__ = ["FW_SOURCES", "BUILD_SOURCES", "BUILD_DEFINES", "FW_HEADERS", "image_build", "HARNESS", "layout_sha",
+           "image_layout_sha",
            "build_host_library", "FwHost"]
 
 #: the firmware's C sources (besides the generated fw_image.c), both builds
