@@ -239,3 +239,26 @@ def test_the_test_hooks_are_not_in_a_normal_build(tmp_path):
     assert "test_hooks" not in names and "fw_node_run" in names
     body = dis.split("<fw_node_run>:", 1)[1].split("\n\n", 1)[0]
     assert " udf" not in body
+
+
+def test_bench_pil_without_tools_is_one_line_and_exit_2(tmp_path):
+    env = dict(os.environ, PATH=str(tmp_path))
+    r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_pil.py"), "--duration", "1"],
+                       capture_output=True, text=True, env=env, timeout=120)
+    assert r.returncode == 2 and r.stdout == "", r
+    assert r.stderr.count("\n") == 1 and r.stderr.startswith("bench_pil: error: arm-none-eabi-gcc not found")
+    assert toolchain.INSTALL_LINE in r.stderr
+
+
+@needs_tools
+@pytest.mark.process
+def test_bench_pil_reports_every_registry_pair(tmp_path):
+    r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_pil.py"), "--duration", "1"],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert [(x["target"], x["board"]) for x in out["runs"]] == list(PAIRS) and len(out["loadavg_before"]) == 3
+    for x in out["runs"]:
+        assert x["ticks"] == 11 and x["replay_identical"] and x["instructions_per_step"]["steps"] == 11
+        assert x["flash_bytes"] > 0 and 0 < x["stack_high_water_bytes"] < x["stack_bytes"]
+        assert x["cpu_share"]["worst"] == pytest.approx(x["instructions_per_step"]["worst"] * 400 / 168e6)

@@ -1,8 +1,9 @@
 """``--link pil``: the mission with the C firmware as its own process on a serial line, and the plant node.
 
-:func:`run_mission_pil` builds the C firmware of the run (:func:`start_firmware`: the host executable of
-:mod:`hil_bridge.pil.host` for a target without a board; a board's QEMU launcher, slice F, is the other branch of
-the same call), starts it (it listens on 127.0.0.1, a free port), starts the plant node
+:func:`run_mission_pil` builds the C firmware of the run for its board (``MissionConfig.board``, resolved from
+the target registry: ``c-f32`` on ``mps2-an386``, the Cortex-M4F; ``c-fx32`` on ``mps2-an385``, the Cortex-M3, or
+``mps2-an386``; ``host``: the host executable of :mod:`hil_bridge.pil.host`), starts it (:func:`start_firmware`:
+QEMU with the board's UART, or the host executable, listening on 127.0.0.1, a free port), starts the plant node
 (``hopfield-auv plant --link pil --hil-port P``: the CAN endpoint over
 :class:`~hil_bridge.links.serial_bus.SerialFrameBus`), bounds every wait, stops both by PID at the end and writes
 the run directory:
@@ -11,16 +12,20 @@ the run directory:
 - ``firmware_ticks.csv``: the firmware's log as the plant received it (:func:`firmware_log`): per tick the
   actuator frames of the tick, the status and theta last received (mode, faults, overflow count, estimates); the
   other telemetry columns are NaN (the C firmware reports them in no frame);
-- ``firmware_report.txt``: the firmware's bench lines (``fw-budget``, ``fw-rx``, ``fw-end``; stderr of the host
-  build), parsed into ``firmware_result.json``;
+- ``firmware_report.txt``: the firmware's bench lines (``fw-budget``, ``fw-rx``, ``fw-end``, ``fw-fault``; stderr of
+  the host build, semihosting of the board), parsed into ``firmware_result.json``;
+- on a board: ``fw.elf`` and ``fw.map`` (the cross build), ``budgets.json`` (:func:`run_budgets`: flash, RAM,
+  stack high-water mark, instructions per step mean and worst, CPU share at 400 Hz on 168 MHz, each against its
+  goal; also ``summary["budgets"]``), QEMU's ``qemu.log``, ``qemu-guest.log`` and ``semihost.txt``;
 - ``summary.json``, ``ticks.csv`` (with the replayed telemetry) and the figures, as a CAN run. The frames carry only part of the firmware's
   telemetry; the path metrics and figures come from a replay (:func:`replay`): the Python firmware of the same
   target stepped on the sensors the plant sent. They are used only when the replay's actuators, after the trip
   over the wire, equal the actuators the C firmware sent, bit for bit (``summary["replay"]`` says so); otherwise
   the summary has ``metrics_error`` and no figures.
 
-A firmware that never answers (killed, hung, faulted): the plant times out with its one-line reason, the files are
-kept to the last good tick and the run exits non-zero.
+A firmware that never answers (killed, hung, faulted): the plant times out (or sees the line closed) with its
+one-line reason, a board's fault line (CFSR, HFSR, PC) is the firmware's reason, a firmware that does not end by
+itself is stopped by PID, the files are kept to the last good tick and the run exits non-zero.
 """
 from __future__ import annotations
 
