@@ -1,7 +1,7 @@
 """Benchmark: the standalone C firmware's budgets on the emulated boards, measured over a recorded waypoint mission.
 
-Per (target, board): c-f32 on ``mps2-an386`` (Cortex-M4F), c-fx32 on ``mps2-an385`` (Cortex-M3) and
-``mps2-an386``. The mission runs in-process on the Python-driven C shell (the reference); its frames and the
+Per (target, board): every C-shell target of the registry on every board that runs its build (today c-f32 on
+``mps2-an386``, the Cortex-M4F; c-fx32 on it and on ``mps2-an385``, the Cortex-M3). The mission runs in-process on the Python-driven C shell (the reference); its frames and the
 tick-1 commands are replayed through ``fw_init`` / ``fw_command`` / ``fw_step`` cross-built with the board
 support of ``firmware_py/c/mcu`` (:mod:`hil_bridge.pil.replay`) under QEMU ``-icount shift=0``. Per row:
 whether every tick's actuators and telemetry equal the reference bit for bit, the instructions of one
@@ -23,11 +23,15 @@ import numpy as np
 
 from firmware_py import vehicle
 from firmware_py.design import fw_image
+from firmware_py.targets.registry import TARGETS
 from hil_bridge.pil import budgets, replay, toolchain
+from hil_bridge.pil.build import BOARDS
 from hil_bridge.runner import make_plant, run_lockstep
 from hil_bridge.scenarios.missions import MISSION_COMMANDS, mission_setup
 
-RUNS = (("c-f32", "mps2-an386"), ("c-fx32", "mps2-an385"), ("c-fx32", "mps2-an386"))
+#: every C-shell target on every board that runs its build (the float build needs the FPU)
+RUNS = tuple((t.name, b.name) for t in TARGETS.values() if t.c_shell for b in BOARDS.values()
+             if b.fpu or t.kind != "float")
 TS_S = 0.1
 
 
