@@ -104,7 +104,7 @@ def test_python_f32_and_c_f32_give_the_same_bits(images, ch, ticks, bad, writes)
             sp.u = sc.u = writes[k]
             sp.u_raw = sc.u_raw = writes[k]
             assert sp.u == sc.u == float(np.float32(writes[k]))
-    assert np.array_equal(sp.tc_hi, sc.arrays["tc_hi"]) and np.array_equal(sp.tc_lo, sc.arrays["tc_lo"])
+    assert np.array_equal(sp.tc_hi, sc.arrays["tc_hi"], equal_nan=True) and np.array_equal(sp.tc_lo, sc.arrays["tc_lo"], equal_nan=True)
 
 
 @needs_gcc

@@ -2,7 +2,8 @@
 producing new arrays, no list/dict/set displays or comprehensions, no I/O, no clock calls.
 
 Step code is found by a registry (below) plus a naming convention: every ``def step`` under firmware_py/ must be
-registered. A ``@``/``np.dot`` whose result is passed straight to ``float()`` is a scalar dot product and allowed.
+registered. A ``@``/``np.dot`` whose result is passed straight to ``float()`` (or ``_F32()``, the float32 scalar of the
+single-precision channel) is a scalar dot product and allowed.
 """
 import ast
 import pathlib
@@ -14,9 +15,9 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 #: file -> functions that run per tick (helpers they call included; Class.method for methods)
 STEP_CODE = {
     "firmware_py/dac/channel.py": ["step", "_filter", "_weight_filter_dw", "_control", "saturate_output", "reject_input",
-                                   "freeze_refuses", "end_tick"],
+                                   "freeze_refuses", "end_tick", "_control_single", "_step_single"],
     "firmware_py/dac/first_order.py": ["step", "derivatives", "control"],
-    "firmware_py/estimators/hopfield.py": ["update", "_rhs", "_g_into", "_implicit", "_rkf45", "apply_gp_bound"],
+    "firmware_py/estimators/hopfield.py": ["update", "_rhs", "_g_into", "_implicit", "_implicit_single", "_rkf45", "apply_gp_bound"],
     "firmware_py/estimators/rls.py": ["update", "apply_gp_bound"],
     "firmware_py/targets/fixed.py": ["step", "_control", "_hopfield", "_quantize", "_implicit", "_r64", "_c64",
                                      "_div", "_sat",
@@ -28,7 +29,6 @@ STEP_CODE = {
     "fixedpoint/kernels.py": ["Terms.__call__", "MatVec.__call__", "RoundSaturate.__call__"],
     "firmware_py/targets/c_channel.py": ["step_f32", "step_fx32"],
     "firmware_py/targets/c_vehicle.py": ["step_vehicle"],
-    "firmware_py/targets/f32.py": ["step", "_round_outputs"],
     "firmware_py/vehicle/control.py": ["step", "_check_sensors", "_check_sensors_f32", "_track", "_safe_outputs",
                                        "_telemetry"],
     "firmware_py/vehicle/firmware.py": ["step"],
@@ -65,7 +65,8 @@ def violations(fn):
     bad = []
     scalar_ok = set()
     for node in ast.walk(fn):
-        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "float" and node.args:
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in ("float", "_F32") \
+                and node.args:
             scalar_ok.add(id(node.args[0]))
     for node in ast.walk(fn):
         if isinstance(node, (ast.List, ast.Dict, ast.Set, ast.ListComp, ast.DictComp, ast.SetComp, ast.GeneratorExp)):

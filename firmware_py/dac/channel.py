@@ -312,7 +312,7 @@ def _control_single(state: ChannelState, v):
     # (h' xq_y + k' xq_u) + (g_p p*(0)) v, every operation float32 (channel_f32.c: control)
     n = state.n
     th = state.theta
-    return (th[:n] @ state.xq_y + th[n:2 * n] @ state.xq_u) + th[-1] * state.pstar0 * v
+    return (_F32(th[:n] @ state.xq_y) + _F32(th[n:2 * n] @ state.xq_u)) + th[-1] * state.pstar0 * v
 
 
 def _step_single(state: SingleChannelState, y: float, v: float, adapt: bool) -> float:
@@ -337,7 +337,7 @@ def _step_single(state: SingleChannelState, y: float, v: float, adapt: bool) -> 
     phi[:n] = state.w_y[nf - n:]
     phi[n:2 * n] = state.w_u[nf - n:]
     phi[2 * n] = yf
-    x = state.q_coef @ state.w_u[nf - n - 1:]
+    x = _F32(state.q_coef @ state.w_u[nf - n - 1:])
     state._x = x
     # 3. weight filter for T and C  (eq. 3-11)
     if state.compensated_tc:
