@@ -8,7 +8,20 @@ sensor at one tick moves f64 itself by up to 0.12 ft over this trajectory), ever
 ensemble: relative noise of +-2**-24 (half a float32 ulp) on the plant's sensor values before the wire, seed s,
 compared with f64 flown with the same seed s.
 
-Run: ``python benchmarks/bench_f32_wire.py [--seeds N] [variant ...]`` (about 2 s per flight).
+Run: ``python benchmarks/bench_f32_wire.py [--seeds N] [--no-wire] [variant ...]`` (about 2 s per flight).
+
+Measured (2026-12-18, over the wire; single draw | median, max over 12 seeds unless "6"):
+
+- f64 with the noise vs f64 without: 0.080, 0.442 (7 of 12 seeds above 0.05 ft); in-process 0.001, 0.001
+- f32: 0.160 | 0.174, 0.610; in-process 0.021 | 0.007, 0.012 (6)
+- f32 local-origin posture (the prototype below): 0.051 | 0.102, 0.494 (lower than f32 in 9 of 12 paired seeds,
+  sign test p 0.15); in-process 0.024 | 0.007, 0.016 (6); its posture error alone 13x smaller (3.7e-7 vs 4.8e-6 ft)
+- f64 shell, f32 channels, double decode: 0.053 | 0.091, 0.486; f32 shell, f64 channels: 0.198 | 0.169, 0.472 (6)
+- oracles, f64 firmware: float32 decode 0.077 | 0.310, 0.473 (6); all sensors correctly rounded to float32 0.241
+  | 0.248, 0.410 (6); the same but x, y exact (an ideal local origin) 0.300 | 0.240, 0.351 (6)
+
+No float32 firmware (it must hold its sensors in float32 at least) gets under 0.05 ft over the wire other than by
+the draw: the criterion is below the f64 reference's own sensitivity on this trajectory.
 """
 from __future__ import annotations
 
