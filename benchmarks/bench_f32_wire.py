@@ -93,8 +93,8 @@ class _Link(QuantizedInprocLink):
 
 #: name -> (vehicle target (its shell), f32 channels or None for the target's own, decode, sensors rounded to float32)
 VARIANTS = {
-    "f64": ("f64", None, "double", ()),
-    "f32": ("f32", None, "single", ()),
+    "f64 reference": ("f64", None, "double", ()),
+    "f32 firmware": ("f32", None, "single", ()),
     "f32 double-decode": ("f32", None, "double", ()),
     "f64 single-decode": ("f64", None, "single", ()),
     "f64 sensors->float32": ("f64", None, "double", tuple(range(14))),
@@ -116,7 +116,7 @@ def reference_at_f32_local(seg, n_seg, t_s, out, cache):
     displacement of the reference point from its segment's start and that start (x_i, y_i): the posture then
     subtracts two small numbers instead of two positions of up to 230 ft (float32 ulp 1.5e-5 ft there)."""
     i = _ref.reference_at_f32(seg, n_seg, t_s, out, cache)
-    x, y, psi = float(seg[i, 1]), float(seg[i, 2]), float(seg[i, 4])
+    x, y = float(seg[i, 1]), float(seg[i, 2])
     u, r = float(seg[i, 5]), float(seg[i, 6])
     dt = f32(t_s - float(seg[i, 0]))
     if dt < 0.0:
@@ -195,10 +195,10 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=6)
     ap.add_argument("--no-wire", action="store_true", help="in-process, no wire quantisation (decode ignored)")
-    ap.add_argument("variants", nargs="*", default=[v for v in VARIANTS if v != "f64"])
+    ap.add_argument("variants", nargs="*", default=[v for v in VARIANTS if v != "f64 reference"])
     a = ap.parse_args(argv)
     wire = not a.no_wire
-    ref = {s: fly("f64", s, wire) for s in [None] + list(range(a.seeds))}
+    ref = {s: fly("f64 reference", s, wire) for s in [None] + list(range(a.seeds))}
     floor = [divergence(ref[s], ref[None])[0] for s in range(a.seeds)]
     print(f"{'variant':42s} {'single':>14s} | ensemble vs f64 same seed: median  max   (seeds {a.seeds})")
     print(f"{'f64 with the noise vs f64 without':42s} {'':>14s} | {np.median(floor):.3f} {max(floor):.3f}  "
