@@ -29,6 +29,7 @@ import pytest
 from firmware_py.targets.registry import HOST_BOARD, get_target
 from hil_bridge.nodes.common import read_csv
 from hil_bridge.pil import toolchain
+from pil_helpers import firmware_frames
 
 _MISSING = toolchain.missing()
 pytestmark = [pytest.mark.slow, pytest.mark.process, pytest.mark.skipif(_MISSING is not None, reason=_MISSING or "")]
@@ -45,21 +46,6 @@ PLANT_COLS = slice(0, 34)
 STATE_COLS = slice(2, 14)
 #: x, y, z (ft) among the plant states
 POS = [6, 7, 8]
-
-
-def _fw_frames(path):
-    """(ID, payload without the E2E CRC byte and alive counter) of every frame the firmware sent from its first
-    actuators on (as tests/test_pil_host.py)."""
-    import can
-    out, started = [], False
-    for m in can.LogReader(str(path)):
-        if m.is_rx and m.arbitration_id == 0x200:
-            started = True
-        if m.is_rx and started:
-            d = bytearray(m.data)
-            d[1] &= 0xF0
-            out.append((m.arbitration_id, bytes(d[1:])))
-    return out
 
 
 class Runs:
@@ -130,7 +116,7 @@ def test_board_run_is_the_host_build_bit_for_bit(runs, target):
     p_mcu, p_host = _plant(r[board + "_dir"]), _plant(r[HOST_BOARD + "_dir"])
     assert p_mcu.shape == p_host.shape and p_mcu.shape[0] == 3001
     assert np.array_equal(p_mcu[:, PLANT_COLS], p_host[:, PLANT_COLS])
-    a, h = _fw_frames(r[board + "_dir"] / "can.log"), _fw_frames(r[HOST_BOARD + "_dir"] / "can.log")
+    a, h = firmware_frames(r[board + "_dir"] / "can.log"), firmware_frames(r[HOST_BOARD + "_dir"] / "can.log")
     assert len(a) > 3 * 3001 and a == h
     f_mcu = read_csv(r[board + "_dir"] / "firmware_ticks.csv")[1]
     f_host = read_csv(r[HOST_BOARD + "_dir"] / "firmware_ticks.csv")[1]
@@ -147,7 +133,7 @@ def test_board_run_is_the_python_target_over_can_bit_for_bit(runs, target):
     p_mcu, p_can = _plant(r[board + "_dir"]), _plant(r["can_dir"])
     assert p_mcu.shape == p_can.shape
     assert np.array_equal(p_mcu[:, PLANT_COLS], p_can[:, PLANT_COLS])
-    assert _fw_frames(r[board + "_dir"] / "can.log") == _fw_frames(r["can_dir"] / "can.log")
+    assert firmware_frames(r[board + "_dir"] / "can.log") == firmware_frames(r["can_dir"] / "can.log")
     # the actuators the Python node computed, after one trip over the wire, are the ones the MCU sent
     f_mcu = read_csv(r[board + "_dir"] / "firmware_ticks.csv")[1]
     f_can = read_csv(r["can_dir"] / "firmware_ticks.csv")[1]

@@ -17,23 +17,9 @@ import numpy as np
 import pytest
 
 from hil_bridge.nodes.common import read_csv
+from pil_helpers import firmware_frames
 
 pytestmark = pytest.mark.skipif(__import__("shutil").which("gcc") is None, reason="the host build needs gcc")
-
-
-def _fw_frames(path):
-    """(ID, payload without CRC byte and alive counter) of every frame the firmware sent from its first actuators on
-    (the announcements before tick 0 depend on timing: how many went out before the plant's first HIL_SYNC)."""
-    import can
-    out, started = [], False
-    for m in can.LogReader(str(path)):
-        if m.is_rx and m.arbitration_id == 0x200:
-            started = True
-        if m.is_rx and started:
-            d = bytearray(m.data)
-            d[1] &= 0xF0
-            out.append((m.arbitration_id, bytes(d[1:])))
-    return out
 
 
 @pytest.mark.slow
@@ -61,7 +47,7 @@ def test_pil_host_mission_bit_identical_to_can_and_inproc(tmp_path, target):
     assert p_pil.shape == p_can.shape == (101, p_can.shape[1])
     # tick, t, plant state, sensors, applied actuators, act_ok: bit for bit
     assert np.array_equal(p_pil[:, :34], p_can[:, :34])
-    a, b = _fw_frames(tmp_path / "pil" / "can.log"), _fw_frames(tmp_path / "can" / "can.log")
+    a, b = firmware_frames(tmp_path / "pil" / "can.log"), firmware_frames(tmp_path / "can" / "can.log")
     assert len(a) > 3 * 101 and a == b
     # the firmware's log as the plant received it: the CAN node's actuators after one trip over the wire
     from hil_bridge.can.codec import quantize, wire_real

@@ -26,6 +26,7 @@ from firmware_py.targets.registry import HOST_BOARD, TARGETS, board_names, check
 from hil_bridge.nodes.common import read_csv
 from hil_bridge.pil import build, toolchain
 from hil_bridge.scenarios.config import MissionConfig
+from pil_helpers import firmware_frames
 
 _MISSING = toolchain.missing()
 needs_tools = pytest.mark.skipif(_MISSING is not None, reason=_MISSING or "")
@@ -38,21 +39,6 @@ PAIRS = tuple((t, b) for t in BOARD_TARGETS for b in get_target(t).boards)
 def _cli(*args, env=None, timeout=300):
     return subprocess.run([sys.executable, "-P", "-m", "hil_bridge.cli", *args], capture_output=True, text=True,
                           timeout=timeout, env=env)
-
-
-def _fw_frames(path):
-    """(ID, payload without the E2E CRC byte and alive counter) of every frame the firmware sent from its first
-    actuators on (as tests/test_pil_host.py: the announcements before tick 0 depend on timing)."""
-    import can
-    out, started = [], False
-    for m in can.LogReader(str(path)):
-        if m.is_rx and m.arbitration_id == 0x200:
-            started = True
-        if m.is_rx and started:
-            d = bytearray(m.data)
-            d[1] &= 0xF0
-            out.append((m.arbitration_id, bytes(d[1:])))
-    return out
 
 
 def _alive(pid):
@@ -147,7 +133,7 @@ def test_short_mission_on_the_board_is_the_host_build_bit_for_bit(tmp_path, targ
     _, p_host = read_csv(tmp_path / HOST_BOARD / "plant_ticks.csv")
     assert p_mcu.shape == p_host.shape == (41, p_host.shape[1])
     assert np.array_equal(p_mcu[:, :34], p_host[:, :34])       # tick, t, state, sensors, applied actuators, act_ok
-    a, h = _fw_frames(tmp_path / board / "can.log"), _fw_frames(tmp_path / HOST_BOARD / "can.log")
+    a, h = firmware_frames(tmp_path / board / "can.log"), firmware_frames(tmp_path / HOST_BOARD / "can.log")
     assert len(a) > 3 * 41 and a == h
     # the board run's files: the CAN run's, the firmware's ELF and map, its report lines and the budgets
     run = tmp_path / board
