@@ -224,7 +224,7 @@ def _arm_build(args, build_real, tmp_path):
         "int fw_command(fw_state *st, int command, FW_REAL value);\n"
         "const FW_REAL *fw_telemetry(const fw_state *st);\nextern const fw_image FW_IMAGE;\n"
         % (("F32", "float") if build_real == "single" else ("FX32", "double")))
-    for name in ("fw_node.c", "fw_node.h", "dbc_frames.h", "platform.h", "layout.h"):   # beside the stub fw.h
+    for name in ("fw_node.c", "fw_node.h", "dbc_frames.h", "platform.h", "fw_text.h", "layout.h"):   # beside the stub fw.h
         shutil.copy(C_DIR / name, tmp_path / name)
     obj = tmp_path / "fw_node.o"
     r = subprocess.run(["arm-none-eabi-gcc", *args, "-O2", "-std=c99", "-ffp-contract=off", "-Wall", "-Werror",

@@ -23,6 +23,7 @@
 #ifndef FWN_CODEC_ONLY
 #include "fw.h"         /* first: fw_image.h says which build (FW_BUILD_F32: dbc_real is float) */
 #include "platform.h"
+#include "fw_text.h"
 #endif
 #include "dbc_frames.h"
 
@@ -571,34 +572,8 @@ static int g_started, g_stopped;
 static int64_t g_sync_tick = -1, g_t_sync;
 static const fwn_cmd g_cmds[FW_N_MISSION_COMMANDS] = FW_MISSION_COMMANDS;
 
-static char *put_str(char *p, const char *s)
-{
-    while (*s)
-        *p++ = *s++;
-    return p;
-}
 
-static char *put_u64(char *p, uint64_t v)
-{
-    char tmp[24];
-    int n = 0;
-    do {
-        tmp[n++] = (char)('0' + (int)(v % 10u));
-        v /= 10u;
-    } while (v);
-    while (n)
-        *p++ = tmp[--n];
-    return p;
-}
 
-static char *put_i64(char *p, int64_t v)
-{
-    if (v < 0) {
-        *p++ = '-';
-        return put_u64(p, (uint64_t)(-(v + 1)) + 1u);
-    }
-    return put_u64(p, (uint64_t)v);
-}
 
 static void send_group(int first, int n, const fwn_real *vec, uint32_t tick)
 {
@@ -704,49 +679,38 @@ static void report_end(int status, int64_t ticks, const char *why, int64_t why_t
     int i;
     const FW_REAL *tel = fw_telemetry(&g_fw);
 
-    p = put_str(line, "fw-budget steps=");
-    p = put_u64(p, steps);
-    p = put_str(p, " instr_sum=");
-    p = put_u64(p, instr_sum);
-    p = put_str(p, " instr_max=");
-    p = put_u64(p, instr_max);
-    p = put_str(p, " instr_res=");
-    p = put_u64(p, plat_instr_res());
-    p = put_str(p, " stack_unused=");
-    p = put_u64(p, plat_stack_unused());
-    p = put_str(p, " stack_size=");
-    p = put_u64(p, plat_stack_size());
+    p = fwt_budget(line, steps, instr_sum, instr_max);
     *p = 0;
     plat_report(line);
 
-    p = put_str(line, "fw-rx");
+    p = fwt_str(line, "fw-rx");
     for (i = 0; i < RX_N_REASONS; i++) {
         *p++ = ' ';
-        p = put_str(p, names[i]);
+        p = fwt_str(p, names[i]);
         *p++ = '=';
-        p = put_i64(p, g_rx.counts[i]);
+        p = fwt_i64(p, g_rx.counts[i]);
     }
-    p = put_str(p, " link_frames=");
-    p = put_u64(p, g_fr.frames);
-    p = put_str(p, " link_bad_crc=");
-    p = put_u64(p, g_fr.bad_crc);
-    p = put_str(p, " link_bad_length=");
-    p = put_u64(p, g_fr.bad_length);
-    p = put_str(p, " link_skipped_bytes=");
-    p = put_u64(p, g_fr.skipped_bytes);
+    p = fwt_str(p, " link_frames=");
+    p = fwt_u64(p, g_fr.frames);
+    p = fwt_str(p, " link_bad_crc=");
+    p = fwt_u64(p, g_fr.bad_crc);
+    p = fwt_str(p, " link_bad_length=");
+    p = fwt_u64(p, g_fr.bad_length);
+    p = fwt_str(p, " link_skipped_bytes=");
+    p = fwt_u64(p, g_fr.skipped_bytes);
     *p = 0;
     plat_report(line);
 
-    p = put_str(line, "fw-end status=");
-    p = put_i64(p, status);
-    p = put_str(p, " ticks=");
-    p = put_i64(p, ticks);
-    p = put_str(p, " mode=");
-    p = put_i64(p, (int64_t)tel[VEH_T_MODE]);
-    p = put_str(p, " reason=");
-    p = put_str(p, why);
+    p = fwt_str(line, "fw-end status=");
+    p = fwt_i64(p, status);
+    p = fwt_str(p, " ticks=");
+    p = fwt_i64(p, ticks);
+    p = fwt_str(p, " mode=");
+    p = fwt_i64(p, (int64_t)tel[VEH_T_MODE]);
+    p = fwt_str(p, " reason=");
+    p = fwt_str(p, why);
     if (why_tick >= 0)
-        p = put_i64(p, why_tick);
+        p = fwt_i64(p, why_tick);
     *p = 0;
     plat_report(line);
 }
@@ -788,8 +752,8 @@ int fw_node_run(void)
         g_alive[i] = 0;
     err = fw_init(&g_fw, &FW_IMAGE);
     if (err) {
-        char line[64], *p = put_str(line, "fw-end status=2 ticks=0 mode=0 reason=fw_init failed: ");
-        p = put_i64(p, err);
+        char line[64], *p = fwt_str(line, "fw-end status=2 ticks=0 mode=0 reason=fw_init failed: ");
+        p = fwt_i64(p, err);
         *p = 0;
         plat_report(line);
         return 2;

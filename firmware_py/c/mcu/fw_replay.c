@@ -15,44 +15,14 @@
 #include "fw.h"
 #include "fw_frames.h"
 #include "platform.h"
+#include "fw_text.h"
 
 static fw_state st; /* the board's one static state */
 
-static char *put_str(char *p, const char *s)
-{
-    while (*s != '\0')
-        *p++ = *s++;
-    return p;
-}
 
 /* decimal, no printf (no float formatting and no library on the board) */
-static char *put_u64(char *p, uint64_t v)
-{
-    char tmp[20];
-    int n = 0;
-    do {
-        tmp[n++] = (char)('0' + (int)(v % 10u));
-        v /= 10u;
-    } while (v != 0u);
-    while (n > 0)
-        *p++ = tmp[--n];
-    return p;
-}
 
-static char *put_i32(char *p, int32_t v)
-{
-    if (v < 0) {
-        *p++ = '-';
-        return put_u64(p, (uint64_t)(-(int64_t)v));
-    }
-    return put_u64(p, (uint64_t)v);
-}
 
-static char *put_kv(char *p, const char *key, uint64_t v)
-{
-    p = put_str(p, key);
-    return put_u64(p, v);
-}
 
 int main(void)
 {
@@ -77,22 +47,17 @@ int main(void)
         plat_write((const uint8_t *)act, (int)sizeof act);
         plat_write((const uint8_t *)fw_telemetry(&st), (int)(sizeof(FW_REAL) * VEH_N_TELEM));
     }
-    char *p = put_str(line, "fw-replay init=");
-    p = put_i32(p, rc);
-    p = put_str(p, " cmds=");
+    char *p = fwt_str(line, "fw-replay init=");
+    p = fwt_i64(p, rc);
+    p = fwt_str(p, " cmds=");
     for (int i = 0; i < FW_REPLAY_N_CMDS; i++) {
         if (i)
             *p++ = ',';
-        p = put_i32(p, results[i]);
+        p = fwt_i64(p, results[i]);
     }
     *p = '\0';
     plat_report(line);
-    p = put_kv(line, "fw-budget steps=", (uint64_t)FW_REPLAY_N_TICKS);
-    p = put_kv(p, " instr_sum=", instr_sum);
-    p = put_kv(p, " instr_max=", instr_max);
-    p = put_kv(p, " instr_res=", plat_instr_res());
-    p = put_kv(p, " stack_unused=", plat_stack_unused());
-    p = put_kv(p, " stack_size=", plat_stack_size());
+    p = fwt_budget(line, (uint64_t)FW_REPLAY_N_TICKS, instr_sum, instr_max);
     *p = '\0';
     plat_report(line);
     plat_exit(0);

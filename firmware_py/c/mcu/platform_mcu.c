@@ -19,6 +19,7 @@
 #include <stdint.h>
 
 #include "platform.h"
+#include "fw_text.h"
 
 #define REG32(addr) (*(volatile uint32_t *)(addr))
 
@@ -212,22 +213,7 @@ void plat_exit(int status)
     }
 }
 
-static char *put_str(char *p, const char *s)
-{
-    while (*s != '\0')
-        *p++ = *s++;
-    return p;
-}
 
-static char *put_hex32(char *p, uint32_t v)
-{
-    static const char digits[] = "0123456789abcdef";
-    *p++ = '0';
-    *p++ = 'x';
-    for (int shift = 28; shift >= 0; shift -= 4)
-        *p++ = digits[(v >> shift) & 0xFu];
-    return p;
-}
 
 /* The fault line of every fault vector (exception number in IPSR); CFSR/HFSR say which fault and why,
  * the stacked PC where. */
@@ -236,20 +222,20 @@ void mcu_fault(const uint32_t *frame, uint32_t ipsr)
     static const char *const kinds[] = {"thread", "reset", "nmi", "hardfault", "memmanage", "busfault",
                                         "usagefault"};
     char line[96];
-    char *p = put_str(line, "fw-fault ");
+    char *p = fwt_str(line, "fw-fault ");
     uint32_t exc = ipsr & 0x1FFu;
     if (exc < sizeof kinds / sizeof kinds[0]) {
-        p = put_str(p, kinds[exc]);
+        p = fwt_str(p, kinds[exc]);
     } else {
-        p = put_str(p, "exception");
-        p = put_hex32(p, exc);
+        p = fwt_str(p, "exception");
+        p = fwt_hex32(p, exc);
     }
-    p = put_str(p, " cfsr=");
-    p = put_hex32(p, SCB_CFSR);
-    p = put_str(p, " hfsr=");
-    p = put_hex32(p, SCB_HFSR);
-    p = put_str(p, " pc=");
-    p = put_hex32(p, frame[6]); /* stacked frame: r0 r1 r2 r3 r12 lr pc xpsr */
+    p = fwt_str(p, " cfsr=");
+    p = fwt_hex32(p, SCB_CFSR);
+    p = fwt_str(p, " hfsr=");
+    p = fwt_hex32(p, SCB_HFSR);
+    p = fwt_str(p, " pc=");
+    p = fwt_hex32(p, frame[6]); /* stacked frame: r0 r1 r2 r3 r12 lr pc xpsr */
     *p = '\0';
     plat_report(line);
     plat_exit(3);

@@ -21,6 +21,7 @@
 #include <stdint.h>
 
 #include "platform.h"
+#include "fw_text.h"
 
 #define LINE_MAX 255
 #define STACK_MARGIN 512u /* what the self-test's own frames need above the touched depth */
@@ -33,34 +34,8 @@ static volatile uint8_t sink; /* keeps the touched stack array alive */
 static volatile uint32_t data_word = 0xC0FFEE42u;
 static volatile uint32_t bss_word;
 
-static char *put_str(char *p, const char *s)
-{
-    while (*s != '\0')
-        *p++ = *s++;
-    return p;
-}
 
-static char *put_u64(char *p, uint64_t v)
-{
-    char tmp[20];
-    int n = 0;
-    do {
-        tmp[n++] = (char)('0' + (int)(v % 10u));
-        v /= 10u;
-    } while (v != 0u);
-    while (n > 0)
-        *p++ = tmp[--n];
-    return p;
-}
 
-static char *put_hex32(char *p, uint32_t v)
-{
-    static const char digits[] = "0123456789abcdef";
-    p = put_str(p, "0x");
-    for (int shift = 28; shift >= 0; shift -= 4)
-        *p++ = digits[(v >> shift) & 0xFu];
-    return p;
-}
 
 static uint32_t parse_u32(const char *s)
 {
@@ -116,12 +91,12 @@ static void command(int len)
         instr_sum += instr;
         if (instr > instr_max)
             instr_max = instr;
-        p = put_str(p, "l n=");
-        p = put_u64(p, n);
-        p = put_str(p, " instr=");
-        p = put_u64(p, instr);
-        p = put_str(p, " res=");
-        p = put_u64(p, plat_instr_res());
+        p = fwt_str(p, "l n=");
+        p = fwt_u64(p, n);
+        p = fwt_str(p, " instr=");
+        p = fwt_u64(p, instr);
+        p = fwt_str(p, " res=");
+        p = fwt_u64(p, plat_instr_res());
         break;
     }
     case 's': {
@@ -131,24 +106,24 @@ static void command(int len)
             n = limit;
         if (n > 0u)
             sink = touch_stack(n);
-        p = put_str(p, "s n=");
-        p = put_u64(p, n);
-        p = put_str(p, " unused=");
-        p = put_u64(p, plat_stack_unused());
-        p = put_str(p, " size=");
-        p = put_u64(p, size);
+        p = fwt_str(p, "s n=");
+        p = fwt_u64(p, n);
+        p = fwt_str(p, " unused=");
+        p = fwt_u64(p, plat_stack_unused());
+        p = fwt_str(p, " size=");
+        p = fwt_u64(p, size);
         break;
     }
     case 'o':
         sink = touch_stack(plat_stack_size() + 256u);
-        p = put_str(p, "o unused=");
-        p = put_u64(p, plat_stack_unused());
+        p = fwt_str(p, "o unused=");
+        p = fwt_u64(p, plat_stack_unused());
         break;
     case 'd':
-        p = put_str(p, "d data=");
-        p = put_hex32(p, data_word);
-        p = put_str(p, " bss=");
-        p = put_hex32(p, bss_word);
+        p = fwt_str(p, "d data=");
+        p = fwt_hex32(p, data_word);
+        p = fwt_str(p, " bss=");
+        p = fwt_hex32(p, bss_word);
         break;
     case 'm': {
         volatile float a = 1.5f, b = 2.25f;
@@ -158,13 +133,13 @@ static void command(int len)
             uint32_t u;
         } bits;
         bits.f = c;
-        p = put_str(p, "m bits=");
-        p = put_hex32(p, bits.u);
+        p = fwt_str(p, "m bits=");
+        p = fwt_hex32(p, bits.u);
         break;
     }
     case 'r':
         plat_report(line + 1);
-        p = put_str(p, "r ok");
+        p = fwt_str(p, "r ok");
         break;
     case 'f':
         fault();
@@ -173,25 +148,14 @@ static void command(int len)
         for (;;) {
         }
     case 'q': {
-        p = put_str(p, "fw-budget steps=");
-        p = put_u64(p, steps);
-        p = put_str(p, " instr_sum=");
-        p = put_u64(p, instr_sum);
-        p = put_str(p, " instr_max=");
-        p = put_u64(p, instr_max);
-        p = put_str(p, " instr_res=");
-        p = put_u64(p, plat_instr_res());
-        p = put_str(p, " stack_unused=");
-        p = put_u64(p, plat_stack_unused());
-        p = put_str(p, " stack_size=");
-        p = put_u64(p, plat_stack_size());
+        p = fwt_budget(p, steps, instr_sum, instr_max);
         *p = '\0';
         plat_report(out);
         plat_exit((int)parse_u32(line + 1));
         return;
     }
     default:
-        p = put_str(p, "? unknown");
+        p = fwt_str(p, "? unknown");
         break;
     }
     send(p);
@@ -212,7 +176,7 @@ int main(void)
             continue;
         if (c == '\n') {
             if (overlong)
-                send(put_str(out, "? overlong"));
+                send(fwt_str(out, "? overlong"));
             else
                 command(len);
             len = 0;
