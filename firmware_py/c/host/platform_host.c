@@ -5,6 +5,9 @@
  * one connection (the plant's SerialFrameBus), as QEMU's `-chardev socket,server=on,wait=on` does for the MCU.
  * plat_getc reads without blocking (a 1 ms poll() when nothing is buffered: the node counts idle polls as its
  * clock); plat_report writes one line to stderr; there is no instruction counter or painted stack (0). */
+#if !defined(__unix__)
+#error "platform_host.c is the board of a POSIX host (sockets, stderr); a Cortex-M build links mcu/platform_mcu.c"
+#endif
 #define _POSIX_C_SOURCE 200809L
 #include "platform.h"
 
