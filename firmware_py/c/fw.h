@@ -15,6 +15,11 @@
 #ifndef HOPFIELD_AUV_FW_H
 #define HOPFIELD_AUV_FW_H
 
+#if defined(__has_include)
+#if !__has_include("fw_image.h")
+#error "fw.h needs a generated image: hopfield-auv image waypoints --firmware DIR --target c-f32, then compile with -I DIR"
+#endif
+#endif
 #include "fw_image.h"   /* FW_BUILD_*, FW_REAL, FW_VEH_STATE, FW_CH_STATE, fw_ram, fw_image, the enums */
 #include "vehicle.h"    /* the vehicle step of the build (FW_BUILD_F32 / FW_BUILD_FX32) */
 #include "channel_f32.h"

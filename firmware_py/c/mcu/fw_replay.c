@@ -13,6 +13,11 @@
 #include <stdint.h>
 
 #include "fw.h"
+#if defined(__has_include)
+#if !__has_include("fw_frames.h")
+#error "fw_replay.c needs the frames of a replay: hil_bridge.pil.replay writes fw_frames.h (benchmarks/bench_fw_replay.py)"
+#endif
+#endif
 #include "fw_frames.h"
 #include "platform.h"
 #include "fw_text.h"
