@@ -153,9 +153,11 @@ def run_plant_node(cfg: NodeConfig) -> tuple:
     pending = []  # the previous tick's CSV row, written while the firmware computes the next tick
 
     def flush_prev():
+        # the bus log first: a kill between the two leaves the log ahead of the CSV, never behind it (every
+        # CSV row's actuator frames are on disk)
+        ep.flush_log()
         if pending:
             csv.write(pending.pop())
-        ep.flush_log()
 
     try:
         install_stop_signals()
