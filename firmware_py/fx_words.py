@@ -83,9 +83,9 @@ def fx_from_double(x: float, f: int) -> int:
     """The word nearest ``x * 2**f`` (ties toward +inf), saturated; FX_NAN for NaN and +-inf (host boundary)."""
     if not math.isfinite(x):
         return FX_NAN
-    v = math.ldexp(x, f)                  # exact unless it overflows to inf (then saturate) or underflows
-    if not math.isfinite(v):
+    if abs(x) >= 2.0 ** (32 - f):         # beyond every word (and math.ldexp would raise OverflowError)
         return FX_MAX if x > 0 else FX_MIN
+    v = math.ldexp(x, f)                  # exact (or an underflow to a value that rounds to 0)
     r = math.floor(v)
     if v - r >= 0.5:                      # v - floor(v) is exact
         r += 1

@@ -25,11 +25,12 @@ import numpy as np
 from fixedpoint import OverflowCounters, QFormat, Quantizer
 from fixedpoint.kernels import GUARD_FRAC, MatVec, Terms
 
+from ..fx_words import FX_NAN, fx_rescale, fx_sat
 from ..dac.channel import FAULT_INPUT, FAULT_OUTPUT, freeze_refuses, reject_input, reset_outputs
 
 from .float_channel import SIGNALS
 
-__all__ = ["FixedChannelState", "init", "reset", "step", "implicit_int64_worst", "FAULT_INPUT", "FAULT_OUTPUT"]
+__all__ = ["FixedChannelState", "init", "reset", "step", "step_q", "set_u_q", "float_views", "implicit_int64_worst", "FAULT_INPUT", "FAULT_OUTPUT"]
 
 TARGET = "fx"
 
@@ -183,6 +184,13 @@ class FixedChannelState:
         self.x_scale = math.ldexp(1.0, -int(F["x"][0]))
         self.ym_scale = math.ldexp(1.0, -int(F["y_model"][0]))
         self.u_min, self.u_max = float(spec.u_min), float(spec.u_max)
+        # the word interface (step_q, the integer fx32 shell): fractions of y, v, u (the quantizers' formats), of
+        # y_model (also track_err's) and of theta; the words of the last step's u, u_raw, y_model, track_err
+        self.f_y, self.f_v, self.f_u = int(fy[0]), int(fv[0]), int(fu[0])
+        self.f_ym = int(F["y_model"][0])
+        self.theta_frac = tuple(int(v) for v in fth)
+        self.theta_q = self.theta_raw
+        self.q_lo, self.q_hi = -(1 << (w - 1)), (1 << (w - 1)) - 1     # the input quantizers' saturation
         reset(self)
 
 
@@ -201,6 +209,33 @@ def reset(state: FixedChannelState) -> None:
     state.overflow.reset()
     state.ovf64 = 0
     reset_outputs(state)
+    # the word interface's outputs: u as reset_outputs set it (0 or u_min), quantized (init time, not a step)
+    state.u_q = _nearest_word(state.u, state.f_u, state.q_lo, state.q_hi)
+    state.u_raw_q = state.u_q
+    state.y_model_q = 0
+    state.track_err_q = 0
+    state.ovf_total_q = 0
+
+
+def _nearest_word(x: float, f: int, lo: int, hi: int) -> int:
+    """x 2^f to nearest (ties toward +inf), clamped to [lo, hi] (init only: the reset value of u)."""
+    r = math.floor(math.ldexp(x, f) + 0.5)
+    return hi if r > hi else (lo if r < lo else r)
+
+
+def _rescale_in(st, q: int, f_from: int, f_to: int, counter) -> int:
+    """The word interface's quantizer: word ``q`` (fraction f_from) into the channel's input format f_to,
+    rounded to nearest (ties toward +inf) or shifted left, saturated at the channel's word and counted as the
+    Quantizer does (exact Python ints: channel_fx32.c's rescale_in)."""
+    d = f_to - f_from
+    v = q << d if d >= 0 else (q >> -d) + ((q >> (-d - 1)) & 1)
+    if v > st.q_hi:
+        counter[0] += 1                  # (a 1-element view of the signal's overflow counter)
+        return st.q_hi
+    if v < st.q_lo:
+        counter[0] += 1
+        return st.q_lo
+    return v
 
 
 def _quantize(q, value: float, buf, out, counter) -> None:
@@ -451,10 +486,106 @@ def step(state: FixedChannelState, y: float, v: float, adapt: bool = True) -> fl
     if reject_input(st, y, v):
         return st.u
     c = st._c
-    n, nf, npar = st.n, st.nf, st.npar
     _quantize(st.q_y, y, st.fin, st.yq, c["y"])
     _quantize(st.q_v, v, st.fin, st.vq, c["v"])
     _quantize(st.q_u, st.u, st.fin, st.uq, c["u"])     # the applied actuator value (may be set by the caller)
+    ur, u_int = _core(st, adapt)
+    st.y_model = float(st.ymr[0]) * st.ym_scale
+    st.track_err = y - st.y_model
+    st.x = float(st.xr[0]) * st.x_scale
+    st.u_raw = ur * st.u_scale
+    u = u_int * st.u_scale
+    if u > st.u_max:
+        u = st.u_max
+    elif u < st.u_min:
+        u = st.u_min
+    st.u = u
+    np.multiply(st.theta_raw, st.theta_scale, out=st.theta)
+    _end(st)
+    return u
+
+
+def step_q(state: FixedChannelState, y: int, f_y: int, v: int, f_v: int, adapt: bool, f_u: int) -> int:
+    """One fixed step with word inputs and output (the integer fx32 shell); channel_fx32.c's cfx_step_q.
+
+    Parameters
+    ----------
+    state : FixedChannelState
+    y, v : int
+        Measured output and reference as words of fractions ``f_y``, ``f_v`` (FX_NAN: non-finite, rejected:
+        FAULT_INPUT, the previous u); rescaled into the channel's input formats (nearest, saturated at the
+        channel's word, counted as 'y', 'v').
+    adapt : bool
+        False freezes theta.
+    f_u : int
+        Fraction of the returned control word.
+
+    Returns
+    -------
+    int
+        u_k (the channel's integer actuator limits applied) as a word of fraction ``f_u``, saturated. The
+        float views (u, theta, y_model, ...) are not updated: the word views are ``u_q``, ``u_raw_q`` (fraction
+        ``f_u`` of the channel), ``y_model_q`` and ``track_err_q`` (``f_ym``), ``theta_q`` (``theta_frac``).
+    """
+    st = state
+    if y == FX_NAN or v == FX_NAN:
+        st.faults |= FAULT_INPUT
+        st.input_rejects += 1
+        return fx_rescale(st.u_q, st.f_u, f_u)
+    c = st._c
+    st.yq[0] = _rescale_in(st, y, f_y, st.f_y, c["y"])
+    st.vq[0] = _rescale_in(st, v, f_v, st.f_v, c["v"])
+    st.uq[0] = st.u_q                                  # the applied actuator value (set_u_q, or the last u)
+    ur, u_int = _core(st, adapt)
+    ym = int(st.ymr[0])
+    st.y_model_q = ym
+    st.track_err_q = fx_sat(_rescale_exact(y, f_y, st.f_ym) - ym)
+    st.u_raw_q = ur
+    st.u_q = u_int
+    st.ovf_total_q = int(st.overflow.counts.sum())     # the overflow total the telemetry reads
+    _end(st)
+    return fx_rescale(u_int, st.f_u, f_u)
+
+
+def float_views(state: FixedChannelState) -> None:
+    """The float views (u, u_raw, x, y_model, track_err, theta) from the word interface's words (host side:
+    the in-process targets read them after an integer shell's step)."""
+    st = state
+    u = st.u_q * st.u_scale
+    st.u = st.u_max if u > st.u_max else (st.u_min if u < st.u_min else u)
+    st.u_raw = st.u_raw_q * st.u_scale
+    st.x = float(st.xr[0]) * st.x_scale
+    st.y_model = st.y_model_q * st.ym_scale
+    st.track_err = st.track_err_q * st.ym_scale
+    np.multiply(st.theta_raw, st.theta_scale, out=st.theta)
+
+
+def set_u_q(state: FixedChannelState, u: int, f_u: int) -> None:
+    """The applied actuator value as a word of fraction ``f_u`` (the shell's bumpless transfer): u and u_raw of
+    the channel's word interface, sat 0; rescaled into the channel's u format (saturated, counted as 'u')."""
+    q = _rescale_in(state, u, f_u, state.f_u, state._c["u"])
+    state.u_q = q
+    state.u_raw_q = q
+    state.sat = 0
+
+
+def _rescale_exact(q: int, f_from: int, f_to: int) -> int:
+    """q 2^(f_to - f_from) in int64: rounded (fewer bits) or shifted left (f_to - f_from <= 31: |result| < 2^62)."""
+    d = f_to - f_from
+    return q << d if d >= 0 else (q >> -d) + ((q >> (-d - 1)) & 1)
+
+
+def _end(st) -> None:
+    st.y_prev[0] = st.yq[0]
+    st.v_prev[0] = st.vq[0]
+    st.first = False
+    st.tick += 1
+
+
+def _core(st, adapt: bool) -> tuple:
+    """The integer tick from the quantized yq, vq, uq on: returns (u_raw, u after the integer limits)."""
+    c = st._c
+    n, nf, npar = st.n, st.nf, st.npar
     if st.first:
         st.y_prev[0] = st.yq[0]
     yr, ypr, upr = st.yq[0], st.y_prev[0], st.uq[0]
@@ -514,19 +645,4 @@ def step(state: FixedChannelState, y: float, v: float, adapt: bool = True) -> fl
     st.zm[st.nm] = st.v_prev[0]
     st.mv_m(st.Am, st.zm, st.m, c["m"])
     st.k_ym(st.ops_ym, st.ymr, c["y_model"])
-    st.y_model = float(st.ymr[0]) * st.ym_scale
-    st.track_err = y - st.y_model
-    st.x = float(st.xr[0]) * st.x_scale
-    st.u_raw = ur * st.u_scale
-    u = u_int * st.u_scale
-    if u > st.u_max:
-        u = st.u_max
-    elif u < st.u_min:
-        u = st.u_min
-    st.u = u
-    np.multiply(st.theta_raw, st.theta_scale, out=st.theta)
-    st.y_prev[0] = yr
-    st.v_prev[0] = st.vq[0]
-    st.first = False
-    st.tick += 1
-    return u
+    return int(ur), int(u_int)

@@ -61,9 +61,10 @@ Arithmetic of the shell (``state.shell_math``), chosen from the image:
   float32 on entry, every scalar operation is a float32 operation (a double operation rounded with
   :func:`~firmware_py.fw_math.f32`), the arrays, parameters and telemetry are float32, sine and cosine are the
   firmware's float32 kernels (:func:`~firmware_py.fw_math.sincos_f32`).
-- ``"fw"`` (the fixed-point word lengths that have a C build: fx32, c-fx32): double on Python floats as the C
-  fx32 build's shell, with the firmware's own double sine and cosine (:func:`~firmware_py.fw_math.sincos`), so
-  no libm is involved and an MCU gives the same bits.
+- ``"fx"`` (the fixed-point word lengths that have a C build: fx32, c-fx32): integer only, :mod:`.control_fx`
+  (:func:`step_q` on int32 words, the C ``vehicle_fx32.c``). :func:`step` is its host boundary: the float
+  sensors become words (:func:`~firmware_py.fx_words.fx_from_double`, SENSOR_FRAC), the actuator words floats,
+  and ``state.telemetry`` is the float view of ``state.telemetry_q`` / ``state.tel_frac``.
 - ``"libm"`` (f64, the other fixed-point word lengths, analog, record): double on Python floats with
   :mod:`math`'s sine and cosine.
 """
@@ -74,17 +75,21 @@ import math
 
 import numpy as np
 
-from .. import dac, fw_math
+from .. import dac
 from ..fw_math import f32
+from ..fx_words import fx_from_double, fx_to_double
 from ..guidance.path_follower import commands as pf_commands
 from ..guidance.path_follower import commands_f32, error_posture, error_posture_f32, hypot_f32, wrap_pi, wrap_pi_f32
 from ..guidance.reference import reference_at, reference_at_f32
 from ..targets import channel_module
 from ..targets.registry import TARGETS, get_target
+from . import control_fx
+from .control_fx import step_q
+from .fx_formats import ACTUATOR_FRAC, SENSOR_FRAC
 from .layout import ACTUATOR_FIELDS, SENSOR_FIELDS, TELEMETRY_FIELDS, Fault, Mode
 from .mission import KIND_WAYPOINTS, MAX_ITEMS
 
-__all__ = ["VehicleState", "reset", "step"]
+__all__ = ["VehicleState", "reset", "step", "step_q"]
 
 # plain ints for the step's hot path (IntFlag operators run Python code; the state keeps plain int bit sets)
 _F_LOSS, _F_STALE, _F_NONFINITE, _F_RANGE, _F_CHANNEL = (int(Fault.SENSOR_LOSS), int(Fault.SENSOR_STALE),
@@ -93,16 +98,16 @@ _F_LOSS, _F_STALE, _F_NONFINITE, _F_RANGE, _F_CHANNEL = (int(Fault.SENSOR_LOSS),
 _F_JUMP = int(Fault.SENSOR_JUMP)
 _N_SENS = len(SENSOR_FIELDS)
 _NOT_LOSS = ~_F_LOSS
-#: word lengths of the fixed-point targets with a C build (registry): their shell is the C fx32 build's ("fw")
+#: word lengths of the fixed-point targets with a C build (registry): their shell is the integer one ("fx")
 _FW_WORDS = frozenset(t.word_bits for t in TARGETS.values() if t.native and t.is_fixed)
 
 
 def shell_math(image) -> str:
-    """The vehicle shell's arithmetic for ``image``: "f32", "fw" or "libm" (module docstring)."""
+    """The vehicle shell's arithmetic for ``image``: "f32", "fx" or "libm" (module docstring)."""
     if np.dtype(image.dtype) == np.float32:
         return "f32"
     t = get_target(image.target)
-    return "fw" if t.is_fixed and t.word_bits in _FW_WORDS else "libm"
+    return "fx" if t.is_fixed and t.word_bits in _FW_WORDS else "libm"
 
 
 class VehicleState:
@@ -127,6 +132,8 @@ class VehicleState:
         self.ch = {name: self.chm.init(img) for name, img in self.ch_images.items()}
         self.crs, self.dep, self.spd = self.ch["course"], self.ch["depth"], self.ch["surge"]
         self.seg = np.zeros((MAX_ITEMS + 1, 8), dtype=dt)
+        if self.shell_math == "fx":
+            control_fx.setup(self)              # the integer shell's word buffers
         self.n_seg = 0
         self.mission_kind = 0
         self.load_segments(image.segments, image.mission_kind)
@@ -166,12 +173,7 @@ class VehicleState:
             self._check = _check_sensors_f32
         else:
             self._r, self._wrap, self._hypot, self._check = float, wrap_pi, math.hypot, _check_sensors
-            if m == "fw":
-                self._ref_at = functools.partial(reference_at, sin=fw_math.sin, cos=fw_math.cos)
-                self._posture = functools.partial(error_posture, sin=fw_math.sin, cos=fw_math.cos)
-                self._commands = functools.partial(pf_commands, sin=fw_math.sin, cos=fw_math.cos)
-            else:
-                self._ref_at, self._posture, self._commands = reference_at, error_posture, pf_commands
+            self._ref_at, self._posture, self._commands = reference_at, error_posture, pf_commands
 
     def load_segments(self, segments, kind) -> None:
         """Copy a mission's reference segments into the preallocated table; ValueError if they do not fit."""
@@ -181,6 +183,8 @@ class VehicleState:
         self._sc[0] = -1                      # the f32 reference's cached segment heading is stale
         self.seg[...] = 0
         self.seg[:n] = segments
+        if self.shell_math == "fx":
+            control_fx.load_segments_q(self, segments)
         self.n_seg = n
         self.mission_kind = int(kind)
 
@@ -202,6 +206,10 @@ def reset(state: VehicleState) -> None:
     state.ref[...] = 0
     state.err[...] = 0
     state.cmd[...] = 0
+    if state.shell_math == "fx":
+        control_fx.reset_q(state)
+        _float_views(state)
+        return
     _safe_outputs(state)
     state.telemetry[...] = 0
     _telemetry(state)
@@ -211,6 +219,8 @@ def reset(state: VehicleState) -> None:
 
 
 def _safe_outputs(st) -> None:
+    if st.shell_math == "fx":
+        control_fx.safe_outputs_q(st)
     o = st.out
     o[0] = 0.0
     o[1] = 0.0
@@ -303,6 +313,9 @@ def step(state: VehicleState, sensors, fresh: bool, actuators_out) -> None:
         finite and within the actuator limits.
     """
     st = state
+    if st.shell_math == "fx":
+        _step_fx(st, sensors, fresh, actuators_out)
+        return
     rnd = st._r               # float32 rounding in the f32 shell, float() (the identity) in the double ones
     # --- sensor check and watchdog ---
     usable = False
@@ -420,6 +433,33 @@ def step(state: VehicleState, sensors, fresh: bool, actuators_out) -> None:
         st.mission_ticks += 1
         st.mission_t = rnd(rnd(st.mission_ticks) * st._ts)
     st.tick += 1
+
+
+def _step_fx(st, sensors, fresh: bool, actuators_out) -> None:
+    """:func:`step` of an "fx" state: the host boundary around :func:`step_q` (floats <-> words)."""
+    sq = st._sens_in_q
+    if fresh:
+        for i in range(_N_SENS):
+            sq[i] = fx_from_double(float(sensors[i]), SENSOR_FRAC[i])
+    aq = st.act_q
+    step_q(st, sq, fresh, aq)
+    for i in range(len(ACTUATOR_FRAC)):
+        actuators_out[i] = fx_to_double(aq[i], ACTUATOR_FRAC[i])
+    _float_views(st)
+
+
+def _float_views(st) -> None:
+    """The float views every consumer reads: telemetry, the last accepted frame, the outputs, the mission time."""
+    t, tq, tf = st.telemetry, st.telemetry_q, st.tel_frac
+    for i in range(len(tq)):
+        t[i] = fx_to_double(tq[i], tf[i])
+    for i in range(_N_SENS):
+        st.sens[i] = fx_to_double(st.sens_q[i], SENSOR_FRAC[i])
+    for i in range(len(ACTUATOR_FRAC)):
+        st.out[i] = fx_to_double(st.out_q[i], ACTUATOR_FRAC[i])
+    st.mission_t = fx_to_double(control_fx.time_q(st, st.mission_ticks), control_fx.F_TIME_S)
+    for c in st.ch.values():
+        st.chm.float_views(c)
 
 
 def _telemetry(st, act=None) -> None:

@@ -14,7 +14,7 @@ import numpy as np
 from ..guidance.reference import build_segments
 from ..params import PARAMS, ParamTable
 from ..targets.registry import TARGETS, get_target
-from . import control
+from . import control, control_fx
 from .control import VehicleState, _safe_outputs, reset
 from .layout import Fault, Mode
 from .mission import MissionLimits, item_index
@@ -64,6 +64,8 @@ def pull_params(st: VehicleState) -> None:
     st.sns_jtol[...] = (st.sns_vel_tol,) * 3 + (st.sns_rate_tol,) * 3 + (st.sns_pos_tol,) * 2 + (big,) + \
                        (st.sns_att_tol,) * 3 + (st.sns_vel_tol, st.sns_rate_tol)
     st.sns_jlim_n = 0      # sns_jlim holds the bounds for this many ticks since the last frame (0: none yet)
+    if st.shell_math == "fx":                         # the integer shell: its parameters as words
+        control_fx.pull_words(st, lambda name: float(v[_P[name]]))
     st.param_version = st.params.version
     st.rebuild_pending = bool(rebuild_request(st))     # rebuild parameters differing from the images' snapshot
 
