@@ -10,7 +10,7 @@ from __future__ import annotations
 from .layout import ACTUATOR_FIELDS, SENSOR_FIELDS
 
 __all__ = ["F_POS_FT", "F_DEPTH_FT", "F_ANGLE_RAD", "F_SPEED_FPS", "F_RATE_RPS", "F_SURFACE_RAD", "F_RPM",
-           "F_TIME_S", "F_GAIN", "SENSOR_FRAC", "ACTUATOR_FRAC"]
+           "F_TIME_S", "F_GAIN", "F_UNIT", "SENSOR_FRAC", "ACTUATOR_FRAC"]
 
 F_POS_FT = 14        # x, y (ft): |x| < 131 072 ft (the wire: 50 000 ft at 0.001 ft); 6.1e-5 ft
 F_DEPTH_FT = 20      # z (ft): |z| < 2 048 ft (the wire: -48..1 000 ft at 0.001 ft); 9.5e-7 ft
@@ -21,6 +21,7 @@ F_SURFACE_RAD = 30   # control surfaces (rad): < 2 rad (the wire: 0.4 rad at 1e-
 F_RPM = 20           # shaft (RPM): < 2 048 RPM (the wire: 0..800 RPM at 0.001); 9.5e-7 RPM
 F_TIME_S = 14        # mission and boot time (s): < 131 072 s (36 h); 6.1e-5 s
 F_GAIN = 24          # path-follower gains (1/s, 1/ft^2, 1/ft): < 128; 6.0e-8
+F_UNIT = 30          # sine, cosine and other unit-interval values: |v| <= 1 (< 2); 9.3e-10
 
 _SENSOR_F = {"u_fps": F_SPEED_FPS, "v_fps": F_SPEED_FPS, "w_fps": F_SPEED_FPS, "p_rps": F_RATE_RPS,
              "q_rps": F_RATE_RPS, "r_rps": F_RATE_RPS, "x_ft": F_POS_FT, "y_ft": F_POS_FT, "z_ft": F_DEPTH_FT,
