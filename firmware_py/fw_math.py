@@ -10,12 +10,12 @@ operations in the same order, so it gives the C's bits:
   float32 (:func:`f32`), which *is* the float32 operation for + - * / and sqrt (double has more than
   2 x 24 + 2 bits); cephes sinf/cosf polynomials; ``|x| > 1e5`` is first reduced with fmod by 2 pi (rounded
   to float32).
-- :func:`sincos` (the fx32 build's double shell): fdlibm's ``__kernel_sin``/``__kernel_cos`` polynomials on
-  Python floats; ``|x| > 1e6`` is first reduced with fmod by 2 pi.
+
+The fx32 build is integer only: its sine and cosine are :func:`firmware_py.guidance.fx.sincos_q` (C
+``gfx_sincos``).
 
 A non-finite argument gives NaN (never an exception). Errors against :func:`math.sin`/:func:`math.cos`,
-measured in tests/test_fw_math.py: sincos <= 1 ulp of the result (and <= 2^-53 absolute) for |x| <= 1e4;
-sincos_f32 <= 2 ulp of float32 (and <= 2^-24 absolute) against the float32-rounded exact value, for float32
+measured in tests/test_fw_math.py: sincos_f32 <= 2 ulp of float32 (and <= 2^-24 absolute) against the float32-rounded exact value, for float32
 arguments |x| <= 1e4. Leaf module: imports only the standard library (step code, allocation-free apart from
 Python floats).
 """
@@ -24,7 +24,7 @@ from __future__ import annotations
 import math
 from array import array
 
-__all__ = ["f32", "sincos_f32", "sin_f32", "cos_f32", "sincos", "sin", "cos"]
+__all__ = ["f32", "sincos_f32", "sin_f32", "cos_f32"]
 
 _A = array("f", [0.0])       # one C float: storing a Python float rounds it to nearest (overflow: inf)
 
@@ -101,47 +101,3 @@ def sin_f32(x: float) -> float:
 def cos_f32(x: float) -> float:
     """cos x in float32 arithmetic (``fw_cosf``)."""
     return sincos_f32(x)[1]
-
-
-# double: fdlibm's pio2_1, pio2_2 (33 bits: k P1, k P2 exact for |k| < 2^20), pio2_2t
-_D_P1, _D_P2, _D_P3 = 1.57079632673412561417e+00, 6.07710050630396597660e-11, 2.02226624879595063154e-21
-_D_2_PI, _D_TWO_PI = 6.36619772367581382433e-01, 6.28318530717958647692
-_D_S1, _D_S2, _D_S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04
-_D_S4, _D_S5, _D_S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
-_D_C1, _D_C2, _D_C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
-_D_C4, _D_C5, _D_C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
-_D_MAX_RED = 1e6
-
-
-def sincos(x: float) -> tuple[float, float]:
-    """(sin x, cos x) in double, bit for bit ``fw_sincos``."""
-    if not abs(x) <= _D_MAX_RED:
-        if x - x != 0.0:
-            return x - x, x - x
-        x = math.fmod(x, _D_TWO_PI)
-    k = float(math.floor(x * _D_2_PI + 0.5))
-    r = ((x - k * _D_P1) - k * _D_P2) - k * _D_P3
-    z = r * r
-    sp = r + (z * r) * (_D_S1 + z * (_D_S2 + z * (_D_S3 + z * (_D_S4 + z * (_D_S5 + z * _D_S6)))))
-    rc = z * (_D_C1 + z * (_D_C2 + z * (_D_C3 + z * (_D_C4 + z * (_D_C5 + z * _D_C6)))))
-    hz = 0.5 * z
-    w = 1.0 - hz
-    cp = w + (((1.0 - w) - hz) + z * rc)
-    q = int(k) & 3
-    if q == 0:
-        return sp, cp
-    if q == 1:
-        return cp, -sp
-    if q == 2:
-        return -sp, -cp
-    return -cp, sp
-
-
-def sin(x: float) -> float:
-    """sin x in double (``fw_sin``)."""
-    return sincos(x)[0]
-
-
-def cos(x: float) -> float:
-    """cos x in double (``fw_cos``)."""
-    return sincos(x)[1]

@@ -12,14 +12,17 @@
  * int64_t: the kernel plans, whose half-LSBs and clamp bounds need 64 bits; constants, so a board keeps them in
  * flash); this file only runs them.
  * Build: gcc -O2 -std=c99 -ffp-contract=off (arithmetic >> on signed values, as gcc defines it); cross:
- * arm-none-eabi-gcc -mcpu=cortex-m3 -mthumb -mfloat-abi=soft.  Doubles only at the shell interface: the double
- * inputs are quantized on their IEEE bits with integer operations; the float outputs and telemetry views are
- * int -> double conversions and one multiply each.  cfx_step allocates nothing.
+ * arm-none-eabi-gcc -mcpu=cortex-m3 -mthumb -mfloat-abi=soft.  Integer only, its interface too: cfx_step_q takes
+ * y, v as words of the caller's fractions (fw_fx.h), rescales them into the channel's input formats (nearest,
+ * saturated and counted), returns u as a word of the caller's fraction; the telemetry (u_q, u_raw_q,
+ * y_model_q, track_err_q, theta in W) are words whose fractions the state holds (f_u, f_ym, W's FTH region).
+ * The host's float views are computed in Python (targets/c_channel.py).  cfx_step_q allocates nothing.
  */
 #include <stdint.h>
 #include <string.h>
 
 #include "channel_fx.h"
+#include "fw_fx.h"
 
 int64_t cfx_sizeof(void) { return (int64_t)sizeof(cfx_state); }
 
@@ -87,49 +90,22 @@ static void terms(const cfx_state *st, int k, int rows, int cols, int nt, const 
     fin(st, acc, out, len, K + 2 * nt * len, (int)st->kanyl[k], st->ovf + sig);
 }
 
-/* isfinite on the IEEE-754 bits (an exponent field of all ones is inf or NaN): no soft-float compare */
-static inline int finite_bits(double x)
+/* The word interface's quantizer: word q of fraction f_from into the channel's input format f_to, rounded to
+ * nearest (ties toward +inf) or shifted left, saturated at the channel's word and counted (fixed.py's
+ * _rescale_in: the exact value clamped) */
+static int32_t rescale_in(cfx_state *st, int32_t q, int f_from, int f_to, int sig)
 {
-    uint64_t bits;
-    memcpy(&bits, &x, sizeof bits);
-    return ((bits >> 52) & 0x7ff) != 0x7ff;
-}
-
-/* Quantizer nearest/saturate: double -> raw (fixedpoint.Quantizer with rounding 'nearest', saturate), on the
- * IEEE-754 bits with integer operations only: |x| = m 2^(e - 1075), so |x| 2^f = m 2^t; the raw value is
- * floor(x 2^f + 1/2) (ties toward +inf) saturated at the word, exact for every finite double (y, v finite:
- * cfx_step checked y, v).  A normal double with t >= 0 is >= 2^52 in magnitude: beyond every word (W <= 32). */
-static int64_t quantize(cfx_state *st, int q, double x, int sig)
-{
-    uint64_t bits;
-    memcpy(&bits, &x, sizeof bits);
-    const int neg = (int)(bits >> 63);
-    int64_t e = (int64_t)((bits >> 52) & 0x7ff);
-    uint64_t m = bits & ((UINT64_C(1) << 52) - 1);
-    if (e == 0x7ff && m != 0) {                       /* NaN (only a caller-written u): 0, counted */
-        st->ovf[sig] += 1;
-        return 0;
-    }
-    if (e) m |= UINT64_C(1) << 52;                     /* +-inf: t >= 0 below, saturates */
-    else e = 1;                                        /* subnormal */
-    const int64_t t = e - 1075 + st->q_frac[q];
-    int64_t r;
-    if (m == 0) {
-        r = 0;
-    } else if (t >= 0) {
-        st->ovf[sig] += 1;
-        return neg ? st->lo_w : st->hi_w;
-    } else if (t <= -64) {
-        r = 0;                                         /* |x 2^f| < 2^-11: rounds to 0 either sign */
+    const int d = f_to - f_from;
+    int64_t v;
+    if (d >= 0) {
+        if (q == 0) return 0;
+        v = d >= 32 ? (q > 0 ? INT64_MAX : INT64_MIN) : (int64_t)q * ((int64_t)1 << d);
     } else {
-        const int s = (int)-t;
-        const uint64_t half = UINT64_C(1) << (s - 1);
-        /* x >= 0: floor(v + 1/2); x < 0: floor(-v + 1/2) = -ceil(v - 1/2) */
-        r = neg ? -(int64_t)((m + half - 1) >> s) : (int64_t)((m + half) >> s);
+        v = fx_rshr(q, -d);
     }
-    if (r > st->hi_w) { st->ovf[sig] += 1; return st->hi_w; }
-    if (r < st->lo_w) { st->ovf[sig] += 1; return st->lo_w; }
-    return r;
+    if (v > st->hi_w) { st->ovf[sig] += 1; return (int32_t)st->hi_w; }
+    if (v < st->lo_w) { st->ovf[sig] += 1; return (int32_t)st->lo_w; }
+    return (int32_t)v;
 }
 
 /* int64 helpers of the implicit solve (fixed.py's _c64, _r64, _div): each is the exact value clamped to
@@ -286,15 +262,14 @@ void cfx_reset(cfx_state *st)
     int32_t *W = st->W;
     memset(W + st->off[CFX_STATE0], 0, sizeof(int32_t) * (size_t)(st->off[CFX_STATE1] - st->off[CFX_STATE0]));
     memcpy(W + st->off[CFX_THETA], W + st->off[CFX_THETA0], sizeof(int32_t) * (size_t)st->npar);
-    for (int i = 0; i < st->npar; i++)
-        st->theta[i] = (double)W[st->off[CFX_THETA] + i] * st->theta_scale[i];
+    for (int i = 0; i < CFX_NSIG; i++)
+        st->ovf[i] = 0;
     st->tick = 0;
     st->first = 1;
-    st->u = (st->u_min <= 0.0 && 0.0 <= st->u_max) ? 0.0 : st->u_min;
-    st->u_raw = st->u;
-    st->x = 0.0;
-    st->y_model = 0.0;
-    st->track_err = 0.0;
+    st->u_q = st->u0_q;                             /* 0 when the actuator range holds it, else u_min */
+    st->u_raw_q = st->u0_q;
+    st->y_model_q = 0;
+    st->track_err_q = 0;
     st->sat = 0;
     st->faults = 0;
     st->input_rejects = st->output_rejects = st->gp_bound_hits = st->sat_freezes = st->adapt_ticks = 0;
@@ -302,19 +277,20 @@ void cfx_reset(cfx_state *st)
     st->ovf64 = 0;
 }
 
-double cfx_step(cfx_state *st, double y, double v, int adapt)
+void cfx_set_u_q(cfx_state *st, int32_t u, int f_u)
 {
-    if (!(finite_bits(y) && finite_bits(v))) {
-        st->faults |= DAC_FAULT_INPUT;
-        st->input_rejects += 1;
-        return st->u;
-    }
+    const int32_t q = rescale_in(st, u, f_u, st->f_u, CFX_SIG_U);
+    st->u_q = q;
+    st->u_raw_q = q;
+    st->sat = 0;
+}
+
+/* the integer tick from the quantized inputs on (fixed.py's _core); *ur_out: u_raw, returns u after the integer
+ * actuator limits */
+static int64_t core(cfx_state *st, int32_t yr, int32_t vr, int32_t upr, int adapt, int64_t *ur_out)
+{
     int32_t *W = st->W;
     const int n = st->n, nf = st->nf, np_ = st->npar, nm = st->nm;
-    /* quantize saturates at the 32-bit word */
-    int32_t yr = (int32_t)quantize(st, 0, y, CFX_SIG_Y);
-    int32_t vr = (int32_t)quantize(st, 1, v, CFX_SIG_V);
-    int32_t upr = (int32_t)quantize(st, 2, st->u, CFX_SIG_U);
     int32_t *yprev = W + st->off[CFX_YPREV], *vprev = W + st->off[CFX_VPREV];
     if (st->first) yprev[0] = yr;
     int32_t ypr = yprev[0];
@@ -398,27 +374,37 @@ double cfx_step(cfx_state *st, double y, double v, int adapt)
     zm[nm] = vprev[0];
     matvec(st, CFX_K_M, W + st->off[CFX_AM], zm, zm, nm, nm + 1, CFX_SIG_M_);
     {
-        int32_t *ymr = W + st->off[CFX_YMR];
         term t6[1] = {{cst + 3, zm + (nm - 1), 0, 0, 0, 0}};
-        terms(st, CFX_K_YM, 1, 1, 1, t6, ymr, CFX_SIG_Y_MODEL);
-        st->y_model = (double)ymr[0] * st->ym_scale;
+        terms(st, CFX_K_YM, 1, 1, 1, t6, W + st->off[CFX_YMR], CFX_SIG_Y_MODEL);
     }
-    st->track_err = y - st->y_model;
-    st->x = (double)xr[0] * st->x_scale;
-    st->u_raw = (double)ur * st->u_scale;
-    double u = (double)u_int * st->u_scale;
-    if (u > st->u_max) u = st->u_max;
-    else if (u < st->u_min) u = st->u_min;
-    st->u = u;
-    for (int i = 0; i < np_; i++)
-        st->theta[i] = (double)th[i] * st->theta_scale[i];
-    yprev[0] = yr;
-    vprev[0] = vr;
-    st->first = 0;
-    st->tick += 1;
+    *ur_out = ur;
+    return u_int;
+}
+
+int32_t cfx_step_q(cfx_state *st, int32_t y, int f_y, int32_t v, int f_v, int adapt, int f_u)
+{
+    int32_t *W = st->W;
+    if (y == FX_NAN || v == FX_NAN) {               /* a non-finite input: the previous u */
+        st->faults |= DAC_FAULT_INPUT;
+        st->input_rejects += 1;
+        return fx_rescale(st->u_q, st->f_u, f_u);
+    }
+    const int32_t yr = rescale_in(st, y, f_y, st->f_y, CFX_SIG_Y);
+    const int32_t vr = rescale_in(st, v, f_v, st->f_v, CFX_SIG_V);
+    int64_t ur;
+    const int64_t u_int = core(st, yr, vr, st->u_q, adapt, &ur);
+    const int32_t ym = W[st->off[CFX_YMR]];
+    st->y_model_q = ym;
+    st->track_err_q = fx_sat((int64_t)fx_rescale(y, f_y, st->f_ym) - ym);   /* y - y_model, y_model's format */
+    st->u_raw_q = (int32_t)ur;
+    st->u_q = (int32_t)u_int;
     int64_t tot = 0;
     for (int i = 0; i < CFX_NSIG; i++)
         tot += st->ovf[i];
     st->ovf_total = tot;
-    return u;
+    W[st->off[CFX_YPREV]] = yr;
+    W[st->off[CFX_VPREV]] = vr;
+    st->first = 0;
+    st->tick += 1;
+    return fx_rescale((int32_t)u_int, st->f_u, f_u);
 }

@@ -7,10 +7,9 @@
  * mirror firmware_py/fw_math.py (operation by operation).
  *
  * fw_sincosf: single precision only, the f32 build (cephes sinf/cosf polynomials); |x| > 1e5 is first reduced
- * with fmodf by 2 pi (rounded to float), a non-finite x gives NaN.  fw_sincos: double, the fx32 build's shell
- * (fdlibm's __kernel_sin/__kernel_cos polynomials); |x| > 1e6 reduced with fmod first.  Measured errors against
- * Python's math.sin/cos are in tests/test_fw_math.py.
- * FW_BUILD_F32 compiles the float functions only, FW_BUILD_FX32 the double ones only, neither both (host). */
+ * with fmodf by 2 pi (rounded to float), a non-finite x gives NaN.  Measured errors against Python's
+ * math.sin/cos are in tests/test_fw_math.py.  The fx32 build is integer only: its sine and cosine are
+ * guidance_fx.c's gfx_sincos, and with FW_BUILD_FX32 this file declares nothing. */
 #ifndef HOPFIELD_AUV_FW_MATH_H
 #define HOPFIELD_AUV_FW_MATH_H
 
@@ -18,11 +17,6 @@
 void fw_sincosf(float x, float *s, float *c);
 float fw_sinf(float x);
 float fw_cosf(float x);
-#endif
-#ifndef FW_BUILD_F32
-void fw_sincos(double x, double *s, double *c);
-double fw_sin(double x);
-double fw_cos(double x);
 #endif
 
 #endif

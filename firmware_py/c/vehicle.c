@@ -2,120 +2,22 @@
  * manager, reference point, Kanayama path follower (eq. 4-8, 4-9), three DAC channel steps, output guard
  * and telemetry, operation by operation as firmware_py/vehicle/control.py::step.
  *
- * This file is a template instantiated twice (it includes itself with VEH_BODY defined), one per build:
- * vf32f_step (the f32 build: cf32 channels, veh_state_f32, every scalar and array float, single precision
- * only: compiles with -Wdouble-promotion -Wfloat-conversion -Werror and calls no soft-double helper on a
- * Cortex-M4F) and vfxd_step (the fx32 build: cfx channels, veh_state, the shell in double as the Python code
- * on Python floats; overflow totals counted).  sin/cos are the firmware's own (fw_math.h), not libm's, so the
- * bits do not depend on the C library.  FW_BUILD_F32 compiles the f32 instance only, FW_BUILD_FX32 the fx32
- * instance only (the MCU images), neither both (the host library).
+ * This file is a template (it includes itself with VEH_BODY defined), instantiated for the f32 build:
+ * vf32f_step (cf32 channels, veh_state_f32, every scalar and array float, single precision only: compiles with
+ * -Wdouble-promotion -Wfloat-conversion -Werror and calls no soft-double helper on a Cortex-M4F).  sin/cos are
+ * the firmware's own (fw_math.h), not libm's, so the bits do not depend on the C library.  The fx32 build's
+ * shell is vehicle_fx32.c (integer only); with FW_BUILD_FX32 this file compiles to nothing.
  * Build: gcc -O2 -std=c99 -ffp-contract=off (no fused multiply-add, as Python's float arithmetic). */
 #ifndef VEH_BODY
+#ifndef FW_BUILD_FX32              /* the fx32 build's shell is vehicle_fx32.c (integer only) */
 
 #include <float.h>
 #include <math.h>
 
-#ifndef FW_BUILD_FX32
 #include "channel_f32.h"
-#endif
-#ifndef FW_BUILD_F32
-#include "channel_fx.h"
-#endif
 #include "fw_math.h"
 #include "vehicle.h"
 
-#ifndef FW_BUILD_F32
-int64_t veh_sizeof(void) { return (int64_t)sizeof(veh_state); }
-
-/* Python's float %: the remainder takes the divisor's sign (fmod, then add the divisor when the signs
- * differ); a zero remainder gets the divisor's sign. */
-static double py_mod(double a, double w)
-{
-    double m = fmod(a, w);
-    if (m != 0.0) {              /* NaN too: left as it is */
-        if ((w < 0.0) != (m < 0.0))
-            m += w;
-    } else {
-        m = copysign(0.0, w);
-    }
-    return m;
-}
-
-/* guidance/path_follower.py::wrap_pi: (a + pi) % 2 pi - pi */
-double veh_wrap_pi(double a)
-{
-    const double pi = 3.141592653589793;
-    return py_mod(a + pi, 2.0 * pi) - pi;
-}
-
-/* Exact product a*b = hi + lo by Veltkamp splitting (no FMA: -ffp-contract=off). */
-static void two_prod(double a, double b, double *hi, double *lo)
-{
-    const double split = 134217729.0;            /* 2^27 + 1 */
-    double ta = a * split, tb = b * split;
-    double ah = ta - (ta - a), al = a - ah;
-    double bh = tb - (tb - b), bl = b - bh;
-    double p = ah * bh;
-    double q = ah * bl + al * bh;
-    double z = p + q;
-    *hi = z;
-    *lo = p - z + q + al * bl;
-}
-
-/* |a| >= |b|: a + b = s + e exactly */
-static void fast_two_sum(double a, double b, double *s, double *e)
-{
-    double x = a + b;
-    *s = x;
-    *e = (a - x) + b;
-}
-
-/* math.hypot of CPython 3.10+ for two arguments: scale the larger magnitude into [0.5, 1) by a power of two,
- * sum the squares with error terms kept apart (1 + sum, so the running sum keeps its exponent), square
- * root, one Newton-style correction from the residual, scale back. inf wins over NaN. */
-static double norm2(double ax, double ay, double mx)
-{
-    int e;
-    double v[2] = {ax, ay};
-    double csum = 1.0, f1 = 0.0, f2 = 0.0, hi, lo, s, t, h, x, scale;
-    frexp(mx, &e);
-    if (e < -1023) {                 /* subnormal: lift into normal range first */
-        return DBL_MIN * norm2(ax / DBL_MIN, ay / DBL_MIN, mx / DBL_MIN);
-    }
-    scale = ldexp(1.0, -e);
-    for (int i = 0; i < 2; i++) {
-        x = v[i] * scale;
-        two_prod(x, x, &hi, &lo);
-        fast_two_sum(csum, hi, &s, &t);
-        csum = s;
-        f1 += lo;
-        f2 += t;
-    }
-    h = sqrt(csum - 1.0 + (f1 + f2));
-    two_prod(-h, h, &hi, &lo);
-    fast_two_sum(csum, hi, &s, &t);
-    csum = s;
-    f1 += lo;
-    f2 += t;
-    x = csum - 1.0 + (f1 + f2);
-    h += x / (2.0 * h);
-    return h / scale;
-}
-
-double veh_py_hypot(double x, double y)
-{
-    double ax = fabs(x), ay = fabs(y), mx = 0.0;
-    int nan = isnan(ax) || isnan(ay);
-    if (ax > mx) mx = ax;
-    if (ay > mx) mx = ay;
-    if (isinf(mx)) return mx;
-    if (nan) return NAN;
-    if (mx == 0.0) return mx;
-    return norm2(ax, ay, mx);
-}
-#endif
-
-#ifndef FW_BUILD_FX32
 int64_t veh_sizeof_f32(void) { return (int64_t)sizeof(veh_state_f32); }
 
 /* wrap_pi in single precision (path_follower.py::wrap_pi_f32): Python's % semantics with fmodf, copysignf */
@@ -166,26 +68,7 @@ static float clampf(float v, float lo, float hi) { return v < lo ? lo : (v > hi 
 #undef VCH_STEP
 #undef VCH_OVF
 #undef VNAME
-#endif
 
-#ifndef FW_BUILD_F32
-static double clampd(double v, double lo, double hi) { return v < lo ? lo : (v > hi ? hi : v); }
-
-/* ---- fx32 build: the shell in double ---- */
-#define VEH_BODY 1
-#define VST veh_state
-#define VR double
-#define VC(x) x
-#define VABS fabs
-#define VSINCOS fw_sincos
-#define VWRAP veh_wrap_pi
-#define VHYPOT veh_py_hypot
-#define VCLAMP clampd
-#define VCH cfx_state
-#define VCH_STEP cfx_step
-#define VCH_OVF(c) ((c)->ovf_total)
-#define VNAME(x) vfxd_##x
-#include "vehicle.c"
 #endif
 
 #else  /* ------------------------------------------------------------------------- template body */

@@ -18,17 +18,18 @@ import subprocess
 import tempfile
 
 from . import c_layout
-from .c_layout import F32ChannelState, FxChannelState, VehicleCState, VehicleCStateF32
+from .c_layout import F32ChannelState, FxChannelState, VehicleCStateF32, VehicleCStateFx
 
 __all__ = ["CFLAGS", "NativeBuildError", "library_path", "lib", "VEHICLE_STEPS"]
 
 #: compiler flags (part of the cache key)
 CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math", "-fPIC", "-shared")
 SRC_DIR = pathlib.Path(__file__).resolve().parents[1] / "c"
-_SOURCES = ("channel_f32.c", "channel_fx32.c", "fw_math.c", "vehicle.c")
-_HEADERS = ("layout.h", "channel_f32.h", "channel_fx.h", "fw_math.h", "vehicle.h")
-#: the vehicle step entry points of vehicle.c: the f32 build (veh_state_f32) and the fx32 build (veh_state)
-VEHICLE_STEPS = ("vf32f_step", "vfxd_step")
+_SOURCES = ("channel_f32.c", "channel_fx32.c", "fw_math.c", "vehicle.c", "guidance_fx.c", "vehicle_fx32.c")
+_HEADERS = ("layout.h", "channel_f32.h", "channel_fx.h", "fw_math.h", "vehicle.h", "fw_fx.h", "guidance_fx.h")
+#: the vehicle step entry points: the f32 build (vehicle.c, veh_state_f32) and the fx32 build (vehicle_fx32.c,
+#: veh_state_fx, integer only)
+VEHICLE_STEPS = ("vf32f_step", "vfx_step")
 
 
 class NativeBuildError(RuntimeError):
@@ -111,27 +112,32 @@ def lib() -> ctypes.CDLL:
             raise NativeBuildError(f"firmware_py/c/layout.h is stale (the Python layout tables changed): "
                                    f"regenerate it with `{c_layout.REGENERATE}`")
         cdll = ctypes.CDLL(str(library_path()))
-        # cf32_step is float in and out (single precision only), cfx_step double
-        for prefix, struct, real in (("cf32", F32ChannelState, ctypes.c_float),
-                                     ("cfx", FxChannelState, ctypes.c_double)):
+        # cf32_step is float in and out (single precision only); the c-fx32 channel is integer only (words)
+        i32, pfx = ctypes.c_int32, ctypes.POINTER(FxChannelState)
+        for prefix, struct in (("cf32", F32ChannelState), ("cfx", FxChannelState)):
             ptr = ctypes.POINTER(struct)
             fn = lambda name: getattr(cdll, f"{prefix}_{name}")  # noqa: E731 - init only
             fn("sizeof").argtypes, fn("sizeof").restype = [], ctypes.c_int64
             fn("reset").argtypes, fn("reset").restype = [ptr], None
-            fn("step").argtypes = [ptr, real, real, ctypes.c_int]
-            fn("step").restype = real
             _check_size(f"{prefix}_state", fn("sizeof")(), struct)
+        cdll.cf32_step.argtypes = [ctypes.POINTER(F32ChannelState), ctypes.c_float, ctypes.c_float, ctypes.c_int]
+        cdll.cf32_step.restype = ctypes.c_float
+        cdll.cfx_step_q.argtypes = [pfx, i32, ctypes.c_int, i32, ctypes.c_int, ctypes.c_int, ctypes.c_int]
+        cdll.cfx_step_q.restype = i32
+        cdll.cfx_set_u_q.argtypes, cdll.cfx_set_u_q.restype = [pfx, i32, ctypes.c_int], None
         cdll.cf32_layout.argtypes = [ctypes.POINTER(F32ChannelState), ctypes.c_void_p]
         cdll.cf32_layout.restype = ctypes.c_int64
-        for (sz, step), struct in zip((("veh_sizeof_f32", "vf32f_step"), ("veh_sizeof", "vfxd_step")),
-                                      (VehicleCStateF32, VehicleCState)):
-            getattr(cdll, sz).argtypes, getattr(cdll, sz).restype = [], ctypes.c_int64
-            _check_size(sz[len("veh_sizeof"):] and "veh_state_f32" or "veh_state", getattr(cdll, sz)(), struct)
-            getattr(cdll, step).argtypes = [ctypes.POINTER(struct), ctypes.c_int]
-            getattr(cdll, step).restype = None
-        for name, nargs, real in (("veh_wrap_pi", 1, ctypes.c_double), ("veh_py_hypot", 2, ctypes.c_double),
-                                  ("veh_wrap_pif", 1, ctypes.c_float), ("fw_sin", 1, ctypes.c_double),
-                                  ("fw_cos", 1, ctypes.c_double), ("fw_sinf", 1, ctypes.c_float),
+        cdll.veh_sizeof_f32.argtypes, cdll.veh_sizeof_f32.restype = [], ctypes.c_int64
+        _check_size("veh_state_f32", cdll.veh_sizeof_f32(), VehicleCStateF32)
+        cdll.vf32f_step.argtypes, cdll.vf32f_step.restype = [ctypes.POINTER(VehicleCStateF32), ctypes.c_int], None
+        cdll.veh_sizeof_fx.argtypes, cdll.veh_sizeof_fx.restype = [], ctypes.c_int64
+        _check_size("veh_state_fx", cdll.veh_sizeof_fx(), VehicleCStateFx)
+        pv = ctypes.POINTER(VehicleCStateFx)
+        cdll.vfx_step.argtypes = [pv, ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p]
+        cdll.vfx_step.restype = None
+        for name in ("vfx_reset", "vfx_telemetry", "vfx_safe_outputs"):
+            getattr(cdll, name).argtypes, getattr(cdll, name).restype = [pv], None
+        for name, nargs, real in (("veh_wrap_pif", 1, ctypes.c_float), ("fw_sinf", 1, ctypes.c_float),
                                   ("fw_cosf", 1, ctypes.c_float)):
             getattr(cdll, name).argtypes = [real] * nargs
             getattr(cdll, name).restype = real

@@ -14,6 +14,7 @@ their fields (writing ``state.u`` writes the C state), ``theta`` a numpy view, `
 from __future__ import annotations
 
 import ctypes
+import math
 from types import SimpleNamespace
 
 import numpy as np
@@ -21,26 +22,29 @@ import numpy as np
 from fixedpoint import OverflowCounters
 
 from ..dac.channel import FAULT_INPUT, FAULT_OUTPUT, _split
+from ..fx_words import FX_NAN
 from . import c_build, fixed
 from .c_layout import ABI_VERSION, FX_OFF, F32ChannelState, FxChannelState
 from .float_channel import SIGNALS
 from .registry import target_names
 
 __all__ = ["NATIVE_TARGETS", "channel_module", "F32ChannelState", "init_f32", "reset_f32", "step_f32",
-           "FxChannelState", "init_fx32", "reset_fx32", "step_fx32", "FAULT_INPUT", "FAULT_OUTPUT"]
+           "FxChannelState", "init_fx32", "reset_fx32", "step_fx32", "step_q_fx32", "set_u_q_fx32", "float_views_fx32",
+           "FAULT_INPUT", "FAULT_OUTPUT"]
 
 #: targets this module provides
 NATIVE_TARGETS = target_names(native=True)
 #: the f32 state's array pointers (p_<name>), in cf32_layout's order
 _PTRS = tuple(f[2:] for f, _ in F32ChannelState._fields_ if f.startswith("p_"))
 #: the C entry points, bound by _load (step_* call them with no lookup)
-_STEP_F32 = _STEP_FX = _RESET_F32 = _RESET_FX = None
+_STEP_F32 = _STEP_FX = _RESET_F32 = _RESET_FX = _SET_U_FX = None
 
 
 def _load():
-    global _STEP_F32, _STEP_FX, _RESET_F32, _RESET_FX
+    global _STEP_F32, _STEP_FX, _RESET_F32, _RESET_FX, _SET_U_FX
     lib = c_build.lib()
-    _STEP_F32, _STEP_FX, _RESET_F32, _RESET_FX = lib.cf32_step, lib.cfx_step, lib.cf32_reset, lib.cfx_reset
+    _STEP_F32, _STEP_FX, _RESET_F32, _RESET_FX = lib.cf32_step, lib.cfx_step_q, lib.cf32_reset, lib.cfx_reset
+    _SET_U_FX = lib.cfx_set_u_q
     return lib
 
 
@@ -181,16 +185,15 @@ def init_fx32(image) -> FxChannelState:
     st.n, st.nf, st.npar, st.nm = n, nf, npar, nm
     st.tc_hold, st.substeps = ref.tc_hold, ref.substeps
     st.sat_freeze, st.gp_bound_on = int(ref.sat_freeze), int(ref.gp_bound_on)
-    st.u_min, st.u_max = ref.u_min, ref.u_max
-    st.u_scale, st.x_scale, st.ym_scale = ref.u_scale, ref.x_scale, ref.ym_scale
     st.hi_w, st.lo_w = ref.hi_w, ref.lo_w
     st.u_lo, st.u_hi, st.gp_min, st.gp_sign = ref.u_lo, ref.u_hi, ref.gp_min, ref.gp_sign
     st.hl_raw, st.hl_frac = ref.hl_raw, ref.hl_frac
     qs = (ref.q_y, ref.q_v, ref.q_u)
-    for i, q in enumerate(qs):      # the C quantizer: integer, on the IEEE bits, exact (as fixedpoint.Quantizer)
+    for i, q in enumerate(qs):      # the word interface rescales as these quantizers: nearest, saturate at the word
         if q.rounding.name != "NEAREST" or q.overflow.name != "SATURATE" or (q.lo, q.hi) != (ref.lo_w, ref.hi_w):
             raise ValueError("c-fx32 quantizes inputs with nearest rounding and saturation at the word only")
-        st.q_frac[i] = q.fmt.frac_bits
+    st.f_y, st.f_v, st.f_u, st.f_ym = ref.f_y, ref.f_v, ref.f_u, ref.f_ym
+    st.u0_q = ref.u_q                # u's reset value as fixed.reset quantized it
     blocks = {
         "AY": ref.Ay, "AU": ref.Au, "AQY": ref.Aqy, "AQU": ref.Aqu, "AM": ref.Am, "QC": ref.qc,
         "CONSTS": np.concatenate([ref.decay, ref.gain, ref.ngain, ref.pstar0]), "THETA0": ref.theta0_raw,
@@ -227,14 +230,20 @@ def init_fx32(image) -> FxChannelState:
         plans[off:off + d.size] = d
         off += d.size
     assert off == plans.size
-    theta = np.zeros(npar)
-    theta_scale = np.array(ref.theta_scale, np.float64)
     overflow = OverflowCounters(SIGNALS)
     st.p_W, st.p_B, st.p_K = words.ctypes.data, buf.ctypes.data, plans.ctypes.data
     st.p_ovf = overflow.counts.ctypes.data
-    st.p_theta, st.p_theta_scale = theta.ctypes.data, theta_scale.ctypes.data
-    st.words, st.buf, st.plans, st.theta, st.theta_scale = words, buf, plans, theta, theta_scale
+    st.words, st.buf, st.plans = words, buf, plans
     st.overflow = overflow
+    # host-side float views (computed here from the words: the C has no float) and the word views
+    st.theta = np.zeros(npar)
+    st.theta_scale = np.array(ref.theta_scale, np.float64)
+    st.theta_q = views["THETA"]
+    st.theta_frac = tuple(int(v) for v in ref.theta_frac)
+    st.u_min, st.u_max = ref.u_min, ref.u_max
+    st.u_scale, st.x_scale, st.ym_scale = ref.u_scale, ref.x_scale, ref.ym_scale
+    st.q_lo, st.q_hi = ref.q_lo, ref.q_hi
+    st._c_u = SIGNALS.index("u")
     st.raw = {"zy": views["ZY"], "zu": views["ZU"], "zqy": views["ZQY"], "zqu": views["ZQU"], "zm": views["ZM"],
               "phi": views["PHI"], "t_mat": views["TMAT"].reshape(npar, npar), "c_vec": views["CVEC"],
               "tc_aug": views["TC_AUG"].reshape(npar, npar + 1), "theta_raw": views["THETA"], "xr": views["XR"],
@@ -255,17 +264,78 @@ def reset_fx32(state: FxChannelState) -> None:
     _RESET_FX(state)
     state.overflow.reset()
     state.ovf_total = 0
+    float_views_fx32(state)
 
+
+def step_q_fx32(state: FxChannelState, y: int, f_y: int, v: int, f_v: int, adapt: bool, f_u: int) -> int:
+    """One c-fx32 step on words (``cfx_step_q``; :func:`firmware_py.targets.fixed.step_q`)."""
+    return _STEP_FX(state, y, f_y, v, f_v, adapt, f_u)
+
+
+def set_u_q_fx32(state: FxChannelState, u: int, f_u: int) -> None:
+    """The applied actuator value as a word (``cfx_set_u_q``; :func:`firmware_py.targets.fixed.set_u_q`)."""
+    _SET_U_FX(state, u, f_u)
+
+
+def float_views_fx32(state: FxChannelState) -> None:
+    """The float views (u, u_raw, x, y_model, track_err, theta) from the C state's words (host side)."""
+    st = state
+    u = st.u_q * st.u_scale
+    st.u = st.u_max if u > st.u_max else (st.u_min if u < st.u_min else u)
+    st.u_raw = st.u_raw_q * st.u_scale
+    st.x = float(st.raw["xr"][0]) * st.x_scale
+    st.y_model = st.y_model_q * st.ym_scale
+    st.track_err = st.track_err_q * st.ym_scale
+    np.multiply(st.theta_q, st.theta_scale, out=st.theta)
+
+
+def _quantize(st, x: float, f: int) -> int:
+    """fixedpoint.Quantizer (nearest, ties toward +inf; saturate at the channel's word, counted as 'u' by the
+    caller) of a finite double, exactly: the host side of the float entry."""
+    if abs(x) >= 2.0 ** (64 - f):
+        return st.q_hi + 1 if x > 0 else st.q_lo - 1
+    v = math.ldexp(x, f)                  # exact (below 2^64)
+    r = math.floor(v)
+    return r + 1 if v - r >= 0.5 else r
+
+
+def _in_word(st, x: float, f: int, sig: int) -> int:
+    q = _quantize(st, x, f)
+    if q > st.q_hi or q < st.q_lo:
+        st.overflow.counts[sig] += 1
+        q = st.q_hi if q > st.q_hi else st.q_lo
+    return q if q != FX_NAN else FX_NAN + 1      # (-2^31 is the interface's non-finite marker: one LSB above)
 
 
 def step_fx32(state: FxChannelState, y: float, v: float, adapt: bool = True) -> float:
-    """One fixed-point channel step in C (see :func:`firmware_py.targets.fixed.step`); returns u (float)."""
-    return _STEP_FX(state, y, v, adapt)
+    """One fixed-point channel step in C with float y, v (see :func:`firmware_py.targets.fixed.step`): y, v and
+    the applied u (``state.u``, may be set by the caller) quantized here as fixed.py's Quantizers do (host side),
+    then ``cfx_step_q`` on the channel's own formats; returns u (float) and refreshes the float views."""
+    st = state
+    if not (math.isfinite(y) and math.isfinite(v)):
+        st.faults |= FAULT_INPUT
+        st.input_rejects += 1
+        return st.u
+    yq = _in_word(st, y, st.f_y, _SIG_Y)
+    vq = _in_word(st, v, st.f_v, _SIG_V)
+    st.u_q = _in_word(st, st.u, st.f_u, _SIG_U)
+    _STEP_FX(st, yq, st.f_y, vq, st.f_v, adapt, st.f_u)
+    float_views_fx32(st)
+    st.track_err = y - st.y_model
+    return st.u
+
+
+_SIG_Y, _SIG_V, _SIG_U = SIGNALS.index("y"), SIGNALS.index("v"), SIGNALS.index("u")
 
 
 #: the two targets' channel modules (``init``, ``reset``, ``step``, ``FAULT_INPUT``, ``FAULT_OUTPUT``, ``TARGET``)
 _MODULES = {t: SimpleNamespace(TARGET=t, init=i, reset=r, step=f, FAULT_INPUT=FAULT_INPUT, FAULT_OUTPUT=FAULT_OUTPUT)
             for t, i, r, f in (("c-f32", init_f32, reset_f32, step_f32), ("c-fx32", init_fx32, reset_fx32, step_fx32))}
+_MODULES["c-fx32"].step_q = step_q_fx32          # the word interface of the integer shell
+_MODULES["c-fx32"].set_u_q = set_u_q_fx32
+_MODULES["c-fx32"].float_views = float_views_fx32
+#: the overflow total the integer shell's telemetry reads (the C state's ovf_total)
+FxChannelState.ovf_total_q = property(lambda self: self.ovf_total)
 
 
 def channel_module(target):

@@ -20,7 +20,7 @@ from fixedpoint.kernels import GUARD_FRAC as _GUARD
 from .float_channel import SIGNALS
 
 __all__ = ["ABI_VERSION", "HEADER", "REGENERATE", "FX_OFF", "FX_KERNELS", "VEH_SEG_COLS", "F32ChannelState",
-           "FxChannelState", "VehicleCState", "VehicleCStateF32", "header_text"]
+           "FxChannelState", "VehicleCStateFx", "VehicleCStateF32", "header_text"]
 
 #: version stamped into every state struct (``abi``)
 ABI_VERSION = 1
@@ -57,23 +57,22 @@ CF32_STATE = (
     ("float *", "chol tmp ystage theta_prev u_est_prev tmp_f"),
 )
 CFX_STATE = (
-    ("double", "u u_raw x y_model track_err u_min u_max u_scale x_scale ym_scale"),
     ("int64_t", "tick input_rejects output_rejects gp_bound_hits sat_freezes adapt_ticks"),
     ("int64_t", "ovf_total", "sum of ovf[], refreshed every step (telemetry)"),
     ("int64_t", "ovf64", "implicit solve: int64 clamps (each also counted in ovf[])"),
     ("int64_t", "hi_w lo_w u_lo u_hi gp_min gp_sign hl_raw hl_frac"),
-    ("int64_t", "q_frac[3]", "quantizers of y, v, u: fraction bits (nearest, saturate at the word)"),
+    "the word interface (cfx_step_q): fractions of the y, v, u quantizers (nearest, saturate at the word) and",
+    "of y_model; the last step's words (u, u_raw: f_u; y_model, track_err: f_ym); u0_q: u's reset value",
+    ("int32_t", "f_y f_v f_u f_ym"),
+    ("int32_t", "u_q u_raw_q y_model_q track_err_q u0_q"),
     ("int32_t", "sat faults first abi n nf npar nm tc_hold sat_freeze gp_bound_on substeps"),
     ("int32_t", "off[CFX_NOFF] koff[CFX_NK] kanyl[CFX_NK]", "regions in W, kernels in K"),
     ("int32_t *", "W", "32-bit words: signals, coefficients, formats, LDL' factors"),
     ("int64_t *", "B", "accumulator scratch (64-bit)"),
     ("const int64_t *", "K", "kernel plans (64-bit shifts, half-LSBs, bounds): flash on a board"),
     ("int64_t *", "ovf", "OverflowCounters.counts (CFX_NSIG)"),
-    ("double *", "theta", "float view of theta for telemetry (npar)"),
-    ("const double *", "theta_scale"),
 )
-# "real" is the build's scalar type: float in veh_state_f32 (the f32 build: single precision only), double in
-# veh_state (the fx32 build's shell, as the Python code on Python floats); one table, two structs
+# "real" is the build's scalar type: float in veh_state_f32 (the f32 build: single precision only)
 VEH_STATE = (
     "pulled parameters (written by firmware_py.vehicle.firmware.pull_params)",
     ("real", "ts kx ky kpsi kz r0 u_cmd_min u_cmd_max r_cmd_max zdot_cmd_max"),
@@ -94,8 +93,33 @@ VEH_STATE = (
     ("void *", "crs dep spd", "channel states (cf32_state* or cfx_state*)"),
 )
 
+# the integer shell of the fx32 build (vehicle_fx32.c, firmware_py.vehicle.control_fx): int32 words of the
+# fractions of firmware_py.vehicle.fx_formats, int64 counters; the words' arrays inline, the segment table the caller's
+VEH_STATE_FX = (
+    "pulled parameters as words (firmware_py.vehicle.control_fx.pull_words)",
+    ("int64_t", "ts_q40", "the tick Ts in Q40 (F_TS_HI): t = ticks Ts with one rounding, no drift"),
+    ("int32_t", "kx_q ky_q kpsi_q kz_q r0_q u_cmd_min_q u_cmd_max_q r_cmd_max_q zdot_cmd_max_q"),
+    ("int32_t", "surf_max_q rpm_min_q rpm_max_q spd_unit_q adp_min_speed_q sns_zmin_q sns_zmax_q sns_zdot_q"),
+    ("int32_t", "sns_lim_q[VEH_N_SENS] sns_jrate_q[VEH_N_SENS] sns_jtol_q[VEH_N_SENS]",
+     "|sensor| limits, per-tick bound rates and tolerances"),
+    "integer parameters and state (booleans 0/1), as veh_state_f32",
+    ("int64_t", "zdot_mode wd_stale wd_recov wd_resume param_version rebuild_pending"),
+    ("int64_t", "mode armed faults_active faults_latched tick mission_ticks mission_clock mission_index"),
+    ("int64_t", "failsafe_from_mission bad_ticks good_ticks input_rejects stale_ticks watchdog_trips"),
+    ("int64_t", "overflow_count adapting have_z z_age n_seg mission_kind abi"),
+    "word state: last accepted depth and the channels' measured outputs; the last usable frame, reference",
+    "point, error posture, commands, outputs, guarded actuators, telemetry words and their fractions",
+    ("int32_t", "z_prev_q y_crs_q y_dep_q y_spd_q"),
+    ("int32_t", "sens_q[VEH_N_SENS] ref_q[7] err_q[4] cmd_q[3] out_q[VEH_N_ACT] act_q[VEH_N_ACT]"),
+    ("int32_t", "telemetry_q[VEH_N_TELEM] tel_frac[VEH_N_TELEM]"),
+    ("int32_t", "pad_w", "an even count of int32 before the pointers"),
+    ("int32_t *", "seg_q", "segment table words (rows x VEH_SEG_COLS, fractions SEG_FRAC)"),
+    ("void *", "crs dep spd", "channel states (cfx_state*)"),
+)
+
 _CTYPES = {"double": ctypes.c_double, "int64_t": ctypes.c_int64, "int32_t": ctypes.c_int32, "float": ctypes.c_float}
-_COUNTS = {"CFX_NOFF": len(FX_OFF), "CFX_NK": len(FX_KERNELS)}
+_COUNTS = {"CFX_NOFF": len(FX_OFF), "CFX_NK": len(FX_KERNELS), "VEH_N_SENS": len(SENSOR_FIELDS),
+           "VEH_N_ACT": len(ACTUATOR_FIELDS), "VEH_N_TELEM": len(TELEMETRY_FIELDS)}
 
 
 def _real(table, real: str):
@@ -138,7 +162,8 @@ class F32ChannelState(ctypes.Structure):
 
 
 class FxChannelState(ctypes.Structure):
-    """``cfx_state``; :func:`.c_channel.init_fx32` adds ``theta`` (float64 view), ``overflow`` (counts written
+    """``cfx_state``; :func:`.c_channel.init_fx32` adds ``theta`` (float64 view, computed in Python), ``theta_q``
+    and ``theta_frac`` (the words and fractions), ``overflow`` (counts written
     by C), ``image``, ``target``, ``words`` (the int32 buffer W), ``buf`` (the int64 scratch B), ``plans`` (the
     int64 kernel plans K) and ``raw`` ({name: int32 view of W}: 'zy', 'zu', 'zqy', 'zqu', 'zm', 'phi', 't_mat',
     'c_vec', 'tc_aug', 'theta_raw', ...)."""
@@ -146,10 +171,10 @@ class FxChannelState(ctypes.Structure):
     _fields_ = _fields(CFX_STATE)
 
 
-class VehicleCState(ctypes.Structure):
-    """``veh_state``: the double shell of the c-fx32 build (every scalar member 8 bytes: no padding)."""
+class VehicleCStateFx(ctypes.Structure):
+    """``veh_state_fx``: the integer shell of the c-fx32 build (int32 words, int64 counters)."""
 
-    _fields_ = _fields(_real(VEH_STATE, "double"))
+    _fields_ = _fields(VEH_STATE_FX)
 
 
 class VehicleCStateF32(ctypes.Structure):
@@ -175,6 +200,22 @@ def _c_names(prefix: str, names) -> list[str]:
     return [prefix + re.sub(r"\W", "_", n).upper() for n in names]
 
 
+def vfx_block() -> str:
+    """The integer shell's generated constants (vehicle_fx32.c): the static telemetry fractions
+    (:data:`firmware_py.vehicle.control_fx.TEL_FRAC_STATIC`, an initializer in VEH_T_* order), delimited."""
+    from ..vehicle.control_fx import TEL_FRAC_STATIC
+    body = ", ".join(str(f) for f in TEL_FRAC_STATIC)
+    lines = ["/* ---- fx32 integer shell (firmware_py.vehicle.control_fx) ---- */",
+             "/* telemetry fractions that do not depend on the channel images (VEH_T_* order) */",
+             "#define VFX_TEL_FRAC_INIT { \\"]
+    while body:
+        cut = body.rfind(", ", 0, 110) if len(body) > 110 else len(body)
+        lines.append("    " + body[:cut] + ("," if cut < len(body) else "") + " \\")
+        body = body[cut + 2:] if cut < len(body) else ""
+    lines += ["}", "/* ---- end of the fx32 integer shell ---- */"]
+    return "\n".join(lines) + "\n"
+
+
 def header_text() -> str:
     """The text of :file:`firmware_py/c/layout.h` for the current Python tables."""
     i = {n: k for k, n in enumerate(TELEMETRY_FIELDS)}
@@ -190,7 +231,7 @@ def header_text() -> str:
 /* layout.h: GENERATED by `{REGENERATE}` from the Python tables of
  * firmware_py/targets/c_layout.py and the modules it reads. DO NOT EDIT: change the tables and regenerate
  * (tests/test_c_layout.py checks that this file is current).
- * The ctypes mirrors F32ChannelState, FxChannelState, VehicleCState and VehicleCStateF32 are built from the
+ * The ctypes mirrors F32ChannelState, FxChannelState, VehicleCStateFx and VehicleCStateF32 are built from the
  * same tables. */
 #ifndef HOPFIELD_AUV_LAYOUT_H
 #define HOPFIELD_AUV_LAYOUT_H
@@ -222,8 +263,9 @@ def header_text() -> str:
 /* c-fx32 channel state (channel_fx.h); the words live in W at the offsets off[], the kernel plans in K at koff[] */
 {_struct("cfx_state", CFX_STATE)}
 
-/* vehicle state of the fx32 build (vehicle.h): the shell in double */
-{_struct("veh_state", _real(VEH_STATE, "double"))}
+{vfx_block()}
+/* vehicle state of the fx32 build (vehicle.h): the integer shell (words of fx_formats' fractions) */
+{_struct("veh_state_fx", VEH_STATE_FX)}
 
 /* vehicle state of the f32 build (vehicle.h): the shell in single precision only */
 {_struct("veh_state_f32", _real(VEH_STATE, "float"))}

@@ -4,7 +4,9 @@ For a c-f32 / c-fx32 image ``vehicle.init`` returns a :class:`NativeVehicleState
 (:func:`step_vehicle`) is all of :func:`firmware_py.vehicle.control.step` in one ctypes call (bit-identical
 actuators and telemetry, tests/test_native_vehicle.py). c-f32 runs the f32 build (``vf32f_step`` on a
 ``veh_state_f32``: float scalars and float32 arrays, telemetry and sensor/actuator buffers included), c-fx32 the
-fx32 build (``vfxd_step`` on a ``veh_state``: double, float64 arrays). Measured 2026-12-17 (waypoint mission,
+integer fx32 build (:class:`NativeVehicleStateFx`: ``vfx_step`` on a ``veh_state_fx`` of int32 words; the float
+sensors become words here with :func:`~firmware_py.fx_words.fx_from_double` before the call, the actuator and
+telemetry words floats after it, as :func:`firmware_py.vehicle.control.step` does for the Python "fx" shell). Measured 2026-12-17 (waypoint mission,
 loaded 2-core VM, best of 25 x 100 ticks): 2.3 us c-f32 and 2.8 us c-fx32 per step against 25 us / 22 us for
 the Python shell around the same C channels. The parameter-version check stays in Python before the call;
 commands, reset, parameter pull and mission upload are the Python code working on the C struct's properties.
@@ -15,12 +17,16 @@ import ctypes
 
 import numpy as np
 
+from ..fx_words import fx_from_double, fx_to_double
+from ..vehicle import control
 from ..vehicle.control import VehicleState
+from ..vehicle.fx_formats import ACTUATOR_FRAC, SENSOR_FRAC
 from ..vehicle.layout import ACTUATOR_FIELDS, SENSOR_FIELDS, Mode
 from . import c_build
-from .c_layout import ABI_VERSION, VEH_SEG_COLS, F32ChannelState, FxChannelState, VehicleCState, VehicleCStateF32
+from .c_layout import ABI_VERSION, VEH_SEG_COLS, F32ChannelState, FxChannelState, VehicleCStateF32, VehicleCStateFx
 
-__all__ = ["VehicleCState", "VehicleCStateF32", "NativeVehicleState", "step_vehicle", "vehicle_helpers", "math_helpers"]
+__all__ = ["VehicleCStateFx", "VehicleCStateF32", "NativeVehicleState", "NativeVehicleStateFx", "step_vehicle",
+           "step_vehicle_fx", "math_helpers"]
 
 #: the VehicleState attributes that are booleans in the Python shell
 _VEH_BOOL = ("wd_resume", "rebuild_pending", "armed", "mission_clock", "failsafe_from_mission", "adapting", "have_z")
@@ -30,7 +36,7 @@ _VEH_ARRAYS = {**{k: ("p_" + k, None) for k in ("seg", "sens", "ref", "err", "cm
 _VEH_CHANNELS = {k: "p_" + k for k in ("crs", "dep", "spd")}
 #: (C entry point, struct) per (target, array dtype): the f32 build and the fx32 build (c_build.VEHICLE_STEPS)
 _VEH_STEPS = dict(zip((("c-f32", np.float32), ("c-fx32", np.float64)),
-                      zip(c_build.VEHICLE_STEPS, (VehicleCStateF32, VehicleCState))))
+                      zip(c_build.VEHICLE_STEPS, (VehicleCStateF32, VehicleCStateFx))))
 
 
 def _scalar_property(name, conv):
@@ -87,6 +93,11 @@ class NativeVehicleState(VehicleState):
     Everything else (commands, reset, parameter pull, mission upload) is the Python code, unchanged.
     """
 
+    def __new__(cls, image, params=None):
+        if cls is NativeVehicleState and image.target == "c-fx32":
+            cls = NativeVehicleStateFx             # the integer build
+        return super().__new__(cls)
+
     def __init__(self, image, params=None):
         target = image.target
         dt = np.dtype(image.dtype).type
@@ -111,7 +122,7 @@ class NativeVehicleState(VehicleState):
         self.native_step = step_vehicle
 
 
-for _n, _ in VehicleCState._fields_:
+for _n, _ in VehicleCStateF32._fields_:
     if _n in ("abi", "ts", "pad_r") or _n.startswith("p_"):   # abi: the loader's; ts: below; p_*: arrays, channels
         continue
     setattr(NativeVehicleState, _n, _scalar_property(_n, bool if _n in _VEH_BOOL else None))
@@ -163,14 +174,103 @@ def step_vehicle(state: NativeVehicleState, sensors, fresh: bool, actuators_out)
     actuators_out[...] = state._act
 
 
-def vehicle_helpers():
-    """(wrap_pi, hypot) of :file:`vehicle.c`'s double build as Python callables (for the tests)."""
-    lib = c_build.lib()
-    return lib.veh_wrap_pi, lib.veh_py_hypot
-
-
 def math_helpers():
-    """The C kernels as Python callables (for the tests): {'sin', 'cos', 'sinf', 'cosf', 'wrap_pif'}."""
+    """The C kernels as Python callables (for the tests): {'sinf', 'cosf', 'wrap_pif'}."""
     lib = c_build.lib()
-    return {"sin": lib.fw_sin, "cos": lib.fw_cos, "sinf": lib.fw_sinf, "cosf": lib.fw_cosf,
-            "wrap_pif": lib.veh_wrap_pif}
+    return {"sinf": lib.fw_sinf, "cosf": lib.fw_cosf, "wrap_pif": lib.veh_wrap_pif}
+
+
+#: the word arrays of veh_state_fx (inline C arrays: numpy int32 views of the struct; assigning copies into it)
+_FX_WORD_ARRAYS = ("sns_lim_q", "sns_jrate_q", "sns_jtol_q", "sens_q", "ref_q", "err_q", "cmd_q", "out_q", "act_q",
+                   "telemetry_q", "tel_frac")
+
+
+class NativeVehicleStateFx(NativeVehicleState):
+    """The c-fx32 vehicle state whose step is ``vfx_step`` (:file:`vehicle_fx32.c`, integer only).
+
+    Its scalar attributes that are words or integers (the pulled parameters as words, ``*_q``, mode, counters,
+    ...) are properties on the :class:`VehicleCStateFx` struct; its word arrays (``sens_q``, ``ref_q``, ...,
+    ``telemetry_q``, ``tel_frac``) numpy int32 views of the struct's inline arrays; ``seg_q`` the int32 table the
+    struct points to. The float attributes of the Python shell (``kx``, ``ts``, ``telemetry``, ``sens``, ...) are
+    plain Python attributes: the host's views (:func:`firmware_py.vehicle.control.step`'s boundary).
+    """
+
+    def __init__(self, image, params=None):
+        if image.target != "c-fx32" or np.dtype(image.dtype) != np.float64:
+            raise ValueError(f"the C fx32 shell runs c-fx32 images (float64 host views), not {image.target!r}")
+        lib = c_build.lib()
+        self.__dict__["_c"] = VehicleCStateFx()
+        self._c.abi = ABI_VERSION
+        self.__dict__["_chan_type"] = FxChannelState
+        self.__dict__["dtype"] = image.dtype
+        for name in _FX_WORD_ARRAYS:
+            self.__dict__["_w_" + name] = np.ctypeslib.as_array(getattr(self._c, name))
+        self.__dict__["_sin_q"] = np.zeros(len(SENSOR_FIELDS), dtype=np.int32)
+        self.__dict__["_act_q"] = np.zeros(len(ACTUATOR_FIELDS), dtype=np.int32)
+        self.__dict__["_cstep"] = lib.vfx_step
+        VehicleState.__init__(self, image, params)
+        if self.seg.shape[1] != VEH_SEG_COLS:
+            raise ValueError(f"the C vehicle shell reads {VEH_SEG_COLS}-column segment rows, not {self.seg.shape[1]}")
+        for c in self.ch.values():
+            if len(c.theta) != 3:
+                raise ValueError(f"the C vehicle shell's telemetry holds 3 parameters per channel, not {len(c.theta)}")
+        self.native_step = step_vehicle_fx
+
+
+# the float members of the f32 struct are host-side attributes here (class attributes shadow the f32 properties)
+_FX_FIELDS = {n for n, _ in VehicleCStateFx._fields_}
+for _n, _ in VehicleCStateF32._fields_:
+    if _n not in _FX_FIELDS and not _n.startswith("p_"):
+        setattr(NativeVehicleStateFx, _n, None)
+for _n in ("seg", "sens", "ref", "err", "cmd", "out", "telemetry", "sns_lim", "_sin", "_act", "ts"):
+    setattr(NativeVehicleStateFx, _n, None)
+for _n, _ in VehicleCStateFx._fields_:
+    if _n in ("abi", "pad_w", "mode") or _n.startswith("p_") or _n in _FX_WORD_ARRAYS:
+        continue
+    setattr(NativeVehicleStateFx, _n, _scalar_property(_n, bool if _n in _VEH_BOOL else None))
+
+
+def _word_array_property(name):
+    key = "_w_" + name
+
+    def fget(self):
+        return self.__dict__[key]
+
+    def fset(self, value):
+        self.__dict__[key][...] = value          # copies into the struct (the pick-up and setup assign lists)
+    return property(fget, fset, doc=f"``{name}`` words (a view of the C struct's array)")
+
+
+def _seg_q_property():
+    def fget(self):
+        return self.__dict__["_seg_q"]
+
+    def fset(self, a):
+        if not isinstance(a, np.ndarray) or a.dtype != np.int32 or not a.flags.c_contiguous:
+            raise TypeError("seg_q: the C shell needs a C-contiguous int32 array")
+        self.__dict__["_seg_q"] = a
+        self._c.p_seg_q = a.ctypes.data
+    return property(fget, fset, doc="``seg_q`` segment table words (the C state points into it)")
+
+
+for _n in _FX_WORD_ARRAYS:
+    setattr(NativeVehicleStateFx, _n, _word_array_property(_n))
+NativeVehicleStateFx.seg_q = _seg_q_property()
+NativeVehicleStateFx.mode = _mode_property()
+for _n, _f in _VEH_CHANNELS.items():
+    setattr(NativeVehicleStateFx, _n, _channel_property(_n, _f))
+del _n, _f
+
+
+def step_vehicle_fx(state: NativeVehicleStateFx, sensors, fresh: bool, actuators_out) -> None:
+    """:func:`firmware_py.vehicle.control.step` of a :class:`NativeVehicleStateFx` in C: the float sensors as
+    words (host boundary), ``vfx_step``, the actuator words as floats, the float views."""
+    sq, aq = state._sin_q, state._act_q
+    if fresh:
+        for i in range(len(SENSOR_FRAC)):
+            sq[i] = fx_from_double(float(sensors[i]), SENSOR_FRAC[i])
+    state._cstep(state._c, sq.ctypes.data, 1 if fresh else 0, aq.ctypes.data)
+    for i in range(len(ACTUATOR_FRAC)):
+        actuators_out[i] = fx_to_double(int(aq[i]), ACTUATOR_FRAC[i])
+    state.act_q[...] = aq
+    control._float_views(state)

@@ -539,7 +539,7 @@ def step_q(state: FixedChannelState, y: int, f_y: int, v: int, f_v: int, adapt: 
     ur, u_int = _core(st, adapt)
     ym = int(st.ymr[0])
     st.y_model_q = ym
-    st.track_err_q = fx_sat(_rescale_exact(y, f_y, st.f_ym) - ym)
+    st.track_err_q = fx_sat(fx_rescale(y, f_y, st.f_ym) - ym)     # y - y_model in y_model's format
     st.u_raw_q = ur
     st.u_q = u_int
     st.ovf_total_q = int(st.overflow.counts.sum())     # the overflow total the telemetry reads
@@ -567,12 +567,6 @@ def set_u_q(state: FixedChannelState, u: int, f_u: int) -> None:
     state.u_q = q
     state.u_raw_q = q
     state.sat = 0
-
-
-def _rescale_exact(q: int, f_from: int, f_to: int) -> int:
-    """q 2^(f_to - f_from) in int64: rounded (fewer bits) or shifted left (f_to - f_from <= 31: |result| < 2^62)."""
-    d = f_to - f_from
-    return q << d if d >= 0 else (q >> -d) + ((q >> (-d - 1)) & 1)
 
 
 def _end(st) -> None:
