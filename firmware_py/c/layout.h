@@ -16,6 +16,28 @@
 #define VEH_T_CH_STRIDE 8       /* telemetry: crs_*, dep_*, spd_* blocks, one after the other */
 #define CFX_GUARD 16            /* accumulator fraction bits below the output LSB (implicit solve) */
 
+/* ---- fx32 fraction lengths (firmware_py.vehicle.fx_formats; guidance/fx.py SEG_FRAC) ---- */
+#define FX_F_POS_FT 14
+#define FX_F_DEPTH_FT 20
+#define FX_F_ANGLE_RAD 28
+#define FX_F_SPEED_FPS 24
+#define FX_F_RATE_RPS 27
+#define FX_F_SURFACE_RAD 30
+#define FX_F_RPM 20
+#define FX_F_TIME_S 14
+#define FX_F_GAIN 24
+#define FX_F_UNIT 30
+#define FX_SEG_F_T_S 14
+#define FX_SEG_F_X_FT 14
+#define FX_SEG_F_Y_FT 14
+#define FX_SEG_F_Z_FT 20
+#define FX_SEG_F_PSI_RAD 28
+#define FX_SEG_F_U_FPS 24
+#define FX_SEG_F_R_RPS 27
+#define FX_SEG_F_ZDOT_FPS 24
+#define FX_SEG_FRAC_INIT {14, 14, 14, 20, 28, 24, 27, 24}
+/* ---- end of the fx32 fraction lengths ---- */
+
 /* vehicle modes (firmware_py.vehicle.firmware.Mode) */
 enum {
     VEH_BOOT = 0, VEH_STANDBY = 1, VEH_MISSION = 2, VEH_FAILSAFE = 3

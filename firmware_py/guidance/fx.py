@@ -47,12 +47,12 @@ PI_W = 843314857
 _A_MAX = 2**61                           # wrap_pi_q's input clamp: n TWO_PI_LO fits int64 beyond it too
 _Q31_ONE = 2**31
 
-# Taylor coefficients in Q31: sin r = r (1 + z Ps(z)), cos r = 1 + z Pc(z), z = r^2 (|r| <= pi/4: the first
-# omitted terms r^13/13! and r^14/14! are < 1e-11 there)
-_SIN_Q31 = (-357913941, 17895697, -426088, 5918, -54)              # -1/3!, 1/5!, -1/7!, 1/9!, -1/11!
-_COS_Q31 = (-1073741824, 89478485, -2982616, 53261, -592, 4)       # -1/2!, 1/4!, ..., 1/12!
-_S1, _S2, _S3, _S4, _S5 = _SIN_Q31
-_C1, _C2, _C3, _C4, _C5, _C6 = _COS_Q31
+# Taylor coefficients: sin r = r (1 + z Ps(z)) with Ps in Q33, cos r = 1 + z Pc(z) with Pc in Q32, z = r^2 in
+# Q31 (|r| <= pi/4: the first omitted terms r^13/13! and r^14/14! are < 1e-11 there; |Ps| < 1/6, |Pc| <= 1/2)
+_SIN_Q33 = (-1431655765, 71582788, -1704352, 23672, -215)          # -1/3!, 1/5!, -1/7!, 1/9!, -1/11!
+_COS_Q32 = (-2147483648, 178956971, -5965232, 106522, -1184, 9)    # -1/2!, 1/4!, ..., 1/12!
+_S1, _S2, _S3, _S4, _S5 = _SIN_Q33
+_C1, _C2, _C3, _C4, _C5, _C6 = _COS_Q32
 
 # shifts between formats (one rounding each: value fractions add in a product)
 _S_K = F_ANGLE_RAD + 30                          # a 2/pi: Q58 -> the integer k
@@ -71,7 +71,7 @@ _S_ZD = F_GAIN + F_DEPTH_FT - F_SPEED_FPS        # kz z_e (Q44) -> zdot
 
 
 def _sin_series(z: int) -> int:
-    """z Ps(z) in Q31 for z = r^2 in Q31 (Horner, one rounding a step): sin r = r (1 + z Ps(z))."""
+    """z Ps(z) in Q33 for z = r^2 in Q31 (Horner in Q33, one rounding a step): sin r = r (1 + z Ps(z))."""
     p = _S4 + fx_rshr(_S5 * z, 31)
     p = _S3 + fx_rshr(p * z, 31)
     p = _S2 + fx_rshr(p * z, 31)
@@ -83,20 +83,21 @@ def sincos_q(a: int) -> tuple:
     """(sin a, cos a) as F_UNIT words of the F_ANGLE_RAD word ``a`` (any int32: |a| <= 8 rad).
 
     k = round(a 2/pi) (Q58 product), r = a - k pi/2 exactly at Q60 (int64: |k| <= 5), r at Q31 for the series
-    (z = r^2 Q31), sin = r + r z Ps(z) summed at Q60 and cos = 1 + z Pc(z) at Q62, each rounded once to Q30;
+    (z = r^2 Q31; Horner of Ps in Q33, of Pc in Q32), sin = r + r z Ps(z) summed at Q60 and cos = 1 + z Pc(z) at
+    Q62, each rounded once to Q30;
     then the quadrant k mod 4. Error <= 1 LSB of F_UNIT (measured: tests/test_guidance_fx.py); |s|, |c| <= 2^30.
     """
     k = fx_rshr(a * _TWO_OVER_PI_Q30, _S_K)
     r60 = a * 4294967296 - k * _PIO2_60
     r31 = fx_rshr(r60, _S_R)
     z = fx_rshr(r31 * r31, 31)
-    s = fx_rshr(r60 + fx_rshr(r31 * _sin_series(z), 2), 30)
+    s = fx_rshr(r60 + fx_rshr(r31 * _sin_series(z), 4), 30)     # r z Ps(z): Q64 -> Q60
     p = _C5 + fx_rshr(_C6 * z, 31)
     p = _C4 + fx_rshr(p * z, 31)
     p = _C3 + fx_rshr(p * z, 31)
     p = _C2 + fx_rshr(p * z, 31)
     p = _C1 + fx_rshr(p * z, 31)
-    c = fx_rshr(4611686018427387904 + p * z, 32)     # 2^62 + z Pc(z) at Q62
+    c = fx_rshr(4611686018427387904 + fx_rshr(p * z, 1), 32)     # 2^62 + z Pc(z) (Q63 -> Q62)
     q = k & 3
     if q == 0:
         return s, c
@@ -144,9 +145,12 @@ def hypot_q(dx: int, dy: int) -> int:
 
 
 def _mul_w64(w: int, v: int, s: int) -> int:
-    """round(w v 2^-s) of an int32 ``w`` and an int64 ``v`` (|v| < 2^62, 31 <= s <= 62), exact (the C splits v
-    into 31-bit halves: two int32 x int32 products)."""
-    return fx_rshr(w * v, s)
+    """round(w v 2^-s) of an int32 ``w`` and an int64 ``v`` (|v| < 2^62, 31 <= s <= 62), exact: v = vh 2^31 + vl
+    (vl in [0, 2^31)), two int32 x int32 products, the high one's bits below 2^(s-31) carried into the low sum."""
+    vh = v >> 31
+    a = w * vh
+    sp = s - 31
+    return (a >> sp) + fx_rshr((a & ((1 << sp) - 1)) * _Q31_ONE + w * (v & 0x7FFFFFFF), s)
 
 
 def segments_q(seg, n_seg: int, out) -> None:
@@ -188,7 +192,7 @@ def _sinc_q31(rdt: int) -> int:
     Q42). |h| < 0.75 rad: 1 + z Ps(z) (the sine's series, z = h^2 in Q31); else sin(wrap h) / h with fx_div."""
     if -_H_SERIES < rdt < _H_SERIES:
         h = fx_rshr(rdt, _S_H_Q31)
-        return _Q31_ONE + _sin_series(fx_rshr(h * h, 31))
+        return _Q31_ONE + fx_rshr(_sin_series(fx_rshr(h * h, 31)), 2)
     h = fx_rshr(rdt, _S_DT_PSI + 1)              # h at F_ANGLE_RAD (|h| >= 0.75 rad: never 0)
     s, _ = sincos_q(wrap_pi_q(h))
     return fx_div(s * 2**(31 + F_ANGLE_RAD - F_UNIT), h)

@@ -20,7 +20,7 @@ from fixedpoint.kernels import GUARD_FRAC as _GUARD
 from .float_channel import SIGNALS
 
 __all__ = ["ABI_VERSION", "HEADER", "REGENERATE", "FX_OFF", "FX_KERNELS", "VEH_SEG_COLS", "F32ChannelState",
-           "FxChannelState", "VehicleCState", "VehicleCStateF32", "header_text"]
+           "FxChannelState", "VehicleCState", "VehicleCStateF32", "header_text", "fx_formats_block"]
 
 #: version stamped into every state struct (``abi``)
 ABI_VERSION = 1
@@ -175,6 +175,22 @@ def _c_names(prefix: str, names) -> list[str]:
     return [prefix + re.sub(r"\W", "_", n).upper() for n in names]
 
 
+def fx_formats_block() -> str:
+    """The ``#define`` block of the fx32 build's fraction lengths (:mod:`firmware_py.vehicle.fx_formats`: FX_F_*)
+    and of the segment table's column fractions (:data:`firmware_py.guidance.fx.SEG_FRAC`: FX_SEG_F_*, and
+    FX_SEG_FRAC_INIT, an initializer in column order), delimited for the header."""
+    from ..guidance.fx import SEG_FRAC
+    from ..guidance.reference import SEG_COLS
+    from ..vehicle import fx_formats
+    names = [n for n in fx_formats.__all__ if n.startswith("F_")]
+    lines = ["/* ---- fx32 fraction lengths (firmware_py.vehicle.fx_formats; guidance/fx.py SEG_FRAC) ---- */"]
+    lines += [f"#define FX_{n} {getattr(fx_formats, n)}" for n in names]
+    lines += [f"#define FX_SEG_F_{c.upper()} {f}" for c, f in zip(SEG_COLS, SEG_FRAC)]
+    lines += ["#define FX_SEG_FRAC_INIT {" + ", ".join(str(f) for f in SEG_FRAC) + "}",
+              "/* ---- end of the fx32 fraction lengths ---- */"]
+    return "\n".join(lines) + "\n"
+
+
 def header_text() -> str:
     """The text of :file:`firmware_py/c/layout.h` for the current Python tables."""
     i = {n: k for k, n in enumerate(TELEMETRY_FIELDS)}
@@ -205,6 +221,7 @@ def header_text() -> str:
 #define VEH_T_CH_STRIDE {stride}       /* telemetry: crs_*, dep_*, spd_* blocks, one after the other */
 #define CFX_GUARD {_GUARD}            /* accumulator fraction bits below the output LSB (implicit solve) */
 
+{fx_formats_block()}
 {_enum("vehicle modes (firmware_py.vehicle.firmware.Mode)", _c_names("VEH_", [m.name for m in Mode]),
        [int(m) for m in Mode])}
 {_enum("fault bits (firmware_py.vehicle.firmware.Fault)", _c_names("VEH_F_", [f.name for f in faults]),
