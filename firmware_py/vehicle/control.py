@@ -451,12 +451,12 @@ def _step_fx(st, sensors, fresh: bool, actuators_out) -> None:
 def _float_views(st) -> None:
     """The float views every consumer reads: telemetry, the last accepted frame, the outputs, the mission time."""
     t, tq, tf = st.telemetry, st.telemetry_q, st.tel_frac
-    for i in range(len(tq)):
-        t[i] = fx_to_double(tq[i], tf[i])
+    for i in range(len(tq)):                  # (int(): the C shell's arrays are numpy int32 views)
+        t[i] = fx_to_double(int(tq[i]), int(tf[i]))
     for i in range(_N_SENS):
-        st.sens[i] = fx_to_double(st.sens_q[i], SENSOR_FRAC[i])
+        st.sens[i] = fx_to_double(int(st.sens_q[i]), SENSOR_FRAC[i])
     for i in range(len(ACTUATOR_FRAC)):
-        st.out[i] = fx_to_double(st.out_q[i], ACTUATOR_FRAC[i])
+        st.out[i] = fx_to_double(int(st.out_q[i]), ACTUATOR_FRAC[i])
     st.mission_t = fx_to_double(control_fx.time_q(st, st.mission_ticks), control_fx.F_TIME_S)
     for c in st.ch.values():
         st.chm.float_views(c)
