@@ -21,31 +21,98 @@ static uint32_t fw_crc32(const uint8_t *p, uint32_t n)
     return c ^ 0xFFFFFFFFu;
 }
 
-#if defined(FW_BUILD_F32)
-#define FW_BUILD_ID FW_BUILD_ID_F32
-#else
-#define FW_BUILD_ID FW_BUILD_ID_FX32
-#endif
+#ifdef FW_FX32_DOUBLE_SHELL_ADAPTER
+/* ---- TEMPORARY (slice W): the word interface of the fx32 build over the double shell vfxd_step, until slice
+ * S's integer shell vfx_step (telemetry words + fractions in its state) replaces it. Exact both ways where the
+ * double shell allows: a word's value is a double; a double becomes the nearest word (ties toward +inf). */
+static const int8_t FW_SENS_F[VEH_N_SENS] = FW_SENSOR_FRAC;
+static const int8_t FW_ACT_F[VEH_N_ACT] = FW_ACTUATOR_FRAC;
+
+static double fw_adapter_to_double(int32_t q, int f)
+{
+    double x = (double)q;
+    if (q == INT32_MIN)
+        return x - x + (double)0 / 0.0;    /* NaN without libm */
+    for (; f > 0; f--)
+        x *= 0.5;                          /* exact */
+    return x;
+}
+
+static int32_t fw_adapter_to_word(double x, int f)
+{
+    double v = x, t;
+    int64_t i;
+    if (x != x || x - x != 0)
+        return INT32_MIN;
+    for (; f > 0; f--)
+        v *= 2.0;
+    if (v >= 2147483647.0)
+        return INT32_MAX;
+    if (v <= -2147483647.0)
+        return -INT32_MAX;
+    t = v + 0.5;                           /* exact: |v| < 2^31 */
+    i = (int64_t)t;
+    if ((double)i > t)
+        i--;                               /* floor */
+    return (int32_t)i;
+}
+
+/* the telemetry fraction of each index: 0 for counts, enums, bit sets; the quantity's format otherwise */
+static int8_t fw_adapter_tel_frac(int i)
+{
+    switch (i) {
+    case VEH_T_TICK: case VEH_T_MODE: case VEH_T_ARMED: case VEH_T_FAULTS_ACTIVE: case VEH_T_FAULTS_LATCHED:
+    case VEH_T_CRS_SAT: case VEH_T_DEP_SAT: case VEH_T_SPD_SAT: case VEH_T_ADAPTING: case VEH_T_INPUT_REJECTS:
+    case VEH_T_STALE_TICKS: case VEH_T_WATCHDOG_TRIPS: case VEH_T_GP_BOUND_HITS: case VEH_T_SAT_FREEZES:
+    case VEH_T_OVERFLOW_COUNT: case VEH_T_MISSION_INDEX: case VEH_T_REBUILD_PENDING: case VEH_T_PARAM_VERSION:
+        return 0;
+    case VEH_T_X_FT: case VEH_T_Y_FT: case VEH_T_REF_X_FT: case VEH_T_REF_Y_FT: case VEH_T_ERR_X_FT:
+    case VEH_T_ERR_Y_FT: case VEH_T_RANGE_FT: case VEH_T_T_S: case VEH_T_MISSION_T_S:
+        return 14;
+    case VEH_T_Z_FT: case VEH_T_REF_Z_FT: case VEH_T_ERR_Z_FT: case VEH_T_ACT_SHAFT_RPM:
+        return 20;
+    case VEH_T_PSI_RAD: case VEH_T_REF_PSI_RAD: case VEH_T_ERR_PSI_RAD:
+        return 28;
+    case VEH_T_ACT_STERN_RUDDER_RAD: case VEH_T_ACT_BOW_RUDDER_RAD: case VEH_T_ACT_STERN_PLANES_RAD:
+    case VEH_T_ACT_BOW_PLANES_RAD:
+        return 30;
+    case VEH_T_REF_R_RPS: case VEH_T_R_CMD_RPS:
+        return 27;
+    default:
+        return 24;                         /* speeds, the channels' rows */
+    }
+}
+
+static void fw_adapter_telemetry(fw_state *st)
+{
+    for (int i = 0; i < VEH_N_TELEM; i++) {
+        st->tel_frac[i] = fw_adapter_tel_frac(i);
+        st->tel_q[i] = fw_adapter_to_word(st->veh.telemetry[i], st->tel_frac[i]);
+    }
+}
+#endif /* FW_FX32_DOUBLE_SHELL_ADAPTER */
 
 int fw_init(fw_state *st, const fw_image *img)
 {
     if (st == 0 || img == 0)
         return FW_E_NULL;
     st->ready = 0;
-    if (img->magic != FW_MAGIC)
+    fw_image_head h;
+    memcpy(&h, img, sizeof h);              /* the fixed head; the data follows it */
+    if (h.magic != FW_MAGIC)
         return FW_E_MAGIC;
-    if (img->version != FW_IMAGE_VERSION)
+    if (h.version != FW_IMAGE_VERSION)
         return FW_E_VERSION;
-    if (img->size != (uint32_t)sizeof(fw_image))
+    if (h.size != FW_IMAGE_BYTES)
         return FW_E_SIZE;
-    if (img->abi != HA_ABI_VERSION)
+    if (h.abi != HA_ABI_VERSION)
         return FW_E_ABI;
-    if (img->build != FW_BUILD_ID)
+    if (h.build != FW_BUILD_ID)
         return FW_E_BUILD;
-    if (fw_crc32((const uint8_t *)&img->data, (uint32_t)sizeof img->data) != img->crc32)
+    if (fw_crc32((const uint8_t *)img + sizeof h, h.size - (uint32_t)sizeof h) != h.crc32)
         return FW_E_CRC;
     memset(st, 0, sizeof *st);
-    fw_image_load(&st->veh, st->ch, &st->ram, img);
+    fw_image_load(&st->veh, st->ch, img);
     st->img = img;
     st->ready = 1;
     fw_reset(st);
@@ -83,6 +150,9 @@ void fw_reset(fw_state *st)
     for (int i = 0; i < VEH_N_ACT; i++)
         v->act[i] = o[i];
     FW_VEH_TELEMETRY(v);
+#ifdef FW_FX32_DOUBLE_SHELL_ADAPTER
+    fw_adapter_telemetry(st);
+#endif
 }
 
 void fw_step(fw_state *st, const FW_REAL sensors[VEH_N_SENS], int fresh, FW_REAL actuators[VEH_N_ACT])
@@ -95,6 +165,16 @@ void fw_step(fw_state *st, const FW_REAL sensors[VEH_N_SENS], int fresh, FW_REAL
     }
     FW_VEH_STATE *v = &st->veh;
     fresh = fresh && sensors != 0;
+#ifdef FW_FX32_DOUBLE_SHELL_ADAPTER
+    if (fresh)
+        for (int i = 0; i < VEH_N_SENS; i++)
+            v->sens_in[i] = fw_adapter_to_double(sensors[i], FW_SENS_F[i]);
+    FW_VEH_STEP(v, fresh ? 1 : 0);
+    fw_adapter_telemetry(st);
+    if (actuators != 0)
+        for (int i = 0; i < VEH_N_ACT; i++)
+            actuators[i] = fw_adapter_to_word(v->act[i], FW_ACT_F[i]);
+#else
     if (fresh)
         for (int i = 0; i < VEH_N_SENS; i++)
             v->sens_in[i] = sensors[i];
@@ -102,6 +182,7 @@ void fw_step(fw_state *st, const FW_REAL sensors[VEH_N_SENS], int fresh, FW_REAL
     if (actuators != 0)
         for (int i = 0; i < VEH_N_ACT; i++)
             actuators[i] = v->act[i];
+#endif
 }
 
 /* firmware.py::command: arm (STANDBY only, no active fault), disarm, mode MISSION / STANDBY, failsafe_test,
@@ -168,7 +249,19 @@ int fw_command(fw_state *st, int command, FW_REAL value)
     }
 }
 
+#ifdef FW_FX32_DOUBLE_SHELL_ADAPTER
+const FW_REAL *fw_telemetry(const fw_state *st)
+{
+    return st->tel_q;
+}
+
+const int8_t *fw_telemetry_frac(const fw_state *st)
+{
+    return st->tel_frac;
+}
+#else
 const FW_REAL *fw_telemetry(const fw_state *st)
 {
     return st->veh.telemetry;
 }
+#endif

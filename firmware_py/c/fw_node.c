@@ -16,23 +16,32 @@
  * (FW_TICKS_PLANNED) ran and the vehicle is in MISSION, else 1; 1 when the plant is silent for FW_PLANT_LOST_S.
  *
  * The conversions of the physical values are the build's (FW_REAL): the f32 build uses float operations only
- * (value = (float)raw * scale + offset; raw = round-half-even((value - offset) / scale) in float), the fx32
- * build the same in double; hil_bridge.can.codec mirrors both (wire_real).  No malloc, no printf, no libm.
+ * (value = (float)raw * scale + offset; raw = round-half-even((value - offset) / scale) in float); the fx32
+ * build integer operations only, raw values straight into words and back (fw.h's formats; the DBC's scale is
+ * 10^-dec and its offset off_q * scale, dbc_frames.h): sensor word = fx_div((raw + off_q) 2^f, 10^dec)
+ * saturated, actuator raw = fx_div(word 10^dec, 2^f) - off_q clamped to the raw limits, float telemetry
+ * fx_to_f32_bits(word, frac) clamped to [min|max] by its bits, integer telemetry the word of fraction 0.
+ * hil_bridge.can.codec mirrors all of them (wire_real: single, fixed).  No malloc, no printf, no libm.
  * At the end: one budget line (instructions around fw_step), the receiver counts and the end reason. */
 #include "fw_node.h"
 #ifndef FWN_CODEC_ONLY
-#include "fw.h"         /* first: fw_image.h says which build (FW_BUILD_F32: dbc_real is float) */
+#include "fw.h"         /* the build: -DFW_BUILD_F32 | -DFW_BUILD_FX32 */
 #include "platform.h"
 #include "fw_text.h"
 #endif
 #include "dbc_frames.h"
+#if defined(FW_BUILD_FX32)
+#include "fw_fx.h"
+#endif
 
-#ifndef FWN_CODEC_ONLY
+#if defined(FW_BUILD_FX32)
+typedef int32_t fwn_real;      /* the fx32 build: int32 words (fw.h's formats), integer conversions only */
+#elif !defined(FWN_CODEC_ONLY)
 /* the API's type (FW_REAL) and the conversions' (dbc_real: float in the f32 build) are separate: a value is
  * decoded in dbc_real and stored as FW_REAL, an actuator converted to dbc_real before it is encoded */
 typedef FW_REAL fwn_real;
 #else
-typedef dbc_real fwn_real;
+typedef dbc_real fwn_real;     /* the host tests' codec build without a build define: double */
 #endif
 
 /* ---------------------------------------------------------------- framing ---------------------------------- */
@@ -190,6 +199,60 @@ static void put_bits(uint8_t *d, unsigned start, unsigned len, uint32_t v)
     }
 }
 
+#if defined(FW_BUILD_FX32)
+/* ---- the fx32 build's conversions: integer only (hil_bridge.can.codec decode_word, encode_word,
+ * encode_f32_word are the Python mirror; tests/test_fw_wire_fx32.py compares them) ---- */
+static const int8_t FWN_SENS_F[VEH_N_SENS] = FW_SENSOR_FRAC;
+static const int8_t FWN_ACT_F[VEH_N_ACT] = FW_ACTUATOR_FRAC;
+static const int64_t FWN_POW10[10] = {1, 10, 100, 1000, 10000, 100000, 1000000, 10000000, 100000000, 1000000000};
+
+/* a sensor's raw value straight into its word of fraction f: the word nearest (raw + off_q) 10^-dec (ties toward
+ * +inf), saturated; (raw + off_q) 2^f < 2^61 is checked at generation (c_frames) */
+static int32_t decode_word(const dbc_signal *s, int32_t raw, int f)
+{
+    return fx_sat(fx_div(((int64_t)raw + s->off_q) * ((int64_t)1 << f), FWN_POW10[s->dec]));
+}
+
+/* an actuator word of fraction f straight into its raw value: fx_div(q 10^dec, 2^f) - off_q clamped to the raw
+ * limits; FX_NAN (non-finite): the invalid raw value, else raw_max (as the f32 build's NaN) */
+static int32_t encode_word(const dbc_signal *s, int32_t q, int f)
+{
+    int64_t r;
+    if (q == FX_NAN)
+        return s->has_invalid ? s->invalid_raw : s->raw_max;
+    r = fx_div((int64_t)q * FWN_POW10[s->dec], (int64_t)1 << f) - s->off_q;
+    return r < s->raw_min ? s->raw_min : r > s->raw_max ? s->raw_max : (int32_t)r;
+}
+
+/* float32 bits ordered as their values (sign-magnitude -> two's complement) */
+static int32_t f32_key(uint32_t b)
+{
+    return (b & 0x80000000u) ? -(int32_t)(b & 0x7FFFFFFFu) : (int32_t)b;
+}
+
+/* a float telemetry signal from its word: fx_to_f32_bits clamped to [minimum|maximum] by the bits; FX_NAN: NaN */
+static uint32_t encode_f32_word(const dbc_signal *s, int32_t q, int f)
+{
+    uint32_t b;
+    if (q == FX_NAN)
+        return 0x7FC00000u;
+    b = fx_to_f32_bits(q, f);
+    if (f32_key(b) < f32_key(s->min_bits))
+        return s->min_bits;
+    if (f32_key(b) > f32_key(s->max_bits))
+        return s->max_bits;
+    return b;
+}
+
+/* a telemetry word as an integer (status: mode, fault bits, counters: fraction 0), truncated toward zero as
+ * the f32 build's (int64_t) cast; FX_NAN: the largest (saturates to raw_max) */
+static int64_t word_int(int32_t q, int f)
+{
+    if (q == FX_NAN)
+        return INT64_MAX;
+    return q >= 0 ? (int64_t)(q >> f) : -(int64_t)((-(int64_t)q) >> f);
+}
+#else
 /* round half to even of a value inside the raw range (|t| < 2^31); exact: t - trunc(t) is exact */
 static int32_t round_even(dbc_real t)
 {
@@ -229,38 +292,58 @@ static uint32_t encode_f32(const dbc_signal *s, dbc_real v)
     return w.u;
 }
 
+#endif /* FW_BUILD_FX32 */
+
 static int32_t saturate_count(int64_t v, const dbc_signal *s)
 {
     return v < s->raw_min ? s->raw_min : v > s->raw_max ? s->raw_max : (int32_t)v;
 }
 
 /* one TX frame: header (tick12, alive) then the signals; CRC-8 last.  vec: the group's vector (actuators:
- * VEH_A_* indexed; status/theta: the telemetry, VEH_T_* indexed) */
-static void pack_tx(int fi, const fwn_real *vec, uint32_t tick, int alive, uint32_t rejected, uint8_t *data)
+ * VEH_A_* indexed, frac 0 (null); status/theta: the telemetry, VEH_T_* indexed, frac: the fx32 build's fraction
+ * of each telemetry word, fw_telemetry_frac; unused by the other builds) */
+static void pack_tx(int fi, const fwn_real *vec, const int8_t *frac, uint32_t tick, int alive, uint32_t rejected,
+                    uint8_t *data)
 {
     const dbc_frame *fr = &DBC_TX_FRAMES[fi];
     int j;
     uint32_t raw;
+#if !defined(FW_BUILD_FX32)
+    (void)frac;
+#endif
     for (j = 0; j < fr->length; j++)
         data[j] = 0;
     put_bits(data, 8, 4, (uint32_t)alive & 15u);
     put_bits(data, DBC_TICK_BITS, DBC_TICK_BITS, tick & 0xFFFu);
     for (j = 0; j < fr->n_signals; j++) {
         const dbc_signal *s = &DBC_TX_SIGNALS[fr->first_signal + j];
+#if defined(FW_BUILD_FX32)
+        if (s->kind == DBC_K_F32)
+            raw = encode_f32_word(s, vec[s->index], frac ? frac[s->index] : 0);
+#else
         if (s->kind == DBC_K_F32)
             raw = encode_f32(s, (dbc_real)vec[s->index]);
+#endif
         else if (s->kind == DBC_K_TICK_HI)
             raw = (tick >> DBC_TICK_BITS);
         else if (s->index == DBC_ST_REJECTED)
             raw = (uint32_t)saturate_count((int64_t)rejected, s);
         else if (fi >= DBC_TX_STATUS_FIRST && fi < DBC_TX_STATUS_FIRST + DBC_TX_STATUS_N) {
             /* status values are integers (mode, fault bits masked to 16, counters saturating) */
+#if defined(FW_BUILD_FX32)
+            int64_t iv = word_int(vec[s->index], frac ? frac[s->index] : 0);
+#else
             int64_t iv = (int64_t)vec[s->index];
+#endif
             if (s->index == VEH_T_FAULTS_ACTIVE)
                 iv &= 0xFFFF;
             raw = (uint32_t)saturate_count(iv, s);
         } else
+#if defined(FW_BUILD_FX32)
+            raw = (uint32_t)encode_word(s, vec[s->index], frac ? frac[s->index] : FWN_ACT_F[s->index]);
+#else
             raw = (uint32_t)encode_int(s, (dbc_real)vec[s->index]);
+#endif
         put_bits(data, s->start, s->length, s->length < 32 ? raw & ((1u << s->length) - 1u) : raw);
     }
     data[0] = e2e_crc8(fr->data_id, data, fr->length);
@@ -330,7 +413,11 @@ static int rx_feed(rx_state *rx, uint16_t wid, const uint8_t *data, int len, fwn
     uint32_t tick12, r, session = 0;
     int64_t full = 0, ref, d;
     uint64_t raw = 0, content;
+#if defined(FW_BUILD_FX32)
+    int32_t scratch[DBC_RX_MAX_SIGNALS];
+#else
     dbc_real scratch[DBC_RX_MAX_SIGNALS];
+#endif
     int64_t iscratch[DBC_RX_MAX_SIGNALS];
     uint16_t id = (uint16_t)(wid & 0x7FFu);
 
@@ -374,7 +461,11 @@ static int rx_feed(rx_state *rx, uint16_t wid, const uint8_t *data, int len, fwn
         }
         if (v < s->raw_min || v > s->raw_max)
             ok = 0;
+#if defined(FW_BUILD_FX32)
+        scratch[j] = s->index >= 0 ? decode_word(s, v, FWN_SENS_F[s->index]) : 0;   /* integer only */
+#else
         scratch[j] = (dbc_real)v * s->scale + s->offset;   /* the build's conversion (f32: float ops) */
+#endif
         if (s->index == DBC_ST_RESET && v == 1)
             reset = 1;
     }
@@ -446,6 +537,17 @@ static int rx_feed(rx_state *rx, uint16_t wid, const uint8_t *data, int len, fwn
 
 static rx_state test_rx;
 
+#if defined(FW_BUILD_FX32)
+/* the fx32 build: words in (frac: null for an actuator frame, else the telemetry fractions), words out */
+int fwn_test_pack_tx_q(int frame, const int32_t *words, const int8_t *frac, uint32_t tick, int alive,
+                       uint32_t rejected, uint8_t *out)
+{
+    if (frame < 0 || frame >= DBC_N_TX_FRAMES)
+        return -1;
+    pack_tx(frame, words, frac, tick, alive, rejected, out);
+    return DBC_TX_FRAMES[frame].length;
+}
+#else
 int fwn_test_pack_tx(int frame, const double *values, uint32_t tick, int alive, uint32_t rejected, uint8_t *out)
 {
     fwn_real vec[VEH_N_TELEM];
@@ -454,9 +556,10 @@ int fwn_test_pack_tx(int frame, const double *values, uint32_t tick, int alive, 
         return -1;
     for (i = 0; i < VEH_N_TELEM; i++)
         vec[i] = (fwn_real)values[i];
-    pack_tx(frame, vec, tick, alive, rejected, out);
+    pack_tx(frame, vec, 0, tick, alive, rejected, out);
     return DBC_TX_FRAMES[frame].length;
 }
+#endif
 
 int fwn_test_rx_reset(void)
 {
@@ -464,6 +567,12 @@ int fwn_test_rx_reset(void)
     return 0;
 }
 
+#if defined(FW_BUILD_FX32)
+int fwn_test_rx_feed_q(uint16_t id, const uint8_t *data, int len, int32_t *sensors, int64_t *sync_out,
+                       int64_t *counts)
+{
+    int i, r = rx_feed(&test_rx, id, data, len, sensors);
+#else
 int fwn_test_rx_feed(uint16_t id, const uint8_t *data, int len, double *sensors, int64_t *sync_out, int64_t *counts)
 {
     fwn_real sens[VEH_N_SENS];
@@ -473,6 +582,7 @@ int fwn_test_rx_feed(uint16_t id, const uint8_t *data, int len, double *sensors,
     r = rx_feed(&test_rx, id, data, len, sens);
     for (i = 0; i < VEH_N_SENS; i++)
         sensors[i] = (double)sens[i];
+#endif
     sync_out[0] = test_rx.sync_tick;
     sync_out[1] = test_rx.sync_reset;
     sync_out[2] = test_rx.sync_run;
@@ -571,17 +681,22 @@ static int64_t g_clock;              /* idle polls so far: the node's only clock
 static int g_started, g_stopped;
 static int64_t g_sync_tick = -1, g_t_sync;
 static const fwn_cmd g_cmds[FW_N_MISSION_COMMANDS] = FW_MISSION_COMMANDS;
+#if defined(FW_BUILD_FX32)
+#define FWN_TEL_FRAC fw_telemetry_frac(&g_fw)     /* the telemetry words' fractions */
+#else
+#define FWN_TEL_FRAC 0
+#endif
 
 
 
 
-static void send_group(int first, int n, const fwn_real *vec, uint32_t tick)
+static void send_group(int first, int n, const fwn_real *vec, const int8_t *frac, uint32_t tick)
 {
     uint8_t data[FR_MAX_DATA];
     int i, len = 0;
     uint32_t rejected = (uint32_t)rx_rejected(&g_rx);
     for (i = first; i < first + n; i++) {
-        pack_tx(i, vec, tick, g_alive[i], rejected, data);
+        pack_tx(i, vec, frac, tick, g_alive[i], rejected, data);
         g_alive[i] = (g_alive[i] + 1) & 15;
         len += fr_pack(g_out + len, DBC_TX_FRAMES[i].id, DBC_TX_FRAMES[i].is_fd, data, DBC_TX_FRAMES[i].length);
     }
@@ -591,7 +706,7 @@ static void send_group(int first, int n, const fwn_real *vec, uint32_t tick)
 static void send_hello(void)
 {
     static fwn_real zero[VEH_N_TELEM];   /* mode BOOT, no faults, no overflow */
-    send_group(DBC_TX_STATUS_FIRST, DBC_TX_STATUS_N, zero, 0);
+    send_group(DBC_TX_STATUS_FIRST, DBC_TX_STATUS_N, zero, 0, 0);
 }
 
 /* the next frame's verdict: -1 nothing (an idle poll passed), else RX_* */
@@ -816,12 +931,12 @@ int fw_node_run(void)
         instr_sum += dt;
         if (dt > instr_max)
             instr_max = dt;
-        send_group(DBC_TX_ACTUATOR_FIRST, DBC_TX_ACTUATOR_N, g_act, (uint32_t)k);
+        send_group(DBC_TX_ACTUATOR_FIRST, DBC_TX_ACTUATOR_N, g_act, 0, (uint32_t)k);
         tel = fw_telemetry(&g_fw);
         if (k % FW_THETA_EVERY == 0)            /* a theta tick sends the status too, one write */
-            send_group(DBC_TX_STATUS_FIRST, DBC_TX_STATUS_N + DBC_TX_THETA_N, tel, (uint32_t)k);
+            send_group(DBC_TX_STATUS_FIRST, DBC_TX_STATUS_N + DBC_TX_THETA_N, tel, FWN_TEL_FRAC, (uint32_t)k);
         else if (k % FW_STATUS_EVERY == 0)
-            send_group(DBC_TX_STATUS_FIRST, DBC_TX_STATUS_N, tel, (uint32_t)k);
+            send_group(DBC_TX_STATUS_FIRST, DBC_TX_STATUS_N, tel, FWN_TEL_FRAC, (uint32_t)k);
         t_prev = g_clock;
         k++;
         done = k;

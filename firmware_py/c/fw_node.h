@@ -34,12 +34,21 @@ int fr_push(fr_rx *f, int byte);     /* 1: a good frame is in f->id (FR_FD_FLAG 
 
 uint8_t e2e_crc8(uint16_t data_id, const uint8_t *frame, int len);   /* CRC-8 J1850 over data ID, frame[1..] */
 
-/* the host test harness (ctypes; built with -DFWN_TEST_HARNESS): pack a TX frame from double values / decode an RX frame into doubles */
+#ifdef FWN_TEST_HARNESS
+/* the host test harness (ctypes; built with -DFWN_TEST_HARNESS): pack a TX frame from the build's values /
+ * decode an RX frame into them (doubles; the fx32 build: words, the *_q functions) */
+#if defined(FW_BUILD_FX32)
+int fwn_test_pack_tx_q(int frame, const int32_t *words, const int8_t *frac, uint32_t tick, int alive,
+                       uint32_t rejected, uint8_t *out);
+int fwn_test_rx_feed_q(uint16_t id, const uint8_t *data, int len, int32_t *sensors, int64_t *sync_out,
+                       int64_t *counts);
+#else
 int fwn_test_pack_tx(int frame, const double *values, uint32_t tick, int alive, uint32_t rejected, uint8_t *out);
-int fwn_test_rx_reset(void);
 int fwn_test_rx_feed(uint16_t id, const uint8_t *data, int len, double *sensors, int64_t *sync_out, int64_t *counts);
-
+#endif
+int fwn_test_rx_reset(void);
 int fwn_test_stream(const uint8_t *bytes, int n, int64_t *counts, uint16_t *ids, int max_ids);
+#endif
 
 int fw_node_run(void);
 

@@ -165,4 +165,48 @@ typedef struct {
     void *crs, *dep, *spd;                                  /* channel states (cf32_state* or cfx_state*) */
 } veh_state_f32;
 
+/* ---- the standalone firmware API (fw.h; firmware_py/targets/fw_api.py, firmware_py/params.py) ---- */
+#define FW_MAGIC 0x31495746u
+#define FW_IMAGE_VERSION 2
+/* fw_image.build */
+enum {
+    FW_BUILD_ID_F32 = 1, FW_BUILD_ID_FX32 = 2
+};
+
+/* fw_command codes */
+enum {
+    FW_CMD_ARM = 0, FW_CMD_DISARM = 1, FW_CMD_MISSION = 2, FW_CMD_STANDBY = 3, FW_CMD_FAILSAFE_TEST = 4,
+    FW_CMD_LINK_CONFLICT = 5, FW_CMD_RESET = 6
+};
+
+/* fw_command refusals (0 = accepted) */
+enum {
+    FW_R_NOT_STANDBY = 1, FW_R_FAULTS_ACTIVE = 2, FW_R_NOT_ARMED = 3, FW_R_BAD_MODE = 4, FW_R_NOT_READY = 5,
+    FW_R_UNKNOWN = 6
+};
+
+/* fw_init errors (0 = ok) */
+enum {
+    FW_E_NULL = 1, FW_E_MAGIC = 2, FW_E_VERSION = 3, FW_E_SIZE = 4, FW_E_ABI = 5, FW_E_BUILD = 6, FW_E_CRC = 7
+};
+
+/* parameter indices (firmware_py.params.PARAMS) */
+enum {
+    FW_P_PF_KX = 0, FW_P_PF_KY = 1, FW_P_PF_KPSI = 2, FW_P_PF_KZ = 3, FW_P_PF_R0 = 4, FW_P_PF_U_MAX = 5,
+    FW_P_PF_U_MIN = 6, FW_P_PF_R_MAX = 7, FW_P_PF_ZDOT_MAX = 8, FW_P_CRS_REF_BW = 9, FW_P_CRS_OBS_BW = 10,
+    FW_P_CRS_ALPHA = 11, FW_P_CRS_LAMBDA = 12, FW_P_CRS_BETA = 13, FW_P_DEP_REF_BW = 14, FW_P_DEP_OBS_BW = 15,
+    FW_P_DEP_ALPHA = 16, FW_P_DEP_LAMBDA = 17, FW_P_DEP_BETA = 18, FW_P_DEP_ZDOT_MODE = 19, FW_P_SPD_REF_BW = 20,
+    FW_P_SPD_OBS_BW = 21, FW_P_SPD_ALPHA = 22, FW_P_SPD_LAMBDA = 23, FW_P_SPD_BETA = 24, FW_P_SPD_U_UNIT = 25,
+    FW_P_ACT_SURF_MAX = 26, FW_P_ACT_RPM_MIN = 27, FW_P_ACT_RPM_MAX = 28, FW_P_ADP_MIN_SPEED = 29,
+    FW_P_ADP_SAT_FREEZE = 30, FW_P_ADP_INTEGRATOR = 31, FW_P_ADP_SUBSTEPS = 32, FW_P_WD_STALE_TICKS = 33,
+    FW_P_WD_RECOV_TICKS = 34, FW_P_WD_RESUME = 35, FW_P_SNS_SPEED_MAX = 36, FW_P_SNS_RATE_MAX = 37,
+    FW_P_SNS_POS_MAX = 38, FW_P_SNS_DEPTH_MIN = 39, FW_P_SNS_DEPTH_MAX = 40, FW_P_SNS_TILT_MAX = 41,
+    FW_P_SNS_ZDOT_MAX = 42, FW_P_SNS_ACC_MAX = 43, FW_P_SNS_ANGACC_MAX = 44, FW_P_SNS_VEL_TOL = 45,
+    FW_P_SNS_RATE_TOL = 46, FW_P_SNS_POS_TOL = 47, FW_P_SNS_ATT_TOL = 48, FW_N_PARAMS = 49
+};
+
+/* the fx32 build's word formats at fw_step (firmware_py.vehicle.fx_formats): fraction bits per VEH_S_* / VEH_A_* */
+#define FW_SENSOR_FRAC { 24, 24, 24, 27, 27, 27, 14, 14, 20, 28, 28, 28, 24, 27 }
+#define FW_ACTUATOR_FRAC { 30, 30, 30, 30, 20 }
+
 #endif

@@ -29,6 +29,7 @@ import numpy as np
 
 from ..params import PARAMS
 from ..targets import c_layout
+from ..targets.fw_api import FW_BUILDS, FW_COMMANDS, FW_ERRORS, FW_IMAGE_VERSION, FW_MAGIC, FW_REFUSALS
 from ..targets.c_layout import ABI_VERSION, VehicleCState, VehicleCStateF32
 from ..targets.fw_host import image_layout_sha, layout_sha
 from ..vehicle import control
@@ -36,18 +37,9 @@ from ..vehicle import control
 __all__ = ["FW_MAGIC", "FW_IMAGE_VERSION", "FW_COMMANDS", "FW_REFUSALS", "FW_ERRORS", "FirmwareImage",
            "firmware_image", "write_firmware_image", "layout_sha", "image_layout_sha"]
 
-#: "FWI1" little-endian: the first word of every image
-FW_MAGIC = 0x31495746
-#: bumped when the image's structure (this generator) changes
-FW_IMAGE_VERSION = 1
-#: fw_command codes (FW_CMD_*): the subset of firmware.command a vehicle needs without a ground station
-FW_COMMANDS = ("arm", "disarm", "mission", "standby", "failsafe_test", "link_conflict", "reset")
-#: fw_command results other than 0 (FW_R_*), each one refusal of firmware.command
-FW_REFUSALS = ("not_standby", "faults_active", "not_armed", "bad_mode", "not_ready", "unknown")
-#: fw_init results other than 0 (FW_E_*)
-FW_ERRORS = ("null", "magic", "version", "size", "abi", "build", "crc")
 #: fw_image builds (FW_BUILD_*): the channel struct of each
 _BUILDS = {"cf32_state": "F32", "cfx_state": "FX32"}
+assert tuple(_BUILDS.values()) == FW_BUILDS
 #: arrays control.reset zeroes (besides the scalars of control._RESET_VALUES)
 _RESET_ARRAYS = ("ref", "err", "cmd")
 
@@ -239,7 +231,7 @@ class FirmwareImage:
         d.param_defaults[:] = [float(p.default) for p in PARAMS]
         img = self.Image()
         img.magic, img.version, img.size = FW_MAGIC, FW_IMAGE_VERSION, ctypes.sizeof(self.Image)
-        img.abi, img.build = ABI_VERSION, 1 + tuple(_BUILDS.values()).index(self.build)
+        img.abi, img.build = ABI_VERSION, 1 + FW_BUILDS.index(self.build)
         img.data = d
         img.crc32 = zlib.crc32(bytes(d))
         self.image = img
@@ -261,34 +253,21 @@ class FirmwareImage:
     # ---------------------------------------------------------------------------------------------- the C text
     @property
     def header(self) -> str:
-        """Text of ``fw_image.h``."""
-        params = [p.name for p in PARAMS]
-        L = [_BANNER.format(what="fw_image.h", doc="types, sizes and enums of the firmware image"),
+        """Text of ``fw_image.h``: the image's structs, for fw_image.c (fw.h declares what fw.c uses)."""
+        b = self.build
+        L = [_BANNER.format(what="fw_image.h", doc="the structs of one firmware image"),
              "#ifndef HOPFIELD_AUV_FW_IMAGE_H", "#define HOPFIELD_AUV_FW_IMAGE_H", "",
-             "#include <stdint.h>", "", '#include "layout.h"', "",
-             f"#define FW_BUILD_{self.build} 1", f"#define FW_REAL {self.real}"
-             "                /* sensors, actuators, telemetry (the vehicle struct's sens_in, act, telemetry) */",
-             f"#define FW_VREAL {self.vreal}               /* the vehicle's arrays (seg, sens, ref, err, cmd, out) */",
-             f"#define FW_VEH_STATE {self.veh_c}", f"#define FW_CH_STATE {self.ch_c}",
-             f"#define FW_CH_RESET {self.ch_c[:-6]}_reset",
-             f"#define FW_VEH_STEP {self.fn}_step", f"#define FW_VEH_TELEMETRY {self.fn}_telemetry",
-             f"#define FW_N_CH {len(self.chans)}", f"#define FW_MAGIC 0x{FW_MAGIC:08X}u",
-             f"#define FW_IMAGE_VERSION {FW_IMAGE_VERSION}",
+             f"#define FW_IMAGE_BUILD_{b} 1          /* the build this image is for */",
+             f"#ifndef FW_BUILD_{b}",
+             f'#error "this firmware image is the {b} build: compile it with -DFW_BUILD_{b}"', "#endif", "",
+             "#include <stdint.h>", "", '#include "fw.h"', "",
              f'#define FW_LAYOUT_SHA "{layout_sha()}"    /* of the layout.h it was generated for (image_layout_sha) */',
-             "",
-             _enum("fw_image.build", [f"FW_BUILD_ID_{b}" for b in _BUILDS.values()], start=1),
-             _enum("fw_command codes", ["FW_CMD_" + c.upper() for c in FW_COMMANDS]),
-             _enum("fw_command refusals (0 = accepted)", ["FW_R_" + r.upper() for r in FW_REFUSALS], start=1),
-             _enum("fw_init errors (0 = ok)", ["FW_E_" + e.upper() for e in FW_ERRORS], start=1),
-             _enum("parameter indices (firmware_py.params.PARAMS)", ["FW_P_" + _ident(n) for n in params],
-                   count="FW_N_PARAMS"), ""]
-        for cls in (self.VehScalars, self.ChScalars, self.Ram, self.Rom, self.Data, self.Image):
+             ""]
+        for cls in (self.VehScalars, self.ChScalars, self.Ram, self.Rom, self.Data):
             if cls is not None:
                 L += [_typedef(cls), ""]
-        L += ["/* the image's scalars, arrays and pointers into the state (fw_init); the reset scalars (fw_reset) */",
-              "void fw_image_load(FW_VEH_STATE *veh, FW_CH_STATE *ch, fw_ram *ram, const fw_image *img);",
-              "void fw_image_reset_scalars(FW_VEH_STATE *veh);", "",
-              "extern const fw_image FW_IMAGE;", "", "#endif", ""]
+        L += ["/* the image: fw_image_head's six words (fw.h), then the data the CRC-32 covers */",
+              _typedef(self.Image, tag=True), "", "#endif", ""]
         return "\n".join(L)
 
     @property
@@ -297,8 +276,11 @@ class FirmwareImage:
         L = [_BANNER.format(what="fw_image.c", doc="the image data and its loader"),
              "#include <string.h>", "", '#include "fw_image.h"', "",
              "const fw_image FW_IMAGE = " + _init(self.image, 0) + ";", "",
-             "void fw_image_load(FW_VEH_STATE *veh, FW_CH_STATE *ch, fw_ram *ram, const fw_image *img)", "{",
-             "    const fw_image_data *d = &img->data;", "    int k;"]
+             "const uint32_t FW_IMAGE_BYTES = (uint32_t)sizeof(fw_image);", "",
+             "/* the RAM storage of every array the vehicle and the channels write (fw_image_load binds it) */",
+             "static fw_ram FW_RAM;", "",
+             "void fw_image_load(FW_VEH_STATE *veh, FW_CH_STATE *ch, const fw_image *img)", "{",
+             "    const fw_image_data *d = &img->data;", "    fw_ram *ram = &FW_RAM;", "    int k;"]
         for n, t in _scalar_fields(self.veh_type):
             L.append(_copy("veh->" + n, "d->veh." + n, t))
         L.append("    for (k = 0; k < FW_N_CH; k++) {")
@@ -336,22 +318,7 @@ def _set(dst, name, value):
         setattr(dst, name, value)
 
 
-def _ident(name):
-    return re.sub(r"\W", "_", name).upper()
-
-
-def _enum(comment, names, start=0, count=None):
-    items = [f"{n} = {i + start}" for i, n in enumerate(names)] + ([f"{count} = {len(names)}"] if count else [])
-    lines, cur = [], "   "
-    for item in items:
-        if len(cur) + len(item) > 114:
-            lines.append(cur)
-            cur = "   "
-        cur += f" {item},"
-    return f"/* {comment} */\nenum {{\n" + "\n".join(lines + [cur[:-1]]) + "\n};\n"
-
-
-def _typedef(cls) -> str:
+def _typedef(cls, tag: bool = False) -> str:
     lines = []
     for n, t in cls._fields_:
         dims = ""
@@ -360,6 +327,8 @@ def _typedef(cls) -> str:
             t = t._type_
         c = _C_OF_CTYPE.get(t) or t.__name__
         lines.append(f"    {c} {n}{dims};")
+    if tag:                                    # completes fw.h's `typedef struct fw_image fw_image`
+        return f"struct {cls.__name__} {{\n" + "\n".join(lines) + "\n};"
     return "typedef struct {\n" + "\n".join(lines) + f"\n}} {cls.__name__};"
 
 

@@ -18,6 +18,9 @@ from ..vehicle.layout import ACTUATOR_FIELDS, SENSOR_FIELDS, TELEMETRY_FIELDS, F
 from ..vehicle.mission import KIND_WAYPOINTS
 from fixedpoint.kernels import GUARD_FRAC as _GUARD
 from .float_channel import SIGNALS
+from .fw_api import FW_BUILDS, FW_COMMANDS, FW_ERRORS, FW_IMAGE_VERSION, FW_MAGIC, FW_REFUSALS
+from ..params import PARAMS
+from ..vehicle.fx_formats import ACTUATOR_FRAC, SENSOR_FRAC
 
 __all__ = ["ABI_VERSION", "HEADER", "REGENERATE", "FX_OFF", "FX_KERNELS", "VEH_SEG_COLS", "F32ChannelState",
            "FxChannelState", "VehicleCState", "VehicleCStateF32", "header_text"]
@@ -175,6 +178,26 @@ def _c_names(prefix: str, names) -> list[str]:
     return [prefix + re.sub(r"\W", "_", n).upper() for n in names]
 
 
+def _fw_api_text() -> str:
+    """The standalone firmware's API block of layout.h: fw.h's enums and the fx32 build's word formats."""
+    def frac_list(fr):
+        return ", ".join(str(f) for f in fr)
+    return f"""\
+/* ---- the standalone firmware API (fw.h; firmware_py/targets/fw_api.py, firmware_py/params.py) ---- */
+#define FW_MAGIC 0x{FW_MAGIC:08X}u
+#define FW_IMAGE_VERSION {FW_IMAGE_VERSION}
+{_enum("fw_image.build", _c_names("FW_BUILD_ID_", FW_BUILDS), [k + 1 for k in range(len(FW_BUILDS))])}
+{_enum("fw_command codes", _c_names("FW_CMD_", FW_COMMANDS))}
+{_enum("fw_command refusals (0 = accepted)", _c_names("FW_R_", FW_REFUSALS), [k + 1 for k in range(len(FW_REFUSALS))])}
+{_enum("fw_init errors (0 = ok)", _c_names("FW_E_", FW_ERRORS), [k + 1 for k in range(len(FW_ERRORS))])}
+{_enum("parameter indices (firmware_py.params.PARAMS)", _c_names("FW_P_", [p.name for p in PARAMS]),
+       count="FW_N_PARAMS")}
+/* the fx32 build's word formats at fw_step (firmware_py.vehicle.fx_formats): fraction bits per VEH_S_* / VEH_A_* */
+#define FW_SENSOR_FRAC {{ {frac_list(SENSOR_FRAC)} }}
+#define FW_ACTUATOR_FRAC {{ {frac_list(ACTUATOR_FRAC)} }}
+"""
+
+
 def header_text() -> str:
     """The text of :file:`firmware_py/c/layout.h` for the current Python tables."""
     i = {n: k for k, n in enumerate(TELEMETRY_FIELDS)}
@@ -228,6 +251,7 @@ def header_text() -> str:
 /* vehicle state of the f32 build (vehicle.h): the shell in single precision only */
 {_struct("veh_state_f32", _real(VEH_STATE, "float"))}
 
+{_fw_api_text()}
 #endif
 """
 

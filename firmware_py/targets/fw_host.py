@@ -20,6 +20,8 @@ import tempfile
 
 import numpy as np
 
+from ..fx_words import fx_from_double, fx_to_double
+from ..vehicle.fx_formats import ACTUATOR_FRAC, SENSOR_FRAC
 from . import c_layout
 from .c_build import CFLAGS, SRC_DIR, NativeBuildError, _cache_dir
 
@@ -34,7 +36,7 @@ FW_SOURCES = ("fw.c", "vehicle.c", "fw_math.c", "channel_f32.c", "channel_fx32.c
 BUILD_SOURCES = {"F32": ("fw.c", "vehicle.c", "fw_math.c", "channel_f32.c"),
                  "FX32": ("fw.c", "vehicle.c", "fw_math.c", "channel_fx32.c")}
 BUILD_DEFINES = {"F32": "-DFW_BUILD_F32", "FX32": "-DFW_BUILD_FX32"}
-FW_HEADERS = ("fw.h", "vehicle.h", "fw_math.h", "channel_f32.h", "channel_fx.h", "layout.h")
+FW_HEADERS = ("fw.h", "vehicle.h", "fw_math.h", "channel_f32.h", "channel_fx.h", "layout.h", "fw_fx.h")
 #: the host harness: the board's static state, and sizes for the tests
 HARNESS = """#include "fw.h"
 static fw_state FWH_STATE;
@@ -58,9 +60,9 @@ def image_layout_sha(image_dir) -> str | None:
 def image_build(image_dir) -> str:
     """The build of an image directory (its fw_image.h's FW_BUILD_*): 'F32' or 'FX32'."""
     text = (pathlib.Path(image_dir) / "fw_image.h").read_text()
-    m = re.search(r"^#define FW_BUILD_(F32|FX32) 1", text, re.M)
+    m = re.search(r"^#define FW_IMAGE_BUILD_(F32|FX32) 1", text, re.M)
     if m is None:
-        raise NativeBuildError(f"{image_dir}/fw_image.h names no build (FW_BUILD_F32 | FW_BUILD_FX32)")
+        raise NativeBuildError(f"{image_dir}/fw_image.h names no build (FW_IMAGE_BUILD_F32 | FW_IMAGE_BUILD_FX32)")
     return m[1]
 
 
@@ -107,18 +109,23 @@ def build_host_library(image_dir) -> pathlib.Path:
     return path
 
 
-_REALS = {"double": (ctypes.c_double, np.float64), "float": (ctypes.c_float, np.float32)}
+#: fw.h's FW_REAL of each build: (ctypes type, numpy dtype)
+_REALS = {"F32": (ctypes.c_float, np.float32), "FX32": (ctypes.c_int32, np.int32)}
 
 
 class FwHost:
     """The standalone firmware in-process: ``init`` / ``reset`` / ``step`` / ``command`` / ``telemetry`` on
-    the library's one static ``fw_state`` (``real`` / ``dtype``: FW_REAL of the image's fw_image.h).
+    the library's one static ``fw_state`` (``real`` / ``dtype``: fw.h's FW_REAL of the image's build).
+
+    The FX32 build's interface is in int32 words (fw.h): :meth:`step` and :meth:`telemetry` convert at this host
+    boundary (``fx_from_double`` with the sensor formats, ``fx_to_double`` with the actuator formats and
+    ``fw_telemetry_frac``); :meth:`step_q` and :meth:`telemetry_q` pass the words.
 
     Several FwHost of one image share the library and so its one state (``init`` starts it over)."""
 
     def __init__(self, image_dir):
-        header = (pathlib.Path(image_dir) / "fw_image.h").read_text()
-        real, self.dtype = _REALS[re.search(r"^#define FW_REAL (\w+)", header, re.M)[1]]
+        self.build = image_build(image_dir)
+        real, self.dtype = _REALS[self.build]
         self.real = real
         self.lib = lib = ctypes.CDLL(str(build_host_library(image_dir)))
         self._s = np.zeros(14, self.dtype)
@@ -135,6 +142,9 @@ class FwHost:
         lib.fw_command.restype = ctypes.c_int
         lib.fw_telemetry.argtypes = [ctypes.c_void_p]
         lib.fw_telemetry.restype = ctypes.POINTER(real)
+        if self.build == "FX32":
+            lib.fw_telemetry_frac.argtypes = [ctypes.c_void_p]
+            lib.fw_telemetry_frac.restype = ctypes.POINTER(ctypes.c_int8)
         self.state = lib.fwh_state()
         self.image = ctypes.addressof(ctypes.c_uint8.in_dll(lib, "FW_IMAGE"))
         self.image_size = ctypes.c_uint32.from_address(self.image + 8).value     # fw_image.size
@@ -152,14 +162,36 @@ class FwHost:
         self.lib.fw_reset(self.state)
 
     def step(self, sensors, fresh: bool, actuators) -> None:
-        """fw_step: 14 sensors in, 5 actuators out (numpy arrays; converted to and from FW_REAL)."""
+        """fw_step: 14 sensors in, 5 actuators out (numpy arrays; converted to and from FW_REAL: float32, or the
+        FX32 build's words)."""
+        if self.build == "FX32":
+            self._s[...] = [fx_from_double(float(x), f) for x, f in zip(sensors, SENSOR_FRAC)]
+            self.step_q(self._s, fresh, self._a)
+            actuators[...] = [fx_to_double(int(q), f) for q, f in zip(self._a, ACTUATOR_FRAC)]
+            return
         self._s[...] = sensors
         self.lib.fw_step(self.state, self._s.ctypes.data, 1 if fresh else 0, self._a.ctypes.data)
         actuators[...] = self._a
 
+    def step_q(self, sensors_q, fresh: bool, actuators_q) -> None:
+        """fw_step of the FX32 build on words: int32 arrays (SENSOR_FRAC in, ACTUATOR_FRAC out)."""
+        s = np.ascontiguousarray(sensors_q, dtype=np.int32)
+        self.lib.fw_step(self.state, s.ctypes.data, 1 if fresh else 0, self._a.ctypes.data)
+        actuators_q[...] = self._a
+
     def command(self, code: int, value: float = 0.0) -> int:
-        return self.lib.fw_command(self.state, code, value)
+        return self.lib.fw_command(self.state, code, 0 if self.build == "FX32" else value)
 
     def telemetry(self, n: int):
-        """The first ``n`` telemetry values (a list)."""
+        """The first ``n`` telemetry values (a list; FX32: the words' values)."""
+        if self.build == "FX32":
+            return [fx_to_double(q, f) for q, f in zip(self.telemetry_q(n), self.telemetry_frac(n))]
         return self.lib.fw_telemetry(self.state)[:n]
+
+    def telemetry_q(self, n: int):
+        """The first ``n`` telemetry words of the FX32 build (a list of ints)."""
+        return self.lib.fw_telemetry(self.state)[:n]
+
+    def telemetry_frac(self, n: int):
+        """The fraction bits of the first ``n`` telemetry words of the FX32 build (fw_telemetry_frac)."""
+        return self.lib.fw_telemetry_frac(self.state)[:n]

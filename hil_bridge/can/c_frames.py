@@ -4,7 +4,9 @@ The C node (:file:`firmware_py/c/fw_node.c`) packs and checks the ``classic`` fr
 parser: this module reads them through :func:`hil_bridge.can.codec.group_layouts` (the same layouts the Python
 codec uses) and writes per frame its ID, length, E2E data ID and cycle time, and per signal its start bit,
 length, sign, kind, scale and offset (each as a float32 literal and as a double literal: the f32 build uses
-the first, the fx32 build the second, :data:`DBC_R` picks one), raw limits, invalid raw value and the index
+the first, the host tests' codec build the second, :data:`DBC_R` picks one; the fx32 build has none of them),
+the integer constants of the fx32 build's conversions (the decimal exponent ``dec`` of the scale 10^-dec, the
+integer offset / scale ``off_q``, the float32 bits of a float signal's limits; checked at generation), raw limits, invalid raw value and the index
 the signal has in the firmware's vectors (``VEH_S_*`` for sensors, ``VEH_A_*`` for actuators, ``VEH_T_*``
 for telemetry, a ``DBC_ST_*`` code for the node's own values). The operator commands every mission starts
 with (:data:`hil_bridge.scenarios.config.MISSION_COMMANDS`) are written as ``FW_CMD_*`` names with their tick.
@@ -75,6 +77,17 @@ def _index(group: str, field: str) -> str:
     return f"VEH_T_{name.upper()}"
 
 
+def _check_word_range(lay, s):
+    """fw_node.c's integer conversions stay inside int64 for this signal: (raw + o) 2^f and word 10^d below 2^61
+    (fx_div's operand bound)."""
+    if s.word_frac is None:
+        return
+    big = max(abs(s.raw_min + s.off_q), abs(s.raw_max + s.off_q)) << s.word_frac
+    if big >= 1 << 61 or (2 ** 31) * 10 ** s.dec >= 1 << 61:
+        raise ValueError(f"{lay.name}.{s.name}: its integer conversion would overflow int64 (fraction "
+                         f"{s.word_frac}, 10^{s.dec})")
+
+
 def _group_rows(group):
     from .codec import GROUP_FIELDS
     fields = GROUP_FIELDS[group]
@@ -93,18 +106,24 @@ def _group_rows(group):
                 lo = hi = inv = 0
                 has_inv = 1
                 mn, mx = s.minimum, s.maximum
+                dec, off_q, bmin, bmax = 0, 0, s.min_bits, s.max_bits
             else:
                 lo, hi = s.raw_min, s.raw_max
                 has_inv = 0 if s.invalid_raw is None else 1
                 inv = 0 if s.invalid_raw is None else s.invalid_raw
                 mn, mx = s.minimum, s.maximum
+                if s.dec is None:
+                    raise ValueError(f"{lay.name}.{s.name}: the fx32 build's integer conversions need a scale "
+                                     f"10^-d and an integer offset / scale (scale {s.scale!r}, offset {s.offset!r})")
+                dec, off_q, bmin, bmax = s.dec, s.off_q, 0, 0
+                _check_word_range(lay, s)
             signals.append(
                 f"    {{{s.start:3d}, {s.length:2d}, {int(s.signed)}, {kind}, {idx}, {_int_literal(lo)}, {hi}, "
                 f"{has_inv}, "
-                f"{_int_literal(inv)}, "
-                f"DBC_R({f32_literal(s.scale)}, {_f64_literal(s.scale)}), "
+                f"{_int_literal(inv)}, {dec}, {_int_literal(off_q)}, 0x{bmin:08X}u, 0x{bmax:08X}u "
+                f"DBC_REALS(DBC_R({f32_literal(s.scale)}, {_f64_literal(s.scale)}), "
                 f"DBC_R({f32_literal(s.offset)}, {_f64_literal(s.offset)}), "
-                f"DBC_R({f32_literal(mn)}, {_f64_literal(mn)}), DBC_R({f32_literal(mx)}, {_f64_literal(mx)})}},"
+                f"DBC_R({f32_literal(mn)}, {_f64_literal(mn)}), DBC_R({f32_literal(mx)}, {_f64_literal(mx)}))}},"
                 f"  /* {lay.name}.{s.name} */")
         frames.append(f"    {{0x{lay.frame_id:03X}, {lay.length:2d}, {int(lay.is_fd)}, {lay.data_id}, "
                       f"{lay.cycle_time_ms or 0}, {first}, {len(signals) - first}}},  /* {lay.name} */")
@@ -119,20 +138,26 @@ def header_text() -> str:
  * {FRAME_SET}). DO NOT EDIT: change the DBC and regenerate (tests/test_fw_node.py checks that this file is current).
  * The frame tables of the C firmware node (fw_node.c): ids, lengths, E2E data IDs, cycle times, signals.
  * Every signal is Intel (little-endian) bit order; raw = round((value - offset) / scale), saturated to
- * [raw_min, raw_max]; a non-finite value is sent as invalid_raw (has_invalid) or saturated. */
+ * [raw_min, raw_max]; a non-finite value is sent as invalid_raw (has_invalid) or saturated. The fx32 build
+ * converts with integers only: word = fx_div((raw + off_q) 2^f, 10^dec), raw = fx_div(word 10^dec, 2^f) - off_q. */
 #ifndef HOPFIELD_AUV_DBC_FRAMES_H
 #define HOPFIELD_AUV_DBC_FRAMES_H
 
 #include <stdint.h>
 #include "layout.h"   /* VEH_S_*, VEH_A_*, VEH_T_* */
 
-/* the physical type of a scaled value: float in the f32 build, double otherwise (fx32, host tests) */
-#ifdef FW_BUILD_F32
+/* the physical type of a scaled value: float in the f32 build, double in the host tests' codec build; the fx32
+ * build has none (integer only: its conversions use dec, off_q, min_bits, max_bits) */
+#if defined(FW_BUILD_FX32)
+#define DBC_REALS(scale, offset, minimum, maximum)
+#elif defined(FW_BUILD_F32)
 typedef float dbc_real;
 #define DBC_R(f32, f64) (f32)
+#define DBC_REALS(scale, offset, minimum, maximum) , scale, offset, minimum, maximum
 #else
 typedef double dbc_real;
 #define DBC_R(f32, f64) (f64)
+#define DBC_REALS(scale, offset, minimum, maximum) , scale, offset, minimum, maximum
 #endif
 
 enum {{ DBC_K_INT = 0, DBC_K_F32 = 1, DBC_K_TICK_FULL = 2, DBC_K_TICK_HI = 3 }};
@@ -149,7 +174,12 @@ typedef struct {{
     int32_t raw_min, raw_max;
     uint8_t has_invalid;
     int32_t invalid_raw; /* float32 signals: NaN bits are sent instead */
+    int8_t dec;          /* scaled integers: scale = 10^-dec exactly (the DBC's decimal) */
+    int32_t off_q;       /* scaled integers: offset / scale, an integer */
+    uint32_t min_bits, max_bits;   /* float32 signals: the float32 bits of [minimum|maximum] */
+#if !defined(FW_BUILD_FX32)
     dbc_real scale, offset, minimum, maximum;
+#endif
 }} dbc_signal;
 
 typedef struct {{

@@ -73,6 +73,8 @@ import can
 import cantools
 import numpy as np
 
+from firmware_py.fx_words import FX_NAN, fx_div, fx_from_double, fx_sat, fx_to_double
+from firmware_py.vehicle.fx_formats import ACTUATOR_FRAC, SENSOR_FRAC
 from firmware_py.vehicle.layout import ACTUATOR_FIELDS, SENSOR_FIELDS, Mode   # the firmware's vectors and modes
 
 from .e2e import ALIVE_MOD, TICK_BITS, TICK_MOD, e2e_crc, tick_delta
@@ -108,6 +110,10 @@ __all__ = [
     "quantize",
     "WIRE_REALS",
     "wire_real",
+    "decode_word",
+    "encode_word",
+    "encode_f32_word",
+    "decimal_scaling",
 ]
 
 DBC_PATH = Path(__file__).with_name("auv_hil.dbc")
@@ -178,6 +184,8 @@ GROUP_FIELDS = {"sync": SYNC_FIELDS, "sensor": SENSOR_FIELDS, "actuator": ACTUAT
 FIRMWARE_RX_GROUPS = ("sync", "sensor")
 PLANT_RX_GROUPS = ("actuator", "status", "theta")
 
+#: the fx32 build's word formats of the groups it converts integer-only (fixed: sensors in, actuators out)
+_WORD_FRAC = {"sensor": SENSOR_FRAC, "actuator": ACTUATOR_FRAC}
 _HEADER = ("crc8", "alive", "tick12")
 # link-level signals, not vector fields: the plant's session id (HIL_SYNC*), the firmware's boot nonce
 # (FW_STATE_A), the SecOC freshness counter and MAC (*_A)
@@ -212,16 +220,73 @@ def _f32(x):
     return _F32.unpack(_F32.pack(x))[0]
 
 
-#: the firmware-side conversions of the physical values: ``double`` (the f64, fx and analog targets, and the
-#: fx32 C build) and ``single`` (float32 operations only, as the f32 C build: ``value = (float)raw * scale + offset``,
-#: ``raw = round_half_even((float)value - offset) / scale)`` in float32, every operation rounded to float32)
-WIRE_REALS = ("double", "single")
+#: the firmware-side conversions of the physical values: ``double`` (the f64, analog and the fixed-point targets
+#: of a word length without a C build), ``single`` (float32 operations only, as the f32 C build: ``value =
+#: (float)raw * scale + offset``, ``raw = round_half_even((float)value - offset) / scale)`` in float32, every
+#: operation rounded to float32) and ``fixed`` (integer only, as the fx32 C build: a sensor's raw value straight
+#: into its word, an actuator's word straight into its raw value, :func:`decode_word` / :func:`encode_word`;
+#: the arrays of the Python API hold the words' values, exact, so ``fx_from_double`` gives the words back)
+WIRE_REALS = ("double", "single", "fixed")
 
 
 def wire_real(target) -> str:
     """The firmware-side conversion of a registry target: ``single`` for a float32 float target (its C build computes
-    in single precision only: ``firmware_py/c/fw_node.c`` with FW_BUILD_F32), else ``double``."""
-    return "single" if target.kind == "float" and target.dtype is np.float32 else "double"
+    in single precision only: ``firmware_py/c/fw_node.c`` with FW_BUILD_F32), ``fixed`` for a fixed-point target
+    whose word length has a C build in the registry (integer only: fw_node.c with FW_BUILD_FX32), else ``double``."""
+    if target.kind == "float" and target.dtype is np.float32:
+        return "single"
+    if target.kind == "fixed":
+        from firmware_py.targets.registry import TARGETS
+        if any(t.native and t.kind == "fixed" and t.word_bits == target.word_bits for t in TARGETS.values()):
+            return "fixed"
+    return "double"
+
+
+def decimal_scaling(scale, offset):
+    """``(d, o)`` of a scaled integer signal whose scale is the decimal ``10**-d`` (0 <= d <= 9) and whose
+    offset / scale is the integer ``o`` (the integer-only conversions of the fx32 build); None otherwise. From the
+    DBC's decimal text (``repr`` of the parsed value), exactly."""
+    from fractions import Fraction
+    sc, off = Fraction(repr(float(scale))), Fraction(repr(float(offset)))
+    for d in range(10):
+        if sc == Fraction(1, 10 ** d):
+            o = off * 10 ** d
+            return (d, int(o)) if o.denominator == 1 else None
+    return None
+
+
+def decode_word(r, s, f):
+    """The word of fraction ``f`` nearest ``r * 10**-d + offset`` of a raw value (integer only, ties toward
+    +inf): ``fx_sat(fx_div((r + o) * 2**f, 10**d))`` (``fw_node.c`` ``decode_word``)."""
+    return fx_sat(fx_div((r + s.off_q) * (1 << f), 10 ** s.dec))
+
+
+def encode_word(q, f, s):
+    """The raw value of word ``q`` (fraction ``f``): ``fx_div(q * 10**d, 2**f) - o`` clamped to the raw limits;
+    FX_NAN: the invalid raw value, else raw_max (``fw_node.c`` ``encode_word``)."""
+    if q == FX_NAN:
+        return s.invalid_raw if s.invalid_raw is not None else s.raw_max
+    r = fx_div(q * 10 ** s.dec, 1 << f) - s.off_q
+    return s.raw_min if r < s.raw_min else s.raw_max if r > s.raw_max else r
+
+
+def _f32_key(bits):
+    """An integer ordered as the float32 of ``bits`` (sign-magnitude to two's complement)."""
+    return -(bits & 0x7FFFFFFF) if bits & 0x80000000 else bits
+
+
+def encode_f32_word(q, f, s):
+    """The float32 bits of word ``q`` (fraction ``f``) clamped to the signal's [min|max] (integer only:
+    ``fx_to_f32_bits`` then a comparison of the bits); FX_NAN: the quiet NaN."""
+    from firmware_py.fx_words import fx_to_f32_bits
+    if q == FX_NAN:
+        return _NAN32_BITS
+    b = fx_to_f32_bits(q, f)
+    if _f32_key(b) < _f32_key(s.min_bits):
+        return s.min_bits
+    if _f32_key(b) > _f32_key(s.max_bits):
+        return s.max_bits
+    return b
 
 
 def _f32r(x):
@@ -261,7 +326,7 @@ class SignalLayout:
 
     __slots__ = ("name", "start", "length", "signed", "is_float", "scale", "offset", "minimum",
                  "maximum", "raw_min", "raw_max", "invalid_raw", "mask", "kind", "field_index",
-                 "unit", "wrap", "scale_f", "offset_f")
+                 "unit", "wrap", "scale_f", "offset_f", "dec", "off_q", "min_bits", "max_bits", "word_frac")
 
     def __init__(self, sig):
         if sig.byte_order != "little_endian":
@@ -281,12 +346,18 @@ class SignalLayout:
         self.mask = (1 << sig.length) - 1
         self.kind = _SPECIAL_KIND.get(sig.name, _KIND_FLOAT if self.is_float else _KIND_INT)
         self.field_index = -1
+        self.word_frac = None      # the fx32 build's word format of its field (group_layouts: sensor, actuator)
         self.wrap = sig.name in _ANGLES
+        # the integer-only conversions (fixed): scale 10**-dec, offset off_q * scale; None if not decimal
+        self.dec, self.off_q = decimal_scaling(sig.scale, sig.offset) or (None, None)
+        self.min_bits = self.max_bits = None
         if self.is_float:
             if sig.length != 32:
                 raise ValueError(f"signal {sig.name}: only float32 is supported")
             self.minimum = _f32(sig.minimum)
             self.maximum = _f32(sig.maximum)
+            self.min_bits = _U32.unpack(_F32.pack(self.minimum))[0]
+            self.max_bits = _U32.unpack(_F32.pack(self.maximum))[0]
             self.raw_min = self.raw_max = None
             self.invalid_raw = _NAN32_BITS
         else:
@@ -402,6 +473,7 @@ def group_layouts(group, path=DBC_PATH, frames="classic"):
         for s in lay.signals:
             if s.name == sig_name:
                 s.field_index = fi
+                s.word_frac = _WORD_FRAC[group][fi] if group in _WORD_FRAC else None
                 covered.add(field)
     for lay in frames:
         for s in lay.signals:
@@ -412,14 +484,31 @@ def group_layouts(group, path=DBC_PATH, frames="classic"):
     return tuple(frames)
 
 
-def _pack_frame(lay, values, tick, alive, tx, f32=False):
+def _check_fixed(group, dbc_path, frames):
+    """The integer-only conversions need decimal scalings (:func:`decimal_scaling`) of the words' signals."""
+    for lay in group_layouts(group, dbc_path, frames):
+        for s in lay.signals:
+            if s.word_frac is not None and s.dec is None:
+                raise ValueError(f"{lay.name}.{s.name}: the fixed conversion needs a scale 10**-d and an integer "
+                                 "offset / scale")
+
+
+def _pack_frame(lay, values, tick, alive, tx, f32=False, fixed=False):
     """Raw frame bytes of one layout; ``tx`` collects saturation / non-finite counts (or None); ``f32``: the
-    single-precision conversion (:data:`WIRE_REALS`)."""
+    single-precision conversion, ``fixed``: the integer-only one (:data:`WIRE_REALS`)."""
     raw = ((tick & (TICK_MOD - 1)) << 12) | ((alive & 15) << 8)
     saturated = non_finite = 0
     for s in lay.signals:
         kind = s.kind
-        if kind == _KIND_INT:
+        if kind == _KIND_INT and fixed and s.word_frac is not None:
+            # the fx32 build: the word (exact: the value is a word's) straight into the raw value
+            q = fx_from_double(float(values[s.field_index]), s.word_frac)
+            if q == FX_NAN:
+                non_finite += 1
+            elif not s.raw_min <= fx_div(q * 10 ** s.dec, 1 << s.word_frac) - s.off_q <= s.raw_max:
+                saturated += 1
+            r = encode_word(q, s.word_frac, s)
+        elif kind == _KIND_INT:
             v = float(values[s.field_index])
             if f32:
                 v = _f32r(v)      # the f32 build's actuators are float32
@@ -494,7 +583,7 @@ class Transmitter:
         random one (``os.urandom``).
     auth : hil_bridge.can.secoc.SecocContext, optional
         Key, S, N and freshness counters for the ``secoc`` frames.
-    real : {"double", "single"}, optional
+    real : {"double", "single", "fixed"}, optional
         Conversion of the physical values (:data:`WIRE_REALS`; a firmware's: :func:`wire_real` of its target).
 
     Notes
@@ -507,6 +596,9 @@ class Transmitter:
         if real not in WIRE_REALS:
             raise ValueError(f"real must be one of {', '.join(WIRE_REALS)}, not {real!r}")
         self._f32 = real == "single"
+        self._fixed = real == "fixed"
+        if self._fixed:
+            _check_fixed(group, dbc_path, frames)
         self.group = group
         self.frames = check_frames(frames)
         self.fields = GROUP_FIELDS[group]
@@ -554,7 +646,7 @@ class Transmitter:
         msgs = self.messages
         for i, lay in enumerate(self.layouts):
             msg = msgs[i]
-            msg.data[:] = _pack_frame(lay, values, tick, self.alive[i], self, self._f32)
+            msg.data[:] = _pack_frame(lay, values, tick, self.alive[i], self, self._f32, self._fixed)
             msg.timestamp = 0.0
             self.alive[i] = (self.alive[i] + 1) & 15
         self.frames_sent += len(msgs)
@@ -605,7 +697,7 @@ def quantize(group, values, out=None, dbc_path=DBC_PATH, frames="classic", tx_re
         DBC file.
     frames : {"classic", "fd"}, optional
         Frame set (both scale every signal alike, so the result is the same).
-    tx_real, rx_real : {"double", "single"}, optional
+    tx_real, rx_real : {"double", "single", "fixed"}, optional
         Conversions of the sender and the receiver (:data:`WIRE_REALS`).
 
     Returns
@@ -635,10 +727,16 @@ def quantize(group, values, out=None, dbc_path=DBC_PATH, frames="classic", tx_re
                 if v - v != 0.0:
                     out[i] = math.nan
                     continue
-                t = (v - s.offset) / s.scale
-                r = _raw_f32(v, s) if tx_real == "single" else (
-                    s.raw_min if t <= s.raw_min else s.raw_max if t >= s.raw_max else round(t))
-                out[i] = _decode_f32(r, s) if rx_real == "single" else r * s.scale + s.offset
+                if tx_real == "fixed" and s.word_frac is not None:
+                    r = encode_word(fx_from_double(v, s.word_frac), s.word_frac, s)
+                else:
+                    t = (v - s.offset) / s.scale
+                    r = _raw_f32(v, s) if tx_real == "single" else (
+                        s.raw_min if t <= s.raw_min else s.raw_max if t >= s.raw_max else round(t))
+                if rx_real == "fixed" and s.word_frac is not None:
+                    out[i] = fx_to_double(decode_word(r, s, s.word_frac), s.word_frac)
+                else:
+                    out[i] = _decode_f32(r, s) if rx_real == "single" else r * s.scale + s.offset
     return out
 
 
@@ -659,7 +757,7 @@ class Receiver:
         Frame set; frames of the other sets are ``unknown_id``.
     auth : hil_bridge.can.secoc.SecocContext, optional
         Key, S, N and freshness state for the ``secoc`` frames (required there).
-    real : {"double", "single"}, optional
+    real : {"double", "single", "fixed"}, optional
         Conversion of the physical values (:data:`WIRE_REALS`; a firmware's: :func:`wire_real` of its target).
 
     Attributes
@@ -688,6 +786,7 @@ class Receiver:
         if real not in WIRE_REALS:
             raise ValueError(f"real must be one of {', '.join(WIRE_REALS)}, not {real!r}")
         self._f32 = real == "single"
+        self._fixed = real == "fixed"
         self.groups = tuple(groups)
         self.frames = check_frames(frames)
         self.auth = auth
@@ -704,6 +803,8 @@ class Receiver:
             elif arr.shape != (n,) or arr.dtype != np.float64:
                 raise ValueError(f"out[{g!r}] must be float64 of shape ({n},)")
             self.values[g] = arr
+            if self._fixed:
+                _check_fixed(g, dbc_path, frames)
             lays = group_layouts(g, dbc_path, frames)
             self.frame_ticks[g] = np.full(len(lays), -1, dtype=np.int64)
             for lay in lays:
@@ -899,7 +1000,10 @@ class Receiver:
                 if kind == _KIND_INT:
                     if r < s.raw_min or r > s.raw_max:
                         ok = False
-                    scratch[j] = _decode_f32(r, s) if self._f32 else r * s.scale + s.offset
+                    if self._fixed and s.word_frac is not None:      # the fx32 build: raw straight into the word
+                        scratch[j] = fx_to_double(decode_word(r, s, s.word_frac), s.word_frac)
+                    else:
+                        scratch[j] = _decode_f32(r, s) if self._f32 else r * s.scale + s.offset
                     if s.name == "sync_reset" and r == 1:
                         reset = True
                 elif kind == _KIND_TICK_FULL:  # HIL_SYNC: the frame names its full tick
