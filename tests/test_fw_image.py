@@ -26,13 +26,22 @@ from firmware_py import vehicle
 from firmware_py.design import fw_image
 from firmware_py.targets import c_build
 from firmware_py.targets.fw_host import BUILD_DEFINES, BUILD_SOURCES, FW_SOURCES, FwHost
+from firmware_py.fx_words import fx_from_double, fx_to_double
 from firmware_py.vehicle import Mode
+from firmware_py.vehicle.fx_formats import ACTUATOR_FRAC, SENSOR_FRAC
 from hil_bridge.runner import InProcessLink, make_plant, run_lockstep
 from hil_bridge.scenarios.missions import MISSION_COMMANDS, mission_setup
 
 pytestmark = pytest.mark.skipif(c_build.shutil.which("gcc") is None, reason="the standalone firmware needs gcc")
 
 TARGETS = ("c-f32", "c-fx32")
+#: slice W's temporary word <-> double adapter over the double shell (fw.h): the fx32 firmware's words then
+#: quantize what the Python-driven double shell sees unquantized, so the two differ until slice S's integer shell
+#: (whose Python harness quantizes the same way) replaces the adapter; strict: these start passing then
+_ADAPTER = "#define FW_FX32_DOUBLE_SHELL_ADAPTER 1" in (c_build.SRC_DIR / "fw.h").read_text()
+_FX_NATIVE = pytest.param("c-fx32", marks=pytest.mark.xfail(
+    _ADAPTER, strict=True, reason="fx32 words vs the unquantized double shell until slice S's vfx_step lands"))
+BUILD = {"c-f32": "F32", "c-fx32": "FX32"}
 TICKS = 601                                   # 60 s at 0.1 s after the boot tick
 N_TEL = len(vehicle.TELEMETRY_FIELDS)
 ARM_LINE = "apt-get install -y gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm"
@@ -97,7 +106,7 @@ def _run_standalone(host, ticks, commands):
     return rec_a, rec_t, results
 
 
-@pytest.mark.parametrize("target", TARGETS)
+@pytest.mark.parametrize("target", ["c-f32", _FX_NATIVE])
 def test_mission_bit_identical_to_native_shell(setups, target):
     """60 s waypoint mission: fw_init/fw_command/fw_step == NativeVehicleState, actuators and telemetry every tick."""
     d, fw = setups[target]
@@ -114,7 +123,7 @@ def test_mission_bit_identical_to_native_shell(setups, target):
     assert np.count_nonzero(mode == Mode.MISSION) == TICKS - 1      # the mission really flew
 
 
-@pytest.mark.parametrize("target", TARGETS)
+@pytest.mark.parametrize("target", ["c-f32", _FX_NATIVE])
 def test_commands_and_reset_mirror_firmware_py(target):
     """Every command in every mode: fw_command accepts what firmware.command accepts, refuses with the code of its
     reason, and every step's actuators and telemetry stay identical (failsafe, reset, re-arm, link conflict)."""
@@ -225,13 +234,19 @@ def _sources(image_dir, names=FW_SOURCES):
 def test_standalone_compiles_without_python(setups, target, tmp_path):
     """gcc -std=c99 -Wall -Werror -c of every firmware source: no Python header reached (none on the path)."""
     d, _ = setups[target]
-    srcs = _sources(d)
+    define = BUILD_DEFINES[BUILD[target]]
+    srcs = _sources(d, BUILD_SOURCES[BUILD[target]])
     for s in srcs + [c_build.SRC_DIR / "fw.h", d / "fw_image.h"]:
         assert "Python.h" not in s.read_text()
-    _compile("gcc", ["-std=c99", "-Wall", "-Werror", "-ffp-contract=off", "-O2"], d, srcs, tmp_path)
+    _compile("gcc", ["-std=c99", "-Wall", "-Werror", "-ffp-contract=off", "-O2", define], d, srcs, tmp_path)
     # the API and the generated image also under the stricter warnings a board's build may use
-    strict = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Wcast-qual", "-Wshadow", "-Werror", "-O2"]
+    strict = ["-std=c99", "-Wall", "-Wextra", "-pedantic", "-Wcast-qual", "-Wshadow", "-Werror", "-O2", define]
     _compile("gcc", strict, d, [c_build.SRC_DIR / "fw.c", d / "fw_image.c"], tmp_path)
+    # the image refuses the other build's define
+    other = BUILD_DEFINES["FX32" if target == "c-f32" else "F32"]
+    r = subprocess.run(["gcc", "-std=c99", other, "-I", str(d), "-I", str(c_build.SRC_DIR), "-c", str(d / "fw_image.c"),
+                        "-o", str(tmp_path / "x.o")], capture_output=True, text=True, timeout=120)
+    assert r.returncode != 0 and "build: compile it with " + define in r.stderr
 
 
 def _need_arm():
@@ -286,20 +301,24 @@ def test_fw_f32_object_calls_no_soft_double(setups, tmp_path):
 
 @pytest.mark.parametrize("target", TARGETS)
 def test_mcu_ram_within_goal(setups, target, tmp_path):
-    """sizeof(fw_state) on the Cortex-M (nm -S of `fw_state FWS;`): the whole firmware's RAM but the stack,
-    within the 16 KiB goal; the host's sizeof agrees with the harness's."""
+    """sizeof(fw_state) plus the image's RAM storage FW_RAM (fw_image.c) on the Cortex-M (nm -S of
+    `fw_state FWS;` and of the image object): the whole firmware's RAM but the stack, within the 16 KiB goal;
+    the host's sizeof agrees with the harness's."""
     _need_arm()
     d, _ = setups[target]
-    flags = M4F if target == "c-f32" else M3
+    define = BUILD_DEFINES[BUILD[target]]
+    flags = (M4F if target == "c-f32" else M3) + [define]
     probe = tmp_path / "probe.c"
     probe.write_text('#include "fw.h"\nfw_state FWS;\n')
     sizes = {}
-    for cc, fl in (("gcc", ["-std=c99", "-O2"]), ("arm-none-eabi-gcc", flags)):
-        obj = _compile(cc, fl, d, [probe], tmp_path)[0]
-        nm = subprocess.run([cc.replace("gcc", "nm"), "-S", str(obj)], capture_output=True, text=True, timeout=60)
-        sizes[cc] = next(int(p[1], 16) for p in (ln.split() for ln in nm.stdout.splitlines()) if p[-1] == "FWS")
-    assert sizes["gcc"] == FwHost(d).state_size
-    assert 0 < sizes["arm-none-eabi-gcc"] <= 16 * 1024, sizes
+    for cc, fl in (("gcc", ["-std=c99", "-O2", define]), ("arm-none-eabi-gcc", flags)):
+        objs = _compile(cc, fl, d, [probe, d / "fw_image.c"], tmp_path)
+        nm = subprocess.run([cc.replace("gcc", "nm"), "-S", *map(str, objs)], capture_output=True, text=True,
+                            timeout=60)
+        syms = {p[-1]: int(p[1], 16) for p in (ln.split() for ln in nm.stdout.splitlines()) if len(p) == 4}
+        sizes[cc] = (syms["FWS"], syms["FW_RAM"])
+    assert sizes["gcc"][0] == FwHost(d).state_size
+    assert 0 < sum(sizes["arm-none-eabi-gcc"]) <= 16 * 1024, sizes
 
 
 # --------------------------------------------------------------------------------- random commands and frames
@@ -377,8 +396,15 @@ def test_cli_writes_the_image(setups, tmp_path, capsys):
     assert capsys.readouterr().out.count("wrote ") == 2
 
 
-_MAIN = r"""#include <stdio.h>
+_MAIN = r"""#include <math.h>
+#include <stdio.h>
 #include "fw.h"
+#ifdef FW_BUILD_FX32
+static const int8_t SF[VEH_N_SENS] = FW_SENSOR_FRAC;     /* the sensor words, nearest (fx_from_double) */
+#define SV(x, i) ((FW_REAL)floor((x) * (double)((int64_t)1 << SF[i]) + 0.5))
+#else
+#define SV(x, i) ((FW_REAL)(x))
+#endif
 static fw_state st;                      /* the board's one static state */
 int main(void)
 {
@@ -386,7 +412,8 @@ int main(void)
     int rc = fw_init(&st, &FW_IMAGE);
     printf("%d\n", rc);
     for (int k = 0; k < 40; k++) {
-        s[VEH_S_U_FPS] = 2; s[VEH_S_X_FT] = 20 + 0.2 * k; s[VEH_S_Y_FT] = 20; s[VEH_S_Z_FT] = 20;
+        s[VEH_S_U_FPS] = SV(2, VEH_S_U_FPS); s[VEH_S_X_FT] = SV(20 + 0.2 * k, VEH_S_X_FT);
+        s[VEH_S_Y_FT] = SV(20, VEH_S_Y_FT); s[VEH_S_Z_FT] = SV(20, VEH_S_Z_FT);
         if (k == 1) {
             int arm = fw_command(&st, FW_CMD_ARM, 0);
             printf("%d %d\n", arm, fw_command(&st, FW_CMD_MISSION, 0));
@@ -409,7 +436,7 @@ def test_standalone_executable_matches_the_harness(setups, target, tmp_path):
     main.write_text(_MAIN)
     exe = tmp_path / "fw"
     build = "F32" if target == "c-f32" else "FX32"
-    cmd = ["gcc", "-std=c99", "-Wall", "-Werror", "-O2", "-ffp-contract=off", "-ffunction-sections",
+    cmd = ["gcc", "-std=c99", "-Wall", "-Werror", "-O2", "-ffp-contract=off", "-ffunction-sections", BUILD_DEFINES[build],
            "-Wl,--gc-sections", "-I", str(d), "-I", str(c_build.SRC_DIR), "-o", str(exe), str(main),
            *map(str, _sources(d, BUILD_SOURCES[build])), "-lm"]
     r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
@@ -420,12 +447,17 @@ def test_standalone_executable_matches_the_harness(setups, target, tmp_path):
     got = [float.fromhex(x) for x in out[1:] if x and " " not in x]
     assert out[6] == "0 0"                                    # arm, MISSION accepted at tick 1
     want, s, a = [], np.zeros(14), np.zeros(5)
+    aq = np.zeros(5, np.int32)
     for k in range(40):
         s[0], s[6], s[7], s[8] = 2.0, 20 + 0.2 * k, 20.0, 20.0
         if k == 1:
             assert (host.command(CMD["arm"]), host.command(CMD["mission"])) == (0, 0)
-        host.step(s, k != 7, a)
-        want += a.tolist()
+        if build == "FX32":                                    # the words, as the program's SV
+            host.step_q([fx_from_double(x, f) for x, f in zip(s, SENSOR_FRAC)], k != 7, aq)
+            want += [float(q) for q in aq]
+        else:
+            host.step(s, k != 7, a)
+            want += a.tolist()
     assert len(got) == 200 and got == want
     assert len(set(got[5 * 2 + 4::5])) > 1                     # the shaft command moves: the mission flies
 
@@ -488,7 +520,7 @@ def test_parameter_table_in_the_image(setups, images):
     FW_IMAGE's bytes: the Python parameter table's order, live values and defaults; the CRC is zlib's."""
     from firmware_py.params import PARAMS
     d, fw = setups["c-f32"]
-    header = (d / "fw_image.h").read_text()
+    header = (c_build.SRC_DIR / "layout.h").read_text()          # committed, from the Python tables
     idx = {m[1]: int(m[2]) for m in re.finditer(r"FW_P_(\w+) = (\d+)", header)}
     assert int(re.search(r"FW_N_PARAMS = (\d+)", header)[1]) == len(PARAMS) == len(idx)
     img = images["c-f32"].Image.from_buffer_copy(FwHost(d).image_bytes())
@@ -518,7 +550,8 @@ def test_mcu_image_bytes_are_the_hosts(setups, images, target, tmp_path):
     if shutil.which("arm-none-eabi-objcopy") is None:
         pytest.skip(ARM_LINE)
     d, _ = setups[target]
-    obj = _compile("arm-none-eabi-gcc", (M4F if target == "c-f32" else M3) + ["-fdata-sections"], d,
+    obj = _compile("arm-none-eabi-gcc", (M4F if target == "c-f32" else M3) + ["-fdata-sections",
+                                                                          BUILD_DEFINES[BUILD[target]]], d,
                    [d / "fw_image.c"], tmp_path)[0]
     out = tmp_path / "image.bin"
     subprocess.run(["arm-none-eabi-objcopy", "-O", "binary", "--only-section=.rodata.FW_IMAGE", str(obj), str(out)],
@@ -560,9 +593,32 @@ def test_firmware_on_qemu_reproduces_the_host(target, board, tmp_path):
     assert run.status == 0, run.lines
     assert run.init == 0 and run.command_results == [0, 0], run.lines   # fw_init ok; arm, MISSION accepted
     assert run.outputs.shape == (TICKS, 5 + N_TEL)
-    got = run.outputs.astype(np.float64)                  # float32 -> float64 exact
-    assert np.array_equal(got[:, :5], ref.actuators)
-    assert np.array_equal(got[:, 5:], ref.telemetry)
+    if target == "c-f32":
+        got = run.outputs.astype(np.float64)                  # float32 -> float64 exact
+        assert np.array_equal(got[:, :5], ref.actuators)
+        assert np.array_equal(got[:, 5:], ref.telemetry)
+    else:
+        # the fx32 build's words: the host build of the same C given the same words, word for word (the words'
+        # values against the Python-driven shell: test_mission_bit_identical_to_native_shell)
+        host = FwHost(tmp_path)
+        assert host.init() == 0
+        want, aq, by_tick = [], np.zeros(5, np.int32), {}
+        for k, code in cmds:
+            by_tick.setdefault(k, []).append(code)
+        for k in range(TICKS):
+            for code in by_tick.get(k, ()):
+                assert host.command(code) == 0
+            host.step_q([fx_from_double(float(x), f) for x, f in zip(ref.sensors[k], SENSOR_FRAC)],
+                        bool(ref.fresh[k]), aq)
+            want.append(aq.tolist() + host.telemetry_q(N_TEL))
+        assert np.array_equal(run.outputs, np.array(want, dtype=np.int32))
+        frac = host.telemetry_frac(N_TEL)
+        acts = [[fx_to_double(int(q), f) for q, f in zip(r, ACTUATOR_FRAC)] for r in run.outputs[:, :5]]
+        # the same flight from quantized sensors: surfaces within 1 mrad, the shaft within 0.5 RPM
+        err = np.max(np.abs(np.array(acts) - ref.actuators), axis=0)
+        assert np.all(err[:4] < 1e-3) and err[4] < 0.5, err
+        assert len(set(run.outputs[:, 5 + vehicle.TELEMETRY_FIELDS.index("x_ft")])) > 100
+        assert frac[vehicle.TELEMETRY_FIELDS.index("mode")] == 0
     b = run.budget
     assert b is not None and b.steps == TICKS and b.instr_res == 40
     assert 0 < b.instr_mean <= b.instr_max

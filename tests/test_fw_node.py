@@ -209,27 +209,14 @@ def test_every_corrupted_frame_is_counted_and_the_line_resyncs(n, bad, garbage):
     assert counts[1] == n_bad and counts[0] == n - n_bad and counts[3] == len(garbage)
 
 
-def _arm_build(args, build_real, tmp_path):
+def _arm_build(args, build, tmp_path):
+    """fw_node.c alone (the repo's headers only, no image) cross-compiled with -DFW_BUILD_<build>; its nm."""
     if shutil.which("arm-none-eabi-gcc") is None:
         pytest.skip(ARM_MISSING)
-    # the node alone: the firmware API of fw.h as declarations (the standalone firmware's own cross build is
-    # tested with its image); FW_REAL as the build's
-    (tmp_path / "fw.h").write_text(
-        "#include <stdint.h>\n#include \"layout.h\"\n#define FW_BUILD_%s 1\n#define FW_REAL %s\n"
-        "enum { FW_CMD_ARM = 1, FW_CMD_DISARM, FW_CMD_MISSION, FW_CMD_STANDBY, FW_CMD_FAILSAFE_TEST, "
-        "FW_CMD_LINK_CONFLICT, FW_CMD_RESET };\n"
-        "typedef struct { int32_t opaque; } fw_state;\ntypedef struct { int32_t opaque; } fw_image;\n"
-        "int fw_init(fw_state *st, const fw_image *img);\n"
-        "void fw_step(fw_state *st, const FW_REAL *sensors, int fresh, FW_REAL *actuators);\n"
-        "int fw_command(fw_state *st, int command, FW_REAL value);\n"
-        "const FW_REAL *fw_telemetry(const fw_state *st);\nextern const fw_image FW_IMAGE;\n"
-        % (("F32", "float") if build_real == "single" else ("FX32", "double")))
-    for name in ("fw_node.c", "fw_node.h", "dbc_frames.h", "platform.h", "fw_text.h", "layout.h"):   # beside the stub fw.h
-        shutil.copy(C_DIR / name, tmp_path / name)
     obj = tmp_path / "fw_node.o"
-    r = subprocess.run(["arm-none-eabi-gcc", *args, "-O2", "-std=c99", "-ffp-contract=off", "-Wall", "-Werror",
-                        "-DFW_TICKS_PLANNED=3001", "-DFW_STATUS_EVERY=1", "-DFW_THETA_EVERY=10",
-                        "-I", str(tmp_path), "-c", str(tmp_path / "fw_node.c"), "-o", str(obj)],
+    r = subprocess.run(["arm-none-eabi-gcc", *args, "-O2", "-std=c99", "-ffp-contract=off", "-Wall", "-Wextra",
+                        "-Werror", f"-DFW_BUILD_{build}", "-DFW_TICKS_PLANNED=3001", "-DFW_STATUS_EVERY=1",
+                        "-DFW_THETA_EVERY=10", "-I", str(C_DIR), "-c", str(C_DIR / "fw_node.c"), "-o", str(obj)],
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     return subprocess.run(["arm-none-eabi-nm", str(obj)], capture_output=True, text=True, check=True).stdout
@@ -238,12 +225,16 @@ def _arm_build(args, build_real, tmp_path):
 def test_node_cross_builds_single_precision_only_for_m4f(tmp_path):
     """The f32 node compiles for the M4F with -Wdouble-promotion -Werror and calls no soft-double helper."""
     nm = _arm_build(["-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv4-sp-d16", "-Wdouble-promotion"],
-                    "single", tmp_path)
+                    "F32", tmp_path)
     assert "fw_node_run" in nm
     assert "__aeabi_d" not in nm, [ln for ln in nm.splitlines() if "__aeabi_d" in ln]
 
 
 def test_node_cross_builds_for_m3(tmp_path):
-    """The fx32 node (double conversions, soft float) compiles for the Cortex-M3."""
-    nm = _arm_build(["-mcpu=cortex-m3", "-mthumb", "-mfloat-abi=soft"], "double", tmp_path)
+    """The fx32 node (integer-only conversions) compiles for the Cortex-M3 with no float or double helper."""
+    import re
+    nm = _arm_build(["-mcpu=cortex-m3", "-mthumb", "-mfloat-abi=soft"], "FX32", tmp_path)
     assert "fw_node_run" in nm and "malloc" not in nm and "printf" not in nm
+    helpers = [ln.split()[-1] for ln in nm.splitlines() if ln.split()[0] == "U"
+               and re.fullmatch(r"__aeabi_(d\w+|f\w+|[uil]\w*2[df])|__\w+[sd]f\d?", ln.split()[-1])]
+    assert not helpers, helpers
