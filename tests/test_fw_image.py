@@ -274,13 +274,21 @@ def test_cross_compiles_fx32_image_and_api_cortex_m3(setups, tmp_path):
 
 
 def test_cross_compiles_fx32_cortex_m3(setups, tmp_path):
-    """The whole fx32 firmware compiles for the Cortex-M3."""
+    """The whole fx32 firmware (fw.c, vehicle_fx32.c, guidance_fx.c, channel_fx32.c, the image) compiles for the
+    Cortex-M3 and is integer only: the fx32 entry points are defined, and no object references a soft-float or
+    soft-double helper (``__aeabi_d*``, ``__aeabi_f*``, int <-> float conversions; the 64-bit integer division
+    ``__aeabi_ldivmod`` is allowed)."""
     _need_arm()
     d, _ = setups["c-fx32"]
     objs = _compile("arm-none-eabi-gcc", M3 + [BUILD_DEFINES["FX32"]], d, _sources(d, BUILD_SOURCES["FX32"]),
                     tmp_path)
     nm = subprocess.run(["arm-none-eabi-nm", *map(str, objs)], capture_output=True, text=True, timeout=60).stdout
-    assert "vf32f_step" not in nm and "cf32_step" not in nm and "vfxd_step" in nm      # the fx32 build only
+    assert "vf32f_step" not in nm and "cf32_step" not in nm                            # the fx32 build only
+    assert {"T fw_step", "T vfx_step", "T cfx_step_q", "T gfx_sincos"} <= {" ".join(ln.split()[-2:]) for ln in
+                                                                          nm.splitlines()}
+    undef = {ln.split()[-1] for ln in nm.splitlines() if ln.split()[:1] == ["U"]}
+    floats = {u for u in undef if re.fullmatch(r"__aeabi_(d\w*|f\w*|[uil]\w*2[df])", u)}
+    assert not floats, floats
 
 
 def test_fw_f32_object_calls_no_soft_double(setups, tmp_path):
@@ -466,27 +474,27 @@ def test_standalone_executable_matches_the_harness(setups, target, tmp_path):
 def test_state_after_init_is_the_python_state(target, flash_segments, tmp_path):
     """fw_init's state read back through the ctypes mirrors: every scalar member of the vehicle and channel
     structs equals the Python init's, and every pointer reaches an array with the Python array's contents."""
-    from firmware_py.targets.c_layout import VehicleCState, VehicleCStateF32
+    from firmware_py.targets.c_layout import VehicleCStateF32, VehicleCStateFx
     _, _, fw = mission_setup("waypoints", 0.1, target=target)
     fw_image.write_firmware_image(fw, tmp_path, flash_segments=flash_segments)
     host = FwHost(tmp_path)
     assert host.init() == 0
-    veh_type = VehicleCStateF32 if target == "c-f32" else VehicleCState
+    veh_type = VehicleCStateF32 if target == "c-f32" else VehicleCStateFx
     assert type(fw._c) is veh_type
-    veh = veh_type.from_address(host.state)            # fw_state starts with its veh_state_f32 | veh_state
+    veh = veh_type.from_address(host.state)            # fw_state starts with its veh_state_f32 | veh_state_fx
     chans = [fw.crs, fw.dep, fw.spd]
     ch_type = type(chans[0])
     off = -(-ctypes.sizeof(veh_type) // ctypes.alignment(ch_type)) * ctypes.alignment(ch_type)
     c_chans = [ch_type.from_address(host.state + off + k * ctypes.sizeof(ch_type)) for k in range(3)]
     arrays = {"seg": fw.seg, "sens": fw.sens, "ref": fw.ref, "err": fw.err, "cmd": fw.cmd, "out": fw.out,
-              "telemetry": fw.telemetry, "sns_lim": fw.sns_lim}
-    n_seg = fw.n_seg if flash_segments else fw.seg.shape[0]
+              "telemetry": fw.telemetry, "sns_lim": fw.sns_lim} if target == "c-f32" else {"seg_q": fw.seg_q}
+    n_seg = fw.n_seg if flash_segments else (fw.seg if target == "c-f32" else fw.seg_q).shape[0]
     for (name, _), want in ((f, getattr(fw._c, f[0])) for f in veh_type._fields_):
         got = getattr(veh, name)
         if name.startswith("p_"):
             key = name[2:]
             if key in arrays:
-                a = arrays[key][:n_seg] if key == "seg" else arrays[key]
+                a = arrays[key][:n_seg] if key in ("seg", "seg_q") else arrays[key]
                 view = np.ctypeslib.as_array(ctypes.cast(got, ctypes.POINTER(np.ctypeslib.as_ctypes_type(a.dtype))),
                                              (a.size,))
                 assert np.array_equal(view, a.ravel()), key
@@ -499,10 +507,11 @@ def test_state_after_init_is_the_python_state(target, flash_segments, tmp_path):
             if not name.startswith("p_"):
                 assert (got[:] if isinstance(got, ctypes.Array) else got) == \
                     (want[:] if isinstance(want, ctypes.Array) else want), name
-        n = int(pc.npar)
-        theta = np.ctypeslib.as_array(ctypes.cast(cc.p_theta, ctypes.POINTER(
-            np.ctypeslib.as_ctypes_type(pc.theta.dtype))), (n,))
-        assert np.array_equal(theta, pc.theta)
+        if hasattr(cc, "p_theta"):            # (c-fx32: theta is a word region of W, checked with W below)
+            n = int(pc.npar)
+            theta = np.ctypeslib.as_array(ctypes.cast(cc.p_theta, ctypes.POINTER(
+                np.ctypeslib.as_ctypes_type(pc.theta.dtype))), (n,))
+            assert np.array_equal(theta, pc.theta)
         # the whole channel buffers, constants and state: f32 one float buffer from f_phi; fx32 the int32 words W
         # and the int64 kernel plans B
         bufs = (("p_W", "words"), ("p_B", "buf"), ("p_K", "plans")) if hasattr(pc, "words") else \

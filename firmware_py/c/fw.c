@@ -21,76 +21,14 @@ static uint32_t fw_crc32(const uint8_t *p, uint32_t n)
     return c ^ 0xFFFFFFFFu;
 }
 
-#ifdef FW_FX32_DOUBLE_SHELL_ADAPTER
-/* ---- TEMPORARY (slice W): the word interface of the fx32 build over the double shell vfxd_step, until slice
- * S's integer shell vfx_step (telemetry words + fractions in its state) replaces it. Exact both ways where the
- * double shell allows: a word's value is a double; a double becomes the nearest word (ties toward +inf). */
-static const int8_t FW_SENS_F[VEH_N_SENS] = FW_SENSOR_FRAC;
-static const int8_t FW_ACT_F[VEH_N_ACT] = FW_ACTUATOR_FRAC;
-
-static double fw_adapter_to_double(int32_t q, int f)
+#if defined(FW_BUILD_FX32)
+/* the telemetry fractions as the API's int8 (the shell's state holds them as int32 words) */
+static void fw_tel_frac(fw_state *st)
 {
-    double x = (double)q;
-    if (q == INT32_MIN)
-        return x - x + (double)0 / 0.0;    /* NaN without libm */
-    for (; f > 0; f--)
-        x *= 0.5;                          /* exact */
-    return x;
+    for (int i = 0; i < VEH_N_TELEM; i++)
+        st->tel_frac[i] = (int8_t)st->veh.tel_frac[i];
 }
-
-static int32_t fw_adapter_to_word(double x, int f)
-{
-    double v = x, t;
-    int64_t i;
-    if (x != x || x - x != 0)
-        return INT32_MIN;
-    for (; f > 0; f--)
-        v *= 2.0;
-    if (v >= 2147483647.0)
-        return INT32_MAX;
-    if (v <= -2147483647.0)
-        return -INT32_MAX;
-    t = v + 0.5;                           /* exact: |v| < 2^31 */
-    i = (int64_t)t;
-    if ((double)i > t)
-        i--;                               /* floor */
-    return (int32_t)i;
-}
-
-/* the telemetry fraction of each index: 0 for counts, enums, bit sets; the quantity's format otherwise */
-static int8_t fw_adapter_tel_frac(int i)
-{
-    switch (i) {
-    case VEH_T_TICK: case VEH_T_MODE: case VEH_T_ARMED: case VEH_T_FAULTS_ACTIVE: case VEH_T_FAULTS_LATCHED:
-    case VEH_T_CRS_SAT: case VEH_T_DEP_SAT: case VEH_T_SPD_SAT: case VEH_T_ADAPTING: case VEH_T_INPUT_REJECTS:
-    case VEH_T_STALE_TICKS: case VEH_T_WATCHDOG_TRIPS: case VEH_T_GP_BOUND_HITS: case VEH_T_SAT_FREEZES:
-    case VEH_T_OVERFLOW_COUNT: case VEH_T_MISSION_INDEX: case VEH_T_REBUILD_PENDING: case VEH_T_PARAM_VERSION:
-        return 0;
-    case VEH_T_X_FT: case VEH_T_Y_FT: case VEH_T_REF_X_FT: case VEH_T_REF_Y_FT: case VEH_T_ERR_X_FT:
-    case VEH_T_ERR_Y_FT: case VEH_T_RANGE_FT: case VEH_T_T_S: case VEH_T_MISSION_T_S:
-        return 14;
-    case VEH_T_Z_FT: case VEH_T_REF_Z_FT: case VEH_T_ERR_Z_FT: case VEH_T_ACT_SHAFT_RPM:
-        return 20;
-    case VEH_T_PSI_RAD: case VEH_T_REF_PSI_RAD: case VEH_T_ERR_PSI_RAD:
-        return 28;
-    case VEH_T_ACT_STERN_RUDDER_RAD: case VEH_T_ACT_BOW_RUDDER_RAD: case VEH_T_ACT_STERN_PLANES_RAD:
-    case VEH_T_ACT_BOW_PLANES_RAD:
-        return 30;
-    case VEH_T_REF_R_RPS: case VEH_T_R_CMD_RPS:
-        return 27;
-    default:
-        return 24;                         /* speeds, the channels' rows */
-    }
-}
-
-static void fw_adapter_telemetry(fw_state *st)
-{
-    for (int i = 0; i < VEH_N_TELEM; i++) {
-        st->tel_frac[i] = fw_adapter_tel_frac(i);
-        st->tel_q[i] = fw_adapter_to_word(st->veh.telemetry[i], st->tel_frac[i]);
-    }
-}
-#endif /* FW_FX32_DOUBLE_SHELL_ADAPTER */
+#endif
 
 int fw_init(fw_state *st, const fw_image *img)
 {
@@ -122,12 +60,16 @@ int fw_init(fw_state *st, const fw_image *img)
 /* control.py::_safe_outputs: surfaces 0 rad, shaft ACT_RPM_MIN */
 static void fw_safe_outputs(FW_VEH_STATE *v)
 {
+#if defined(FW_BUILD_FX32)
+    vfx_safe_outputs(v);
+#else
     FW_VREAL *o = (FW_VREAL *)v->out;
     o[0] = 0;
     o[1] = 0;
     o[2] = 0;
     o[3] = 0;
     o[4] = (FW_VREAL)v->rpm_min;
+#endif
 }
 
 void fw_reset(fw_state *st)
@@ -143,6 +85,10 @@ void fw_reset(fw_state *st)
 #endif
     }
     fw_image_reset_scalars(v);        /* control._RESET_VALUES; ref, err, cmd zeroed */
+#if defined(FW_BUILD_FX32)
+    vfx_reset(v);                     /* control_fx.reset_q: the word state, safe outputs, telemetry */
+    fw_tel_frac(st);
+#else
     fw_safe_outputs(v);
     memset(v->telemetry, 0, sizeof(*v->telemetry) * VEH_N_TELEM);
     /* control.py::_telemetry(state) with act = None: the telemetry's actuator fields are `out` */
@@ -150,8 +96,6 @@ void fw_reset(fw_state *st)
     for (int i = 0; i < VEH_N_ACT; i++)
         v->act[i] = o[i];
     FW_VEH_TELEMETRY(v);
-#ifdef FW_FX32_DOUBLE_SHELL_ADAPTER
-    fw_adapter_telemetry(st);
 #endif
 }
 
@@ -165,15 +109,13 @@ void fw_step(fw_state *st, const FW_REAL sensors[VEH_N_SENS], int fresh, FW_REAL
     }
     FW_VEH_STATE *v = &st->veh;
     fresh = fresh && sensors != 0;
-#ifdef FW_FX32_DOUBLE_SHELL_ADAPTER
-    if (fresh)
-        for (int i = 0; i < VEH_N_SENS; i++)
-            v->sens_in[i] = fw_adapter_to_double(sensors[i], FW_SENS_F[i]);
-    FW_VEH_STEP(v, fresh ? 1 : 0);
-    fw_adapter_telemetry(st);
+#if defined(FW_BUILD_FX32)
+    /* the integer shell: words in, words out (SENSOR_FRAC / ACTUATOR_FRAC) */
+    vfx_step(v, fresh ? sensors : v->sens_q, fresh ? 1 : 0, v->act_q);
+    fw_tel_frac(st);
     if (actuators != 0)
         for (int i = 0; i < VEH_N_ACT; i++)
-            actuators[i] = fw_adapter_to_word(v->act[i], FW_ACT_F[i]);
+            actuators[i] = v->act_q[i];
 #else
     if (fresh)
         for (int i = 0; i < VEH_N_SENS; i++)
@@ -224,7 +166,9 @@ int fw_command(fw_state *st, int command, FW_REAL value)
         if (v->faults_active)
             return FW_R_FAULTS_ACTIVE;
         v->mode = VEH_MISSION;
-        v->mission_t = 0;
+#if !defined(FW_BUILD_FX32)
+        v->mission_t = 0;             /* (the integer shell's mission time is mission_ticks Ts) */
+#endif
         v->mission_ticks = 0;
         v->mission_clock = 1;
         v->mission_index = 0;
@@ -249,10 +193,10 @@ int fw_command(fw_state *st, int command, FW_REAL value)
     }
 }
 
-#ifdef FW_FX32_DOUBLE_SHELL_ADAPTER
+#if defined(FW_BUILD_FX32)
 const FW_REAL *fw_telemetry(const fw_state *st)
 {
-    return st->tel_q;
+    return st->veh.telemetry_q;
 }
 
 const int8_t *fw_telemetry_frac(const fw_state *st)

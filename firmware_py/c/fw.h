@@ -42,15 +42,11 @@ typedef float FW_REAL;               /* sensors, actuators, telemetry, command v
 #define FW_BUILD_ID FW_BUILD_ID_F32
 #elif defined(FW_BUILD_FX32)
 typedef int32_t FW_REAL;             /* int32 words (formats above) */
-/* TEMPORARY (slice W, until slice S's integer shell vfx_step lands): fw.c drives the double shell vfxd_step
- * through a word <-> double adapter (fw_fx32_adapter_* in fw.c). Remove this define and the adapter then. */
-#define FW_FX32_DOUBLE_SHELL_ADAPTER 1
-#define FW_VREAL double
-#define FW_VEH_STATE veh_state
+#define FW_VEH_STATE veh_state_fx      /* the integer shell (vehicle_fx32.c) */
 #define FW_CH_STATE cfx_state
 #define FW_CH_RESET cfx_reset
-#define FW_VEH_STEP vfxd_step
-#define FW_VEH_TELEMETRY vfxd_telemetry
+#define FW_VEH_STEP vfx_step
+#define FW_VEH_TELEMETRY vfx_telemetry
 #define FW_BUILD_ID FW_BUILD_ID_FX32
 #else
 #error "fw.h: compile with -DFW_BUILD_F32 (single precision, Cortex-M4F) or -DFW_BUILD_FX32 (integer only, Cortex-M3)"
@@ -70,9 +66,8 @@ typedef struct {
     FW_CH_STATE ch[FW_N_CH];     /* course, depth, surge */
     const fw_image *img;         /* the image fw_init accepted (its const arrays stay in flash) */
     int32_t ready;               /* 1 after a successful fw_init */
-#ifdef FW_FX32_DOUBLE_SHELL_ADAPTER
-    int32_t tel_q[VEH_N_TELEM];  /* TEMPORARY adapter: the telemetry as words */
-    int8_t tel_frac[VEH_N_TELEM];
+#if defined(FW_BUILD_FX32)
+    int8_t tel_frac[VEH_N_TELEM];  /* the telemetry words' fractions (fw_telemetry_frac), from veh.tel_frac */
 #endif
 } fw_state;
 

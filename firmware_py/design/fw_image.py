@@ -9,8 +9,8 @@ parameter values and defaults with their indices.
 
 Written generically: the scalar members come from the ctypes mirrors of :mod:`firmware_py.targets.c_layout`
 (each emitted by its ctypes type; the vehicle struct is the build's: ``veh_state_f32``, all float, for c-f32,
-``veh_state``, double, for c-fx32, whose channels hold the int32 words W, the int64 scratch B and the const int64
-kernel plans K), the arrays are found by following every pointer member of the C structs
+``veh_state_fx``, int32 words (the config as words) and int64 counters, for c-fx32, whose channels hold the int32
+words W, the int64 scratch B and the const int64 kernel plans K; the fx32 image has no float or double), the arrays are found by following every pointer member of the C structs
 to the numpy array the Python init allocated for it (one storage region per array; a region only ``const``
 pointers reach stays in the image, in flash). The same ctypes description gives the C typedefs, the C
 initializer and the bytes the CRC-32 is taken over, so the three agree by construction; ``fw_init`` checks
@@ -30,7 +30,7 @@ import numpy as np
 from ..params import PARAMS
 from ..targets import c_layout
 from ..targets.fw_api import FW_BUILDS, FW_COMMANDS, FW_ERRORS, FW_IMAGE_VERSION, FW_MAGIC, FW_REFUSALS
-from ..targets.c_layout import ABI_VERSION, VehicleCState, VehicleCStateF32
+from ..targets.c_layout import ABI_VERSION, VehicleCStateF32, VehicleCStateFx
 from ..targets.fw_host import image_layout_sha, layout_sha
 from ..vehicle import control
 
@@ -48,10 +48,11 @@ _C_OF_CTYPE = {ctypes.c_double: "double", ctypes.c_float: "float", ctypes.c_int6
 _CTYPE_OF_DTYPE = {np.dtype(np.float64): ctypes.c_double, np.dtype(np.float32): ctypes.c_float,
                    np.dtype(np.int64): ctypes.c_int64, np.dtype(np.int32): ctypes.c_int32,
                    np.dtype(np.uint8): ctypes.c_uint8, np.dtype(np.bool_): ctypes.c_uint8}
-#: the vehicle struct of each build: (C name, ctypes mirror, the real type put into c_layout.VEH_STATE)
-_VEH_STRUCTS = ((VehicleCStateF32, "veh_state_f32", "float"), (VehicleCState, "veh_state", "double"))
+#: the vehicle struct of each build: (ctypes mirror, C name, member table)
+_VEH_STRUCTS = ((VehicleCStateF32, "veh_state_f32", c_layout._real(c_layout.VEH_STATE, "float")),
+                (VehicleCStateFx, "veh_state_fx", c_layout.VEH_STATE_FX))
 _TABLES = {"cf32_state": c_layout.CF32_STATE, "cfx_state": c_layout.CFX_STATE,
-           **{name: c_layout._real(c_layout.VEH_STATE, real) for _, name, real in _VEH_STRUCTS}}
+           **{name: table for _, name, table in _VEH_STRUCTS}}
 
 
 def _member_types(table) -> dict:
@@ -129,7 +130,7 @@ class FirmwareImage:
         veh = next(((cls, name) for cls, name, _ in _VEH_STRUCTS if type(getattr(fw, "_c", None)) is cls), None)
         if veh is None:
             raise ValueError("a firmware image needs a C-shell vehicle state (c-f32 or c-fx32 target)")
-        self.veh_type, self.veh_c = veh          # veh_state_f32 (the f32 build) or veh_state (the fx32 build)
+        self.veh_type, self.veh_c = veh          # veh_state_f32 (the f32 build) or veh_state_fx (the fx32 build)
         chans, seen = [], set()
         for n, _ in self.veh_type._fields_:          # channel structs in the order the vehicle points to them
             if not n.startswith("p_"):
@@ -182,15 +183,19 @@ class FirmwareImage:
         if flash_segments:
             # the mission table: no mission upload in the standalone firmware (it flies its image's mission), so
             # its n_seg rows stay in flash (C only reads seg) instead of MAX_ITEMS + 1 rows in RAM
-            reg, off = next((b[3], b[4]) for b in self.binds if b[0] == "veh" and b[1] == "seg")
+            seg = "seg" if self.build == "F32" else "seg_q"
+            reg, off = next((b[3], b[4]) for b in self.binds if b[0] == "veh" and b[1] == seg)
             if off or sum(b[3] is reg for b in self.binds) != 1:
-                raise ValueError("veh.seg shares its array: it cannot move to flash alone")
+                raise ValueError(f"veh.{seg} shares its array: it cannot move to flash alone")
             reg.const = True
             reg.data = np.ascontiguousarray(reg.array[:int(fw._c.n_seg)]).ravel()
-        veh_types = _member_types(_TABLES[self.veh_c])
-        self.real = veh_types["sens_in"].rstrip(" *")           # the API's sensor/actuator/telemetry type
-        out_reg = next(b[3] for b in self.binds if b[0] == "veh" and b[1] == "out")
-        self.vreal = out_reg.c                                   # the vehicle arrays' type (the image's dtype)
+        if self.build == "F32":
+            veh_types = _member_types(_TABLES[self.veh_c])
+            self.real = veh_types["sens_in"].rstrip(" *")       # the API's sensor/actuator/telemetry type
+            out_reg = next(b[3] for b in self.binds if b[0] == "veh" and b[1] == "out")
+            self.vreal = out_reg.c                               # the vehicle arrays' type (the image's dtype)
+        else:
+            self.real = self.vreal = "int32_t"                   # the integer build: words throughout
         # the vehicle.c instance the native shell calls (vf32f_step, ...): its step and telemetry
         self.fn = fw._cstep.__name__[:-len("_step")]
         self._types()
@@ -209,7 +214,10 @@ class FirmwareImage:
         n_p = len(PARAMS)
         data = [("veh", self.VehScalars), ("ch", self.ChScalars * len(self.chans)), ("ram", self.Ram)]
         data += [("rom", self.Rom)] if rom else []
-        data += [("param_values", ctypes.c_double * n_p), ("param_defaults", ctypes.c_double * n_p)]
+        # the parameter table's float64 values; the integer build carries their IEEE-754 bits (no double type in
+        # its objects: the config the shell uses is in veh as words)
+        pt = ctypes.c_double if self.build == "F32" else ctypes.c_int64
+        data += [("param_values", pt * n_p), ("param_defaults", pt * n_p)]
         self.Data = _padded("fw_image_data", data)
         hdr = [(k, ctypes.c_uint32) for k in ("magic", "version", "size", "crc32", "abi", "build")]
         self.Image = _padded("fw_image", hdr + [("data", self.Data)])
@@ -227,8 +235,12 @@ class FirmwareImage:
                 dst = getattr(getattr(d, part), r.name)
                 flat = np.ascontiguousarray(r.data.astype(np.dtype(r.ctype), copy=False))
                 ctypes.memmove(dst, flat.ctypes.data, flat.nbytes)
-        d.param_values[:] = [float(v) for v in fw.params.values]
-        d.param_defaults[:] = [float(p.default) for p in PARAMS]
+        vals = [float(v) for v in fw.params.values]
+        defs = [float(p.default) for p in PARAMS]
+        if self.build != "F32":
+            vals, defs = (list(np.array(x, np.float64).view(np.int64).tolist()) for x in (vals, defs))
+        d.param_values[:] = vals
+        d.param_defaults[:] = defs
         img = self.Image()
         img.magic, img.version, img.size = FW_MAGIC, FW_IMAGE_VERSION, ctypes.sizeof(self.Image)
         img.abi, img.build = ABI_VERSION, 1 + FW_BUILDS.index(self.build)
@@ -303,10 +315,12 @@ class FirmwareImage:
         L += ["}", "", "void fw_image_reset_scalars(FW_VEH_STATE *veh)", "{"]
         veh_ctypes = dict(self.veh_type._fields_)
         for name, value in control._RESET_VALUES:
-            L.append(f"    veh->{name} = {_c_value(value, veh_ctypes[name])};")
+            if name in veh_ctypes:           # (the integer build's word state: vfx_reset)
+                L.append(f"    veh->{name} = {_c_value(value, veh_ctypes[name])};")
         by = {b[1]: b[3] for b in self.binds if b[0] == "veh"}
         for name in _RESET_ARRAYS:           # through the vehicle's own pointers (bound by fw_image_load)
-            L.append(f"    memset(veh->{name}, 0, sizeof({by[name].c}) * {by[name].data.size});")
+            if name in by:
+                L.append(f"    memset(veh->{name}, 0, sizeof({by[name].c}) * {by[name].data.size});")
         L += ["}", ""]
         return "\n".join(L)
 

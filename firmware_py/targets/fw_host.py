@@ -1,8 +1,9 @@
 """Host test harness of the standalone C firmware (``firmware_py/c/fw.h``): one generated image built into a
 shared object with the host gcc, driven through ctypes.
 
-The shared object holds the firmware exactly as a board links it (``fw.c``, ``vehicle.c``, ``fw_math.c``, the
-image's channel source, the generated ``fw_image.c``, compiled with the image's ``-DFW_BUILD_*``) plus a
+The shared object holds the firmware exactly as a board links it (``fw.c``, the build's shell and channel
+sources: f32 ``vehicle.c``, ``fw_math.c``, ``channel_f32.c``; fx32 ``vehicle_fx32.c``, ``guidance_fx.c``,
+``channel_fx32.c``, the generated ``fw_image.c``, compiled with the image's ``-DFW_BUILD_*``) plus a
 four-line harness: the board's one ``static fw_state`` and its size. Nothing here runs on a board; it is how
 the tests compare the standalone firmware with the Python-driven C shell
 (:class:`firmware_py.targets.c_vehicle.NativeVehicleState`). Same cache and flags as :mod:`.c_build`.
@@ -30,13 +31,14 @@ __all__ = ["FW_SOURCES", "BUILD_SOURCES", "BUILD_DEFINES", "FW_HEADERS", "image_
            "build_host_library", "FwHost"]
 
 #: the firmware's C sources (besides the generated fw_image.c), both builds
-FW_SOURCES = ("fw.c", "vehicle.c", "fw_math.c", "channel_f32.c", "channel_fx32.c")
-#: what a board of each build (fw_image.h's FW_BUILD_*) compiles, with ``BUILD_DEFINES[build]``: vehicle.c and
-#: fw_math.c then hold that build's code only (the f32 build has no double in it)
+FW_SOURCES = ("fw.c", "vehicle.c", "fw_math.c", "channel_f32.c", "channel_fx32.c", "vehicle_fx32.c", "guidance_fx.c")
+#: what a board of each build (fw_image.h's FW_BUILD_*) compiles, with ``BUILD_DEFINES[build]`` (the f32 build
+#: has no double in it, the fx32 build no float or double at all)
 BUILD_SOURCES = {"F32": ("fw.c", "vehicle.c", "fw_math.c", "channel_f32.c"),
-                 "FX32": ("fw.c", "vehicle.c", "fw_math.c", "channel_fx32.c")}
+                 "FX32": ("fw.c", "vehicle_fx32.c", "guidance_fx.c", "channel_fx32.c")}
 BUILD_DEFINES = {"F32": "-DFW_BUILD_F32", "FX32": "-DFW_BUILD_FX32"}
-FW_HEADERS = ("fw.h", "vehicle.h", "fw_math.h", "channel_f32.h", "channel_fx.h", "layout.h", "fw_fx.h")
+FW_HEADERS = ("fw.h", "vehicle.h", "fw_math.h", "channel_f32.h", "channel_fx.h", "layout.h", "fw_fx.h",
+              "guidance_fx.h")
 #: the host harness: the board's static state, and sizes for the tests
 HARNESS = """#include "fw.h"
 static fw_state FWH_STATE;

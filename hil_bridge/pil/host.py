@@ -34,7 +34,7 @@ REPORT_FILE = "firmware_report.txt"
 HOST_CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math", "-Wall")
 _NODE_SOURCES = ("main.c", "fw_node.c", "host/platform_host.c")
 _HEADERS = ("platform.h", "fw_text.h", "fw_node.h", "dbc_frames.h", "layout.h", "fw.h", "vehicle.h", "fw_math.h",
-            "channel_f32.h", "channel_fx.h")
+            "channel_f32.h", "channel_fx.h", "fw_fx.h", "guidance_fx.h")
 
 
 class HostBuildError(ValueError):
