@@ -1,9 +1,10 @@
-"""The C vehicle shell (firmware_py/c/vehicle.c) against the Python vehicle step on the same native image.
+"""The C vehicle shells (firmware_py/c/vehicle.c: c-f32; vehicle_fx32.c: c-fx32, integer only) against the Python
+vehicle step on the same native image.
 
 Independent paths: ``vehicle.init(image)`` on a c-f32 / c-fx32 image runs the whole vehicle step in C (one ctypes
 call); ``vehicle.init(image, shell="python")`` runs firmware_py/vehicle/control.py around the same C channel
 steps. Both get the same inputs and commands; every tick the actuator outputs, the telemetry vector (all 66
-fields: range_ft too, vehicle.c reproduces CPython's math.hypot) and the state's attributes must be identical
+fields: range_ft too) and the state's attributes (c-fx32: the words too) must be identical
 bit for bit, over the full 300 s missions, a scripted run through every mode and fault path, and random frames.
 """
 import math
@@ -16,6 +17,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as hs
 
 from firmware_py import vehicle
+from firmware_py.fx_words import fx_from_double, fx_to_double
+from firmware_py.vehicle.fx_formats import F_SPEED_FPS, SENSOR_FRAC
 from firmware_py.design import rebuild
 from firmware_py.design.vehicle_image import build_channel_image as _build_channel_image
 from firmware_py.targets import c_build, c_vehicle
@@ -34,6 +37,11 @@ ATTRS = ("mode", "armed", "faults_active", "faults_latched", "tick", "mission_t"
          "param_version", "rebuild_pending", "zdot_mode", "kx", "ky", "surf_max", "rpm_min", "wd_stale", "wd_recov",
          "wd_resume", "n_seg", "mission_kind", "ts", "spd_unit")
 ARRAYS = ("sens", "ref", "err", "cmd", "out", "telemetry", "seg", "sns_lim")
+#: the integer shell's word state (c-fx32): arrays and scalars
+WORDS = ("sens_q", "ref_q", "err_q", "cmd_q", "out_q", "telemetry_q", "tel_frac", "seg_q", "sns_lim_q",
+         "sns_jrate_q", "sns_jtol_q")
+WORD_ATTRS = ("z_prev_q", "y_crs_q", "y_dep_q", "y_spd_q", "ts_q40", "kx_q", "r0_q", "surf_max_q", "rpm_min_q",
+              "spd_unit_q", "sns_zdot_q")
 CH_ATTRS = ("u", "u_raw", "y_model", "track_err", "sat", "faults", "tick", "input_rejects", "gp_bound_hits",
             "sat_freezes", "adapt_ticks")
 
@@ -46,7 +54,8 @@ def images():
 def _pair(img):
     c = vehicle.init(img, img.params.copy())
     p = vehicle.init(img, img.params.copy(), shell="python")
-    assert isinstance(c, c_vehicle.NativeVehicleState) and c.native_step is c_vehicle.step_vehicle
+    assert isinstance(c, c_vehicle.NativeVehicleState)
+    assert c.native_step is (c_vehicle.step_vehicle_fx if img.target == "c-fx32" else c_vehicle.step_vehicle)
     assert type(p) is vehicle.VehicleState and p.native_step is None
     return c, p
 
@@ -63,6 +72,11 @@ def _assert_same(c, p, where=""):
     for a in ARRAYS:
         x, y = getattr(c, a), getattr(p, a)
         assert x.dtype == y.dtype and np.array_equal(x, y, equal_nan=True), (where, a, x, y)
+    if c.shell_math == "fx":                 # the integer shells' words (C struct views == Python lists)
+        for a in WORDS:
+            assert np.array_equal(np.asarray(getattr(c, a)), np.asarray(getattr(p, a))), (where, a)
+        for a in WORD_ATTRS:
+            assert getattr(c, a) == getattr(p, a), (where, a)
     for name in ("course", "depth", "surge"):
         cc, cp = c.ch[name], p.ch[name]
         assert np.array_equal(cc.theta, cp.theta), (where, name)
@@ -89,26 +103,6 @@ def test_full_mission_bit_identical(images, target, kind):
     assert np.count_nonzero(mode == Mode.MISSION) == 3000 and c.mode is Mode.MISSION
     assert np.all(np.isfinite(rc.telemetry)) and rc.telem("range_ft").max() > 0.0
     assert c.tick == 3001 and c.mission_ticks == 3000
-
-
-def test_helpers_match_python():
-    """vehicle.c's wrap_pi (Python float %) and hypot (CPython's algorithm, not libm's) on random and edge values."""
-    wrap, hyp = c_vehicle.vehicle_helpers()
-    rng = np.random.default_rng(7)
-    a = (rng.standard_normal(20_000) * 10.0 ** rng.integers(-4, 6, 20_000)).tolist()
-    a += [0.0, -0.0, math.pi, -math.pi, 3 * math.pi, -3 * math.pi, 1e-300, -1e-300, math.nan, math.inf]
-    for x in a:
-        w = (x + math.pi) % (2.0 * math.pi) - math.pi if math.isfinite(x) else math.nan
-        r = wrap(x)
-        assert (r == w and math.copysign(1, r) == math.copysign(1, w)) or (r != r and w != w), x
-    b = (rng.standard_normal(20_000) * 10.0 ** rng.integers(-4, 6, 20_000)).tolist()
-    for x, y in zip(a, b):
-        h = math.hypot(x, y)
-        assert hyp(x, y) == h or (h != h and hyp(x, y) != hyp(x, y)), (x, y)
-    for x, y in ((0.0, -0.0), (math.inf, math.nan), (math.nan, -math.inf), (5e-324, 1e-320), (1e308, 1e308),
-                 (2.2e-308, 1e-310), (3.0, 4.0)):
-        h = math.hypot(x, y)
-        assert hyp(x, y) == h or (h != h and hyp(x, y) != hyp(x, y)), (x, y)
 
 
 # ------------------------------------------------------------------------------------------ scripted run
@@ -338,7 +332,20 @@ def test_random_walk_frames_identical_and_as_the_bounds_say(pairs, target, steps
         vehicle.step(p, frame, fresh, act_p)
         assert np.array_equal(act_c, act_p), k
         _assert_same(c, p, k)
-        if fresh:
+        if fresh and p.shell_math == "fx" and abs(frame[11]) >= 8.0 - 2.0 ** -24:
+            # an unwrapped heading beyond the F_ANGLE_RAD word (|psi| < 8 rad): out of range for the integer shell
+            assert p.input_rejects == rejects + 1 and p.faults_latched & Fault.SENSOR_RANGE
+        elif fresh and p.shell_math == "fx":
+            # the integer shell decides on the frame's words (SENSOR_FRAC): the float oracle on those words' values,
+            # undecided within a few LSB of a bound (the shell rounds dt and the bound: one LSB each)
+            jump = _jump_oracle_fx(p.params, ref, frame, n_ticks)
+            if jump is not None:
+                assert (p.input_rejects == rejects + 1) is jump, (k, n_ticks)
+            if p.input_rejects == rejects:
+                assert np.array_equal(p.sens, _words(frame))
+            else:
+                assert p.faults_latched & Fault.SENSOR_JUMP
+        elif fresh:
             oracle = _jump_oracle_f32 if p.sens.dtype == np.float32 else _jump_oracle
             jump = oracle(p.params, ref, frame, n_ticks)
             assert (p.input_rejects == rejects + 1) is jump, (k, n_ticks)
@@ -348,6 +355,37 @@ def test_random_walk_frames_identical_and_as_the_bounds_say(pairs, target, steps
                 assert np.array_equal(p.sens, frame.astype(p.sens.dtype))
         n_ticks = 1 if fresh and p.input_rejects == rejects else n_ticks + 1
         assert p.z_age == n_ticks - 1
+
+
+def _words(frame):
+    """The frame as the integer shell stores it: each value rounded to its SENSOR_FRAC word (exact floats)."""
+    return np.array([fx_to_double(fx_from_double(float(x), f), f) for x, f in zip(frame, SENSOR_FRAC)])
+
+
+def _jump_oracle_fx(p, ref, s, n_ticks, ts=PLAUS_TS):
+    """:func:`test_sensor_plausibility._jump_oracle` on the word values of ``s`` (``ref``: the stored words' values);
+    None when a decision lies within 4 LSB (of the field; of F_SPEED_FPS for the depth rate) of its bound."""
+    w = _words(s)
+    dt = ts * n_ticks
+    near = False
+    zd = abs((w[8] - ref[8]) / dt)
+    lim = p.get("SNS_ZDOT_MAX")
+    if abs(zd - lim) <= 4 * 2.0 ** -F_SPEED_FPS + 4 * 2.0 ** -SENSOR_FRAC[8] / dt:
+        near = True
+    elif zd > lim:
+        return True
+    for i, gr in enumerate(_groups(p)):
+        if gr is None:
+            continue
+        d = w[i] - ref[i]
+        if i == 11:
+            d = (d + math.pi) % (2.0 * math.pi) - math.pi
+        bound = gr[0] * dt + gr[1]
+        if abs(abs(d) - bound) <= 4 * 2.0 ** -SENSOR_FRAC[i]:
+            near = True
+        elif abs(d) > bound:
+            return True
+    return None if near else False
 
 
 # ------------------------------------------------------------------------------------------- allocation

@@ -207,6 +207,9 @@ class NativeVehicleStateFx(NativeVehicleState):
             self.__dict__["_w_" + name] = np.ctypeslib.as_array(getattr(self._c, name))
         self.__dict__["_sin_q"] = np.zeros(len(SENSOR_FIELDS), dtype=np.int32)
         self.__dict__["_act_q"] = np.zeros(len(ACTUATOR_FIELDS), dtype=np.int32)
+        # the buffers' addresses as ctypes values, once (a per-call .ctypes.data leaves objects behind)
+        self.__dict__["_sin_addr"] = ctypes.c_void_p(self._sin_q.ctypes.data)
+        self.__dict__["_act_addr"] = ctypes.c_void_p(self._act_q.ctypes.data)
         self.__dict__["_cstep"] = lib.vfx_step
         VehicleState.__init__(self, image, params)
         if self.seg.shape[1] != VEH_SEG_COLS:
@@ -269,7 +272,7 @@ def step_vehicle_fx(state: NativeVehicleStateFx, sensors, fresh: bool, actuators
     if fresh:
         for i in range(len(SENSOR_FRAC)):
             sq[i] = fx_from_double(float(sensors[i]), SENSOR_FRAC[i])
-    state._cstep(state._c, sq.ctypes.data, 1 if fresh else 0, aq.ctypes.data)
+    state._cstep(state._c, state._sin_addr, 1 if fresh else 0, state._act_addr)
     for i in range(len(ACTUATOR_FRAC)):
         actuators_out[i] = fx_to_double(int(aq[i]), ACTUATOR_FRAC[i])
     state.act_q[...] = aq

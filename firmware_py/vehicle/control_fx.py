@@ -119,8 +119,10 @@ def _word(name: str, x: float, f: int) -> int:
 
 
 def _limit(x: float, f: int) -> int:
-    """A plausibility limit as a word: one beyond the word range is the word range (every word passes it)."""
-    return fx_from_double(float(x), f)
+    """A plausibility limit as a word, at most FX_MAX - 1: a value beyond the word range (the boundary saturated it
+    to +-FX_MAX) fails every limit (e.g. |psi| >= 8 rad: SENSOR_RANGE, where the float shells' bound is 1e4 rad)."""
+    q = fx_from_double(float(x), f)
+    return FX_MAX - 1 if q > FX_MAX - 1 else q
 
 
 def pull_words(st, g) -> None:
@@ -141,7 +143,7 @@ def pull_words(st, g) -> None:
     tilt, zdot = g("SNS_TILT_MAX"), g("SNS_ZDOT_MAX")
     st.sns_zmin_q, st.sns_zmax_q = _limit(g("SNS_DEPTH_MIN"), F_DEPTH_FT), _limit(g("SNS_DEPTH_MAX"), F_DEPTH_FT)
     st.sns_zdot_q = _limit(zdot, F_SPEED_FPS)
-    # |sensor| limits in SENSOR_FIELDS order (depth: its window; psi: every word, i.e. |psi| < 8 rad)
+    # |sensor| limits in SENSOR_FIELDS order (depth: its window; psi: every unsaturated word, |psi| < 8 rad)
     lims = (spd,) * 3 + (rate,) * 3 + (pos,) * 2 + (1e300,) + (tilt,) * 2 + (1e300, zdot, rate)
     acc, angacc = g("SNS_ACC_MAX"), g("SNS_ANGACC_MAX")
     vtol, rtol, ptol, atol = g("SNS_VEL_TOL"), g("SNS_RATE_TOL"), g("SNS_POS_TOL"), g("SNS_ATT_TOL")
