@@ -49,7 +49,7 @@ def test_c_structs_have_the_mirror_sizes():
     lib = c_build.lib()         # raises NativeBuildError on a size mismatch
     assert lib.cf32_sizeof() == ctypes.sizeof(c_layout.F32ChannelState)
     assert lib.cfx_sizeof() == ctypes.sizeof(c_layout.FxChannelState)
-    assert lib.veh_sizeof() == ctypes.sizeof(c_layout.VehicleCState)
+    assert lib.veh_sizeof_fx() == ctypes.sizeof(c_layout.VehicleCStateFx)
     assert lib.veh_sizeof_f32() == ctypes.sizeof(c_layout.VehicleCStateF32)
 
 

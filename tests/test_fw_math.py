@@ -1,6 +1,7 @@
 """The firmware's own sine and cosine (firmware_py/c/fw_math.c, firmware_py/fw_math.py) and the MCU builds of the
 vehicle shell: C and Python bit for bit, accuracy against math.sin/cos with stated bounds, the f32 build single
-precision only (host -Werror and the Cortex-M4F object's symbols), the fx32 build compiles for a Cortex-M3."""
+precision only (host -Werror and the Cortex-M4F object's symbols), the fx32 build's objects integer only on a
+Cortex-M3 (no float helper)."""
 import math
 import shutil
 import subprocess
@@ -43,15 +44,6 @@ def _ulp32(v: float) -> float:
 # ---------------------------------------------------------------------------------------- C == Python
 @needs_gcc
 @settings(max_examples=2000, deadline=None)
-@given(x=hs.one_of(ANGLE, hs.floats(allow_nan=False, allow_infinity=False), hs.sampled_from(
-    [0.0, -0.0, math.pi / 4, -math.pi / 4, math.pi / 2, 3 * math.pi / 4, 1e6, 1e6 + 1, -1e6 - 1, 1e300, 5e-324])))
-def test_double_kernel_is_c_bit_for_bit(ck, x):
-    s, c = fw_math.sincos(x)
-    assert (ck["sin"](x), ck["cos"](x)) == (s, c) and math.copysign(1, s) == math.copysign(1, ck["sin"](x))
-
-
-@needs_gcc
-@settings(max_examples=2000, deadline=None)
 @given(x=hs.one_of(F32, hs.floats(-1e4, 1e4, width=32), hs.sampled_from(
     [0.0, -0.0, 1e5, -1e5, 100000.0078125, 3.4028234663852886e38, 1e-45])))
 def test_float_kernel_is_c_bit_for_bit(ck, x):
@@ -72,25 +64,11 @@ def test_wrap_pi_f32_is_c_bit_for_bit(ck, x):
 
 def test_non_finite_gives_nan_never_an_exception():
     for x in (math.inf, -math.inf, math.nan):
-        assert all(math.isnan(v) for v in fw_math.sincos(x) + fw_math.sincos_f32(x))
+        assert all(math.isnan(v) for v in fw_math.sincos_f32(x))
         assert math.isnan(wrap_pi_f32(x))
 
 
 # ------------------------------------------------------------------------------------------- accuracy
-def test_double_kernel_within_2_ulp_of_math():
-    """|x| <= 1e4 (headings and reference angles), uniform and next to the multiples of pi/2 (where the range
-    reduction cancels): <= 2 ulp of math.sin/cos (measured 2.0), <= 2^-53 absolute."""
-    rng = np.random.default_rng(1)
-    xs = np.concatenate([rng.uniform(-1e4, 1e4, 20_000), rng.uniform(-4, 4, 20_000),
-                         [k * math.pi / 2 + d for k in range(-6000, 6001, 13) for d in (0.0, 1e-9, -1e-9)]])
-    worst_ulp = worst_abs = 0.0
-    for x in xs.tolist():
-        for a, b in zip(fw_math.sincos(x), (math.sin(x), math.cos(x))):
-            worst_ulp = max(worst_ulp, abs(a - b) / math.ulp(b))
-            worst_abs = max(worst_abs, abs(a - b))
-    assert worst_ulp <= 2.0 and worst_abs <= 2.0 ** -53, (worst_ulp, worst_abs)
-
-
 def test_float_kernel_within_stated_ulp_of_math():
     """Against math.sin/cos of the float32 argument rounded to float32: <= 1 ulp for |x| <= 4 (wrapped angles,
     measured 1.0), <= 2 ulp for |x| <= 1e4 where |result| >= 0.01 (measured 2.0), and <= 2^-23 absolute for
@@ -136,18 +114,32 @@ def test_m4f_f32_objects_call_no_soft_double(tmp_path, src):
     assert not [s for s in undefined if s.startswith("__aeabi_d")], undefined
     assert not undefined & {"sin", "cos", "fmod", "floor", "sqrt", "atan2", "hypot", "sinf", "cosf"}, undefined
     if src == "vehicle.c":
-        assert "vf32f_step" in nm and "vfxd_step" not in nm
+        assert "vf32f_step" in nm and "vfx_step" not in nm
+
+
+#: a soft-float or soft-double helper of the ARM EABI (the 64-bit integer division __aeabi_ldivmod is not one)
+FLOAT_HELPER = r"__aeabi_(d\w*|f\w*|[uil]\w*2[df])"
 
 
 @needs_arm
-def test_m3_fx32_shell_compiles_with_the_own_math(tmp_path):
-    """The fx32 build's shell (FW_BUILD_FX32: double, soft-float on a Cortex-M3) calls no libm sine or cosine."""
-    o = _compile("arm-none-eabi-gcc", (*M3, *FLAGS, "-Wall", "-Werror", "-DFW_BUILD_FX32"), "vehicle.c",
+@pytest.mark.parametrize("src", ("vehicle_fx32.c", "channel_fx32.c", "guidance_fx.c", "vehicle.c", "fw_math.c"))
+def test_m3_fx32_shell_compiles_with_the_own_math(tmp_path, src):
+    """The fx32 build's objects (FW_BUILD_FX32, Cortex-M3, -mfloat-abi=soft; vehicle.c and fw_math.c compile to
+    nothing there) compile with -Wall -Wextra -Werror and are integer only: no soft-float or soft-double helper, no
+    libm call, and the shell's entry points are defined (so the check looked at the real code)."""
+    import re
+    o = _compile("arm-none-eabi-gcc", (*M3, *FLAGS, "-Wall", "-Wextra", "-Werror", "-DFW_BUILD_FX32"), src,
                  tmp_path / "o.o")
     nm = subprocess.run(["arm-none-eabi-nm", str(o)], capture_output=True, text=True, timeout=60, check=True).stdout
-    assert "vfxd_step" in nm and "vf32f_step" not in nm
     undefined = {line.split()[-1] for line in nm.splitlines() if " U " in line}
-    assert "fw_sincos" in undefined and not undefined & {"sin", "cos", "sinf", "cosf"}, undefined
+    assert not [u for u in undefined if re.fullmatch(FLOAT_HELPER, u)], undefined
+    assert not undefined & {"sin", "cos", "sinf", "cosf", "fmod", "floor", "sqrt", "hypot"}, undefined
+    defined = {line.split()[-1] for line in nm.splitlines() if " T " in line}
+    want = {"vehicle_fx32.c": {"vfx_step", "vfx_reset", "vfx_telemetry"}, "channel_fx32.c": {"cfx_step_q"},
+            "guidance_fx.c": {"gfx_sincos", "gfx_reference_at"}, "vehicle.c": set(), "fw_math.c": set()}[src]
+    assert want <= defined and (defined or src in ("vehicle.c", "fw_math.c")), defined
+    if src in ("vehicle.c", "fw_math.c"):
+        assert not defined, defined
 
 
 # ------------------------------------------------------------------ on the emulated microcontrollers
@@ -177,11 +169,7 @@ __attribute__((section(".isr_vector"))) const void *vectors[8] = {
 #include "channel_f32.h"
 #include "channel_fx.h"
 /* the channels are not under test here: stubs, so vehicle.c (wrap_pi, hypot) links alone */
-#ifdef FW_BUILD_F32
 float cf32_step(cf32_state *st, float y, float v, int adapt) { (void)st; (void)v; (void)adapt; return y; }
-#else
-double cfx_step(cfx_state *st, double y, double v, int adapt) { (void)st; (void)v; (void)adapt; return y; }
-#endif
 """
 _LINK = """MEMORY { FLASH (rx) : ORIGIN = 0x00000000, LENGTH = 4M  RAM (rwx) : ORIGIN = 0x20000000, LENGTH = 4M }
 _estack = ORIGIN(RAM) + LENGTH(RAM);
@@ -213,9 +201,9 @@ int main(void) {
     return 0;
 }
 """
-QEMU_BUILDS = {   # board: (cpu flags, build macro, the REAL type and its kernels)
+QEMU_BUILDS = {   # board: (cpu flags, build macro, the REAL type and its kernels); the fx32 build's integer
+    # guidance on the M3 is tests/test_guidance_fx.py's
     "mps2-an386": (M4F, "-DFW_BUILD_F32", "-DREAL=float -DSINCOS=fw_sincosf -DWRAP=veh_wrap_pif -DHYPOT=hypot32"),
-    "mps2-an385": (M3, "-DFW_BUILD_FX32", "-DREAL=double -DSINCOS=fw_sincos -DWRAP=veh_wrap_pi -DHYPOT=veh_py_hypot"),
 }
 
 
@@ -224,10 +212,10 @@ QEMU_BUILDS = {   # board: (cpu flags, build macro, the REAL type and its kernel
 @pytest.mark.parametrize("board", sorted(QEMU_BUILDS))
 def test_kernels_on_the_emulated_mcu_are_python_bit_for_bit(tmp_path, board):
     """The kernels cross-built with newlib and run on the QEMU board (M4F: fw_sincosf, wrap_pi in float, the f32
-    range's sqrtf; M3, soft double: fw_sincos, wrap_pi, CPython's hypot) give the Python mirror's bits."""
+    range's sqrtf) give the Python mirror's bits."""
     import struct
 
-    from firmware_py.guidance.path_follower import hypot_f32, wrap_pi
+    from firmware_py.guidance.path_follower import hypot_f32
     cpu, build, real = QEMU_BUILDS[board]
     (tmp_path / "start.c").write_text(_START)
     (tmp_path / "link.ld").write_text(_LINK)
@@ -250,8 +238,5 @@ def test_kernels_on_the_emulated_mcu_are_python_bit_for_bit(tmp_path, board):
     val = (lambda h: struct.unpack(fmt, struct.pack("<I" if f32 else "<Q", int(h, 16)))[0])
     for k in range(0, 5000, 5):
         a, s, c, w, h = (val(v) for v in lines[k:k + 5])
-        if f32:
-            want = (*fw_math.sincos_f32(a), wrap_pi_f32(a), hypot_f32(a, s))
-        else:
-            want = (*fw_math.sincos(a), wrap_pi(a), math.hypot(a, s))
+        want = (*fw_math.sincos_f32(a), wrap_pi_f32(a), hypot_f32(a, s))
         assert (s, c, w, h) == want, (k // 5, a)

@@ -292,19 +292,25 @@ def float_views_fx32(state: FxChannelState) -> None:
 def _quantize(st, x: float, f: int) -> int:
     """fixedpoint.Quantizer (nearest, ties toward +inf; saturate at the channel's word, counted as 'u' by the
     caller) of a finite double, exactly: the host side of the float entry."""
-    if abs(x) >= 2.0 ** (64 - f):
+    if x - x != 0.0 or abs(x) >= 2.0 ** (64 - f):     # +-inf (a caller-written u) or beyond every word
         return st.q_hi + 1 if x > 0 else st.q_lo - 1
     v = math.ldexp(x, f)                  # exact (below 2^64)
     r = math.floor(v)
     return r + 1 if v - r >= 0.5 else r
 
 
-def _in_word(st, x: float, f: int, sig: int) -> int:
+def _in_word(st, x: float, f: int, sig: int) -> tuple:
+    """(word, fraction) that cfx_step_q rescales exactly into the channel's format f: the Quantizer's value (a
+    NaN, only a caller-written u, is 0, counted; out of the word: saturated, counted); the rail -2^31, the
+    interface's non-finite marker, goes in as -2^30 of fraction f - 1 (the same value, rescaled exactly)."""
+    if x != x:
+        st.overflow.counts[sig] += 1
+        return 0, f
     q = _quantize(st, x, f)
     if q > st.q_hi or q < st.q_lo:
         st.overflow.counts[sig] += 1
         q = st.q_hi if q > st.q_hi else st.q_lo
-    return q if q != FX_NAN else FX_NAN + 1      # (-2^31 is the interface's non-finite marker: one LSB above)
+    return (q >> 1, f - 1) if q == FX_NAN else (q, f)
 
 
 def step_fx32(state: FxChannelState, y: float, v: float, adapt: bool = True) -> float:
@@ -316,10 +322,11 @@ def step_fx32(state: FxChannelState, y: float, v: float, adapt: bool = True) -> 
         st.faults |= FAULT_INPUT
         st.input_rejects += 1
         return st.u
-    yq = _in_word(st, y, st.f_y, _SIG_Y)
-    vq = _in_word(st, v, st.f_v, _SIG_V)
-    st.u_q = _in_word(st, st.u, st.f_u, _SIG_U)
-    _STEP_FX(st, yq, st.f_y, vq, st.f_v, adapt, st.f_u)
+    yq, fy = _in_word(st, y, st.f_y, _SIG_Y)
+    vq, fv = _in_word(st, v, st.f_v, _SIG_V)
+    uq, fu = _in_word(st, st.u, st.f_u, _SIG_U)
+    st.u_q = uq << (st.f_u - fu)                      # (the rail -2^31 as the int32 field holds it)
+    _STEP_FX(st, yq, fy, vq, fv, adapt, st.f_u)
     float_views_fx32(st)
     st.track_err = y - st.y_model
     return st.u
