@@ -248,7 +248,7 @@ def test_telemetry_layout():
 def _shell_fw(shell_math):
     """A firmware state in BOOT whose Python shell computes in ``shell_math`` (control.shell_math); the f32 and fw
     shells around the C channels (fast under tracemalloc)."""
-    if shell_math == "fw":              # the fx32 build's double shell with the own sine/cosine
+    if shell_math == "fx":              # the fx32 build's integer shell
         from hil_bridge.scenarios.missions import mission_setup
         fw = V.init(mission_setup("waypoints", TS, target="c-fx32", ticks=301)[1], shell="python")
     elif shell_math == "f32":           # the f32 build's single-precision shell
@@ -259,7 +259,7 @@ def _shell_fw(shell_math):
     return fw
 
 
-@pytest.mark.parametrize("shell_math", ("libm", "f32", "fw"))
+@pytest.mark.parametrize("shell_math", ("libm", "f32", "fx"))
 def test_step_allocates_nothing_after_warm_up(shell_math):
     fw = _shell_fw(shell_math)
     out = _mission(fw)
