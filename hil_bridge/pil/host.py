@@ -34,7 +34,7 @@ REPORT_FILE = "firmware_report.txt"
 HOST_CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math", "-Wall")
 _NODE_SOURCES = ("main.c", "fw_node.c", "host/platform_host.c")
 _HEADERS = ("platform.h", "fw_text.h", "fw_node.h", "dbc_frames.h", "layout.h", "fw.h", "vehicle.h", "fw_math.h",
-            "channel_f32.h", "channel_fx.h")
+            "channel_f32.h", "channel_fx.h", "fw_fx.h")
 
 
 class HostBuildError(ValueError):
@@ -92,9 +92,9 @@ def build_host(cfg, *, image_sources=None) -> pathlib.Path:
         raise HostBuildError(f"the host build of the firmware needs a C compiler: {cc!r} not found on PATH "
                              "(install gcc, or set CC)")
     from firmware_py.targets.fw_host import BUILD_DEFINES, BUILD_SOURCES
-    m = re.search(r"^#define FW_BUILD_(F32|FX32) 1", image_sources[0], re.M)
+    m = re.search(r"^#define FW_IMAGE_BUILD_(F32|FX32) 1", image_sources[0], re.M)
     if m is None:
-        raise HostBuildError("the firmware image names no build (FW_BUILD_F32 | FW_BUILD_FX32)")
+        raise HostBuildError("the firmware image names no build (FW_IMAGE_BUILD_F32 | FW_IMAGE_BUILD_FX32)")
     # the standalone firmware of the image's build only (the f32 build then holds no double code)
     fw_sources = BUILD_SOURCES[m[1]]
     defines = [BUILD_DEFINES[m[1]]] + [f"-D{k}={v}" for k, v in sorted(node_defines(cfg).items())]
