@@ -14,7 +14,9 @@ def test_fx32_lockstep_over_hub_matches_inprocess_bit_for_bit(tmp_path, frames):
     out = str(tmp_path / "run")
     s = run_mission_can("waypoints", duration=60.0, ts=0.1, out_dir=out, target="fx32", progress=False, plots=False,
                         can_frames=frames)
-    ref_summary, ref = run_mission("waypoints", duration=60.0, ts=0.1, target="fx32", link_obj=QuantizedInprocLink())
+    # the in-process link with the fx32 firmware's own wire conversions (codec.wire_real: integer only, "fixed")
+    ref_summary, ref = run_mission("waypoints", duration=60.0, ts=0.1, target="fx32",
+                                   link_obj=QuantizedInprocLink(target="fx32"))
     res, _, _ = load_run(out)
     assert s["exit_status"] == 0, s["link"]["nodes"]
     assert res.ticks == ref.ticks == 601
