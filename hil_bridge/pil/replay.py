@@ -29,8 +29,8 @@ from firmware_py.targets.c_build import SRC_DIR as C_DIR
 
 from . import budgets, build, qemu, toolchain
 
-__all__ = ["ReplayBuild", "ReplayRun", "frames_source", "build_replay", "run_replay", "REPLAY_SOURCE",
-           "MAX_CMDS"]
+__all__ = ["ReplayBuild", "ReplayRun", "frames_source", "build_replay", "run_replay", "host_outputs",
+           "REPLAY_SOURCE", "MAX_CMDS"]
 
 REPLAY_SOURCE = build.MCU_DIR / "fw_replay.c"
 _TABLES = ("FW_REPLAY_FRAMES", "FW_REPLAY_FRESH", "FW_REPLAY_CMD_TICK", "FW_REPLAY_CMD_CODE")
@@ -173,3 +173,29 @@ def run_replay(rb: ReplayBuild, run_dir, n_out: int, *, timeout_s: float = 120.0
         if m:
             init, results = int(m[1]), [int(x) for x in m[2].split(",") if x]
     return ReplayRun(status, init, results, outputs, budgets.find_budget(lines), lines)
+
+
+def host_outputs(image_dir, sensors, fresh, commands, n_telem: int) -> np.ndarray:
+    """What the board must stream for these frames: the host build of the same C (:class:`FwHost` of the image)
+    given the same FW_REAL inputs, per tick ``VEH_N_ACT`` actuators then ``n_telem`` telemetry values in the
+    build's FW_REAL (float32; the FX32 build's words)."""
+    from firmware_py.targets.fw_host import FwHost
+    host = FwHost(image_dir)
+    if host.init() != 0:
+        raise RuntimeError(f"fw_init refused the image of {image_dir}")
+    by_tick = {}
+    for k, code in commands:
+        by_tick.setdefault(int(k), []).append(int(code))
+    out = np.zeros((len(fresh), 5 + n_telem), dtype=host.dtype)
+    act = np.zeros(5, dtype=host.dtype)
+    for k, row in enumerate(np.asarray(sensors, dtype=np.float64)):
+        for code in by_tick.get(k, ()):
+            host.command(code)
+        if host.build == "FX32":
+            host.step_q([fx_from_double(float(x), f) for x, f in zip(row, SENSOR_FRAC)], bool(fresh[k]), act)
+            out[k] = act.tolist() + host.telemetry_q(n_telem)
+        else:
+            a = np.zeros(5)
+            host.step(row, bool(fresh[k]), a)
+            out[k] = a.tolist() + host.telemetry(n_telem)
+    return out
