@@ -1,7 +1,11 @@
 """The C firmware image: ``fw_image.h`` + ``fw_image.c`` for the standalone C firmware (``firmware_py/c/fw.h``).
 
-A board links ``fw.c``, the C step code and these two generated files, allocates one ``static fw_state`` and
-calls ``fw_init(&st, &FW_IMAGE)``: no Python, no allocation. The image is a snapshot of a C-shell vehicle
+A board links ``fw.c``, the C step code and ``fw_image.c``, allocates one ``static fw_state`` and calls
+``fw_init(&st, &FW_IMAGE)``: no Python, no allocation. ``fw.h`` and ``fw.c`` do not depend on the image: the
+enums live in the committed ``layout.h`` (:mod:`firmware_py.targets.fw_api`), ``fw_image.h`` (included by
+``fw_image.c`` only) completes fw.h's ``struct fw_image`` (fw.h's six-word ``fw_image_head``, then the data),
+and ``fw_image.c`` defines ``FW_IMAGE``, ``FW_IMAGE_BYTES``, the RAM storage ``FW_RAM`` of the arrays the step
+writes and the loader ``fw_image_load`` that binds the state's pointers into it. The image is a snapshot of a C-shell vehicle
 state (:class:`firmware_py.targets.c_vehicle.NativeVehicleState`) right after :func:`firmware_py.vehicle.init`:
 the vehicle's pulled parameters, limits and mission segments, the three channel states with every array the
 Python init filled (filter coefficients, theta0, the c-fx32 kernel plans and fixed-point formats), the
