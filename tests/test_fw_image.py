@@ -600,18 +600,10 @@ def test_firmware_on_qemu_reproduces_the_host(target, board, tmp_path):
     else:
         # the fx32 build's words: the host build of the same C given the same words, word for word (the words'
         # values against the Python-driven shell: test_mission_bit_identical_to_native_shell)
+        want = replay.host_outputs(tmp_path, ref.sensors, ref.fresh, cmds, N_TEL)
+        assert want.dtype == run.outputs.dtype == np.int32 and np.array_equal(run.outputs, want)
         host = FwHost(tmp_path)
         assert host.init() == 0
-        want, aq, by_tick = [], np.zeros(5, np.int32), {}
-        for k, code in cmds:
-            by_tick.setdefault(k, []).append(code)
-        for k in range(TICKS):
-            for code in by_tick.get(k, ()):
-                assert host.command(code) == 0
-            host.step_q([fx_from_double(float(x), f) for x, f in zip(ref.sensors[k], SENSOR_FRAC)],
-                        bool(ref.fresh[k]), aq)
-            want.append(aq.tolist() + host.telemetry_q(N_TEL))
-        assert np.array_equal(run.outputs, np.array(want, dtype=np.int32))
         frac = host.telemetry_frac(N_TEL)
         acts = [[fx_to_double(int(q), f) for q, f in zip(r, ACTUATOR_FRAC)] for r in run.outputs[:, :5]]
         # the same flight from quantized sensors: surfaces within 1 mrad, the shaft within 0.5 RPM

@@ -230,3 +230,18 @@ def test_generator_refuses_a_binary_scale(monkeypatch):
         c_frames.header_text()
     with pytest.raises(ValueError, match=r"ACT_RUDDER\.stern_rudder_rad: the fixed conversion"):
         Transmitter("actuator", frames="classic", real="fixed")
+
+
+@settings(max_examples=300, deadline=None)
+@given(q=_word, f=st.integers(0, 31))
+def test_the_python_nodes_double_boundary_is_lossless(q, f):
+    """Why the Python firmware node may keep its float arrays for an fx target: a word's value is a double
+    exactly, so fx_from_double gives the word back, and that double's float32 is fx_to_f32_bits of the word (the
+    C node's telemetry); the codec's 'fixed' conversions of the values therefore are the words' conversions."""
+    from firmware_py.fx_words import fx_to_f32_bits
+    v = fx_to_double(q, f)
+    if q == FX_NAN:
+        assert v != v and fx_from_double(v, f) == FX_NAN
+        return
+    assert fx_from_double(v, f) == q
+    assert struct.unpack("<I", struct.pack("<f", v))[0] == fx_to_f32_bits(q, f)
