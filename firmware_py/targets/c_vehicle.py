@@ -1,15 +1,18 @@
-"""The C vehicle shell: a vehicle firmware state whose whole step is :file:`firmware_py/c/vehicle.c`.
+"""The C vehicle shells: vehicle firmware states whose whole step is :file:`firmware_py/c/vehicle.c` (c-f32) or
+:file:`firmware_py/c/vehicle_fx32.c` (c-fx32).
 
-For a c-f32 / c-fx32 image ``vehicle.init`` returns a :class:`NativeVehicleState`: its step
-(:func:`step_vehicle`) is all of :func:`firmware_py.vehicle.control.step` in one ctypes call (bit-identical
-actuators and telemetry, tests/test_native_vehicle.py). c-f32 runs the f32 build (``vf32f_step`` on a
-``veh_state_f32``: float scalars and float32 arrays, telemetry and sensor/actuator buffers included), c-fx32 the
-integer fx32 build (:class:`NativeVehicleStateFx`: ``vfx_step`` on a ``veh_state_fx`` of int32 words; the float
-sensors become words here with :func:`~firmware_py.fx_words.fx_from_double` before the call, the actuator and
-telemetry words floats after it, as :func:`firmware_py.vehicle.control.step` does for the Python "fx" shell). Measured 2026-12-17 (waypoint mission,
-loaded 2-core VM, best of 25 x 100 ticks): 2.3 us c-f32 and 2.8 us c-fx32 per step against 25 us / 22 us for
-the Python shell around the same C channels. The parameter-version check stays in Python before the call;
-commands, reset, parameter pull and mission upload are the Python code working on the C struct's properties.
+For a c-f32 / c-fx32 image ``vehicle.init`` returns a :class:`NativeVehicleState`: its step (:func:`step_vehicle`)
+is all of :func:`firmware_py.vehicle.control.step` in one ctypes call (bit-identical actuators and telemetry,
+tests/test_native_vehicle.py). c-f32 runs the f32 build (``vf32f_step`` on a ``veh_state_f32``: float scalars
+and float32 arrays, telemetry and sensor/actuator buffers included), c-fx32 the integer fx32 build
+(:class:`NativeVehicleStateFx`, :func:`step_vehicle_fx`: ``vfx_step`` on a ``veh_state_fx`` of int32 words; the
+float sensors become words here, as :func:`~firmware_py.fx_words.fx_from_double` gives them, before the call,
+the actuator and telemetry words floats after it, as :func:`firmware_py.vehicle.control.step` does for the
+Python "fx" shell). Measured (waypoint mission, loaded 2-core VM): c-f32 2.3 us per step against 25 us for the
+Python shell around the same C channels (2026-12-17, best of 25 x 100 ticks); c-fx32 27 us per step, most of it
+the host boundary's conversions and float views in numpy (2026-12-18, best of 5 x 200 MISSION ticks). The
+parameter-version check stays in Python before the call; commands, reset, parameter pull and mission upload are
+the Python code working on the C struct's properties.
 """
 from __future__ import annotations
 
@@ -17,10 +20,10 @@ import ctypes
 
 import numpy as np
 
-from ..fx_words import fx_from_double, fx_to_double
-from ..vehicle import control
+from ..fx_words import FX_MAX, FX_NAN, fx_to_double
+from ..vehicle import control_fx
 from ..vehicle.control import VehicleState
-from ..vehicle.fx_formats import ACTUATOR_FRAC, SENSOR_FRAC
+from ..vehicle.fx_formats import ACTUATOR_FRAC, F_TIME_S, SENSOR_FRAC
 from ..vehicle.layout import ACTUATOR_FIELDS, SENSOR_FIELDS, Mode
 from . import c_build
 from .c_layout import ABI_VERSION, VEH_SEG_COLS, F32ChannelState, FxChannelState, VehicleCStateF32, VehicleCStateFx
@@ -210,6 +213,10 @@ class NativeVehicleStateFx(NativeVehicleState):
         # the buffers' addresses as ctypes values, once (a per-call .ctypes.data leaves objects behind)
         self.__dict__["_sin_addr"] = ctypes.c_void_p(self._sin_q.ctypes.data)
         self.__dict__["_act_addr"] = ctypes.c_void_p(self._act_q.ctypes.data)
+        # the host boundary's scratch (step_vehicle_fx: numpy conversions, no allocation)
+        self.__dict__["_fbuf"] = np.zeros(len(SENSOR_FIELDS))
+        self.__dict__["_nanbuf"] = np.zeros(len(SENSOR_FIELDS), dtype=bool)
+        self.__dict__["_nfrac"] = np.zeros(len(self._w_tel_frac), dtype=np.int32)
         self.__dict__["_cstep"] = lib.vfx_step
         VehicleState.__init__(self, image, params)
         if self.seg.shape[1] != VEH_SEG_COLS:
@@ -265,15 +272,41 @@ for _n, _f in _VEH_CHANNELS.items():
 del _n, _f
 
 
+_S_FRAC = np.array(SENSOR_FRAC, np.int32)
+_BIG = 2.0 ** 40
+_S_NFRAC = -_S_FRAC
+_A_NFRAC = -np.array(ACTUATOR_FRAC, np.int32)
+
+
 def step_vehicle_fx(state: NativeVehicleStateFx, sensors, fresh: bool, actuators_out) -> None:
     """:func:`firmware_py.vehicle.control.step` of a :class:`NativeVehicleStateFx` in C: the float sensors as
-    words (host boundary), ``vfx_step``, the actuator words as floats, the float views."""
-    sq, aq = state._sin_q, state._act_q
+    words (host boundary: :func:`~firmware_py.fx_words.fx_from_double` element-wise, in numpy), ``vfx_step``, the
+    actuator words as floats, the float views (exact: a word's value is a double)."""
+    d = state.__dict__
+    sq, aq, b = d["_sin_q"], d["_act_q"], d["_fbuf"]
     if fresh:
-        for i in range(len(SENSOR_FRAC)):
-            sq[i] = fx_from_double(float(sensors[i]), SENSOR_FRAC[i])
-    state._cstep(state._c, state._sin_addr, 1 if fresh else 0, state._act_addr)
-    for i in range(len(ACTUATOR_FRAC)):
-        actuators_out[i] = fx_to_double(int(aq[i]), ACTUATOR_FRAC[i])
-    state.act_q[...] = aq
-    control._float_views(state)
+        # fx_from_double: x 2^f to nearest, ties toward +inf (exact below 2^52; beyond, saturated anyway), saturated;
+        # NaN and +-inf: FX_NAN
+        bad = d["_nanbuf"]
+        np.isfinite(sensors, out=bad)
+        np.logical_not(bad, out=bad)
+        np.minimum(sensors, _BIG, out=b)            # (beyond every word either way; ldexp cannot overflow;
+        np.maximum(b, -_BIG, out=b)                 # ufuncs, not np.clip: its wrapper allocates; NaN propagates)
+        np.ldexp(b, _S_FRAC, out=b)
+        np.add(b, 0.5, out=b)
+        np.floor(b, out=b)
+        np.minimum(b, FX_MAX, out=b)
+        np.maximum(b, -FX_MAX, out=b)
+        np.copyto(b, FX_NAN, where=bad)
+        sq[...] = b
+    state._cstep(state._c, d["_sin_addr"], 1 if fresh else 0, d["_act_addr"])
+    np.ldexp(aq, _A_NFRAC, out=actuators_out)
+    d["_w_act_q"][...] = aq
+    np.negative(d["_w_tel_frac"], out=d["_nfrac"])
+    np.ldexp(d["_w_telemetry_q"], d["_nfrac"], out=state.telemetry)
+    np.ldexp(d["_w_sens_q"], _S_NFRAC, out=state.sens)
+    np.ldexp(d["_w_out_q"], _A_NFRAC, out=state.out)
+    state.mission_t = fx_to_double(control_fx.time_q(state, state.mission_ticks), F_TIME_S)
+    chm = state.chm
+    for c in state.ch.values():
+        chm.float_views(c)
