@@ -156,13 +156,13 @@ def test_channel_fx32_source_is_integer_only_c():
     src = (C_DIR / "channel_fx32.c").read_text()
     code = re.sub(r"/\*.*?\*/", "", src, flags=re.S)
     assert "int64_t" in code
-    assert not re.search(r"__int128|\bi128\b|long\s+double|\bfloat\b", code)
+    assert not re.search(r"__int128|\bi128\b|long\s+double|\bfloat\b|\bdouble\b", code)
 
 
 @pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None, reason=INSTALL)
 def test_channel_fx32_cross_compiles_for_cortex_m3(tmp_path):
-    """arm-none-eabi-gcc for a Cortex-M3 (no FPU), -Werror: builds; the object needs no 128-bit helper and
-    no libm (doubles remain only in the float outputs of cfx_step, the shell interface)."""
+    """arm-none-eabi-gcc for a Cortex-M3 (no FPU), -Werror: builds; the object needs no 128-bit helper, no libm
+    and no soft-float or soft-double helper at all (its interface is words: cfx_step_q)."""
     obj = tmp_path / "channel_fx32.o"
     r = subprocess.run(["arm-none-eabi-gcc", *M3_FLAGS, "-c", str(C_DIR / "channel_fx32.c"), "-o", str(obj)],
                        capture_output=True, text=True, timeout=120)
@@ -171,8 +171,9 @@ def test_channel_fx32_cross_compiles_for_cortex_m3(tmp_path):
     undef = set(nm.stdout.split()) - {"U"}
     assert not any("ti3" in s or "int128" in s for s in undef), undef      # __multi3, __divti3 ...: none
     assert "__aeabi_ldivmod" in undef                                      # the 64-bit division (pivots)
-    # the input quantizer is integer (IEEE bits): no libm, no double -> integer conversion or NaN compare
-    assert not {"floor", "ldexp", "__aeabi_d2lz", "__aeabi_dcmpun"} & undef, undef
+    # integer only: no libm, no float helper (the word interface; 64-bit integer division only)
+    assert not {"floor", "ldexp"} & undef, undef
+    assert not [u for u in undef if re.fullmatch(r"__aeabi_(d\w*|f\w*|[uil]\w*2[df])", u)], undef
 
 
 @settings(max_examples=300, deadline=None, derandomize=True)

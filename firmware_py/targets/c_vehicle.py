@@ -89,7 +89,7 @@ class NativeVehicleState(VehicleState):
 
     A :class:`~firmware_py.vehicle.firmware.VehicleState` whose scalar attributes (mode, armed, faults,
     counters, watchdog counts, mission clock, depth-rate memory, pulled parameters) are properties on the
-    :class:`VehicleCState` struct (same Python types as the Python shell: ``mode`` a ``Mode``, booleans
+    :class:`VehicleCStateF32` struct (same Python types as the Python shell: ``mode`` a ``Mode``, booleans
     ``bool``), whose arrays (``seg``, ``sens``, ``ref``, ``err``, ``cmd``, ``out``, ``telemetry``,
     ``sns_lim``) and channel states (``crs``, ``dep``, ``spd``) the struct points to (assigning one rebinds
     the pointer: :func:`~firmware_py.vehicle.firmware.apply_params` rebuilding channels keeps working).
