@@ -53,7 +53,8 @@ difference of the depths of the last two usable frames divided by the time betwe
 
 Telemetry: ``state.telemetry`` (the image's dtype, :data:`~.layout.TELEMETRY_FIELDS` order) is written at the
 end of every step. Step is allocation-free (checked with tracemalloc in the tests): preallocated arrays, Python
-floats. The C vehicle shell (``firmware_py/c/vehicle.c``) is this step, operation by operation.
+floats. The C vehicle shells are this step, operation by operation: ``firmware_py/c/vehicle.c`` (f32) and
+``firmware_py/c/vehicle_fx32.c`` (the "fx" shell's :func:`step_q`).
 
 Arithmetic of the shell (``state.shell_math``), chosen from the image:
 
