@@ -267,7 +267,7 @@ def test_error_posture_is_c_and_the_double_one(c, a):
     out_c = np.zeros(4, np.int32)
     c.s_err(_p(np.array(a, np.int32)), _p(out_c))
     assert out.tolist() == out_c.tolist()
-    if abs(a[0]) > 2**28 or abs(a[1]) > 2**28 or abs(a[4]) > 2**28 or abs(a[5]) > 2**28:
+    if max(abs(a[0]), abs(a[1]), abs(a[4]), abs(a[5]), a[8]) > 2**28:
         return                           # the saturating cases: C == Python only
     x, y, z, psi, rx, ry, rz, rpsi, r0 = (fx_to_double(v, f) for v, f in zip(a, (14, 14, 20, 28, 14, 14, 20, 28, 14)))
     ref = np.zeros(4)

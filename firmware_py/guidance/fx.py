@@ -19,7 +19,14 @@ toward +inf, saturation at the word range. No float in a step function (:func:`s
   r dt = 0 this *is* the straight line of ``reference_at``, and it stays well conditioned for tiny r dt, where the
   u/r form would overflow a word; so the double code's 1e-9 threshold has no integer counterpart: the product
   ``r_q * dt_q`` (exact, int64) decides nothing but the sinc's evaluation (series for |h| < 0.75 rad, else
-  sin(h)/h by fx_div).
+  sin(h)/h by fx_div). Measured against the double ``reference_at`` on the unquantized tables of both thesis
+  missions, 0..420 s: positions <= 5.7e-5 ft, heading <= 1.6e-7 rad (the table's rounding and the rate's
+  3.7e-9 rad/s over a segment); one segment, any arc: <= 4 LSB of F_POS_FT + 1e-8 |u dt| of the double arc.
+- :func:`error_posture_q`: <= 2 LSB of F_POS_FT + 3e-9 (|d| + 2 R0) of the double eq. 4-9; psi_e 1 LSB.
+- :func:`commands_q`: each command <= 1/2 LSB of its word + 9.3e-10 (the sine/cosine) times the size of its
+  terms, against the double eq. 4-8 on the same words.
+
+Bounds asserted in tests/test_guidance_fx.py. ``out`` buffers: numpy int64 arrays (or lists) of Python ints.
 """
 from __future__ import annotations
 
@@ -71,12 +78,18 @@ _S_ZD = F_GAIN + F_DEPTH_FT - F_SPEED_FPS        # kz z_e (Q44) -> zdot
 
 
 def _sin_series(z: int) -> int:
-    """z Ps(z) in Q33 for z = r^2 in Q31 (Horner in Q33, one rounding a step): sin r = r (1 + z Ps(z))."""
-    p = _S4 + fx_rshr(_S5 * z, 31)
-    p = _S3 + fx_rshr(p * z, 31)
-    p = _S2 + fx_rshr(p * z, 31)
-    p = _S1 + fx_rshr(p * z, 31)
-    return fx_rshr(p * z, 31)
+    """z Ps(z) in Q33 for z = r^2 in Q31 (Horner in Q33, one rounding a step): sin r = r (1 + z Ps(z)).
+    fx_rshr(v, 31) written out (``(v >> 31) + ((v >> 30) & 1)``): the hot path of every tick."""
+    v = _S5 * z
+    p = _S4 + (v >> 31) + ((v >> 30) & 1)
+    v = p * z
+    p = _S3 + (v >> 31) + ((v >> 30) & 1)
+    v = p * z
+    p = _S2 + (v >> 31) + ((v >> 30) & 1)
+    v = p * z
+    p = _S1 + (v >> 31) + ((v >> 30) & 1)
+    v = p * z
+    return (v >> 31) + ((v >> 30) & 1)
 
 
 def sincos_q(a: int) -> tuple:
@@ -90,13 +103,19 @@ def sincos_q(a: int) -> tuple:
     k = fx_rshr(a * _TWO_OVER_PI_Q30, _S_K)
     r60 = a * 4294967296 - k * _PIO2_60
     r31 = fx_rshr(r60, _S_R)
-    z = fx_rshr(r31 * r31, 31)
+    v = r31 * r31
+    z = (v >> 31) + ((v >> 30) & 1)                               # fx_rshr(v, 31) written out, as below
     s = fx_rshr(r60 + fx_rshr(r31 * _sin_series(z), 4), 30)     # r z Ps(z): Q64 -> Q60
-    p = _C5 + fx_rshr(_C6 * z, 31)
-    p = _C4 + fx_rshr(p * z, 31)
-    p = _C3 + fx_rshr(p * z, 31)
-    p = _C2 + fx_rshr(p * z, 31)
-    p = _C1 + fx_rshr(p * z, 31)
+    v = _C6 * z
+    p = _C5 + (v >> 31) + ((v >> 30) & 1)
+    v = p * z
+    p = _C4 + (v >> 31) + ((v >> 30) & 1)
+    v = p * z
+    p = _C3 + (v >> 31) + ((v >> 30) & 1)
+    v = p * z
+    p = _C2 + (v >> 31) + ((v >> 30) & 1)
+    v = p * z
+    p = _C1 + (v >> 31) + ((v >> 30) & 1)
     c = fx_rshr(4611686018427387904 + fx_rshr(p * z, 1), 32)     # 2^62 + z Pc(z) (Q63 -> Q62)
     q = k & 3
     if q == 0:
