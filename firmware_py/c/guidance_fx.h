@@ -30,7 +30,7 @@ int gfx_reference_at(const int32_t *seg_q, int n_seg, int32_t t_q, int32_t out[7
 void gfx_error_posture(int32_t x, int32_t y, int32_t z, int32_t psi, int32_t ref_x, int32_t ref_y, int32_t ref_z,
                        int32_t ref_psi, int32_t r0, int32_t out[4]);
 /* Kanayama commands (eq. 4-8): gains F_GAIN; out u_cmd (F_SPEED_FPS), r_cmd (F_RATE_RPS), zdot_cmd
- * (F_SPEED_FPS), limited */
+ * (F_SPEED_FPS), limited to [u_min, u_max], +-r_max, +-zdot_max (limit words in [FX_MIN, FX_MAX], not FX_NAN) */
 void gfx_commands(const int32_t err[4], int32_t u_ref, int32_t r_ref, int32_t zdot_ref, int32_t kx, int32_t ky,
                   int32_t kpsi, int32_t kz, int32_t u_min, int32_t u_max, int32_t r_max, int32_t zdot_max,
                   int32_t out[3]);
