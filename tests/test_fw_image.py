@@ -35,12 +35,6 @@ from hil_bridge.scenarios.missions import MISSION_COMMANDS, mission_setup
 pytestmark = pytest.mark.skipif(c_build.shutil.which("gcc") is None, reason="the standalone firmware needs gcc")
 
 TARGETS = ("c-f32", "c-fx32")
-#: slice W's temporary word <-> double adapter over the double shell (fw.h): the fx32 firmware's words then
-#: quantize what the Python-driven double shell sees unquantized, so the two differ until slice S's integer shell
-#: (whose Python harness quantizes the same way) replaces the adapter; strict: these start passing then
-_ADAPTER = "#define FW_FX32_DOUBLE_SHELL_ADAPTER 1" in (c_build.SRC_DIR / "fw.h").read_text()
-_FX_NATIVE = pytest.param("c-fx32", marks=pytest.mark.xfail(
-    _ADAPTER, strict=True, reason="fx32 words vs the unquantized double shell until slice S's vfx_step lands"))
 BUILD = {"c-f32": "F32", "c-fx32": "FX32"}
 TICKS = 601                                   # 60 s at 0.1 s after the boot tick
 N_TEL = len(vehicle.TELEMETRY_FIELDS)
@@ -106,7 +100,7 @@ def _run_standalone(host, ticks, commands):
     return rec_a, rec_t, results
 
 
-@pytest.mark.parametrize("target", ["c-f32", _FX_NATIVE])
+@pytest.mark.parametrize("target", ["c-f32", "c-fx32"])
 def test_mission_bit_identical_to_native_shell(setups, target):
     """60 s waypoint mission: fw_init/fw_command/fw_step == NativeVehicleState, actuators and telemetry every tick."""
     d, fw = setups[target]
@@ -123,7 +117,7 @@ def test_mission_bit_identical_to_native_shell(setups, target):
     assert np.count_nonzero(mode == Mode.MISSION) == TICKS - 1      # the mission really flew
 
 
-@pytest.mark.parametrize("target", ["c-f32", _FX_NATIVE])
+@pytest.mark.parametrize("target", ["c-f32", "c-fx32"])
 def test_commands_and_reset_mirror_firmware_py(target):
     """Every command in every mode: fw_command accepts what firmware.command accepts, refuses with the code of its
     reason, and every step's actuators and telemetry stay identical (failsafe, reset, re-arm, link conflict)."""

@@ -20,8 +20,6 @@ CPU = {"host": (), "m4f": ("-mcpu=cortex-m4", "-mthumb", "-mfloat-abi=hard", "-m
 #: libgcc's float and double helpers (run-time ABI and GCC names): __aeabi_d*, __aeabi_f*, __aeabi_[uil]*2d|2f,
 #: __adddf3, __mulsf3, __floatsisf, ...
 _FLOAT_HELPER = re.compile(r"__aeabi_(d\w+|f\w+|[uil]\w*2[df])|__\w+[sd]f\d?")
-#: slice W's temporary adapter in fw.c (the double shell behind the fx32 word interface) until slice S lands
-_ADAPTER = "#define FW_FX32_DOUBLE_SHELL_ADAPTER 1" in (C_DIR / "fw.h").read_text()
 
 
 def _cc(cpu):
@@ -62,9 +60,7 @@ def _undefined(obj):
     return [ln.split()[-1] for ln in out.splitlines() if ln.strip()]
 
 
-@pytest.mark.parametrize("src", [pytest.param("fw.c", marks=pytest.mark.xfail(
-    _ADAPTER, strict=True, reason="fw.c's temporary word <-> double adapter until slice S's vfx_step")),
-    "fw_node.c", "mcu/fw_replay.c"])
+@pytest.mark.parametrize("src", ["fw.c", "fw_node.c", "mcu/fw_replay.c"])
 def test_fx32_objects_for_the_m3_call_no_float_helper(src, tmp_path):
     """arm-none-eabi-nm -u of the M3 -DFW_BUILD_FX32 object: no __aeabi_d*/__aeabi_f*/int<->float helper (the
     64-bit division __aeabi_ldivmod is fine), and the object does reference the firmware API (so nm read it)."""

@@ -22,16 +22,8 @@ from pil_helpers import firmware_frames
 pytestmark = pytest.mark.skipif(__import__("shutil").which("gcc") is None, reason="the host build needs gcc")
 
 
-#: slice W's temporary adapter (fw.h): the fx32 C node's theta telemetry are words of the adapter's fractions,
-#: the Python node's the double shell's values, so the THETA frames differ until slice S's integer shell lands
-#: (strict: this starts passing then, remove the mark)
-_ADAPTER = "#define FW_FX32_DOUBLE_SHELL_ADAPTER 1" in (
-    __import__("pathlib").Path(__file__).resolve().parents[1] / "firmware_py" / "c" / "fw.h").read_text()
-
-
 @pytest.mark.slow
-@pytest.mark.parametrize("target", ["c-f32", pytest.param("c-fx32", marks=pytest.mark.xfail(
-    _ADAPTER, strict=True, reason="theta telemetry words of the temporary adapter until slice S's vfx_step"))])
+@pytest.mark.parametrize("target", ["c-f32", "c-fx32"])
 def test_pil_host_mission_bit_identical_to_can_and_inproc(tmp_path, target):
     from hil_bridge.links.quantized import QuantizedInprocLink
     from hil_bridge.nodes.orchestrator import run_mission_nodes

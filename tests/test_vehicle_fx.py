@@ -135,3 +135,37 @@ def test_float_boundary_round_trip(images):
     assert fw.faults_latched & vehicle.Fault.SENSOR_NONFINITE and fw.input_rejects == 1
     assert [fx_to_double(int(q), int(f)) for q, f in zip(fw.telemetry_q, fw.tel_frac)] == fw.telemetry.tolist()
     assert out[4] == fw.rpm_min and fw.act_q[4] == fw.rpm_min_q
+
+
+@needs_gcc
+@pytest.mark.parametrize("target", ["fx32", "c-fx32"])
+def test_an_unwrapped_heading_is_wrapped_at_the_boundary(images, target):
+    """An in-process heading beyond the word's 8 rad (k turns of 2 pi) flies as the wrapped one, in both
+    host boundaries (as the CAN transmitter wraps it); beyond the float shells' 1e4 rad it is out of range."""
+    runs = []
+    plant, sens = make_plant(2.0)
+    frames = []
+    for k in range(40):
+        s = np.zeros(14)
+        sens.measure(plant.x, ts_s=TS, out=s)
+        s[0], s[11] = 2.0, 0.3 + 0.01 * k
+        frames.append(s)
+    for turns in (0, 3, -5):
+        fw = vehicle.init(images[target])
+        out = np.zeros(5)
+        words = []
+        for s in frames:
+            s2 = s.copy()
+            s2[11] += turns * 2 * math.pi
+            vehicle.step(fw, s2, True, out)
+            words.append([int(w) for w in fw.telemetry_q])
+        assert fw.input_rejects == 0 and abs(fw.telemetry[vehicle.TELEMETRY_INDEX["psi_rad"]] - 0.69) < 1e-6
+        runs.append(words)
+    assert runs[0] == runs[1] == runs[2]
+    fw = vehicle.init(images[target])
+    out = np.zeros(5)
+    s = frames[0].copy()
+    vehicle.step(fw, s, True, out)
+    s[11] = 2e4
+    vehicle.step(fw, s, True, out)
+    assert fw.faults_latched & vehicle.Fault.SENSOR_RANGE and fw.input_rejects == 1

@@ -292,6 +292,8 @@ def step_vehicle_fx(state: NativeVehicleStateFx, sensors, fresh: bool, actuators
         np.logical_not(bad, out=bad)
         np.minimum(sensors, _BIG, out=b)            # (beyond every word either way; ldexp cannot overflow;
         np.maximum(b, -_BIG, out=b)                 # ufuncs, not np.clip: its wrapper allocates; NaN propagates)
+        for i in control_fx.HOST_ANGLES:            # headings wrapped as on the wire (control_fx.host_angle)
+            b[i] = min(max(control_fx.host_angle(float(sensors[i])), -_BIG), _BIG)
         np.ldexp(b, _S_FRAC, out=b)
         np.add(b, 0.5, out=b)
         np.floor(b, out=b)

@@ -64,7 +64,8 @@ Arithmetic of the shell (``state.shell_math``), chosen from the image:
   firmware's float32 kernels (:func:`~firmware_py.fw_math.sincos_f32`).
 - ``"fx"`` (the fixed-point word lengths that have a C build: fx32, c-fx32): integer only, :mod:`.control_fx`
   (:func:`step_q` on int32 words, the C ``vehicle_fx32.c``). :func:`step` is its host boundary: the float
-  sensors become words (:func:`~firmware_py.fx_words.fx_from_double`, SENSOR_FRAC), the actuator words floats,
+  sensors become words (:func:`~firmware_py.fx_words.fx_from_double`, SENSOR_FRAC; the Euler angles first wrapped
+  into [-pi, pi] as on the wire, :func:`~.control_fx.host_angle`), the actuator words floats,
   and ``state.telemetry`` is the float view of ``state.telemetry_q`` / ``state.tel_frac``.
 - ``"libm"`` (f64, the other fixed-point word lengths, analog, record): double on Python floats with
   :mod:`math`'s sine and cosine.
@@ -442,6 +443,8 @@ def _step_fx(st, sensors, fresh: bool, actuators_out) -> None:
     if fresh:
         for i in range(_N_SENS):
             sq[i] = fx_from_double(float(sensors[i]), SENSOR_FRAC[i])
+        for i in control_fx.HOST_ANGLES:       # headings wrapped as on the wire (an in-process one may not be)
+            sq[i] = fx_from_double(control_fx.host_angle(float(sensors[i])), SENSOR_FRAC[i])
     aq = st.act_q
     step_q(st, sq, fresh, aq)
     for i in range(len(ACTUATOR_FRAC)):

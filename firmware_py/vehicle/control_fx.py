@@ -31,6 +31,8 @@ The state's words are set by :func:`setup` (init: buffers), the parameter pick-u
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..dac.channel import FAULT_OUTPUT
@@ -41,7 +43,8 @@ from .fx_formats import (ACTUATOR_FRAC, F_ANGLE_RAD, F_DEPTH_FT, F_DT_S, F_GAIN,
 from .layout import ACTUATOR_FIELDS, SENSOR_FIELDS, TELEMETRY_FIELDS, Fault, Mode
 from .mission import KIND_WAYPOINTS
 
-__all__ = ["setup", "pull_words", "reset_q", "step_q", "safe_outputs_q", "time_q", "TEL_FRAC_STATIC"]
+__all__ = ["setup", "pull_words", "reset_q", "step_q", "safe_outputs_q", "time_q", "host_angle", "HOST_ANGLES",
+           "TEL_FRAC_STATIC"]
 
 _F_LOSS, _F_STALE, _F_NONFINITE, _F_RANGE, _F_CHANNEL, _F_JUMP = (
     int(Fault.SENSOR_LOSS), int(Fault.SENSOR_STALE), int(Fault.SENSOR_NONFINITE), int(Fault.SENSOR_RANGE),
@@ -57,6 +60,21 @@ _ACT0 = _T["act_stern_rudder_rad"]
 _S = {n: i for i, n in enumerate(SENSOR_FIELDS)}
 _SX, _SY, _SZ, _SPSI, _SU, _SZDOT, _SPSIDOT = (_S["x_ft"], _S["y_ft"], _S["z_ft"], _S["psi_rad"], _S["u_fps"],
                                                _S["zdot_fps"], _S["psidot_rps"])
+#: sensor indices of the Euler angles, which the host boundary wraps as the wire's transmitter does
+HOST_ANGLES = (_S["phi_rad"], _S["theta_rad"], _S["psi_rad"])
+#: the float shells' sanity bound on an angle (rad): a larger one is not wrapped (it stays out of range)
+_HOST_WRAP_MAX_RAD = 1e4
+_TWO_PI = 2.0 * math.pi
+
+
+def host_angle(x: float) -> float:
+    """An Euler angle as the fx32 build receives it (host boundary, not step code): wrapped into [-pi, pi] with
+    ``math.remainder`` (exact), as the CAN transmitter wraps it (``hil_bridge/can/codec.py``), so that an unwrapped
+    in-process heading fits its word (``F_ANGLE_RAD``: |a| < 8 rad); beyond 1e4 rad (the float shells' sanity
+    bound) and non-finite values are returned as they are (out of range, non-finite)."""
+    return math.remainder(x, _TWO_PI) if abs(x) <= _HOST_WRAP_MAX_RAD else x
+
+
 #: the channels' input (y, v) and output fractions: course, depth, surge
 _CH_F = ((F_RATE_RPS, F_SURFACE_RAD), (F_SPEED_FPS, F_SURFACE_RAD), (F_SPEED_FPS, F_SURGE_U))
 #: the depth-rate numerator's largest left shift (eq. 4-11): dz 2^s / (n Ts in Q(s + F_DEPTH_FT - F_SPEED_FPS))
