@@ -22,7 +22,7 @@ from firmware_py.vehicle.fx_formats import F_SPEED_FPS, SENSOR_FRAC
 from firmware_py.design import rebuild
 from firmware_py.design.vehicle_image import build_channel_image as _build_channel_image
 from firmware_py.targets import c_build, c_vehicle
-from firmware_py.vehicle import Fault, Mode
+from firmware_py.vehicle import Fault, Mode, control_fx
 from hil_bridge.runner import make_plant, run_lockstep
 from hil_bridge.scenarios.missions import MISSION_COMMANDS, build_mission, mission_setup
 from test_sensor_plausibility import STEPS as PLAUS_STEPS, TS as PLAUS_TS, _groups, _jump_oracle, _step_frame
@@ -332,10 +332,7 @@ def test_random_walk_frames_identical_and_as_the_bounds_say(pairs, target, steps
         vehicle.step(p, frame, fresh, act_p)
         assert np.array_equal(act_c, act_p), k
         _assert_same(c, p, k)
-        if fresh and p.shell_math == "fx" and abs(frame[11]) >= 8.0 - 2.0 ** -24:
-            # an unwrapped heading beyond the F_ANGLE_RAD word (|psi| < 8 rad): out of range for the integer shell
-            assert p.input_rejects == rejects + 1 and p.faults_latched & Fault.SENSOR_RANGE
-        elif fresh and p.shell_math == "fx":
+        if fresh and p.shell_math == "fx":
             # the integer shell decides on the frame's words (SENSOR_FRAC): the float oracle on those words' values,
             # undecided within a few LSB of a bound (the shell rounds dt and the bound: one LSB each)
             jump = _jump_oracle_fx(p.params, ref, frame, n_ticks)
@@ -358,8 +355,10 @@ def test_random_walk_frames_identical_and_as_the_bounds_say(pairs, target, steps
 
 
 def _words(frame):
-    """The frame as the integer shell stores it: each value rounded to its SENSOR_FRAC word (exact floats)."""
-    return np.array([fx_to_double(fx_from_double(float(x), f), f) for x, f in zip(frame, SENSOR_FRAC)])
+    """The frame as the integer shell stores it: the Euler angles wrapped (the host boundary, as the wire), each value
+    rounded to its SENSOR_FRAC word (exact floats)."""
+    x = [control_fx.host_angle(float(v)) if i in control_fx.HOST_ANGLES else float(v) for i, v in enumerate(frame)]
+    return np.array([fx_to_double(fx_from_double(v, f), f) for v, f in zip(x, SENSOR_FRAC)])
 
 
 def _jump_oracle_fx(p, ref, s, n_ticks, ts=PLAUS_TS):
