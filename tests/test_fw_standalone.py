@@ -1,6 +1,7 @@
 """fw.c, fw_node.c and mcu/fw_replay.c compile alone: the repo's committed headers only (no generated image, no
 recorded frames), for each build define, with the host gcc and arm-none-eabi-gcc; without a build define they
-stop with the reason. Cross-built for the Cortex-M3 with -DFW_BUILD_FX32 their objects reference no float or
+take the core's build (FPU: f32, none: fx32), and every C file of firmware_py/c compiles for a Cortex-M with the
+bare CPU flags (no define, no -I, no run settings). Cross-built for the Cortex-M3 with -DFW_BUILD_FX32 their objects reference no float or
 double helper; for the M4F with -DFW_BUILD_F32 no soft-double helper.
 """
 import pathlib
@@ -48,10 +49,39 @@ def test_compiles_with_the_repos_headers_only(cpu, build, src, tmp_path):
     assert obj.stat().st_size > 0
 
 
+ALL_C = sorted(str(p.relative_to(C_DIR)) for p in C_DIR.rglob("*.c"))
+
+
+@pytest.mark.parametrize("cpu", ["m4f", "m3"])
+@pytest.mark.parametrize("src", ALL_C)
+def test_every_c_file_compiles_for_a_cortex_m_with_the_bare_cpu_flags(cpu, src, tmp_path):
+    """A reviewer's check: ``arm-none-eabi-gcc <cpu flags> -c F`` from anywhere, nothing else."""
+    obj = tmp_path / "x.o"
+    r = subprocess.run([_cc(cpu), *CPU[cpu], "-std=c99", "-Wall", "-Wextra", "-Werror", "-c", str(C_DIR / src),
+                        "-o", str(obj)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+
+
 @pytest.mark.parametrize("src", FILES)
-def test_no_build_define_is_one_clear_error(src, tmp_path):
-    r, _ = _compile("host", None, src, tmp_path)
-    assert r.returncode != 0 and "compile with -DFW_BUILD_F32" in r.stderr and "-DFW_BUILD_FX32" in r.stderr
+def test_without_a_build_define_the_core_picks_the_build(src, tmp_path):
+    """No -D: the M4F gets the f32 build (no soft-double helper), the M3 the fx32 build (no float helper)."""
+    r, obj = _compile("m4f", None, src, tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert not [s for s in _undefined(obj) if s.startswith("__aeabi_d")]
+    r, obj = _compile("m3", None, src, tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert not [s for s in _undefined(obj) if _FLOAT_HELPER.search(s)]
+
+
+def test_node_defaults_are_the_main_jobs_run():
+    """fw_node.c's defaults of the run settings are node_defines of the default waypoint mission."""
+    from hil_bridge.pil.host import node_defines
+    from hil_bridge.scenarios.config import MissionConfig
+    text = (C_DIR / "fw_node.c").read_text()
+    want = node_defines(MissionConfig(mission="waypoints"))
+    for name in ("FW_TICKS_PLANNED", "FW_STATUS_EVERY", "FW_THETA_EVERY", "FW_PLANT_LOST_MS"):
+        m = re.search(rf"#ifndef {name}\n#define {name} (\d+)", text)
+        assert m and int(m[1]) == want[name], name
 
 
 def _undefined(obj):

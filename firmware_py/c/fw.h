@@ -1,7 +1,7 @@
 /* The standalone C firmware: the whole vehicle (the shell and three DAC channels) from one const image.
  *
  * A board compiles fw.c, the build's step code and the generated fw_image.c with -DFW_BUILD_F32 or
- * -DFW_BUILD_FX32 (the image's build), allocates one `static fw_state` (fixed-size members only: no malloc
+ * -DFW_BUILD_FX32 (the image's build; without one, the core's: below), allocates one `static fw_state` (fixed-size members only: no malloc
  * anywhere) and calls
  *     fw_init(&st, &FW_IMAGE);                      once: checks the image, binds it, fw_reset
  *     fw_command(&st, FW_CMD_ARM, 0); ...           between steps
@@ -29,6 +29,17 @@
 #include "channel_f32.h"
 #include "channel_fx.h"
 
+/* No build define: the build that fits the core being compiled for, so every file compiles on its own: a core with
+ * a single-precision FPU (__ARM_FP bit 2: Cortex-M4F/M7) or a host gets FW_BUILD_F32, an ARM core without one
+ * (Cortex-M0/M3) FW_BUILD_FX32. The bench always passes the image's define (hil_bridge/pil/build.py). */
+#if !defined(FW_BUILD_F32) && !defined(FW_BUILD_FX32)
+#if defined(__arm__) && !(defined(__ARM_FP) && (__ARM_FP & 4))
+#define FW_BUILD_FX32 1
+#else
+#define FW_BUILD_F32 1
+#endif
+#endif
+
 #if defined(FW_BUILD_F32) && defined(FW_BUILD_FX32)
 #error "fw.h: define one build, FW_BUILD_F32 or FW_BUILD_FX32, not both"
 #elif defined(FW_BUILD_F32)
@@ -48,8 +59,6 @@ typedef int32_t FW_REAL;             /* int32 words (formats above) */
 #define FW_VEH_STEP vfx_step
 #define FW_VEH_TELEMETRY vfx_telemetry
 #define FW_BUILD_ID FW_BUILD_ID_FX32
-#else
-#error "fw.h: compile with -DFW_BUILD_F32 (single precision, Cortex-M4F) or -DFW_BUILD_FX32 (integer only, Cortex-M3)"
 #endif
 
 #define FW_N_CH 3                    /* course, depth, surge */

@@ -623,8 +623,17 @@ int fwn_test_stream(const uint8_t *bytes, int n, int64_t *counts, uint16_t *ids,
 #ifndef FWN_CODEC_ONLY
 /* ---------------------------------------------------------------- the node --------------------------------- */
 
+/* The run's settings come from the build (hil_bridge/pil/host.py node_defines); without them, those of the main
+ * job (the 300 s waypoint mission at Ts = 0.1 s: status every 100 ms, theta every 1 s), so the file compiles on
+ * its own (tests/test_fw_standalone.py holds these equal to node_defines of that mission). */
 #ifndef FW_TICKS_PLANNED
-#error "FW_TICKS_PLANNED (the mission's ticks), FW_STATUS_EVERY and FW_THETA_EVERY come from the build"
+#define FW_TICKS_PLANNED 3001
+#endif
+#ifndef FW_STATUS_EVERY
+#define FW_STATUS_EVERY 1
+#endif
+#ifndef FW_THETA_EVERY
+#define FW_THETA_EVERY 10
 #endif
 #ifndef FW_IDLE_POLLS_PER_S
 #define FW_IDLE_POLLS_PER_S 1000     /* plat_getc waits about 1 ms when no byte is there (host: poll()) */

@@ -1,6 +1,6 @@
 /* platform.h: the board hooks the firmware node (fw_node.c) uses, and nothing else of the board.
  *
- * One header for every board: the host build (host/platform_host.c: a TCP socket on 127.0.0.1 stands in for
+ * One header for every board: the host build (hil_bridge/pil/c/platform_host.c: a TCP socket on 127.0.0.1 stands in for
  * the UART, stderr for the bench lines) and the MCU builds (the board's UART, semihosting, SysTick).
  * The node's waits count idle polls: plat_getc returns -1 after waiting about FW_POLL_MS for a byte (the host
  * waits in poll(); a board without a timer may return at once and define FW_IDLE_POLLS_PER_S to its rate). */

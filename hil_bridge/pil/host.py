@@ -1,6 +1,6 @@
 """The host build of the whole C firmware as one executable, and the process the plant talks to.
 
-:func:`build_host` compiles :file:`firmware_py/c/main.c`, :file:`fw_node.c`, :file:`host/platform_host.c`, the
+:func:`build_host` compiles :file:`firmware_py/c/main.c`, :file:`fw_node.c`, :file:`hil_bridge/pil/c/platform_host.c`, the
 firmware API and the run's C image with gcc into a cache (``$HOPFIELD_AUV_CACHE/pil``, keyed by the hash of
 every source, the image, the flags and the compiler, renamed into place atomically, as
 :mod:`firmware_py.targets.c_build` does). :func:`start_host` starts it: it listens on 127.0.0.1 (a free port) and
@@ -32,7 +32,9 @@ C_DIR = pathlib.Path(__file__).resolve().parents[2] / "firmware_py" / "c"
 REPORT_FILE = "firmware_report.txt"
 #: gcc flags of the host build (no FMA: the same bits as the MCU; never -ffast-math)
 HOST_CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-fno-fast-math", "-Wall")
-_NODE_SOURCES = ("main.c", "fw_node.c", "host/platform_host.c")
+_NODE_SOURCES = ("main.c", "fw_node.c")
+#: the host's board hooks (bench code beside this module: a POSIX process standing in for the MCU)
+HOST_BOARD_SOURCE = pathlib.Path(__file__).resolve().parent / "c" / "platform_host.c"
 _HEADERS = ("platform.h", "fw_text.h", "fw_node.h", "dbc_frames.h", "layout.h", "fw.h", "vehicle.h", "fw_math.h",
             "channel_f32.h", "channel_fx.h", "fw_fx.h", "guidance_fx.h")
 
@@ -102,6 +104,7 @@ def build_host(cfg, *, image_sources=None) -> pathlib.Path:
     for name in _NODE_SOURCES + fw_sources + _HEADERS:
         h.update(name.encode())
         h.update((C_DIR / name).read_bytes())
+    h.update(HOST_BOARD_SOURCE.read_bytes())
     for text in image_sources:
         h.update(text.encode())
     h.update(" ".join(HOST_CFLAGS + tuple(defines)).encode())
@@ -118,7 +121,8 @@ def build_host(cfg, *, image_sources=None) -> pathlib.Path:
         (tmpd / "fw_image.c").write_text(image_sources[1])
         out = tmpd / "fw_host"
         cmd = [exe, *HOST_CFLAGS, *defines, "-I", str(tmpd), "-I", str(C_DIR), "-o", str(out),
-               *[str(C_DIR / s) for s in _NODE_SOURCES + fw_sources], str(tmpd / "fw_image.c"), "-lm"]
+               *[str(C_DIR / s) for s in _NODE_SOURCES + fw_sources], str(HOST_BOARD_SOURCE), str(tmpd / "fw_image.c"),
+               "-lm"]
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
         if r.returncode != 0:
             first = next((ln for ln in r.stderr.splitlines() if "error" in ln), r.stderr.strip()[:300])

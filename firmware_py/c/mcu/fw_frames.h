@@ -6,7 +6,7 @@
 
 #include <stdint.h>
 
-#include "fw.h"
+#include "../fw.h"
 
 #define FW_REPLAY_MAX_CMDS 32           /* commands a replay may give (the generator refuses more) */
 

@@ -12,10 +12,10 @@
  */
 #include <stdint.h>
 
-#include "fw.h"
-#include "mcu/fw_frames.h"
-#include "platform.h"
-#include "fw_text.h"
+#include "../fw.h"
+#include "fw_frames.h"
+#include "../platform.h"
+#include "../fw_text.h"
 
 static fw_state st; /* the board's one static state */
 

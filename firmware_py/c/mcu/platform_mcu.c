@@ -18,8 +18,8 @@
  */
 #include <stdint.h>
 
-#include "platform.h"
-#include "fw_text.h"
+#include "../platform.h"
+#include "../fw_text.h"
 
 #define REG32(addr) (*(volatile uint32_t *)(addr))
 

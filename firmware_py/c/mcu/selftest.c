@@ -20,8 +20,8 @@
  */
 #include <stdint.h>
 
-#include "platform.h"
-#include "fw_text.h"
+#include "../platform.h"
+#include "../fw_text.h"
 
 #define LINE_MAX 255
 #define STACK_MARGIN 512u /* what the self-test's own frames need above the touched depth */

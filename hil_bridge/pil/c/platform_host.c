@@ -1,4 +1,6 @@
-/* platform_host.c: the board hooks of platform.h on a POSIX host (the host build of the firmware).
+/* platform_host.c: the board hooks of firmware_py/c/platform.h on a POSIX host (the host build of the firmware).
+ * Bench equipment, not firmware: a POSIX process standing in for a board (sockets, stderr), so it lives with the
+ * PIL bench; a Cortex-M links firmware_py/c/mcu/platform_mcu.c instead.
  *
  * The "UART" is a TCP socket: plat_init listens on 127.0.0.1:PORT (PORT from the environment variable
  * FW_PORT, 0 = any free port; the port is printed as the first stderr line `fw-listen port=P`) and accepts
@@ -6,7 +8,7 @@
  * plat_getc reads without blocking (a 1 ms poll() when nothing is buffered: the node counts idle polls as its
  * clock); plat_report writes one line to stderr; there is no instruction counter or painted stack (0). */
 #if !defined(__unix__)
-#error "platform_host.c is the board of a POSIX host (sockets, stderr); a Cortex-M build links mcu/platform_mcu.c"
+#error "platform_host.c is the board of a POSIX host (sockets, stderr); a Cortex-M build links firmware_py/c/mcu/platform_mcu.c"
 #endif
 #define _POSIX_C_SOURCE 200809L
 #include "platform.h"
